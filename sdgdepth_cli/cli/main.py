@@ -1,0 +1,13 @@
+"""The ``sdgdepth`` command group; each subcommand lives in its own module."""
+
+from __future__ import annotations
+
+import click
+
+from sdgdepth_cli import __version__
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="sdgdepth")
+def main() -> None:
+    """Dense metric depth from rectified stereo and sparse LiDAR (SDG-Depth)."""

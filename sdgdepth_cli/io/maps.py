@@ -1,0 +1,143 @@
+"""Depth and disparity maps on disk: 16-bit PNG (KITTI), float32 EXR, NPY, and PFM (read only).
+
+Conventions, everywhere in sdgdepth:
+- In memory a map is a float32 ``(H, W)`` array in metres (depth) or pixels (disparity);
+  ``0`` means "no value". Readers turn non-finite and negative values into 0.
+- PNG: uint16, value = round(x * 256), 0 = no value (KITTI's convention). A valid value never
+  rounds down to 0 (it is stored as at least 1) and values above 65535/256 saturate.
+- EXR: one float32 channel, ``Z`` for depth and ``D`` for disparity; 0 or non-finite = no value.
+- NPY: a 2-D float array, the same values as in memory.
+- PFM: read only (the format of synthetic stereo datasets); non-finite = no value.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Literal
+
+import cv2
+import numpy as np
+import OpenEXR
+
+from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.io.atomic import atomic_path
+
+MapKind = Literal["depth", "disparity"]
+
+PNG_SCALE = 256.0
+EXR_CHANNEL: dict[str, str] = {"depth": "Z", "disparity": "D"}
+MAP_SUFFIXES = (".png", ".exr", ".npy", ".pfm")
+
+
+def _clean(values: np.ndarray) -> np.ndarray:
+    """Float32 copy with non-finite and negative values set to 0 (= no value)."""
+    values = np.asarray(values, dtype=np.float32)
+    return np.where(np.isfinite(values) & (values > 0), values, np.float32(0)).astype(np.float32)
+
+
+def encode_png16(values: np.ndarray) -> np.ndarray:
+    """Map values to KITTI uint16 codes: round(x * 256), at least 1 where valid, 0 where not."""
+    clean = _clean(values)
+    codes = np.clip(np.rint(clean.astype(np.float64) * PNG_SCALE), 1, 65535).astype(np.uint16)
+    return np.where(clean > 0, codes, np.uint16(0))
+
+
+def decode_png16(codes: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`encode_png16`: uint16 codes to float32 values, 0 stays 0."""
+    return (codes.astype(np.float32) / np.float32(PNG_SCALE)).astype(np.float32)
+
+
+def read_png16(path: str | Path) -> np.ndarray:
+    """Read a KITTI-convention 16-bit PNG as float32 values; reject 8-bit or colour images."""
+    codes = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if codes is None:
+        raise InputError(path, "cannot read this PNG (missing, truncated or not an image)")
+    if codes.ndim != 2:
+        raise InputError(path, f"expected a single-channel 16-bit PNG, got {codes.shape[2]} channels")
+    if codes.dtype != np.uint16:
+        raise InputError(path, f"expected a 16-bit PNG (value = x * 256), got {codes.dtype} pixels")
+    return decode_png16(codes)
+
+
+def read_exr(path: str | Path, kind: MapKind) -> np.ndarray:
+    """Read the ``Z`` (depth) or ``D`` (disparity) channel of an EXR; a lone channel is accepted."""
+    try:
+        with OpenEXR.File(str(path)) as exr:
+            channels = exr.channels()
+            wanted = EXR_CHANNEL[kind]
+            if wanted in channels:
+                pixels = channels[wanted].pixels
+            elif len(channels) == 1:
+                pixels = next(iter(channels.values())).pixels
+            else:
+                raise InputError(path, f"no '{wanted}' channel; channels are {sorted(channels)}")
+    except InputError:
+        raise
+    except Exception as exc:  # OpenEXR raises bare RuntimeError/OSError subclasses
+        raise InputError(path, f"cannot read this EXR ({exc})") from None
+    if pixels.ndim != 2:
+        raise InputError(path, f"expected a single-channel EXR, got shape {pixels.shape}")
+    return _clean(pixels)
+
+
+def read_npy(path: str | Path) -> np.ndarray:
+    """Read a 2-D ``.npy`` map (no pickles)."""
+    try:
+        values = np.load(str(path), allow_pickle=False)
+    except Exception as exc:
+        raise InputError(path, f"cannot read this .npy ({exc})") from None
+    if values.ndim != 2 or not np.issubdtype(values.dtype, np.number):
+        raise InputError(path, f"expected a 2-D numeric array, got {values.dtype} {values.shape}")
+    return _clean(values)
+
+
+def read_pfm(path: str | Path) -> np.ndarray:
+    """Read a single-channel PFM through OpenCV (which handles its bottom-up row order)."""
+    values = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if values is None:
+        raise InputError(path, "cannot read this PFM")
+    if values.ndim != 2:
+        raise InputError(path, f"expected a single-channel PFM, got shape {values.shape}")
+    return _clean(values)
+
+
+def read_map(path: str | Path, kind: MapKind = "depth") -> np.ndarray:
+    """Read a depth or disparity map in any supported format, chosen by the file suffix.
+
+    Returns a float32 ``(H, W)`` array; 0 = no value.
+    """
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if not path.is_file():
+        raise InputError(path, "file not found")
+    if suffix == ".png":
+        return read_png16(path)
+    if suffix == ".exr":
+        return read_exr(path, kind)
+    if suffix == ".npy":
+        return read_npy(path)
+    if suffix == ".pfm":
+        return read_pfm(path)
+    raise InputError(path, f"unsupported map format '{suffix}' (use one of {', '.join(MAP_SUFFIXES)})")
+
+
+def write_map(path: str | Path, values: np.ndarray, kind: MapKind = "depth") -> None:
+    """Write a map atomically in the format given by the suffix (.png, .exr or .npy)."""
+    path = Path(path)
+    values = np.asarray(values)
+    if values.ndim != 2:
+        raise ValueError(f"a map must be 2-D (H, W), got shape {values.shape}")
+    suffix = path.suffix.lower()
+    with atomic_path(path) as tmp:
+        if suffix == ".png":
+            if not cv2.imwrite(str(tmp), encode_png16(values)):
+                raise OSError(f"{path}: OpenCV could not write the PNG")
+        elif suffix == ".exr":
+            header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
+            with OpenEXR.File(header, {EXR_CHANNEL[kind]: _clean(values)}) as exr:
+                exr.write(str(tmp))
+        elif suffix == ".npy":
+            with open(tmp, "wb") as handle:
+                np.save(handle, _clean(values))
+        else:
+            raise ValueError(f"{path}: cannot write maps as '{suffix}' (use .png, .exr or .npy)")

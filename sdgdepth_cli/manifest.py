@@ -1,0 +1,142 @@
+"""The frame manifest (``manifest.jsonl``) that ``prepare`` writes and ``infer``/``score``/``train`` read.
+
+One JSON object per line::
+
+    {"id": "2011_09_26_drive_0002_sync/0000000005", "left": "...", "right": "...",
+     "hint_depth": "...", "hint_disparity": "...", "gt_depth": "..." (optional),
+     "focal_px": 721.5377, "baseline_m": 0.5372, "height": 375, "width": 1242}
+
+Paths are relative to the manifest's folder (absolute where outside it). Frame ids become output
+file names, so they are restricted to relative POSIX paths without ``..`` (see :func:`check_frame_id`).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+from dataclasses import dataclass, fields
+from pathlib import Path, PurePosixPath
+
+from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.io.atomic import write_text_atomic
+
+MANIFEST_NAME = "manifest.jsonl"
+_ID_PART = re.compile(r"^[A-Za-z0-9._+-]+$")
+
+
+@dataclass(frozen=True)
+class ManifestEntry:
+    """One prepared frame; paths are absolute in memory."""
+
+    id: str
+    left: Path
+    right: Path
+    hint_depth: Path
+    hint_disparity: Path
+    focal_px: float
+    baseline_m: float
+    height: int
+    width: int
+    gt_depth: Path | None = None
+
+    @property
+    def focal_baseline(self) -> float:
+        """focal [px] x baseline [m]: depth = focal_baseline / disparity."""
+        return self.focal_px * self.baseline_m
+
+
+_PATH_FIELDS = ("left", "right", "hint_depth", "hint_disparity", "gt_depth")
+_REQUIRED = tuple(f.name for f in fields(ManifestEntry) if f.name != "gt_depth")
+
+
+def check_frame_id(frame_id: str, max_depth: int = 4) -> str:
+    """Return ``frame_id`` if it is safe as a relative output path, else raise :class:`InputError`.
+
+    Safe: non-empty parts of letters, digits, ``. _ + -`` joined by ``/`` (at most ``max_depth``
+    parts), no absolute path, no ``.``/``..`` part, no backslash.
+    """
+    parts = frame_id.split("/")
+    if (
+        not frame_id
+        or frame_id.startswith("/")
+        or "\\" in frame_id
+        or len(parts) > max_depth
+        or any(part in ("", ".", "..") or not _ID_PART.match(part) for part in parts)
+    ):
+        raise InputError(None, f"frame id {frame_id!r} is not a safe relative file name")
+    return frame_id
+
+
+def frame_output_path(out_dir: Path, frame_id: str, suffix: str) -> Path:
+    """``out_dir / <frame_id><suffix>``, after checking that the id cannot escape ``out_dir``."""
+    return Path(out_dir, *PurePosixPath(check_frame_id(frame_id)).parts).with_name(
+        PurePosixPath(frame_id).name + suffix
+    )
+
+
+def _relative(path: Path, root: Path) -> str:
+    try:
+        return Path(path).resolve().relative_to(root.resolve()).as_posix()
+    except ValueError:
+        return str(Path(path).resolve())
+
+
+def entry_to_json(entry: ManifestEntry, root: Path) -> dict[str, object]:
+    """The manifest line for ``entry``, with paths relative to ``root`` where possible."""
+    record: dict[str, object] = {}
+    for field in fields(ManifestEntry):
+        value = getattr(entry, field.name)
+        if field.name in _PATH_FIELDS:
+            if value is None:
+                continue
+            value = _relative(value, root)
+        record[field.name] = value
+    return record
+
+
+def write_manifest(path: str | os.PathLike[str], entries: list[ManifestEntry]) -> None:
+    """Write ``entries`` as JSON lines, atomically."""
+    path = Path(path)
+    lines = [json.dumps(entry_to_json(e, path.parent)) for e in entries]
+    write_text_atomic(path, "".join(line + "\n" for line in lines))
+
+
+def read_manifest(path: str | os.PathLike[str]) -> list[ManifestEntry]:
+    """Parse a manifest; a malformed line raises :class:`InputError` naming the file and line."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(path, "manifest not found")
+    root = path.parent
+    entries: list[ManifestEntry] = []
+    for number, line in enumerate(path.read_text(encoding="utf-8").splitlines(), start=1):
+        if not line.strip():
+            continue
+        where = f"{path}:{number}"
+        try:
+            record = json.loads(line)
+        except json.JSONDecodeError as exc:
+            raise InputError(where, f"not valid JSON ({exc.msg})") from None
+        if not isinstance(record, dict):
+            raise InputError(where, "expected a JSON object")
+        missing = [name for name in _REQUIRED if name not in record]
+        if missing:
+            raise InputError(where, f"missing field(s) {', '.join(missing)}")
+        try:
+            check_frame_id(str(record["id"]))
+            values = {
+                "id": str(record["id"]),
+                "focal_px": float(record["focal_px"]),
+                "baseline_m": float(record["baseline_m"]),
+                "height": int(record["height"]),
+                "width": int(record["width"]),
+            }
+        except InputError as exc:
+            raise InputError(where, exc.problem) from None
+        except (TypeError, ValueError) as exc:
+            raise InputError(where, f"bad value ({exc})") from None
+        for name in _PATH_FIELDS:
+            if record.get(name) is not None:
+                values[name] = root / str(record[name])
+        entries.append(ManifestEntry(**values))
+    return entries

@@ -1,0 +1,67 @@
+"""The manifest schema: round trip, relative paths, and rejection of bad lines and ids."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.manifest import (
+    ManifestEntry,
+    check_frame_id,
+    frame_output_path,
+    read_manifest,
+    write_manifest,
+)
+
+
+def _entry(root: Path, frame_id: str = "drive/0001", gt: bool = True) -> ManifestEntry:
+    return ManifestEntry(
+        id=frame_id,
+        left=root / "l.png",
+        right=root / "r.png",
+        hint_depth=root / "hints/d.png",
+        hint_disparity=root / "hints/p.png",
+        gt_depth=root / "gt.png" if gt else None,
+        focal_px=721.5,
+        baseline_m=0.54,
+        height=375,
+        width=1242,
+    )
+
+
+def test_round_trip_with_relative_and_absolute_paths(tmp_path):
+    entries = [_entry(tmp_path), _entry(Path("/elsewhere"), "b", gt=False)]
+    write_manifest(tmp_path / "manifest.jsonl", entries)
+    lines = [json.loads(s) for s in (tmp_path / "manifest.jsonl").read_text().splitlines()]
+    assert lines[0]["left"] == "l.png" and lines[0]["hint_depth"] == "hints/d.png"
+    assert lines[1]["left"] == "/elsewhere/l.png" and "gt_depth" not in lines[1]
+    back = read_manifest(tmp_path / "manifest.jsonl")
+    assert [(e.id, e.left, e.gt_depth) for e in back] == [
+        ("drive/0001", tmp_path / "l.png", tmp_path / "gt.png"),
+        ("b", Path("/elsewhere/l.png"), None),
+    ]
+    assert back[0].focal_baseline == pytest.approx(721.5 * 0.54)
+
+
+def test_bad_lines_name_file_and_line(tmp_path):
+    path = tmp_path / "manifest.jsonl"
+    path.write_text('{"id": "a"}\n')
+    with pytest.raises(InputError, match=r"manifest.jsonl:1: missing field\(s\) left"):
+        read_manifest(path)
+    path.write_text("\n{not json\n")
+    with pytest.raises(InputError, match="manifest.jsonl:2: not valid JSON"):
+        read_manifest(path)
+
+
+@pytest.mark.parametrize("bad", ["", "/abs", "../up", "a/../b", "a\\b", "a//b", "a/./b", "sp ace"])
+def test_unsafe_ids_are_rejected(bad):
+    with pytest.raises(InputError, match="not a safe relative file name"):
+        check_frame_id(bad)
+
+
+def test_output_path_keeps_layout_folders(tmp_path):
+    assert frame_output_path(tmp_path, "drive_1/0005", ".png") == tmp_path / "drive_1" / "0005.png"
+    assert frame_output_path(tmp_path, "f.v2", ".exr") == tmp_path / "f.v2.exr"
