@@ -1,0 +1,186 @@
+"""Reading and writing weights: the authors' published checkpoints, bare state dicts, and ours.
+
+Our module tree names things after the architecture (``propagation``, ``coarse_stems``, ...); the
+published checkpoints use the research code's names (``expand_net``, ``dres0``, ...). The table
+built by :func:`authors_key_table` maps one to the other by key prefix, both ways. A few published
+modules never take part in the published forward pass; their weights are dropped on loading
+(:data:`UNUSED_AUTHORS_PREFIXES`) and restored as zeros when writing the authors' format.
+
+Our format: ``{"format": "sdgdepth", "version": 1, "preset": name, "model": state_dict, ...}``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch import nn
+
+from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.io.atomic import atomic_path
+
+FORMAT_NAME = "sdgdepth"
+FORMAT_VERSION = 1
+
+UNUSED_AUTHORS_PREFIXES = (
+    "sparse_convolution.",
+    "combine1.combine3.",
+    "combine1.redir3.",
+    "disp_to_depth_net.refine_net.bn_relu_depth.",
+)
+
+
+def _pyramid_rules() -> list[tuple[str, str]]:
+    rules = [("firstconv.", "stem."), ("pyramid_pooling.", "pooling.")]
+    rules += [(f"layer{k}.", f"encoder.{k - 2}.") for k in range(2, 7)]
+    rules += [(f"pyramid_pooling.path_module_list.{i}.cbr_unit.", f"pooling.branches.{i}.") for i in range(4)]
+    rules += [(f"upconv{k}.", f"decoder_up.{6 - k}.") for k in range(6, 2, -1)]
+    rules += [(f"iconv{k}.", f"decoder_merge.{5 - k}.") for k in range(5, 1, -1)]
+    rules += [(f"gw{k}.", f"gwc_heads.{k - 2}.") for k in range(2, 7)]
+    rules += [(f"concat{k}.", f"concat_heads.{k - 2}.") for k in range(2, 7)]
+    return rules
+
+
+def _context_rules() -> list[tuple[str, str]]:
+    rules = [("conv_start_img.", "image_stem."), ("conv_x.", "guide_conv."), ("bn_relu.", "guide_norm."),
+             ("conv0a.", "full_skip."), ("conv_start.", "down_stem."), ("conv_out1.", "out_conv."),
+             ("conv_out2.", "out_merge.")]
+    rules += [(f"conv{k}a.", f"encoder_a.{k - 1}.") for k in range(1, 5)]
+    rules += [(f"deconv{k}a.", f"decoder_a.{4 - k}.") for k in range(4, 0, -1)]
+    rules += [(f"conv{k}b.", f"encoder_b.{k - 1}.") for k in range(1, 5)]
+    rules += [(f"deconv{k}b.", f"decoder_b.{4 - k}.") for k in range(4, -1, -1)]
+    return rules
+
+
+@lru_cache(maxsize=1)
+def authors_key_table() -> tuple[tuple[str, str], ...]:
+    """``(authors_prefix, our_prefix)`` pairs; a key is renamed by its longest matching prefix."""
+    nested = {
+        "feature_extraction.": ("image_features.", _pyramid_rules()),
+        "sparse_feature_extraction.": ("hint_features.", _pyramid_rules()),
+        "expand_net.net.": ("propagation.context.", _context_rules()),
+        "disp_to_depth_net.refine_net.": ("conversion.context.", _context_rules()),
+    }
+    table = [(theirs, ours) for theirs, (ours, _) in nested.items()]
+    for theirs_top, (ours_top, rules) in nested.items():
+        table += [(theirs_top + a, ours_top + b) for a, b in rules]
+    ddc = "disp_to_depth_net.refine_net."
+    table += [(ddc + "conv_disp.", "conversion.disparity_conv."), (ddc + "conv_depth.", "conversion.depth_conv."),
+              (ddc + "bn_relu_disp.0.", "conversion.encoding_norm.0."),
+              (ddc + "conv_disp_out.", "conversion.disparity_head."), (ddc + "conv_depth_out.", "conversion.depth_head."),
+              ("expand_net.conv_offset.", "propagation.offset_head.")]
+    for i, suffix in enumerate(("", "_5", "_6")):
+        table += [(f"dres0{suffix}.", f"coarse_stems.{i}.enter."), (f"dres1{suffix}.", f"coarse_stems.{i}.refine.")]
+    table += [("combine1.", "coarse_fusion."), ("dres3.", "coarse_hourglass."), ("classif2.", "coarse_head."),
+              ("classif0.", "coarse_aux_heads.0."), ("classif1.", "coarse_aux_heads.1.")]
+    for s in ("s3", "s2"):
+        stage = f"refine_{s}."
+        table += [(f"confidence0_{s}.", stage + "stem.enter."), (f"confidence1_{s}.", stage + "stem.refine."),
+                  (f"confidence2_{s}.", stage + "hourglasses.0."), (f"confidence3_{s}.", stage + "hourglasses.1."),
+                  (f"confidence_classif1_{s}.", stage + "head."), (f"confidence_classif0_{s}.", stage + "aux_heads.0."),
+                  (f"confidence_classifmid_{s}.", stage + "aux_heads.1."),
+                  (f"gamma_{s}", stage + "range_gamma"), (f"beta_{s}", stage + "range_beta")]
+    return tuple(table)
+
+
+def _rename(key: str, table: list[tuple[str, str]]) -> str | None:
+    best = max((pair for pair in table if key.startswith(pair[0])), key=lambda p: len(p[0]), default=None)
+    return None if best is None else best[1] + key[len(best[0]):]
+
+
+def is_authors_state_dict(state: Mapping[str, Any]) -> bool:
+    """True when the keys use the published research code's module names."""
+    return any(k.startswith(("feature_extraction.", "expand_net.", "dres0.")) for k in state)
+
+
+def from_authors_state_dict(state: Mapping[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """Rename a published state dict to our key names; drops the modules the forward never uses.
+
+    Keys that no rule covers are kept unchanged, so that loading reports them as unexpected.
+    """
+    table = list(authors_key_table())
+    out = {}
+    for key, value in state.items():
+        if key.startswith(UNUSED_AUTHORS_PREFIXES):
+            continue
+        out[_rename(key, table) or key] = value
+    return out
+
+
+def to_authors_state_dict(state: Mapping[str, torch.Tensor],
+                          unused_shapes: Mapping[str, tuple[int, ...]] | None = None) -> dict[str, torch.Tensor]:
+    """Our key names back to the published ones. ``unused_shapes`` (key -> shape) re-creates the
+    published-but-unused tensors as zeros so that the research code loads the file strictly."""
+    table = [(ours, theirs) for theirs, ours in authors_key_table()]
+    out = {(_rename(key, table) or key): value for key, value in state.items()}
+    for key, shape in (unused_shapes or {}).items():
+        out[key] = torch.zeros(shape, dtype=torch.int64 if key.endswith("num_batches_tracked") else torch.float32)
+    return out
+
+
+def _strip_module_prefix(state: Mapping[str, Any]) -> dict[str, Any]:
+    if state and all(k.startswith("module.") for k in state):
+        return {k[len("module."):]: v for k, v in state.items()}
+    return dict(state)
+
+
+def parse_checkpoint(obj: Any, source: str) -> tuple[dict[str, torch.Tensor], str | None]:
+    """Our state dict and recorded preset (None when unknown) from any supported checkpoint object."""
+    preset = None
+    if isinstance(obj, Mapping) and obj.get("format") == FORMAT_NAME:
+        if obj.get("version") != FORMAT_VERSION:
+            raise InputError(source, f"unsupported sdgdepth checkpoint version {obj.get('version')!r}")
+        state, preset = obj.get("model"), obj.get("preset")
+    elif isinstance(obj, Mapping) and isinstance(obj.get("model"), Mapping):
+        state = obj["model"]  # the authors' {'model': ..., 'optimizer': ..., 'step': ...}
+    elif isinstance(obj, Mapping) and isinstance(obj.get("state_dict"), Mapping):
+        state = obj["state_dict"]
+    else:
+        state = obj
+    if not isinstance(state, Mapping) or not state or not all(isinstance(v, torch.Tensor) for v in state.values()):
+        raise InputError(source, "not a model checkpoint (no state dict of tensors found)")
+    state = _strip_module_prefix(state)
+    if is_authors_state_dict(state):
+        state = from_authors_state_dict(state)
+    return state, preset
+
+
+def read_checkpoint(path: str | Path) -> tuple[dict[str, torch.Tensor], str | None]:
+    """Load a checkpoint file safely (``weights_only=True``): our state dict and its preset."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(path, "weights file not found")
+    try:
+        obj = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # torch raises many types for corrupt or unsafe files
+        reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise InputError(path, f"cannot load weights ({reason[:200]})") from None
+    return parse_checkpoint(obj, str(path))
+
+
+def save_checkpoint(path: str | Path, state: Mapping[str, torch.Tensor], preset: str,
+                    extra: Mapping[str, Any] | None = None) -> None:
+    """Write our format atomically; ``extra`` (optimizer state, epoch, ...) is stored beside."""
+    payload = {"format": FORMAT_NAME, "version": FORMAT_VERSION, "preset": preset, "model": dict(state), **(extra or {})}
+    with atomic_path(path) as tmp:
+        torch.save(payload, tmp)
+
+
+def load_state(model: nn.Module, state: Mapping[str, torch.Tensor], source: str) -> None:
+    """Load ``state`` strictly; a mismatch is one :class:`InputError` line naming the first keys."""
+    expected = model.state_dict()
+    missing = [k for k in expected if k not in state]
+    unexpected = [k for k in state if k not in expected]
+    misshaped = [f"{k} {tuple(state[k].shape)} vs {tuple(v.shape)}" for k, v in expected.items()
+                 if k in state and tuple(state[k].shape) != tuple(v.shape)]
+    problems = []
+    for label, keys in (("missing", missing), ("unexpected", unexpected), ("mis-shaped", misshaped)):
+        if keys:
+            more = f" (+{len(keys) - 3} more)" if len(keys) > 3 else ""
+            problems.append(f"{len(keys)} {label}: {', '.join(keys[:3])}{more}")
+    if problems:
+        raise InputError(source, "weights do not fit this network: " + "; ".join(problems))
+    model.load_state_dict(state, strict=True)

@@ -1,0 +1,98 @@
+"""Every constant of the SDG-Depth network, in one frozen dataclass per preset.
+
+A config is passed once, at construction; modules read the fields they need and nothing else.
+Preset ``official`` is the paper's configuration, i.e. the one the authors' published
+checkpoints were trained with (max disparity 192, 9x9 propagation window at 1/4 resolution with
+learned offsets, CG with k=2, w=8, rho=0.4, conversion at 1/2 resolution with residual ranges
+0.2 px and 0.6 m).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """Architecture and inference constants of one network variant."""
+
+    max_disparity: int = 192
+    """Largest disparity [px, full resolution] the cost volumes cover."""
+
+    # Feature pyramids: channels of the encoder levels at 1/2, 1/4, 1/8, 1/16, 1/32 resolution.
+    encoder_channels: tuple[int, int, int, int, int] = (64, 128, 192, 256, 512)
+    stem_channels: int = 32
+    gwc_channels: tuple[int, int, int, int, int] = (80, 160, 160, 320, 320)
+    concat_channels: int = 12
+    """Concatenation-volume feature channels per view (half of it at 1/2 resolution)."""
+    num_groups: int = 40
+    """Groups of the group-wise correlation (half of it at 1/2 resolution)."""
+
+    # Full-range aggregation at 1/8, 1/16, 1/32 and the two refinement stages.
+    coarse_channels: tuple[int, int, int] = (32, 64, 64)
+    refine_channels: tuple[int, int] = (32, 16)
+    """3D CNN width of the 1/4 and the 1/2 resolution stages."""
+    samples_s3: int = 14
+    samples_s2: int = 10
+    """Disparity samples drawn inside the uncertainty range (two bounds are added to each)."""
+
+    # Deformable propagation (DP).
+    propagation_radius: int = 4
+    """Window radius: (2r+1)^2 taps, 9x9 for r=4."""
+    propagation_scale: int = 4
+    """DP runs at 1/propagation_scale resolution."""
+    learned_offsets: bool = True
+    """False: a fixed window (the paper's ablation)."""
+    offset_range: float = 1.0
+    """Learned offsets lie in (-offset_range, offset_range) px at DP resolution."""
+    unet_channels: int = 32
+    unet_bottleneck_channels: int = 48
+
+    # Gaussian modulations of the cost volumes.
+    raw_hint_gain: float = 10.0
+    raw_hint_width: float = 1.0
+    """GSM-style modulation from the raw LiDAR hints: 1 - m + m * k * exp(-(d - h)^2 / (2 c^2))."""
+    cg_gain: float = 2.0
+    cg_width: float = 8.0
+    cg_threshold: float = 0.4
+    """Confidence-based modulation (CG) from the propagated hints: k=2, w=8, rho=0.4."""
+    use_propagation: bool = True
+    use_confidence_modulation: bool = True
+
+    # Disparity-depth conversion (DDC).
+    use_conversion: bool = True
+    conversion_scale: int = 2
+    disparity_residual_range: float = 0.2
+    depth_residual_range: float = 0.6
+    apply_depth_residual: bool = False
+    """The paper writes G = bf/(D + d1) + d2; the published network computes d2 but returns
+    bf/(D + d1). ``official`` follows the published network so its checkpoints reproduce it."""
+    max_depth: float = 100.0
+    min_depth_ratio: float = 101.0
+    """Stereo disparities below focal_baseline / min_depth_ratio give no initial depth."""
+
+    # Input handling.
+    size_multiple: int = 128
+    """Inputs are padded (edge replication, symmetric) to a multiple of this."""
+
+    @property
+    def propagation_taps(self) -> int:
+        return (2 * self.propagation_radius + 1) ** 2
+
+
+PRESETS: dict[str, ModelConfig] = {
+    "official": ModelConfig(),
+}
+
+
+def get_preset(name: str) -> ModelConfig:
+    """The config of preset ``name``; raises ``KeyError`` listing the known presets."""
+    try:
+        return PRESETS[name]
+    except KeyError:
+        raise KeyError(f"unknown preset {name!r} (known: {', '.join(sorted(PRESETS))})") from None
+
+
+def ablation(config: ModelConfig, **switches: bool) -> ModelConfig:
+    """A copy of ``config`` with ablation switches changed (e.g. ``use_propagation=False``)."""
+    return replace(config, **switches)

@@ -1,0 +1,49 @@
+"""Gaussian modulation of cost volumes by disparity hints.
+
+Each cost-volume cell at candidate disparity ``d`` is scaled by ``1 - m + m * a * exp(-(h - d)^2 / (2 w^2))``,
+where ``h`` is the hint disparity, ``m`` says where a hint is trusted, ``a`` is the gain:
+
+- raw LiDAR hints (GSM style, Poggi et al.): ``m`` = hint present, ``a = k`` (k=10, w=1);
+- propagated hints, confidence-based (CG): ``m`` = confidence > rho, ``a = confidence * k`` (k=2, w=8,
+  rho=0.4), so uncertain propagated hints sharpen the volume less.
+
+The arithmetic follows the published network's operation order, so results match it to the last bit
+as far as the floating-point library allows.
+"""
+
+from __future__ import annotations
+
+import torch
+
+
+def subsample_hint(hint: torch.Tensor, factor: int, rescale: bool = True) -> torch.Tensor:
+    """Every ``factor``-th pixel of a full-resolution map, divided by ``factor`` for disparities.
+
+    Point sampling (not pooling) keeps hint values exact at the coarse grid: ``(B, 1, H, W)`` ->
+    ``(B, 1, H/factor, W/factor)``.
+    """
+    sub = hint[:, :, ::factor, ::factor]
+    return sub / factor if rescale else sub
+
+
+def _gaussian(hint: torch.Tensor, disparities: torch.Tensor, width: float) -> torch.Tensor:
+    return torch.exp(-torch.square(hint - disparities) / (2 * width**2))
+
+
+def modulate_with_raw_hints(volume: torch.Tensor, disparities: torch.Tensor, hint: torch.Tensor,
+                            gain: float, width: float) -> torch.Tensor:
+    """Scale ``volume`` ``(B, C, D, h, w)`` around raw hints ``(B, 1, h, w)`` (0 = none).
+
+    ``disparities``: the candidate disparity of every cell, ``(1 or B, D, 1 or h, 1 or w)``.
+    """
+    mask = (hint > 0).to(volume.dtype)
+    factor = 1 - mask + mask * gain * _gaussian(hint, disparities, width)
+    return volume * factor.unsqueeze(1)
+
+
+def modulate_with_confidence(volume: torch.Tensor, disparities: torch.Tensor, hint: torch.Tensor,
+                             confidence: torch.Tensor, gain: float, width: float, threshold: float) -> torch.Tensor:
+    """CG: scale ``volume`` around propagated hints where their confidence exceeds ``threshold``."""
+    mask = (confidence > threshold).to(volume.dtype)
+    factor = 1 - mask + mask * (confidence * gain * _gaussian(hint, disparities, width))
+    return volume * factor.unsqueeze(1)

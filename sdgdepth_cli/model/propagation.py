@@ -1,0 +1,83 @@
+"""Deformable propagation (DP): spread sparse LiDAR disparities to their neighbourhood.
+
+At 1/4 resolution, each pixel looks at a (2r+1)^2 window of taps (9x9) displaced by learned
+offsets, weights the taps by the softmax of its feature's correlation with theirs ("local
+self-correlation"), and takes the weighted sum of the hints found there. The weighted share of
+taps that carried a hint is the confidence of the propagated value.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from sdgdepth_cli.model.config import ModelConfig
+from sdgdepth_cli.model.context import GuidedContextNet
+from sdgdepth_cli.model.layers import ConvBnAct
+
+
+def _normalised_grid(points: torch.Tensor, height: int, width: int) -> torch.Tensor:
+    """Pixel coordinates ``(..., 2)`` (x, y) to grid_sample's [-1, 1] range, corners aligned."""
+    x = 2 * points[..., 0:1] / (width - 1) - 1
+    y = 2 * points[..., 1:2] / (height - 1) - 1
+    return torch.cat((x, y), dim=-1)
+
+
+def window_offsets(radius: int, device: torch.device | None = None) -> torch.Tensor:
+    """Regular window taps ``(T, 2)`` as (dx, dy), dx the slower-varying index (published order)."""
+    steps = torch.arange(-radius, radius + 1, device=device)
+    dx, dy = torch.meshgrid(steps, steps, indexing="ij")
+    return torch.stack((dx, dy)).reshape(2, -1).t()
+
+
+class DeformablePropagation(nn.Module):
+    """``(guide (B, Cg, H/2, W/2), left (B, 3, H, W), hint (B, 1, H, W))`` -> propagated hint and
+    confidence, both ``(B, 1, H, W)``; the hint in full-resolution pixels, 0 where nothing reached."""
+
+    def __init__(self, config: ModelConfig, guide_channels: int) -> None:
+        super().__init__()
+        self.scale = config.propagation_scale
+        self.radius = config.propagation_radius
+        self.offset_range = config.offset_range
+        taps = config.propagation_taps
+        width = config.unet_channels
+        self.context = GuidedContextNet(guide_channels, width=width, bottleneck=config.unet_bottleneck_channels)
+        self.offset_head = None
+        if config.learned_offsets:
+            self.offset_head = nn.Sequential(ConvBnAct(width, taps, 3), ConvBnAct(taps, 2 * taps, 3, relu=False))
+
+    def tap_positions(self, features: torch.Tensor) -> torch.Tensor:
+        """Where each pixel's taps land: ``(B, T, h, w, 2)`` pixel coordinates (x, y)."""
+        b, _, h, w = features.shape
+        offsets = window_offsets(self.radius, features.device).to(features.dtype).view(1, -1, 1, 1, 2)
+        if self.offset_head is not None:
+            learned = self.offset_range * (torch.sigmoid(self.offset_head(features)) - 0.5) * 2.0
+            centre = offsets.shape[1] // 2
+            learned = learned.clone()
+            learned[:, 2 * centre : 2 * centre + 2] = 0  # the centre tap stays on the pixel itself
+            offsets = offsets + learned.view(b, -1, 2, h, w).permute(0, 1, 3, 4, 2)
+        ys, xs = torch.meshgrid(torch.arange(h, device=features.device), torch.arange(w, device=features.device), indexing="ij")
+        pixels = torch.stack((xs, ys), dim=-1).to(features.dtype)  # (h, w, 2)
+        return pixels.view(1, 1, h, w, 2) + offsets
+
+    def forward(self, guide: torch.Tensor, left: torch.Tensor, hint: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        features = self.context(*self.context.encode_inputs(guide, left, self.scale))  # (B, C, h, w)
+        b, c, h, w = features.shape
+        low_hint = F.interpolate(hint, [hint.shape[-2] // self.scale, hint.shape[-1] // self.scale], mode="nearest") * (1 / self.scale)
+        grid = _normalised_grid(self.tap_positions(features), h, w)  # (B, T, h, w, 2)
+        taps = grid.shape[1]
+        grid = grid.reshape(b, taps * h, w, 2)
+        tap_features = F.grid_sample(features, grid, mode="bilinear", padding_mode="border", align_corners=True)
+        similarity = (features.unsqueeze(2) * tap_features.view(b, c, taps, h, w)).sum(dim=1) / math.sqrt(c)
+        weights = torch.softmax(similarity, dim=1)  # (B, T, h, w)
+        # The published network samples hints with grid_sample's default corner convention
+        # (align_corners=False) on a grid normalised for aligned corners; kept for parity.
+        tap_hints = F.grid_sample(low_hint, grid, mode="nearest", padding_mode="border", align_corners=False).view(b, taps, h, w)
+        propagated = (weights * tap_hints).sum(dim=1, keepdim=True)
+        confidence = (weights * (tap_hints > 0).to(weights.dtype)).sum(dim=1, keepdim=True)
+        propagated = F.interpolate(propagated, scale_factor=self.scale, mode="nearest") * self.scale
+        confidence = F.interpolate(confidence, scale_factor=self.scale, mode="nearest")
+        return propagated, confidence
