@@ -50,15 +50,20 @@ class DeformablePropagation(nn.Module):
             self.offset_head = nn.Sequential(ConvBnAct(width, taps, 3), ConvBnAct(taps, 2 * taps, 3, relu=False))
 
     def tap_positions(self, features: torch.Tensor) -> torch.Tensor:
-        """Where each pixel's taps land: ``(B, T, h, w, 2)`` pixel coordinates (x, y)."""
+        """Where each pixel's taps land: ``(B, T, h, w, 2)`` pixel coordinates (x, y).
+
+        Taps come out row by row (dy slower than dx); the offset head's channels ``2t, 2t + 1``
+        displace tap ``t`` of :func:`window_offsets` (dx slower), the published layout.
+        """
         b, _, h, w = features.shape
+        side = 2 * self.radius + 1
         offsets = window_offsets(self.radius, features.device).to(features.dtype).view(1, -1, 1, 1, 2)
         if self.offset_head is not None:
             learned = self.offset_range * (torch.sigmoid(self.offset_head(features)) - 0.5) * 2.0
             centre = offsets.shape[1] // 2
-            learned = learned.clone()
             learned[:, 2 * centre : 2 * centre + 2] = 0  # the centre tap stays on the pixel itself
             offsets = offsets + learned.view(b, -1, 2, h, w).permute(0, 1, 3, 4, 2)
+        offsets = offsets.view(offsets.shape[0], side, side, *offsets.shape[2:]).transpose(1, 2).reshape(offsets.shape)
         ys, xs = torch.meshgrid(torch.arange(h, device=features.device), torch.arange(w, device=features.device), indexing="ij")
         pixels = torch.stack((xs, ys), dim=-1).to(features.dtype)  # (h, w, 2)
         return pixels.view(1, 1, h, w, 2) + offsets
@@ -70,14 +75,19 @@ class DeformablePropagation(nn.Module):
         grid = _normalised_grid(self.tap_positions(features), h, w)  # (B, T, h, w, 2)
         taps = grid.shape[1]
         grid = grid.reshape(b, taps * h, w, 2)
-        tap_features = F.grid_sample(features, grid, mode="bilinear", padding_mode="border", align_corners=True)
-        similarity = (features.unsqueeze(2) * tap_features.view(b, c, taps, h, w)).sum(dim=1) / math.sqrt(c)
-        weights = torch.softmax(similarity, dim=1)  # (B, T, h, w)
+        # Per-pixel products as batched matrix products, (B*h*w, 1, C) @ (B*h*w, C, T): the
+        # summation order of the published network, which its softmax is sensitive to.
+        per_pixel = lambda x, n: x.view(b, n, taps, h, w).permute(0, 3, 4, 1, 2).reshape(b * h * w, n, taps)  # noqa: E731
+        tap_features = per_pixel(F.grid_sample(features, grid, mode="bilinear", padding_mode="border", align_corners=True), c)
+        centre = features.view(b, c, h * w).permute(0, 2, 1).reshape(b * h * w, 1, c)
+        weights = torch.softmax(torch.matmul(centre, tap_features) / math.sqrt(c), dim=-1)  # (B*h*w, 1, T)
         # The published network samples hints with grid_sample's default corner convention
         # (align_corners=False) on a grid normalised for aligned corners; kept for parity.
-        tap_hints = F.grid_sample(low_hint, grid, mode="nearest", padding_mode="border", align_corners=False).view(b, taps, h, w)
-        propagated = (weights * tap_hints).sum(dim=1, keepdim=True)
-        confidence = (weights * (tap_hints > 0).to(weights.dtype)).sum(dim=1, keepdim=True)
+        tap_hints = F.grid_sample(low_hint, grid, mode="nearest", padding_mode="border", align_corners=False)
+        tap_hints = per_pixel(tap_hints, 1).transpose(1, 2)  # (B*h*w, T, 1)
+        to_map = lambda x: x.view(b, h, w, 1).permute(0, 3, 1, 2)  # noqa: E731
+        propagated = to_map(torch.matmul(weights, tap_hints))
+        confidence = to_map(torch.matmul(weights, (tap_hints > 0).to(weights.dtype)))
         propagated = F.interpolate(propagated, scale_factor=self.scale, mode="nearest") * self.scale
         confidence = F.interpolate(confidence, scale_factor=self.scale, mode="nearest")
         return propagated, confidence

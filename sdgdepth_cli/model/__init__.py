@@ -1,0 +1,64 @@
+"""The SDG-Depth network and its stable Python API.
+
+>>> from sdgdepth_cli.model import load_model          # doctest: +SKIP
+>>> model = load_model("model_kitti.pth", preset="official", device="cpu")  # doctest: +SKIP
+>>> out = model.predict(left, right, hint_disparity, focal_baseline)         # doctest: +SKIP
+>>> out["depth"].shape  # (B, H, W), metres                                  # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+
+import torch
+
+from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.model.checkpoints import load_state, parse_checkpoint, read_checkpoint
+from sdgdepth_cli.model.config import PRESETS, ModelConfig, get_preset
+from sdgdepth_cli.model.network import SDGDepthNet
+from sdgdepth_cli.model.predictor import DepthModel
+
+__all__ = ["DepthModel", "ModelConfig", "PRESETS", "SDGDepthNet", "get_preset", "load_model", "resolve_device"]
+
+
+def resolve_device(device: str | torch.device = "auto") -> torch.device:
+    """``auto`` -> the first CUDA device if there is one, else the CPU; ``cuda:1`` etc. as given."""
+    if isinstance(device, torch.device):
+        return device
+    if device == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    try:
+        resolved = torch.device(device)
+    except RuntimeError:
+        raise InputError(None, f"unknown device {device!r} (use auto, cpu, cuda or cuda:N)") from None
+    if resolved.type == "cuda" and not torch.cuda.is_available():
+        raise InputError(None, f"device {device!r} requested but CUDA is not available")
+    return resolved
+
+
+def load_model(weights: str | Path | Mapping[str, torch.Tensor] | None, preset: str | None = None,
+               device: str | torch.device = "auto") -> DepthModel:
+    """Build the network of ``preset`` and load ``weights`` into it.
+
+    ``weights``: a checkpoint path (the authors' ``.pth``, a bare or ``module.``-prefixed state
+    dict, or our format), or a state dict in memory. ``preset`` defaults to the one recorded in the
+    checkpoint, else ``official``. Unusable weights raise :class:`InputError` (one line).
+    """
+    if weights is None:
+        raise InputError(None, "no weights given (pass --weights with a checkpoint file)")
+    if isinstance(weights, Mapping):
+        state, recorded, source = *parse_checkpoint(weights, "state dict"), "state dict"
+    else:
+        state, recorded = read_checkpoint(weights)
+        source = str(weights)
+    name = preset or recorded or "official"
+    if preset and recorded and preset != recorded:
+        raise InputError(source, f"checkpoint was saved for preset {recorded!r}, not {preset!r}")
+    try:
+        config = get_preset(name)
+    except KeyError as exc:
+        raise InputError(source, str(exc.args[0])) from None
+    network = SDGDepthNet(config)
+    load_state(network, state, source)
+    return DepthModel(network, name, resolve_device(device))

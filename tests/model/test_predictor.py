@@ -1,0 +1,67 @@
+"""The inference API: any size (symmetric edge padding), batch independence, input checks."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.model import load_model, resolve_device
+from sdgdepth_cli.model.predictor import symmetric_padding
+
+
+def test_padding_matches_the_published_evaluation():
+    assert symmetric_padding(375, 1242, 128) == (19, 19, 4, 5)  # 375x1242 -> 384x1280
+    assert symmetric_padding(256, 384, 128) == (0, 0, 0, 0)
+
+
+def _frame(seed: int, height: int = 100, width: int = 150) -> tuple[torch.Tensor, ...]:
+    g = torch.Generator().manual_seed(seed)
+    left = torch.rand(1, 3, height, width, generator=g) * 255
+    right = torch.roll(left, -3, dims=3)
+    hint = torch.where(torch.rand(1, 1, height, width, generator=g) < 0.05, torch.full((1, 1, height, width), 3.0), torch.zeros(1))
+    return left, right, hint
+
+
+def test_any_size_comes_back_at_its_own_size(reference_model):
+    left, right, hint = _frame(0)
+    out = reference_model.predict(left, right, hint, 380.0)
+    assert set(out) == {"depth", "disparity", "disparity_s3", "disparity_s4", "hint", "confidence"}
+    assert all(v.shape == (1, 100, 150) and v.dtype == torch.float32 for v in out.values())
+    assert torch.all((out["depth"] >= 0) & (out["depth"] <= 100))
+
+
+@pytest.mark.slow
+def test_batch_results_equal_single_frames(reference_model):
+    frames = [_frame(s) for s in (1, 2)]
+    batch = [torch.cat(parts) for parts in zip(*frames)]
+    together = reference_model.predict(*batch, torch.tensor([380.0, 390.0]))
+    for i, (frame, fb) in enumerate(zip(frames, (380.0, 390.0))):
+        alone = reference_model.predict(*frame, fb)
+        diff = (together["depth"][i] - alone["depth"][0]).abs()
+        # Float noise only: the whole-pixel sampling of the 1/2 stage can flip on a handful of pixels.
+        assert (diff <= 1e-3).float().mean() >= 0.995 and diff.max() < 0.05
+
+
+def test_bad_shapes_are_named(reference_model):
+    left, right, hint = _frame(0)
+    with pytest.raises(ValueError, match="left must be"):
+        reference_model.predict(left[:, :2], right, hint, 380.0)
+    with pytest.raises(ValueError, match="hint_disparity must be"):
+        reference_model.predict(left, right, hint[..., :10], 380.0)
+    with pytest.raises(ValueError, match="focal_baseline must be"):
+        reference_model.predict(left, right, hint, -1.0)
+
+
+def test_devices_resolve_or_fail_clearly():
+    assert resolve_device("cpu").type == "cpu"
+    with pytest.raises(InputError, match="unknown device"):
+        resolve_device("tpu:7")
+    if not torch.cuda.is_available():
+        with pytest.raises(InputError, match="CUDA is not available"):
+            resolve_device("cuda:0")
+
+
+def test_no_weights_is_a_clear_error():
+    with pytest.raises(InputError, match="no weights given"):
+        load_model(None, preset="official")
