@@ -1,0 +1,173 @@
+"""``sdgdepth score``: KITTI depth-completion metrics of depth maps against ground truth."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import click
+
+from sdgdepth_cli.errors import InputError
+
+
+class InputProblem(click.ClickException):
+    """Bad input files: exit code 2, one line naming the file."""
+
+    exit_code = 2
+
+
+def _parse_ranges(_ctx: click.Context, _param: click.Parameter, text: str) -> tuple:
+    from sdgdepth_cli.metrics import DepthRange
+
+    if text.strip().lower() in ("", "none"):
+        return ()
+    try:
+        ranges = tuple(DepthRange.parse(part) for part in text.split(",") if part.strip())
+    except ValueError as exc:
+        raise click.BadParameter(f"{exc} (e.g. --ranges 0-20,20-100, or --ranges none)") from None
+    if len({r.name for r in ranges}) != len(ranges):
+        raise click.BadParameter("a range is given twice")
+    return ranges
+
+
+def _print_table(summary: dict) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    from sdgdepth_cli.metrics import METRIC_BY_KEY
+    from sdgdepth_cli.reports import _fmt
+
+    regions = list(summary["metrics"])
+    table = Table(title=f"KITTI depth metrics, {summary['frames']} frames (mean over frames)")
+    table.add_column("metric")
+    table.add_column("unit")
+    for region in regions:
+        table.add_column("all pixels" if region == "all" else f"{region} m", justify="right")
+    for key, unit in summary["units"].items():
+        table.add_row(METRIC_BY_KEY[key].label, unit, *(_fmt(summary["metrics"][r][key], key) for r in regions))
+    Console().print(table)
+
+
+@click.command("score")
+@click.argument("pred", type=click.Path(path_type=Path))
+@click.argument("gt", required=False, type=click.Path(path_type=Path))
+@click.option("--manifest", "manifest", type=click.Path(path_type=Path),
+              help="Manifest (manifest.jsonl) giving gt_depth and calibration per frame; predictions are "
+                   "looked up as PRED/<id>.png|.exr|.npy. A GT argument ending in .jsonl is read the same way.")
+@click.option("--min-depth", type=click.FloatRange(min=0), default=None, metavar="M",
+              help="Ignore ground-truth pixels nearer than M metres (default: none, as the devkit).")
+@click.option("--max-depth", type=click.FloatRange(min=0, min_open=True), default=None, metavar="M",
+              help="Ignore ground-truth pixels farther than M metres (default: none, as the devkit).")
+@click.option("--ranges", "ranges", default="0-20,20-100", show_default=True, callback=_parse_ranges,
+              help="Ground-truth depth ranges [lo, hi) in metres to score separately; 'none' for none.")
+@click.option("--focal-baseline", type=click.FloatRange(min=0, min_open=True), default=None, metavar="PX_M",
+              help="focal [px] x baseline [m] for all frames of folder input, enabling EPE and D1 "
+                   "(a manifest gives it per frame).")
+@click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="Write stats_depth.txt (devkit format), per_frame.csv, summary.json, report.md, "
+                   "error images of the worst frames and rmse_by_depth.png here.")
+@click.option("--worst", type=click.IntRange(min=0), default=10, show_default=True,
+              help="Number of worst frames (by RMSE) listed and given error images.")
+@click.option("--fail-if", "fail_if", multiple=True, metavar="COND",
+              help="Exit 1 if the condition holds, e.g. 'rmse>700' (mm) or 'irmse@20-100>3' (1/km). Repeatable.")
+@click.option("--allow-missing", is_flag=True,
+              help="Score the frames that have a prediction instead of failing on missing ones.")
+@click.option("--jobs", type=click.IntRange(min=1), default=None, help="Worker processes (default: all cores).")
+@click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON on stdout (no table, no progress).")
+def score(
+    pred: Path,
+    gt: Path | None,
+    manifest: Path | None,
+    min_depth: float | None,
+    max_depth: float | None,
+    ranges: tuple,
+    focal_baseline: float | None,
+    out_dir: Path | None,
+    worst: int,
+    fail_if: tuple[str, ...],
+    allow_missing: bool,
+    jobs: int | None,
+    as_json: bool,
+) -> None:
+    """Score depth maps in PRED against ground truth GT with the KITTI devkit's metrics.
+
+    PRED and GT are folders of depth maps (16-bit PNG as KITTI, EXR or NPY, in metres) matched
+    by file name without suffix (relative path in nested folders). Holes (0) in predictions are
+    filled as the devkit does. Exit codes: 0 ok, 1 a --fail-if condition holds, 2 bad input.
+
+    \b
+    Examples:
+      sdgdepth score out/depth data/val_selection_cropped/groundtruth_depth --out report/
+      sdgdepth score out/depth --manifest prepared/manifest.jsonl --fail-if "rmse>700"
+    """
+    from sdgdepth_cli.gates import parse_gate
+    from sdgdepth_cli.metrics import ALL_PIXELS
+    from sdgdepth_cli.reports import summary_dict, write_reports
+    from sdgdepth_cli.scoring import ScoreOptions, pair_folders, pair_manifest
+
+    if gt is not None and gt.suffix == ".jsonl" and gt.is_file():
+        if manifest is not None:
+            raise click.UsageError("give the manifest either as GT or as --manifest, not both")
+        manifest, gt = gt, None
+    if manifest is None and gt is None:
+        raise click.UsageError("give a GT folder or --manifest")
+    if manifest is not None and gt is not None:
+        raise click.UsageError("give either a GT folder or --manifest, not both")
+    if pred.suffix == ".jsonl" and pred.is_file():
+        raise click.BadParameter("PRED is the folder of predictions; pass the manifest as --manifest", param_hint="PRED")
+    if min_depth is not None and max_depth is not None and min_depth >= max_depth:
+        raise click.BadParameter("--min-depth must be below --max-depth")
+    regions = (ALL_PIXELS, *(r.name for r in ranges))
+    try:
+        gates = [parse_gate(text, regions) for text in fail_if]
+    except ValueError as exc:
+        raise click.BadParameter(str(exc), param_hint="--fail-if") from None
+    options = ScoreOptions(ranges=ranges, min_depth=min_depth, max_depth=max_depth)
+
+    try:
+        if manifest is not None:
+            pairs, skipped = pair_manifest(pred, manifest)
+        else:
+            pairs, skipped = pair_folders(pred, gt, focal_baseline)
+        run = _run_with_progress(pairs, options, allow_missing, skipped, jobs, show=not as_json)
+        summary = summary_dict(run, options, gates, worst)
+        if out_dir is not None:
+            write_reports(run, options, summary, out_dir, worst)
+    except InputError as exc:
+        raise InputProblem(str(exc)) from None
+
+    if as_json:
+        click.echo(json.dumps(summary, indent=2))
+    else:
+        _print_table(summary)
+        if out_dir is not None:
+            click.echo(f"Reports written to {out_dir}")
+    if run.missing:
+        click.echo(f"warning: {len(run.missing)} frame(s) without prediction not scored", err=True)
+    if summary["frames_without_gt_pixels"]:
+        click.echo(f"warning: {len(summary['frames_without_gt_pixels'])} frame(s) have no ground-truth pixel "
+                   "inside the depth limits and are left out of the means", err=True)
+    means = run.result.mean
+    failed = [g for g in gates if g.fails(means)]
+    for gate in failed:
+        click.echo(f"FAILED {gate.explain(means)}", err=True)
+    if failed:
+        sys.exit(1)
+
+
+def _run_with_progress(pairs, options, allow_missing, skipped, jobs, show):
+    """Score with a rich progress bar on stderr when it is a terminal."""
+    from sdgdepth_cli.scoring import run_scoring
+
+    if not (show and sys.stderr.isatty()):
+        return run_scoring(pairs, options, allow_missing=allow_missing, without_gt=skipped, jobs=jobs)
+    from rich.console import Console
+    from rich.progress import Progress
+
+    with Progress(console=Console(stderr=True), transient=True) as progress:
+        task = progress.add_task("scoring", total=sum(p.pred is not None for p in pairs))
+        return run_scoring(
+            pairs, options, allow_missing=allow_missing, without_gt=skipped, jobs=jobs,
+            progress=lambda n: progress.advance(task, n),
+        )

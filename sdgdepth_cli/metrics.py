@@ -1,0 +1,340 @@
+"""KITTI depth-completion metrics as pure functions, with the official devkit's semantics.
+
+Semantics follow ``evaluate_depth.cpp`` / ``io_depth.h`` of the KITTI depth devkit:
+
+- Ground truth is valid where its value is > 0 (PNG value / 256 = metres).
+- Prediction pixels without a value (0) are filled by :func:`fill_holes_like_devkit` before
+  scoring, so every ground-truth pixel is scored.
+- Each metric is computed per image over its valid ground-truth pixels; the benchmark figure
+  is the plain mean over images (:func:`mean_over_frames`).
+
+Inputs are depth maps in metres, float ``(H, W)``, 0 = no value. Returned units (the units of
+the KITTI leaderboard, also used by ``sdgdepth score`` in tables, JSON and ``--fail-if``):
+
+====================  ===========================================================  ==========
+key                   definition (per image, over valid GT pixels, d = ln g - ln p)  unit
+====================  ===========================================================  ==========
+mae, rmse             mean |g - p|, sqrt(mean (g - p)^2)                            mm
+imae, irmse           mean |1/g - 1/p|, sqrt(mean (1/g - 1/p)^2)                    1/km
+log_mae, log_rmse     mean |d|, sqrt(mean d^2)                                      ln(m)
+silog                 sqrt(mean d^2 - (mean d)^2)                                   ln(m)
+abs_rel, sq_rel       mean |g - p| / g, mean (g - p)^2 / g^2                        ratio
+delta1..3             fraction with max(p/g, g/p) < 1.25, 1.25^2, 1.25^3            fraction
+epe                   mean |D_p - D_g|, D = focal x baseline / depth                px
+d1                    % with |D_p - D_g| > 3 px and > 5 % of D_g (KITTI stereo D1)  %
+====================  ===========================================================  ==========
+
+The devkit's ``stats_depth.txt`` writes the first nine in metres and 1/m instead of mm and
+1/km; :data:`METRICS` holds the factor (``devkit_scale``) and the devkit's own names.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+MM_PER_M = 1000.0
+D1_ABS_PX = 3.0
+D1_REL = 0.05
+
+
+@dataclass(frozen=True)
+class MetricInfo:
+    """One metric: our key, how to show it, and how the devkit names and scales it."""
+
+    key: str
+    label: str
+    unit: str
+    devkit_name: str | None = None
+    devkit_scale: float = 1.0  # our value x devkit_scale = the value in stats_depth.txt
+    needs_calibration: bool = False
+
+
+# Order of the devkit's stats_depth.txt first, then the extras.
+METRICS: tuple[MetricInfo, ...] = (
+    MetricInfo("mae", "MAE", "mm", "mae", 1 / MM_PER_M),
+    MetricInfo("rmse", "RMSE", "mm", "rmse", 1 / MM_PER_M),
+    MetricInfo("imae", "iMAE", "1/km", "inverse mae", 1 / MM_PER_M),
+    MetricInfo("irmse", "iRMSE", "1/km", "inverse rmse", 1 / MM_PER_M),
+    MetricInfo("log_mae", "log MAE", "ln m", "log mae"),
+    MetricInfo("log_rmse", "log RMSE", "ln m", "log rmse"),
+    MetricInfo("silog", "SILog", "ln m", "scale invariant log"),
+    MetricInfo("abs_rel", "AbsRel", "ratio", "abs relative"),
+    MetricInfo("sq_rel", "SqRel", "ratio", "squared relative"),
+    MetricInfo("delta1", "δ<1.25", "fraction"),
+    MetricInfo("delta2", "δ<1.25²", "fraction"),
+    MetricInfo("delta3", "δ<1.25³", "fraction"),
+    MetricInfo("epe", "EPE", "px", needs_calibration=True),
+    MetricInfo("d1", "D1", "%", needs_calibration=True),
+)
+METRIC_KEYS: tuple[str, ...] = tuple(m.key for m in METRICS)
+METRIC_BY_KEY: dict[str, MetricInfo] = {m.key: m for m in METRICS}
+ALL_PIXELS = "all"
+
+
+@dataclass(frozen=True)
+class DepthRange:
+    """A ground-truth depth interval ``[lo, hi)`` in metres, e.g. ``0-20``."""
+
+    lo: float
+    hi: float
+
+    def __post_init__(self) -> None:
+        if not (0 <= self.lo < self.hi):
+            raise ValueError(f"a depth range needs 0 <= lo < hi, got {self.lo}-{self.hi}")
+
+    @property
+    def name(self) -> str:
+        return f"{self.lo:g}-{self.hi:g}"
+
+    @classmethod
+    def parse(cls, text: str) -> DepthRange:
+        """``"0-20"`` -> ``DepthRange(0, 20)``; raises ValueError on anything else."""
+        lo, sep, hi = text.strip().partition("-")
+        if not sep:
+            raise ValueError(f"expected LO-HI in metres, got {text!r}")
+        return cls(float(lo), float(hi))
+
+
+def _fill_along_axis(values: np.ndarray, valid: np.ndarray, axis: int) -> tuple[np.ndarray, np.ndarray]:
+    """Fill invalid runs along ``axis``: between two valid values take the smaller one; before the
+    first / after the last valid value copy that value. Lines without any value stay invalid."""
+    values = np.moveaxis(values, axis, -1)
+    valid = np.moveaxis(valid, axis, -1)
+    n = values.shape[-1]
+    index = np.arange(n)
+    prev = np.maximum.accumulate(np.where(valid, index, -1), axis=-1)
+    nxt = np.flip(np.minimum.accumulate(np.flip(np.where(valid, index, n), -1), axis=-1), -1)
+    has_prev, has_next = prev >= 0, nxt < n
+    left = np.take_along_axis(values, np.clip(prev, 0, n - 1), axis=-1)
+    right = np.take_along_axis(values, np.clip(nxt, 0, n - 1), axis=-1)
+    filled = np.where(
+        valid,
+        values,
+        np.where(has_prev & has_next, np.minimum(left, right), np.where(has_prev, left, right)),
+    )
+    filled_valid = valid | has_prev | has_next
+    return np.moveaxis(filled, -1, axis), np.moveaxis(filled_valid, -1, axis)
+
+
+def fill_holes_like_devkit(pred: np.ndarray) -> np.ndarray:
+    """The devkit's ``interpolateBackground``, vectorised: ``(H, W)`` depth, 0 = hole -> filled.
+
+    Along each row a gap between two values takes the smaller of the two; the row is then
+    extrapolated to its left and right ends with its first and last value. Rows left empty are
+    then filled from the nearest filled row above/below (extrapolation to the top and bottom of
+    each column). Divergence, only where the devkit gives undefined results: an empty row
+    *between* filled rows, which the devkit leaves at its invalid marker -1 (and then scores as
+    depth -1), takes the smaller of the rows above and below here. An all-empty map stays 0.
+    """
+    pred = np.asarray(pred, dtype=np.float32)
+    if pred.ndim != 2:
+        raise ValueError(f"a depth map must be 2-D (H, W), got shape {pred.shape}")
+    valid = np.isfinite(pred) & (pred > 0)
+    values = np.where(valid, pred, np.float32(0))
+    values, valid = _fill_along_axis(values, valid, axis=1)
+    values, valid = _fill_along_axis(values, valid, axis=0)
+    return np.where(valid, values, np.float32(0)).astype(np.float32)
+
+
+def pixel_metrics(pred: np.ndarray, gt: np.ndarray, focal_baseline: float | None = None) -> dict[str, float]:
+    """All metrics over paired 1-D arrays of positive depths (metres); units as in the module doc.
+
+    EPE and D1 are NaN without ``focal_baseline`` (focal [px] x baseline [m]); everything is NaN
+    for empty inputs.
+    """
+    p = np.asarray(pred, dtype=np.float64).ravel()
+    g = np.asarray(gt, dtype=np.float64).ravel()
+    if p.shape != g.shape:
+        raise ValueError(f"pred and gt must pair up, got {p.shape} and {g.shape}")
+    if p.size == 0:
+        return {key: math.nan for key in METRIC_KEYS}
+    if np.any(p <= 0) or np.any(g <= 0):
+        raise ValueError("pixel_metrics needs positive depths (fill holes and mask GT first)")
+    err = np.abs(g - p)
+    inv_err = np.abs(1.0 / g - 1.0 / p)
+    log_diff = np.log(g) - np.log(p)
+    ratio = np.maximum(p / g, g / p)
+    mean_sq_log = float(np.mean(log_diff**2))
+    out = {
+        "mae": float(np.mean(err)) * MM_PER_M,
+        "rmse": math.sqrt(float(np.mean(err**2))) * MM_PER_M,
+        "imae": float(np.mean(inv_err)) * MM_PER_M,
+        "irmse": math.sqrt(float(np.mean(inv_err**2))) * MM_PER_M,
+        "log_mae": float(np.mean(np.abs(log_diff))),
+        "log_rmse": math.sqrt(mean_sq_log),
+        # max(., 0): rounding can push the variance a hair below zero for a perfect fit
+        "silog": math.sqrt(max(mean_sq_log - float(np.mean(log_diff)) ** 2, 0.0)),
+        "abs_rel": float(np.mean(err / g)),
+        "sq_rel": float(np.mean(err**2 / g**2)),
+        "delta1": float(np.mean(ratio < 1.25)),
+        "delta2": float(np.mean(ratio < 1.25**2)),
+        "delta3": float(np.mean(ratio < 1.25**3)),
+        "epe": math.nan,
+        "d1": math.nan,
+    }
+    if focal_baseline is not None:
+        disp_p, disp_g = focal_baseline / p, focal_baseline / g
+        disp_err = np.abs(disp_p - disp_g)
+        out["epe"] = float(np.mean(disp_err))
+        out["d1"] = float(np.mean((disp_err > D1_ABS_PX) & (disp_err > D1_REL * disp_g))) * 100.0
+    return out
+
+
+def gt_mask(gt: np.ndarray, min_depth: float | None = None, max_depth: float | None = None) -> np.ndarray:
+    """Valid ground truth: value > 0 (and finite), optionally within ``[min_depth, max_depth]``."""
+    gt = np.asarray(gt)
+    mask = np.isfinite(gt) & (gt > 0)
+    if min_depth is not None:
+        mask &= gt >= min_depth
+    if max_depth is not None:
+        mask &= gt <= max_depth
+    return mask
+
+
+def depth_metrics(
+    pred: np.ndarray,
+    gt: np.ndarray,
+    *,
+    min_depth: float | None = None,
+    max_depth: float | None = None,
+    focal_baseline: float | None = None,
+    fill_holes: bool = True,
+) -> dict[str, float]:
+    """Metrics of one ``(H, W)`` prediction against its ``(H, W)`` ground truth (metres, 0 = none).
+
+    With ``fill_holes`` (the devkit's behaviour) holes in ``pred`` are filled first; without it,
+    pixels where ``pred`` has no value are left out. Units as in the module docstring.
+    """
+    return frame_metrics(
+        pred, gt, min_depth=min_depth, max_depth=max_depth, focal_baseline=focal_baseline, fill_holes=fill_holes
+    ).metrics[ALL_PIXELS]
+
+
+# Pooled squared error per ground-truth depth bin, for the "RMSE by depth" plot.
+BIN_WIDTH_M = 5.0
+NUM_BINS = 40  # 0-200 m; deeper pixels go into the last bin
+
+
+@dataclass
+class FrameScore:
+    """Per-frame result: metrics per region (``"all"`` and range names), pixel counts, and the
+    per-depth-bin sums (squared error in m^2, pixel count) that pool into an RMSE-by-depth curve."""
+
+    metrics: dict[str, dict[str, float]]
+    pixels: dict[str, int]
+    bin_sq_err: np.ndarray = field(default_factory=lambda: np.zeros(NUM_BINS))
+    bin_count: np.ndarray = field(default_factory=lambda: np.zeros(NUM_BINS, dtype=np.int64))
+
+
+def frame_metrics(
+    pred: np.ndarray,
+    gt: np.ndarray,
+    *,
+    ranges: Sequence[DepthRange] = (),
+    min_depth: float | None = None,
+    max_depth: float | None = None,
+    focal_baseline: float | None = None,
+    fill_holes: bool = True,
+) -> FrameScore:
+    """Score one frame overall and per ground-truth depth range (see :func:`depth_metrics`).
+
+    Raises ValueError when shapes differ or, with ``fill_holes``, when ``pred`` has no value at all.
+    """
+    pred = np.asarray(pred, dtype=np.float32)
+    gt = np.asarray(gt, dtype=np.float32)
+    if pred.shape != gt.shape or pred.ndim != 2:
+        raise ValueError(f"prediction shape {pred.shape} differs from ground truth shape {gt.shape}")
+    mask = gt_mask(gt, min_depth, max_depth)
+    if fill_holes:
+        pred = fill_holes_like_devkit(pred)
+        if not np.any(pred > 0):
+            raise ValueError("prediction has no valid pixel, nothing to fill holes from")
+    else:
+        mask &= np.isfinite(pred) & (pred > 0)
+    p, g = pred[mask], gt[mask]
+    metrics = {ALL_PIXELS: pixel_metrics(p, g, focal_baseline)}
+    pixels = {ALL_PIXELS: int(p.size)}
+    for depth_range in ranges:
+        inside = (g >= depth_range.lo) & (g < depth_range.hi)
+        metrics[depth_range.name] = pixel_metrics(p[inside], g[inside], focal_baseline)
+        pixels[depth_range.name] = int(inside.sum())
+    bins = np.minimum((g / BIN_WIDTH_M).astype(np.int64), NUM_BINS - 1)
+    sq_err = (p.astype(np.float64) - g) ** 2
+    return FrameScore(
+        metrics=metrics,
+        pixels=pixels,
+        bin_sq_err=np.bincount(bins, weights=sq_err, minlength=NUM_BINS),
+        bin_count=np.bincount(bins, minlength=NUM_BINS),
+    )
+
+
+def mean_over_frames(per_frame: Iterable[dict[str, float]]) -> dict[str, float]:
+    """The benchmark figure: each metric's plain mean over the frames where it is defined (not NaN)."""
+    rows = list(per_frame)
+    out: dict[str, float] = {}
+    for key in METRIC_KEYS:
+        values = np.array([row.get(key, math.nan) for row in rows], dtype=np.float64)
+        values = values[~np.isnan(values)]
+        out[key] = float(values.mean()) if values.size else math.nan
+    return out
+
+
+@dataclass
+class ScoreResult:
+    """Per-frame scores and their means per region (``"all"`` plus each range name)."""
+
+    per_frame: list[FrameScore]
+    mean: dict[str, dict[str, float]]
+    rmse_by_depth: list[tuple[float, float, float, int]]  # (lo m, hi m, RMSE mm, pixels), non-empty bins
+
+
+def summarise(frames: Sequence[FrameScore]) -> ScoreResult:
+    """Means over frames per region and the pooled RMSE per depth bin."""
+    regions = list(frames[0].metrics) if frames else [ALL_PIXELS]
+    mean = {region: mean_over_frames(f.metrics[region] for f in frames) for region in regions}
+    sq = np.sum([f.bin_sq_err for f in frames], axis=0) if frames else np.zeros(NUM_BINS)
+    count = np.sum([f.bin_count for f in frames], axis=0) if frames else np.zeros(NUM_BINS, dtype=np.int64)
+    curve = [
+        (i * BIN_WIDTH_M, (i + 1) * BIN_WIDTH_M, math.sqrt(sq[i] / count[i]) * MM_PER_M, int(count[i]))
+        for i in range(NUM_BINS)
+        if count[i] > 0
+    ]
+    return ScoreResult(per_frame=list(frames), mean=mean, rmse_by_depth=curve)
+
+
+def score_arrays(
+    pairs: Iterable[tuple[np.ndarray, np.ndarray]],
+    *,
+    ranges: Sequence[DepthRange] = (),
+    min_depth: float | None = None,
+    max_depth: float | None = None,
+    focal_baselines: Sequence[float | None] | float | None = None,
+    fill_holes: bool = True,
+) -> ScoreResult:
+    """Score ``(pred, gt)`` depth pairs (metres, 0 = none): per-frame metrics and their means.
+
+    The entry point for scoring in-memory results, e.g.::
+
+        result = score_arrays(zip(preds, gts), ranges=[DepthRange(0, 20), DepthRange(20, 100)])
+        result.mean["all"]["rmse"]      # mm, the benchmark figure
+        result.mean["0-20"]["irmse"]    # 1/km over GT pixels with 0 <= depth < 20 m
+
+    ``focal_baselines``: one value for all frames or one per frame (enables EPE and D1).
+    """
+    frames: list[FrameScore] = []
+    for index, (pred, gt) in enumerate(pairs):
+        if isinstance(focal_baselines, Sequence):
+            fb = focal_baselines[index]
+        else:
+            fb = focal_baselines
+        frames.append(
+            frame_metrics(
+                pred, gt, ranges=ranges, min_depth=min_depth, max_depth=max_depth, focal_baseline=fb,
+                fill_holes=fill_holes,
+            )
+        )
+    return summarise(frames)

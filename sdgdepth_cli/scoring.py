@@ -1,0 +1,212 @@
+"""Scoring depth maps on disk: pair predictions with ground truth, score frames in parallel.
+
+Pairing (:func:`pair_folders`, :func:`pair_manifest`) yields :class:`FramePair` records;
+:func:`score_pairs` reads and scores them in worker processes with :mod:`sdgdepth_cli.metrics`
+and returns a :class:`ScoreRun`. Nothing here knows about the command line.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path, PurePosixPath
+
+import numpy as np
+
+from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.io.maps import read_map
+from sdgdepth_cli.manifest import frame_output_path, read_manifest
+from sdgdepth_cli.metrics import ALL_PIXELS, DepthRange, FrameScore, ScoreResult, frame_metrics, summarise
+
+PRED_SUFFIXES = (".png", ".exr", ".npy")
+
+
+@dataclass(frozen=True)
+class FramePair:
+    """One frame to score: its id, ground truth, prediction (None = missing) and calibration."""
+
+    id: str
+    gt: Path
+    pred: Path | None
+    focal_baseline: float | None = None
+
+
+@dataclass(frozen=True)
+class ScoreOptions:
+    """What to score: GT depth limits (metres), ranges, hole filling (the devkit fills)."""
+
+    ranges: tuple[DepthRange, ...] = ()
+    min_depth: float | None = None
+    max_depth: float | None = None
+    fill_holes: bool = True
+
+
+@dataclass
+class ScoreRun:
+    """The scored frames (in input order), those skipped as missing, and the summary."""
+
+    pairs: list[FramePair]
+    result: ScoreResult
+    missing: list[FramePair] = field(default_factory=list)
+    without_gt: int = 0
+
+    @property
+    def frames_without_gt_pixels(self) -> list[str]:
+        """Ids of frames with no ground-truth pixel inside the depth limits (left out of the means)."""
+        return [p.id for p, f in zip(self.pairs, self.result.per_frame) if f.pixels[ALL_PIXELS] == 0]
+
+
+def index_maps(folder: Path, suffixes: Sequence[str] = PRED_SUFFIXES) -> dict[str, Path]:
+    """Map files under ``folder`` (recursively) by frame key: relative path without suffix.
+
+    In a flat folder the key is the file stem. Two files with the same key (``a.png``, ``a.npy``)
+    are ambiguous and raise :class:`InputError`.
+    """
+    if not folder.is_dir():
+        raise InputError(folder, "not a folder")
+    found: dict[str, Path] = {}
+    for path in sorted(folder.rglob("*")):
+        if path.suffix.lower() not in suffixes or not path.is_file() or path.name.startswith("."):
+            continue
+        key = PurePosixPath(path.relative_to(folder).as_posix()).with_suffix("").as_posix()
+        if key in found:
+            raise InputError(path, f"ambiguous: {found[key].name} has the same frame name")
+        found[key] = path
+    return found
+
+
+def pair_folders(pred_dir: Path, gt_dir: Path, focal_baseline: float | None = None) -> tuple[list[FramePair], int]:
+    """Pair every ground-truth map in ``gt_dir`` with the prediction of the same key in ``pred_dir``.
+
+    Returns the pairs (sorted by key; ``pred`` None where missing) and the number of
+    predictions that have no ground truth.
+    """
+    gts = index_maps(gt_dir)
+    if not gts:
+        raise InputError(gt_dir, f"no ground-truth maps ({', '.join(PRED_SUFFIXES)}) in this folder")
+    preds = index_maps(pred_dir)
+    pairs = [FramePair(key, gt, preds.get(key), focal_baseline) for key, gt in sorted(gts.items())]
+    return pairs, len(set(preds) - set(gts))
+
+
+def pair_manifest(pred_dir: Path, manifest: Path) -> tuple[list[FramePair], int]:
+    """Pair each manifest entry that has ``gt_depth`` with ``<pred_dir>/<id>.{png,exr,npy}``.
+
+    Calibration comes from the entry (enables EPE/D1). Returns the pairs and the number of
+    entries without ``gt_depth`` (not scored).
+    """
+    if not pred_dir.is_dir():
+        raise InputError(pred_dir, "not a folder")
+    entries = read_manifest(manifest)
+    pairs: list[FramePair] = []
+    without_gt = 0
+    for entry in entries:
+        if entry.gt_depth is None:
+            without_gt += 1
+            continue
+        candidates = [frame_output_path(pred_dir, entry.id, s) for s in PRED_SUFFIXES]
+        present = [c for c in candidates if c.is_file()]
+        if len(present) > 1:
+            raise InputError(present[1], f"ambiguous: {present[0].name} is a prediction for the same frame")
+        pairs.append(FramePair(entry.id, entry.gt_depth, present[0] if present else None, entry.focal_baseline))
+    if not pairs:
+        raise InputError(manifest, "no entry has gt_depth, nothing to score")
+    return pairs, without_gt
+
+
+def check_missing(pairs: list[FramePair], allow_missing: bool) -> tuple[list[FramePair], list[FramePair]]:
+    """Split into (present, missing); a missing prediction is an InputError unless allowed."""
+    present = [p for p in pairs if p.pred is not None]
+    missing = [p for p in pairs if p.pred is None]
+    if missing and not allow_missing:
+        more = f" (and {len(missing) - 1} more)" if len(missing) > 1 else ""
+        raise InputError(missing[0].gt, f"no prediction for frame '{missing[0].id}'{more}; "
+                         "use --allow-missing to score the frames that have one")
+    if not present:
+        raise InputError(pairs[0].gt if pairs else None, "no frame has a prediction, nothing to score")
+    return present, missing
+
+
+def load_pair(pair: FramePair) -> tuple[np.ndarray, np.ndarray]:
+    """Read ``(pred, gt)`` depth maps in metres; a size mismatch raises InputError on the prediction."""
+    assert pair.pred is not None
+    gt = read_map(pair.gt, "depth")
+    pred = read_map(pair.pred, "depth")
+    if pred.shape != gt.shape:
+        raise InputError(
+            pair.pred,
+            f"size {pred.shape[1]}x{pred.shape[0]} differs from ground truth {gt.shape[1]}x{gt.shape[0]} ({pair.gt})",
+        )
+    return pred, gt
+
+
+def score_pair(pair: FramePair, options: ScoreOptions) -> FrameScore:
+    """Read and score one frame; problems become InputError naming the file."""
+    pred, gt = load_pair(pair)
+    try:
+        return frame_metrics(
+            pred, gt, ranges=options.ranges, min_depth=options.min_depth, max_depth=options.max_depth,
+            focal_baseline=pair.focal_baseline, fill_holes=options.fill_holes,
+        )
+    except ValueError as exc:
+        raise InputError(pair.pred, str(exc)) from None
+
+
+def _worker(job: tuple[FramePair, ScoreOptions]) -> FrameScore | tuple[str | None, str]:
+    """Process-pool task. InputError does not survive pickling, so it travels as (source, problem)."""
+    try:
+        return score_pair(*job)
+    except InputError as exc:
+        return (exc.source, exc.problem)
+
+
+def score_pairs(
+    pairs: list[FramePair],
+    options: ScoreOptions,
+    *,
+    jobs: int | None = None,
+    progress: Callable[[int], None] | None = None,
+) -> list[FrameScore]:
+    """Score frames in ``jobs`` worker processes (default: all cores), results in input order.
+
+    ``progress(n)`` is called as frames finish. The first bad frame raises its InputError.
+    """
+    jobs = max(1, jobs or os.cpu_count() or 1)
+    tasks = [(pair, options) for pair in pairs]
+    results: list[FrameScore] = []
+
+    def collect(outcome: FrameScore | tuple[str | None, str]) -> None:
+        if isinstance(outcome, tuple):
+            raise InputError(*outcome)
+        results.append(outcome)
+        if progress is not None:
+            progress(1)
+
+    if jobs == 1 or len(pairs) < 4:
+        for task in tasks:
+            collect(_worker(task))
+        return results
+    pool = ProcessPoolExecutor(max_workers=jobs)
+    try:
+        for outcome in pool.map(_worker, tasks, chunksize=max(1, min(16, len(tasks) // (4 * jobs)))):
+            collect(outcome)
+    finally:
+        pool.shutdown(cancel_futures=True)  # after a bad frame, do not score the rest
+    return results
+
+
+def run_scoring(
+    pairs: list[FramePair],
+    options: ScoreOptions,
+    *,
+    allow_missing: bool = False,
+    without_gt: int = 0,
+    jobs: int | None = None,
+    progress: Callable[[int], None] | None = None,
+) -> ScoreRun:
+    """Check for missing predictions, score what is present, summarise."""
+    present, missing = check_missing(pairs, allow_missing)
+    frames = score_pairs(present, options, jobs=jobs, progress=progress)
+    return ScoreRun(present, summarise(frames), missing, without_gt)
