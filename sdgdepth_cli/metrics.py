@@ -99,25 +99,29 @@ class DepthRange:
         return cls(float(lo), float(hi))
 
 
-def _fill_along_axis(values: np.ndarray, valid: np.ndarray, axis: int) -> tuple[np.ndarray, np.ndarray]:
-    """Fill invalid runs along ``axis``: between two valid values take the smaller one; before the
-    first / after the last valid value copy that value. Lines without any value stay invalid."""
-    values = np.moveaxis(values, axis, -1)
-    valid = np.moveaxis(valid, axis, -1)
-    n = values.shape[-1]
-    index = np.arange(n)
-    prev = np.maximum.accumulate(np.where(valid, index, -1), axis=-1)
-    nxt = np.flip(np.minimum.accumulate(np.flip(np.where(valid, index, n), -1), axis=-1), -1)
-    has_prev, has_next = prev >= 0, nxt < n
-    left = np.take_along_axis(values, np.clip(prev, 0, n - 1), axis=-1)
-    right = np.take_along_axis(values, np.clip(nxt, 0, n - 1), axis=-1)
-    filled = np.where(
-        valid,
-        values,
-        np.where(has_prev & has_next, np.minimum(left, right), np.where(has_prev, left, right)),
-    )
-    filled_valid = valid | has_prev | has_next
-    return np.moveaxis(filled, -1, axis), np.moveaxis(filled_valid, -1, axis)
+def _gap_neighbours(valid: np.ndarray, line_length: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For each invalid entry of the flat mask ``valid`` (lines of ``line_length`` entries): its
+    index, and the nearest valid index before / after it on the same line (-1 where none).
+
+    Works on the (usually few) holes only, by binary search among the valid indices, which is
+    much faster than scanning whole lines with cumulative maxima.
+    """
+    valid_at = np.flatnonzero(valid)
+    holes = np.flatnonzero(~valid)
+    after = np.searchsorted(valid_at, holes)
+    line = holes // line_length
+    prev = np.where(after > 0, valid_at[np.maximum(after - 1, 0)] if valid_at.size else -1, -1)
+    nxt = np.where(after < valid_at.size, valid_at[np.minimum(after, valid_at.size - 1)] if valid_at.size else -1, -1)
+    prev = np.where((prev >= 0) & (prev // line_length == line), prev, -1)
+    nxt = np.where((nxt >= 0) & (nxt // line_length == line), nxt, -1)
+    return holes, prev, nxt
+
+
+def _fill_from(values: np.ndarray, holes: np.ndarray, prev: np.ndarray, nxt: np.ndarray) -> np.ndarray:
+    """Hole values: the smaller neighbour between two, else the one neighbour; NaN with none."""
+    left = np.where(prev >= 0, values[np.maximum(prev, 0)], np.nan)
+    right = np.where(nxt >= 0, values[np.maximum(nxt, 0)], np.nan)
+    return np.fmin(left, right)  # fmin ignores a NaN side
 
 
 def fill_holes_like_devkit(pred: np.ndarray) -> np.ndarray:
@@ -133,11 +137,23 @@ def fill_holes_like_devkit(pred: np.ndarray) -> np.ndarray:
     pred = np.asarray(pred, dtype=np.float32)
     if pred.ndim != 2:
         raise ValueError(f"a depth map must be 2-D (H, W), got shape {pred.shape}")
+    height, width = pred.shape
     valid = np.isfinite(pred) & (pred > 0)
-    values = np.where(valid, pred, np.float32(0))
-    values, valid = _fill_along_axis(values, valid, axis=1)
-    values, valid = _fill_along_axis(values, valid, axis=0)
-    return np.where(valid, values, np.float32(0)).astype(np.float32)
+    out = np.where(valid, pred, np.float32(0)).astype(np.float32).ravel()
+    # Rows: every row with at least one value becomes complete.
+    holes, prev, nxt = _gap_neighbours(valid.ravel(), width)
+    filled = _fill_from(out, holes, prev, nxt)
+    known = ~np.isnan(filled)
+    out[holes[known]] = filled[known]
+    # Columns: after the row pass a row is either complete or empty, so fill whole rows.
+    rows = out.reshape(height, width)
+    holes, prev, nxt = _gap_neighbours(valid.any(axis=1), height)
+    for row, above, below in zip(holes.tolist(), prev.tolist(), nxt.tolist()):
+        if above >= 0 and below >= 0:
+            rows[row] = np.minimum(rows[above], rows[below])
+        elif above >= 0 or below >= 0:
+            rows[row] = rows[max(above, below)]
+    return rows
 
 
 def pixel_metrics(pred: np.ndarray, gt: np.ndarray, focal_baseline: float | None = None) -> dict[str, float]:

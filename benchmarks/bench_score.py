@@ -1,0 +1,51 @@
+"""Benchmark: ``sdgdepth score`` on 1000 KITTI-sized frames (375x1242 16-bit PNGs).
+
+Generates sparse ground truth (~15 % density, as KITTI's) and dense predictions with holes
+(see ``synthetic.py``), then times the whole CLI run, reports included, as a user runs it::
+
+    python benchmarks/bench_score.py                 # 1000 frames, all cores
+    python benchmarks/bench_score.py --frames 200 --jobs 2 --keep /tmp/bench_score
+
+Prints the wall-clock seconds of the ``score`` run (not of the data generation).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from synthetic import write_frames  # noqa: E402
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--frames", type=int, default=1000)
+    parser.add_argument("--jobs", type=int, default=os.cpu_count())
+    parser.add_argument("--keep", type=Path, default=None, help="data folder to reuse between runs")
+    args = parser.parse_args()
+
+    root = args.keep or Path(tempfile.mkdtemp(prefix="bench_score_"))
+    pred_dir, gt_dir, out_dir = root / "pred", root / "gt", root / "report"
+    if not (gt_dir.is_dir() and len(list(gt_dir.glob("*.png"))) == args.frames):
+        start = time.perf_counter()
+        write_frames(pred_dir, gt_dir, args.frames)
+        print(f"generated {args.frames} frames in {time.perf_counter() - start:.1f} s", file=sys.stderr)
+    command = [sys.executable, "-m", "sdgdepth_cli", "score", str(pred_dir), str(gt_dir),
+               "--out", str(out_dir), "--json", "--jobs", str(args.jobs)]
+    start = time.perf_counter()
+    subprocess.run(command, check=True, stdout=subprocess.DEVNULL, cwd=Path(__file__).resolve().parents[1])
+    seconds = time.perf_counter() - start
+    print(f"score: {args.frames} frames of 375x1242, {args.jobs} jobs, {seconds:.1f} s "
+          f"({1000 * seconds / args.frames:.1f} ms/frame), reports in {out_dir}")
+
+
+if __name__ == "__main__":
+    main()
