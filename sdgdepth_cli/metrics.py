@@ -33,12 +33,20 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 
 MM_PER_M = 1000.0
 D1_ABS_PX = 3.0
 D1_REL = 0.05
+
+Protocol = Literal["devkit", "paper"]
+# The SDG-Depth authors' evaluation (their evaluate.py): depth cap, disparity range, default limits.
+PAPER_DEPTH_CAP_M = 100.0
+PAPER_MAX_DISPARITY_PX = 192.0
+PAPER_MIN_DEPTH_M = 0.0
+PAPER_MAX_DEPTH_M = 100.0
 
 
 @dataclass(frozen=True)
@@ -156,11 +164,17 @@ def fill_holes_like_devkit(pred: np.ndarray) -> np.ndarray:
     return rows
 
 
-def pixel_metrics(pred: np.ndarray, gt: np.ndarray, focal_baseline: float | None = None) -> dict[str, float]:
+def pixel_metrics(
+    pred: np.ndarray,
+    gt: np.ndarray,
+    focal_baseline: float | None = None,
+    max_pred_disparity: float | None = None,
+) -> dict[str, float]:
     """All metrics over paired 1-D arrays of positive depths (metres); units as in the module doc.
 
     EPE and D1 are NaN without ``focal_baseline`` (focal [px] x baseline [m]); everything is NaN
-    for empty inputs.
+    for empty inputs. ``max_pred_disparity`` (px, with ``focal_baseline``) caps the predicted
+    disparity used by the inverse and disparity metrics, as the authors' evaluation does.
     """
     p = np.asarray(pred, dtype=np.float64).ravel()
     g = np.asarray(gt, dtype=np.float64).ravel()
@@ -171,7 +185,10 @@ def pixel_metrics(pred: np.ndarray, gt: np.ndarray, focal_baseline: float | None
     if np.any(p <= 0) or np.any(g <= 0):
         raise ValueError("pixel_metrics needs positive depths (fill holes and mask GT first)")
     err = np.abs(g - p)
-    inv_err = np.abs(1.0 / g - 1.0 / p)
+    inv_p = 1.0 / p
+    if max_pred_disparity is not None and focal_baseline is not None:
+        inv_p = np.minimum(inv_p, max_pred_disparity / focal_baseline)
+    inv_err = np.abs(1.0 / g - inv_p)
     log_diff = np.log(g) - np.log(p)
     ratio = np.maximum(p / g, g / p)
     mean_sq_log = float(np.mean(log_diff**2))
@@ -193,7 +210,7 @@ def pixel_metrics(pred: np.ndarray, gt: np.ndarray, focal_baseline: float | None
         "d1": math.nan,
     }
     if focal_baseline is not None:
-        disp_p, disp_g = focal_baseline / p, focal_baseline / g
+        disp_p, disp_g = focal_baseline * inv_p, focal_baseline / g
         disp_err = np.abs(disp_p - disp_g)
         out["epe"] = float(np.mean(disp_err))
         out["d1"] = float(np.mean((disp_err > D1_ABS_PX) & (disp_err > D1_REL * disp_g))) * 100.0
@@ -211,6 +228,32 @@ def gt_mask(gt: np.ndarray, min_depth: float | None = None, max_depth: float | N
     return mask
 
 
+def paper_mask(
+    pred: np.ndarray,
+    gt: np.ndarray,
+    focal_baseline: float,
+    min_depth: float | None = None,
+    max_depth: float | None = None,
+) -> np.ndarray:
+    """Pixels the SDG-Depth authors' evaluation scores (their ``evaluate.py``), strict bounds:
+
+    GT valid with ``min_depth < g < max_depth`` (default 0-100 m), GT disparity
+    ``focal_baseline / g`` below 192 px and above ``focal_baseline / 100`` (g < 100 m), and the
+    prediction positive with disparity above ``focal_baseline / 100`` (p < 100 m).
+    """
+    gt = np.asarray(gt, dtype=np.float64)
+    pred = np.asarray(pred, dtype=np.float64)
+    lo = PAPER_MIN_DEPTH_M if min_depth is None else min_depth
+    hi = PAPER_MAX_DEPTH_M if max_depth is None else max_depth
+    with np.errstate(divide="ignore"):
+        gt_disp = np.where(gt > 0, focal_baseline / np.where(gt > 0, gt, 1), 0)
+    return (
+        np.isfinite(gt) & (gt > 0) & (gt > lo) & (gt < hi) & (gt < PAPER_DEPTH_CAP_M)
+        & (gt_disp < PAPER_MAX_DISPARITY_PX)
+        & np.isfinite(pred) & (pred > 0) & (pred < PAPER_DEPTH_CAP_M)
+    )
+
+
 def depth_metrics(
     pred: np.ndarray,
     gt: np.ndarray,
@@ -218,15 +261,16 @@ def depth_metrics(
     min_depth: float | None = None,
     max_depth: float | None = None,
     focal_baseline: float | None = None,
-    fill_holes: bool = True,
+    protocol: Protocol = "devkit",
 ) -> dict[str, float]:
     """Metrics of one ``(H, W)`` prediction against its ``(H, W)`` ground truth (metres, 0 = none).
 
-    With ``fill_holes`` (the devkit's behaviour) holes in ``pred`` are filled first; without it,
-    pixels where ``pred`` has no value are left out. Units as in the module docstring.
+    ``protocol="devkit"``: holes in ``pred`` are filled first and every valid GT pixel (within
+    the optional limits, inclusive) is scored. ``"paper"``: no filling, pixels of
+    :func:`paper_mask` only (needs ``focal_baseline``). Units as in the module docstring.
     """
     return frame_metrics(
-        pred, gt, min_depth=min_depth, max_depth=max_depth, focal_baseline=focal_baseline, fill_holes=fill_holes
+        pred, gt, min_depth=min_depth, max_depth=max_depth, focal_baseline=focal_baseline, protocol=protocol
     ).metrics[ALL_PIXELS]
 
 
@@ -254,29 +298,36 @@ def frame_metrics(
     min_depth: float | None = None,
     max_depth: float | None = None,
     focal_baseline: float | None = None,
-    fill_holes: bool = True,
+    protocol: Protocol = "devkit",
 ) -> FrameScore:
     """Score one frame overall and per ground-truth depth range (see :func:`depth_metrics`).
 
-    Raises ValueError when shapes differ or, with ``fill_holes``, when ``pred`` has no value at all.
+    Raises ValueError when shapes differ, under the devkit protocol when ``pred`` has no value
+    at all, and under the paper protocol without ``focal_baseline``.
     """
     pred = np.asarray(pred, dtype=np.float32)
     gt = np.asarray(gt, dtype=np.float32)
     if pred.shape != gt.shape or pred.ndim != 2:
         raise ValueError(f"prediction shape {pred.shape} differs from ground truth shape {gt.shape}")
-    mask = gt_mask(gt, min_depth, max_depth)
-    if fill_holes:
+    max_pred_disparity = None
+    if protocol == "devkit":
+        mask = gt_mask(gt, min_depth, max_depth)
         pred = fill_holes_like_devkit(pred)
         if not np.any(pred > 0):
             raise ValueError("prediction has no valid pixel, nothing to fill holes from")
+    elif protocol == "paper":
+        if focal_baseline is None:
+            raise ValueError("the paper protocol needs calibration (focal x baseline), e.g. from a manifest")
+        mask = paper_mask(pred, gt, focal_baseline, min_depth, max_depth)
+        max_pred_disparity = PAPER_MAX_DISPARITY_PX
     else:
-        mask &= np.isfinite(pred) & (pred > 0)
+        raise ValueError(f"unknown protocol {protocol!r} (use 'devkit' or 'paper')")
     p, g = pred[mask], gt[mask]
-    metrics = {ALL_PIXELS: pixel_metrics(p, g, focal_baseline)}
+    metrics = {ALL_PIXELS: pixel_metrics(p, g, focal_baseline, max_pred_disparity)}
     pixels = {ALL_PIXELS: int(p.size)}
     for depth_range in ranges:
         inside = (g >= depth_range.lo) & (g < depth_range.hi)
-        metrics[depth_range.name] = pixel_metrics(p[inside], g[inside], focal_baseline)
+        metrics[depth_range.name] = pixel_metrics(p[inside], g[inside], focal_baseline, max_pred_disparity)
         pixels[depth_range.name] = int(inside.sum())
     bins = np.minimum((g / BIN_WIDTH_M).astype(np.int64), NUM_BINS - 1)
     sq_err = (p.astype(np.float64) - g) ** 2
@@ -329,7 +380,7 @@ def score_arrays(
     min_depth: float | None = None,
     max_depth: float | None = None,
     focal_baselines: Sequence[float | None] | float | None = None,
-    fill_holes: bool = True,
+    protocol: Protocol = "devkit",
 ) -> ScoreResult:
     """Score ``(pred, gt)`` depth pairs (metres, 0 = none): per-frame metrics and their means.
 
@@ -350,7 +401,7 @@ def score_arrays(
         frames.append(
             frame_metrics(
                 pred, gt, ranges=ranges, min_depth=min_depth, max_depth=max_depth, focal_baseline=fb,
-                fill_holes=fill_holes,
+                protocol=protocol,
             )
         )
     return summarise(frames)

@@ -25,7 +25,14 @@ import numpy as np
 from sdgdepth_cli.gates import Gate
 from sdgdepth_cli.io.atomic import atomic_path, write_text_atomic
 from sdgdepth_cli.io.images import write_rgb
-from sdgdepth_cli.metrics import ALL_PIXELS, METRIC_BY_KEY, METRICS, fill_holes_like_devkit
+from sdgdepth_cli.metrics import (
+    ALL_PIXELS,
+    METRIC_BY_KEY,
+    METRICS,
+    PAPER_MAX_DEPTH_M,
+    PAPER_MIN_DEPTH_M,
+    fill_holes_like_devkit,
+)
 from sdgdepth_cli.scoring import FramePair, ScoreOptions, ScoreRun, load_pair
 
 # The devkit's log colour map (log_colormap.h): normalised error [lo, hi) -> RGB.
@@ -62,15 +69,16 @@ def summary_dict(run: ScoreRun, options: ScoreOptions, gates: Sequence[Gate] = (
     means = run.result.mean
     calibrated = any(p.focal_baseline is not None for p in run.pairs)
     shown = [m for m in METRICS if calibrated or not m.needs_calibration]
+    paper = options.protocol == "paper"
     return {
-        "protocol": "devkit" if options.fill_holes else "paper",
+        "protocol": options.protocol,
         "frames": len(run.pairs),
         "frames_missing": len(run.missing),
         "missing_ids": [p.id for p in run.missing],
         "frames_without_gt_pixels": run.frames_without_gt_pixels,
         "without_gt": run.without_gt,
-        "min_depth_m": options.min_depth,
-        "max_depth_m": options.max_depth,
+        "min_depth_m": options.min_depth if options.min_depth is not None or not paper else PAPER_MIN_DEPTH_M,
+        "max_depth_m": options.max_depth if options.max_depth is not None or not paper else PAPER_MAX_DEPTH_M,
         "ranges_m": [r.name for r in options.ranges],
         "units": {m.key: m.unit for m in shown},
         "metrics": {
@@ -257,7 +265,7 @@ def write_reports(run: ScoreRun, options: ScoreOptions, summary: dict, out_dir: 
         if run.result.per_frame[index].pixels[ALL_PIXELS] == 0:
             continue
         pred, gt = load_pair(pair)
-        filled = fill_holes_like_devkit(pred) if options.fill_holes else pred
+        filled = fill_holes_like_devkit(pred) if options.protocol == "devkit" else pred
         path = out_dir / "errors" / (_SAFE_NAME.sub("_", pair.id.replace("/", "__")) + ".png")
         write_rgb(path, error_image(filled, gt))
         error_images[pair.id] = path.relative_to(out_dir).as_posix()

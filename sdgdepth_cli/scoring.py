@@ -18,7 +18,7 @@ import numpy as np
 from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.io.maps import read_map
 from sdgdepth_cli.manifest import frame_output_path, read_manifest
-from sdgdepth_cli.metrics import ALL_PIXELS, DepthRange, FrameScore, ScoreResult, frame_metrics, summarise
+from sdgdepth_cli.metrics import ALL_PIXELS, DepthRange, FrameScore, Protocol, ScoreResult, frame_metrics, summarise
 
 PRED_SUFFIXES = (".png", ".exr", ".npy")
 
@@ -35,12 +35,13 @@ class FramePair:
 
 @dataclass(frozen=True)
 class ScoreOptions:
-    """What to score: GT depth limits (metres), ranges, hole filling (the devkit fills)."""
+    """What to score: GT depth limits (metres), ranges, protocol ("devkit" fills holes, "paper"
+    scores the authors' pixel selection without filling)."""
 
     ranges: tuple[DepthRange, ...] = ()
     min_depth: float | None = None
     max_depth: float | None = None
-    fill_holes: bool = True
+    protocol: Protocol = "devkit"
 
 
 @dataclass
@@ -148,7 +149,7 @@ def score_pair(pair: FramePair, options: ScoreOptions) -> FrameScore:
     try:
         return frame_metrics(
             pred, gt, ranges=options.ranges, min_depth=options.min_depth, max_depth=options.max_depth,
-            focal_baseline=pair.focal_baseline, fill_holes=options.fill_holes,
+            focal_baseline=pair.focal_baseline, protocol=options.protocol,
         )
     except ValueError as exc:
         raise InputError(pair.pred, str(exc)) from None

@@ -14,6 +14,7 @@ from sdgdepth_cli.metrics import (
     fill_holes_like_devkit,
     frame_metrics,
     mean_over_frames,
+    paper_mask,
     pixel_metrics,
     score_arrays,
 )
@@ -145,8 +146,6 @@ def test_holes_are_filled_before_scoring_and_gt_zero_is_ignored():
     m = depth_metrics(pred, gt)
     assert m["mae"] == pytest.approx(1000 / 3)
     assert m["rmse"] == pytest.approx(1000 / math.sqrt(3))
-    unfilled = depth_metrics(pred, gt, fill_holes=False)  # hole pixels left out instead
-    assert unfilled["mae"] == 0.0
 
 
 def test_min_and_max_depth_limit_the_ground_truth():
@@ -229,3 +228,34 @@ def test_metrics_are_symmetric_under_swapping_for_log_errors():
     ab, ba = pixel_metrics(a, b), pixel_metrics(b, a)
     for key in ("mae", "rmse", "imae", "irmse", "log_mae", "log_rmse", "silog", "delta1"):
         assert ab[key] == pytest.approx(ba[key]), key
+
+
+# ---------------------------------------------------------------- the authors' ("paper") protocol
+
+FB = 100.0  # focal x baseline: GT disparity < 192 px <=> g > 0.5208 m; 100 m <=> 1 px
+PAPER_GT = np.array([[0.0, 0.5, 0.6, 50.0, 99.0, 100.0, 150.0, 30.0]], dtype=np.float32)
+PAPER_PRED = np.array([[5.0, 5.0, 5.0, 0.0, 5.0, 5.0, 5.0, 120.0]], dtype=np.float32)
+
+
+def test_paper_mask_by_hand():
+    # no GT | disparity 200 px | ok | no prediction | ok | not < 100 m | beyond 100 m | prediction beyond 100 m
+    expected = [[False, False, True, False, True, False, False, False]]
+    np.testing.assert_array_equal(paper_mask(PAPER_PRED, PAPER_GT, FB), expected)
+    np.testing.assert_array_equal(paper_mask(PAPER_PRED, PAPER_GT, FB, min_depth=1.0)[0, [2, 4]], [False, True])
+    np.testing.assert_array_equal(paper_mask(PAPER_PRED, PAPER_GT, FB, max_depth=50.0)[0, [2, 4]], [True, False])
+
+
+def test_paper_protocol_scores_without_filling_and_needs_calibration():
+    m = depth_metrics(PAPER_PRED, PAPER_GT, focal_baseline=FB, protocol="paper")
+    assert m["mae"] == pytest.approx((4.4 + 94.0) / 2 * 1000, rel=1e-6)  # pixels 0.6 m and 99 m only
+    score = frame_metrics(PAPER_PRED, PAPER_GT, focal_baseline=FB, protocol="paper", ranges=[DepthRange(0, 20)])
+    assert score.pixels == {"all": 2, "0-20": 1}
+    assert math.isnan(depth_metrics(np.zeros((1, 8)), PAPER_GT, focal_baseline=FB, protocol="paper")["mae"])
+    with pytest.raises(ValueError, match="calibration"):
+        depth_metrics(PAPER_PRED, PAPER_GT, protocol="paper")
+
+
+def test_paper_protocol_caps_predicted_disparity_at_192_px_for_inverse_metrics():
+    pred, gt = np.array([[0.4]], np.float32), np.array([[1.0]], np.float32)  # predicted disparity 250 px
+    assert depth_metrics(pred, gt, focal_baseline=FB, protocol="paper")["imae"] == pytest.approx(920.0, rel=1e-5)
+    assert depth_metrics(pred, gt, focal_baseline=FB)["imae"] == pytest.approx(1500.0, rel=1e-5)

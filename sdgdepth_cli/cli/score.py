@@ -71,6 +71,11 @@ def _print_table(summary: dict) -> None:
               help="Number of worst frames (by RMSE) listed and given error images.")
 @click.option("--fail-if", "fail_if", multiple=True, metavar="COND",
               help="Exit 1 if the condition holds, e.g. 'rmse>700' (mm) or 'irmse@20-100>3' (1/km). Repeatable.")
+@click.option("--protocol", type=click.Choice(["devkit", "paper"]), default="devkit", show_default=True,
+              help="devkit: fill prediction holes and score every GT pixel (the KITTI benchmark). "
+                   "paper: the SDG-Depth authors' evaluation: no filling; only GT in the depth limits "
+                   "(default 0-100 m) with disparity below 192 px and a positive prediction below 100 m "
+                   "(needs calibration: --manifest or --focal-baseline).")
 @click.option("--allow-missing", is_flag=True,
               help="Score the frames that have a prediction instead of failing on missing ones.")
 @click.option("--jobs", type=click.IntRange(min=1), default=None, help="Worker processes (default: all cores).")
@@ -86,6 +91,7 @@ def score(
     out_dir: Path | None,
     worst: int,
     fail_if: tuple[str, ...],
+    protocol: str,
     allow_missing: bool,
     jobs: int | None,
     as_json: bool,
@@ -123,13 +129,15 @@ def score(
         gates = [parse_gate(text, regions) for text in fail_if]
     except ValueError as exc:
         raise click.BadParameter(str(exc), param_hint="--fail-if") from None
-    options = ScoreOptions(ranges=ranges, min_depth=min_depth, max_depth=max_depth)
+    options = ScoreOptions(ranges=ranges, min_depth=min_depth, max_depth=max_depth, protocol=protocol)
 
     try:
         if manifest is not None:
             pairs, skipped = pair_manifest(pred, manifest)
         else:
             pairs, skipped = pair_folders(pred, gt, focal_baseline)
+        if protocol == "paper" and any(p.focal_baseline is None for p in pairs):
+            raise click.UsageError("--protocol paper needs calibration: give --manifest or --focal-baseline")
         run = _run_with_progress(pairs, options, allow_missing, skipped, jobs, show=not as_json)
         summary = summary_dict(run, options, gates, worst)
         if out_dir is not None:

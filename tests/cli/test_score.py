@@ -192,3 +192,16 @@ def test_real_process_exit_code_and_one_line_error(tmp_path):
                          capture_output=True, text=True)
     assert run.returncode == 2
     assert run.stderr.strip().splitlines()[-1] == f"Error: {tmp_path / 'nope'}: not a folder"
+
+
+def test_paper_protocol_needs_calibration_and_reports_its_limits(folders):
+    pred_dir, gt_dir = folders
+    result = _invoke(pred_dir, gt_dir, "--protocol", "paper")
+    assert result.exit_code == 2 and "needs calibration" in result.stderr
+    paper = _invoke(pred_dir, gt_dir, "--protocol", "paper", "--focal-baseline", "387.6", "--json")
+    devkit = _invoke(pred_dir, gt_dir, "--focal-baseline", "387.6", "--json")
+    assert paper.exit_code == 0 and devkit.exit_code == 0, paper.stderr
+    p, d = json.loads(paper.stdout), json.loads(devkit.stdout)
+    assert p["protocol"] == "paper" and (p["min_depth_m"], p["max_depth_m"]) == (0.0, 100.0)
+    assert p["gt_pixels"]["all"] < d["gt_pixels"]["all"]  # GT holes in the prediction are not scored
+    assert p["metrics"]["all"]["rmse"] != pytest.approx(d["metrics"]["all"]["rmse"])
