@@ -209,7 +209,8 @@ def _draw_rmse_by_depth(curve: Sequence[tuple[float, float, float, int]], path: 
             raise OSError(f"{path}: OpenCV could not write the PNG")
 
 
-def _fmt(value: float | None, key: str) -> str:
+def format_value(value: float | None, key: str) -> str:
+    """A summary value as shown in tables: 2 decimals for mm, 1/km, px and %, else 4; '–' if undefined."""
     if value is None:
         return "–"
     return f"{value:.2f}" if METRIC_BY_KEY[key].unit in ("mm", "1/km", "px", "%") else f"{value:.4f}"
@@ -229,7 +230,7 @@ def report_markdown(summary: dict, error_images: dict[str, str]) -> str:
         "|---|---|" + "---|" * len(regions),
     ]
     for key, unit in summary["units"].items():
-        cells = " | ".join(_fmt(summary["metrics"][r][key], key) for r in regions)
+        cells = " | ".join(format_value(summary["metrics"][r][key], key) for r in regions)
         lines.append(f"| {METRIC_BY_KEY[key].label} | {unit} | {cells} |")
     lines += ["", "Values are per-frame metrics averaged over frames (the KITTI benchmark figure).", ""]
     if summary["fail_if"]:
@@ -242,7 +243,7 @@ def report_markdown(summary: dict, error_images: dict[str, str]) -> str:
     for frame in summary["worst_frames"]:
         link = error_images.get(frame["id"])
         shown = f"[{frame['id']}]({link})" if link else frame["id"]
-        lines.append(f"- {shown}: {_fmt(frame['rmse_mm'], 'rmse')} mm")
+        lines.append(f"- {shown}: {format_value(frame['rmse_mm'], 'rmse')} mm")
     lines += ["", "## RMSE by depth", "", "![RMSE by depth](rmse_by_depth.png)", ""]
     return "\n".join(lines)
 

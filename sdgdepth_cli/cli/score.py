@@ -36,7 +36,7 @@ def _print_table(summary: dict) -> None:
     from rich.table import Table
 
     from sdgdepth_cli.metrics import METRIC_BY_KEY
-    from sdgdepth_cli.reports import _fmt
+    from sdgdepth_cli.reports import format_value
 
     regions = list(summary["metrics"])
     table = Table(title=f"KITTI depth metrics, {summary['frames']} frames (mean over frames)")
@@ -45,7 +45,7 @@ def _print_table(summary: dict) -> None:
     for region in regions:
         table.add_column("all pixels" if region == "all" else f"{region} m", justify="right")
     for key, unit in summary["units"].items():
-        table.add_row(METRIC_BY_KEY[key].label, unit, *(_fmt(summary["metrics"][r][key], key) for r in regions))
+        table.add_row(METRIC_BY_KEY[key].label, unit, *(format_value(summary["metrics"][r][key], key) for r in regions))
     Console().print(table)
 
 
