@@ -6,13 +6,16 @@ Generates sparse ground truth (~15 % density, as KITTI's) and dense predictions 
     python benchmarks/bench_score.py                 # 1000 frames, all cores
     python benchmarks/bench_score.py --frames 200 --jobs 2 --keep /tmp/bench_score
 
-Prints the wall-clock seconds of the ``score`` run (not of the data generation).
+Prints the wall-clock seconds of the ``score`` run (not of the data generation), its CPU
+seconds (all its processes) and the machine's load average, since other work on the same cores
+stretches the wall clock.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -40,11 +43,16 @@ def main() -> None:
         print(f"generated {args.frames} frames in {time.perf_counter() - start:.1f} s", file=sys.stderr)
     command = [sys.executable, "-m", "sdgdepth_cli", "score", str(pred_dir), str(gt_dir),
                "--out", str(out_dir), "--json", "--jobs", str(args.jobs)]
+    load = os.getloadavg()[0]
+    cpu_before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
     subprocess.run(command, check=True, stdout=subprocess.DEVNULL, cwd=Path(__file__).resolve().parents[1])
     seconds = time.perf_counter() - start
-    print(f"score: {args.frames} frames of 375x1242, {args.jobs} jobs, {seconds:.1f} s "
-          f"({1000 * seconds / args.frames:.1f} ms/frame), reports in {out_dir}")
+    cpu_after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (cpu_after.ru_utime - cpu_before.ru_utime) + (cpu_after.ru_stime - cpu_before.ru_stime)
+    print(f"score: {args.frames} frames of 375x1242, {args.jobs} jobs: {seconds:.1f} s wall "
+          f"({1000 * seconds / args.frames:.1f} ms/frame), {cpu:.1f} s CPU, load average before {load:.2f} "
+          f"on {os.cpu_count()} cores; reports in {out_dir}")
 
 
 if __name__ == "__main__":
