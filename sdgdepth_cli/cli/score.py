@@ -5,10 +5,15 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 
 from sdgdepth_cli.errors import InputError
+
+if TYPE_CHECKING:
+    from sdgdepth_cli.metrics import DepthRange
+    from sdgdepth_cli.scoring import FramePair, ScoreOptions, ScoreRun
 
 
 class InputProblem(click.ClickException):
@@ -17,7 +22,7 @@ class InputProblem(click.ClickException):
     exit_code = 2
 
 
-def _parse_ranges(_ctx: click.Context, _param: click.Parameter, text: str) -> tuple:
+def _parse_ranges(_ctx: click.Context, _param: click.Parameter, text: str) -> tuple[DepthRange, ...]:
     from sdgdepth_cli.metrics import DepthRange
 
     if text.strip().lower() in ("", "none"):
@@ -86,7 +91,7 @@ def score(
     manifest: Path | None,
     min_depth: float | None,
     max_depth: float | None,
-    ranges: tuple,
+    ranges: tuple[DepthRange, ...],
     focal_baseline: float | None,
     out_dir: Path | None,
     worst: int,
@@ -164,7 +169,9 @@ def score(
         sys.exit(1)
 
 
-def _run_with_progress(pairs, options, allow_missing, skipped, jobs, show):
+def _run_with_progress(
+    pairs: list[FramePair], options: ScoreOptions, allow_missing: bool, skipped: int, jobs: int | None, show: bool
+) -> ScoreRun:
     """Score with a rich progress bar on stderr when it is a terminal."""
     from sdgdepth_cli.scoring import run_scoring
 
