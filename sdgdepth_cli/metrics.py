@@ -116,12 +116,15 @@ def _gap_neighbours(valid: np.ndarray, line_length: int) -> tuple[np.ndarray, np
     """
     valid_at = np.flatnonzero(valid)
     holes = np.flatnonzero(~valid)
-    after = np.searchsorted(valid_at, holes)
+    none = np.full(holes.shape, -1, dtype=np.int64)
+    if valid_at.size == 0:
+        return holes, none, none
+    after = np.searchsorted(valid_at, holes)  # first valid index after each hole
+    prev = valid_at[np.maximum(after - 1, 0)]
+    nxt = valid_at[np.minimum(after, valid_at.size - 1)]
     line = holes // line_length
-    prev = np.where(after > 0, valid_at[np.maximum(after - 1, 0)] if valid_at.size else -1, -1)
-    nxt = np.where(after < valid_at.size, valid_at[np.minimum(after, valid_at.size - 1)] if valid_at.size else -1, -1)
-    prev = np.where((prev >= 0) & (prev // line_length == line), prev, -1)
-    nxt = np.where((nxt >= 0) & (nxt // line_length == line), nxt, -1)
+    prev = np.where((after > 0) & (prev // line_length == line), prev, none)
+    nxt = np.where((after < valid_at.size) & (nxt // line_length == line), nxt, none)
     return holes, prev, nxt
 
 
