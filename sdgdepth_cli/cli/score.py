@@ -149,6 +149,8 @@ def score(
             write_reports(run, options, summary, out_dir, worst)
     except InputError as exc:
         raise InputProblem(str(exc)) from None
+    except OSError as exc:  # e.g. --out not writable
+        raise InputProblem(f"{exc.filename or out_dir}: {exc.strerror or exc}") from None
 
     if as_json:
         click.echo(json.dumps(summary, indent=2))

@@ -205,3 +205,10 @@ def test_paper_protocol_needs_calibration_and_reports_its_limits(folders):
     assert p["protocol"] == "paper" and (p["min_depth_m"], p["max_depth_m"]) == (0.0, 100.0)
     assert p["gt_pixels"]["all"] < d["gt_pixels"]["all"]  # GT holes in the prediction are not scored
     assert p["metrics"]["all"]["rmse"] != pytest.approx(d["metrics"]["all"]["rmse"])
+
+
+def test_unwritable_out_is_exit_2_not_a_gate_failure(folders, tmp_path):
+    pred_dir, gt_dir = folders
+    (tmp_path / "a_file").write_text("")
+    result = _invoke(pred_dir, gt_dir, "--out", tmp_path / "a_file" / "report")
+    assert result.exit_code == 2 and "a_file" in result.stderr
