@@ -1,0 +1,39 @@
+"""Options shared by all dataset layouts."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from sdgdepth_cli.errors import InputError
+
+ALL_SPLITS = "all"
+
+
+@dataclass(frozen=True)
+class LayoutOptions:
+    """How to enumerate a dataset.
+
+    Attributes:
+        splits: split names to take (layout-specific, see each layout's ``SPLITS_HELP``);
+            empty or ``("all",)`` = everything the layout finds.
+        raw_root: where KITTI raw drives live when not under the dataset root (kitti-completion).
+        hint_density: fraction of the image's pixels to keep as hints when hints are sampled
+            from dense ground truth (vkitti2).
+        seed: seed of that sampling.
+        remove_see_through: drop LiDAR points the camera cannot see when projecting raw scans.
+    """
+
+    splits: tuple[str, ...] = ()
+    raw_root: Path | None = None
+    hint_density: float = 0.05
+    seed: int = 0
+    remove_see_through: bool = True
+
+    def wants_everything(self) -> bool:
+        return not self.splits or ALL_SPLITS in self.splits
+
+
+def unknown_split(layout: str, split: str, known: str) -> InputError:
+    """The error for a ``--split`` value a layout does not know."""
+    return InputError(None, f"unknown split '{split}' for layout {layout} (use {known})")

@@ -1,0 +1,152 @@
+"""The frame record every dataset layout yields, and the ways a frame's sparse hint is obtained.
+
+A :class:`FrameRecord` only names files and knows how to load them; nothing is read until
+``prepare`` asks, so that one broken frame is reported and skipped without stopping the others.
+"""
+
+from __future__ import annotations
+
+import zlib
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+import cv2
+import numpy as np
+
+from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.io.calibration import StereoCalibration
+from sdgdepth_cli.io.lidar import lidar_depth_map, read_points
+from sdgdepth_cli.io.maps import read_map
+
+DepthEncoding = Literal["map", "vkitti2_cm"]
+VKITTI2_NO_DEPTH_CM = 65535  # Virtual KITTI 2 stores sky / beyond range as 655.35 m
+
+
+def read_vkitti2_depth(path: str | Path) -> np.ndarray:
+    """Virtual KITTI 2 depth PNG (uint16 centimetres, 65535 = no value) as float32 metres."""
+    codes = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if codes is None:
+        problem = "file not found" if not Path(path).is_file() else "cannot read this PNG"
+        raise InputError(path, problem)
+    if codes.ndim != 2 or codes.dtype != np.uint16:
+        raise InputError(path, f"expected a single-channel 16-bit depth PNG in centimetres, got {codes.dtype} {codes.shape}")
+    depth = codes.astype(np.float32) / np.float32(100)
+    depth[codes == VKITTI2_NO_DEPTH_CM] = 0
+    return depth
+
+
+def check_shape(path: Path, values: np.ndarray, shape: tuple[int, int], what: str) -> np.ndarray:
+    """``values`` if its ``(H, W)`` equals ``shape``, else an :class:`InputError` naming ``path``."""
+    if values.shape[:2] != tuple(shape):
+        h, w = values.shape[:2]
+        raise InputError(path, f"{what} is {w}x{h} but the left image is {shape[1]}x{shape[0]}")
+    return values
+
+
+@dataclass(frozen=True)
+class GroundTruth:
+    """A dense or semi-dense ground-truth depth file; ``encoding='map'`` is any :func:`read_map` format."""
+
+    path: Path
+    encoding: DepthEncoding = "map"
+
+    def read(self, shape: tuple[int, int]) -> np.ndarray:
+        """Float32 ``(H, W)`` depth [m], 0 = no value; the size must match the left image."""
+        depth = read_map(self.path, "depth") if self.encoding == "map" else read_vkitti2_depth(self.path)
+        return check_shape(self.path, depth, shape, "ground truth")
+
+    @property
+    def readable_as_map(self) -> bool:
+        """Whether the file already follows sdgdepth's map conventions (so it is referenced in place)."""
+        return self.encoding == "map"
+
+
+@dataclass(frozen=True)
+class DepthImageHint:
+    """A sparse depth image already in the left camera (e.g. KITTI ``velodyne_raw`` PNGs)."""
+
+    path: Path
+
+    def depth(self, calibration: StereoCalibration, shape: tuple[int, int]) -> np.ndarray:
+        return check_shape(self.path, read_map(self.path, "depth"), shape, "sparse depth")
+
+
+@dataclass(frozen=True)
+class PointCloudHint:
+    """A raw LiDAR scan, projected with the calibration (see :mod:`sdgdepth_cli.io.lidar`)."""
+
+    path: Path
+    remove_see_through: bool = True
+
+    def depth(self, calibration: StereoCalibration, shape: tuple[int, int]) -> np.ndarray:
+        points = read_points(self.path)
+        try:
+            return lidar_depth_map(points, calibration, shape, remove_occluded=self.remove_see_through)
+        except InputError as exc:
+            raise InputError(self.path, f"cannot project: {exc}") from None
+
+
+@dataclass(frozen=True)
+class SampledHint:
+    """Hints drawn from dense ground truth: ``density`` x H x W valid pixels, without replacement.
+
+    The generator is seeded with ``(seed, crc32(frame_id))``, so a frame gets the same hints
+    whatever the order, ``--limit`` or resumption of the run.
+    """
+
+    gt: GroundTruth
+    density: float
+    seed: int
+    frame_id: str
+
+    def depth(self, calibration: StereoCalibration, shape: tuple[int, int]) -> np.ndarray:
+        return sample_hints(self.gt.read(shape), self.density, (self.seed, zlib.crc32(self.frame_id.encode())))
+
+
+def sample_hints(depth: np.ndarray, density: float, seed: int | tuple[int, ...]) -> np.ndarray:
+    """Keep ``round(density * H * W)`` randomly chosen valid pixels of ``depth`` (all if fewer are valid)."""
+    if not 0 < density <= 1:
+        raise ValueError(f"hint density must be in (0, 1], got {density}")
+    flat = depth.ravel()
+    candidates = np.flatnonzero(flat > 0)
+    count = min(int(round(density * flat.size)), candidates.size)
+    chosen = np.random.default_rng(list(np.atleast_1d(seed))).choice(candidates, size=count, replace=False)
+    out = np.zeros_like(flat, dtype=np.float32)
+    out[chosen] = flat[chosen]
+    return out.reshape(depth.shape)
+
+
+HintSource = DepthImageHint | PointCloudHint | SampledHint
+
+
+def no_calibration() -> StereoCalibration:
+    """Calibration loader of a frame marked ``unavailable`` (never called for such frames)."""
+    raise InputError(None, "this frame has no calibration")
+
+
+@dataclass(frozen=True)
+class FrameRecord:
+    """One stereo frame of any layout.
+
+    Attributes:
+        id: frame id, a relative POSIX path (``<drive>/<frame>``...), also the output file stem.
+        left, right: rectified left/right colour images.
+        hint: how to get the sparse depth hint of the left camera.
+        calibration: loads the frame's calibration (raises :class:`InputError` naming the file).
+        gt: optional ground-truth depth.
+        right_crop: where the right image must be cut to match a cropped left image: returns the
+            ``(x, y)`` top-left corner of a window of the left image's size; None = use as is.
+        unavailable: why this frame cannot be prepared, when the layout already knows (a
+            one-line reason naming the file); None for a normal frame.
+    """
+
+    id: str
+    left: Path
+    right: Path
+    hint: HintSource
+    calibration: Callable[[], StereoCalibration]
+    gt: GroundTruth | None = None
+    right_crop: Callable[[], tuple[int, int]] | None = None
+    unavailable: str | None = None
