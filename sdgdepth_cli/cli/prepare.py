@@ -118,12 +118,9 @@ def _print_summary(console, summary) -> None:
         table.add_row(name, value)
     console.print(table)
     if summary.skipped:
-        skipped = Table(title="skipped frames", show_lines=False)
-        skipped.add_column("id")
-        skipped.add_column("why")
+        console.print("skipped frames (one line each: file: why):")
         for frame in summary.skipped[:MAX_LISTED_SKIPS]:
-            skipped.add_row(frame.id, frame.reason)
-        console.print(skipped)
+            console.print(f"  {frame.id}  {frame.reason}", soft_wrap=True, markup=False, highlight=False)
         more = len(summary.skipped) - MAX_LISTED_SKIPS
         if more > 0:
-            console.print(f"... and {more} more (--json lists them all)")
+            console.print(f"  ... and {more} more (--json lists them all)")
