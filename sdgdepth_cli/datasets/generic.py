@@ -21,13 +21,13 @@ from sdgdepth_cli.datasets.record import (
 )
 from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.io.calibration import StereoCalibration, read_calib_json
+from sdgdepth_cli.io.lidar import POINT_SUFFIXES
+from sdgdepth_cli.io.maps import MAP_SUFFIXES
 
 NAME = "generic"
 SPLITS_HELP = "all"
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".ppm", ".tif", ".tiff")
-DEPTH_IMAGE_SUFFIXES = (".png", ".exr")
-POINT_SUFFIXES = (".bin", ".npy")
-GT_SUFFIXES = (".png", ".exr", ".npy", ".pfm")
+DEPTH_IMAGE_SUFFIXES = (".png", ".exr")  # in lidar/, .npy means points, so depth images are PNG or EXR
 
 
 def detect(root: Path) -> bool:
@@ -77,7 +77,7 @@ def list_frames(root: Path, options: LayoutOptions) -> list[FrameRecord]:
     lefts = _by_stem(root / "left", IMAGE_SUFFIXES)
     rights = _by_stem(root / "right", IMAGE_SUFFIXES)
     hints = _by_stem(root / "lidar", DEPTH_IMAGE_SUFFIXES + POINT_SUFFIXES)
-    gts = _by_stem(root / "gt", GT_SUFFIXES)
+    gts = _by_stem(root / "gt", MAP_SUFFIXES)
     frames: list[FrameRecord] = []
     for stem in sorted(lefts):
         left, left_problem = _one(lefts[stem], root / "left" / stem, "left image")
