@@ -31,7 +31,7 @@ MAX_LISTED_SKIPS = 20
                    "when they are not under SOURCE.")
 @click.option("--hint-density", type=click.FloatRange(0, 1, min_open=True), default=0.05, show_default=True,
               help="vkitti2: fraction of the pixels sampled from ground truth as hints.")
-@click.option("--seed", type=int, default=0, show_default=True, help="vkitti2: seed of the hint sampling.")
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="vkitti2: seed of the hint sampling.")
 @click.option("--limit", type=click.IntRange(min=1), help="Take only the first N frames (in id order).")
 @click.option("--overwrite", is_flag=True, help="Redo frames that an earlier run already prepared.")
 @click.option("--remove-see-through/--keep-see-through", default=True, show_default=True,
@@ -57,6 +57,13 @@ def prepare(
     (pixels x 256), and one line per frame in manifest.jsonl, which `infer` and `score` read.
     Images and ground truth are referenced in place. Frames that cannot be prepared are skipped
     and listed; the exit status is then 3 (0 = all frames prepared).
+
+    Layouts: kitti-completion (train/, val/, val_selection_cropped/ + raw drives), kitti-raw
+    (<date>/<drive>_sync with velodyne_points), vkitti2 (Scene*/<variation>/frames), generic
+    (left/, right/, lidar/, calib.json). Example:
+
+    \b
+        sdgdepth prepare data/kitti_depth --out prepared/kitti --split val
     """
     from rich.console import Console
 
