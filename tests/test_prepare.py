@@ -288,3 +288,32 @@ def test_summary_json_shape(tmp_path):
     summary = prepare_dataset(tmp_path / "raw", tmp_path / "out")
     record = json.loads(json.dumps(summary.to_json()))
     assert set(record) == {"layout", "layout_detected", "manifest", "frames", "written", "reused", "skipped", "hint_density"}
+
+
+def test_ground_truth_of_other_size(tmp_path):
+    write_kitti_completion(tmp_path, frames=1)
+    gt = tmp_path / "val" / f"{DATE}_drive_0002_sync" / "proj_depth" / "groundtruth" / "image_02" / "0000000005.png"
+    cv2.imwrite(str(gt), np.zeros((375, 1000), np.uint16))
+    summary = prepare_dataset(tmp_path, tmp_path / "out")
+    assert [s.reason for s in summary.skipped] == [f"{gt}: ground truth is 1000x375 but the left image is 1242x375"]
+    assert summary.written == [f"{DATE}_drive_0001_sync/0000000005"]
+
+
+def test_generic_rig_without_calibration(tmp_path):
+    write_generic(tmp_path, kinds=("bin", "png"))
+    (tmp_path / "calib.json").unlink()
+    summary = prepare_dataset(tmp_path, tmp_path / "out")
+    assert [s.reason for s in summary.skipped] == [
+        f"{tmp_path / 'calib.json'}: calibration file not found (nor {tmp_path / 'calib' / f'frame_{k}.json'})"
+        for k in ("bin", "png")
+    ]
+
+
+def test_generic_point_cloud_needs_K_and_T(tmp_path):
+    write_generic(tmp_path, kinds=("bin",))
+    (tmp_path / "calib.json").write_text(json.dumps({"fx": 400.0, "baseline": 0.3}))
+    [skipped] = prepare_dataset(tmp_path, tmp_path / "out").skipped
+    assert skipped.reason == (
+        f"{tmp_path / 'lidar' / 'frame_bin.bin'}: cannot project: {tmp_path / 'calib.json'}: "
+        "no camera matrix K: needed to project LiDAR points into the image"
+    )
