@@ -13,6 +13,10 @@ def main() -> None:
     """Dense metric depth from rectified stereo and sparse LiDAR (SDG-Depth)."""
 
 
+from sdgdepth_cli.cli.prepare import prepare  # noqa: E402
+
+main.add_command(prepare)
+
 from sdgdepth_cli.cli.score import score  # noqa: E402  (subcommand modules import their work lazily)
 
 main.add_command(score)
