@@ -2,13 +2,63 @@
 
 from __future__ import annotations
 
+import itertools
+
 import torch
+import torch.nn.functional as F
 from torch import nn
+
+
+def _fast_cpu_path(x: torch.Tensor) -> bool:
+    """oneDNN convolution applies: float32 on the CPU outside autocast (which picks its own kernels)."""
+    return x.device.type == "cpu" and x.dtype == torch.float32 and not torch.is_autocast_enabled("cpu")
+
+
+class Conv3d(nn.Conv3d):
+    """``nn.Conv3d`` that always takes oneDNN on the CPU.
+
+    PyTorch's dispatcher sends 3D convolutions whose N*C*D*H is small (wide, flat volumes such as
+    ours) to its slow reference kernel, about 5x slower here; the arithmetic is the same.
+    """
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if not _fast_cpu_path(x) or self.padding_mode != "zeros":
+            return super().forward(x)
+        return torch.mkldnn_convolution(x, self.weight, self.bias, self.padding, self.stride, self.dilation, self.groups)
+
+
+# Per output parity of a stride-2, kernel-3, padding-1 transposed convolution: which kernel taps
+# reach it, in input order (even outputs: tap 1 at the same input; odd: tap 2 here, tap 0 at the next).
+_PARITY_TAPS = ((1,), (2, 0))
+
+
+class ConvTranspose3d(nn.ConvTranspose3d):
+    """``nn.ConvTranspose3d`` (kernel 3, stride 2, padding 1, output padding 1) that runs on the CPU
+    as eight ordinary oneDNN convolutions, one per output parity, instead of PyTorch's slow
+    reference kernel for transposed 3D convolution. Same sums, in another order."""
+
+    def forward(self, x: torch.Tensor, output_size: list[int] | None = None) -> torch.Tensor:
+        if (not _fast_cpu_path(x) or output_size is not None or self.kernel_size != (3, 3, 3)
+                or self.stride != (2, 2, 2) or self.padding != (1, 1, 1) or self.output_padding != (1, 1, 1)
+                or self.groups != 1 or self.dilation != (1, 1, 1)):
+            return super().forward(x)
+        b, _, d, h, w = x.shape
+        out = x.new_empty(b, self.out_channels, 2 * d, 2 * h, 2 * w)
+        weight = self.weight.transpose(0, 1)  # (Cout, Cin, 3, 3, 3)
+        for parity in itertools.product((0, 1), repeat=3):
+            taps = [_PARITY_TAPS[p] for p in parity]
+            kernel = weight[:, :, list(taps[0])][:, :, :, list(taps[1])][:, :, :, :, list(taps[2])].contiguous()
+            padded = F.pad(x, (0, parity[2], 0, parity[1], 0, parity[0]))
+            part = torch.mkldnn_convolution(padded, kernel, None, (0, 0, 0), (1, 1, 1), (1, 1, 1), 1)
+            out[:, :, parity[0]::2, parity[1]::2, parity[2]::2] = part
+        if self.bias is not None:
+            out = out + self.bias.view(1, -1, 1, 1, 1)
+        return out
 
 
 def conv_bn(in_ch: int, out_ch: int, kernel: int, stride: int = 1, pad: int = 1, dims: int = 2) -> nn.Sequential:
     """Convolution without bias followed by batch norm (2D or 3D)."""
-    conv = nn.Conv2d if dims == 2 else nn.Conv3d
+    conv = nn.Conv2d if dims == 2 else Conv3d
     norm = nn.BatchNorm2d if dims == 2 else nn.BatchNorm3d
     return nn.Sequential(conv(in_ch, out_ch, kernel, stride, pad, bias=False), norm(out_ch))
 
@@ -21,7 +71,7 @@ def conv_bn_relu(in_ch: int, out_ch: int, kernel: int = 3, stride: int = 1, pad:
 def deconv_bn(in_ch: int, out_ch: int) -> nn.Sequential:
     """3D transposed convolution that doubles D, H and W exactly, then batch norm."""
     return nn.Sequential(
-        nn.ConvTranspose3d(in_ch, out_ch, 3, stride=2, padding=1, output_padding=1, bias=False),
+        ConvTranspose3d(in_ch, out_ch, 3, stride=2, padding=1, output_padding=1, bias=False),
         nn.BatchNorm3d(out_ch),
     )
 

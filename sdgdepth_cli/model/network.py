@@ -29,6 +29,9 @@ from sdgdepth_cli.model.features import FeaturePyramid, PyramidFeatures
 from sdgdepth_cli.model.modulation import modulate_with_confidence, modulate_with_raw_hints, subsample_hint
 from sdgdepth_cli.model.propagation import DeformablePropagation
 
+VOLUME_LAYOUT = torch.channels_last_3d
+"""3D convolutions run fastest on the CPU with channels last (oneDNN's native layout)."""
+
 COARSE_LEVELS = (2, 3, 4)
 """Pyramid levels (1/8, 1/16, 1/32) of the full-range volumes."""
 
@@ -147,7 +150,8 @@ class SDGDepthNet(nn.Module):
                                         feat_r.concat[level], d, cfg.num_groups)
             volume = torch.cat((volume, hint_feat[level].unsqueeze(2).expand(-1, -1, d, -1, -1)), dim=1)
             candidates = torch.arange(d, device=left.device, dtype=volume.dtype).view(1, d, 1, 1)
-            costs.append(stem(self._modulate(volume, candidates, factor, hint, propagated, cg_confidence)))
+            volume = self._modulate(volume, candidates, factor, hint, propagated, cg_confidence)
+            costs.append(stem(volume.contiguous(memory_format=VOLUME_LAYOUT)))
         fused = self.coarse_fusion(*costs)
         d8 = cfg.max_disparity // 8
         candidates = torch.arange(d8, device=left.device, dtype=fused.dtype).view(1, d8, 1, 1)
@@ -166,7 +170,8 @@ class SDGDepthNet(nn.Module):
             volume = sampled_volume(feat_l.gwc[level], feat_r.gwc[level], feat_l.concat[level],
                                     feat_r.concat[level], samples, groups)
             volume = torch.cat((volume, hint_feat[level].unsqueeze(2).expand(-1, -1, samples.shape[1], -1, -1)), dim=1)
-            result = stage(self._modulate(volume, samples, factor, hint, propagated, cg_confidence), samples)
+            volume = self._modulate(volume, samples, factor, hint, propagated, cg_confidence)
+            result = stage(volume.contiguous(memory_format=VOLUME_LAYOUT), samples)
             result["factor"] = factor
             stages.append(result)
             mean, std = result["mean"], result["std"]
