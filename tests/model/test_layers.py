@@ -1,0 +1,35 @@
+"""The fast CPU convolutions agree with PyTorch's own kernels, forwards and backwards."""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from sdgdepth_cli.model.layers import Conv3d, ConvTranspose3d
+
+
+def test_conv3d_matches_the_reference_kernel():
+    torch.manual_seed(0)
+    fast = Conv3d(6, 5, 3, 2, 1, bias=False)
+    x = torch.randn(1, 6, 4, 6, 40, requires_grad=True)
+    expected = nn.functional.conv3d(x, fast.weight, None, 2, 1)
+    got = fast(x)
+    assert torch.allclose(got, expected, atol=1e-5)
+    got.sum().backward()
+    assert x.grad is not None and x.grad.shape == x.shape
+
+
+def test_transposed_conv3d_by_parity_matches_the_reference_kernel():
+    torch.manual_seed(1)
+    fast = ConvTranspose3d(8, 4, 3, stride=2, padding=1, output_padding=1, bias=True)
+    x = torch.randn(2, 8, 3, 5, 7)
+    expected = nn.ConvTranspose3d.forward(fast, x)
+    got = fast(x)
+    assert got.shape == expected.shape == (2, 4, 6, 10, 14)
+    assert torch.allclose(got, expected, atol=1e-5)
+
+
+def test_other_configurations_fall_back_to_pytorch():
+    odd = ConvTranspose3d(2, 2, 4, stride=2, padding=1, bias=False)
+    x = torch.randn(1, 2, 3, 3, 3)
+    assert torch.equal(odd(x), nn.ConvTranspose3d.forward(odd, x))
