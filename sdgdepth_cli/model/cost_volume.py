@@ -9,6 +9,9 @@ from __future__ import annotations
 
 import torch
 
+VOLUME_LAYOUT = torch.channels_last_3d
+"""Volumes are built channels-last: the 3D convolutions run fastest in oneDNN's native layout."""
+
 
 def group_correlation(left: torch.Tensor, right: torch.Tensor, groups: int) -> torch.Tensor:
     """Mean of ``left * right`` over the channels of each group: ``(B, C, ...)`` -> ``(B, G, ...)``."""
@@ -19,19 +22,21 @@ def group_correlation(left: torch.Tensor, right: torch.Tensor, groups: int) -> t
 
 
 def full_range_volumes(left_gwc: torch.Tensor, right_gwc: torch.Tensor, left_cat: torch.Tensor,
-                       right_cat: torch.Tensor, max_disparity: int, groups: int) -> torch.Tensor:
-    """Correlation and concatenation volume over disparities ``0 .. max_disparity - 1``.
+                       right_cat: torch.Tensor, context: torch.Tensor, max_disparity: int, groups: int) -> torch.Tensor:
+    """Correlation, concatenation and context volume over disparities ``0 .. max_disparity - 1``.
 
-    Features ``(B, C, h, w)``; returns ``(B, groups + 2 * C_cat, D, h, w)``. Cells with ``x < d``
-    (no right pixel) are zero in every channel.
+    Features ``(B, C, h, w)``; ``context`` ``(B, Cx, h, w)`` is repeated at every disparity. Returns
+    ``(B, groups + 2 * C_cat + Cx, D, h, w)``. Correlation and concatenation cells with ``x < d``
+    (no right pixel) are zero.
     """
     b, _, h, w = left_gwc.shape
     c = left_cat.shape[1]
-    volume = left_gwc.new_zeros(b, groups + 2 * c, max_disparity, h, w)
+    volume = left_gwc.new_zeros(b, groups + 2 * c + context.shape[1], max_disparity, h, w).contiguous(memory_format=VOLUME_LAYOUT)
     for d in range(max_disparity):
         volume[:, :groups, d, :, d:] = group_correlation(left_gwc[..., d:], right_gwc[..., : w - d], groups)
         volume[:, groups : groups + c, d, :, d:] = left_cat[..., d:]
-        volume[:, groups + c :, d, :, d:] = right_cat[..., : w - d]
+        volume[:, groups + c : groups + 2 * c, d, :, d:] = right_cat[..., : w - d]
+    volume[:, groups + 2 * c :] = context.unsqueeze(2)
     return volume
 
 
@@ -48,20 +53,21 @@ def shift_right_features(right: torch.Tensor, disparity: torch.Tensor) -> torch.
 
 
 def sampled_volume(left_gwc: torch.Tensor, right_gwc: torch.Tensor, left_cat: torch.Tensor,
-                   right_cat: torch.Tensor, samples: torch.Tensor, groups: int) -> torch.Tensor:
-    """Correlation, concatenation and the sample values themselves, over per-pixel samples.
+                   right_cat: torch.Tensor, context: torch.Tensor, samples: torch.Tensor, groups: int) -> torch.Tensor:
+    """Correlation, concatenation, the sample values and the context, over per-pixel samples.
 
     ``samples``: whole-pixel disparities ``(B, S, h, w)``. Returns
-    ``(B, groups + 2 * C_cat + 1, S, h, w)``; the left features are not masked. Built one sample
-    at a time so that no ``(B, C, S, h, w)`` copy of the warped correlation features is held.
+    ``(B, groups + 2 * C_cat + 1 + Cx, S, h, w)``; the left features are not masked. Built one
+    sample at a time so that no ``(B, C, S, h, w)`` copy of the warped correlation features is held.
     """
     b, s, h, w = samples.shape
     c = left_cat.shape[1]
-    volume = left_gwc.new_empty(b, groups + 2 * c + 1, s, h, w)
+    volume = left_gwc.new_empty(b, groups + 2 * c + 1 + context.shape[1], s, h, w).contiguous(memory_format=VOLUME_LAYOUT)
     for k in range(s):
         disparity = samples[:, k]
         volume[:, :groups, k] = group_correlation(left_gwc, shift_right_features(right_gwc, disparity), groups)
         volume[:, groups + c : groups + 2 * c, k] = shift_right_features(right_cat, disparity)
     volume[:, groups : groups + c] = left_cat.unsqueeze(2)
-    volume[:, -1] = samples
+    volume[:, groups + 2 * c] = samples
+    volume[:, groups + 2 * c + 1 :] = context.unsqueeze(2)
     return volume

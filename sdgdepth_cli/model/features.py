@@ -15,7 +15,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from sdgdepth_cli.model.config import ModelConfig
-from sdgdepth_cli.model.layers import ResidualBlock, conv_bn, conv_bn_relu
+from sdgdepth_cli.model.layers import FEATURE_LAYOUT, ResidualBlock, conv_bn, conv_bn_relu
 
 
 class PyramidPooling(nn.Module):
@@ -91,7 +91,7 @@ class FeaturePyramid(nn.Module):
         )
 
     def forward(self, x: torch.Tensor) -> PyramidFeatures:
-        x = self.stem(x)
+        x = self.stem(x.contiguous(memory_format=FEATURE_LAYOUT))
         skips = []
         for level in self.encoder:
             x = level(x)
@@ -102,5 +102,5 @@ class FeaturePyramid(nn.Module):
             x = merge(torch.cat((skip, up(x)), dim=1))
             levels.append(x)
         levels.reverse()  # 1/2 .. 1/32
-        gwc = None if self.gwc_heads is None else [head(f) for head, f in zip(self.gwc_heads, levels)]
-        return PyramidFeatures(gwc=gwc, concat=[head(f) for head, f in zip(self.concat_heads, levels)])
+        gwc = None if self.gwc_heads is None else [head(f).contiguous() for head, f in zip(self.gwc_heads, levels)]
+        return PyramidFeatures(gwc=gwc, concat=[head(f).contiguous() for head, f in zip(self.concat_heads, levels)])

@@ -9,6 +9,11 @@ import torch.nn.functional as F
 from torch import nn
 
 
+FEATURE_LAYOUT = torch.channels_last
+"""2D encoders run channels-last inside (oneDNN's native layout, ~15 % faster on the CPU) and hand
+contiguous maps to the rest of the network."""
+
+
 def _fast_cpu_path(x: torch.Tensor) -> bool:
     """oneDNN convolution applies: float32 on the CPU outside autocast (which picks its own kernels)."""
     return x.device.type == "cpu" and x.dtype == torch.float32 and not torch.is_autocast_enabled("cpu")

@@ -30,20 +30,17 @@ def _gaussian(hint: torch.Tensor, disparities: torch.Tensor, width: float) -> to
     return torch.exp(-torch.square(hint - disparities) / (2 * width**2))
 
 
-def modulate_with_raw_hints(volume: torch.Tensor, disparities: torch.Tensor, hint: torch.Tensor,
-                            gain: float, width: float) -> torch.Tensor:
-    """Scale ``volume`` ``(B, C, D, h, w)`` around raw hints ``(B, 1, h, w)`` (0 = none).
+def raw_hint_weights(disparities: torch.Tensor, hint: torch.Tensor, gain: float, width: float) -> torch.Tensor:
+    """GSM-style weights ``(B, D, h, w)`` around raw hints ``(B, 1, h, w)`` (0 = none).
 
     ``disparities``: the candidate disparity of every cell, ``(1 or B, D, 1 or h, 1 or w)``.
     """
-    mask = (hint > 0).to(volume.dtype)
-    factor = 1 - mask + mask * gain * _gaussian(hint, disparities, width)
-    return volume * factor.unsqueeze(1)
+    mask = (hint > 0).to(hint.dtype)
+    return 1 - mask + mask * gain * _gaussian(hint, disparities, width)
 
 
-def modulate_with_confidence(volume: torch.Tensor, disparities: torch.Tensor, hint: torch.Tensor,
-                             confidence: torch.Tensor, gain: float, width: float, threshold: float) -> torch.Tensor:
-    """CG: scale ``volume`` around propagated hints where their confidence exceeds ``threshold``."""
-    mask = (confidence > threshold).to(volume.dtype)
-    factor = 1 - mask + mask * (confidence * gain * _gaussian(hint, disparities, width))
-    return volume * factor.unsqueeze(1)
+def confidence_weights(disparities: torch.Tensor, hint: torch.Tensor, confidence: torch.Tensor,
+                       gain: float, width: float, threshold: float) -> torch.Tensor:
+    """CG weights ``(B, D, h, w)`` around propagated hints whose confidence exceeds ``threshold``."""
+    mask = (confidence > threshold).to(hint.dtype)
+    return 1 - mask + mask * (confidence * gain * _gaussian(hint, disparities, width))

@@ -26,11 +26,8 @@ from sdgdepth_cli.model.config import ModelConfig
 from sdgdepth_cli.model.conversion import DisparityDepthConversion, depth_from_disparity
 from sdgdepth_cli.model.cost_volume import full_range_volumes, sampled_volume
 from sdgdepth_cli.model.features import FeaturePyramid, PyramidFeatures
-from sdgdepth_cli.model.modulation import modulate_with_confidence, modulate_with_raw_hints, subsample_hint
+from sdgdepth_cli.model.modulation import confidence_weights, raw_hint_weights, subsample_hint
 from sdgdepth_cli.model.propagation import DeformablePropagation
-
-VOLUME_LAYOUT = torch.channels_last_3d
-"""3D convolutions run fastest on the CPU with channels last (oneDNN's native layout)."""
 
 COARSE_LEVELS = (2, 3, 4)
 """Pyramid levels (1/8, 1/16, 1/32) of the full-range volumes."""
@@ -117,14 +114,14 @@ class SDGDepthNet(nn.Module):
 
     def _modulate(self, volume: torch.Tensor, disparities: torch.Tensor, factor: int,
                   hint: torch.Tensor, propagated: torch.Tensor, confidence: torch.Tensor | None) -> torch.Tensor:
-        """Raw-hint modulation, then CG from the propagated hints, at 1/``factor`` resolution."""
+        """Raw-hint modulation and CG from the propagated hints, at 1/``factor`` resolution."""
         cfg = self.config
-        volume = modulate_with_raw_hints(volume, disparities, subsample_hint(hint, factor), cfg.raw_hint_gain, cfg.raw_hint_width)
+        weights = raw_hint_weights(disparities, subsample_hint(hint, factor), cfg.raw_hint_gain, cfg.raw_hint_width)
         if confidence is not None:
-            volume = modulate_with_confidence(volume, disparities, subsample_hint(propagated, factor),
-                                              subsample_hint(confidence, factor, rescale=False),
-                                              cfg.cg_gain, cfg.cg_width, cfg.cg_threshold)
-        return volume
+            weights = weights * confidence_weights(disparities, subsample_hint(propagated, factor),
+                                                   subsample_hint(confidence, factor, rescale=False),
+                                                   cfg.cg_gain, cfg.cg_width, cfg.cg_threshold)
+        return volume * weights.unsqueeze(1)
 
     def forward(self, left: torch.Tensor, right: torch.Tensor, hint: torch.Tensor,
                 focal_baseline: torch.Tensor) -> dict[str, torch.Tensor | list[torch.Tensor]]:
@@ -147,11 +144,9 @@ class SDGDepthNet(nn.Module):
             factor = 2 ** (level + 1)
             d = cfg.max_disparity // factor
             volume = full_range_volumes(feat_l.gwc[level], feat_r.gwc[level], feat_l.concat[level],
-                                        feat_r.concat[level], d, cfg.num_groups)
-            volume = torch.cat((volume, hint_feat[level].unsqueeze(2).expand(-1, -1, d, -1, -1)), dim=1)
+                                        feat_r.concat[level], hint_feat[level], d, cfg.num_groups)
             candidates = torch.arange(d, device=left.device, dtype=volume.dtype).view(1, d, 1, 1)
-            volume = self._modulate(volume, candidates, factor, hint, propagated, cg_confidence)
-            costs.append(stem(volume.contiguous(memory_format=VOLUME_LAYOUT)))
+            costs.append(stem(self._modulate(volume, candidates, factor, hint, propagated, cg_confidence)))
         fused = self.coarse_fusion(*costs)
         d8 = cfg.max_disparity // 8
         candidates = torch.arange(d8, device=left.device, dtype=fused.dtype).view(1, d8, 1, 1)
@@ -168,10 +163,8 @@ class SDGDepthNet(nn.Module):
             samples = stage.sample_disparities(mean.detach(), std, size, count, cfg.max_disparity // factor - 1)
             groups = cfg.num_groups if level else cfg.num_groups // 2
             volume = sampled_volume(feat_l.gwc[level], feat_r.gwc[level], feat_l.concat[level],
-                                    feat_r.concat[level], samples, groups)
-            volume = torch.cat((volume, hint_feat[level].unsqueeze(2).expand(-1, -1, samples.shape[1], -1, -1)), dim=1)
-            volume = self._modulate(volume, samples, factor, hint, propagated, cg_confidence)
-            result = stage(volume.contiguous(memory_format=VOLUME_LAYOUT), samples)
+                                    feat_r.concat[level], hint_feat[level], samples, groups)
+            result = stage(self._modulate(volume, samples, factor, hint, propagated, cg_confidence), samples)
             result["factor"] = factor
             stages.append(result)
             mean, std = result["mean"], result["std"]
