@@ -11,7 +11,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from sdgdepth_cli.model.layers import FEATURE_LAYOUT, ConvBnAct, ScaleFuse
+from sdgdepth_cli.model.layers import FEATURE_LAYOUT, ConvBnAct, ScaleFuse, inference_layout
 
 
 class GuidedContextNet(nn.Module):
@@ -56,7 +56,7 @@ class GuidedContextNet(nn.Module):
 
     def forward(self, image_code: torch.Tensor, guide_code: torch.Tensor,
                 extra: tuple[torch.Tensor, ...] = ()) -> torch.Tensor:
-        x = torch.cat((image_code, guide_code, *extra), dim=1).contiguous(memory_format=FEATURE_LAYOUT)
+        x = inference_layout(torch.cat((image_code, guide_code, *extra), dim=1), self.training, FEATURE_LAYOUT)
         full = self.full_skip(x)
         x = self.down_stem(x)
         skips = [x]

@@ -9,8 +9,9 @@ from __future__ import annotations
 
 import torch
 
-VOLUME_LAYOUT = torch.channels_last_3d
-"""Volumes are built channels-last: the 3D convolutions run fastest in oneDNN's native layout."""
+INFERENCE_LAYOUT = torch.channels_last_3d
+"""Volumes for inference are built channels-last, where oneDNN's 3D convolutions run fastest
+(training keeps the default layout, see :func:`sdgdepth_cli.model.layers.inference_layout`)."""
 
 
 def group_correlation(left: torch.Tensor, right: torch.Tensor, groups: int) -> torch.Tensor:
@@ -22,7 +23,8 @@ def group_correlation(left: torch.Tensor, right: torch.Tensor, groups: int) -> t
 
 
 def full_range_volumes(left_gwc: torch.Tensor, right_gwc: torch.Tensor, left_cat: torch.Tensor,
-                       right_cat: torch.Tensor, context: torch.Tensor, max_disparity: int, groups: int) -> torch.Tensor:
+                       right_cat: torch.Tensor, context: torch.Tensor, max_disparity: int, groups: int,
+                       memory_format: torch.memory_format = INFERENCE_LAYOUT) -> torch.Tensor:
     """Correlation, concatenation and context volume over disparities ``0 .. max_disparity - 1``.
 
     Features ``(B, C, h, w)``; ``context`` ``(B, Cx, h, w)`` is repeated at every disparity. Returns
@@ -31,7 +33,7 @@ def full_range_volumes(left_gwc: torch.Tensor, right_gwc: torch.Tensor, left_cat
     """
     b, _, h, w = left_gwc.shape
     c = left_cat.shape[1]
-    volume = left_gwc.new_zeros(b, groups + 2 * c + context.shape[1], max_disparity, h, w).contiguous(memory_format=VOLUME_LAYOUT)
+    volume = left_gwc.new_zeros(b, groups + 2 * c + context.shape[1], max_disparity, h, w).contiguous(memory_format=memory_format)
     for d in range(max_disparity):
         volume[:, :groups, d, :, d:] = group_correlation(left_gwc[..., d:], right_gwc[..., : w - d], groups)
         volume[:, groups : groups + c, d, :, d:] = left_cat[..., d:]
@@ -53,7 +55,8 @@ def shift_right_features(right: torch.Tensor, disparity: torch.Tensor) -> torch.
 
 
 def sampled_volume(left_gwc: torch.Tensor, right_gwc: torch.Tensor, left_cat: torch.Tensor,
-                   right_cat: torch.Tensor, context: torch.Tensor, samples: torch.Tensor, groups: int) -> torch.Tensor:
+                   right_cat: torch.Tensor, context: torch.Tensor, samples: torch.Tensor, groups: int,
+                   memory_format: torch.memory_format = INFERENCE_LAYOUT) -> torch.Tensor:
     """Correlation, concatenation, the sample values and the context, over per-pixel samples.
 
     ``samples``: whole-pixel disparities ``(B, S, h, w)``. Returns
@@ -62,7 +65,7 @@ def sampled_volume(left_gwc: torch.Tensor, right_gwc: torch.Tensor, left_cat: to
     """
     b, s, h, w = samples.shape
     c = left_cat.shape[1]
-    volume = left_gwc.new_empty(b, groups + 2 * c + 1 + context.shape[1], s, h, w).contiguous(memory_format=VOLUME_LAYOUT)
+    volume = left_gwc.new_empty(b, groups + 2 * c + 1 + context.shape[1], s, h, w).contiguous(memory_format=memory_format)
     for k in range(s):
         disparity = samples[:, k]
         volume[:, :groups, k] = group_correlation(left_gwc, shift_right_features(right_gwc, disparity), groups)

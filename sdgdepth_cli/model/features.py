@@ -15,7 +15,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from sdgdepth_cli.model.config import ModelConfig
-from sdgdepth_cli.model.layers import FEATURE_LAYOUT, ResidualBlock, conv_bn, conv_bn_relu
+from sdgdepth_cli.model.layers import FEATURE_LAYOUT, ResidualBlock, conv_bn, conv_bn_relu, inference_layout
 
 
 class PyramidPooling(nn.Module):
@@ -91,7 +91,7 @@ class FeaturePyramid(nn.Module):
         )
 
     def forward(self, x: torch.Tensor) -> PyramidFeatures:
-        x = self.stem(x.contiguous(memory_format=FEATURE_LAYOUT))
+        x = self.stem(inference_layout(x, self.training, FEATURE_LAYOUT))
         skips = []
         for level in self.encoder:
             x = level(x)

@@ -10,8 +10,14 @@ from torch import nn
 
 
 FEATURE_LAYOUT = torch.channels_last
-"""2D encoders run channels-last inside (oneDNN's native layout, ~15 % faster on the CPU) and hand
-contiguous maps to the rest of the network."""
+"""In inference, 2D encoders run channels-last inside (oneDNN's native layout, ~15 % faster on the
+CPU) and hand contiguous maps to the rest of the network."""
+
+
+def inference_layout(x: torch.Tensor, training: bool, memory_format: torch.memory_format) -> torch.Tensor:
+    """``x`` in ``memory_format`` for inference; unchanged in training, where the default layout's
+    batch-norm statistics reproduce the published network's training numerics (its fixture)."""
+    return x if training else x.contiguous(memory_format=memory_format)
 
 
 def _fast_cpu_path(x: torch.Tensor) -> bool:

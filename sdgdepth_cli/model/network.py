@@ -24,7 +24,7 @@ from sdgdepth_cli.model.aggregation import (
 )
 from sdgdepth_cli.model.config import ModelConfig
 from sdgdepth_cli.model.conversion import DisparityDepthConversion, depth_from_disparity
-from sdgdepth_cli.model.cost_volume import full_range_volumes, sampled_volume
+from sdgdepth_cli.model.cost_volume import INFERENCE_LAYOUT, full_range_volumes, sampled_volume
 from sdgdepth_cli.model.features import FeaturePyramid, PyramidFeatures
 from sdgdepth_cli.model.modulation import confidence_weights, raw_hint_weights, subsample_hint
 from sdgdepth_cli.model.propagation import DeformablePropagation
@@ -127,6 +127,7 @@ class SDGDepthNet(nn.Module):
                 focal_baseline: torch.Tensor) -> dict[str, torch.Tensor | list[torch.Tensor]]:
         cfg = self.config
         height, width = left.shape[-2:]
+        layout = torch.contiguous_format if self.training else INFERENCE_LAYOUT
         feat_l, feat_r = self._stereo_features(left, right)
 
         # Deformable propagation; the raw hints are written over the propagated map.
@@ -144,7 +145,7 @@ class SDGDepthNet(nn.Module):
             factor = 2 ** (level + 1)
             d = cfg.max_disparity // factor
             volume = full_range_volumes(feat_l.gwc[level], feat_r.gwc[level], feat_l.concat[level],
-                                        feat_r.concat[level], hint_feat[level], d, cfg.num_groups)
+                                        feat_r.concat[level], hint_feat[level], d, cfg.num_groups, layout)
             candidates = torch.arange(d, device=left.device, dtype=volume.dtype).view(1, d, 1, 1)
             costs.append(stem(self._modulate(volume, candidates, factor, hint, propagated, cg_confidence)))
         fused = self.coarse_fusion(*costs)
@@ -163,7 +164,7 @@ class SDGDepthNet(nn.Module):
             samples = stage.sample_disparities(mean.detach(), std, size, count, cfg.max_disparity // factor - 1)
             groups = cfg.num_groups if level else cfg.num_groups // 2
             volume = sampled_volume(feat_l.gwc[level], feat_r.gwc[level], feat_l.concat[level],
-                                    feat_r.concat[level], hint_feat[level], samples, groups)
+                                    feat_r.concat[level], hint_feat[level], samples, groups, layout)
             result = stage(self._modulate(volume, samples, factor, hint, propagated, cg_confidence), samples)
             result["factor"] = factor
             stages.append(result)
