@@ -1,0 +1,324 @@
+"""Scene description (primitives as arrays) and random driving-like scenes from a generator.
+
+A scene is a textured ground plane with a straight road, boxes (cars, vans, buildings, walls)
+yawed about the vertical axis, vertical cylinders (poles) and sky (everything a ray misses).
+Coordinates are the world = rectified camera 0 frame of :mod:`sdgdepth_cli.synth.rig`: x right,
+y down, z forward, metres; the ground is the plane ``y = ground_y``.
+
+Primitive ids index the per-primitive material arrays: 0 = ground, ``1..B`` = boxes,
+``B+1..B+C`` = cylinders.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from sdgdepth_cli.synth.rig import CAMERA_HEIGHT_M
+
+
+class Kind:
+    """Texture kinds (values of :attr:`Materials.kind`)."""
+
+    GROUND, FACADE, BRICK, CONCRETE, PAINT, GLASS, METAL = range(7)
+
+
+@dataclass(frozen=True)
+class Materials:
+    """Per-primitive surface parameters, each indexed by primitive id.
+
+    ``colour_a``/``colour_b`` (P, 3): linear RGB in [0, 1], base and secondary colour (mortar,
+    windows, ...); ``contrast`` (P,): noise amplitude (near 0 = weakly textured); ``scale`` (P,):
+    size of the pattern's cell in metres (floor height, brick length, noise cell);
+    ``seed`` (P,): decorrelates the noise of different primitives.
+    """
+
+    kind: np.ndarray
+    colour_a: np.ndarray
+    colour_b: np.ndarray
+    contrast: np.ndarray
+    scale: np.ndarray
+    seed: np.ndarray
+
+
+@dataclass(frozen=True)
+class Road:
+    """A straight road on the ground: frame ``origin + s * forward + l * right`` (metres).
+
+    Lane boundaries lie at ``l = k * lane_width`` for ``-lanes_left <= k <= lanes_right``; the
+    camera (world origin) drives in the lane ``0 <= l < lane_width``.
+    """
+
+    yaw: float
+    origin: np.ndarray  # (3,) world point at s = 0, l = 0 on the ground
+    lane_width: float
+    lanes_left: int
+    lanes_right: int
+    sidewalk_width: float
+
+    @property
+    def forward(self) -> np.ndarray:
+        return np.array([np.sin(self.yaw), 0.0, np.cos(self.yaw)])
+
+    @property
+    def right(self) -> np.ndarray:
+        return np.array([np.cos(self.yaw), 0.0, -np.sin(self.yaw)])
+
+    @property
+    def left_edge(self) -> float:
+        return -self.lanes_left * self.lane_width
+
+    @property
+    def right_edge(self) -> float:
+        return self.lanes_right * self.lane_width
+
+    def to_world(self, s: float, l: float) -> np.ndarray:
+        """World ground point (3,) at road coordinates (s, l)."""
+        return self.origin + s * self.forward + l * self.right
+
+    def to_road(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Road coordinates (s, l) of world points ``(..., 3)``."""
+        rel = points - self.origin.astype(points.dtype)
+        f, r = self.forward.astype(points.dtype), self.right.astype(points.dtype)
+        return rel @ f, rel @ r
+
+
+@dataclass(frozen=True)
+class Scene:
+    """All primitives of one frame plus lighting; see the module docstring for frames and ids."""
+
+    ground_y: float
+    road: Road
+    box_centre: np.ndarray  # (B, 3)
+    box_half: np.ndarray  # (B, 3) half extents along the box's own axes
+    box_yaw: np.ndarray  # (B,) radians about y, see raycast.to_box_frame
+    cyl_centre_xz: np.ndarray  # (C, 2)
+    cyl_radius: np.ndarray  # (C,)
+    cyl_y_top: np.ndarray  # (C,) smaller y = higher
+    cyl_y_bottom: np.ndarray  # (C,)
+    materials: Materials
+    sun: np.ndarray  # (3,) unit vector towards the sun
+    sky_zenith: np.ndarray  # (3,) linear RGB
+    sky_horizon: np.ndarray  # (3,)
+    haze_m: float  # distance over which colours fade 63 % towards the horizon colour
+    exposure: float
+    labels: list[str] = field(default_factory=list)  # one per primitive, for inspection
+
+    GROUND = 0
+
+    @property
+    def n_boxes(self) -> int:
+        return len(self.box_yaw)
+
+    @property
+    def n_cylinders(self) -> int:
+        return len(self.cyl_radius)
+
+    def box_id(self, b: int) -> int:
+        return 1 + b
+
+    def cylinder_id(self, c: int) -> int:
+        return 1 + self.n_boxes + c
+
+    def box_corners(self, b: int) -> np.ndarray:
+        """The 8 world corners (8, 3) of box ``b``."""
+        signs = np.array([[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)], float)
+        local = signs * self.box_half[b]
+        c, s = np.cos(self.box_yaw[b]), np.sin(self.box_yaw[b])
+        rot = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+        return self.box_centre[b] + local @ rot.T
+
+    def cylinder_corners(self, c: int) -> np.ndarray:
+        """The 8 world corners (8, 3) of the axis-aligned box around cylinder ``c``."""
+        (x, z), r = self.cyl_centre_xz[c], self.cyl_radius[c]
+        ys = (self.cyl_y_top[c], self.cyl_y_bottom[c])
+        return np.array([[x + i * r, y, z + k * r] for i in (-1, 1) for y in ys for k in (-1, 1)])
+
+
+# --- random scenes ---------------------------------------------------------------------------
+
+_PLASTER = np.array([[0.55, 0.50, 0.42], [0.60, 0.58, 0.55], [0.45, 0.40, 0.36], [0.62, 0.52, 0.40],
+                     [0.40, 0.42, 0.44], [0.55, 0.35, 0.28]])
+_BRICK = np.array([[0.42, 0.18, 0.12], [0.50, 0.28, 0.18], [0.35, 0.22, 0.18], [0.55, 0.45, 0.35]])
+_PAINT = np.array([[0.80, 0.80, 0.80], [0.05, 0.05, 0.06], [0.45, 0.46, 0.48], [0.50, 0.05, 0.04],
+                   [0.06, 0.12, 0.40], [0.20, 0.22, 0.25], [0.60, 0.55, 0.40], [0.10, 0.28, 0.12]])
+
+
+class _Builder:
+    """Accumulates primitives and their materials while a scene is sampled."""
+
+    def __init__(self, rng: np.random.Generator, road: Road, ground_y: float) -> None:
+        self.rng, self.road, self.ground_y = rng, road, ground_y
+        self.boxes: list[tuple[np.ndarray, np.ndarray, float]] = []
+        self.cylinders: list[tuple[np.ndarray, float, float]] = []
+        self.box_mats: list[tuple] = []
+        self.cyl_mats: list[tuple] = []
+        self.box_labels: list[str] = []
+        self.cyl_labels: list[str] = []
+
+    def box(self, s: float, l: float, length: float, width: float, height: float, lift: float,
+            yaw_jitter: float, material: tuple, label: str) -> None:
+        """A box standing ``lift`` m above the ground, centred on road point (s, l)."""
+        foot = self.road.to_world(s, l)
+        centre = np.array([foot[0], self.ground_y - lift - height / 2, foot[2]])
+        half = np.array([width / 2, height / 2, length / 2])
+        self.boxes.append((centre, half, self.road.yaw + yaw_jitter))
+        self.box_mats.append(material)
+        self.box_labels.append(label)
+
+    def pole(self, s: float, l: float, radius: float, height: float, material: tuple) -> None:
+        foot = self.road.to_world(s, l)
+        self.cylinders.append((np.array([foot[0], foot[2]]), radius, height))
+        self.cyl_mats.append(material)
+        self.cyl_labels.append("pole")
+
+
+def _material(kind: int, a, b, contrast: float, scale: float, seed: int) -> tuple:
+    return (kind, np.asarray(a, float), np.asarray(b, float), contrast, scale, seed)
+
+
+def _jitter(rng: np.random.Generator, colour: np.ndarray, amount: float = 0.06) -> np.ndarray:
+    return np.clip(colour * (1 + rng.uniform(-amount, amount, 3)), 0.0, 1.0)
+
+
+def _side_of_street(builder: _Builder, side: int) -> None:
+    """Buildings, walls and gaps along one side (``side`` = -1 left, +1 right), s in -40..160 m."""
+    rng, road = builder.rng, builder.road
+    edge = road.right_edge if side > 0 else road.left_edge
+    front = edge + side * (road.sidewalk_width + rng.uniform(0.0, 5.0))
+    open_side = rng.random() < 0.15  # fields: long views of ground and sky
+    s = rng.uniform(-45.0, -30.0)
+    while s < 160.0:
+        length = rng.uniform(8.0, 30.0)
+        gap = rng.uniform(0.0, 14.0) if rng.random() < 0.6 else 0.0
+        setback = rng.uniform(0.0, 3.0)
+        if not open_side:
+            depth = rng.uniform(8.0, 20.0)
+            height = rng.uniform(4.0, 24.0)
+            seed = int(rng.integers(1 << 20))
+            if rng.random() < 0.35:
+                mat = _material(Kind.BRICK, _jitter(rng, _BRICK[rng.integers(len(_BRICK))]),
+                                [0.62, 0.60, 0.56], rng.uniform(0.15, 0.35), rng.uniform(0.22, 0.3), seed)
+            else:
+                weak = rng.random() < 0.3  # weakly textured plaster: hard for stereo
+                mat = _material(Kind.FACADE, _jitter(rng, _PLASTER[rng.integers(len(_PLASTER))]),
+                                _jitter(rng, np.array([0.06, 0.08, 0.11]), 0.3),
+                                rng.uniform(0.01, 0.04) if weak else rng.uniform(0.08, 0.25),
+                                rng.uniform(2.8, 3.6), seed)
+            l_centre = front + side * (setback + depth / 2)
+            builder.box(s + length / 2, l_centre, length, depth, height, 0.0, rng.normal(0, 0.02),
+                        mat, "building")
+        if gap > 2.0 and rng.random() < 0.5:  # a wall or fence in the gap
+            weak = rng.random() < 0.4
+            grey = rng.uniform(0.3, 0.6)
+            mat = _material(Kind.CONCRETE, _jitter(rng, np.array([grey, grey * 0.98, grey * 0.93])),
+                            [0.2, 0.2, 0.2], rng.uniform(0.005, 0.02) if weak else rng.uniform(0.1, 0.3),
+                            rng.uniform(1.5, 3.0), int(rng.integers(1 << 20)))
+            builder.box(s + length + gap / 2, front + side * 0.3, gap, 0.3, rng.uniform(1.0, 2.6),
+                        0.0, 0.0, mat, "wall")
+        s += length + gap
+    # poles along the kerb
+    s = rng.uniform(-40.0, -20.0)
+    while s < 120.0:
+        s += rng.uniform(10.0, 30.0)
+        grey = rng.uniform(0.25, 0.55)
+        mat = _material(Kind.METAL, [grey, grey, grey * 1.05], [0.1, 0.1, 0.1], 0.25, 0.5,
+                        int(rng.integers(1 << 20)))
+        builder.pole(s, edge + side * rng.uniform(0.2, 0.35), rng.uniform(0.06, 0.2),
+                     rng.uniform(3.0, 9.0), mat)
+
+
+def _car(builder: _Builder, s: float, l: float) -> None:
+    """A car (body + cabin) or, sometimes, a van/truck, centred on road point (s, l)."""
+    rng = builder.rng
+    paint = _jitter(rng, _PAINT[rng.integers(len(_PAINT))], 0.1)
+    seed = int(rng.integers(1 << 20))
+    body = _material(Kind.PAINT, paint, paint * 0.5, rng.uniform(0.01, 0.05), 1.0, seed)
+    glass = _material(Kind.GLASS, [0.04, 0.05, 0.06], paint, 0.15, 0.6, seed + 1)
+    yaw = rng.normal(0.0, 0.03)
+    if rng.random() < 0.15:
+        length, width, height = rng.uniform(5.5, 9.0), rng.uniform(2.0, 2.5), rng.uniform(2.4, 3.3)
+        builder.box(s, l, length, width, height, 0.3, yaw, body, "van")
+        return
+    length, width = rng.uniform(3.8, 4.9), rng.uniform(1.6, 1.9)
+    body_h, cabin_h = rng.uniform(0.6, 0.8), rng.uniform(0.45, 0.6)
+    builder.box(s, l, length, width, body_h, 0.25, yaw, body, "car")
+    cabin_len = length * rng.uniform(0.45, 0.6)
+    builder.box(s - length * 0.05, l, cabin_len, width * 0.92, cabin_h, 0.25 + body_h, yaw, glass,
+                "car cabin")
+
+
+def _traffic(builder: _Builder) -> None:
+    """Cars in every lane and parked along the right kerb; the own car's place stays free."""
+    rng, road = builder.rng, builder.road
+    for lane in range(-road.lanes_left, road.lanes_right):
+        l = (lane + 0.5) * road.lane_width
+        own = lane * road.lane_width <= 0.0 < (lane + 1) * road.lane_width
+        s = rng.uniform(-40.0, -10.0)
+        while s < 90.0:
+            s += rng.uniform(7.0, 35.0)
+            if own and -8.0 < s < 6.0:
+                continue
+            _car(builder, s, l + rng.normal(0.0, 0.2))
+    if road.sidewalk_width < 3.0:
+        return
+    s = rng.uniform(-30.0, 0.0)
+    while s < 80.0:  # parked cars on a wide pavement, clear of the poles at the kerb
+        s += rng.uniform(5.5, 20.0)
+        if rng.random() < 0.5:
+            _car(builder, s, road.right_edge + 1.6)
+
+
+def sample_scene(rng: np.random.Generator, ground_y: float = CAMERA_HEIGHT_M) -> Scene:
+    """A random street scene; everything it draws comes from ``rng`` (so a seed fixes it)."""
+    lane_width = rng.uniform(3.0, 3.7)
+    lanes_right = int(rng.integers(1, 3))
+    lanes_left = int(rng.integers(0, 3))
+    own_lane = int(rng.integers(0, lanes_right))
+    yaw = rng.uniform(-0.12, 0.12)
+    right = np.array([np.cos(yaw), 0.0, -np.sin(yaw)])
+    # Road coordinate l = 0 is the left boundary of the camera's own lane; the camera (world
+    # origin) sits inside that lane, lanes to its left are other or oncoming lanes.
+    origin = np.array([0.0, ground_y, 0.0]) - rng.uniform(0.35, 0.65) * lane_width * right
+    road = Road(yaw, origin, lane_width, lanes_left + own_lane, lanes_right - own_lane,
+                rng.uniform(2.0, 4.5))
+    builder = _Builder(rng, road, ground_y)
+    _side_of_street(builder, -1)
+    _side_of_street(builder, +1)
+    _traffic(builder)
+
+    ground = _material(Kind.GROUND, _jitter(rng, np.array([0.16, 0.16, 0.17])),
+                       _jitter(rng, np.array([0.30, 0.34, 0.18]), 0.2), rng.uniform(0.15, 0.35),
+                       rng.uniform(0.5, 1.0), int(rng.integers(1 << 20)))
+    mats = [ground] + builder.box_mats + builder.cyl_mats
+    materials = Materials(
+        kind=np.array([m[0] for m in mats], np.int32),
+        colour_a=np.array([m[1] for m in mats], np.float32),
+        colour_b=np.array([m[2] for m in mats], np.float32),
+        contrast=np.array([m[3] for m in mats], np.float32),
+        scale=np.array([m[4] for m in mats], np.float32),
+        seed=np.array([m[5] for m in mats], np.int64),
+    )
+    elevation, azimuth = rng.uniform(0.35, 1.1), rng.uniform(-np.pi, np.pi)
+    sun = np.array([np.cos(elevation) * np.sin(azimuth), -np.sin(elevation),
+                    np.cos(elevation) * np.cos(azimuth)])
+    boxes, cyls = builder.boxes, builder.cylinders
+    return Scene(
+        ground_y=ground_y,
+        road=road,
+        box_centre=np.array([b[0] for b in boxes], float).reshape(-1, 3),
+        box_half=np.array([b[1] for b in boxes], float).reshape(-1, 3),
+        box_yaw=np.array([b[2] for b in boxes], float),
+        cyl_centre_xz=np.array([c[0] for c in cyls], float).reshape(-1, 2),
+        cyl_radius=np.array([c[1] for c in cyls], float),
+        cyl_y_top=np.array([ground_y - c[2] for c in cyls], float),
+        cyl_y_bottom=np.full(len(cyls), ground_y),
+        materials=materials,
+        sun=sun,
+        sky_zenith=_jitter(rng, np.array([0.25, 0.42, 0.75]), 0.15),
+        sky_horizon=_jitter(rng, np.array([0.75, 0.80, 0.85]), 0.08),
+        haze_m=rng.uniform(250.0, 700.0),
+        exposure=rng.uniform(0.85, 1.15),
+        labels=["ground"] + builder.box_labels + builder.cyl_labels,
+    )
