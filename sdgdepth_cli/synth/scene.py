@@ -79,9 +79,10 @@ class Road:
 
     def to_road(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Road coordinates (s, l) of world points ``(..., 3)``."""
-        rel = points - self.origin.astype(points.dtype)
-        f, r = self.forward.astype(points.dtype), self.right.astype(points.dtype)
-        return rel @ f, rel @ r
+        x = points[..., 0] - points.dtype.type(self.origin[0])
+        z = points[..., 2] - points.dtype.type(self.origin[2])
+        c, s = points.dtype.type(np.cos(self.yaw)), points.dtype.type(np.sin(self.yaw))
+        return x * s + z * c, x * c - z * s
 
 
 @dataclass(frozen=True)

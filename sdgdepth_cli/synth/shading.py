@@ -57,7 +57,8 @@ def surface(scene: Scene, prim: np.ndarray, points: np.ndarray) -> tuple[np.ndar
 
 def light(scene: Scene, albedo: np.ndarray, normal: np.ndarray) -> np.ndarray:
     """Lambertian sun plus sky ambient (brighter on up-facing surfaces): linear RGB (n, 3)."""
-    sun = np.clip(normal @ scene.sun.astype(np.float32), 0.0, None)
+    sx, sy, sz = (np.float32(c) for c in scene.sun)
+    sun = np.maximum(normal[:, 0] * sx + normal[:, 1] * sy + normal[:, 2] * sz, np.float32(0))
     ambient = 0.3 + 0.15 * np.clip(-normal[:, 1], 0.0, 1.0)
     return albedo * (ambient + 0.85 * sun)[:, None]
 

@@ -41,23 +41,25 @@ def _remap(table: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
     return out.reshape(-1)[:n]
 
 
-def _offset(seed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per-pixel lattice offsets (float32) from integer seeds, so primitives get unrelated noise."""
-    mixed = (seed.astype(np.int64) * 7919) % 62951
-    return (mixed % 251).astype(np.float32) + 0.37, (mixed // 251).astype(np.float32) + 0.61
+def _offset(seed: np.ndarray) -> np.ndarray:
+    """Lattice offset (..., 2) float32 per integer seed, so primitives get unrelated noise."""
+    mixed = (np.asarray(seed, np.int64) * 7919) % 62951
+    return np.stack([(mixed % 251) + 0.37, (mixed // 251) + 0.61], axis=-1).astype(np.float32)
 
 
-def fbm(u: np.ndarray, v: np.ndarray, cell: np.ndarray | float, seed: np.ndarray,
+def fbm(u: np.ndarray, v: np.ndarray, cell: np.ndarray | float, seed: np.ndarray | int,
         footprint: np.ndarray, octaves: int = 4) -> np.ndarray:
     """Fractal value noise in [0, 1] (mean 0.5) at surface coordinates ``u, v`` (n,) metres.
 
     ``cell`` is the largest noise cell in metres; each octave halves it and weighs half as much.
-    Octaves whose cell is below ~1.5 pixels' ``footprint`` fade to their mean.
+    Octaves whose cell is below ~1.5 pixels' ``footprint`` fade to their mean. ``seed``: one
+    integer, or one per sample.
     """
     total = np.zeros(u.shape, np.float32)
     weight_sum = 0.0
     freq = np.float32(1.0) / np.asarray(cell, np.float32)
-    du, dv = _offset(seed)
+    offset = _offset(seed)
+    du, dv = offset[..., 0], offset[..., 1]
     weight = 1.0
     for k in range(octaves):
         fade = np.clip(2.0 - 1.5 * footprint * freq, 0.0, 1.0).astype(np.float32)
@@ -75,9 +77,9 @@ def fbm(u: np.ndarray, v: np.ndarray, cell: np.ndarray | float, seed: np.ndarray
 
 def _cell_random(i: np.ndarray, j: np.ndarray, seed: np.ndarray) -> np.ndarray:
     """One random value in [0, 1) per integer cell (i, j) (n,), e.g. per brick or per window."""
-    du, dv = _offset(seed + 17)
-    ii = (i + du.astype(np.int64)) % _LATTICE
-    jj = (j + dv.astype(np.int64)) % _LATTICE
+    offset = _offset(seed + 17).astype(np.int64)
+    ii = (i + offset[..., 0]) % _LATTICE
+    jj = (j + offset[..., 1]) % _LATTICE
     return _TABLE[jj, ii]
 
 
@@ -93,11 +95,12 @@ def _lines(coord: np.ndarray, period: float | np.ndarray, width: float, footprin
 
 
 def _ground(road: Road, mat: dict, s: np.ndarray, l: np.ndarray, fp: np.ndarray) -> np.ndarray:
-    """Asphalt with lane markings, a kerb, paved sidewalks and grass/dirt verges."""
+    """Asphalt with lane markings, a kerb, paved sidewalks and grass/dirt verges; ``mat`` holds
+    the ground's scalar parameters, ``s, l`` (n,) are road coordinates."""
     seed = mat["seed"]
     grain = fbm(s, l, 0.4, seed, fp, octaves=5)
     patches = fbm(s, l, 6.0, seed + 1, fp, octaves=2)
-    asphalt = mat["colour_a"] * (1.0 + mat["contrast"][:, None] * (2.0 * grain - 1.0)[:, None]
+    asphalt = mat["colour_a"] * (1.0 + mat["contrast"] * (2.0 * grain - 1.0)[:, None]
                                  + 0.25 * (patches - 0.5)[:, None])
     lane = road.lane_width
     boundary = np.round(l / lane)
@@ -116,10 +119,10 @@ def _ground(road: Road, mat: dict, s: np.ndarray, l: np.ndarray, fp: np.ndarray)
     slab = 0.5 + 0.1 * (fbm(s, l, 0.15, seed + 2, fp, 3) - 0.5)
     colour[kerb] = (0.55 + 0.1 * grain[kerb])[:, None]
     colour[walk] = (slab[walk] * tiles[walk])[:, None] * np.array([1.0, 0.98, 0.94], np.float32)
-    grass = fbm(s[verge], l[verge], 0.25, seed[verge] + 3, fp[verge], octaves=5)
-    dirt = fbm(s[verge], l[verge], 5.0, seed[verge] + 4, fp[verge], octaves=2)
+    grass = fbm(s[verge], l[verge], 0.25, seed + 3, fp[verge], octaves=5)
+    dirt = fbm(s[verge], l[verge], 5.0, seed + 4, fp[verge], octaves=2)
     mix = np.clip((dirt - 0.35) * 3.0, 0.0, 1.0)[:, None]
-    colour[verge] = (mat["colour_b"][verge] * (1 - mix) + np.array([0.35, 0.28, 0.2]) * mix) * (
+    colour[verge] = (mat["colour_b"] * (1 - mix) + np.array([0.35, 0.28, 0.2]) * mix) * (
         0.5 + grass[:, None])
     return colour
 
@@ -177,7 +180,8 @@ def albedo(scene: Scene, prim: np.ndarray, u: np.ndarray, v: np.ndarray,
     out = np.zeros((prim.size, 3), np.float32)
     for kind in np.unique(kinds):
         sel = kinds == kind
-        p = prim[sel]
+        # The ground is one primitive: its parameters broadcast as scalars (no per-pixel gather).
+        p = scene.GROUND if kind == Kind.GROUND else prim[sel]
         mat = {"seed": m.seed[p], "colour_a": m.colour_a[p], "colour_b": m.colour_b[p],
                "contrast": m.contrast[p], "scale": m.scale[p]}
         fp = footprint[sel]
