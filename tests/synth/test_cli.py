@@ -1,0 +1,63 @@
+"""``sdgdepth synth`` end to end through the CLI."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+from click.testing import CliRunner
+
+from sdgdepth_cli.cli.main import main
+
+SMALL = ["--size", "48x128"]
+
+
+def _files(root: Path) -> dict[str, bytes]:
+    return {p.relative_to(root).as_posix(): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+def test_json_summary_resume_and_prefix(tmp_path: Path) -> None:
+    runner = CliRunner()
+    first = runner.invoke(main, ["synth", str(tmp_path / "a"), "-n", "2", "--seed", "9", *SMALL, "--json"])
+    assert first.exit_code == 0, first.output
+    summary = json.loads(first.output)
+    assert summary["rendered"] == 2 and summary["skipped"] == 0 and summary["layout"] == "kitti-raw"
+    again = runner.invoke(main, ["synth", str(tmp_path / "a"), "-n", "3", "--seed", "9", *SMALL, "--json"])
+    assert json.loads(again.output)["skipped"] == 2 and json.loads(again.output)["rendered"] == 1
+    # Frames 0..1 of a 3-frame run are those of a 2-frame run: byte for byte.
+    runner.invoke(main, ["synth", str(tmp_path / "b"), "-n", "3", "--seed", "9", *SMALL])
+    assert _files(tmp_path / "a") == _files(tmp_path / "b")
+    names = sorted(_files(tmp_path / "a"))
+    assert "2011_09_26/2011_09_26_drive_0009_sync/velodyne_points/data/0000000002.bin" in names
+
+
+def test_bad_size_is_a_one_line_error(tmp_path: Path) -> None:
+    result = CliRunner().invoke(main, ["synth", str(tmp_path), "-n", "1", "--size", "375by1242"])
+    assert result.exit_code == 2
+    assert "is not HEIGHTxWIDTH" in result.output
+
+
+def test_mixing_sizes_in_one_root_is_refused(tmp_path: Path) -> None:
+    runner = CliRunner()
+    assert runner.invoke(main, ["synth", str(tmp_path), "-n", "1", *SMALL]).exit_code == 0
+    result = runner.invoke(main, ["synth", str(tmp_path), "-n", "1", "--size", "64x160"])
+    assert result.exit_code == 1
+    assert "already holds a different calibration" in result.output
+    assert "Traceback" not in result.output
+
+
+def test_unwritable_output_is_a_clean_error(tmp_path: Path) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    result = CliRunner().invoke(main, ["synth", str(blocker / "out"), "-n", "1", *SMALL])
+    assert result.exit_code != 0 and "Traceback" not in result.output
+
+
+def test_module_entry_point_generic_layout(tmp_path: Path) -> None:
+    run = subprocess.run([sys.executable, "-m", "sdgdepth_cli", "synth", str(tmp_path), "-n", "1",
+                          *SMALL, "--layout", "generic", "--json"], capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    assert json.loads(run.stdout)["rendered"] == 1
+    assert (tmp_path / "calib.json").is_file() and (tmp_path / "gt" / "0_000000.png").is_file()
