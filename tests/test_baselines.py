@@ -1,0 +1,59 @@
+"""Baselines: nearest and linear hint interpolation, SGBM stereo."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sdgdepth_cli.baselines import lidar_linear, lidar_nearest, sgbm_depth
+from sdgdepth_cli.synth.frame import render_frame
+from sdgdepth_cli.synth.rig import Rig
+
+
+def _hints_of(dense: np.ndarray, step: int = 4) -> np.ndarray:
+    hints = np.zeros_like(dense)
+    hints[::step, ::step] = dense[::step, ::step]
+    return hints
+
+
+def test_nearest_copies_the_closest_hint() -> None:
+    hints = np.zeros((5, 9), np.float32)
+    hints[2, 1], hints[2, 7] = 10.0, 30.0
+    out = lidar_nearest(hints)
+    assert out[2, 1] == 10.0 and out[2, 7] == 30.0
+    assert out[0, 0] == 10.0 and out[4, 8] == 30.0 and out[2, 3] == 10.0 and out[2, 5] == 30.0
+
+
+def test_nearest_needs_a_hint() -> None:
+    with pytest.raises(ValueError, match="no LiDAR hint"):
+        lidar_nearest(np.zeros((4, 4), np.float32))
+
+
+def test_linear_reproduces_a_plane_exactly_inside_the_hull() -> None:
+    rows, cols = np.mgrid[0:60, 0:90].astype(np.float32)
+    plane = 5.0 + 0.1 * cols + 0.3 * rows
+    rng = np.random.default_rng(0)
+    hints = np.where(rng.random(plane.shape) < 0.05, plane, 0).astype(np.float32)
+    hints[[0, 0, -1, -1], [0, -1, 0, -1]] = plane[[0, 0, -1, -1], [0, -1, 0, -1]]  # hull = image
+    out = lidar_linear(hints)
+    assert np.allclose(out, plane, atol=1e-3)
+    assert np.abs(lidar_nearest(hints) - plane).max() > 0.5  # nearest is visibly worse
+
+
+def test_linear_keeps_hints_and_fills_outside_the_hull() -> None:
+    hints = np.zeros((20, 20), np.float32)
+    hints[5, 5], hints[5, 15], hints[15, 10] = 10.0, 20.0, 30.0
+    out = lidar_linear(hints)
+    assert out[5, 5] == 10.0 and out[5, 15] == 20.0 and out[15, 10] == 30.0
+    assert out[0, 0] == 10.0 and np.all(out > 0)
+    assert 10.0 < out[8, 10] < 30.0
+
+
+def test_sgbm_recovers_depth_of_a_rendered_frame() -> None:
+    rig = Rig(width=620, height=188)
+    frame = render_frame(1000, 0, rig)
+    depth = sgbm_depth(frame.left, frame.right, rig.fx * rig.baseline, max_disparity=96)
+    gt = frame.depth_left
+    both = (depth > 0) & (gt > 0) & (gt < 40)
+    assert both.mean() > 0.3
+    assert np.median(np.abs(depth[both] - gt[both]) / gt[both]) < 0.05
