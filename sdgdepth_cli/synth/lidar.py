@@ -118,14 +118,16 @@ def scan(scene: Scene, rig: Rig, spec: LidarSpec, rng: np.random.Generator) -> n
 
 
 def coverage(points: np.ndarray, rig: Rig, spec: LidarSpec) -> np.ndarray:
-    """Which world points (..., 3) lie in the LiDAR's field of view: between its lowest and
-    highest beam (plus half a beam gap) and within its range limits. Boolean (...)."""
-    local = (points - rig.lidar_origin) @ rig.T_velo_to_cam[:3, :3]
-    distance = np.linalg.norm(local, axis=-1)
-    elevation = np.rad2deg(np.arcsin(np.clip(local[..., 2] / np.maximum(distance, 1e-6), -1, 1)))
-    inside = (elevation <= BEAM_ELEVATIONS_DEG.max() + 0.17) & (
-        elevation >= BEAM_ELEVATIONS_DEG.min() - 0.25)
-    return inside & (distance >= spec.min_range_m) & (distance <= spec.max_range_m)
+    """Which world points (n, 3) lie in the LiDAR's field of view: between its lowest and
+    highest beam (plus half a beam gap) and within its range limits. Boolean (n,)."""
+    rotation = rig.T_velo_to_cam[:3, :3].astype(np.float32)
+    rel = points.astype(np.float32) - rig.lidar_origin.astype(np.float32)
+    up = rel @ rotation[:, 2]  # Velodyne z (up) component
+    distance = np.sqrt(np.einsum("ij,ij->i", rel, rel))
+    top = np.sin(np.deg2rad(BEAM_ELEVATIONS_DEG.max() + 0.17))
+    bottom = np.sin(np.deg2rad(BEAM_ELEVATIONS_DEG.min() - 0.25))
+    return ((up <= top * distance) & (up >= bottom * distance)
+            & (distance >= spec.min_range_m) & (distance <= spec.max_range_m))
 
 
 def project_to_image(points: np.ndarray, P: np.ndarray, T_velo_to_cam: np.ndarray,
@@ -143,8 +145,11 @@ def project_to_image(points: np.ndarray, P: np.ndarray, T_velo_to_cam: np.ndarra
     v = np.rint(img[front, 1] / z[front]).astype(np.int64)
     z = z[front]
     inside = (u >= 0) & (u < width) & (v >= 0) & (v < height)
-    u, v, z = u[inside], v[inside], z[inside]
-    depth = np.full(height * width, np.inf)
-    np.minimum.at(depth, v * width + u, z)
-    depth[~np.isfinite(depth)] = 0.0
-    return depth.reshape(height, width).astype(np.float32)
+    flat, z = v[inside] * width + u[inside], z[inside]
+    order = np.lexsort((z, flat))  # by pixel, nearest first
+    flat, z = flat[order], z[order]
+    first = np.ones(flat.shape, bool)
+    first[1:] = flat[1:] != flat[:-1]
+    depth = np.zeros(height * width, np.float32)
+    depth[flat[first]] = z[first]
+    return depth.reshape(height, width)

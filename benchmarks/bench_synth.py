@@ -1,0 +1,82 @@
+"""Generation speed of ``sdgdepth synth``: seconds per 375x1242 frame, split by stage.
+
+Run: ``python benchmarks/bench_synth.py [--frames 10] [--size 375x1242]``. Renders frames
+0..N-1 of seed 0 in one process (single-threaded numpy/OpenCV) and writes each in the
+kitti-raw and kitti-completion layouts to a temporary folder; prints the mean time per stage.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from sdgdepth_cli.synth.camera import Photometry, render_view  # noqa: E402
+from sdgdepth_cli.synth.frame import SynthFrame, frame_rng, semidense  # noqa: E402
+from sdgdepth_cli.synth.lidar import LidarSpec, scan  # noqa: E402
+from sdgdepth_cli.synth.rig import Rig  # noqa: E402
+from sdgdepth_cli.synth.scene import sample_scene  # noqa: E402
+from sdgdepth_cli.synth.writers import write_calibration, write_frame  # noqa: E402
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--frames", type=int, default=10)
+    parser.add_argument("--size", default="375x1242")
+    args = parser.parse_args()
+    height, width = (int(v) for v in args.size.lower().split("x"))
+    cv2.setNumThreads(1)
+    rig, spec = Rig(width=width, height=height), LidarSpec()
+    stages = {"scene": [], "left view": [], "right view": [], "lidar": [], "semi-dense gt": [],
+              "write kitti-raw": [], "write kitti-completion": []}
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp)
+        for layout in ("kitti-raw", "kitti-completion"):
+            write_calibration(root, layout, rig)
+        for index in range(args.frames + 1):  # frame 0 warms caches up and is not counted
+            times = []
+            clock = time.perf_counter()
+
+            def lap() -> None:
+                nonlocal clock
+                now = time.perf_counter()
+                times.append(now - clock)
+                clock = now
+
+            rng = frame_rng(0, index)
+            scene = sample_scene(rng)
+            pl, pr = Photometry.sample(rng), Photometry.sample(rng)
+            lap()
+            left = render_view(scene, rig, 2, pl, rng)
+            lap()
+            right = render_view(scene, rig, 3, pr, rng)
+            lap()
+            points = scan(scene, rig, spec, rng)
+            lap()
+            frame = SynthFrame(0, index, scene, left.image, right.image, left.depth, right.depth,
+                               semidense(left, rig, spec, rng), semidense(right, rig, spec, rng), points)
+            lap()
+            write_frame(root, "kitti-raw", frame, rig)
+            lap()
+            write_frame(root, "kitti-completion", frame, rig)
+            lap()
+            if index > 0:
+                for name, seconds in zip(stages, times):
+                    stages[name].append(seconds)
+    print(f"{args.frames} frames of {height}x{width}, one thread:")
+    for name, values in stages.items():
+        print(f"  {name:24s} {np.mean(values) * 1000:7.1f} ms")
+    render = sum(np.mean(stages[n]) for n in ("scene", "left view", "right view", "lidar", "semi-dense gt"))
+    print(f"  {'render (all but writing)':24s} {render * 1000:7.1f} ms")
+    print(f"  {'+ write kitti-raw':24s} {(render + np.mean(stages['write kitti-raw'])) * 1000:7.1f} ms")
+
+
+if __name__ == "__main__":
+    main()
