@@ -1,0 +1,103 @@
+"""Baselines the network must beat, on the held-out synthetic set, with ``sdgdepth score``'s metrics.
+
+Held-out set: frames ``0..N-1`` of seed ``HELDOUT_SEED`` (1000); training sets use seeds below
+1000, so no held-out scene is ever trained on. The frames are written by ``sdgdepth synth`` in
+the kitti-completion layout (split ``val``) and read back from it: the sparse LiDAR hints are
+``proj_depth/velodyne_raw/image_02`` (the raw projection, with KITTI's LiDAR-camera occlusion
+artefacts), the ground truth is the semi-dense ``proj_depth/groundtruth/image_02``.
+
+Methods (``sdgdepth_cli.baselines``): LiDAR-only nearest-hint and Delaunay-linear
+interpolation, and OpenCV SGBM stereo without LiDAR. Scored with the KITTI devkit's semantics
+(holes in a prediction are filled the devkit's way), overall and for 0-20 m and 20-100 m::
+
+    python benchmarks/bench_baselines.py                       # 20 frames, 375x1242
+    python benchmarks/bench_baselines.py --frames 50 --root /tmp/heldout --json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import cv2
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from rich.console import Console  # noqa: E402
+from rich.table import Table  # noqa: E402
+
+from sdgdepth_cli.baselines import lidar_linear, lidar_nearest, sgbm_depth  # noqa: E402
+from sdgdepth_cli.io.images import read_rgb  # noqa: E402
+from sdgdepth_cli.io.maps import read_map  # noqa: E402
+from sdgdepth_cli.metrics import METRIC_BY_KEY, DepthRange, score_arrays  # noqa: E402
+from sdgdepth_cli.synth.generate import generate  # noqa: E402
+from sdgdepth_cli.synth.rig import Rig  # noqa: E402
+from sdgdepth_cli.synth.writers import frame_outputs  # noqa: E402
+
+HELDOUT_SEED = 1000  # training uses seeds < 1000
+RANGES = (DepthRange(0, 20), DepthRange(20, 100))
+SHOWN = ("mae", "rmse", "imae", "irmse", "abs_rel", "delta1", "epe", "d1")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--frames", type=int, default=20, help="held-out frames (default 20)")
+    parser.add_argument("--size", default="375x1242", help="HEIGHTxWIDTH (default 375x1242)")
+    parser.add_argument("--root", type=Path, default=Path("/tmp/sdgdepth_heldout"),
+                        help="where the held-out set is (re)generated; reused when complete")
+    parser.add_argument("--json", action="store_true", help="print the results as JSON")
+    args = parser.parse_args()
+    height, width = (int(v) for v in args.size.lower().split("x"))
+    rig = Rig(width=width, height=height)
+    cv2.setNumThreads(1)
+    generate(args.root, args.frames, HELDOUT_SEED, rig, "kitti-completion", split="val")
+    focal_baseline = rig.fx * rig.baseline
+
+    methods = {
+        "LiDAR nearest": lambda left, right, hints: lidar_nearest(hints),
+        "LiDAR linear": lambda left, right, hints: lidar_linear(hints),
+        "SGBM stereo": lambda left, right, hints: sgbm_depth(left, right, focal_baseline),
+    }
+    predictions = {name: [] for name in methods}
+    seconds = {name: 0.0 for name in methods}
+    gts = []
+    for index in range(args.frames):
+        out = frame_outputs(args.root, "kitti-completion", HELDOUT_SEED, index, "val")
+        left, right = read_rgb(out["left"]), read_rgb(out["right"])
+        hints = read_map(out["velodyne_raw_image_02"])
+        gts.append(read_map(out["groundtruth_image_02"]))
+        for name, method in methods.items():
+            start = time.perf_counter()
+            predictions[name].append(method(left, right, hints))
+            seconds[name] += time.perf_counter() - start
+
+    results = {}
+    for name in methods:
+        score = score_arrays(zip(predictions[name], gts), ranges=RANGES, focal_baselines=focal_baseline)
+        results[name] = {"mean": score.mean, "seconds_per_frame": seconds[name] / args.frames}
+    if args.json:
+        print(json.dumps({"seed": HELDOUT_SEED, "frames": args.frames, "size": [height, width],
+                          "results": results}, indent=2))
+        return
+    table = Table(title=f"Baselines, held-out synthetic set: seed {HELDOUT_SEED}, frames 0-{args.frames - 1}, "
+                        f"{height}x{width}")
+    table.add_column("method")
+    table.add_column("range")
+    for key in SHOWN:
+        info = METRIC_BY_KEY[key]
+        table.add_column(f"{info.label} [{info.unit}]", justify="right")
+    table.add_column("s/frame", justify="right")
+    for name, result in results.items():
+        for region in ("all", *(r.name for r in RANGES)):
+            row = result["mean"][region]
+            cells = [f"{row[k]:.3f}" if k in ("abs_rel", "delta1", "epe") else f"{row[k]:.1f}" for k in SHOWN]
+            table.add_row(name, region + (" m" if region != "all" else ""), *cells,
+                          f"{result['seconds_per_frame']:.2f}" if region == "all" else "")
+    Console(width=160).print(table)
+
+
+if __name__ == "__main__":
+    main()
