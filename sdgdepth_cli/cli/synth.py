@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import re
 from pathlib import Path
 
@@ -37,9 +38,11 @@ def _parse_size(ctx: click.Context, param: click.Parameter, value: str) -> tuple
               help="kitti-completion only: the split folder the depth maps go to.")
 @click.option("--lidar-noise", type=click.FloatRange(min=0.0), default=0.02, show_default=True,
               help="LiDAR range noise, metres (1 sigma); 0 = exact ranges.")
+@click.option("--jobs", type=click.IntRange(min=1), default=None,
+              help="Worker processes rendering frames in parallel (default: all cores).")
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON summary on stdout, no progress bar.")
 def synth(out: Path, frames: int, size: tuple[int, int], seed: int, layout: str, split: str,
-          lidar_noise: float, as_json: bool) -> None:
+          lidar_noise: float, jobs: int | None, as_json: bool) -> None:
     """Render FRAMES synthetic driving scenes into OUT: left/right images ray-cast from their
     own camera centres, a 64-beam LiDAR scan (Velodyne .bin) with KITTI calibration, and exact
     ground-truth depth. Frames already complete in OUT are skipped, so a rerun resumes."""
@@ -58,7 +61,7 @@ def synth(out: Path, frames: int, size: tuple[int, int], seed: int, layout: str,
     try:
         with progress:
             task = progress.add_task("synth", total=frames)
-            summary = generate(out, frames, seed, rig, layout, split, spec,
+            summary = generate(out, frames, seed, rig, layout, split, spec, jobs=jobs or os.cpu_count() or 1,
                                on_frame=lambda index, rendered: progress.advance(task))
     except InputError as exc:
         raise click.ClickException(str(exc)) from None

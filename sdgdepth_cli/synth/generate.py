@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -15,7 +16,7 @@ from sdgdepth_cli.synth.writers import frame_outputs, write_calibration, write_f
 
 @dataclass(frozen=True)
 class SynthSummary:
-    """What a run did; ``seconds_per_frame`` counts rendered frames only."""
+    """What a run did; ``seconds_per_frame`` is wall time per rendered frame (all ``jobs``)."""
 
     out: str
     layout: str
@@ -25,6 +26,7 @@ class SynthSummary:
     frames: int
     rendered: int
     skipped: int
+    jobs: int
     seconds: float
     seconds_per_frame: float | None
 
@@ -32,29 +34,54 @@ class SynthSummary:
         return asdict(self)
 
 
+def _render_and_write(job: tuple[Path, int, int, Rig, str, str, LidarSpec | None]) -> int:
+    out, seed, index, rig, layout, split, spec = job
+    write_frame(out, layout, render_frame(seed, index, rig, spec), rig, split)
+    return index
+
+
+def _single_threaded() -> None:
+    """Worker initialiser: one OpenCV thread per process, the processes are the parallelism."""
+    import cv2
+
+    cv2.setNumThreads(1)
+
+
 def generate(out: Path, frames: int, seed: int, rig: Rig, layout: str, split: str = "train",
-             spec: LidarSpec | None = None,
+             spec: LidarSpec | None = None, jobs: int = 1,
              on_frame: Callable[[int, bool], None] | None = None) -> SynthSummary:
     """Write frames ``0..frames-1`` of ``seed``; frames whose files all exist are skipped.
 
-    ``on_frame(index, rendered)`` is called after each frame (for progress display).
+    ``jobs`` > 1 renders frames in that many processes (each frame depends only on its seed
+    and index, so the output is the same). ``on_frame(index, rendered)`` is called after each
+    frame, in completion order (for progress display).
     """
     start = time.perf_counter()
     write_calibration(out, layout, rig)
-    rendered = skipped = 0
+    pending = []
     for index in range(frames):
         if all(path.is_file() for path in frame_outputs(out, layout, seed, index, split).values()):
-            skipped += 1
-            done = False
+            if on_frame is not None:
+                on_frame(index, False)
         else:
-            write_frame(out, layout, render_frame(seed, index, rig, spec), rig, split)
-            rendered += 1
-            done = True
-        if on_frame is not None:
-            on_frame(index, done)
+            pending.append(index)
+    job_list = [(out, seed, index, rig, layout, split, spec) for index in pending]
+    if jobs > 1 and len(pending) > 1:
+        with ProcessPoolExecutor(max_workers=min(jobs, len(pending)), initializer=_single_threaded) as pool:
+            futures = [pool.submit(_render_and_write, job) for job in job_list]
+            for future in as_completed(futures):
+                index = future.result()
+                if on_frame is not None:
+                    on_frame(index, True)
+    else:
+        for job in job_list:
+            index = _render_and_write(job)
+            if on_frame is not None:
+                on_frame(index, True)
+    rendered = len(pending)
     seconds = time.perf_counter() - start
     return SynthSummary(
         out=str(out), layout=layout, seed=seed, height=rig.height, width=rig.width, frames=frames,
-        rendered=rendered, skipped=skipped, seconds=round(seconds, 3),
+        rendered=rendered, skipped=frames - rendered, jobs=jobs, seconds=round(seconds, 3),
         seconds_per_frame=round(seconds / rendered, 4) if rendered else None,
     )

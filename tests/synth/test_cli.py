@@ -20,14 +20,17 @@ def _files(root: Path) -> dict[str, bytes]:
 
 def test_json_summary_resume_and_prefix(tmp_path: Path) -> None:
     runner = CliRunner()
-    first = runner.invoke(main, ["synth", str(tmp_path / "a"), "-n", "2", "--seed", "9", *SMALL, "--json"])
+    first = runner.invoke(main, ["synth", str(tmp_path / "a"), "-n", "2", "--seed", "9", *SMALL, "--json",
+                                 "--jobs", "1"])
     assert first.exit_code == 0, first.output
     summary = json.loads(first.output)
     assert summary["rendered"] == 2 and summary["skipped"] == 0 and summary["layout"] == "kitti-raw"
-    again = runner.invoke(main, ["synth", str(tmp_path / "a"), "-n", "3", "--seed", "9", *SMALL, "--json"])
+    again = runner.invoke(main, ["synth", str(tmp_path / "a"), "-n", "3", "--seed", "9", *SMALL, "--json",
+                                 "--jobs", "1"])
     assert json.loads(again.output)["skipped"] == 2 and json.loads(again.output)["rendered"] == 1
-    # Frames 0..1 of a 3-frame run are those of a 2-frame run: byte for byte.
-    runner.invoke(main, ["synth", str(tmp_path / "b"), "-n", "3", "--seed", "9", *SMALL])
+    # Frames 0..1 of a 3-frame run are those of a 2-frame run, byte for byte, also when the
+    # frames are rendered by parallel processes.
+    runner.invoke(main, ["synth", str(tmp_path / "b"), "-n", "3", "--seed", "9", *SMALL, "--jobs", "2"])
     assert _files(tmp_path / "a") == _files(tmp_path / "b")
     names = sorted(_files(tmp_path / "a"))
     assert "2011_09_26/2011_09_26_drive_0009_sync/velodyne_points/data/0000000002.bin" in names
