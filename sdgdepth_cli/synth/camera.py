@@ -6,10 +6,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sdgdepth_cli.synth.raycast import MISS, Hits, Window, cast
+from sdgdepth_cli.synth.raycast import MISS, Hits, Window, cast, shadowed
 from sdgdepth_cli.synth.rig import Rig
 from sdgdepth_cli.synth.scene import Scene
-from sdgdepth_cli.synth.shading import haze, light, sky, surface
+from sdgdepth_cli.synth.shading import haze, light, sky, sun_facing, surface
 from sdgdepth_cli.synth.textures import albedo
 
 MAX_RENDER_M = 1000.0  # rays travel this far for colour (the ground fades into haze)
@@ -96,7 +96,10 @@ def render_view(scene: Scene, rig: Rig, camera: int, photometry: Photometry,
     u, v, normal = surface(scene, prim, pts)
     cos = np.abs(np.einsum("ij,ij->i", normal, dirs[hit])) / ray_len
     footprint = distance / np.float32(rig.fx) / np.maximum(cos, 0.05)
-    lit = light(scene, albedo(scene, prim, u, v, footprint, pts), normal)
+    sun = sun_facing(scene, normal)
+    facing = np.flatnonzero(sun > 0)
+    sun[facing[shadowed(scene, pts[facing], prim[facing], scene.sun)]] = 0.0
+    lit = light(scene, albedo(scene, prim, u, v, footprint, pts), normal, sun)
     colour[hit] = haze(scene, lit, distance)
 
     levels = np.clip(colour * np.float32(scene.exposure * (_GAMMA_LUT.size - 1)), 0, _GAMMA_LUT.size - 1)

@@ -74,15 +74,20 @@ def to_box_frame(vectors: np.ndarray, yaw: float) -> np.ndarray:
 def intersect_box(
     origin: np.ndarray, d: np.ndarray, centre: np.ndarray, half: np.ndarray, yaw: float
 ) -> np.ndarray:
-    """Slab-method ``t`` of rays ``(..., 3)`` entering a yawed box from outside; inf = miss."""
+    """Slab-method ``t`` of rays entering a yawed box from outside; inf = miss.
+
+    ``origin`` and ``d`` are ``(3,)`` or ``(..., 3)`` and broadcast against each other (one
+    origin with many directions for views, many origins with one direction for shadows).
+    """
     o = to_box_frame((origin - centre).astype(np.float32), yaw)
     local = _safe(to_box_frame(d, yaw))
-    t_near = np.full(d.shape[:-1], -np.inf, dtype=np.float32)
-    t_far = np.full(d.shape[:-1], np.inf, dtype=np.float32)
+    shape = np.broadcast_shapes(o.shape[:-1], local.shape[:-1])
+    t_near = np.full(shape, -np.inf, dtype=np.float32)
+    t_far = np.full(shape, np.inf, dtype=np.float32)
     for k in range(3):
         inv = np.float32(1.0) / local[..., k]
-        t1 = (np.float32(-half[k] - o[k])) * inv
-        t2 = (np.float32(half[k] - o[k])) * inv
+        t1 = (np.float32(-half[k]) - o[..., k]) * inv
+        t2 = (np.float32(half[k]) - o[..., k]) * inv
         np.maximum(t_near, np.minimum(t1, t2), out=t_near)
         np.minimum(t_far, np.maximum(t1, t2), out=t_far)
     hit = (t_far >= t_near) & (t_near > _EPS_T)
@@ -97,21 +102,23 @@ def intersect_cylinder(
     y_top: float,
     y_bottom: float,
 ) -> np.ndarray:
-    """``t`` of rays ``(..., 3)`` hitting the side of a vertical cylinder from outside; inf = miss.
+    """``t`` of rays hitting the side of a vertical cylinder from outside; inf = miss.
 
-    Caps are not tested: scenes keep every ray origin below the top of each pole and above the
-    ground, so a ray can only enter a pole through its side.
+    ``origin``/``d`` broadcast as in :func:`intersect_box`. Caps are not tested: a ray from
+    below a pole's top (cameras, LiDAR and surface points under it) can only enter through the
+    side, and one from above its top that goes up (towards the sun) never meets it.
     """
-    ox = np.float32(origin[0] - centre_xz[0])
-    oz = np.float32(origin[2] - centre_xz[1])
+    origin = np.asarray(origin, np.float32)
+    ox = origin[..., 0] - np.float32(centre_xz[0])
+    oz = origin[..., 2] - np.float32(centre_xz[1])
     dx, dz = d[..., 0], d[..., 2]
     a = dx * dx + dz * dz
     b = np.float32(2.0) * (ox * dx + oz * dz)
-    c = np.float32(ox * ox + oz * oz - radius * radius)
+    c = ox * ox + oz * oz - np.float32(radius * radius)
     disc = b * b - np.float32(4.0) * a * c
     with np.errstate(invalid="ignore", divide="ignore"):
         t = (-b - np.sqrt(disc)) / (np.float32(2.0) * a)
-    y = np.float32(origin[1]) + t * d[..., 1]
+    y = origin[..., 1] + t * d[..., 1]
     hit = (disc >= 0) & (t > _EPS_T) & (y >= y_top) & (y <= y_bottom)
     return np.where(hit, t, np.float32(np.inf)).astype(np.float32)
 
@@ -147,3 +154,61 @@ def cast(scene: Scene, grid: RayGrid, max_t: float) -> Hits:
     hits.t[far] = np.inf
     hits.prim[far] = MISS
     return hits
+
+
+_SHADOW_CELL_M = 1.0  # bin size of the across-light point index used by :func:`shadowed`
+
+
+def shadowed(scene: Scene, points: np.ndarray, prim: np.ndarray, towards: np.ndarray) -> np.ndarray:
+    """Which surface points (n, 3) have a box or pole between them and a light infinitely far in
+    direction ``towards`` (3,) (unit). ``prim`` (n,) are the points' own primitives, skipped:
+    boxes and cylinders are convex, so they cannot shadow their own lit side. Boolean (n,).
+
+    The rays are parallel, so each primitive is tested only against points whose projection on
+    the plane across the light falls near the primitive's projected bounding rectangle: points
+    are binned into square cells of that plane once, and each primitive reads the row-wise
+    contiguous runs of cells its rectangle covers.
+    """
+    n = points.shape[0]
+    result = np.zeros(n, bool)
+    if n == 0:
+        return result
+    towards = np.asarray(towards, np.float64)
+    e1 = np.cross(towards, [0.0, 0.0, 1.0] if abs(towards[2]) < 0.9 else [1.0, 0.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(towards, e1)
+    basis = np.stack([e1, e2, towards], axis=1)
+    coords = points.astype(np.float32) @ basis.astype(np.float32)  # across 1, across 2, along
+    cell = np.floor(coords[:, :2] / np.float32(_SHADOW_CELL_M)).astype(np.int64)
+    low = cell.min(axis=0)
+    cell -= low
+    rows, cols = int(cell[:, 0].max()) + 1, int(cell[:, 1].max()) + 1
+    key = cell[:, 0] * cols + cell[:, 1]
+    order = np.argsort(key, kind="stable")
+    starts = np.concatenate([[0], np.cumsum(np.bincount(key, minlength=rows * cols))])
+    direction = towards.astype(np.float32)
+    primitives = [(scene.box_id(b), scene.box_corners(b)) for b in range(scene.n_boxes)]
+    primitives += [(scene.cylinder_id(c), scene.cylinder_corners(c)) for c in range(scene.n_cylinders)]
+    for prim_id, corners in primitives:
+        c = corners @ basis
+        c0 = np.floor(c[:, :2].min(axis=0) / _SHADOW_CELL_M).astype(np.int64) - low
+        c1 = np.floor(c[:, :2].max(axis=0) / _SHADOW_CELL_M).astype(np.int64) - low
+        r0, r1 = max(int(c0[0]), 0), min(int(c1[0]), rows - 1)
+        k0, k1 = max(int(c0[1]), 0), min(int(c1[1]), cols - 1)
+        if r0 > r1 or k0 > k1:
+            continue
+        runs = [order[starts[r * cols + k0]:starts[r * cols + k1 + 1]] for r in range(r0, r1 + 1)]
+        idx = np.concatenate(runs)
+        idx = idx[(coords[idx, 2] < c[:, 2].max()) & (prim[idx] != prim_id) & ~result[idx]]
+        if idx.size == 0:
+            continue
+        if prim_id <= scene.n_boxes:
+            b = prim_id - 1
+            t = intersect_box(points[idx], direction, scene.box_centre[b], scene.box_half[b],
+                              float(scene.box_yaw[b]))
+        else:
+            k = prim_id - 1 - scene.n_boxes
+            t = intersect_cylinder(points[idx], direction, scene.cyl_centre_xz[k], float(scene.cyl_radius[k]),
+                                   float(scene.cyl_y_top[k]), float(scene.cyl_y_bottom[k]))
+        result[idx] = np.isfinite(t)
+    return result

@@ -55,10 +55,15 @@ def surface(scene: Scene, prim: np.ndarray, points: np.ndarray) -> tuple[np.ndar
     return u, v, normal
 
 
-def light(scene: Scene, albedo: np.ndarray, normal: np.ndarray) -> np.ndarray:
-    """Lambertian sun plus sky ambient (brighter on up-facing surfaces): linear RGB (n, 3)."""
+def sun_facing(scene: Scene, normal: np.ndarray) -> np.ndarray:
+    """Cosine (n,) between surface normals (n, 3) and the sun direction, 0 where facing away."""
     sx, sy, sz = (np.float32(c) for c in scene.sun)
-    sun = np.maximum(normal[:, 0] * sx + normal[:, 1] * sy + normal[:, 2] * sz, np.float32(0))
+    return np.maximum(normal[:, 0] * sx + normal[:, 1] * sy + normal[:, 2] * sz, np.float32(0))
+
+
+def light(scene: Scene, albedo: np.ndarray, normal: np.ndarray, sun: np.ndarray) -> np.ndarray:
+    """Lambertian sun (``sun`` (n,): :func:`sun_facing`, 0 in shadow) plus sky ambient, brighter
+    on up-facing surfaces: linear RGB (n, 3)."""
     ambient = 0.3 + 0.15 * np.clip(-normal[:, 1], 0.0, 1.0)
     return albedo * (ambient + 0.85 * sun)[:, None]
 

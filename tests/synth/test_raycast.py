@@ -6,7 +6,8 @@ import numpy as np
 
 from sdgdepth_cli.synth.camera import PinholeGrid
 from sdgdepth_cli.synth.lidar import LidarSpec, SphericalGrid
-from sdgdepth_cli.synth.raycast import MISS, cast, intersect_box, intersect_cylinder, intersect_ground
+from sdgdepth_cli.synth.raycast import (MISS, cast, intersect_box, intersect_cylinder, intersect_ground,
+                                        shadowed)
 from sdgdepth_cli.synth.rig import Rig
 from sdgdepth_cli.synth.scene import sample_scene
 
@@ -70,3 +71,32 @@ def test_object_behind_the_camera_is_not_seen(scene_of) -> None:
     scene = scene_of(boxes=[(np.array([0.0, 0.0, -5.0]), np.array([1.0, 1.0, 1.0]), 0.0)])
     hits = cast(scene, PinholeGrid(Rig(width=160, height=64), 2), 500.0)
     assert not np.any(hits.prim == scene.box_id(0))
+
+
+def test_shadow_under_a_floating_box_with_the_sun_overhead(scene_of) -> None:
+    box = (np.array([0.0, 0.0, 10.0]), np.array([1.0, 0.5, 1.0]), 0.0)  # floats 1.15 m up
+    scene = scene_of(boxes=[box])
+    ground = np.array([[0.0, 1.65, 10.0], [0.9, 1.65, 10.5], [1.2, 1.65, 10.0], [0.0, 1.65, 12.0]], np.float32)
+    result = shadowed(scene, ground, np.zeros(4, np.int32), np.array([0.0, -1.0, 0.0]))
+    assert result.tolist() == [True, True, False, False]
+
+
+def test_shadow_binning_equals_testing_every_primitive() -> None:
+    scene = sample_scene(np.random.default_rng(3))
+    rig = Rig(width=320, height=120)
+    grid = PinholeGrid(rig, 2)
+    hits = cast(scene, grid, 500.0)
+    hit = hits.prim != MISS
+    points, prim = hits.points(grid)[hit], hits.prim[hit]
+    fast = shadowed(scene, points, prim, scene.sun)
+    slow = np.zeros_like(fast)
+    sun = scene.sun.astype(np.float32)
+    for b in range(scene.n_boxes):
+        t = intersect_box(points, sun, scene.box_centre[b], scene.box_half[b], float(scene.box_yaw[b]))
+        slow |= np.isfinite(t) & (prim != scene.box_id(b))
+    for c in range(scene.n_cylinders):
+        t = intersect_cylinder(points, sun, scene.cyl_centre_xz[c], float(scene.cyl_radius[c]),
+                               float(scene.cyl_y_top[c]), float(scene.cyl_y_bottom[c]))
+        slow |= np.isfinite(t) & (prim != scene.cylinder_id(c))
+    assert np.array_equal(fast, slow)
+    assert 0.01 < fast.mean() < 0.9
