@@ -84,12 +84,13 @@ def main() -> None:
         return
     table = Table(title=f"Baselines, held-out synthetic set: seed {HELDOUT_SEED}, frames 0-{args.frames - 1}, "
                         f"{height}x{width}")
-    table.add_column("method")
-    table.add_column("range")
+    table.add_column("method", no_wrap=True)
+    table.add_column("range", no_wrap=True)
     for key in SHOWN:
         info = METRIC_BY_KEY[key]
-        table.add_column(f"{info.label} [{info.unit}]", justify="right")
-    table.add_column("s/frame", justify="right")
+        unit = "" if info.unit in ("ratio", "fraction") else f" [{info.unit}]"
+        table.add_column(f"{info.label}{unit}", justify="right", no_wrap=True)
+    table.add_column("s/frame", justify="right", no_wrap=True)
     for name, result in results.items():
         for region in ("all", *(r.name for r in RANGES)):
             row = result["mean"][region]
