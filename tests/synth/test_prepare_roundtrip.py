@@ -17,6 +17,8 @@ from sdgdepth_cli.synth.lidar import LidarSpec
 from sdgdepth_cli.synth.rig import Rig
 from sdgdepth_cli.synth.writers import frame_outputs
 
+pytest.importorskip("sdgdepth_cli.prepare", reason="prepare is not merged into this branch yet")
+
 SIZE = (96, 256)
 RIG = Rig(width=SIZE[1], height=SIZE[0])
 SEED = 31
