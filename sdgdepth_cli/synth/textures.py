@@ -178,7 +178,7 @@ def albedo(scene: Scene, prim: np.ndarray, u: np.ndarray, v: np.ndarray,
     m = scene.materials
     kinds = m.kind[prim]
     out = np.zeros((prim.size, 3), np.float32)
-    for kind in np.unique(kinds):
+    for kind in np.flatnonzero(np.bincount(kinds)):
         sel = kinds == kind
         # The ground is one primitive: its parameters broadcast as scalars (no per-pixel gather).
         p = scene.GROUND if kind == Kind.GROUND else prim[sel]
