@@ -36,6 +36,18 @@ def test_json_summary_resume_and_prefix(tmp_path: Path) -> None:
     assert "2011_09_26/2011_09_26_drive_0009_sync/velodyne_points/data/0000000002.bin" in names
 
 
+def test_an_incomplete_frame_is_rendered_again(tmp_path: Path) -> None:
+    runner = CliRunner()
+    args = ["synth", str(tmp_path), "-n", "2", "--seed", "4", *SMALL, "--json", "--jobs", "1"]
+    assert runner.invoke(main, args).exit_code == 0
+    before = _files(tmp_path)
+    scan = tmp_path / "2011_09_26" / "2011_09_26_drive_0004_sync" / "velodyne_points" / "data" / "0000000001.bin"
+    scan.unlink()  # as if the run had been stopped while writing frame 1
+    again = json.loads(runner.invoke(main, args).output)
+    assert (again["rendered"], again["skipped"]) == (1, 1)
+    assert _files(tmp_path) == before
+
+
 def test_bad_size_is_a_one_line_error(tmp_path: Path) -> None:
     result = CliRunner().invoke(main, ["synth", str(tmp_path), "-n", "1", "--size", "375by1242"])
     assert result.exit_code == 2
