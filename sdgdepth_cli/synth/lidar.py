@@ -129,27 +129,3 @@ def coverage(points: np.ndarray, rig: Rig, spec: LidarSpec) -> np.ndarray:
     return ((up <= top * distance) & (up >= bottom * distance)
             & (distance >= spec.min_range_m) & (distance <= spec.max_range_m))
 
-
-def project_to_image(points: np.ndarray, P: np.ndarray, T_velo_to_cam: np.ndarray,
-                     height: int, width: int) -> np.ndarray:
-    """Sparse depth image (height, width) float32 of Velodyne points (N, >=3), 0 = no point.
-
-    ``x_img = P @ T_velo_to_cam @ [x y z 1]``; a point lands on the pixel containing its
-    projection (rounded), the nearest point wins, points at depth <= 0 are dropped.
-    """
-    xyz1 = np.concatenate([points[:, :3].astype(np.float64), np.ones((len(points), 1))], axis=1)
-    img = xyz1 @ (P @ T_velo_to_cam).T
-    z = img[:, 2]
-    front = z > 1e-6
-    u = np.rint(img[front, 0] / z[front]).astype(np.int64)
-    v = np.rint(img[front, 1] / z[front]).astype(np.int64)
-    z = z[front]
-    inside = (u >= 0) & (u < width) & (v >= 0) & (v < height)
-    flat, z = v[inside] * width + u[inside], z[inside]
-    order = np.lexsort((z, flat))  # by pixel, nearest first
-    flat, z = flat[order], z[order]
-    first = np.ones(flat.shape, bool)
-    first[1:] = flat[1:] != flat[:-1]
-    depth = np.zeros(height * width, np.float32)
-    depth[flat[first]] = z[first]
-    return depth.reshape(height, width)

@@ -84,11 +84,10 @@ class Rig:
         T[:3, 3] = VELO_TO_CAM_T
         return T
 
-    @property
-    def T_cam2_velo(self) -> np.ndarray:
-        """4x4 Velodyne -> left colour camera (02) transform."""
+    def T_cam_velo(self, camera: int) -> np.ndarray:
+        """4x4 Velodyne -> rectified camera 0..3 transform (z = that camera's depth)."""
         shift = np.eye(4)
-        shift[0, 3] = KITTI_CAMERA_TX[2]
+        shift[0, 3] = KITTI_CAMERA_TX[camera]
         return shift @ self.T_velo_to_cam
 
     @property

@@ -14,6 +14,7 @@ atomically; :func:`frame_outputs` lists a frame's files so that a rerun can skip
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -24,7 +25,8 @@ from sdgdepth_cli.io.atomic import write_bytes_atomic, write_text_atomic
 from sdgdepth_cli.io.images import write_rgb
 from sdgdepth_cli.io.maps import write_map
 from sdgdepth_cli.synth.frame import SynthFrame
-from sdgdepth_cli.synth.lidar import project_to_image
+from sdgdepth_cli.io.calibration import StereoCalibration, read_kitti_calibration
+from sdgdepth_cli.io.lidar import project_points, zbuffer
 from sdgdepth_cli.synth.rig import DATE, KITTI_CAMERA_TX, Rig
 
 LAYOUTS = ("kitti-raw", "kitti-completion", "generic")
@@ -77,7 +79,7 @@ def velo_to_cam_text(rig: Rig) -> str:
 def generic_calib(rig: Rig) -> dict[str, object]:
     """``calib.json`` of the generic layout: focal, baseline, left K and LiDAR -> left camera."""
     return {"fx": rig.fx, "baseline": rig.baseline, "K": rig.K.tolist(),
-            "T_cam_lidar": rig.T_cam2_velo.tolist()}
+            "T_cam_lidar": rig.T_cam_velo(2).tolist()}
 
 
 def _write_once(path: Path, text: str) -> None:
@@ -120,8 +122,27 @@ def frame_outputs(root: Path, layout: str, seed: int, index: int, split: str = "
     return outputs
 
 
+def written_calibration(root: Path) -> StereoCalibration:
+    """The calibration of a KITTI-layout root as ``prepare`` reads it (from the written files,
+    so with their 7 significant digits)."""
+    return read_kitti_calibration(root / DATE / "calib_cam_to_cam.txt", root / DATE / "calib_velo_to_cam.txt")
+
+
+def sparse_lidar_depth(points: np.ndarray, calibration: StereoCalibration, shape: tuple[int, int],
+                       camera: int = 2) -> np.ndarray:
+    """The scan (N, >=3) projected into rectified camera 2 (left) or 3 (right), nearest point
+    per pixel, (H, W) float32, with ``prepare``'s projection. Like KITTI's ``velodyne_raw`` it
+    keeps the points the LiDAR sees past foreground edges (``prepare`` removes those from raw
+    scans, not from these maps)."""
+    if camera == 3:
+        to_right = np.eye(4)
+        to_right[0, 3] = -calibration.baseline_m
+        calibration = dataclasses.replace(calibration, T_cam_lidar=to_right @ calibration.T_cam_lidar)
+    return zbuffer(project_points(points, calibration, shape), shape)
+
+
 def write_frame(root: Path, layout: str, frame: SynthFrame, rig: Rig, split: str = "train") -> None:
-    """Write ``frame`` into ``root`` in ``layout``."""
+    """Write ``frame`` into ``root`` in ``layout`` (after :func:`write_calibration`)."""
     out = frame_outputs(root, layout, frame.seed, frame.index, split)
     write_rgb(out["left"], frame.left)
     write_rgb(out["right"], frame.right)
@@ -130,8 +151,8 @@ def write_frame(root: Path, layout: str, frame: SynthFrame, rig: Rig, split: str
     if layout == "generic":
         write_map(out["gt"], frame.depth_left)
     if layout == "kitti-completion":
+        calibration = written_calibration(root)
         for cam, gt in ((2, frame.semidense_left), (3, frame.semidense_right)):
-            sparse = project_to_image(frame.points, rig.P_rect(cam), rig.T_velo_to_cam,
-                                      rig.height, rig.width)
+            sparse = sparse_lidar_depth(frame.points, calibration, (rig.height, rig.width), cam)
             write_map(out[f"velodyne_raw_image_0{cam}"], sparse)
             write_map(out[f"groundtruth_image_0{cam}"], gt)

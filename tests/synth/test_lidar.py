@@ -7,9 +7,10 @@ from pathlib import Path
 import numpy as np
 
 from sdgdepth_cli.synth.frame import render_frame
-from sdgdepth_cli.synth.lidar import BEAM_ELEVATIONS_DEG, LidarSpec, SphericalGrid, project_to_image
+from sdgdepth_cli.synth.lidar import BEAM_ELEVATIONS_DEG, LidarSpec, SphericalGrid
 from sdgdepth_cli.synth.rig import Rig
-from sdgdepth_cli.synth.writers import frame_outputs, write_calibration, write_frame
+from sdgdepth_cli.synth.writers import (frame_outputs, sparse_lidar_depth, write_calibration, write_frame,
+                                        written_calibration)
 
 RIG = Rig(width=320, height=120)
 EXACT = LidarSpec(range_noise_m=0.0)
@@ -78,9 +79,10 @@ def test_points_land_on_rendered_surfaces_apart_from_occlusion_artefacts(tmp_pat
     assert in_front.mean() < 0.005
 
 
-def test_sparse_png_is_the_z_buffered_projection(tmp_path: Path) -> None:
+def test_projected_scan_lies_on_the_rendered_depth(tmp_path: Path) -> None:
     frame = render_frame(12, 0, RIG, EXACT)
-    sparse = project_to_image(frame.points, RIG.P_rect(2), RIG.T_velo_to_cam, RIG.height, RIG.width)
+    write_calibration(tmp_path, "kitti-completion", RIG)
+    sparse = sparse_lidar_depth(frame.points, written_calibration(tmp_path), (RIG.height, RIG.width))
     assert (sparse > 0).mean() > 0.02
     valid = sparse > 0
     close = np.isclose(sparse[valid], frame.depth_left[valid], rtol=0.03)

@@ -17,8 +17,6 @@ from sdgdepth_cli.synth.lidar import LidarSpec
 from sdgdepth_cli.synth.rig import Rig
 from sdgdepth_cli.synth.writers import frame_outputs
 
-pytest.importorskip("sdgdepth_cli.prepare", reason="prepare is not merged into this branch yet")
-
 SIZE = (96, 256)
 RIG = Rig(width=SIZE[1], height=SIZE[0])
 SEED = 31
@@ -64,3 +62,17 @@ def test_prepare_reads_synth_output(tmp_path: Path, layout: str) -> None:
         expected_gt = frame.semidense_left if layout == "kitti-completion" else frame.depth_left
         assert entry.gt_depth is not None
         assert np.allclose(read_map(entry.gt_depth), expected_gt, atol=1 / 256 + 1e-6)
+
+
+def test_velodyne_raw_maps_equal_prepares_projection_of_the_scans(tmp_path: Path) -> None:
+    runner = CliRunner()
+    for layout in ("kitti-raw", "kitti-completion"):
+        made = runner.invoke(main, ["synth", str(tmp_path / "src"), "-n", "2", "--seed", "5", "--size", "96x256",
+                                    "--layout", layout, "--jobs", "1"])
+        assert made.exit_code == 0, made.output
+    result = runner.invoke(main, ["prepare", str(tmp_path / "src" / "2011_09_26"), "--out", str(tmp_path / "p"),
+                                  "--layout", "kitti-raw", "--keep-see-through", "--json"])
+    assert result.exit_code == 0, result.output
+    for index, entry in enumerate(sorted(read_manifest(tmp_path / "p" / "manifest.jsonl"), key=lambda e: e.id)):
+        written = frame_outputs(tmp_path / "src", "kitti-completion", 5, index)["velodyne_raw_image_02"]
+        assert np.array_equal(read_map(entry.hint_depth), read_map(written))

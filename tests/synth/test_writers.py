@@ -12,10 +12,10 @@ import pytest
 from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.io.maps import read_map
 from sdgdepth_cli.synth.frame import render_frame
-from sdgdepth_cli.synth.lidar import project_to_image
 from sdgdepth_cli.synth.rig import KITTI_FX, Rig
-from sdgdepth_cli.synth.writers import (cam_to_cam_text, frame_outputs, velo_to_cam_text,
-                                        write_calibration, write_frame)
+from sdgdepth_cli.synth.writers import (cam_to_cam_text, frame_outputs, sparse_lidar_depth,
+                                        velo_to_cam_text, write_calibration, write_frame,
+                                        written_calibration)
 
 RIG = Rig(width=160, height=64)
 
@@ -61,8 +61,13 @@ def test_kitti_completion_files(tmp_path: Path) -> None:
     gt = read_map(out["groundtruth_image_02"])
     assert np.allclose(gt, frame.semidense_left, atol=1 / 256)
     sparse = read_map(out["velodyne_raw_image_02"])
-    expected = project_to_image(frame.points, RIG.P_rect(2), RIG.T_velo_to_cam, RIG.height, RIG.width)
-    assert np.allclose(sparse, expected, atol=1 / 256)
+    calibration = written_calibration(tmp_path)
+    shape = (RIG.height, RIG.width)
+    assert np.allclose(sparse, sparse_lidar_depth(frame.points, calibration, shape, 2), atol=1 / 256)
+    # The right camera's scan map is the same scan seen from camera 3: shifted by the disparity.
+    right = read_map(out["velodyne_raw_image_03"])
+    assert np.allclose(right, sparse_lidar_depth(frame.points, calibration, shape, 3), atol=1 / 256)
+    assert not np.array_equal(right > 0, sparse > 0)
     left = cv2.cvtColor(cv2.imread(str(out["left"])), cv2.COLOR_BGR2RGB)
     assert np.array_equal(left, frame.left)
 
