@@ -2,9 +2,10 @@
 
 Held-out set: frames ``0..N-1`` of seed ``HELDOUT_SEED`` (1000); training sets use seeds below
 1000, so no held-out scene is ever trained on. The frames are written by ``sdgdepth synth`` in
-the kitti-completion layout (split ``val``) and read back from it: the sparse LiDAR hints are
-``proj_depth/velodyne_raw/image_02`` (the raw projection, with KITTI's LiDAR-camera occlusion
-artefacts), the ground truth is the semi-dense ``proj_depth/groundtruth/image_02``.
+the kitti-completion layout (split ``val``) and prepared by ``sdgdepth prepare`` into
+``ROOT/prepared/manifest.jsonl``, exactly what the network is evaluated on: the sparse LiDAR
+hints are ``proj_depth/velodyne_raw/image_02`` (the raw projection, with KITTI's LiDAR-camera
+occlusion artefacts), the ground truth is the semi-dense ``proj_depth/groundtruth/image_02``.
 
 Methods (``sdgdepth_cli.baselines``): LiDAR-only nearest-hint and Delaunay-linear
 interpolation, and OpenCV SGBM stereo without LiDAR. Scored with the KITTI devkit's semantics
@@ -27,6 +28,7 @@ import cv2
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from rich.console import Console  # noqa: E402
+from rich.markup import escape  # noqa: E402
 from rich.table import Table  # noqa: E402
 
 from sdgdepth_cli.baselines import lidar_linear, lidar_nearest, sgbm_depth  # noqa: E402
@@ -35,7 +37,9 @@ from sdgdepth_cli.io.maps import read_map  # noqa: E402
 from sdgdepth_cli.metrics import METRIC_BY_KEY, DepthRange, score_arrays  # noqa: E402
 from sdgdepth_cli.synth.generate import generate  # noqa: E402
 from sdgdepth_cli.synth.rig import Rig  # noqa: E402
-from sdgdepth_cli.synth.writers import frame_outputs  # noqa: E402
+from sdgdepth_cli.datasets.options import LayoutOptions  # noqa: E402
+from sdgdepth_cli.manifest import read_manifest  # noqa: E402
+from sdgdepth_cli.prepare import prepare_dataset  # noqa: E402
 
 HELDOUT_SEED = 1000  # training uses seeds < 1000
 RANGES = (DepthRange(0, 20), DepthRange(20, 100))
@@ -54,30 +58,31 @@ def main() -> None:
     rig = Rig(width=width, height=height)
     cv2.setNumThreads(1)
     generate(args.root, args.frames, HELDOUT_SEED, rig, "kitti-completion", split="val")
-    focal_baseline = rig.fx * rig.baseline
+    summary = prepare_dataset(args.root, args.root / "prepared", "kitti-completion", LayoutOptions(("val",)))
+    entries = sorted(read_manifest(summary.manifest), key=lambda e: e.id)[: args.frames]
 
     methods = {
-        "LiDAR nearest": lambda left, right, hints: lidar_nearest(hints),
-        "LiDAR linear": lambda left, right, hints: lidar_linear(hints),
-        "SGBM stereo": lambda left, right, hints: sgbm_depth(left, right, focal_baseline),
+        "LiDAR nearest": lambda entry, left, right, hints: lidar_nearest(hints),
+        "LiDAR linear": lambda entry, left, right, hints: lidar_linear(hints),
+        "SGBM stereo": lambda entry, left, right, hints: sgbm_depth(left, right, entry.focal_baseline),
     }
     predictions = {name: [] for name in methods}
     seconds = {name: 0.0 for name in methods}
     gts = []
-    for index in range(args.frames):
-        out = frame_outputs(args.root, "kitti-completion", HELDOUT_SEED, index, "val")
-        left, right = read_rgb(out["left"]), read_rgb(out["right"])
-        hints = read_map(out["velodyne_raw_image_02"])
-        gts.append(read_map(out["groundtruth_image_02"]))
+    for entry in entries:
+        left, right = read_rgb(entry.left), read_rgb(entry.right)
+        hints = read_map(entry.hint_depth)
+        gts.append(read_map(entry.gt_depth))
         for name, method in methods.items():
             start = time.perf_counter()
-            predictions[name].append(method(left, right, hints))
+            predictions[name].append(method(entry, left, right, hints))
             seconds[name] += time.perf_counter() - start
 
     results = {}
+    focal_baselines = [entry.focal_baseline for entry in entries]
     for name in methods:
-        score = score_arrays(zip(predictions[name], gts), ranges=RANGES, focal_baselines=focal_baseline)
-        results[name] = {"mean": score.mean, "seconds_per_frame": seconds[name] / args.frames}
+        score = score_arrays(zip(predictions[name], gts), ranges=RANGES, focal_baselines=focal_baselines)
+        results[name] = {"mean": score.mean, "seconds_per_frame": seconds[name] / len(entries)}
     if args.json:
         print(json.dumps({"seed": HELDOUT_SEED, "frames": args.frames, "size": [height, width],
                           "results": results}, indent=2))
@@ -89,7 +94,7 @@ def main() -> None:
     for key in SHOWN:
         info = METRIC_BY_KEY[key]
         unit = "" if info.unit in ("ratio", "fraction") else f" [{info.unit}]"
-        table.add_column(f"{info.label}{unit}", justify="right", no_wrap=True)
+        table.add_column(escape(f"{info.label}{unit}"), justify="right", no_wrap=True)
     table.add_column("s/frame", justify="right", no_wrap=True)
     for name, result in results.items():
         for region in ("all", *(r.name for r in RANGES)):
