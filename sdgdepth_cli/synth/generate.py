@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import multiprocessing
 import time
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -67,7 +68,11 @@ def generate(out: Path, frames: int, seed: int, rig: Rig, layout: str, split: st
             pending.append(index)
     job_list = [(out, seed, index, rig, layout, split, spec) for index in pending]
     if jobs > 1 and len(pending) > 1:
-        with ProcessPoolExecutor(max_workers=min(jobs, len(pending)), initializer=_single_threaded) as pool:
+        # "spawn", not fork: forking a process whose libraries (OpenMP, OpenCV) already run
+        # threads can deadlock the children on locks those threads held.
+        context = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=min(jobs, len(pending)), mp_context=context,
+                                 initializer=_single_threaded) as pool:
             futures = [pool.submit(_render_and_write, job) for job in job_list]
             for future in as_completed(futures):
                 index = future.result()
