@@ -1,8 +1,10 @@
 """Generation speed of ``sdgdepth synth``: seconds per 375x1242 frame, split by stage.
 
 Run: ``python benchmarks/bench_synth.py [--frames 10] [--size 375x1242]``. Renders frames
-0..N-1 of seed 0 in one process (single-threaded numpy/OpenCV) and writes each in the
-kitti-raw and kitti-completion layouts to a temporary folder; prints the mean time per stage.
+1..N of seed 0 in one process (single-threaded numpy/OpenCV; frame 0 warms up) and writes each
+in the kitti-raw and kitti-completion layouts to a temporary folder; prints the mean CPU time
+per stage (process time: on a shared machine it is the single-core cost, where wall time also
+counts other programs) and the wall time per frame.
 """
 
 from __future__ import annotations
@@ -42,11 +44,13 @@ def main() -> None:
             write_calibration(root, layout, rig)
         for index in range(args.frames + 1):  # frame 0 warms caches up and is not counted
             times = []
-            clock = time.perf_counter()
+            clock = time.process_time()
+            if index == 1:
+                wall_start = time.perf_counter()
 
             def lap() -> None:
                 nonlocal clock
-                now = time.perf_counter()
+                now = time.process_time()
                 times.append(now - clock)
                 clock = now
 
@@ -70,12 +74,14 @@ def main() -> None:
             if index > 0:
                 for name, seconds in zip(stages, times):
                     stages[name].append(seconds)
-    print(f"{args.frames} frames of {height}x{width}, one thread:")
+    wall = (time.perf_counter() - wall_start) / args.frames
+    print(f"{args.frames} frames of {height}x{width}, one thread, CPU time per frame:")
     for name, values in stages.items():
         print(f"  {name:24s} {np.mean(values) * 1000:7.1f} ms")
     render = sum(np.mean(stages[n]) for n in ("scene", "left view", "right view", "lidar", "semi-dense gt"))
     print(f"  {'render (all but writing)':24s} {render * 1000:7.1f} ms")
     print(f"  {'+ write kitti-raw':24s} {(render + np.mean(stages['write kitti-raw'])) * 1000:7.1f} ms")
+    print(f"wall time per frame (render + both layouts): {wall * 1000:.1f} ms")
 
 
 if __name__ == "__main__":

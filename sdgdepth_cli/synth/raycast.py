@@ -178,13 +178,14 @@ def shadowed(scene: Scene, points: np.ndarray, prim: np.ndarray, towards: np.nda
     e1 /= np.linalg.norm(e1)
     e2 = np.cross(towards, e1)
     basis = np.stack([e1, e2, towards], axis=1)
-    coords = points.astype(np.float32) @ basis.astype(np.float32)  # across 1, across 2, along
-    cell = np.floor(coords[:, :2] / np.float32(_SHADOW_CELL_M)).astype(np.int64)
+    coords = points @ basis.astype(np.float32)  # across 1, across 2, along the light
+    along = np.ascontiguousarray(coords[:, 2])
+    cell = np.floor(coords[:, :2] * np.float32(1.0 / _SHADOW_CELL_M)).astype(np.int32)
     low = cell.min(axis=0)
     cell -= low
     rows, cols = int(cell[:, 0].max()) + 1, int(cell[:, 1].max()) + 1
-    key = cell[:, 0] * cols + cell[:, 1]
-    order = np.argsort(key, kind="stable")
+    key = cell[:, 0] * np.int32(cols) + cell[:, 1]
+    order = np.argsort(key)
     starts = np.concatenate([[0], np.cumsum(np.bincount(key, minlength=rows * cols))])
     direction = towards.astype(np.float32)
     primitives = [(scene.box_id(b), scene.box_corners(b)) for b in range(scene.n_boxes)]
@@ -199,7 +200,7 @@ def shadowed(scene: Scene, points: np.ndarray, prim: np.ndarray, towards: np.nda
             continue
         runs = [order[starts[r * cols + k0]:starts[r * cols + k1 + 1]] for r in range(r0, r1 + 1)]
         idx = np.concatenate(runs)
-        idx = idx[(coords[idx, 2] < c[:, 2].max()) & (prim[idx] != prim_id) & ~result[idx]]
+        idx = idx[(along[idx] < c[:, 2].max()) & (prim[idx] != prim_id)]
         if idx.size == 0:
             continue
         if prim_id <= scene.n_boxes:
@@ -210,5 +211,5 @@ def shadowed(scene: Scene, points: np.ndarray, prim: np.ndarray, towards: np.nda
             k = prim_id - 1 - scene.n_boxes
             t = intersect_cylinder(points[idx], direction, scene.cyl_centre_xz[k], float(scene.cyl_radius[k]),
                                    float(scene.cyl_y_top[k]), float(scene.cyl_y_bottom[k]))
-        result[idx] = np.isfinite(t)
+        result[idx[np.isfinite(t)]] = True
     return result
