@@ -84,17 +84,19 @@ def render_view(scene: Scene, rig: Rig, camera: int, photometry: Photometry,
     points = hits.points(grid)
     h, w = hits.t.shape
     flat_prim = hits.prim.reshape(-1)
-    hit = flat_prim != MISS
-    dirs = grid.directions.reshape(-1, 3)
+    hit = np.flatnonzero(flat_prim != MISS)
+    miss = np.flatnonzero(flat_prim == MISS)
+    all_dirs = grid.directions.reshape(-1, 3)
     colour = np.empty((h * w, 3), np.float32)
-    colour[~hit] = sky(scene, dirs[~hit])
+    colour[miss] = sky(scene, all_dirs[miss])
 
     prim = flat_prim[hit]
     pts = points.reshape(-1, 3)[hit]
-    ray_len = np.linalg.norm(dirs[hit], axis=1)
+    dirs = all_dirs[hit]
+    ray_len = np.sqrt(dirs[:, 0] * dirs[:, 0] + dirs[:, 1] * dirs[:, 1] + np.float32(1.0))  # z = 1
     distance = hits.t.reshape(-1)[hit] * ray_len
     u, v, normal = surface(scene, prim, pts)
-    cos = np.abs(np.einsum("ij,ij->i", normal, dirs[hit])) / ray_len
+    cos = np.abs(normal[:, 0] * dirs[:, 0] + normal[:, 1] * dirs[:, 1] + normal[:, 2]) / ray_len
     footprint = distance / np.float32(rig.fx) / np.maximum(cos, 0.05)
     sun = sun_facing(scene, normal)
     facing = np.flatnonzero(sun > 0)

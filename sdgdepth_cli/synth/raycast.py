@@ -47,11 +47,6 @@ class Hits:
             return grid.origin.astype(np.float32) + self.t[..., None] * grid.directions
 
 
-def _safe(d: np.ndarray) -> np.ndarray:
-    """Direction components with exact zeros nudged, so slab divisions never give 0/0."""
-    return np.where(d == 0, np.float32(1e-12), d)
-
-
 def intersect_ground(origin: np.ndarray, d: np.ndarray, ground_y: float) -> np.ndarray:
     """``t`` where rays ``(..., 3)`` from ``origin`` cross the plane ``y = ground_y`` from above
     (y points down); inf where they do not."""
@@ -80,17 +75,22 @@ def intersect_box(
     origin with many directions for views, many origins with one direction for shadows).
     """
     o = to_box_frame((origin - centre).astype(np.float32), yaw)
-    local = _safe(to_box_frame(d, yaw))
-    shape = np.broadcast_shapes(o.shape[:-1], local.shape[:-1])
+    c, s = np.float32(np.cos(yaw)), np.float32(np.sin(yaw))
+    dx, dy, dz = d[..., 0], d[..., 1], d[..., 2]
+    local = (c * dx - s * dz, dy, s * dx + c * dz)
+    shape = np.broadcast_shapes(o.shape[:-1], dx.shape)
     t_near = np.full(shape, -np.inf, dtype=np.float32)
     t_far = np.full(shape, np.inf, dtype=np.float32)
-    for k in range(3):
-        inv = np.float32(1.0) / local[..., k]
-        t1 = (np.float32(-half[k]) - o[..., k]) * inv
-        t2 = (np.float32(half[k]) - o[..., k]) * inv
-        np.maximum(t_near, np.minimum(t1, t2), out=t_near)
-        np.minimum(t_far, np.maximum(t1, t2), out=t_far)
-    hit = (t_far >= t_near) & (t_near > _EPS_T)
+    # A zero direction component gives +-inf slab bounds, which is the right limit; only an
+    # origin exactly on a slab plane with a parallel ray gives NaN, which then reads as a miss.
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for k in range(3):
+            inv = np.float32(1.0) / local[k]
+            t1 = (np.float32(-half[k]) - o[..., k]) * inv
+            t2 = (np.float32(half[k]) - o[..., k]) * inv
+            np.maximum(t_near, np.minimum(t1, t2), out=t_near)
+            np.minimum(t_far, np.maximum(t1, t2), out=t_far)
+        hit = (t_far >= t_near) & (t_near > _EPS_T)
     return np.where(hit, t_near, np.float32(np.inf))
 
 
