@@ -26,7 +26,7 @@ from sdgdepth_cli.model.config import ModelConfig
 from sdgdepth_cli.model.conversion import DisparityDepthConversion, depth_from_disparity
 from sdgdepth_cli.model.cost_volume import full_range_volumes, sampled_volume
 from sdgdepth_cli.model.features import FeaturePyramid, PyramidFeatures
-from sdgdepth_cli.model.modulation import modulate_with_confidence, modulate_with_raw_hints, subsample_hint
+from sdgdepth_cli.model.modulation import confidence_weights, raw_hint_weights, subsample_hint
 from sdgdepth_cli.model.propagation import DeformablePropagation
 
 COARSE_LEVELS = (2, 3, 4)
@@ -114,14 +114,14 @@ class SDGDepthNet(nn.Module):
 
     def _modulate(self, volume: torch.Tensor, disparities: torch.Tensor, factor: int,
                   hint: torch.Tensor, propagated: torch.Tensor, confidence: torch.Tensor | None) -> torch.Tensor:
-        """Raw-hint modulation, then CG from the propagated hints, at 1/``factor`` resolution."""
+        """Raw-hint modulation and CG from the propagated hints, at 1/``factor`` resolution."""
         cfg = self.config
-        volume = modulate_with_raw_hints(volume, disparities, subsample_hint(hint, factor), cfg.raw_hint_gain, cfg.raw_hint_width)
+        weights = raw_hint_weights(disparities, subsample_hint(hint, factor), cfg.raw_hint_gain, cfg.raw_hint_width)
         if confidence is not None:
-            volume = modulate_with_confidence(volume, disparities, subsample_hint(propagated, factor),
-                                              subsample_hint(confidence, factor, rescale=False),
-                                              cfg.cg_gain, cfg.cg_width, cfg.cg_threshold)
-        return volume
+            weights = weights * confidence_weights(disparities, subsample_hint(propagated, factor),
+                                                   subsample_hint(confidence, factor, rescale=False),
+                                                   cfg.cg_gain, cfg.cg_width, cfg.cg_threshold)
+        return volume * weights.unsqueeze(1)
 
     def forward(self, left: torch.Tensor, right: torch.Tensor, hint: torch.Tensor,
                 focal_baseline: torch.Tensor) -> dict[str, torch.Tensor | list[torch.Tensor]]:
@@ -144,8 +144,7 @@ class SDGDepthNet(nn.Module):
             factor = 2 ** (level + 1)
             d = cfg.max_disparity // factor
             volume = full_range_volumes(feat_l.gwc[level], feat_r.gwc[level], feat_l.concat[level],
-                                        feat_r.concat[level], d, cfg.num_groups)
-            volume = torch.cat((volume, hint_feat[level].unsqueeze(2).expand(-1, -1, d, -1, -1)), dim=1)
+                                        feat_r.concat[level], hint_feat[level], d, cfg.num_groups)
             candidates = torch.arange(d, device=left.device, dtype=volume.dtype).view(1, d, 1, 1)
             costs.append(stem(self._modulate(volume, candidates, factor, hint, propagated, cg_confidence)))
         fused = self.coarse_fusion(*costs)
@@ -164,8 +163,7 @@ class SDGDepthNet(nn.Module):
             samples = stage.sample_disparities(mean.detach(), std, size, count, cfg.max_disparity // factor - 1)
             groups = cfg.num_groups if level else cfg.num_groups // 2
             volume = sampled_volume(feat_l.gwc[level], feat_r.gwc[level], feat_l.concat[level],
-                                    feat_r.concat[level], samples, groups)
-            volume = torch.cat((volume, hint_feat[level].unsqueeze(2).expand(-1, -1, samples.shape[1], -1, -1)), dim=1)
+                                    feat_r.concat[level], hint_feat[level], samples, groups)
             result = stage(self._modulate(volume, samples, factor, hint, propagated, cg_confidence), samples)
             result["factor"] = factor
             stages.append(result)
