@@ -34,8 +34,8 @@ def _parse_size(ctx: click.Context, param: click.Parameter, value: str) -> tuple
               help="Run seed; frame i of seed S is always the same scene. Also names the drive.")
 @click.option("--layout", type=click.Choice(_LAYOUTS), default="kitti-raw", show_default=True,
               help="Dataset layout to write (the one `sdgdepth prepare` reads back).")
-@click.option("--split", type=click.Choice(("train", "val")), default="train", show_default=True,
-              help="kitti-completion only: the split folder the depth maps go to.")
+@click.option("--split", type=click.Choice(("train", "val")), default=None,
+              help="kitti-completion only: the split folder the depth maps go to (default: train).")
 @click.option("--lidar-noise", type=click.FloatRange(min=0.0), default=0.02, show_default=True,
               help="LiDAR range noise, metres (1 sigma); 0 = exact ranges.")
 @click.option("--jobs", type=click.IntRange(min=1), default=None,
@@ -53,6 +53,10 @@ def synth(out: Path, frames: int, size: tuple[int, int], seed: int, layout: str,
     from sdgdepth_cli.synth.lidar import LidarSpec
     from sdgdepth_cli.synth.rig import Rig
 
+    if split is not None and layout != "kitti-completion":
+        raise click.BadParameter(f"only the kitti-completion layout has splits, not {layout}",
+                                 param_hint="'--split'")
+    split = split or "train"
     console = Console(stderr=True)
     rig = Rig(width=size[1], height=size[0])
     spec = LidarSpec(range_noise_m=lidar_noise)

@@ -54,6 +54,12 @@ def test_bad_size_is_a_one_line_error(tmp_path: Path) -> None:
     assert "is not HEIGHTxWIDTH" in result.output
 
 
+def test_split_is_refused_outside_kitti_completion(tmp_path: Path) -> None:
+    result = CliRunner().invoke(main, ["synth", str(tmp_path), "-n", "1", "--split", "val"])
+    assert result.exit_code == 2
+    assert "only the kitti-completion layout has splits" in result.output
+
+
 def test_mixing_sizes_in_one_root_is_refused(tmp_path: Path) -> None:
     runner = CliRunner()
     assert runner.invoke(main, ["synth", str(tmp_path), "-n", "1", *SMALL]).exit_code == 0
