@@ -20,3 +20,7 @@ main.add_command(prepare)
 from sdgdepth_cli.cli.score import score  # noqa: E402  (subcommand modules import their work lazily)
 
 main.add_command(score)
+
+from sdgdepth_cli.cli.synth import synth  # noqa: E402
+
+main.add_command(synth)

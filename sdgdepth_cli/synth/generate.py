@@ -1,0 +1,92 @@
+"""Generating a synthetic dataset: frames ``0..N-1`` of one seed, resumable, into one layout."""
+
+from __future__ import annotations
+
+import multiprocessing
+import time
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from sdgdepth_cli.synth.frame import render_frame
+from sdgdepth_cli.synth.lidar import LidarSpec
+from sdgdepth_cli.synth.rig import Rig
+from sdgdepth_cli.synth.writers import frame_outputs, write_calibration, write_frame
+
+
+@dataclass(frozen=True)
+class SynthSummary:
+    """What a run did; ``seconds_per_frame`` is wall time per rendered frame (all ``jobs``)."""
+
+    out: str
+    layout: str
+    seed: int
+    height: int
+    width: int
+    frames: int
+    rendered: int
+    skipped: int
+    jobs: int
+    seconds: float
+    seconds_per_frame: float | None
+
+    def to_json(self) -> dict[str, object]:
+        return asdict(self)
+
+
+def _render_and_write(job: tuple[Path, int, int, Rig, str, str, LidarSpec | None]) -> int:
+    out, seed, index, rig, layout, split, spec = job
+    write_frame(out, layout, render_frame(seed, index, rig, spec), rig, split)
+    return index
+
+
+def _single_threaded() -> None:
+    """Worker initialiser: one OpenCV thread per process, the processes are the parallelism."""
+    import cv2
+
+    cv2.setNumThreads(1)
+
+
+def generate(out: Path, frames: int, seed: int, rig: Rig, layout: str, split: str = "train",
+             spec: LidarSpec | None = None, jobs: int = 1,
+             on_frame: Callable[[int, bool], None] | None = None) -> SynthSummary:
+    """Write frames ``0..frames-1`` of ``seed``; frames whose files all exist are skipped.
+
+    ``jobs`` > 1 renders frames in that many processes (each frame depends only on its seed
+    and index, so the output is the same). ``on_frame(index, rendered)`` is called after each
+    frame, in completion order (for progress display).
+    """
+    start = time.perf_counter()
+    write_calibration(out, layout, rig)
+    pending = []
+    for index in range(frames):
+        if all(path.is_file() for path in frame_outputs(out, layout, seed, index, split).values()):
+            if on_frame is not None:
+                on_frame(index, False)
+        else:
+            pending.append(index)
+    job_list = [(out, seed, index, rig, layout, split, spec) for index in pending]
+    if jobs > 1 and len(pending) > 1:
+        # "spawn", not fork: forking a process whose libraries (OpenMP, OpenCV) already run
+        # threads can deadlock the children on locks those threads held.
+        context = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=min(jobs, len(pending)), mp_context=context,
+                                 initializer=_single_threaded) as pool:
+            futures = [pool.submit(_render_and_write, job) for job in job_list]
+            for future in as_completed(futures):
+                index = future.result()
+                if on_frame is not None:
+                    on_frame(index, True)
+    else:
+        for job in job_list:
+            index = _render_and_write(job)
+            if on_frame is not None:
+                on_frame(index, True)
+    rendered = len(pending)
+    seconds = time.perf_counter() - start
+    return SynthSummary(
+        out=str(out), layout=layout, seed=seed, height=rig.height, width=rig.width, frames=frames,
+        rendered=rendered, skipped=frames - rendered, jobs=jobs, seconds=round(seconds, 3),
+        seconds_per_frame=round(seconds / rendered, 4) if rendered else None,
+    )
