@@ -76,15 +76,16 @@ class DeformablePropagation(nn.Module):
         taps = grid.shape[1]
         grid = grid.reshape(b, taps * h, w, 2)
         # Per-pixel products as batched matrix products, (B*h*w, 1, C) @ (B*h*w, C, T): the
-        # summation order of the published network, which its softmax is sensitive to.
+        # summation order of the published network, which its softmax is sensitive to. Operands
+        # must be contiguous, or the CPU kernel falls back to one small product per pixel.
         per_pixel = lambda x, n: x.view(b, n, taps, h, w).permute(0, 3, 4, 1, 2).reshape(b * h * w, n, taps)  # noqa: E731
         tap_features = per_pixel(F.grid_sample(features, grid, mode="bilinear", padding_mode="border", align_corners=True), c)
-        centre = features.view(b, c, h * w).permute(0, 2, 1).reshape(b * h * w, 1, c)
+        centre = features.view(b, c, h * w).permute(0, 2, 1).reshape(b * h * w, 1, c).contiguous()
         weights = torch.softmax(torch.matmul(centre, tap_features) / math.sqrt(c), dim=-1)  # (B*h*w, 1, T)
         # The published network samples hints with grid_sample's default corner convention
         # (align_corners=False) on a grid normalised for aligned corners; kept for parity.
         tap_hints = F.grid_sample(low_hint, grid, mode="nearest", padding_mode="border", align_corners=False)
-        tap_hints = per_pixel(tap_hints, 1).transpose(1, 2)  # (B*h*w, T, 1)
+        tap_hints = per_pixel(tap_hints, 1).transpose(1, 2).contiguous()  # (B*h*w, T, 1)
         to_map = lambda x: x.view(b, h, w, 1).permute(0, 3, 1, 2)  # noqa: E731
         propagated = to_map(torch.matmul(weights, tap_hints))
         confidence = to_map(torch.matmul(weights, (tap_hints > 0).to(weights.dtype)))
