@@ -34,7 +34,7 @@ def full_range_volumes(left_gwc: torch.Tensor, right_gwc: torch.Tensor, left_cat
     b, _, h, w = left_gwc.shape
     c = left_cat.shape[1]
     volume = left_gwc.new_zeros(b, groups + 2 * c + context.shape[1], max_disparity, h, w).contiguous(memory_format=memory_format)
-    for d in range(max_disparity):
+    for d in range(min(max_disparity, w)):  # wider disparities see no right pixel at all
         volume[:, :groups, d, :, d:] = group_correlation(left_gwc[..., d:], right_gwc[..., : w - d], groups)
         volume[:, groups : groups + c, d, :, d:] = left_cat[..., d:]
         volume[:, groups + c : groups + 2 * c, d, :, d:] = right_cat[..., : w - d]

@@ -15,7 +15,7 @@ def test_padding_matches_the_published_evaluation():
     assert symmetric_padding(256, 384, 128) == (0, 0, 0, 0)
 
 
-def _frame(seed: int, height: int = 100, width: int = 150) -> tuple[torch.Tensor, ...]:
+def _frame(seed: int, height: int = 70, width: int = 100) -> tuple[torch.Tensor, ...]:
     g = torch.Generator().manual_seed(seed)
     left = torch.rand(1, 3, height, width, generator=g) * 255
     right = torch.roll(left, -3, dims=3)
@@ -27,7 +27,7 @@ def test_any_size_comes_back_at_its_own_size(reference_model):
     left, right, hint = _frame(0)
     out = reference_model.predict(left, right, hint, 380.0)
     assert set(out) == {"depth", "disparity", "disparity_s3", "disparity_s4", "hint", "confidence"}
-    assert all(v.shape == (1, 100, 150) and v.dtype == torch.float32 for v in out.values())
+    assert all(v.shape == (1, 70, 100) and v.dtype == torch.float32 for v in out.values())
     assert torch.all((out["depth"] >= 0) & (out["depth"] <= 100))
 
 
