@@ -74,14 +74,21 @@ class DeformablePropagation(nn.Module):
         low_hint = F.interpolate(hint, [hint.shape[-2] // self.scale, hint.shape[-1] // self.scale], mode="nearest") * (1 / self.scale)
         grid = _normalised_grid(self.tap_positions(features), h, w)  # (B, T, h, w, 2)
         taps = grid.shape[1]
-        grid = grid.reshape(b, taps * h, w, 2)
-        # Per-pixel products as batched matrix products, (B*h*w, 1, C) @ (B*h*w, C, T): the
-        # summation order of the published network, which its softmax is sensitive to. Operands
-        # must be contiguous, or the CPU kernel falls back to one small product per pixel.
-        per_pixel = lambda x, n: x.view(b, n, taps, h, w).permute(0, 3, 4, 1, 2).reshape(b * h * w, n, taps)  # noqa: E731
-        tap_features = per_pixel(F.grid_sample(features, grid, mode="bilinear", padding_mode="border", align_corners=True), c)
         centre = features.view(b, c, h * w).permute(0, 2, 1).reshape(b * h * w, 1, c).contiguous()
-        weights = torch.softmax(torch.matmul(centre, tap_features) / math.sqrt(c), dim=-1)  # (B*h*w, 1, T)
+        # Per-pixel products as batched matrix products, (B*h*w, 1, C) @ (B*h*w, C, taps): the
+        # summation order of the published network, which its softmax is sensitive to (operands
+        # contiguous, or the CPU kernel falls back to one small product per pixel). Taps are
+        # sampled a window row at a time, which bounds memory without changing any sum.
+        logits = []
+        for rows in grid.split(2 * self.radius + 1, dim=1):
+            n = rows.shape[1]
+            sampled = F.grid_sample(features, rows.reshape(b, n * h, w, 2), mode="bilinear",
+                                    padding_mode="border", align_corners=True)
+            sampled = sampled.view(b, c, n, h, w).permute(0, 3, 4, 1, 2).reshape(b * h * w, c, n)
+            logits.append(torch.matmul(centre, sampled))
+        weights = torch.softmax(torch.cat(logits, dim=-1) / math.sqrt(c), dim=-1)  # (B*h*w, 1, T)
+        grid = grid.reshape(b, taps * h, w, 2)
+        per_pixel = lambda x, n: x.view(b, n, taps, h, w).permute(0, 3, 4, 1, 2).reshape(b * h * w, n, taps)  # noqa: E731
         # The published network samples hints with grid_sample's default corner convention
         # (align_corners=False) on a grid normalised for aligned corners; kept for parity.
         tap_hints = F.grid_sample(low_hint, grid, mode="nearest", padding_mode="border", align_corners=False)
