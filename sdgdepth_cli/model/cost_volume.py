@@ -33,7 +33,8 @@ def full_range_volumes(left_gwc: torch.Tensor, right_gwc: torch.Tensor, left_cat
     """
     b, _, h, w = left_gwc.shape
     c = left_cat.shape[1]
-    volume = left_gwc.new_zeros(b, groups + 2 * c + context.shape[1], max_disparity, h, w).contiguous(memory_format=memory_format)
+    volume = torch.empty(b, groups + 2 * c + context.shape[1], max_disparity, h, w, dtype=left_gwc.dtype,
+                         device=left_gwc.device, memory_format=memory_format).zero_()
     for d in range(min(max_disparity, w)):  # wider disparities see no right pixel at all
         volume[:, :groups, d, :, d:] = group_correlation(left_gwc[..., d:], right_gwc[..., : w - d], groups)
         volume[:, groups : groups + c, d, :, d:] = left_cat[..., d:]
@@ -65,7 +66,8 @@ def sampled_volume(left_gwc: torch.Tensor, right_gwc: torch.Tensor, left_cat: to
     """
     b, s, h, w = samples.shape
     c = left_cat.shape[1]
-    volume = left_gwc.new_empty(b, groups + 2 * c + 1 + context.shape[1], s, h, w).contiguous(memory_format=memory_format)
+    volume = torch.empty(b, groups + 2 * c + 1 + context.shape[1], s, h, w, dtype=left_gwc.dtype,
+                         device=left_gwc.device, memory_format=memory_format)
     for k in range(s):
         disparity = samples[:, k]
         volume[:, :groups, k] = group_correlation(left_gwc, shift_right_features(right_gwc, disparity), groups)

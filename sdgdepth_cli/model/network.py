@@ -121,7 +121,9 @@ class SDGDepthNet(nn.Module):
             weights = weights * confidence_weights(disparities, subsample_hint(propagated, factor),
                                                    subsample_hint(confidence, factor, rescale=False),
                                                    cfg.cg_gain, cfg.cg_width, cfg.cg_threshold)
-        return volume * weights.unsqueeze(1)
+        weights = weights.unsqueeze(1)
+        # In place where autograd does not need the unmodulated volume: saves a volume-sized copy.
+        return volume * weights if volume.requires_grad or weights.requires_grad else volume.mul_(weights)
 
     def forward(self, left: torch.Tensor, right: torch.Tensor, hint: torch.Tensor,
                 focal_baseline: torch.Tensor) -> dict[str, torch.Tensor | list[torch.Tensor]]:
