@@ -11,3 +11,10 @@ from sdgdepth_cli import __version__
 @click.version_option(__version__, prog_name="sdgdepth")
 def main() -> None:
     """Dense metric depth from rectified stereo and sparse LiDAR (SDG-Depth)."""
+
+
+from sdgdepth_cli.cli.infer import infer  # noqa: E402 (subcommands register after the group)
+from sdgdepth_cli.cli.convert import convert  # noqa: E402
+
+main.add_command(infer)
+main.add_command(convert)

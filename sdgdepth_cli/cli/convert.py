@@ -1,0 +1,122 @@
+"""``sdgdepth convert``: depth <-> disparity, map formats, and checkpoints."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import click
+
+from sdgdepth_cli.errors import InputError
+
+MAP_FORMATS = ["png", "exr", "npy"]
+
+
+@click.group()
+def convert() -> None:
+    """Convert maps between formats and units, and checkpoints between layouts."""
+
+
+def _report(result: "ConvertResult", as_json: bool) -> None:  # noqa: F821 (imported lazily)
+    for path, reason in result.failures:
+        click.echo(f"{path}: {reason}", err=True)
+    if as_json:
+        click.echo(json.dumps({"written": len(result.written), "failed": len(result.failures),
+                               "failures": [{"path": str(p), "reason": r} for p, r in result.failures]}))
+    else:
+        click.echo(f"{len(result.written)} written, {len(result.failures)} failed")
+    if result.failures:
+        sys.exit(1)
+
+
+_source = click.argument("source", type=click.Path(exists=True, path_type=Path))
+_target = click.argument("target", type=click.Path(path_type=Path))
+_to = click.option("--to", type=click.Choice(MAP_FORMATS), default=None,
+                   help="Output format for folders (default: the input's); a file's output suffix decides.")
+_json = click.option("--json", "as_json", is_flag=True, help="Print a JSON summary on stdout.")
+
+
+def _geometry_command(direction: str):
+    kind_in, kind_out = direction.split("-to-")
+
+    @click.command(direction, help=f"Convert {kind_in} maps (file or folder) to {kind_out} maps: "
+                                   f"depth [m] = focal [px] x baseline [m] / disparity [px]. "
+                                   f"Calibration from --manifest (per frame: a file's path below "
+                                   f"SOURCE without suffix is its frame id) or --focal/--baseline.")
+    @_source
+    @_target
+    @click.option("--manifest", type=click.Path(exists=True, dir_okay=False, path_type=Path),
+                  help="manifest.jsonl of the frames (from sdgdepth prepare).")
+    @click.option("--focal", type=float, help="Focal length in pixels.")
+    @click.option("--baseline", type=float, help="Stereo baseline in metres.")
+    @_to
+    @_json
+    def command(source: Path, target: Path, manifest: Path | None, focal: float | None,
+                baseline: float | None, to: str | None, as_json: bool) -> None:
+        from sdgdepth_cli.convert import Calibration, convert_geometry, plan_conversion
+        from sdgdepth_cli.manifest import read_manifest
+
+        if (manifest is None) == (focal is None or baseline is None):
+            raise click.UsageError("give either --manifest or both --focal and --baseline")
+        try:
+            if manifest is not None:
+                calibration = Calibration(entries=read_manifest(manifest),
+                                          root=source if source.is_dir() else None)
+            else:
+                calibration = Calibration(focal_baseline=focal * baseline)
+            pairs = plan_conversion(source, target, to)
+        except InputError as exc:
+            raise click.ClickException(str(exc)) from None
+        _report(convert_geometry(pairs, direction, calibration), as_json)
+
+    return command
+
+
+@click.command("format")
+@_source
+@_target
+@click.option("--kind", type=click.Choice(["depth", "disparity"]), default="depth", show_default=True,
+              help="What the maps hold (picks the EXR channel: Z for depth, D for disparity).")
+@_to
+@_json
+def format_(source: Path, target: Path, kind: str, to: str | None, as_json: bool) -> None:
+    """Re-encode depth or disparity maps: 16-bit PNG (x256) <-> float32 EXR <-> NPY.
+
+    SOURCE is a map file (.png/.exr/.npy/.pfm) or a folder of them; TARGET is a file whose
+    suffix picks the format, or a folder (then give --to).
+    """
+    from sdgdepth_cli.convert import convert_format, plan_conversion
+
+    if source.is_dir() and to is None:
+        raise click.UsageError("converting a folder needs --to png, exr or npy")
+    try:
+        pairs = plan_conversion(source, target, to)
+    except InputError as exc:
+        raise click.ClickException(str(exc)) from None
+    _report(convert_format(pairs, kind), as_json)
+
+
+@click.command("checkpoint")
+@click.argument("source", type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@_target
+@click.option("--preset", default=None,
+              help="Network configuration to record; default: the one in SOURCE, else 'official'.")
+@click.option("--to", "to", type=click.Choice(["sdgdepth", "authors"]), default="sdgdepth",
+              show_default=True, help="sdgdepth: our format (preset recorded, infer needs no "
+                                      "--preset); authors: {'model': state_dict} as the authors save.")
+def checkpoint(source: Path, target: Path, preset: str | None, to: str) -> None:
+    """Convert a checkpoint (the authors' .pth or ours) into our format, or back."""
+    from sdgdepth_cli.convert import convert_checkpoint
+
+    try:
+        used = convert_checkpoint(source, target, preset, to)
+    except InputError as exc:
+        raise click.ClickException(str(exc)) from None
+    click.echo(f"{target}: {to} checkpoint, preset {used}")
+
+
+convert.add_command(_geometry_command("disparity-to-depth"))
+convert.add_command(_geometry_command("depth-to-disparity"))
+convert.add_command(format_)
+convert.add_command(checkpoint)

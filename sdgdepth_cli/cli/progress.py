@@ -1,0 +1,62 @@
+"""A rich progress bar on stderr for long commands, shown only on a terminal."""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
+
+from rich.console import Console
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    ProgressColumn,
+    Task,
+    TextColumn,
+    TimeElapsedColumn,
+    TimeRemainingColumn,
+)
+from rich.text import Text
+
+
+class RateColumn(ProgressColumn):
+    """Items per second, e.g. ``0.14 frames/s``."""
+
+    def __init__(self, unit: str) -> None:
+        super().__init__()
+        self.unit = unit
+
+    def render(self, task: Task) -> Text:
+        speed = task.finished_speed or task.speed
+        return Text("" if speed is None else f"{speed:.2f} {self.unit}/s", style="progress.data.speed")
+
+
+class NullProgress:
+    """Stand-in with the calls the commands use, for pipes, CI logs and ``--json``."""
+
+    def add_task(self, *args: object, **kwargs: object) -> int:
+        return 0
+
+    def update(self, *args: object, **kwargs: object) -> None:
+        pass
+
+    def advance(self, *args: object, **kwargs: object) -> None:
+        pass
+
+    def print(self, *args: object, **kwargs: object) -> None:
+        Console(stderr=True, highlight=False, soft_wrap=True).print(*args, **kwargs)
+
+
+@contextmanager
+def progress_bar(unit: str, enabled: bool = True) -> Iterator[Progress | NullProgress]:
+    """A progress display on stderr with count, rate, elapsed time and ETA, or a silent stand-in
+    when stderr is not a terminal or ``enabled`` is False."""
+    if not (enabled and sys.stderr.isatty()):
+        yield NullProgress()
+        return
+    columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+               RateColumn(unit), TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn())
+    # Frames can take seconds each: estimate the rate over a long window so it stays steady.
+    with Progress(*columns, console=Console(stderr=True), speed_estimate_period=300) as progress:
+        yield progress

@@ -1,0 +1,157 @@
+"""Conversions ``sdgdepth convert`` performs: map formats, disparity <-> depth, checkpoints.
+
+Map conversions take one file or a whole folder (searched recursively, layout mirrored in the
+output folder). A bad file is reported and the others are still converted; every output is
+written atomically.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path, PurePosixPath
+from typing import Literal
+
+import numpy as np
+
+from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.io.maps import MAP_SUFFIXES, MapKind, read_map, write_map
+from sdgdepth_cli.manifest import ManifestEntry
+
+WRITABLE_SUFFIXES = (".png", ".exr", ".npy")
+Direction = Literal["disparity-to-depth", "depth-to-disparity"]
+
+
+@dataclass
+class ConvertResult:
+    """Files written and files that failed (path, one-line reason)."""
+
+    written: list[Path] = field(default_factory=list)
+    failures: list[tuple[Path, str]] = field(default_factory=list)
+
+
+def map_files(root: Path) -> list[Path]:
+    """Map files under ``root`` (any of :data:`MAP_SUFFIXES`), sorted; hidden files (such as
+    the temporaries of an interrupted write) are ignored."""
+    return sorted(p for p in root.rglob("*") if p.is_file() and p.suffix.lower() in MAP_SUFFIXES
+                  and not any(part.startswith(".") for part in p.relative_to(root).parts))
+
+
+def plan_conversion(source: Path, target: Path, to: str | None) -> list[tuple[Path, Path]]:
+    """(input, output) pairs. A file goes to ``target`` (its suffix picks the format) or, if
+    ``target`` is a folder, into it; a folder's maps go to the same relative paths under
+    ``target`` with the ``to`` suffix (default: unchanged). Raises InputError when a pair
+    cannot be formed."""
+    suffix = None if to is None else "." + to.lstrip(".").lower()
+    if suffix is not None and suffix not in WRITABLE_SUFFIXES:
+        raise InputError(None, f"cannot write maps as '{suffix}' (use png, exr or npy)")
+    if source.is_file():
+        if target.is_dir() or not target.suffix:
+            out_suffix = suffix or source.suffix.lower()
+            target = target / (source.stem + out_suffix)
+        elif suffix is not None and target.suffix.lower() != suffix:
+            raise InputError(target, f"output suffix disagrees with --to {to}")
+        if target.suffix.lower() not in WRITABLE_SUFFIXES:
+            raise InputError(target, f"cannot write maps as '{target.suffix}' (use .png, .exr or .npy)")
+        return [(source, target)]
+    if not source.is_dir():
+        raise InputError(source, "no such file or folder")
+    files = map_files(source)
+    if not files:
+        raise InputError(source, f"no map files ({', '.join(MAP_SUFFIXES)}) in this folder")
+    pairs = []
+    for path in files:
+        out_suffix = suffix or path.suffix.lower()
+        if out_suffix not in WRITABLE_SUFFIXES:
+            raise InputError(path, f"cannot write '{out_suffix}' maps; pass --to png, exr or npy")
+        pairs.append((path, target / path.relative_to(source).with_suffix(out_suffix)))
+    return pairs
+
+
+def _convert(pairs: Sequence[tuple[Path, Path]], read_kind: MapKind, write_kind: MapKind,
+             transform: Callable[[Path, np.ndarray], np.ndarray] | None = None) -> ConvertResult:
+    result = ConvertResult()
+    for source, target in pairs:
+        if source.resolve() == target.resolve():
+            result.failures.append((source, "input and output are the same file"))
+            continue
+        try:
+            values = read_map(source, read_kind)
+            write_map(target, values if transform is None else transform(source, values), write_kind)
+        except (InputError, OSError) as exc:
+            result.failures.append((source, exc.problem if isinstance(exc, InputError) else str(exc)))
+        else:
+            result.written.append(target)
+    return result
+
+
+def convert_format(pairs: Sequence[tuple[Path, Path]], kind: MapKind) -> ConvertResult:
+    """Re-encode maps of ``kind`` (values unchanged up to each format's precision)."""
+    return _convert(pairs, kind, kind)
+
+
+class Calibration:
+    """focal [px] x baseline [m] for each file: one value for all, or per frame from a manifest
+    (a file's id is its path below the input folder without suffix, as ``infer`` writes it)."""
+
+    def __init__(self, focal_baseline: float | None = None,
+                 entries: Sequence[ManifestEntry] | None = None, root: Path | None = None) -> None:
+        if (focal_baseline is None) == (entries is None):
+            raise ValueError("give either focal_baseline or manifest entries")
+        if focal_baseline is not None and not focal_baseline > 0:
+            raise InputError(None, f"focal x baseline must be positive, got {focal_baseline}")
+        self._fixed = focal_baseline
+        self._by_id = {e.id: e.focal_baseline for e in entries or ()}
+        self._root = root
+
+    def __call__(self, path: Path) -> float:
+        if self._fixed is not None:
+            return self._fixed
+        if self._root is not None and path.is_relative_to(self._root):
+            frame_id = PurePosixPath(*path.relative_to(self._root).with_suffix("").parts).as_posix()
+            if frame_id in self._by_id:
+                return self._by_id[frame_id]
+        matches = {fb for frame_id, fb in self._by_id.items() if PurePosixPath(frame_id).name == path.stem}
+        if len(matches) == 1:
+            return matches.pop()
+        if len(set(self._by_id.values())) == 1:
+            return next(iter(self._by_id.values()))
+        raise InputError(path, "no frame of the manifest matches this file; name it <id>.<ext> "
+                               "or give --focal and --baseline")
+
+
+def convert_geometry(pairs: Sequence[tuple[Path, Path]], direction: Direction,
+                     calibration: Calibration) -> ConvertResult:
+    """Disparity maps (px) to depth maps (m) or back, with ``depth = focal x baseline / disparity``."""
+    from sdgdepth_cli.geometry import depth_to_disparity, disparity_to_depth
+
+    if direction == "disparity-to-depth":
+        return _convert(pairs, "disparity", "depth",
+                        lambda path, values: disparity_to_depth(values, calibration(path)))
+    return _convert(pairs, "depth", "disparity",
+                    lambda path, values: depth_to_disparity(values, calibration(path)))
+
+
+CheckpointTarget = Literal["sdgdepth", "authors"]
+
+
+def convert_checkpoint(source: Path, target: Path, preset: str | None = None,
+                       to: CheckpointTarget = "sdgdepth") -> str:
+    """Convert a checkpoint (ours or the authors' ``.pth``) to our format, recording the preset
+    so ``infer`` needs no ``--preset``, or back to the authors' layout (``{"model": ...}``).
+    The weights are checked by building the network from them first. Returns the preset."""
+    import torch
+
+    from sdgdepth_cli.io.atomic import atomic_path
+    from sdgdepth_cli.model import load_model
+    from sdgdepth_cli.model.checkpoints import read_checkpoint, save_checkpoint, to_authors_state_dict
+
+    state, recorded = read_checkpoint(source)
+    preset = preset or recorded or "official"
+    load_model(state, preset=preset, device="cpu")  # raises InputError for weights that do not fit
+    if to == "sdgdepth":
+        save_checkpoint(target, state, preset)
+    else:
+        with atomic_path(target) as tmp:
+            torch.save({"model": to_authors_state_dict(state)}, tmp)
+    return preset

@@ -1,0 +1,15 @@
+"""Batch inference over prepared frames: decode ahead, predict in batches, write behind."""
+
+from sdgdepth_cli.inference.frames import FrameFailure, plan_batches
+from sdgdepth_cli.inference.outputs import EXTRAS, FORMATS, OutputSpec
+from sdgdepth_cli.inference.runner import (
+    PRECISIONS,
+    LaunchContext,
+    RunSummary,
+    Shard,
+    resolve_device,
+    run_inference,
+)
+
+__all__ = ["EXTRAS", "FORMATS", "PRECISIONS", "FrameFailure", "LaunchContext", "OutputSpec",
+           "RunSummary", "Shard", "plan_batches", "resolve_device", "run_inference"]

@@ -1,0 +1,164 @@
+"""What ``infer`` writes for each frame, where, and in which encoding.
+
+Layout under the output folder ``DIR`` (``<id>`` may contain ``/``, e.g. ``drive/0000000005``):
+
+- ``DIR/<id>.png``: depth, uint16, metres x 256, 0 = no value (KITTI); ``DIR/<id>.exr``:
+  float32 metres, channel ``Z``. Exactly the input image's size.
+- ``DIR/disparity/<id>.png|.exr``: final disparity of the finest stereo stage, pixels
+  (PNG x 256; EXR channel ``D``).
+- ``DIR/hint/<id>.png|.exr``: the propagated (semi-dense) hint disparity, pixels, same encoding.
+- ``DIR/confidence/<id>.png|.exr``: confidence of the propagated hint, 0..1 (PNG uint16
+  x 65535; EXR float32 channel ``Y``).
+- ``DIR/preview/<id>.jpg``: the left image beside the colour-mapped depth, for people.
+
+Every file is written through :mod:`sdgdepth_cli.io.atomic`, so a file under its final name is
+complete; a frame counts as done when all its requested files exist.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+import OpenEXR
+
+from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.inference.frames import Frame, FrameFailure
+from sdgdepth_cli.inference.preview import depth_preview
+from sdgdepth_cli.io.atomic import atomic_path
+from sdgdepth_cli.io.images import write_rgb
+from sdgdepth_cli.io.maps import write_map
+from sdgdepth_cli.manifest import frame_output_path
+
+FORMATS = ("png", "exr")
+EXTRAS = ("disparity", "confidence", "hint", "preview")
+#: Sub-folders of the output folder that ``infer`` itself uses (``prepared`` holds a dataset
+#: prepared on the fly); a frame id may not start with one of them.
+RESERVED_FOLDERS = (*EXTRAS, "prepared")
+PREVIEW_SUFFIX = ".jpg"
+CONFIDENCE_PNG_SCALE = 65535.0
+#: Which network output each map comes from.
+NETWORK_OUTPUT = {"depth": "depth", "disparity": "disparity", "hint": "hint",
+                  "confidence": "confidence"}
+
+
+@dataclass(frozen=True)
+class OutputSpec:
+    """The files requested per frame: depth in ``formats``, plus the ``extras``."""
+
+    out_dir: Path
+    formats: tuple[str, ...] = ("png",)
+    extras: frozenset[str] = frozenset()
+
+    def __post_init__(self) -> None:
+        if not self.formats or set(self.formats) - set(FORMATS):
+            raise ValueError(f"formats must be a non-empty subset of {FORMATS}, got {self.formats}")
+        if set(self.extras) - set(EXTRAS):
+            raise ValueError(f"extras must be a subset of {EXTRAS}, got {sorted(self.extras)}")
+
+    @property
+    def network_outputs(self) -> tuple[str, ...]:
+        """The network outputs these files need (the preview needs only the depth)."""
+        return ("depth", *(NETWORK_OUTPUT[e] for e in EXTRAS if e in self.extras and e in NETWORK_OUTPUT))
+
+    def paths(self, frame_id: str) -> dict[tuple[str, str], Path]:
+        """``{(map name, suffix): path}`` of every file requested for ``frame_id``.
+
+        Raises :class:`InputError` for an id that could escape the output folder or that
+        starts with one of :data:`RESERVED_FOLDERS`.
+        """
+        first = frame_id.split("/")[0]
+        if first in RESERVED_FOLDERS and "/" in frame_id:
+            raise InputError(None, f"frame id {frame_id!r} starts with '{first}/', a folder "
+                                   f"infer uses for its own outputs; rename the frame")
+        paths = {("depth", f".{fmt}"): frame_output_path(self.out_dir, frame_id, f".{fmt}")
+                 for fmt in self.formats}
+        for extra in EXTRAS:
+            if extra not in self.extras:
+                continue
+            suffixes = (PREVIEW_SUFFIX,) if extra == "preview" else tuple(f".{f}" for f in self.formats)
+            for suffix in suffixes:
+                paths[(extra, suffix)] = frame_output_path(self.out_dir / extra, frame_id, suffix)
+        return paths
+
+    def done(self, frame_id: str) -> bool:
+        """True when every requested file of ``frame_id`` exists (written atomically, so complete)."""
+        return all(path.is_file() for path in self.paths(frame_id).values())
+
+
+def write_confidence(path: Path, confidence: np.ndarray) -> None:
+    """Write a 0..1 confidence map atomically: PNG uint16 x 65535, or EXR float32 channel ``Y``."""
+    values = np.clip(np.nan_to_num(np.asarray(confidence, np.float32)), 0.0, 1.0)
+    with atomic_path(path) as tmp:
+        if path.suffix == ".png":
+            codes = np.rint(values * CONFIDENCE_PNG_SCALE).astype(np.uint16)
+            if not cv2.imwrite(str(tmp), codes):
+                raise OSError(f"{path}: OpenCV could not write the PNG")
+        else:
+            header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
+            with OpenEXR.File(header, {"Y": values}) as exr:
+                exr.write(str(tmp))
+
+
+def write_frame_outputs(spec: OutputSpec, frame: Frame, maps: dict[str, np.ndarray]) -> None:
+    """Write the requested files of one frame; ``maps`` holds float32 ``(H, W)`` network outputs
+    by name (``depth`` m, ``disparity`` and ``hint`` px, ``confidence`` 0..1). The depth files
+    are written last, so a frame whose depth exists has all its extras too."""
+    expected = (frame.entry.height, frame.entry.width)
+    for name, values in maps.items():
+        if values.shape != expected:
+            raise RuntimeError(f"network output {name} has shape {values.shape}, expected {expected}")
+    for (name, suffix), path in sorted(spec.paths(frame.entry.id).items(), key=lambda kv: kv[0][0] == "depth"):
+        if name == "preview":
+            write_rgb(path, depth_preview(frame.left, maps["depth"]))
+        elif name == "confidence":
+            write_confidence(path, maps["confidence"])
+        else:
+            write_map(path, maps[NETWORK_OUTPUT[name]], "depth" if name == "depth" else "disparity")
+
+
+class OutputWriter:
+    """Write frames' outputs in background threads, at most ``max_pending`` frames queued, so
+    encoding and disk writes overlap with the next batch's forward pass. ``on_done`` is called
+    (from the calling thread, in submission order) with the frame id and a failure or None."""
+
+    def __init__(self, spec: OutputSpec, on_done: Callable[[str, FrameFailure | None], None],
+                 workers: int = 2, max_pending: int = 8) -> None:
+        self._spec = spec
+        self._on_done = on_done
+        self._max_pending = max(1, max_pending)
+        self._pending: deque[tuple[str, Future[None]]] = deque()
+        self._pool = ThreadPoolExecutor(max_workers=max(1, workers),
+                                        thread_name_prefix="sdgdepth-write")
+
+    def submit(self, frame: Frame, maps: dict[str, np.ndarray]) -> None:
+        """Queue one frame's files; blocks while ``max_pending`` frames are still being written."""
+        self._pending.append((frame.entry.id,
+                              self._pool.submit(write_frame_outputs, self._spec, frame, maps)))
+        while len(self._pending) > self._max_pending:
+            self._finish_oldest()
+        while self._pending and self._pending[0][1].done():
+            self._finish_oldest()
+
+    def _finish_oldest(self) -> None:
+        frame_id, future = self._pending.popleft()
+        try:
+            future.result()
+        except (InputError, OSError, RuntimeError, ValueError) as exc:
+            self._on_done(frame_id, FrameFailure(frame_id, f"writing outputs failed: {exc}"))
+        else:
+            self._on_done(frame_id, None)
+
+    def finish(self) -> None:
+        """Wait for every queued frame and report it."""
+        while self._pending:
+            self._finish_oldest()
+
+    def close(self) -> None:
+        """Stop: frames being written are completed (atomically), queued ones are dropped."""
+        self._pool.shutdown(wait=True, cancel_futures=True)

@@ -1,0 +1,249 @@
+"""The inference run: shard selection, resume, batched forward passes, and the run summary.
+
+Frames are decoded ahead of the network by :class:`~sdgdepth_cli.inference.frames.BatchLoader`
+and written behind it by :class:`~sdgdepth_cli.inference.outputs.OutputWriter`, so on a steady
+run the time per frame is the network's.
+"""
+
+from __future__ import annotations
+
+import os
+import resource
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+import torch
+
+from sdgdepth_cli.inference.frames import BatchLoader, Frame, FrameFailure, plan_batches
+from sdgdepth_cli.inference.outputs import OutputSpec, OutputWriter
+from sdgdepth_cli.manifest import ManifestEntry
+
+PRECISIONS = ("fp32", "bf16", "fp16")
+
+
+class Predictor(Protocol):
+    """What the run needs of a model: :class:`sdgdepth_cli.model` models satisfy it."""
+
+    device: torch.device
+
+    def predict(self, left: torch.Tensor, right: torch.Tensor, hint_disparity: torch.Tensor,
+                focal_baseline: torch.Tensor, precision: str = "fp32") -> dict[str, torch.Tensor]:
+        ...
+
+
+@dataclass(frozen=True)
+class Shard:
+    """Shard ``index`` of ``count``: frames ``index, index + count, index + 2 count, ...``."""
+
+    index: int = 0
+    count: int = 1
+
+    def __post_init__(self) -> None:
+        if self.count < 1 or not 0 <= self.index < self.count:
+            raise ValueError(f"shard must be K/N with 0 <= K < N, got {self.index}/{self.count}")
+
+    def __str__(self) -> str:
+        return f"{self.index}/{self.count}"
+
+    @classmethod
+    def parse(cls, text: str) -> Shard:
+        """Parse ``"K/N"``; raises ValueError with a readable message."""
+        try:
+            index, count = (int(part) for part in text.split("/"))
+        except ValueError:
+            raise ValueError(f"shard must look like K/N (e.g. 0/4), got {text!r}") from None
+        return cls(index, count)
+
+    def within(self, inner: Shard) -> Shard:
+        """The shard of the whole set that is shard ``inner`` of this shard's frames."""
+        return Shard(self.index + self.count * inner.index, self.count * inner.count)
+
+    def select(self, entries: Sequence[ManifestEntry]) -> list[ManifestEntry]:
+        """This shard's entries, in manifest order."""
+        return list(entries[self.index::self.count])
+
+
+@dataclass(frozen=True)
+class LaunchContext:
+    """Where this process sits in a multi-process launch (``torchrun`` sets the variables)."""
+
+    rank: int = 0
+    world_size: int = 1
+    local_rank: int = 0
+
+    @classmethod
+    def from_env(cls, env: dict[str, str] | None = None) -> LaunchContext:
+        """Read ``RANK``, ``WORLD_SIZE``, ``LOCAL_RANK``; a single process when they are unset."""
+        env = dict(os.environ if env is None else env)
+        try:
+            world = int(env.get("WORLD_SIZE", "1"))
+            rank = int(env.get("RANK", "0"))
+            local = int(env.get("LOCAL_RANK", str(rank)))
+        except ValueError:
+            raise ValueError("RANK, WORLD_SIZE and LOCAL_RANK must be integers") from None
+        if world < 1 or not 0 <= rank < world:
+            raise ValueError(f"RANK={rank} is not within WORLD_SIZE={world}")
+        return cls(rank, world, local)
+
+    @property
+    def shard(self) -> Shard:
+        """This process's share of the frames."""
+        return Shard(self.rank, self.world_size)
+
+
+def resolve_device(device: str, launch: LaunchContext) -> torch.device:
+    """``auto`` -> this process's GPU (``cuda:LOCAL_RANK``) when CUDA is present, else the CPU;
+    ``cuda`` -> ``cuda:LOCAL_RANK``; ``cpu`` and ``cuda:i`` as given. ValueError if unusable."""
+    if device == "auto":
+        device = "cuda" if torch.cuda.is_available() else "cpu"
+    if device == "cpu":
+        return torch.device("cpu")
+    if device == "cuda":
+        device = f"cuda:{launch.local_rank}"
+    if not device.startswith("cuda:") or not device[5:].isdigit():
+        raise ValueError(f"device must be auto, cpu, cuda or cuda:<index>, got {device!r}")
+    if not torch.cuda.is_available():
+        raise ValueError(f"device {device} asked for, but this PyTorch build sees no CUDA GPU")
+    index = int(device[5:])
+    if index >= torch.cuda.device_count():
+        raise ValueError(f"device {device} asked for, but only {torch.cuda.device_count()} GPU(s) are visible")
+    return torch.device(device)
+
+
+@dataclass
+class RunSummary:
+    """What a run did; ``to_json`` is the machine-readable form ``--json`` prints."""
+
+    frames: int = 0               # frames in this shard
+    written: int = 0              # frames whose outputs were written in this run
+    skipped: int = 0              # frames whose outputs already existed
+    failed: int = 0
+    failures: list[FrameFailure] = field(default_factory=list)
+    wall_s: float = 0.0           # from the first frame decoded to the last file written
+    network_s: float = 0.0        # time inside the forward passes
+    peak_rss_mib: float = 0.0     # peak resident memory of this process
+    peak_gpu_mib: float | None = None
+    device: str = "cpu"
+    precision: str = "fp32"
+    batch_size: int = 1
+    shard: str = "0/1"
+    out_dir: str = ""
+
+    @property
+    def seconds_per_frame(self) -> float | None:
+        """Mean wall time per written frame."""
+        return self.wall_s / self.written if self.written else None
+
+    @property
+    def frames_per_s(self) -> float | None:
+        return self.written / self.wall_s if self.written and self.wall_s > 0 else None
+
+    def to_json(self) -> dict[str, object]:
+        record = asdict(self)
+        record["failures"] = [asdict(f) for f in self.failures]
+        record["seconds_per_frame"] = self.seconds_per_frame
+        record["frames_per_s"] = self.frames_per_s
+        record["network_seconds_per_frame"] = self.network_s / self.written if self.written else None
+        return record
+
+
+def peak_rss_mib() -> float:
+    """Peak resident memory of this process so far, in MiB (Linux reports KiB, macOS bytes)."""
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return peak / (1024 * 1024) if os.uname().sysname == "Darwin" else peak / 1024
+
+
+def _stack(frames: Sequence[Frame], device: torch.device) -> tuple[torch.Tensor, ...]:
+    """Network inputs of equal-size frames: images ``(B, 3, H, W)`` float 0..255, hint
+    ``(B, 1, H, W)`` px, focal x baseline ``(B,)``."""
+    def images(arrays: list[np.ndarray]) -> torch.Tensor:
+        batch = torch.from_numpy(np.stack(arrays)).permute(0, 3, 1, 2)
+        return batch.to(device).float()
+
+    left = images([f.left for f in frames])
+    right = images([f.right for f in frames])
+    hint = torch.from_numpy(np.stack([f.hint_disparity for f in frames])[:, None]).to(device)
+    focal_baseline = torch.tensor([f.entry.focal_baseline for f in frames],
+                                  dtype=torch.float32, device=device)
+    return left, right, hint, focal_baseline
+
+
+def run_inference(
+    model: Predictor,
+    entries: Sequence[ManifestEntry],
+    spec: OutputSpec,
+    *,
+    batch_size: int = 1,
+    precision: str = "fp32",
+    shard: Shard = Shard(),
+    overwrite: bool = False,
+    workers: int = 2,
+    on_start: Callable[[int], None] | None = None,
+    on_frame: Callable[[str, FrameFailure | None], None] | None = None,
+) -> RunSummary:
+    """Run the network over ``shard`` of ``entries`` and write ``spec``'s files for each frame.
+
+    Frames whose files all exist are skipped unless ``overwrite``. A frame that fails to load,
+    predict or write is recorded in the summary and the run goes on. ``on_start`` receives the
+    number of frames to process; ``on_frame`` is called once per processed frame (id, failure
+    or None) for progress display. Raises ValueError for a bad ``batch_size`` or ``precision``.
+    """
+    if precision not in PRECISIONS:
+        raise ValueError(f"precision must be one of {PRECISIONS}, got {precision!r}")
+    mine = shard.select(entries)
+    summary = RunSummary(frames=len(mine), device=str(model.device), precision=precision,
+                         batch_size=batch_size, shard=str(shard), out_dir=str(spec.out_dir))
+    todo = []
+    for entry in mine:
+        if not overwrite and spec.done(entry.id):
+            summary.skipped += 1
+        else:
+            todo.append(entry)
+    batches = plan_batches(todo, batch_size)
+    if on_start is not None:
+        on_start(len(todo))
+    if model.device.type == "cuda":
+        torch.cuda.reset_peak_memory_stats(model.device)
+
+    def frame_done(frame_id: str, failure: FrameFailure | None) -> None:
+        if failure is None:
+            summary.written += 1
+        else:
+            summary.failed += 1
+            summary.failures.append(failure)
+        if on_frame is not None:
+            on_frame(frame_id, failure)
+
+    start = time.perf_counter()
+    writer = OutputWriter(spec, frame_done, workers=workers, max_pending=2 * batch_size + 2)
+    try:
+        with BatchLoader(batches, workers=workers, prefetch=2) as loader:
+            for loaded in loader:
+                for failure in loaded.failures:
+                    frame_done(failure.id, failure)
+                if not loaded.frames:
+                    continue
+                tick = time.perf_counter()
+                try:
+                    outputs = model.predict(*_stack(loaded.frames, model.device), precision=precision)
+                    maps = {name: outputs[name].float().cpu().numpy() for name in spec.network_outputs}
+                except (RuntimeError, ValueError) as exc:  # e.g. out of memory on a huge frame
+                    for frame in loaded.frames:
+                        frame_done(frame.entry.id, FrameFailure(frame.entry.id, f"network failed: {exc}"))
+                    continue
+                finally:
+                    summary.network_s += time.perf_counter() - tick
+                for i, frame in enumerate(loaded.frames):
+                    writer.submit(frame, {name: values[i] for name, values in maps.items()})
+        writer.finish()
+    finally:
+        writer.close()
+        summary.wall_s = time.perf_counter() - start
+        summary.peak_rss_mib = peak_rss_mib()
+        if model.device.type == "cuda":
+            summary.peak_gpu_mib = torch.cuda.max_memory_allocated(model.device) / 2**20
+    return summary
