@@ -1,0 +1,86 @@
+"""``sdgdepth convert format`` / ``disparity-to-depth`` / ``depth-to-disparity`` through the CLI."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from sdgdepth_cli.cli.main import main
+from sdgdepth_cli.io.maps import read_map, write_map
+from sdgdepth_cli.manifest import ManifestEntry, write_manifest
+
+
+def _invoke(*args):
+    return CliRunner().invoke(main, ["convert", *map(str, args)])
+
+
+@pytest.fixture
+def depth():
+    values = np.random.default_rng(0).uniform(1.0, 80.0, (12, 20)).astype(np.float32)
+    values[0, :5] = 0
+    return values
+
+
+@pytest.mark.parametrize("first,second", [(".png", ".exr"), (".exr", ".npy"), (".npy", ".png")])
+def test_format_round_trip_of_a_file(tmp_path, depth, first, second):
+    write_map(tmp_path / f"a{first}", depth, "depth")
+    result = _invoke("format", tmp_path / f"a{first}", tmp_path / f"b{second}")
+    assert result.exit_code == 0, result.output
+    assert "1 written, 0 failed" in result.output
+    converted = read_map(tmp_path / f"b{second}", "depth")
+    tolerance = 0.5 / 256 + 1e-6 if ".png" in (first, second) else 0
+    np.testing.assert_allclose(converted, depth, atol=tolerance)
+    assert (converted == 0).sum() == 5
+
+
+def test_format_of_a_folder_mirrors_it_and_reports_bad_files(tmp_path, depth):
+    for name in ("x/0001", "x/0002", "y/0003"):
+        write_map(tmp_path / "in" / f"{name}.png", depth, "disparity")
+    (tmp_path / "in" / "x" / "0002.png").write_bytes(b"broken")
+    result = _invoke("format", tmp_path / "in", tmp_path / "out", "--kind", "disparity", "--to", "exr", "--json")
+    assert result.exit_code == 1
+    record = json.loads(result.stdout.strip().splitlines()[-1])
+    assert record["written"] == 2 and record["failed"] == 1 and "0002.png" in record["failures"][0]["path"]
+    np.testing.assert_allclose(read_map(tmp_path / "out" / "y" / "0003.exr", "disparity"), depth, atol=0.5 / 256 + 1e-6)
+    assert not (tmp_path / "out" / "x" / "0002.exr").exists()
+
+
+def test_format_of_a_folder_needs_to(tmp_path, depth):
+    write_map(tmp_path / "in" / "a.png", depth)
+    result = _invoke("format", tmp_path / "in", tmp_path / "out")
+    assert result.exit_code == 2 and "--to" in result.output
+
+
+def test_disparity_to_depth_with_focal_and_baseline_and_back(tmp_path):
+    disparity = np.array([[0.0, 10.0], [20.0, 40.0]], np.float32)
+    write_map(tmp_path / "d.exr", disparity, "disparity")
+    result = _invoke("disparity-to-depth", tmp_path / "d.exr", tmp_path / "z.exr", "--focal", 720, "--baseline", 0.5)
+    assert result.exit_code == 0, result.output
+    np.testing.assert_allclose(read_map(tmp_path / "z.exr", "depth"), [[0, 36], [18, 9]], rtol=1e-6)
+    result = _invoke("depth-to-disparity", tmp_path / "z.exr", tmp_path / "back.npy", "--focal", 720, "--baseline", 0.5)
+    assert result.exit_code == 0, result.output
+    np.testing.assert_allclose(np.load(tmp_path / "back.npy"), disparity, rtol=1e-6)
+
+
+def test_disparity_to_depth_per_frame_from_a_manifest(tmp_path):
+    entries = [ManifestEntry(id=f"drive/{i}", left=tmp_path / "l.png", right=tmp_path / "r.png",
+                             hint_depth=tmp_path / "h.png", hint_disparity=tmp_path / "p.png",
+                             focal_px=100.0 * (i + 1), baseline_m=0.5, height=2, width=2) for i in range(2)]
+    write_manifest(tmp_path / "manifest.jsonl", entries)
+    for i in range(2):
+        write_map(tmp_path / "disp" / "drive" / f"{i}.png", np.full((2, 2), 10.0, np.float32), "disparity")
+    result = _invoke("disparity-to-depth", tmp_path / "disp", tmp_path / "depth", "--manifest", tmp_path / "manifest.jsonl")
+    assert result.exit_code == 0, result.output
+    assert read_map(tmp_path / "depth" / "drive" / "0.png")[0, 0] == 5.0
+    assert read_map(tmp_path / "depth" / "drive" / "1.png")[0, 0] == 10.0
+
+
+def test_calibration_must_be_given(tmp_path):
+    write_map(tmp_path / "d.png", np.ones((2, 2), np.float32), "disparity")
+    result = _invoke("disparity-to-depth", tmp_path / "d.png", tmp_path / "z.png", "--focal", 700)
+    assert result.exit_code == 2 and "--manifest or both --focal and --baseline" in result.output
+    result = _invoke("disparity-to-depth", tmp_path / "d.png", tmp_path / "z.png", "--focal", 700, "--baseline", 0)
+    assert result.exit_code == 1 and "must be positive" in result.output

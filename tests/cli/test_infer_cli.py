@@ -1,0 +1,168 @@
+"""``sdgdepth infer`` end to end with the real network (reference weights) on tiny frames."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+import torch
+from click.testing import CliRunner
+
+from sdgdepth_cli.cli.main import main
+from sdgdepth_cli.inference.frames import load_frame
+from sdgdepth_cli.inference.runner import _stack
+from sdgdepth_cli.io.maps import read_map
+from sdgdepth_cli.manifest import read_manifest, write_manifest
+from tests.inference.synthetic_frames import write_frames
+
+# Four frames of one size (batches of 3 then 1) and one of another; the network pads to 128.
+SIZES = [(100, 120)] * 4 + [(90, 130)]
+
+
+@pytest.fixture(scope="module")
+def manifest(tmp_path_factory):
+    return write_frames(tmp_path_factory.mktemp("data"), SIZES)
+
+
+def _infer(manifest, out, weights, *extra):
+    args = ["infer", str(manifest), "--out", str(out), "--weights", str(weights), "--json", *map(str, extra)]
+    return CliRunner().invoke(main, args)
+
+
+def _summary(result):
+    return json.loads(result.stdout.strip().splitlines()[-1])
+
+
+@pytest.fixture(scope="module")
+def full_run(manifest, authors_weights, tmp_path_factory):
+    """Every output, batch size 3."""
+    out = tmp_path_factory.mktemp("full")
+    result = _infer(manifest, out, authors_weights, "--batch-size", 3, "--format", "both",
+                    "--save", "disparity,confidence,hint,preview")
+    assert result.exit_code == 0, result.output
+    return out, _summary(result)
+
+
+def test_formats_and_sizes_are_exact_and_png_matches_exr(manifest, full_run):
+    out, summary = full_run
+    assert (summary["frames"], summary["written"], summary["failed"]) == (5, 5, 0)
+    assert summary["batch_size"] == 3 and summary["peak_rss_mib"] > 0 and summary["seconds_per_frame"] > 0
+    for entry in read_manifest(manifest):
+        png = cv2.imread(str(out / f"{entry.id}.png"), cv2.IMREAD_UNCHANGED)
+        assert png.dtype == np.uint16 and png.shape == (entry.height, entry.width)
+        exr = read_map(out / f"{entry.id}.exr", "depth")
+        assert exr.shape == png.shape and (exr > 0).mean() > 0.99
+        assert np.abs(png / 256.0 - exr).max() <= 1 / 256
+        for name in ("disparity", "hint", "confidence"):
+            for suffix in (".png", ".exr"):
+                assert cv2.imread(str(out / name / f"{entry.id}{suffix}"), cv2.IMREAD_UNCHANGED).shape == png.shape
+        preview = cv2.imread(str(out / "preview" / f"{entry.id}.jpg"))
+        assert preview.shape == (entry.height, 2 * entry.width, 3)
+    assert not list(out.rglob(".*"))
+
+
+def test_depth_equals_predict_on_the_same_frame(manifest, authors_weights, full_run):
+    """The pipeline feeds the network what predict expects (RGB order, units, calibration)."""
+    from sdgdepth_cli.model import load_model
+
+    out, _ = full_run
+    entry = read_manifest(manifest)[4]
+    model = load_model(authors_weights, device="cpu")
+    expected = model.predict(*_stack([load_frame(entry)], torch.device("cpu")))
+    np.testing.assert_allclose(read_map(out / f"{entry.id}.exr"), expected["depth"][0].numpy(), rtol=1e-4, atol=1e-4)
+    np.testing.assert_allclose(read_map(out / "disparity" / f"{entry.id}.exr", "disparity"),
+                               expected["disparity"][0].numpy(), rtol=1e-4, atol=1e-4)
+
+
+def test_batch_size_one_and_shards_give_the_same_depth(manifest, authors_weights, full_run, tmp_path):
+    first = _infer(manifest, tmp_path, authors_weights, "--batch-size", 1, "--format", "exr", "--shard", "0/2")
+    second = _infer(manifest, tmp_path, authors_weights, "--batch-size", 1, "--format", "exr", "--shard", "1/2")
+    assert first.exit_code == 0 and second.exit_code == 0, first.output + second.output
+    assert (_summary(first)["written"], _summary(second)["written"]) == (3, 2)
+    produced = sorted(p.relative_to(tmp_path).as_posix() for p in tmp_path.rglob("*.exr"))
+    assert produced == [f"{e.id}.exr" for e in read_manifest(manifest)]
+    for entry in read_manifest(manifest):
+        np.testing.assert_allclose(read_map(tmp_path / f"{entry.id}.exr"), read_map(full_run[0] / f"{entry.id}.exr"),
+                                   rtol=1e-4, atol=1e-4)
+
+
+def test_rerun_skips_finished_frames(manifest, authors_weights, full_run):
+    out, _ = full_run
+    stamps = {p: p.stat().st_mtime_ns for p in out.rglob("*.*")}
+    result = _infer(manifest, out, authors_weights, "--batch-size", 3, "--format", "both",
+                    "--save", "disparity,confidence,hint,preview")
+    assert result.exit_code == 0 and _summary(result)["skipped"] == 5 and _summary(result)["written"] == 0
+    assert {p: p.stat().st_mtime_ns for p in out.rglob("*.*")} == stamps
+
+
+def test_a_corrupt_image_fails_alone_with_its_id(manifest, authors_weights, tmp_path):
+    entries = read_manifest(manifest)[:3]
+    bad = tmp_path / "bad_left.png"
+    bad.write_bytes(b"\x89PNG\r\n\x1a\nthis is not a PNG")
+    entries[1] = dataclasses.replace(entries[1], left=bad)
+    write_manifest(tmp_path / "manifest.jsonl", entries)
+    result = _infer(tmp_path / "manifest.jsonl", tmp_path / "out", authors_weights, "--batch-size", 3)
+    assert result.exit_code == 1
+    summary = _summary(result)
+    assert (summary["written"], summary["failed"]) == (2, 1)
+    assert summary["failures"][0]["id"] == entries[1].id and "bad_left.png" in summary["failures"][0]["reason"]
+    assert f"frame {entries[1].id} failed" in result.stderr
+    assert sorted(p.name for p in (tmp_path / "out").rglob("*.png")) == ["0000.png", "0002.png"]
+
+
+@pytest.mark.parametrize("content", [b"", b"not a checkpoint at all", None])
+def test_bad_weights_fail_before_any_output(manifest, tmp_path, content):
+    weights = tmp_path / "weights.pth"
+    if content is not None:
+        weights.write_bytes(content)
+    else:
+        torch.save({"model": {"unrelated.weight": torch.zeros(3)}}, weights)
+    result = _infer(manifest, tmp_path / "out", weights)
+    assert result.exit_code == 1
+    message = result.output.strip()
+    assert message.startswith("Error: ") and len(message.splitlines()) == 1 and "weights.pth" in message
+    assert not (tmp_path / "out").exists()
+
+
+def test_unsafe_frame_id_is_rejected(manifest, authors_weights, tmp_path):
+    write_manifest(tmp_path / "manifest.jsonl", [dataclasses.replace(read_manifest(manifest)[0], id="../escaped")])
+    result = _infer(tmp_path / "manifest.jsonl", tmp_path / "out", authors_weights)
+    assert result.exit_code == 1 and "not a safe relative file name" in result.output
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.slow
+def test_an_interrupted_run_resumes(manifest, authors_weights, full_run, tmp_path):
+    out = tmp_path / "out"
+    command = [sys.executable, "-m", "sdgdepth_cli", "infer", str(manifest), "--out", str(out),
+               "--weights", str(authors_weights), "--format", "exr", "--json"]
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                               cwd=Path(__file__).parents[2], env={**os.environ, "PYTHONPATH": str(Path(__file__).parents[2])})
+    deadline = time.monotonic() + 120
+    while not list(out.rglob("*.exr")) and time.monotonic() < deadline and process.poll() is None:
+        time.sleep(0.02)
+    process.send_signal(signal.SIGTERM)
+    _, stderr = process.communicate(timeout=60)
+    assert process.returncode == 130, stderr.decode()
+    assert b"rerun the same command" in stderr
+    finished = list(out.rglob("*.exr"))
+    assert 1 <= len(finished) < 5 and not list(out.rglob(".*"))
+    for path in finished:
+        assert read_map(path).shape[0] in (90, 100)
+    rerun = subprocess.run(command, capture_output=True, check=False, cwd=Path(__file__).parents[2],
+                           env={**os.environ, "PYTHONPATH": str(Path(__file__).parents[2])})
+    assert rerun.returncode == 0, rerun.stderr.decode()
+    summary = json.loads(rerun.stdout.decode().strip().splitlines()[-1])
+    assert (summary["skipped"], summary["written"]) == (len(finished), 5 - len(finished))
+    for entry in read_manifest(manifest):
+        np.testing.assert_allclose(read_map(out / f"{entry.id}.exr"), read_map(full_run[0] / f"{entry.id}.exr"),
+                                   rtol=1e-4, atol=1e-4)
