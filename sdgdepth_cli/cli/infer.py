@@ -105,7 +105,7 @@ def infer(input_path: Path, out_dir: Path, weights: Path | None, preset: str | N
 
     try:
         with progress_bar("frames", enabled=show) as progress:
-            task = progress.add_task(f"infer {selected}", total=None)
+            task = progress.add_task("infer" if selected.count == 1 else f"infer shard {selected}", total=None)
 
             def on_frame(frame_id: str, failure: object) -> None:
                 if failure is not None:

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+import OpenEXR
 import pytest
 import torch
 from click.testing import CliRunner
@@ -63,8 +64,10 @@ def test_formats_and_sizes_are_exact_and_png_matches_exr(manifest, full_run):
         assert exr.shape == png.shape and (exr > 0).mean() > 0.99
         assert np.abs(png / 256.0 - exr).max() <= 1 / 256
         for name in ("disparity", "hint", "confidence"):
-            for suffix in (".png", ".exr"):
-                assert cv2.imread(str(out / name / f"{entry.id}{suffix}"), cv2.IMREAD_UNCHANGED).shape == png.shape
+            extra = cv2.imread(str(out / name / f"{entry.id}.png"), cv2.IMREAD_UNCHANGED)
+            assert extra.dtype == np.uint16 and extra.shape == png.shape
+            with OpenEXR.File(str(out / name / f"{entry.id}.exr")) as exr_file:
+                assert [c.pixels.shape for c in exr_file.channels().values()] == [png.shape]
         preview = cv2.imread(str(out / "preview" / f"{entry.id}.jpg"))
         assert preview.shape == (entry.height, 2 * entry.width, 3)
     assert not list(out.rglob(".*"))
