@@ -5,12 +5,12 @@ from __future__ import annotations
 import pytest
 import torch
 
-from tests.cli.reference_weights import reference_state_dict
+from tests.model.reference_weights import authors_state_dict
 
 
 @pytest.fixture(scope="session")
 def authors_weights(tmp_path_factory):
     """The reference fixture's weights saved the way the authors save theirs."""
     path = tmp_path_factory.mktemp("weights") / "model_kitti.pth"
-    torch.save({"model": reference_state_dict(), "optimizer": {}, "step": 0, "epoch": 0}, path)
+    torch.save({"model": authors_state_dict(), "optimizer": {}, "step": 0, "epoch": 0}, path)
     return path
