@@ -1,0 +1,112 @@
+"""Throughput of ``infer`` (decode ahead, predict, write behind) against ``predict`` in a loop.
+
+Both run in one process on the same generated frames with the same loaded model, after one
+warm-up forward pass. The loop is what a user would write by hand: read the three files, call
+``predict``, write the depth PNG, next frame. ``infer`` should approach the network's own time
+per frame, the decoding and writing hidden behind the forward passes.
+
+    python benchmarks/bench_infer.py                       # 20 frames of 375x1242, official preset
+    python benchmarks/bench_infer.py --frames 4 --preset lite --json
+
+Weights: ``--weights FILE``, else the reference fixture's deterministic stand-in for the
+authors' weights (same network, same cost; the depth values are meaningless).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from sdgdepth_cli.inference import OutputSpec, run_inference  # noqa: E402
+from sdgdepth_cli.inference.runner import peak_rss_mib  # noqa: E402
+from sdgdepth_cli.io.images import read_rgb  # noqa: E402
+from sdgdepth_cli.io.maps import read_map, write_map  # noqa: E402
+from sdgdepth_cli.manifest import frame_output_path, read_manifest  # noqa: E402
+from sdgdepth_cli.model import load_model  # noqa: E402
+from tests.inference.synthetic_frames import write_frames  # noqa: E402
+
+
+def predict_loop(model, entries, out_dir: Path) -> tuple[float, float]:
+    """Sequential read -> predict -> write; returns (total seconds, seconds inside predict)."""
+    network = 0.0
+    start = time.perf_counter()
+    for entry in entries:
+        left = torch.from_numpy(read_rgb(entry.left)).permute(2, 0, 1)[None].float()
+        right = torch.from_numpy(read_rgb(entry.right)).permute(2, 0, 1)[None].float()
+        hint = torch.from_numpy(read_map(entry.hint_disparity, "disparity"))[None, None]
+        focal_baseline = torch.tensor([entry.focal_baseline], dtype=torch.float32)
+        tick = time.perf_counter()
+        depth = model.predict(left, right, hint, focal_baseline)["depth"][0].numpy()
+        network += time.perf_counter() - tick
+        write_map(frame_output_path(out_dir, entry.id, ".png"), depth, "depth")
+    return time.perf_counter() - start, network
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--frames", type=int, default=20)
+    parser.add_argument("--height", type=int, default=375)
+    parser.add_argument("--width", type=int, default=1242)
+    parser.add_argument("--preset", default="official")
+    parser.add_argument("--weights", type=Path, default=None)
+    parser.add_argument("--batch-size", type=int, default=1)
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--json", action="store_true", help="print the figures as JSON")
+    args = parser.parse_args()
+
+    if args.weights is None:
+        from tests.model.reference_weights import authors_state_dict
+
+        weights = authors_state_dict()
+    else:
+        weights = args.weights
+    tick = time.perf_counter()
+    model = load_model(weights, preset=args.preset, device="cpu")
+    load_s = time.perf_counter() - tick
+
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp)
+        entries = read_manifest(write_frames(root / "data", [(args.height, args.width)] * args.frames))
+        warm = entries[0]
+        model.predict(torch.from_numpy(read_rgb(warm.left)).permute(2, 0, 1)[None].float(),
+                      torch.from_numpy(read_rgb(warm.right)).permute(2, 0, 1)[None].float(),
+                      torch.from_numpy(read_map(warm.hint_disparity, "disparity"))[None, None],
+                      torch.tensor([warm.focal_baseline]))
+        loop_s, loop_network_s = predict_loop(model, entries, root / "loop")
+        summary = run_inference(model, entries, OutputSpec(root / "infer", ("png",)),
+                                batch_size=args.batch_size, workers=args.workers)
+        agree = max(float(np.abs(read_map(root / "loop" / f"{e.id}.png") - read_map(root / "infer" / f"{e.id}.png")).max())
+                    for e in entries)
+
+    figures = {
+        "frames": args.frames, "size": f"{args.width}x{args.height}", "preset": args.preset,
+        "threads": torch.get_num_threads(), "batch_size": args.batch_size, "workers": args.workers,
+        "model_load_s": round(load_s, 2),
+        "loop_s_per_frame": round(loop_s / args.frames, 3),
+        "loop_network_s_per_frame": round(loop_network_s / args.frames, 3),
+        "loop_io_s_per_frame": round((loop_s - loop_network_s) / args.frames, 3),
+        "infer_s_per_frame": round(summary.wall_s / max(summary.written, 1), 3),
+        "infer_network_s_per_frame": round(summary.network_s / max(summary.written, 1), 3),
+        "infer_failed": summary.failed,
+        "speedup": round(loop_s / summary.wall_s, 3),
+        "max_depth_difference_m": agree,
+        "peak_rss_mib": round(peak_rss_mib(), 1),
+    }
+    if args.json:
+        print(json.dumps(figures))
+    else:
+        for key, value in figures.items():
+            print(f"{key:28s} {value}")
+
+
+if __name__ == "__main__":
+    main()
