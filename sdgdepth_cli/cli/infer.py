@@ -93,7 +93,7 @@ def infer(input_path: Path, out_dir: Path, weights: Path | None, preset: str | N
         entries = read_manifest(manifest) if manifest is not None else None
         for entry in entries or ():
             spec.paths(entry.id)  # reject unusable ids before any work
-        model = load_model(weights, **({} if preset is None else {"preset": preset}), device=torch_device)
+        model = load_model(weights, preset=preset, device=torch_device)
         if entries is None:
             entries = prepare_dataset(input_path, out_dir)
     except InputError as exc:

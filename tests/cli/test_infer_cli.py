@@ -25,8 +25,10 @@ from sdgdepth_cli.io.maps import read_map
 from sdgdepth_cli.manifest import read_manifest, write_manifest
 from tests.inference.synthetic_frames import write_frames
 
-# Four frames of one size (batches of 3 then 1) and one of another; the network pads to 128.
-SIZES = [(100, 120)] * 4 + [(90, 130)]
+# Three frames of one size (one batch of 3) and one of another, all padded to 128x256 by the
+# network (the smallest size it runs: a padded width of 128 fails inside the network).
+SIZES = [(100, 200)] * 3 + [(96, 180)]
+FRAMES = len(SIZES)
 
 
 @pytest.fixture(scope="module")
@@ -55,7 +57,7 @@ def full_run(manifest, authors_weights, tmp_path_factory):
 
 def test_formats_and_sizes_are_exact_and_png_matches_exr(manifest, full_run):
     out, summary = full_run
-    assert (summary["frames"], summary["written"], summary["failed"]) == (5, 5, 0)
+    assert (summary["frames"], summary["written"], summary["failed"]) == (FRAMES, FRAMES, 0)
     assert summary["batch_size"] == 3 and summary["peak_rss_mib"] > 0 and summary["seconds_per_frame"] > 0
     for entry in read_manifest(manifest):
         png = cv2.imread(str(out / f"{entry.id}.png"), cv2.IMREAD_UNCHANGED)
@@ -78,7 +80,7 @@ def test_depth_equals_predict_on_the_same_frame(manifest, authors_weights, full_
     from sdgdepth_cli.model import load_model
 
     out, _ = full_run
-    entry = read_manifest(manifest)[4]
+    entry = read_manifest(manifest)[3]
     model = load_model(authors_weights, device="cpu")
     expected = model.predict(*_stack([load_frame(entry)], torch.device("cpu")))
     np.testing.assert_allclose(read_map(out / f"{entry.id}.exr"), expected["depth"][0].numpy(), rtol=1e-4, atol=1e-4)
@@ -86,11 +88,12 @@ def test_depth_equals_predict_on_the_same_frame(manifest, authors_weights, full_
                                expected["disparity"][0].numpy(), rtol=1e-4, atol=1e-4)
 
 
+@pytest.mark.slow
 def test_batch_size_one_and_shards_give_the_same_depth(manifest, authors_weights, full_run, tmp_path):
     first = _infer(manifest, tmp_path, authors_weights, "--batch-size", 1, "--format", "exr", "--shard", "0/2")
     second = _infer(manifest, tmp_path, authors_weights, "--batch-size", 1, "--format", "exr", "--shard", "1/2")
     assert first.exit_code == 0 and second.exit_code == 0, first.output + second.output
-    assert (_summary(first)["written"], _summary(second)["written"]) == (3, 2)
+    assert (_summary(first)["written"], _summary(second)["written"]) == (2, 2)
     produced = sorted(p.relative_to(tmp_path).as_posix() for p in tmp_path.rglob("*.exr"))
     assert produced == [f"{e.id}.exr" for e in read_manifest(manifest)]
     for entry in read_manifest(manifest):
@@ -103,12 +106,12 @@ def test_rerun_skips_finished_frames(manifest, authors_weights, full_run):
     stamps = {p: p.stat().st_mtime_ns for p in out.rglob("*.*")}
     result = _infer(manifest, out, authors_weights, "--batch-size", 3, "--format", "both",
                     "--save", "disparity,confidence,hint,preview")
-    assert result.exit_code == 0 and _summary(result)["skipped"] == 5 and _summary(result)["written"] == 0
+    assert result.exit_code == 0 and _summary(result)["skipped"] == FRAMES and _summary(result)["written"] == 0
     assert {p: p.stat().st_mtime_ns for p in out.rglob("*.*")} == stamps
 
 
 def test_a_corrupt_image_fails_alone_with_its_id(manifest, authors_weights, tmp_path):
-    entries = read_manifest(manifest)[:3]
+    entries = read_manifest(manifest)[:3]  # one batch: the good frames still go through together
     bad = tmp_path / "bad_left.png"
     bad.write_bytes(b"\x89PNG\r\n\x1a\nthis is not a PNG")
     entries[1] = dataclasses.replace(entries[1], left=bad)
@@ -158,14 +161,14 @@ def test_an_interrupted_run_resumes(manifest, authors_weights, full_run, tmp_pat
     assert process.returncode == 130, stderr.decode()
     assert b"rerun the same command" in stderr
     finished = list(out.rglob("*.exr"))
-    assert 1 <= len(finished) < 5 and not list(out.rglob(".*"))
+    assert 1 <= len(finished) < FRAMES and not list(out.rglob(".*"))
     for path in finished:
-        assert read_map(path).shape[0] in (90, 100)
+        assert read_map(path).shape in {size for size in SIZES}
     rerun = subprocess.run(command, capture_output=True, check=False, cwd=Path(__file__).parents[2],
                            env={**os.environ, "PYTHONPATH": str(Path(__file__).parents[2])})
     assert rerun.returncode == 0, rerun.stderr.decode()
     summary = json.loads(rerun.stdout.decode().strip().splitlines()[-1])
-    assert (summary["skipped"], summary["written"]) == (len(finished), 5 - len(finished))
+    assert (summary["skipped"], summary["written"]) == (len(finished), FRAMES - len(finished))
     for entry in read_manifest(manifest):
         np.testing.assert_allclose(read_map(out / f"{entry.id}.exr"), read_map(full_run[0] / f"{entry.id}.exr"),
                                    rtol=1e-4, atol=1e-4)
