@@ -133,25 +133,63 @@ def convert_geometry(pairs: Sequence[tuple[Path, Path]], direction: Direction,
 
 
 CheckpointTarget = Literal["sdgdepth", "authors"]
+#: Our files converted from the authors' keep the shapes of the published tensors our network
+#: does not use, so that converting back gives a file the research code loads strictly.
+UNUSED_SHAPES_KEY = "authors_unused_shapes"
+
+
+@dataclass(frozen=True)
+class CheckpointConversion:
+    """What :func:`convert_checkpoint` wrote."""
+
+    preset: str
+    tensors: int
+    note: str | None = None
+
+
+def _unused_shapes(source: Path) -> dict[str, tuple[int, ...]]:
+    """Shapes of the published-but-unused tensors in ``source`` (an authors' file, or ours
+    converted from one); empty when the file has none."""
+    import torch
+
+    from sdgdepth_cli.model.checkpoints import UNUSED_AUTHORS_PREFIXES
+
+    raw = torch.load(source, map_location="cpu", weights_only=True, mmap=True)
+    if not isinstance(raw, dict):
+        return {}
+    if UNUSED_SHAPES_KEY in raw:
+        return {key: tuple(shape) for key, shape in raw[UNUSED_SHAPES_KEY].items()}
+    state = raw.get("model", raw.get("state_dict", raw))
+    if not isinstance(state, dict):
+        return {}
+    return {key.removeprefix("module."): tuple(value.shape) for key, value in state.items()
+            if key.removeprefix("module.").startswith(UNUSED_AUTHORS_PREFIXES) and hasattr(value, "shape")}
 
 
 def convert_checkpoint(source: Path, target: Path, preset: str | None = None,
-                       to: CheckpointTarget = "sdgdepth") -> str:
-    """Convert a checkpoint (ours or the authors' ``.pth``) to our format, recording the preset
-    so ``infer`` needs no ``--preset``, or back to the authors' layout (``{"model": ...}``).
-    The weights are checked by building the network from them first. Returns the preset."""
+                       to: CheckpointTarget = "sdgdepth") -> CheckpointConversion:
+    """Convert a checkpoint (ours, or the authors' ``.pth`` in any of its variants) to our
+    format, recording the preset so ``infer`` needs no ``--preset``, or back to the authors'
+    layout ``{"model": state_dict}``. The weights are checked by building the network from
+    them first; :class:`InputError` for unusable weights."""
     import torch
 
     from sdgdepth_cli.io.atomic import atomic_path
     from sdgdepth_cli.model import load_model
     from sdgdepth_cli.model.checkpoints import read_checkpoint, save_checkpoint, to_authors_state_dict
 
+    if source.resolve() == target.resolve():
+        raise InputError(target, "output would overwrite the input checkpoint")
     state, recorded = read_checkpoint(source)
-    preset = preset or recorded or "official"
-    load_model(state, preset=preset, device="cpu")  # raises InputError for weights that do not fit
+    model = load_model(state, preset=preset or recorded, device="cpu")  # InputError if they do not fit
+    unused = _unused_shapes(source)
     if to == "sdgdepth":
-        save_checkpoint(target, state, preset)
-    else:
-        with atomic_path(target) as tmp:
-            torch.save({"model": to_authors_state_dict(state)}, tmp)
-    return preset
+        save_checkpoint(target, state, model.preset, {UNUSED_SHAPES_KEY: {k: list(v) for k, v in unused.items()}}
+                        if unused else None)
+        return CheckpointConversion(model.preset, len(state))
+    authors = to_authors_state_dict(state, unused)
+    with atomic_path(target) as tmp:
+        torch.save({"model": authors}, tmp)
+    note = None if unused else ("the modules the network never uses (sparse_convolution, ...) are "
+                                "not in this file; the research code loads it with --strict_resume 0")
+    return CheckpointConversion(model.preset, len(authors), note)

@@ -11,11 +11,17 @@ import click
 from sdgdepth_cli.errors import InputError
 
 MAP_FORMATS = ["png", "exr", "npy"]
+EXIT_SOME_FAILED = 3  # as `prepare` and `infer`: some files failed, the others were written
 
 
 @click.group()
 def convert() -> None:
-    """Convert maps between formats and units, and checkpoints between layouts."""
+    """Convert maps between formats and units, and checkpoints between layouts.
+
+    Map conversions take a file or a folder (converted recursively, layout mirrored); a bad
+    file is reported and the others are converted. Exit status: 0 all converted, 3 some files
+    failed, 1 nothing could be done, 2 bad command line.
+    """
 
 
 def _report(result: "ConvertResult", as_json: bool) -> None:  # noqa: F821 (imported lazily)
@@ -27,7 +33,7 @@ def _report(result: "ConvertResult", as_json: bool) -> None:  # noqa: F821 (impo
     else:
         click.echo(f"{len(result.written)} written, {len(result.failures)} failed")
     if result.failures:
-        sys.exit(1)
+        sys.exit(EXIT_SOME_FAILED)
 
 
 _source = click.argument("source", type=click.Path(exists=True, path_type=Path))
@@ -110,10 +116,12 @@ def checkpoint(source: Path, target: Path, preset: str | None, to: str) -> None:
     from sdgdepth_cli.convert import convert_checkpoint
 
     try:
-        used = convert_checkpoint(source, target, preset, to)
+        done = convert_checkpoint(source, target, preset, to)
     except InputError as exc:
         raise click.ClickException(str(exc)) from None
-    click.echo(f"{target}: {to} checkpoint, preset {used}")
+    click.echo(f"{target}: {to} checkpoint, preset {done.preset}, {done.tensors} tensors")
+    if done.note:
+        click.echo(f"note: {done.note}", err=True)
 
 
 convert.add_command(_geometry_command("disparity-to-depth"))

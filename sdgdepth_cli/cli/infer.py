@@ -12,11 +12,21 @@ import click
 from sdgdepth_cli.errors import InputError
 
 FORMAT_CHOICES = {"png": ("png",), "exr": ("exr",), "both": ("png", "exr")}
+# Kept literal so that ``sdgdepth --help`` does not import the dataset code.
+LAYOUT_CHOICES = ("auto", "kitti-completion", "kitti-raw", "vkitti2", "generic")
+EXIT_SOME_FAILED = 3  # as `prepare`: some frames failed, the others were written
+EXIT_INTERRUPTED = 130
 
 
 def _interrupt(signum: int, frame: object) -> None:
     """Turn SIGTERM (``kill``, schedulers' time limits) into the same clean stop as Ctrl-C."""
     raise KeyboardInterrupt
+
+
+def _check_ids(spec: "OutputSpec", entries: "list[ManifestEntry]") -> None:  # noqa: F821
+    """Reject frame ids that cannot be output names, before any work (raises InputError)."""
+    for entry in entries:
+        spec.paths(entry.id)
 
 
 def _format_summary(summary: "RunSummary") -> str:  # noqa: F821 (imported lazily)
@@ -56,21 +66,42 @@ def _format_summary(summary: "RunSummary") -> str:  # noqa: F821 (imported lazil
 @click.option("--shard", default=None, metavar="K/N",
               help="Process frames K, K+N, K+2N, ... (0-based), e.g. $SLURM_ARRAY_TASK_ID/8.")
 @click.option("--overwrite", is_flag=True, help="Recompute frames whose outputs already exist.")
+@click.option("--layout", type=click.Choice(LAYOUT_CHOICES), default="auto", show_default=True,
+              help="Dataset folder INPUT: its layout (as `sdgdepth prepare --layout`).")
+@click.option("--split", "splits", multiple=True, metavar="NAME",
+              help="Dataset folder INPUT: part(s) to take, as `sdgdepth prepare --split`.")
+@click.option("--raw-root", type=click.Path(exists=True, file_okay=False, path_type=Path),
+              help="Dataset folder INPUT (kitti-completion): where the KITTI raw drives are.")
 @click.option("--workers", type=click.IntRange(min=1), default=2, show_default=True,
               help="Threads decoding inputs and writing outputs alongside the network.")
 @click.option("--json", "as_json", is_flag=True, help="No progress bar; print a JSON summary on stdout.")
 def infer(input_path: Path, out_dir: Path, weights: Path | None, preset: str | None, batch_size: int,
           device: str, precision: str, output_format: str, save: str, shard: str | None,
-          overwrite: bool, workers: int, as_json: bool) -> None:
+          overwrite: bool, layout: str, splits: tuple[str, ...], raw_root: Path | None, workers: int,
+          as_json: bool) -> None:
     """Predict depth for every frame of INPUT: a manifest.jsonl from `sdgdepth prepare`, a
     prepared folder, or a dataset folder prepare understands (prepared into DIR/prepared).
 
     Frames whose outputs exist are skipped, so rerunning an interrupted command finishes it.
-    A frame that fails is reported and the run goes on; the exit code is 1 if any failed.
-    Under torchrun, each process takes its own shard of the frames and its own GPU.
+    A frame that fails is reported and the run goes on. Exit status: 0 all frames done, 3 some
+    failed (listed), 1 nothing could be done (bad weights, manifest or folder), 2 bad command
+    line, 130 interrupted. Under torchrun each process takes its own shard and GPU; for sharded
+    runs over a dataset folder, run `sdgdepth prepare` once first and give its manifest.
+
+    \b
+        sdgdepth infer prepared/manifest.jsonl --out depth/ --weights model_kitti.pth
+        sdgdepth infer data/kitti_raw/2011_09_26 --out depth/ --weights model_kitti.pth --format both
     """
-    from sdgdepth_cli.inference import EXTRAS, LaunchContext, OutputSpec, Shard, resolve_device, run_inference
-    from sdgdepth_cli.inference.inputs import find_manifest, prepare_dataset
+    from sdgdepth_cli.inference import (
+        EXTRAS,
+        FrameFailure,
+        LaunchContext,
+        OutputSpec,
+        Shard,
+        resolve_device,
+        run_inference,
+    )
+    from sdgdepth_cli.inference.inputs import check_dataset, find_manifest, prepare_into
     from sdgdepth_cli.manifest import read_manifest
     from sdgdepth_cli.model import load_model
 
@@ -88,26 +119,41 @@ def infer(input_path: Path, out_dir: Path, weights: Path | None, preset: str | N
         selected = selected.within(launch.shard)
     spec = OutputSpec(out_dir, FORMAT_CHOICES[output_format], frozenset(extras))
 
+    split_names = tuple(part.strip() for value in splits for part in value.split(",") if part.strip())
     try:
         manifest = find_manifest(input_path)
-        entries = read_manifest(manifest) if manifest is not None else None
-        for entry in entries or ():
-            spec.paths(entry.id)  # reject unusable ids before any work
+        if manifest is not None:
+            entries = read_manifest(manifest)
+            _check_ids(spec, entries)
+        else:
+            check_dataset(input_path, layout, split_names, raw_root)
         model = load_model(weights, preset=preset, device=torch_device)
-        if entries is None:
-            entries = prepare_dataset(input_path, out_dir)
     except InputError as exc:
         raise click.ClickException(str(exc)) from None
 
-    show = not as_json and launch.local_rank == 0
-    previous = signal.signal(signal.SIGTERM, _interrupt)
     from sdgdepth_cli.cli.progress import progress_bar
 
+    not_prepared = []
+    previous = signal.signal(signal.SIGTERM, _interrupt)
     try:
-        with progress_bar("frames", enabled=show) as progress:
+        with progress_bar("frames", enabled=not as_json and launch.local_rank == 0) as progress:
+            if manifest is None:
+                task = progress.add_task("prepare", total=None)
+                try:
+                    prepared = prepare_into(input_path, out_dir, layout, split_names, raw_root,
+                                            lambda done, total, _: progress.update(task, completed=done, total=total))
+                    _check_ids(spec, prepared.entries)
+                except InputError as exc:
+                    raise click.ClickException(str(exc)) from None
+                entries = prepared.entries
+                if selected.index == 0:  # one process reports the frames prepare skipped
+                    not_prepared = prepared.skipped
+                for failure in not_prepared:
+                    progress.print(f"frame {failure.id} failed: {failure.reason}", markup=False)
+
             task = progress.add_task("infer" if selected.count == 1 else f"infer shard {selected}", total=None)
 
-            def on_frame(frame_id: str, failure: object) -> None:
+            def on_frame(frame_id: str, failure: FrameFailure | None) -> None:
                 if failure is not None:
                     progress.print(f"frame {frame_id} failed: {failure.reason}", markup=False)
                 progress.advance(task)
@@ -119,13 +165,12 @@ def infer(input_path: Path, out_dir: Path, weights: Path | None, preset: str | N
     except KeyboardInterrupt:
         click.echo("interrupted: finished files are kept; rerun the same command to complete the run",
                    err=True)
-        sys.exit(130)
+        sys.exit(EXIT_INTERRUPTED)
     finally:
         signal.signal(signal.SIGTERM, previous)
 
-    if as_json:
-        click.echo(json.dumps(summary.to_json()))
-    else:
-        click.echo(_format_summary(summary))
+    summary.failures[:0] = not_prepared
+    summary.failed += len(not_prepared)
+    click.echo(json.dumps(summary.to_json()) if as_json else _format_summary(summary))
     if summary.failed:
-        sys.exit(1)
+        sys.exit(EXIT_SOME_FAILED)

@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 from sdgdepth_cli.errors import InputError
-from sdgdepth_cli.manifest import MANIFEST_NAME, ManifestEntry
+from sdgdepth_cli.inference.frames import FrameFailure
+from sdgdepth_cli.manifest import MANIFEST_NAME, ManifestEntry, read_manifest
 
 #: Where a dataset folder given to ``infer`` is prepared, inside the output folder.
 PREPARED_FOLDER = "prepared"
@@ -22,10 +25,41 @@ def find_manifest(source: Path) -> Path | None:
     raise InputError(source, "no such file or folder")
 
 
-def prepare_dataset(source: Path, out_dir: Path) -> list[ManifestEntry]:
-    """Prepare the dataset folder ``source`` into ``out_dir/prepared`` and return its frames."""
-    from sdgdepth_cli.manifest import read_manifest
-    from sdgdepth_cli.prepare import prepare_folder
+@dataclass(frozen=True)
+class PreparedInput:
+    """The frames of a dataset prepared on the fly, and those ``prepare`` had to skip."""
 
-    manifest = prepare_folder(source, out_dir / PREPARED_FOLDER)
-    return read_manifest(manifest)
+    entries: list[ManifestEntry]
+    skipped: list[FrameFailure]
+    layout: str
+
+
+def check_dataset(source: Path, layout: str = "auto", splits: Sequence[str] = (),
+                  raw_root: Path | None = None) -> tuple[str, int]:
+    """``(layout name, frame count)`` of a dataset folder, without writing anything; raises
+    :class:`InputError` when ``prepare`` does not understand the folder. Lets ``infer`` reject
+    a bad INPUT before it spends time loading the network."""
+    from sdgdepth_cli.datasets import open_layout
+    from sdgdepth_cli.datasets.options import LayoutOptions
+
+    opened = open_layout(source, layout, LayoutOptions(tuple(splits), raw_root))
+    if not opened.frames:
+        raise InputError(source, f"no frames found (read as {opened.name})")
+    return opened.name, len(opened.frames)
+
+
+def prepare_into(source: Path, out_dir: Path, layout: str = "auto", splits: Sequence[str] = (),
+                 raw_root: Path | None = None,
+                 progress: Callable[[int, int, str], None] | None = None) -> PreparedInput:
+    """Prepare the dataset folder ``source`` into ``out_dir/prepared`` (resuming an earlier
+    preparation there) and return this dataset's frames. Raises :class:`InputError` when
+    ``source`` is no dataset ``prepare`` understands."""
+    from sdgdepth_cli.datasets.options import LayoutOptions
+    from sdgdepth_cli.prepare import prepare_dataset
+
+    summary = prepare_dataset(source, out_dir / PREPARED_FOLDER, layout,
+                              LayoutOptions(tuple(splits), raw_root), progress=progress)
+    wanted = set(summary.written) | set(summary.reused)
+    entries = [entry for entry in read_manifest(summary.manifest) if entry.id in wanted]
+    skipped = [FrameFailure(s.id, f"not prepared: {s.reason}") for s in summary.skipped]
+    return PreparedInput(entries, skipped, summary.layout)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import torch
 import pytest
 from click.testing import CliRunner
 
@@ -41,7 +42,7 @@ def test_format_of_a_folder_mirrors_it_and_reports_bad_files(tmp_path, depth):
         write_map(tmp_path / "in" / f"{name}.png", depth, "disparity")
     (tmp_path / "in" / "x" / "0002.png").write_bytes(b"broken")
     result = _invoke("format", tmp_path / "in", tmp_path / "out", "--kind", "disparity", "--to", "exr", "--json")
-    assert result.exit_code == 1
+    assert result.exit_code == 3
     record = json.loads(result.stdout.strip().splitlines()[-1])
     assert record["written"] == 2 and record["failed"] == 1 and "0002.png" in record["failures"][0]["path"]
     np.testing.assert_allclose(read_map(tmp_path / "out" / "y" / "0003.exr", "disparity"), depth, atol=0.5 / 256 + 1e-6)
@@ -84,3 +85,34 @@ def test_calibration_must_be_given(tmp_path):
     assert result.exit_code == 2 and "--manifest or both --focal and --baseline" in result.output
     result = _invoke("disparity-to-depth", tmp_path / "d.png", tmp_path / "z.png", "--focal", 700, "--baseline", 0)
     assert result.exit_code == 1 and "must be positive" in result.output
+
+
+def test_checkpoint_to_ours_records_the_preset_and_converts_back(tmp_path, authors_weights):
+    from sdgdepth_cli.model.checkpoints import UNUSED_AUTHORS_PREFIXES, read_checkpoint
+    from tests.model.reference_weights import authors_state_dict
+
+    result = _invoke("checkpoint", authors_weights, tmp_path / "ours.pt")
+    assert result.exit_code == 0, result.output
+    assert "sdgdepth checkpoint, preset official" in result.output
+    saved = torch.load(tmp_path / "ours.pt", weights_only=True)
+    assert saved["format"] == "sdgdepth" and saved["preset"] == "official"
+    result = _invoke("checkpoint", tmp_path / "ours.pt", tmp_path / "back.pth", "--to", "authors")
+    assert result.exit_code == 0, result.output
+    back = torch.load(tmp_path / "back.pth", weights_only=True)["model"]
+    original = authors_state_dict()
+    assert set(back) == set(original)  # strict loading in the research code works
+    for key, value in original.items():
+        if key.startswith(UNUSED_AUTHORS_PREFIXES):  # never used by the forward pass: zeros
+            assert back[key].shape == value.shape and not back[key].any()
+        else:
+            assert torch.equal(back[key], value)
+    assert read_checkpoint(tmp_path / "back.pth")[0].keys() == saved["model"].keys()
+
+
+def test_checkpoint_bad_file_and_bad_preset(tmp_path, authors_weights):
+    (tmp_path / "junk.pth").write_bytes(b"junk")
+    result = _invoke("checkpoint", tmp_path / "junk.pth", tmp_path / "out.pt")
+    assert result.exit_code == 1 and "junk.pth" in result.output and len(result.output.strip().splitlines()) == 1
+    result = _invoke("checkpoint", authors_weights, tmp_path / "out.pt", "--preset", "nonexistent")
+    assert result.exit_code == 1 and "unknown preset" in result.output
+    assert not (tmp_path / "out.pt").exists()

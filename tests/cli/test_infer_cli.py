@@ -117,7 +117,7 @@ def test_a_corrupt_image_fails_alone_with_its_id(manifest, authors_weights, tmp_
     entries[1] = dataclasses.replace(entries[1], left=bad)
     write_manifest(tmp_path / "manifest.jsonl", entries)
     result = _infer(tmp_path / "manifest.jsonl", tmp_path / "out", authors_weights, "--batch-size", 3)
-    assert result.exit_code == 1
+    assert result.exit_code == 3
     summary = _summary(result)
     assert (summary["written"], summary["failed"]) == (2, 1)
     assert summary["failures"][0]["id"] == entries[1].id and "bad_left.png" in summary["failures"][0]["reason"]
