@@ -172,3 +172,34 @@ def test_an_interrupted_run_resumes(manifest, authors_weights, full_run, tmp_pat
     for entry in read_manifest(manifest):
         np.testing.assert_allclose(read_map(out / f"{entry.id}.exr"), read_map(full_run[0] / f"{entry.id}.exr"),
                                    rtol=1e-4, atol=1e-4)
+
+
+def _generic_rig(manifest, root):
+    """A custom rig folder (generic layout: left/, right/, lidar/, calib.json) of the first two frames."""
+    import shutil
+
+    for entry in read_manifest(manifest)[:2]:
+        stem = entry.id.replace("/", "_")
+        for folder, path in (("left", entry.left), ("right", entry.right), ("lidar", entry.hint_depth)):
+            (root / folder).mkdir(parents=True, exist_ok=True)
+            shutil.copy(path, root / folder / f"{stem}.png")
+        focal, baseline = entry.focal_px, entry.baseline_m
+    (root / "calib.json").write_text(json.dumps({"fx": focal, "baseline": baseline}))
+    return root
+
+
+def test_a_dataset_folder_is_prepared_on_the_fly(manifest, authors_weights, tmp_path):
+    rig = _generic_rig(manifest, tmp_path / "rig")
+    result = _infer(rig, tmp_path / "out", authors_weights, "--batch-size", 2)
+    assert result.exit_code == 0, result.output
+    assert _summary(result)["written"] == 2
+    assert (tmp_path / "out" / "prepared" / "manifest.jsonl").is_file()
+    for stem in ("drive_0000", "drive_0001"):
+        assert cv2.imread(str(tmp_path / "out" / f"{stem}.png"), cv2.IMREAD_UNCHANGED).shape == (100, 200)
+
+
+def test_a_folder_that_is_no_dataset_fails_before_loading_weights(tmp_path):
+    (tmp_path / "empty").mkdir()
+    result = _infer(tmp_path / "empty", tmp_path / "out", tmp_path / "missing.pth")
+    assert result.exit_code == 1 and "empty" in result.output and "missing.pth" not in result.output
+    assert not (tmp_path / "out").exists()
