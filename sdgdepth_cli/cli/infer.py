@@ -30,7 +30,8 @@ def _check_ids(spec: "OutputSpec", entries: "list[ManifestEntry]") -> None:  # n
 
 
 def _format_summary(summary: "RunSummary") -> str:  # noqa: F821 (imported lazily)
-    lines = [f"{summary.frames} frames (shard {summary.shard}): {summary.written} written, "
+    shard = "" if summary.shard == "0/1" else f" (shard {summary.shard})"
+    lines = [f"{summary.frames} frames{shard}: {summary.written} written, "
              f"{summary.skipped} already done, {summary.failed} failed"]
     if summary.written:
         memory = f"peak memory {summary.peak_rss_mib / 1024:.2f} GiB RAM"
@@ -38,7 +39,7 @@ def _format_summary(summary: "RunSummary") -> str:  # noqa: F821 (imported lazil
             memory += f", {summary.peak_gpu_mib / 1024:.2f} GiB GPU"
         lines.append(f"{summary.seconds_per_frame:.3f} s/frame ({summary.frames_per_s:.2f} frames/s), "
                      f"network {summary.network_s / summary.written:.3f} s/frame, {memory}")
-    lines.append(f"device {summary.device}, {summary.precision}, batch size {summary.batch_size}; "
+    lines.append(f"device {summary.device}, preset {summary.preset}, {summary.precision}, batch size {summary.batch_size}; "
                  f"outputs in {summary.out_dir}")
     return "\n".join(lines)
 

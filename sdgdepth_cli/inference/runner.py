@@ -128,6 +128,7 @@ class RunSummary:
     peak_rss_mib: float = 0.0     # peak resident memory of this process
     peak_gpu_mib: float | None = None
     device: str = "cpu"
+    preset: str | None = None
     precision: str = "fp32"
     batch_size: int = 1
     shard: str = "0/1"
@@ -195,7 +196,8 @@ def run_inference(
     if precision not in PRECISIONS:
         raise ValueError(f"precision must be one of {PRECISIONS}, got {precision!r}")
     mine = shard.select(entries)
-    summary = RunSummary(frames=len(mine), device=str(model.device), precision=precision,
+    summary = RunSummary(frames=len(mine), device=str(model.device), preset=getattr(model, "preset", None),
+                         precision=precision,
                          batch_size=batch_size, shard=str(shard), out_dir=str(spec.out_dir))
     todo = []
     for entry in mine:
