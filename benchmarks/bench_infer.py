@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import tempfile
 import time
@@ -45,7 +46,7 @@ def predict_loop(model, entries, out_dir: Path) -> tuple[float, float]:
         hint = torch.from_numpy(read_map(entry.hint_disparity, "disparity"))[None, None]
         focal_baseline = torch.tensor([entry.focal_baseline], dtype=torch.float32)
         tick = time.perf_counter()
-        depth = model.predict(left, right, hint, focal_baseline)["depth"][0].numpy()
+        depth = model.predict(left, right, hint, focal_baseline)["depth"][0].cpu().numpy()
         network += time.perf_counter() - tick
         write_map(frame_output_path(out_dir, entry.id, ".png"), depth, "depth")
     return time.perf_counter() - start, network
@@ -58,6 +59,7 @@ def main() -> None:
     parser.add_argument("--width", type=int, default=1242)
     parser.add_argument("--preset", default="official")
     parser.add_argument("--weights", type=Path, default=None)
+    parser.add_argument("--device", default="cpu")
     parser.add_argument("--batch-size", type=int, default=1)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
@@ -70,9 +72,10 @@ def main() -> None:
     else:
         weights = args.weights
     tick = time.perf_counter()
-    model = load_model(weights, preset=args.preset, device="cpu")
+    model = load_model(weights, preset=args.preset, device=args.device)
     load_s = time.perf_counter() - tick
 
+    load_before = os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
         entries = read_manifest(write_frames(root / "data", [(args.height, args.width)] * args.frames))
@@ -89,6 +92,7 @@ def main() -> None:
 
     figures = {
         "frames": args.frames, "size": f"{args.width}x{args.height}", "preset": args.preset,
+        "device": str(model.device),
         "threads": torch.get_num_threads(), "batch_size": args.batch_size, "workers": args.workers,
         "model_load_s": round(load_s, 2),
         "loop_s_per_frame": round(loop_s / args.frames, 3),
@@ -100,6 +104,8 @@ def main() -> None:
         "speedup": round(loop_s / summary.wall_s, 3),
         "max_depth_difference_m": agree,
         "peak_rss_mib": round(peak_rss_mib(), 1),
+        # Other processes on the machine skew both timings; the 1-minute load average says how much.
+        "load_average_before_after": [round(load_before, 2), round(os.getloadavg()[0], 2)],
     }
     if args.json:
         print(json.dumps(figures))

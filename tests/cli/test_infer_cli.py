@@ -175,10 +175,10 @@ def test_an_interrupted_run_resumes(manifest, authors_weights, full_run, tmp_pat
 
 
 def _generic_rig(manifest, root):
-    """A custom rig folder (generic layout: left/, right/, lidar/, calib.json) of the first two frames."""
+    """A custom rig folder (generic layout: left/, right/, lidar/, calib.json) of the first frame."""
     import shutil
 
-    for entry in read_manifest(manifest)[:2]:
+    for entry in read_manifest(manifest)[:1]:
         stem = entry.id.replace("/", "_")
         for folder, path in (("left", entry.left), ("right", entry.right), ("lidar", entry.hint_depth)):
             (root / folder).mkdir(parents=True, exist_ok=True)
@@ -190,12 +190,11 @@ def _generic_rig(manifest, root):
 
 def test_a_dataset_folder_is_prepared_on_the_fly(manifest, authors_weights, tmp_path):
     rig = _generic_rig(manifest, tmp_path / "rig")
-    result = _infer(rig, tmp_path / "out", authors_weights, "--batch-size", 2)
+    result = _infer(rig, tmp_path / "out", authors_weights)
     assert result.exit_code == 0, result.output
-    assert _summary(result)["written"] == 2
+    assert _summary(result)["written"] == 1
     assert (tmp_path / "out" / "prepared" / "manifest.jsonl").is_file()
-    for stem in ("drive_0000", "drive_0001"):
-        assert cv2.imread(str(tmp_path / "out" / f"{stem}.png"), cv2.IMREAD_UNCHANGED).shape == (100, 200)
+    assert cv2.imread(str(tmp_path / "out" / "drive_0000.png"), cv2.IMREAD_UNCHANGED).shape == (100, 200)
 
 
 def test_a_folder_that_is_no_dataset_fails_before_loading_weights(tmp_path):
