@@ -12,7 +12,6 @@ import resource
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
-from pathlib import Path
 from typing import Protocol
 
 import numpy as np
@@ -158,7 +157,7 @@ def peak_rss_mib() -> float:
     return peak / (1024 * 1024) if os.uname().sysname == "Darwin" else peak / 1024
 
 
-def _stack(frames: Sequence[Frame], device: torch.device) -> tuple[torch.Tensor, ...]:
+def stack_frames(frames: Sequence[Frame], device: torch.device) -> tuple[torch.Tensor, ...]:
     """Network inputs of equal-size frames: images ``(B, 3, H, W)`` float 0..255, hint
     ``(B, 1, H, W)`` px, focal x baseline ``(B,)``."""
     def images(arrays: list[np.ndarray]) -> torch.Tensor:
@@ -231,7 +230,7 @@ def run_inference(
                     continue
                 tick = time.perf_counter()
                 try:
-                    outputs = model.predict(*_stack(loaded.frames, model.device), precision=precision)
+                    outputs = model.predict(*stack_frames(loaded.frames, model.device), precision=precision)
                     maps = {name: outputs[name].float().cpu().numpy() for name in spec.network_outputs}
                 except (RuntimeError, ValueError) as exc:  # e.g. out of memory on a huge frame
                     for frame in loaded.frames:

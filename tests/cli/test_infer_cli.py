@@ -20,7 +20,7 @@ from click.testing import CliRunner
 
 from sdgdepth_cli.cli.main import main
 from sdgdepth_cli.inference.frames import load_frame
-from sdgdepth_cli.inference.runner import _stack
+from sdgdepth_cli.inference.runner import stack_frames
 from sdgdepth_cli.io.maps import read_map
 from sdgdepth_cli.manifest import read_manifest, write_manifest
 from tests.inference.synthetic_frames import write_frames
@@ -82,7 +82,7 @@ def test_depth_equals_predict_on_the_same_frame(manifest, authors_weights, full_
     out, _ = full_run
     entry = read_manifest(manifest)[3]
     model = load_model(authors_weights, device="cpu")
-    expected = model.predict(*_stack([load_frame(entry)], torch.device("cpu")))
+    expected = model.predict(*stack_frames([load_frame(entry)], torch.device("cpu")))
     np.testing.assert_allclose(read_map(out / f"{entry.id}.exr"), expected["depth"][0].numpy(), rtol=1e-4, atol=1e-4)
     np.testing.assert_allclose(read_map(out / "disparity" / f"{entry.id}.exr", "disparity"),
                                expected["disparity"][0].numpy(), rtol=1e-4, atol=1e-4)

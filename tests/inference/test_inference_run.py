@@ -63,9 +63,9 @@ def _inputs(entry):
     import torch
 
     from sdgdepth_cli.inference.frames import load_frame
-    from sdgdepth_cli.inference.runner import _stack
+    from sdgdepth_cli.inference.runner import stack_frames
 
-    return _stack([load_frame(entry)], torch.device("cpu"))
+    return stack_frames([load_frame(entry)], torch.device("cpu"))
 
 
 def test_batch_size_does_not_change_results_and_batches_are_equal_size(entries, tmp_path):
