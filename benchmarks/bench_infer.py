@@ -36,17 +36,22 @@ from sdgdepth_cli.model import load_model  # noqa: E402
 from tests.inference.synthetic_frames import write_frames  # noqa: E402
 
 
+def read_inputs(entry) -> tuple[torch.Tensor, ...]:
+    """One frame's network inputs, read the plain way: left, right, hint, focal x baseline."""
+    left = torch.from_numpy(read_rgb(entry.left)).permute(2, 0, 1)[None].float()
+    right = torch.from_numpy(read_rgb(entry.right)).permute(2, 0, 1)[None].float()
+    hint = torch.from_numpy(read_map(entry.hint_disparity, "disparity"))[None, None]
+    return left, right, hint, torch.tensor([entry.focal_baseline], dtype=torch.float32)
+
+
 def predict_loop(model, entries, out_dir: Path) -> tuple[float, float]:
     """Sequential read -> predict -> write; returns (total seconds, seconds inside predict)."""
     network = 0.0
     start = time.perf_counter()
     for entry in entries:
-        left = torch.from_numpy(read_rgb(entry.left)).permute(2, 0, 1)[None].float()
-        right = torch.from_numpy(read_rgb(entry.right)).permute(2, 0, 1)[None].float()
-        hint = torch.from_numpy(read_map(entry.hint_disparity, "disparity"))[None, None]
-        focal_baseline = torch.tensor([entry.focal_baseline], dtype=torch.float32)
+        inputs = read_inputs(entry)
         tick = time.perf_counter()
-        depth = model.predict(left, right, hint, focal_baseline)["depth"][0].cpu().numpy()
+        depth = model.predict(*inputs)["depth"][0].cpu().numpy()
         network += time.perf_counter() - tick
         write_map(frame_output_path(out_dir, entry.id, ".png"), depth, "depth")
     return time.perf_counter() - start, network
@@ -79,11 +84,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
         entries = read_manifest(write_frames(root / "data", [(args.height, args.width)] * args.frames))
-        warm = entries[0]
-        model.predict(torch.from_numpy(read_rgb(warm.left)).permute(2, 0, 1)[None].float(),
-                      torch.from_numpy(read_rgb(warm.right)).permute(2, 0, 1)[None].float(),
-                      torch.from_numpy(read_map(warm.hint_disparity, "disparity"))[None, None],
-                      torch.tensor([warm.focal_baseline]))
+        model.predict(*read_inputs(entries[0]))  # warm-up: first-call allocations
         loop_s, loop_network_s = predict_loop(model, entries, root / "loop")
         summary = run_inference(model, entries, OutputSpec(root / "infer", ("png",)),
                                 batch_size=args.batch_size, workers=args.workers)
