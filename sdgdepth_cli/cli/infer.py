@@ -49,8 +49,8 @@ def _format_summary(summary: "RunSummary") -> str:  # noqa: F821 (imported lazil
 @click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False, path_type=Path),
               help="Output folder: DIR/<id>.png (depth, metres x 256) and/or DIR/<id>.exr.")
 @click.option("--weights", type=click.Path(dir_okay=False, path_type=Path), default=None,
-              help="Checkpoint: ours (sdgdepth convert checkpoint) or the authors' .pth. "
-                   "Default: the bundled weights.")
+              help="Checkpoint: the authors' .pth (e.g. model_kitti.pth) or ours "
+                   "(`sdgdepth convert checkpoint`, which records the preset).")
 @click.option("--preset", default=None,
               help="Network configuration; default: the one recorded in the checkpoint, else 'official'.")
 @click.option("--batch-size", type=click.IntRange(min=1), default=1, show_default=True,
