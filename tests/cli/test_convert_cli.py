@@ -116,3 +116,17 @@ def test_checkpoint_bad_file_and_bad_preset(tmp_path, authors_weights):
     result = _invoke("checkpoint", authors_weights, tmp_path / "out.pt", "--preset", "nonexistent")
     assert result.exit_code == 1 and "unknown preset" in result.output
     assert not (tmp_path / "out.pt").exists()
+
+
+def test_a_single_file_takes_its_calibration_from_the_matching_frame(tmp_path):
+    from sdgdepth_cli.convert import Calibration
+    from sdgdepth_cli.errors import InputError
+
+    entries = [ManifestEntry(id=f"drive/{name}", left=tmp_path / "l.png", right=tmp_path / "r.png",
+                             hint_depth=tmp_path / "h.png", hint_disparity=tmp_path / "p.png",
+                             focal_px=focal, baseline_m=0.5, height=2, width=2)
+               for name, focal in (("0001", 100.0), ("0002", 200.0))]
+    calibration = Calibration(entries=entries)
+    assert calibration(tmp_path / "0002.png") == 100.0
+    with pytest.raises(InputError, match="no frame of the manifest matches"):
+        calibration(tmp_path / "other.png")

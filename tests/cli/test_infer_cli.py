@@ -202,3 +202,16 @@ def test_a_folder_that_is_no_dataset_fails_before_loading_weights(tmp_path):
     result = _infer(tmp_path / "empty", tmp_path / "out", tmp_path / "missing.pth")
     assert result.exit_code == 1 and "empty" in result.output and "missing.pth" not in result.output
     assert not (tmp_path / "out").exists()
+
+
+def test_under_torchrun_each_process_takes_its_shard(manifest, authors_weights, full_run):
+    """RANK/WORLD_SIZE select the process's share; with --shard it is a shard of the shard."""
+    out, _ = full_run
+    args = ["infer", str(manifest), "--out", str(out), "--weights", str(authors_weights), "--json",
+            "--format", "both", "--save", "disparity,confidence,hint,preview"]
+    env = {"RANK": "1", "WORLD_SIZE": "2", "LOCAL_RANK": "1"}
+    result = CliRunner().invoke(main, args, env=env)
+    assert result.exit_code == 0, result.output
+    assert (_summary(result)["shard"], _summary(result)["frames"], _summary(result)["skipped"]) == ("1/2", 2, 2)
+    result = CliRunner().invoke(main, [*args, "--shard", "1/2"], env=env)
+    assert (_summary(result)["shard"], _summary(result)["frames"]) == ("3/4", 1)

@@ -146,3 +146,13 @@ def test_preview_layout():
     assert depth_preview(left, depth).shape == (20, 30, 3)  # wide: stacked
     preview = depth_preview(left[:, :15], depth[:, :15])
     assert preview.shape == (10, 30, 3) and preview[0, 15].tolist() == [0, 0, 0]
+
+
+def test_a_frame_that_cannot_be_written_fails_alone(tmp_path):
+    entries = read_manifest(write_frames(tmp_path / "data", [(40, 60)] * 2, prefix="")) + \
+        read_manifest(write_frames(tmp_path / "more", [(40, 60)], prefix="blocked/"))
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "blocked").write_text("a file where the frame's folder would go")
+    summary = _run(entries, tmp_path / "out", batch_size=3)
+    assert (summary.written, summary.failed) == (2, 1)
+    assert summary.failures[0].id == "blocked/0000" and "writing outputs failed" in summary.failures[0].reason
