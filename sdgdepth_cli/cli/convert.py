@@ -5,10 +5,14 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 
 from sdgdepth_cli.errors import InputError
+
+if TYPE_CHECKING:  # imported lazily at run time, so that `sdgdepth --help` stays fast
+    from sdgdepth_cli.convert import ConvertResult
 
 MAP_FORMATS = ["png", "exr", "npy"]
 EXIT_SOME_FAILED = 3  # as `prepare` and `infer`: some files failed, the others were written
@@ -24,7 +28,8 @@ def convert() -> None:
     """
 
 
-def _report(result: "ConvertResult", as_json: bool) -> None:  # noqa: F821 (imported lazily)
+def _report(result: ConvertResult, as_json: bool) -> None:
+    """Failures on stderr, the count (or JSON) on stdout; exit 3 when some files failed."""
     for path, reason in result.failures:
         click.echo(f"{path}: {reason}", err=True)
     if as_json:

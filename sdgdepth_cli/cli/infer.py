@@ -6,10 +6,15 @@ import json
 import signal
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 
 from sdgdepth_cli.errors import InputError
+
+if TYPE_CHECKING:  # imported lazily at run time, so that `sdgdepth --help` stays fast
+    from sdgdepth_cli.inference import OutputSpec, RunSummary
+    from sdgdepth_cli.manifest import ManifestEntry
 
 FORMAT_CHOICES = {"png": ("png",), "exr": ("exr",), "both": ("png", "exr")}
 # Kept literal so that ``sdgdepth --help`` does not import the dataset code.
@@ -23,13 +28,14 @@ def _interrupt(signum: int, frame: object) -> None:
     raise KeyboardInterrupt
 
 
-def _check_ids(spec: "OutputSpec", entries: "list[ManifestEntry]") -> None:  # noqa: F821
+def _check_ids(spec: OutputSpec, entries: list[ManifestEntry]) -> None:
     """Reject frame ids that cannot be output names, before any work (raises InputError)."""
     for entry in entries:
         spec.paths(entry.id)
 
 
-def _format_summary(summary: "RunSummary") -> str:  # noqa: F821 (imported lazily)
+def _format_summary(summary: RunSummary) -> str:
+    """The human-readable summary printed at the end of a run."""
     shard = "" if summary.shard == "0/1" else f" (shard {summary.shard})"
     lines = [f"{summary.frames} frames{shard}: {summary.written} written, "
              f"{summary.skipped} already done, {summary.failed} failed"]
