@@ -48,7 +48,8 @@ _to = click.option("--to", type=click.Choice(MAP_FORMATS), default=None,
 _json = click.option("--json", "as_json", is_flag=True, help="Print a JSON summary on stdout.")
 
 
-def _geometry_command(direction: str):
+def _geometry_command(direction: str) -> click.Command:
+    """The `disparity-to-depth` or `depth-to-disparity` subcommand (same options, opposite maps)."""
     kind_in, kind_out = direction.split("-to-")
 
     @click.command(direction, help=f"Convert {kind_in} maps (file or folder) to {kind_out} maps: "
