@@ -88,8 +88,8 @@ def main() -> None:
         loop_s, loop_network_s = predict_loop(model, entries, root / "loop")
         summary = run_inference(model, entries, OutputSpec(root / "infer", ("png",)),
                                 batch_size=args.batch_size, workers=args.workers)
-        agree = max(float(np.abs(read_map(root / "loop" / f"{e.id}.png") - read_map(root / "infer" / f"{e.id}.png")).max())
-                    for e in entries)
+        differences = np.concatenate([np.abs(read_map(root / "loop" / f"{e.id}.png") - read_map(root / "infer" / f"{e.id}.png")).ravel()
+                                      for e in entries])
 
     figures = {
         "frames": args.frames, "size": f"{args.width}x{args.height}", "preset": args.preset,
@@ -103,7 +103,10 @@ def main() -> None:
         "infer_network_s_per_frame": round(summary.network_s / max(summary.written, 1), 3),
         "infer_failed": summary.failed,
         "speedup": round(loop_s / summary.wall_s, 3),
-        "max_depth_difference_m": agree,
+        # Same frames, same model: only the inputs' memory layout differs between the two paths,
+        # which changes float rounding inside the network (amplified at a few pixels).
+        "max_depth_difference_m": float(differences.max()),
+        "share_of_pixels_differing_over_1cm": float((differences > 0.01).mean()),
         "peak_rss_mib": round(peak_rss_mib(), 1),
         # Other processes on the machine skew both timings; the 1-minute load average says how much.
         "load_average_before_after": [round(load_before, 2), round(os.getloadavg()[0], 2)],
