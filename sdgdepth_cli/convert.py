@@ -31,10 +31,20 @@ class ConvertResult:
 
 
 def map_files(root: Path) -> list[Path]:
-    """Map files under ``root`` (any of :data:`MAP_SUFFIXES`), sorted; hidden files (such as
-    the temporaries of an interrupted write) are ignored."""
-    return sorted(p for p in root.rglob("*") if p.is_file() and p.suffix.lower() in MAP_SUFFIXES
-                  and not any(part.startswith(".") for part in p.relative_to(root).parts))
+    """Map files under ``root`` (any of :data:`MAP_SUFFIXES`), sorted. Hidden files (such as
+    the temporaries of an interrupted write) are ignored, and so are the top-level folders
+    ``infer`` keeps its other outputs in (``disparity/``, ``hint/``, ``confidence/``,
+    ``preview/``, ``prepared/``): converting an ``infer`` output folder converts its depth
+    maps; give ``DIR/disparity`` itself (``--kind disparity``) to convert those."""
+    from sdgdepth_cli.inference.outputs import RESERVED_FOLDERS
+
+    def wanted(path: Path) -> bool:
+        parts = path.relative_to(root).parts
+        return (path.is_file() and path.suffix.lower() in MAP_SUFFIXES
+                and not any(part.startswith(".") for part in parts)
+                and not (len(parts) > 1 and parts[0] in RESERVED_FOLDERS))
+
+    return sorted(p for p in root.rglob("*") if wanted(p))
 
 
 def plan_conversion(source: Path, target: Path, to: str | None) -> list[tuple[Path, Path]]:

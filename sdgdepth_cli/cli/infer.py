@@ -178,6 +178,7 @@ def infer(input_path: Path, out_dir: Path, weights: Path | None, preset: str | N
 
     summary.failures[:0] = not_prepared
     summary.failed += len(not_prepared)
+    summary.frames += len(not_prepared)
     click.echo(json.dumps(summary.to_json()) if as_json else _format_summary(summary))
     if summary.failed:
         sys.exit(EXIT_SOME_FAILED)

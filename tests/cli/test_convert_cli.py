@@ -38,8 +38,8 @@ def test_format_round_trip_of_a_file(tmp_path, depth, first, second):
 
 
 def test_format_of_a_folder_mirrors_it_and_reports_bad_files(tmp_path, depth):
-    for name in ("x/0001", "x/0002", "y/0003"):
-        write_map(tmp_path / "in" / f"{name}.png", depth, "disparity")
+    for name in ("x/0001", "x/0002", "y/0003", "disparity/x/0001", "prepared/hints/x"):
+        write_map(tmp_path / "in" / f"{name}.png", depth, "disparity")  # infer's own folders are skipped
     (tmp_path / "in" / "x" / "0002.png").write_bytes(b"broken")
     result = _invoke("format", tmp_path / "in", tmp_path / "out", "--kind", "disparity", "--to", "exr", "--json")
     assert result.exit_code == 3
@@ -47,6 +47,7 @@ def test_format_of_a_folder_mirrors_it_and_reports_bad_files(tmp_path, depth):
     assert record["written"] == 2 and record["failed"] == 1 and "0002.png" in record["failures"][0]["path"]
     np.testing.assert_allclose(read_map(tmp_path / "out" / "y" / "0003.exr", "disparity"), depth, atol=0.5 / 256 + 1e-6)
     assert not (tmp_path / "out" / "x" / "0002.exr").exists()
+    assert not (tmp_path / "out" / "disparity").exists() and not (tmp_path / "out" / "prepared").exists()
 
 
 def test_format_of_a_folder_needs_to(tmp_path, depth):
