@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -184,8 +185,6 @@ def test_an_interrupted_run_resumes(manifest, authors_weights, full_run, tmp_pat
 
 def _generic_rig(manifest, root):
     """A custom rig folder (generic layout: left/, right/, lidar/, calib.json) of the first frame."""
-    import shutil
-
     for entry in read_manifest(manifest)[:1]:
         stem = entry.id.replace("/", "_")
         for folder, path in (("left", entry.left), ("right", entry.right), ("lidar", entry.hint_depth)):
@@ -198,9 +197,14 @@ def _generic_rig(manifest, root):
 
 def test_a_dataset_folder_is_prepared_on_the_fly(manifest, authors_weights, tmp_path):
     rig = _generic_rig(manifest, tmp_path / "rig")
+    (rig / "left" / "broken.png").write_bytes(b"not an image")  # prepare skips it: a failure
+    shutil.copy(rig / "right" / "drive_0000.png", rig / "right" / "broken.png")
+    shutil.copy(rig / "lidar" / "drive_0000.png", rig / "lidar" / "broken.png")
     result = _infer(rig, tmp_path / "out", authors_weights)
-    assert result.exit_code == 0, result.output
-    assert _summary(result)["written"] == 1
+    assert result.exit_code == 3, result.output
+    summary = _summary(result)
+    assert (summary["frames"], summary["written"], summary["failed"]) == (2, 1, 1)
+    assert summary["failures"][0]["id"] == "broken" and "broken.png" in summary["failures"][0]["reason"]
     assert (tmp_path / "out" / "prepared" / "manifest.jsonl").is_file()
     assert cv2.imread(str(tmp_path / "out" / "drive_0000.png"), cv2.IMREAD_UNCHANGED).shape == (100, 200)
 
