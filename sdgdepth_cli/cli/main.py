@@ -24,3 +24,9 @@ main.add_command(score)
 from sdgdepth_cli.cli.synth import synth  # noqa: E402
 
 main.add_command(synth)
+
+from sdgdepth_cli.cli.infer import infer  # noqa: E402
+from sdgdepth_cli.cli.convert import convert  # noqa: E402
+
+main.add_command(infer)
+main.add_command(convert)
