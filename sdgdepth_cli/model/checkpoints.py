@@ -11,6 +11,7 @@ Our format: ``{"format": "sdgdepth", "version": 1, "preset": name, "model": stat
 
 from __future__ import annotations
 
+import pickle
 from collections.abc import Mapping
 from functools import lru_cache
 from pathlib import Path
@@ -155,7 +156,11 @@ def read_checkpoint(path: str | Path) -> tuple[dict[str, torch.Tensor], str | No
         raise InputError(path, "weights file not found")
     try:
         obj = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # torch raises many types for corrupt or unsafe files
+    except pickle.UnpicklingError:
+        # torch's message suggests weights_only=False, which would run code from the file: never.
+        raise InputError(path, "cannot load weights (not a PyTorch checkpoint, or one holding "
+                               "objects other than tensors, which are refused)") from None
+    except Exception as exc:  # torch raises many types for corrupt files
         reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise InputError(path, f"cannot load weights ({reason[:200]})") from None
     return parse_checkpoint(obj, str(path))
