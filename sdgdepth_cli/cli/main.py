@@ -11,3 +11,8 @@ from sdgdepth_cli import __version__
 @click.version_option(__version__, prog_name="sdgdepth")
 def main() -> None:
     """Dense metric depth from rectified stereo and sparse LiDAR (SDG-Depth)."""
+
+
+from sdgdepth_cli.cli.train import train  # noqa: E402
+
+main.add_command(train)

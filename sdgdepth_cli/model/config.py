@@ -80,8 +80,27 @@ class ModelConfig:
         return (2 * self.propagation_radius + 1) ** 2
 
 
+LITE = ModelConfig(
+    encoder_channels=(16, 24, 32, 48, 64),
+    stem_channels=8,
+    gwc_channels=(8, 16, 16, 16, 16),
+    concat_channels=4,
+    num_groups=8,
+    coarse_channels=(8, 8, 8),
+    refine_channels=(8, 4),
+    samples_s3=6,
+    samples_s2=2,
+    propagation_radius=2,
+    unet_channels=8,
+    unet_bottleneck_channels=8,
+)
+"""Same components, narrower features and thinner sampled volumes, sized for CPUs (see
+``benchmarks/bench_lite.py``). ``samples + 2`` must be a multiple of 4 (the hourglasses halve the
+disparity axis twice); gwc channels must divide by ``num_groups`` (by half of it at 1/2)."""
+
 PRESETS: dict[str, ModelConfig] = {
     "official": ModelConfig(),
+    "lite": LITE,
 }
 
 

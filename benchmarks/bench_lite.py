@@ -1,0 +1,73 @@
+"""Time ``DepthModel.predict`` of a preset on one 384x1280 frame, fp32, on a fixed number of CPU threads.
+
+The ``lite`` preset's target: median <= 1.0 s on 2 cores. Rerun with::
+
+    PYTHONPATH=. python benchmarks/bench_lite.py --preset lite --threads 2 --repeats 5
+
+``--set field=value`` (repeatable) times a variant of the preset, e.g. ``--set num_groups=8``;
+tuples are written with commas: ``--set encoder_channels=16,24,32,48,64``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import json
+import statistics
+import time
+from dataclasses import fields, replace
+
+import torch
+
+from sdgdepth_cli.model import DepthModel, SDGDepthNet, get_preset
+
+
+def parse_override(text: str) -> tuple[str, object]:
+    """``name=value`` -> (name, python value); ``a,b`` becomes a tuple."""
+    name, _, raw = text.partition("=")
+    value = ast.literal_eval(raw if "," not in raw else f"({raw},)")
+    return name, value
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--preset", default="lite")
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--height", type=int, default=384)
+    parser.add_argument("--width", type=int, default=1280)
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="FIELD=VALUE")
+    args = parser.parse_args()
+
+    torch.set_num_threads(args.threads)
+    torch.manual_seed(0)
+    known = {f.name for f in fields(get_preset(args.preset))}
+    overrides = dict(parse_override(o) for o in args.overrides)
+    unknown = set(overrides) - known
+    if unknown:
+        parser.error(f"unknown config fields: {', '.join(sorted(unknown))}")
+    config = replace(get_preset(args.preset), **overrides)
+    model = DepthModel(SDGDepthNet(config), args.preset, torch.device("cpu"))
+    parameters = sum(p.numel() for p in model.network.parameters())
+
+    h, w = args.height, args.width
+    left = torch.randint(0, 256, (1, 3, h, w)).float()
+    right = torch.roll(left, -20, dims=-1)
+    hint = torch.zeros(1, 1, h, w)
+    rows = torch.arange(h // 2, h, 4)
+    hint[0, 0, rows[:, None], torch.arange(0, w, 3)[None, :]] = 20.0  # LiDAR-like scan lines
+    model.predict(left, right, hint, 380.0)  # warm-up: allocator and thread pool
+    times = []
+    for _ in range(args.repeats):
+        start = time.perf_counter()
+        model.predict(left, right, hint, 380.0)
+        times.append(time.perf_counter() - start)
+    print(json.dumps({
+        "preset": args.preset, "overrides": {k: list(v) if isinstance(v, tuple) else v for k, v in overrides.items()},
+        "threads": args.threads, "size": [h, w], "parameters": parameters,
+        "median_s": round(statistics.median(times), 3), "times_s": [round(t, 3) for t in times],
+    }))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,137 @@
+"""``sdgdepth train``: train SDG-Depth on a manifest of frames with ground truth."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import click
+
+from sdgdepth_cli.errors import InputError
+
+
+def _parse_ints(_ctx: click.Context, _param: click.Parameter, text: str) -> tuple[int, ...]:
+    try:
+        values = tuple(int(part) for part in text.split(",") if part.strip())
+    except ValueError:
+        raise click.BadParameter(f"expected comma-separated epoch numbers, e.g. 14,17,19,24, got {text!r}") from None
+    if any(v < 1 for v in values) or list(values) != sorted(set(values)):
+        raise click.BadParameter(f"milestones must be increasing epoch numbers >= 1, got {text!r}")
+    return values
+
+
+def _parse_crop(_ctx: click.Context, _param: click.Parameter, text: str) -> tuple[int, int]:
+    h, sep, w = text.lower().partition("x")
+    try:
+        crop = (int(h), int(w))
+    except ValueError:
+        crop = (0, 0)
+    if not sep or min(crop) <= 0:
+        raise click.BadParameter(f"expected HEIGHTxWIDTH in pixels, e.g. 256x512, got {text!r}")
+    return crop
+
+
+class _ProgressBar:
+    """A rich progress bar on stderr with the running loss and the ETA."""
+
+    def __init__(self) -> None:
+        from rich.console import Console
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+        self.console = Console(stderr=True)
+        self.progress = Progress(TextColumn("train"), BarColumn(), MofNCompleteColumn(),
+                                 TextColumn("loss {task.fields[loss]}  lr {task.fields[lr]}  skipped {task.fields[skipped]}"),
+                                 TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(),
+                                 console=self.console, disable=not self.console.is_terminal)
+        self.task = None
+        self.skipped = 0
+
+    def __enter__(self) -> _ProgressBar:
+        self.progress.__enter__()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.progress.__exit__(*exc)
+
+    def on_start(self, total_steps: int, done_steps: int) -> None:
+        self.task = self.progress.add_task("train", total=total_steps, completed=done_steps, loss="-", lr="-", skipped=0)
+
+    def on_step(self, loss: float | None, lr: float) -> None:
+        self.skipped += loss is None
+        self.progress.update(self.task, advance=1, loss="nan" if loss is None else f"{loss:.3f}", lr=f"{lr:.2e}",
+                             skipped=self.skipped)
+
+    def on_epoch(self, record: dict[str, Any]) -> None:
+        val = record.get("val")
+        text = f"epoch {record['epoch']}: loss {record['loss']}, skipped {record['skipped']}"
+        if val:
+            text += f", val RMSE {val['rmse']:.0f} mm, MAE {val['mae']:.0f} mm"
+        self.progress.console.print(text)
+
+
+@click.command("train")
+@click.option("--data", "data", required=True, type=click.Path(path_type=Path),
+              help="Training manifest (manifest.jsonl from prepare or synth); every frame needs gt_depth.")
+@click.option("--val", "val", type=click.Path(path_type=Path), default=None,
+              help="Validation manifest, scored (MAE, RMSE, iMAE, iRMSE) after every epoch.")
+@click.option("--out", "out", required=True, type=click.Path(file_okay=False, path_type=Path),
+              help="Folder for last.pt, epoch_NNN.pt, model.pt and history.jsonl.")
+@click.option("--preset", type=click.Choice(["official", "lite"]), default="official", show_default=True,
+              help="Network size: the paper's, or the CPU-sized one.")
+@click.option("--init", "init", type=click.Path(path_type=Path), default=None,
+              help="Start from these weights (any checkpoint load_model reads) instead of random ones.")
+@click.option("--epochs", type=click.IntRange(min=1), default=25, show_default=True)
+@click.option("--batch-size", type=click.IntRange(min=1), default=4, show_default=True,
+              help="Frames per step and process.")
+@click.option("--lr", type=click.FloatRange(min=0, min_open=True), default=1e-3, show_default=True,
+              help="Adam learning rate.")
+@click.option("--milestones", default="14,17,19,24", show_default=True, callback=_parse_ints,
+              help="Epochs after which the learning rate halves.")
+@click.option("--crop", default="256x512", show_default=True, callback=_parse_crop,
+              help="Random training crop HEIGHTxWIDTH; multiples of 128.")
+@click.option("--resume", is_flag=True, help="Continue the run in --out from its last.pt, exactly.")
+@click.option("--device", default="auto", show_default=True, help="auto, cpu, cuda or cuda:N.")
+@click.option("--precision", type=click.Choice(["fp32", "bf16", "fp16"]), default="fp32", show_default=True,
+              help="Autocast precision of the forward pass (fp16 needs CUDA).")
+@click.option("--seed", type=int, default=0, show_default=True,
+              help="Seeds the initial weights, the frame order and the augmentation.")
+@click.option("--workers", type=click.IntRange(min=0), default=0, show_default=True,
+              help="Data-loading worker processes.")
+@click.option("--save-every", type=click.IntRange(min=0), default=0, show_default=True,
+              help="Also update last.pt every N steps (0: at the end of each epoch only).")
+@click.option("--no-propagation", is_flag=True, help="Ablation: without deformable propagation (DP).")
+@click.option("--no-confidence-modulation", is_flag=True, help="Ablation: without confidence-based guidance (CG).")
+@click.option("--no-conversion", is_flag=True, help="Ablation: without disparity-depth conversion (DDC).")
+@click.option("--fixed-window", is_flag=True, help="Ablation: DP with a fixed window instead of learned offsets.")
+@click.option("--json", "as_json", is_flag=True, help="No progress bar; print a JSON summary on stdout.")
+def train(data: Path, val: Path | None, out: Path, preset: str, init: Path | None, epochs: int, batch_size: int,
+          lr: float, milestones: tuple[int, ...], crop: tuple[int, int], resume: bool, device: str, precision: str,
+          seed: int, workers: int, save_every: int, no_propagation: bool, no_confidence_modulation: bool,
+          no_conversion: bool, fixed_window: bool, as_json: bool) -> None:
+    """Train SDG-Depth with the paper's objective and schedule (Adam, MultiStepLR, clipping).
+
+    Run data-parallel with e.g. `torchrun --nproc-per-node 2 -m sdgdepth_cli train ...`.
+    """
+    from sdgdepth_cli.training.loop import SilentObserver, TrainOptions, train as run_training
+
+    switches = {"use_propagation": not no_propagation, "use_confidence_modulation": not no_confidence_modulation,
+                "use_conversion": not no_conversion, "learned_offsets": not fixed_window}
+    options = TrainOptions(data=data, out=out, val=val, preset=preset, init=init, epochs=epochs, batch_size=batch_size,
+                           lr=lr, milestones=milestones, crop=crop, resume=resume, device=device, precision=precision,
+                           seed=seed, workers=workers, save_every=save_every,
+                           ablation={k: v for k, v in switches.items() if not v})
+    try:
+        if as_json:
+            summary = run_training(options, SilentObserver())
+        else:
+            with _ProgressBar() as bar:
+                summary = run_training(options, bar)
+    except InputError as exc:
+        raise click.ClickException(str(exc)) from None
+    if as_json:
+        click.echo(json.dumps(summary))
+    else:
+        click.echo(f"trained {summary['epochs']} epochs ({summary['steps']} steps, {summary['skipped']} skipped); "
+                   f"weights: {Path(summary['out']) / 'model.pt'}", file=sys.stderr)

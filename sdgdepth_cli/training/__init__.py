@@ -1,0 +1,1 @@
+"""Training the SDG-Depth network: the paper's objective, augmentation, data, and the loop."""

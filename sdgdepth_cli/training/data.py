@@ -1,0 +1,109 @@
+"""Training and validation samples from a frame manifest.
+
+Each sample is a dict of tensors: ``left``, ``right`` ``(3, H, W)`` float RGB 0..255, ``hint``
+``(1, H, W)`` sparse disparity [px] (0 = none), ``gt_disparity`` ``(1, H, W)`` [px] (0 = none,
+from ``focal_baseline / gt_depth``), ``focal_baseline`` () [px m]. Training samples are augmented
+and cropped; the random draws of sample ``i`` in epoch ``e`` come from the seed ``(seed, e, i)``,
+so a run, and a resumed run, sees exactly the same data.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch.utils.data import Dataset
+
+from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.io.images import read_rgb
+from sdgdepth_cli.io.maps import read_map
+from sdgdepth_cli.manifest import ManifestEntry, read_manifest
+from sdgdepth_cli.training.augment import AugmentConfig, Frame, augment
+
+
+def disparity_from_depth(depth: np.ndarray, focal_baseline: float) -> np.ndarray:
+    """``focal_baseline / depth`` [px] where depth > 0, else 0; float32 (H, W)."""
+    out = np.zeros_like(depth, dtype=np.float32)
+    valid = depth > 0
+    out[valid] = focal_baseline / depth[valid]
+    return out
+
+
+def load_frame(entry: ManifestEntry) -> Frame:
+    """Read one manifest frame; every map must have the left image's size."""
+    if entry.gt_depth is None:
+        raise InputError(entry.id, "frame has no gt_depth in the manifest (training needs ground truth)")
+    left, right = read_rgb(entry.left), read_rgb(entry.right)
+    hint = read_map(entry.hint_disparity, kind="disparity")
+    gt = disparity_from_depth(read_map(entry.gt_depth, kind="depth"), entry.focal_baseline)
+    for path, array in ((entry.right, right), (entry.hint_disparity, hint), (entry.gt_depth, gt)):
+        if array.shape[:2] != left.shape[:2]:
+            raise InputError(path, f"size {array.shape[1]}x{array.shape[0]} differs from the left image's "
+                                   f"{left.shape[1]}x{left.shape[0]}")
+    return Frame(left, right, hint, gt)
+
+
+def frame_tensors(frame: Frame, focal_baseline: float) -> dict[str, torch.Tensor]:
+    """A :class:`Frame` as the network's input tensors (see the module docstring)."""
+    image = lambda x: torch.from_numpy(np.ascontiguousarray(x)).permute(2, 0, 1).float()  # noqa: E731
+    plane = lambda x: torch.from_numpy(np.ascontiguousarray(x, dtype=np.float32))[None]  # noqa: E731
+    return {"left": image(frame.left), "right": image(frame.right), "hint": plane(frame.hint),
+            "gt_disparity": plane(frame.gt_disparity),
+            "focal_baseline": torch.tensor(focal_baseline, dtype=torch.float32)}
+
+
+def read_training_manifest(path: str | Path) -> list[ManifestEntry]:
+    """The manifest's frames; an empty manifest or one without ground truth is an input error."""
+    entries = read_manifest(path)
+    if not entries:
+        raise InputError(path, "manifest lists no frames")
+    missing = [e.id for e in entries if e.gt_depth is None]
+    if missing:
+        raise InputError(path, f"{len(missing)} frame(s) without gt_depth (first: {missing[0]}); training needs ground truth")
+    return entries
+
+
+class TrainingFrames(Dataset):
+    """Augmented, cropped samples of a manifest's frames (crop ``(h, w)``, multiples of the network's)."""
+
+    def __init__(self, entries: list[ManifestEntry], crop: tuple[int, int], seed: int = 0,
+                 augment_config: AugmentConfig = AugmentConfig()) -> None:
+        small = [e for e in entries if e.height < crop[0] or e.width < crop[1]]
+        if small:
+            e = small[0]
+            raise InputError(e.left, f"frame {e.id} ({e.width}x{e.height}) is smaller than the crop {crop[1]}x{crop[0]}")
+        self.entries = entries
+        self.crop = crop
+        self.seed = seed
+        self.epoch = 0
+        self.augment_config = augment_config
+
+    def set_epoch(self, epoch: int) -> None:
+        """Select the random draws of ``epoch`` (call before iterating)."""
+        self.epoch = epoch
+
+    def __len__(self) -> int:
+        return len(self.entries)
+
+    def __getitem__(self, index: int) -> dict[str, torch.Tensor]:
+        entry = self.entries[index]
+        rng = np.random.default_rng([self.seed, self.epoch, index])
+        frame = augment(load_frame(entry), self.crop, rng, self.augment_config)
+        return frame_tensors(frame, entry.focal_baseline)
+
+
+class ValidationFrames(Dataset):
+    """Whole, unaugmented frames; also returns the ground-truth depth ``gt_depth`` ``(1, H, W)`` [m]."""
+
+    def __init__(self, entries: list[ManifestEntry]) -> None:
+        self.entries = entries
+
+    def __len__(self) -> int:
+        return len(self.entries)
+
+    def __getitem__(self, index: int) -> dict[str, torch.Tensor]:
+        entry = self.entries[index]
+        sample = frame_tensors(load_frame(entry), entry.focal_baseline)
+        sample["gt_depth"] = torch.from_numpy(read_map(entry.gt_depth, kind="depth"))[None]
+        return sample

@@ -1,0 +1,361 @@
+"""The training loop: Adam, gradient clipping, MultiStepLR, non-finite-loss skipping, checkpoints
+with exact resume, per-epoch validation, and data parallelism under ``torchrun``.
+
+Output folder ``out``::
+
+    last.pt          newest state (model, optimizer, scheduler, position), what --resume reads
+    epoch_NNN.pt     the same after epoch NNN
+    model.pt         weights only, after the last epoch (loadable by load_model / infer --weights)
+    history.jsonl    one JSON object per finished epoch (losses, skipped steps, lr, validation)
+
+Exactness: the network is initialised from ``seed``; the order of the frames in epoch ``e`` and
+their augmentation are functions of ``(seed, e)``, and a checkpoint records the epoch and the step
+inside it, so a resumed run performs the same updates as one that was never interrupted (on the
+same device and number of processes).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import os
+import time
+from collections import Counter
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+import torch
+import torch.distributed as dist
+from torch import nn
+from torch.nn.parallel import DistributedDataParallel
+from torch.utils.data import DataLoader, Subset
+
+from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.io.atomic import write_text_atomic
+from sdgdepth_cli.model import resolve_device
+from sdgdepth_cli.model.checkpoints import FORMAT_NAME, load_state, read_checkpoint, save_checkpoint
+from sdgdepth_cli.model.config import ModelConfig, ablation, get_preset
+from sdgdepth_cli.model.network import SDGDepthNet
+from sdgdepth_cli.training.data import TrainingFrames, ValidationFrames, read_training_manifest
+from sdgdepth_cli.training.losses import LossWeights, sdg_depth_loss
+from sdgdepth_cli.training.validation import validate
+
+LAST_CHECKPOINT = "last.pt"
+FINAL_WEIGHTS = "model.pt"
+HISTORY = "history.jsonl"
+ABLATION_SWITCHES = ("use_propagation", "use_confidence_modulation", "use_conversion", "learned_offsets")
+_AUTOCAST = {"bf16": torch.bfloat16, "fp16": torch.float16}
+
+
+@dataclass(frozen=True)
+class TrainOptions:
+    """Everything a training run depends on (the defaults are the authors' KITTI schedule)."""
+
+    data: Path
+    out: Path
+    val: Path | None = None
+    preset: str = "official"
+    init: Path | None = None
+    epochs: int = 25
+    batch_size: int = 4
+    lr: float = 1e-3
+    milestones: tuple[int, ...] = (14, 17, 19, 24)
+    lr_gamma: float = 0.5
+    crop: tuple[int, int] = (256, 512)
+    clip_norm: float = 1.0
+    resume: bool = False
+    device: str = "auto"
+    precision: str = "fp32"
+    seed: int = 0
+    workers: int = 0
+    save_every: int = 0
+    """Also write ``last.pt`` every this many steps (0: only at the end of each epoch)."""
+    ablation: dict[str, bool] = field(default_factory=dict)
+    """Switches of :func:`sdgdepth_cli.model.config.ablation`, e.g. ``{"use_conversion": False}``."""
+    loss_weights: LossWeights = LossWeights()
+
+    def model_config(self) -> ModelConfig:
+        unknown = set(self.ablation) - set(ABLATION_SWITCHES)
+        if unknown:
+            raise ValueError(f"unknown ablation switch(es): {', '.join(sorted(unknown))}")
+        return ablation(get_preset(self.preset), **self.ablation)
+
+
+class TrainingObserver(Protocol):
+    """Receives progress; the CLI draws a progress bar with it."""
+
+    def on_start(self, total_steps: int, done_steps: int) -> None: ...
+    def on_step(self, loss: float | None, lr: float) -> None: ...
+    def on_epoch(self, record: dict[str, Any]) -> None: ...
+
+
+class SilentObserver:
+    def on_start(self, total_steps: int, done_steps: int) -> None: ...
+    def on_step(self, loss: float | None, lr: float) -> None: ...
+    def on_epoch(self, record: dict[str, Any]) -> None: ...
+
+
+@dataclass
+class Position:
+    """Where a run stands: finished epochs, steps done inside the current epoch, counters."""
+
+    epoch: int = 0
+    step_in_epoch: int = 0
+    global_step: int = 0
+    skipped: int = 0
+
+
+# -- processes and devices --------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class ProcessGroup:
+    """This process's place in a ``torchrun`` job (rank 0 of 1 without one)."""
+
+    rank: int = 0
+    world: int = 1
+    local_rank: int = 0
+
+    @property
+    def is_main(self) -> bool:
+        return self.rank == 0
+
+
+def join_process_group(device: str) -> tuple[ProcessGroup, torch.device]:
+    """Initialise ``torch.distributed`` when started by ``torchrun`` (gloo on the CPU, nccl on GPUs)."""
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    if world == 1:
+        return ProcessGroup(), resolve_device(device)
+    group = ProcessGroup(int(os.environ["RANK"]), world, int(os.environ.get("LOCAL_RANK", "0")))
+    resolved = resolve_device(device)
+    if resolved.type == "cuda":
+        resolved = torch.device("cuda", group.local_rank)
+        torch.cuda.set_device(resolved)
+    if not dist.is_initialized():
+        dist.init_process_group("nccl" if resolved.type == "cuda" else "gloo")
+    return group, resolved
+
+
+def epoch_batches(n: int, batch_size: int, seed: int, epoch: int, group: ProcessGroup) -> list[list[int]]:
+    """This process's batches of frame indices in ``epoch``: a seeded permutation, repeated to
+    fill whole batches for every process so that all processes take the same number of steps."""
+    per_step = batch_size * group.world
+    steps = max(1, math.ceil(n / per_step))
+    order = np.random.default_rng([seed, epoch]).permutation(n)
+    order = np.resize(order, steps * per_step)
+    return [order[(s * group.world + group.rank) * batch_size:][:batch_size].tolist() for s in range(steps)]
+
+
+def _all_true(flag: bool, device: torch.device, group: ProcessGroup) -> bool:
+    """True when ``flag`` holds on every process (one all-reduce under torchrun)."""
+    if group.world == 1:
+        return flag
+    value = torch.tensor([1.0 if flag else 0.0], device=device)
+    dist.all_reduce(value, op=dist.ReduceOp.MIN)
+    return bool(value.item() > 0)
+
+
+# -- checkpoints ------------------------------------------------------------------------------
+
+def _scheduler_state(scheduler: torch.optim.lr_scheduler.MultiStepLR) -> dict[str, Any]:
+    """The scheduler's state with its ``Counter`` as a plain dict, loadable with ``weights_only``."""
+    state = scheduler.state_dict()
+    state["milestones"] = dict(state["milestones"])
+    return state
+
+
+def _restore_scheduler(scheduler: torch.optim.lr_scheduler.MultiStepLR, state: dict[str, Any]) -> None:
+    state = dict(state)
+    state["milestones"] = Counter(state["milestones"])
+    scheduler.load_state_dict(state)
+
+
+def _check_finite(network: nn.Module) -> None:
+    bad = [name for name, p in network.state_dict().items() if p.is_floating_point() and not bool(torch.isfinite(p).all())]
+    if bad:
+        raise RuntimeError(f"non-finite values in {bad[0]} (+{len(bad) - 1} more); refusing to write a checkpoint")
+
+
+def write_training_checkpoint(path: Path, network: nn.Module, optimizer: torch.optim.Optimizer,
+                              scheduler: torch.optim.lr_scheduler.MultiStepLR, position: Position,
+                              options: TrainOptions) -> None:
+    """Our checkpoint format with everything needed to resume exactly."""
+    _check_finite(network)
+    save_checkpoint(path, network.state_dict(), options.preset, extra={
+        "ablation": dict(options.ablation),
+        "optimizer": optimizer.state_dict(),
+        "scheduler": _scheduler_state(scheduler),
+        "position": asdict(position),
+        "seed": options.seed,
+    })
+
+
+def read_training_checkpoint(path: Path) -> dict[str, Any]:
+    """The full payload of a checkpoint written by :func:`write_training_checkpoint`."""
+    if not path.is_file():
+        raise InputError(path, "no checkpoint to resume from (train without --resume first)")
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # torch raises many types for corrupt files
+        raise InputError(path, f"cannot load checkpoint ({str(exc).strip().splitlines()[0][:200] if str(exc).strip() else type(exc).__name__})") from None
+    if not isinstance(payload, dict) or payload.get("format") != FORMAT_NAME or "optimizer" not in payload:
+        raise InputError(path, "not a training checkpoint of sdgdepth train (no optimizer state)")
+    return payload
+
+
+def _check_resumable(payload: dict[str, Any], options: TrainOptions, path: Path) -> None:
+    for label, saved, wanted in (("preset", payload.get("preset"), options.preset),
+                                 ("ablation switches", payload.get("ablation", {}), dict(options.ablation)),
+                                 ("seed", payload.get("seed"), options.seed)):
+        if saved != wanted:
+            raise InputError(path, f"checkpoint was trained with {label} {saved!r}, this run asks for {wanted!r}")
+
+
+# -- the loop ---------------------------------------------------------------------------------
+
+def _append_history(path: Path, record: dict[str, Any]) -> None:
+    old = path.read_text(encoding="utf-8") if path.is_file() else ""
+    write_text_atomic(path, old + json.dumps(record) + "\n")
+
+
+def _autocast(device: torch.device, precision: str) -> contextlib.AbstractContextManager:
+    if precision == "fp32":
+        return contextlib.nullcontext()
+    return torch.autocast(device.type, dtype=_AUTOCAST[precision])
+
+
+def check_options(options: TrainOptions, config: ModelConfig) -> None:
+    """Reject settings the network or the run cannot use, before any work is done."""
+    m = config.size_multiple
+    if options.crop[0] % m or options.crop[1] % m:
+        raise InputError(None, f"crop {options.crop[0]}x{options.crop[1]} must be a multiple of {m} in both sides")
+    if options.epochs < 1 or options.batch_size < 1:
+        raise InputError(None, "epochs and batch size must be at least 1")
+    if options.precision not in ("fp32", "bf16", "fp16"):
+        raise InputError(None, f"precision must be fp32, bf16 or fp16, not {options.precision!r}")
+    if list(options.milestones) != sorted(options.milestones) or any(m < 1 for m in options.milestones):
+        raise InputError(None, f"milestones must be increasing epoch numbers, got {list(options.milestones)}")
+
+
+def train(options: TrainOptions, observer: TrainingObserver | None = None) -> dict[str, Any]:
+    """Run (or resume) training; returns a summary (epochs, steps, skipped, last validation)."""
+    observer = observer or SilentObserver()
+    config = options.model_config()
+    check_options(options, config)
+    group, device = join_process_group(options.device)
+    if options.precision == "fp16" and device.type != "cuda":
+        raise InputError(None, "fp16 training needs a CUDA device (use bf16 or fp32 on the CPU)")
+    out = Path(options.out)
+    last = out / LAST_CHECKPOINT
+    if not options.resume and last.exists():
+        raise InputError(last, "output folder already holds a run (pass --resume to continue it, or another --out)")
+    frames = TrainingFrames(read_training_manifest(options.data), options.crop, options.seed)
+    val_frames = ValidationFrames(read_training_manifest(options.val)) if options.val else None
+
+    torch.manual_seed(options.seed)
+    network = SDGDepthNet(config)
+    if options.init is not None and not options.resume:
+        state, _ = read_checkpoint(options.init)
+        load_state(network, state, str(options.init))
+    network.to(device).train()
+    optimizer = torch.optim.Adam(network.parameters(), lr=options.lr, betas=(0.9, 0.999))
+    scheduler = torch.optim.lr_scheduler.MultiStepLR(optimizer, milestones=list(options.milestones), gamma=options.lr_gamma)
+    position = Position()
+    if options.resume:
+        payload = read_training_checkpoint(last)
+        _check_resumable(payload, options, last)
+        load_state(network, payload["model"], str(last))
+        optimizer.load_state_dict(payload["optimizer"])
+        _restore_scheduler(scheduler, payload["scheduler"])
+        position = Position(**payload["position"])
+    model: nn.Module = network
+    if group.world > 1:
+        # Some modules (e.g. DDC's unused depth-residual head) take no part in the loss.
+        model = DistributedDataParallel(network, device_ids=[device.index] if device.type == "cuda" else None,
+                                        find_unused_parameters=True)
+    scaler = torch.amp.GradScaler(device.type, enabled=options.precision == "fp16")
+    if group.is_main:
+        out.mkdir(parents=True, exist_ok=True)
+
+    steps_per_epoch = len(epoch_batches(len(frames), options.batch_size, options.seed, 0, group))
+    observer.on_start(options.epochs * steps_per_epoch, min(position.epoch, options.epochs) * steps_per_epoch + position.step_in_epoch)
+    val_metrics: dict[str, float] | None = None
+
+    def save(path: Path) -> None:
+        if group.is_main:
+            write_training_checkpoint(path, network, optimizer, scheduler, position, options)
+
+    while position.epoch < options.epochs:
+        epoch = position.epoch
+        frames.set_epoch(epoch)
+        batches = epoch_batches(len(frames), options.batch_size, options.seed, epoch, group)
+        indices = [i for batch in batches[position.step_in_epoch:] for i in batch]
+        loader = DataLoader(Subset(frames, indices), batch_size=options.batch_size, shuffle=False,
+                            num_workers=options.workers)
+        started, sums, finite_steps, epoch_skipped = time.monotonic(), Counter(), 0, 0
+        for batch in loader:
+            batch = {k: v.to(device) for k, v in batch.items()}
+            optimizer.zero_grad(set_to_none=True)
+            with _autocast(device, options.precision):
+                outputs = model(batch["left"], batch["right"], batch["hint"], batch["focal_baseline"])
+            outputs = {k: (v.float() if torch.is_tensor(v) else [x.float() for x in v]) for k, v in outputs.items()}
+            losses = compute_loss(outputs, batch, config, options.loss_weights)
+            loss = losses["total"]
+            ok = _all_true(bool(torch.isfinite(loss)), device, group)
+            if ok:
+                scaler.scale(loss).backward()
+                scaler.unscale_(optimizer)
+                norm = torch.nn.utils.clip_grad_norm_(network.parameters(), options.clip_norm)
+                ok = bool(torch.isfinite(norm))  # gradients are all-reduced: the same on every process
+                if ok:
+                    scaler.step(optimizer)
+                    scaler.update()
+            if ok:
+                finite_steps += 1
+                sums.update({k: float(v.detach()) for k, v in losses.items()})
+            else:
+                optimizer.zero_grad(set_to_none=True)
+                epoch_skipped += 1
+                position.skipped += 1
+            position.step_in_epoch += 1
+            position.global_step += 1
+            observer.on_step(float(loss.detach()) if ok else None, optimizer.param_groups[0]["lr"])
+            if options.save_every and position.global_step % options.save_every == 0:
+                save(last)
+        lr = optimizer.param_groups[0]["lr"]
+        scheduler.step()
+        position.epoch += 1
+        position.step_in_epoch = 0
+        record: dict[str, Any] = {
+            "epoch": position.epoch, "steps": position.global_step, "lr": lr,
+            "loss": sums["total"] / finite_steps if finite_steps else None,
+            **{f"loss_{k}": sums[k] / finite_steps if finite_steps else None for k in ("stereo", "hint", "depth")},
+            "skipped": epoch_skipped, "seconds": round(time.monotonic() - started, 3),
+        }
+        if val_frames is not None and group.is_main:
+            val_metrics = validate(network, val_frames, device)
+            network.train()
+            record["val"] = val_metrics
+        if group.is_main:
+            save(out / f"epoch_{position.epoch:03d}.pt")
+            save(last)
+            _append_history(out / HISTORY, record)
+        observer.on_epoch(record)
+        if group.world > 1:
+            dist.barrier()
+
+    if group.is_main:
+        _check_finite(network)
+        save_checkpoint(out / FINAL_WEIGHTS, network.state_dict(), options.preset,
+                        extra={"ablation": dict(options.ablation)})
+    return {"out": str(out), "epochs": position.epoch, "steps": position.global_step, "skipped": position.skipped,
+            "val": val_metrics, "processes": group.world, "device": str(device)}
+
+
+def compute_loss(outputs: dict, batch: dict[str, torch.Tensor], config: ModelConfig,
+                 weights: LossWeights) -> dict[str, torch.Tensor]:
+    """The objective for one batch; a seam so tests can inject non-finite losses."""
+    return sdg_depth_loss(outputs, batch["gt_disparity"], batch["focal_baseline"], config.max_disparity, weights,
+                          with_propagation=config.use_propagation, with_conversion=config.use_conversion)

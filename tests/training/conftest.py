@@ -1,0 +1,31 @@
+"""Fixtures: generated frames, a registered tiny preset, single-threaded torch for stable speed."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import torch
+
+from sdgdepth_cli.model import config as model_config
+from tests.training.frames import TINY_PRESET, tiny_config, write_frames
+
+
+@pytest.fixture
+def manifest(tmp_path: Path) -> Path:
+    return write_frames(tmp_path / "data")
+
+
+@pytest.fixture
+def tiny_preset(monkeypatch: pytest.MonkeyPatch) -> str:
+    monkeypatch.setitem(model_config.PRESETS, TINY_PRESET, tiny_config())
+    return TINY_PRESET
+
+
+@pytest.fixture(autouse=True)
+def one_thread():
+    """Small tensors run faster (and steadier on a shared machine) on one thread."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
