@@ -23,7 +23,7 @@ def tiny_config() -> ModelConfig:
                    refine_channels=(4, 4), unet_channels=4, unet_bottleneck_channels=4)
 
 
-def write_frames(root: Path, count: int = 2, height: int = 128, width: int = 256, seed: int = 0) -> Path:
+def write_frames(root: Path, count: int = 2, height: int = 128, width: int = 320, seed: int = 0) -> Path:
     """``count`` frames of a textured fronto-parallel plane (disparity 8..12 px), with every 4th row
     of ground truth as the LiDAR hint; returns the manifest path."""
     rng = np.random.default_rng(seed)

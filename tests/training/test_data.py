@@ -1,0 +1,65 @@
+"""Datasets over a manifest: tensors, ground-truth disparity, and bad input."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import torch
+
+from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.io.maps import write_map
+from sdgdepth_cli.manifest import read_manifest, write_manifest
+from sdgdepth_cli.training.data import TrainingFrames, ValidationFrames, disparity_from_depth, read_training_manifest
+from tests.training.frames import BASELINE_M, FOCAL_PX
+
+
+def test_disparity_from_depth_keeps_holes():
+    depth = np.array([[0.0, 10.0], [50.0, 0.0]], np.float32)
+    assert disparity_from_depth(depth, 100.0).tolist() == [[0.0, 10.0], [2.0, 0.0]]
+
+
+def test_training_samples(manifest):
+    frames = TrainingFrames(read_training_manifest(manifest), (128, 128), seed=0)
+    sample = frames[1]
+    assert sample["left"].shape == (3, 128, 128) and sample["left"].dtype == torch.float32
+    assert sample["hint"].shape == sample["gt_disparity"].shape == (1, 128, 128)
+    assert float(sample["focal_baseline"]) == pytest.approx(FOCAL_PX * BASELINE_M)
+    valid = sample["gt_disparity"] > 0
+    assert torch.allclose(sample["gt_disparity"][valid], torch.tensor(12.0), atol=0.01)
+    frames.set_epoch(1)
+    assert not torch.equal(frames[1]["left"], sample["left"])
+    frames.set_epoch(0)
+    assert torch.equal(frames[1]["left"], sample["left"])
+
+
+def test_validation_samples_are_whole_frames(manifest):
+    sample = ValidationFrames(read_training_manifest(manifest))[0]
+    assert sample["left"].shape == (3, 128, 320) and sample["gt_depth"].shape == (1, 128, 320)
+
+
+def test_frames_without_ground_truth_are_refused(manifest):
+    entries = [replace(e, gt_depth=None) for e in read_manifest(manifest)]
+    write_manifest(manifest, entries)
+    with pytest.raises(InputError, match="without gt_depth"):
+        read_training_manifest(manifest)
+
+
+def test_empty_manifest_is_refused(tmp_path):
+    (tmp_path / "manifest.jsonl").write_text("")
+    with pytest.raises(InputError, match="no frames"):
+        read_training_manifest(tmp_path / "manifest.jsonl")
+
+
+def test_frames_smaller_than_the_crop_are_refused(manifest):
+    with pytest.raises(InputError, match="smaller than the crop 512x256"):
+        TrainingFrames(read_training_manifest(manifest), (256, 512))
+
+
+def test_map_of_another_size_names_the_file(manifest):
+    entry = read_manifest(manifest)[0]
+    write_map(entry.gt_depth, np.ones((64, 64), np.float32), "depth")
+    with pytest.raises(InputError, match="differs from the left image") as err:
+        TrainingFrames(read_training_manifest(manifest), (128, 128))[0]
+    assert str(entry.gt_depth) in str(err.value)

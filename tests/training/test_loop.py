@@ -1,0 +1,145 @@
+"""The training loop on a tiny preset: it trains, checkpoints, resumes exactly and skips NaNs."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+import torch
+
+from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.model import load_model
+from sdgdepth_cli.training import loop
+from sdgdepth_cli.training.loop import Position, ProcessGroup, TrainOptions, epoch_batches, read_training_checkpoint, train
+
+
+def _options(manifest, out, preset, **kw) -> TrainOptions:
+    base = dict(data=manifest, out=out, preset=preset, epochs=2, batch_size=1, crop=(128, 256), milestones=(1,))
+    return TrainOptions(**(base | kw))
+
+
+def _model(path):
+    return read_training_checkpoint(path)["model"]
+
+
+def test_epoch_batches_cover_every_frame_and_agree_across_processes():
+    one = epoch_batches(5, 2, seed=3, epoch=0, group=ProcessGroup())
+    assert len(one) == 3 and sorted(sum(one, [])[:5]) == [0, 1, 2, 3, 4]
+    assert epoch_batches(5, 2, 3, 0, ProcessGroup()) == one
+    assert epoch_batches(5, 2, 3, 1, ProcessGroup()) != one
+    ranks = [epoch_batches(5, 2, 3, 0, ProcessGroup(r, 2, r)) for r in (0, 1)]
+    assert len(ranks[0]) == len(ranks[1]) == 2
+    assert set(sum(ranks[0] + ranks[1], [])) == {0, 1, 2, 3, 4}
+
+
+def test_training_writes_checkpoints_history_and_weights(manifest, tiny_preset, tmp_path):
+    out = tmp_path / "run"
+    summary = train(_options(manifest, out, tiny_preset, val=manifest))
+    assert summary["epochs"] == 2 and summary["steps"] == 4 and summary["skipped"] == 0
+    history = [json.loads(line) for line in (out / "history.jsonl").read_text().splitlines()]
+    assert [h["epoch"] for h in history] == [1, 2]
+    assert all(math.isfinite(h["loss"]) and h["loss"] > 0 for h in history)
+    assert history[0]["lr"] == pytest.approx(1e-3) and history[1]["lr"] == pytest.approx(5e-4)  # halved after epoch 1
+    assert history[1]["val"]["frames"] == 2 and math.isfinite(history[1]["val"]["rmse"])
+    for name in ("last.pt", "epoch_001.pt", "epoch_002.pt", "model.pt"):
+        assert (out / name).is_file()
+    payload = read_training_checkpoint(out / "last.pt")
+    assert payload["position"] == {"epoch": 2, "step_in_epoch": 0, "global_step": 4, "skipped": 0}
+    assert payload["scheduler"]["last_epoch"] == 2
+    model = load_model(out / "model.pt", device="cpu")
+    assert model.preset == tiny_preset
+
+
+def test_resume_continues_exactly(manifest, tiny_preset, tmp_path):
+    train(_options(manifest, tmp_path / "straight", tiny_preset))
+    train(_options(manifest, tmp_path / "split", tiny_preset, epochs=1))
+    train(_options(manifest, tmp_path / "split", tiny_preset, resume=True))
+    a, b = _model(tmp_path / "straight/last.pt"), _model(tmp_path / "split/last.pt")
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    opt_a = read_training_checkpoint(tmp_path / "straight/last.pt")["optimizer"]["state"]
+    opt_b = read_training_checkpoint(tmp_path / "split/last.pt")["optimizer"]["state"]
+    assert all(torch.equal(opt_a[k]["exp_avg"], opt_b[k]["exp_avg"]) for k in opt_a)
+
+
+class _Interrupt(Exception):
+    pass
+
+
+class _StopAfter:
+    def __init__(self, steps: int) -> None:
+        self.steps = steps
+
+    def on_start(self, total_steps: int, done_steps: int) -> None: ...
+
+    def on_step(self, loss, lr) -> None:
+        self.steps -= 1
+        if self.steps < 0:
+            raise _Interrupt
+
+    def on_epoch(self, record) -> None: ...
+
+
+def test_resume_in_the_middle_of_an_epoch_is_exact(manifest, tiny_preset, tmp_path):
+    train(_options(manifest, tmp_path / "straight", tiny_preset, epochs=1))
+    with pytest.raises(_Interrupt):  # stopped during the 2nd step, after last.pt of step 1
+        train(_options(manifest, tmp_path / "split", tiny_preset, epochs=1, save_every=1), _StopAfter(1))
+    assert read_training_checkpoint(tmp_path / "split/last.pt")["position"]["step_in_epoch"] == 1
+    train(_options(manifest, tmp_path / "split", tiny_preset, epochs=1, save_every=1, resume=True))
+    a, b = _model(tmp_path / "straight/last.pt"), _model(tmp_path / "split/last.pt")
+    assert all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_non_finite_losses_are_skipped_and_counted(manifest, tiny_preset, tmp_path, monkeypatch):
+    real = loop.compute_loss
+    calls = []
+
+    def poisoned(*args, **kwargs):
+        losses = real(*args, **kwargs)
+        calls.append(1)
+        if len(calls) in (1, 3):
+            losses["total"] = losses["total"] * float("nan") if len(calls) == 1 else losses["total"] + float("inf")
+        return losses
+
+    monkeypatch.setattr(loop, "compute_loss", poisoned)
+    out = tmp_path / "run"
+    summary = train(_options(manifest, out, tiny_preset))
+    assert summary["skipped"] == 2 and summary["steps"] == 4
+    history = [json.loads(line) for line in (out / "history.jsonl").read_text().splitlines()]
+    assert [h["skipped"] for h in history] == [1, 1] and all(math.isfinite(h["loss"]) for h in history)
+    state = _model(out / "last.pt")
+    assert all(torch.isfinite(v).all() for v in state.values() if v.is_floating_point())
+    assert read_training_checkpoint(out / "last.pt")["position"]["skipped"] == 2
+
+
+def test_refuses_to_overwrite_or_to_resume_nothing(manifest, tiny_preset, tmp_path):
+    with pytest.raises(InputError, match="no checkpoint to resume"):
+        train(_options(manifest, tmp_path / "run", tiny_preset, resume=True))
+    train(_options(manifest, tmp_path / "run", tiny_preset, epochs=1))
+    with pytest.raises(InputError, match="already holds a run"):
+        train(_options(manifest, tmp_path / "run", tiny_preset, epochs=1))
+    with pytest.raises(InputError, match="ablation switches"):
+        train(_options(manifest, tmp_path / "run", tiny_preset, resume=True, ablation={"use_conversion": False}))
+
+
+def test_bad_options_are_input_errors(manifest, tiny_preset, tmp_path):
+    with pytest.raises(InputError, match="multiple of 128"):
+        train(_options(manifest, tmp_path / "run", tiny_preset, crop=(100, 128)))
+    with pytest.raises(InputError, match="fp16 training needs a CUDA"):
+        train(_options(manifest, tmp_path / "run", tiny_preset, precision="fp16", device="cpu"))
+
+
+@pytest.mark.parametrize("switch", ["use_propagation", "use_confidence_modulation", "use_conversion", "learned_offsets"])
+def test_each_ablation_trains(manifest, tiny_preset, tmp_path, switch):
+    out = tmp_path / switch
+    summary = train(_options(manifest, out, tiny_preset, epochs=1, ablation={switch: False}))
+    assert summary["skipped"] == 0
+    history = json.loads((out / "history.jsonl").read_text())
+    assert math.isfinite(history["loss"])
+    if switch == "use_propagation":
+        assert history["loss_hint"] == 0.0
+    assert read_training_checkpoint(out / "last.pt")["ablation"] == {switch: False}
+
+
+def test_position_round_trips():
+    assert Position(**vars(Position(1, 2, 3, 4))) == Position(1, 2, 3, 4)
