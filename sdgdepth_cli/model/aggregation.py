@@ -7,7 +7,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from sdgdepth_cli.model.layers import conv_bn, conv_bn_relu, deconv_bn
+from sdgdepth_cli.model.layers import Conv3d, conv_bn, conv_bn_relu, deconv_bn
 
 
 class ResidualStem3d(nn.Module):
@@ -49,10 +49,10 @@ class FusionHourglass(nn.Module):
 
     def __init__(self, ch: int, mid_ch: int, low_ch: int) -> None:
         super().__init__()
-        self.conv1 = nn.Conv3d(ch, 2 * ch, 3, 2, 1, bias=False)
+        self.conv1 = Conv3d(ch, 2 * ch, 3, 2, 1, bias=False)
         self.combine1 = conv_bn_relu(2 * ch + mid_ch, 2 * ch, dims=3)
         self.conv2 = conv_bn_relu(2 * ch, 2 * ch, dims=3)
-        self.conv3 = nn.Conv3d(2 * ch, 4 * ch, 3, 2, 1, bias=False)
+        self.conv3 = Conv3d(2 * ch, 4 * ch, 3, 2, 1, bias=False)
         self.combine2 = conv_bn_relu(4 * ch + low_ch, 4 * ch, dims=3)
         self.conv4 = conv_bn_relu(4 * ch, 4 * ch, dims=3)
         self.conv8 = deconv_bn(4 * ch, 2 * ch)
@@ -69,7 +69,7 @@ class FusionHourglass(nn.Module):
 
 def cost_head(ch: int) -> nn.Sequential:
     """3D conv head from ``ch`` channels to one matching-cost channel."""
-    return nn.Sequential(*conv_bn_relu(ch, ch, dims=3), nn.Conv3d(ch, 1, 3, 1, 1, bias=False))
+    return nn.Sequential(*conv_bn_relu(ch, ch, dims=3), Conv3d(ch, 1, 3, 1, 1, bias=False))
 
 
 def expected_disparity(probability: torch.Tensor, disparities: torch.Tensor) -> torch.Tensor:

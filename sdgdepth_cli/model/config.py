@@ -25,6 +25,8 @@ class ModelConfig:
     gwc_channels: tuple[int, int, int, int, int] = (80, 160, 160, 320, 320)
     concat_channels: int = 12
     """Concatenation-volume feature channels per view (half of it at 1/2 resolution)."""
+    concat_hidden_channels: tuple[int, int] = (32, 128)
+    """Hidden width of the concat-feature heads: at 1/2 resolution, and at the coarser levels."""
     num_groups: int = 40
     """Groups of the group-wise correlation (half of it at 1/2 resolution)."""
 

@@ -83,8 +83,9 @@ class FeaturePyramid(nn.Module):
                 for c, g in zip(enc, config.gwc_channels)
             )
         cc = config.concat_channels
-        # The 1/2-resolution head is narrower: 32 hidden and cc/2 output channels.
-        hidden = [32] + [128] * (len(enc) - 1)
+        # The 1/2-resolution head is narrower (official: 32 hidden and cc/2 output channels).
+        fine, coarse = config.concat_hidden_channels
+        hidden = [fine] + [coarse] * (len(enc) - 1)
         outputs = [cc // 2] + [cc] * (len(enc) - 1)
         self.concat_heads = nn.ModuleList(
             nn.Sequential(*conv_bn_relu(c, h), nn.Conv2d(h, o, 1, bias=False)) for c, h, o in zip(enc, hidden, outputs)

@@ -6,9 +6,25 @@ import torch
 from torch import nn
 
 
+class Conv3d(nn.Conv3d):
+    """``nn.Conv3d`` that always takes oneDNN's kernel for float32 CPU tensors.
+
+    PyTorch picks its kernel with a heuristic made for 2D inputs (batch x channels x depth x height
+    > 20480); narrow cost volumes fail it and fall to the generic ``slow_conv3d``, 8-16x slower
+    than oneDNN on the same shapes. Weights, outputs and gradients are those of ``nn.Conv3d``.
+    """
+
+    def _conv_forward(self, x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | None) -> torch.Tensor:
+        if (x.device.type == "cpu" and x.dtype == torch.float32 and weight.dtype == torch.float32
+                and self.padding_mode == "zeros" and isinstance(self.padding, tuple)
+                and torch.backends.mkldnn.is_available() and torch.backends.mkldnn.enabled):
+            return torch.mkldnn_convolution(x, weight, bias, self.padding, self.stride, self.dilation, self.groups)
+        return super()._conv_forward(x, weight, bias)
+
+
 def conv_bn(in_ch: int, out_ch: int, kernel: int, stride: int = 1, pad: int = 1, dims: int = 2) -> nn.Sequential:
     """Convolution without bias followed by batch norm (2D or 3D)."""
-    conv = nn.Conv2d if dims == 2 else nn.Conv3d
+    conv = nn.Conv2d if dims == 2 else Conv3d
     norm = nn.BatchNorm2d if dims == 2 else nn.BatchNorm3d
     return nn.Sequential(conv(in_ch, out_ch, kernel, stride, pad, bias=False), norm(out_ch))
 

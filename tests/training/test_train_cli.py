@@ -1,0 +1,36 @@
+"""``sdgdepth train`` through the CLI: a real run of the lite preset, and bad input."""
+
+from __future__ import annotations
+
+import json
+
+from click.testing import CliRunner
+
+from sdgdepth_cli.cli.main import main
+from sdgdepth_cli.model import load_model
+
+
+def test_trains_lite_and_writes_loadable_weights(manifest, tmp_path):
+    out = tmp_path / "run"
+    args = ["train", "--data", str(manifest), "--out", str(out), "--preset", "lite", "--epochs", "1",
+            "--batch-size", "2", "--crop", "128x256", "--json", "--device", "cpu"]
+    result = CliRunner().invoke(main, args)
+    assert result.exit_code == 0, result.output
+    summary = json.loads(result.stdout)
+    assert summary["epochs"] == 1 and summary["steps"] == 1 and summary["skipped"] == 0
+    assert load_model(out / "model.pt", device="cpu").preset == "lite"
+    again = CliRunner().invoke(main, args[:-2] + ["--resume", "--epochs", "1", "--json"])
+    assert again.exit_code == 0 and json.loads(again.stdout)["steps"] == 1  # nothing left to do
+
+
+def test_bad_input_is_one_line(manifest, tmp_path):
+    runner = CliRunner()
+    missing = runner.invoke(main, ["train", "--data", str(tmp_path / "nope.jsonl"), "--out", str(tmp_path / "o")])
+    assert missing.exit_code != 0 and "nope.jsonl: manifest not found" in missing.output
+    assert "Traceback" not in missing.output
+    crop = runner.invoke(main, ["train", "--data", str(manifest), "--out", str(tmp_path / "o"), "--crop", "100x256"])
+    assert crop.exit_code != 0 and "multiple of 128" in crop.output
+    bad = runner.invoke(main, ["train", "--data", str(manifest), "--out", str(tmp_path / "o"), "--milestones", "5,3"])
+    assert bad.exit_code == 2 and "increasing" in bad.output
+    shape = runner.invoke(main, ["train", "--data", str(manifest), "--out", str(tmp_path / "o"), "--crop", "big"])
+    assert shape.exit_code == 2 and "HEIGHTxWIDTH" in shape.output
