@@ -83,21 +83,24 @@ class ModelConfig:
 
 
 LITE = ModelConfig(
-    encoder_channels=(16, 24, 32, 48, 64),
+    encoder_channels=(8, 16, 24, 32, 48),
     stem_channels=8,
-    gwc_channels=(8, 16, 16, 16, 16),
-    concat_channels=4,
-    num_groups=8,
+    gwc_channels=(4, 8, 8, 8, 8),
+    concat_channels=2,
+    concat_hidden_channels=(8, 16),
+    num_groups=4,
     coarse_channels=(8, 8, 8),
-    refine_channels=(8, 4),
-    samples_s3=6,
+    refine_channels=(4, 2),
+    samples_s3=2,
     samples_s2=2,
     propagation_radius=2,
-    unet_channels=8,
+    unet_channels=4,
     unet_bottleneck_channels=8,
+    conversion_scale=4,
 )
-"""Same components, narrower features and thinner sampled volumes, sized for CPUs (see
-``benchmarks/bench_lite.py``). ``samples + 2`` must be a multiple of 4 (the hourglasses halve the
+"""Same components, narrower features, thinner sampled volumes (4 disparities at 1/4 and 1/2), a
+5x5 propagation window and DDC at 1/4 resolution, sized for CPUs by ``benchmarks/bench_lite.py``
+(README: measured times). ``samples + 2`` must be a multiple of 4 (the hourglasses halve the
 disparity axis twice); gwc channels must divide by ``num_groups`` (by half of it at 1/2)."""
 
 PRESETS: dict[str, ModelConfig] = {
