@@ -32,7 +32,7 @@ def write_frames(root: Path, count: int = 2, height: int = 128, width: int = 320
         disparity = 8.0 + 4.0 * i / max(count - 1, 1)
         texture = rng.integers(0, 256, (height, width + 32, 3)).astype(np.uint8)
         shift = int(round(disparity))
-        left, right = texture[:, shift:shift + width], texture[:, :width]
+        left, right = texture[:, :width], texture[:, shift:shift + width]  # x_left = x_right + shift
         depth = np.full((height, width), FOCAL_PX * BASELINE_M / shift, np.float32)
         hint_depth = np.zeros_like(depth)
         hint_depth[::4] = depth[::4]
