@@ -19,7 +19,7 @@ from sdgdepth_cli.model.config import PRESETS, ModelConfig, get_preset
 from sdgdepth_cli.model.network import SDGDepthNet
 from sdgdepth_cli.model.predictor import DepthModel
 
-__all__ = ["DepthModel", "ModelConfig", "PRESETS", "SDGDepthNet", "get_preset", "load_model", "resolve_device"]
+__all__ = ["BUNDLED_PRESET", "DepthModel", "ModelConfig", "PRESETS", "SDGDepthNet", "bundled_weights", "get_preset", "load_model", "resolve_device"]
 
 
 def resolve_device(device: str | torch.device = "auto") -> torch.device:
@@ -37,16 +37,30 @@ def resolve_device(device: str | torch.device = "auto") -> torch.device:
     return resolved
 
 
+BUNDLED_PRESET = "lite"
+"""The preset whose trained weights ship inside the package (``sdgdepth_cli/weights/<preset>.pt``)."""
+
+
+def bundled_weights(preset: str) -> Path:
+    """Path of the packaged weights of ``preset``; :class:`InputError` when none ship for it."""
+    path = Path(__file__).resolve().parent.parent / "weights" / f"{preset}.pt"
+    if preset != BUNDLED_PRESET or not path.is_file():
+        raise InputError(None, f"no bundled weights for preset {preset!r} (pass --weights with a checkpoint file; "
+                               f"bundled: {BUNDLED_PRESET})")
+    return path
+
+
 def load_model(weights: str | Path | Mapping[str, torch.Tensor] | None, preset: str | None = None,
                device: str | torch.device = "auto") -> DepthModel:
     """Build the network of ``preset`` and load ``weights`` into it.
 
     ``weights``: a checkpoint path (the authors' ``.pth``, a bare or ``module.``-prefixed state
-    dict, or our format), or a state dict in memory. ``preset`` defaults to the one recorded in the
+    dict, or our format), a state dict in memory, or None for the weights bundled with the
+    package (preset ``lite``, trained on synthetic scenes; see the README). ``preset`` defaults to the one recorded in the
     checkpoint, else ``official``. Unusable weights raise :class:`InputError` (one line).
     """
     if weights is None:
-        raise InputError(None, "no weights given (pass --weights with a checkpoint file)")
+        weights = bundled_weights(preset or BUNDLED_PRESET)
     if isinstance(weights, Mapping):
         state, recorded, source = *parse_checkpoint(weights, "state dict"), "state dict"
     else:

@@ -62,6 +62,15 @@ def test_devices_resolve_or_fail_clearly():
             resolve_device("cuda:0")
 
 
-def test_no_weights_is_a_clear_error():
-    with pytest.raises(InputError, match="no weights given"):
+def test_no_weights_for_official_is_a_clear_error():
+    with pytest.raises(InputError, match="no bundled weights for preset 'official'"):
         load_model(None, preset="official")
+
+
+
+def test_bundled_weights_exist_for_lite_only():
+    from sdgdepth_cli.model import BUNDLED_PRESET, bundled_weights
+
+    assert BUNDLED_PRESET == "lite"
+    with pytest.raises(InputError, match="no bundled weights for preset 'official'"):
+        bundled_weights("official")
