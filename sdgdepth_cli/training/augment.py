@@ -71,9 +71,9 @@ def photometric(left: np.ndarray, right: np.ndarray, rng: np.random.Generator,
     return jitter_colour(left, *first), jitter_colour(right, *second)
 
 
-def paint_patch(image: np.ndarray, y: int, x: int, height: int, width: int) -> None:
-    """Fill ``image[y:y+height, x:x+width]`` (clipped to the image) with the image's mean colour, in place."""
-    image[y:y + height, x:x + width] = image.reshape(-1, image.shape[-1]).mean(axis=0)
+def mean_colour(image: np.ndarray) -> np.ndarray:
+    """The mean RGB of ``image`` (3,)."""
+    return image.reshape(-1, image.shape[-1]).mean(axis=0)
 
 
 def erase(right: np.ndarray, rng: np.random.Generator, cfg: AugmentConfig) -> np.ndarray:
@@ -81,9 +81,10 @@ def erase(right: np.ndarray, rng: np.random.Generator, cfg: AugmentConfig) -> np
     right = right.copy()
     if rng.random() < cfg.eraser_prob:
         h, w = right.shape[:2]
+        colour = mean_colour(right)  # of the view before any patch, as the reference
         for _ in range(rng.integers(1, 3)):
-            y, x = rng.integers(0, h), rng.integers(0, w)
-            paint_patch(right, y, x, rng.integers(*cfg.patch_size), rng.integers(*cfg.patch_size))
+            y, x = int(rng.integers(0, h)), int(rng.integers(0, w))
+            right[y:y + int(rng.integers(*cfg.patch_size)), x:x + int(rng.integers(*cfg.patch_size))] = colour
     return right
 
 
@@ -94,7 +95,8 @@ def occlude(right: np.ndarray, rng: np.random.Generator, cfg: AugmentConfig) -> 
         h, w = right.shape[:2]
         ph = min(int(rng.integers(*cfg.patch_size)), h)
         pw = min(int(rng.integers(*cfg.patch_size)), w)
-        paint_patch(right, int(rng.integers(0, h - ph + 1)), int(rng.integers(0, w - pw + 1)), ph, pw)
+        y, x = int(rng.integers(0, h - ph + 1)), int(rng.integers(0, w - pw + 1))
+        right[y:y + ph, x:x + pw] = mean_colour(right)
     return right
 
 
