@@ -72,7 +72,8 @@ class DeformablePropagation(nn.Module):
         features = self.context(*self.context.encode_inputs(guide, left, self.scale))  # (B, C, h, w)
         b, c, h, w = features.shape
         low_hint = F.interpolate(hint, [hint.shape[-2] // self.scale, hint.shape[-1] // self.scale], mode="nearest") * (1 / self.scale)
-        grid = _normalised_grid(self.tap_positions(features), h, w)  # (B, T, h, w, 2)
+        grid = _normalised_grid(self.tap_positions(features), h, w)  # (B or 1 for a fixed window, T, h, w, 2)
+        grid = grid.expand(b, *grid.shape[1:])
         taps = grid.shape[1]
         grid = grid.reshape(b, taps * h, w, 2)
         # Per-pixel products as batched matrix products, (B*h*w, 1, C) @ (B*h*w, C, T): the

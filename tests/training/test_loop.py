@@ -132,7 +132,7 @@ def test_bad_options_are_input_errors(manifest, tiny_preset, tmp_path):
 @pytest.mark.parametrize("switch", ["use_propagation", "use_confidence_modulation", "use_conversion", "learned_offsets"])
 def test_each_ablation_trains(manifest, tiny_preset, tmp_path, switch):
     out = tmp_path / switch
-    summary = train(_options(manifest, out, tiny_preset, epochs=1, ablation={switch: False}))
+    summary = train(_options(manifest, out, tiny_preset, epochs=1, batch_size=2, ablation={switch: False}))
     assert summary["skipped"] == 0
     history = json.loads((out / "history.jsonl").read_text())
     assert math.isfinite(history["loss"])
