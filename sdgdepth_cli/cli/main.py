@@ -30,3 +30,7 @@ from sdgdepth_cli.cli.convert import convert  # noqa: E402
 
 main.add_command(infer)
 main.add_command(convert)
+
+from sdgdepth_cli.cli.train import train  # noqa: E402
+
+main.add_command(train)

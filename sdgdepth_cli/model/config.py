@@ -25,6 +25,8 @@ class ModelConfig:
     gwc_channels: tuple[int, int, int, int, int] = (80, 160, 160, 320, 320)
     concat_channels: int = 12
     """Concatenation-volume feature channels per view (half of it at 1/2 resolution)."""
+    concat_hidden_channels: tuple[int, int] = (32, 128)
+    """Hidden width of the concat-feature heads: at 1/2 resolution, and at the coarser levels."""
     num_groups: int = 40
     """Groups of the group-wise correlation (half of it at 1/2 resolution)."""
 
@@ -80,8 +82,30 @@ class ModelConfig:
         return (2 * self.propagation_radius + 1) ** 2
 
 
+LITE = ModelConfig(
+    encoder_channels=(8, 16, 24, 32, 48),
+    stem_channels=8,
+    gwc_channels=(4, 8, 8, 8, 8),
+    concat_channels=2,
+    concat_hidden_channels=(8, 16),
+    num_groups=4,
+    coarse_channels=(8, 8, 8),
+    refine_channels=(4, 2),
+    samples_s3=2,
+    samples_s2=2,
+    propagation_radius=2,
+    unet_channels=4,
+    unet_bottleneck_channels=8,
+    conversion_scale=4,
+)
+"""Same components, narrower features, thinner sampled volumes (4 disparities at 1/4 and 1/2), a
+5x5 propagation window and DDC at 1/4 resolution, sized for CPUs by ``benchmarks/bench_lite.py``
+(README: measured times). ``samples + 2`` must be a multiple of 4 (the hourglasses halve the
+disparity axis twice); gwc channels must divide by ``num_groups`` (by half of it at 1/2)."""
+
 PRESETS: dict[str, ModelConfig] = {
     "official": ModelConfig(),
+    "lite": LITE,
 }
 
 
