@@ -56,9 +56,11 @@ def _format_summary(summary: RunSummary) -> str:
               help="Output folder: DIR/<id>.png (depth, metres x 256) and/or DIR/<id>.exr.")
 @click.option("--weights", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Checkpoint: the authors' .pth (e.g. model_kitti.pth) or ours "
-                   "(`sdgdepth convert checkpoint`, which records the preset).")
+                   "(`sdgdepth convert checkpoint`, which records the preset); default: the bundled "
+                   "'lite' weights.")
 @click.option("--preset", default=None,
-              help="Network configuration; default: the one recorded in the checkpoint, else 'official'.")
+              help="Network configuration; default: the one recorded in the checkpoint, else 'official' "
+                   "('lite' without --weights).")
 @click.option("--batch-size", type=click.IntRange(min=1), default=1, show_default=True,
               help="Frames per forward pass (frames of equal size are batched together).")
 @click.option("--device", default="auto", show_default=True,

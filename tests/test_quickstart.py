@@ -1,0 +1,34 @@
+"""The README's first command: infer on the bundled sample_data with the bundled weights, then score."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+from click.testing import CliRunner
+
+from sdgdepth_cli.cli.main import main
+
+SAMPLE = Path(__file__).resolve().parents[1] / "sample_data" / "kitti"
+
+
+def test_sample_data_runs_end_to_end_with_the_bundled_weights(tmp_path):
+    runner = CliRunner()
+    out = tmp_path / "sample"
+    result = runner.invoke(main, ["infer", str(SAMPLE), "--layout", "kitti-completion", "--out", str(out), "--json"])
+    assert result.exit_code == 0, result.output
+    depth_maps = sorted(out.glob("2011_09_26_drive_0007_sync/*.png"))
+    assert len(depth_maps) == 3
+    for path in depth_maps:
+        codes = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+        assert codes.dtype == np.uint16 and codes.shape == (375, 1242)
+        assert (codes > 0).mean() > 0.9
+    scored = runner.invoke(main, ["score", str(out), "--manifest", str(out / "prepared" / "manifest.jsonl"), "--json"])
+    assert scored.exit_code == 0, scored.output
+    summary = json.loads(scored.stdout)
+    assert summary["frames"] == 3 and summary["frames_missing"] == 0
+    # The bundled short-trained weights: metres, not decimetres, of error; far from degenerate.
+    overall = summary["metrics"]["all"]
+    assert 0 < overall["mae"] < 3000 and 0 < overall["rmse"] < 8000
