@@ -125,7 +125,7 @@ def infer(input_path: Path, out_dir: Path, weights: Path | None, preset: str | N
     except ValueError as exc:
         raise click.UsageError(str(exc)) from None
     if launch.world_size > 1:
-        selected = selected.within(launch.shard)
+        selected = selected.within(Shard(launch.rank, launch.world_size))
     spec = OutputSpec(out_dir, FORMAT_CHOICES[output_format], frozenset(extras))
 
     split_names = tuple(part.strip() for value in splits for part in value.split(",") if part.strip())

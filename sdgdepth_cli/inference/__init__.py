@@ -2,9 +2,9 @@
 
 from sdgdepth_cli.inference.frames import FrameFailure, plan_batches
 from sdgdepth_cli.inference.outputs import EXTRAS, FORMATS, OutputSpec
+from sdgdepth_cli.launch import LaunchContext
 from sdgdepth_cli.inference.runner import (
     PRECISIONS,
-    LaunchContext,
     RunSummary,
     Shard,
     resolve_device,

@@ -17,6 +17,7 @@ from typing import Protocol
 import numpy as np
 import torch
 
+from sdgdepth_cli.launch import LaunchContext
 from sdgdepth_cli.inference.frames import BatchLoader, Frame, FrameFailure, plan_batches
 from sdgdepth_cli.inference.outputs import OutputSpec, OutputWriter
 from sdgdepth_cli.manifest import ManifestEntry
@@ -64,34 +65,6 @@ class Shard:
     def select(self, entries: Sequence[ManifestEntry]) -> list[ManifestEntry]:
         """This shard's entries, in manifest order."""
         return list(entries[self.index::self.count])
-
-
-@dataclass(frozen=True)
-class LaunchContext:
-    """Where this process sits in a multi-process launch (``torchrun`` sets the variables)."""
-
-    rank: int = 0
-    world_size: int = 1
-    local_rank: int = 0
-
-    @classmethod
-    def from_env(cls, env: dict[str, str] | None = None) -> LaunchContext:
-        """Read ``RANK``, ``WORLD_SIZE``, ``LOCAL_RANK``; a single process when they are unset."""
-        env = dict(os.environ if env is None else env)
-        try:
-            world = int(env.get("WORLD_SIZE", "1"))
-            rank = int(env.get("RANK", "0"))
-            local = int(env.get("LOCAL_RANK", str(rank)))
-        except ValueError:
-            raise ValueError("RANK, WORLD_SIZE and LOCAL_RANK must be integers") from None
-        if world < 1 or not 0 <= rank < world:
-            raise ValueError(f"RANK={rank} is not within WORLD_SIZE={world}")
-        return cls(rank, world, local)
-
-    @property
-    def shard(self) -> Shard:
-        """This process's share of the frames."""
-        return Shard(self.rank, self.world_size)
 
 
 def resolve_device(device: str, launch: LaunchContext) -> torch.device:

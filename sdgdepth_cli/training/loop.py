@@ -19,7 +19,6 @@ from __future__ import annotations
 import contextlib
 import json
 import math
-import os
 import time
 from collections import Counter
 from dataclasses import asdict, dataclass, field
@@ -35,6 +34,7 @@ from torch.utils.data import DataLoader, Subset
 
 from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.io.atomic import write_text_atomic
+from sdgdepth_cli.launch import LaunchContext
 from sdgdepth_cli.model import resolve_device
 from sdgdepth_cli.model.checkpoints import FORMAT_NAME, load_state, read_checkpoint, save_checkpoint
 from sdgdepth_cli.model.config import ModelConfig, ablation, get_preset
@@ -110,26 +110,12 @@ class Position:
 
 # -- processes and devices --------------------------------------------------------------------
 
-@dataclass(frozen=True)
-class ProcessGroup:
-    """This process's place in a ``torchrun`` job (rank 0 of 1 without one)."""
-
-    rank: int = 0
-    world: int = 1
-    local_rank: int = 0
-
-    @property
-    def is_main(self) -> bool:
-        return self.rank == 0
-
-
-def join_process_group(device: str) -> tuple[ProcessGroup, torch.device]:
+def join_process_group(device: str) -> tuple[LaunchContext, torch.device]:
     """Initialise ``torch.distributed`` when started by ``torchrun`` (gloo on the CPU, nccl on GPUs)."""
-    world = int(os.environ.get("WORLD_SIZE", "1"))
-    if world == 1:
-        return ProcessGroup(), resolve_device(device)
-    group = ProcessGroup(int(os.environ["RANK"]), world, int(os.environ.get("LOCAL_RANK", "0")))
+    group = LaunchContext.from_env()
     resolved = resolve_device(device)
+    if group.world_size == 1:
+        return group, resolved
     if resolved.type == "cuda":
         resolved = torch.device("cuda", group.local_rank)
         torch.cuda.set_device(resolved)
@@ -138,19 +124,19 @@ def join_process_group(device: str) -> tuple[ProcessGroup, torch.device]:
     return group, resolved
 
 
-def epoch_batches(n: int, batch_size: int, seed: int, epoch: int, group: ProcessGroup) -> list[list[int]]:
+def epoch_batches(n: int, batch_size: int, seed: int, epoch: int, group: LaunchContext) -> list[list[int]]:
     """This process's batches of frame indices in ``epoch``: a seeded permutation, repeated to
     fill whole batches for every process so that all processes take the same number of steps."""
-    per_step = batch_size * group.world
+    per_step = batch_size * group.world_size
     steps = max(1, math.ceil(n / per_step))
     order = np.random.default_rng([seed, epoch]).permutation(n)
     order = np.resize(order, steps * per_step)
-    return [order[(s * group.world + group.rank) * batch_size:][:batch_size].tolist() for s in range(steps)]
+    return [order[(s * group.world_size + group.rank) * batch_size:][:batch_size].tolist() for s in range(steps)]
 
 
-def _all_true(flag: bool, device: torch.device, group: ProcessGroup) -> bool:
+def _all_true(flag: bool, device: torch.device, group: LaunchContext) -> bool:
     """True when ``flag`` holds on every process (one all-reduce under torchrun)."""
-    if group.world == 1:
+    if group.world_size == 1:
         return flag
     value = torch.tensor([1.0 if flag else 0.0], device=device)
     dist.all_reduce(value, op=dist.ReduceOp.MIN)
@@ -271,7 +257,7 @@ def train(options: TrainOptions, observer: TrainingObserver | None = None) -> di
         _restore_scheduler(scheduler, payload["scheduler"])
         position = Position(**payload["position"])
     model: nn.Module = network
-    if group.world > 1:
+    if group.world_size > 1:
         # Some modules (e.g. DDC's unused depth-residual head) take no part in the loss.
         model = DistributedDataParallel(network, device_ids=[device.index] if device.type == "cuda" else None,
                                         find_unused_parameters=True)
@@ -343,7 +329,7 @@ def train(options: TrainOptions, observer: TrainingObserver | None = None) -> di
             save(last)
             _append_history(out / HISTORY, record)
         observer.on_epoch(record)
-        if group.world > 1:
+        if group.world_size > 1:
             dist.barrier()
 
     if group.is_main:
@@ -351,7 +337,7 @@ def train(options: TrainOptions, observer: TrainingObserver | None = None) -> di
         save_checkpoint(out / FINAL_WEIGHTS, network.state_dict(), options.preset,
                         extra={"ablation": dict(options.ablation)})
     return {"out": str(out), "epochs": position.epoch, "steps": position.global_step, "skipped": position.skipped,
-            "val": val_metrics, "processes": group.world, "device": str(device)}
+            "val": val_metrics, "processes": group.world_size, "device": str(device)}
 
 
 def compute_loss(outputs: dict, batch: dict[str, torch.Tensor], config: ModelConfig,

@@ -131,7 +131,7 @@ def test_shard_parsing_and_composition():
 def test_launch_context_and_device():
     assert LaunchContext.from_env({}) == LaunchContext(0, 1, 0)
     launch = LaunchContext.from_env({"RANK": "3", "WORLD_SIZE": "4", "LOCAL_RANK": "1"})
-    assert launch.shard == Shard(3, 4) and launch.local_rank == 1
+    assert (launch.rank, launch.world_size, launch.local_rank) == (3, 4, 1) and not launch.is_main
     with pytest.raises(ValueError):
         LaunchContext.from_env({"RANK": "4", "WORLD_SIZE": "4"})
     assert resolve_device("cpu", launch).type == "cpu"

@@ -11,7 +11,8 @@ import torch
 from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.model import load_model
 from sdgdepth_cli.training import loop
-from sdgdepth_cli.training.loop import Position, ProcessGroup, TrainOptions, epoch_batches, read_training_checkpoint, train
+from sdgdepth_cli.launch import LaunchContext
+from sdgdepth_cli.training.loop import Position, TrainOptions, epoch_batches, read_training_checkpoint, train
 
 
 def _options(manifest, out, preset, **kw) -> TrainOptions:
@@ -24,11 +25,11 @@ def _model(path):
 
 
 def test_epoch_batches_cover_every_frame_and_agree_across_processes():
-    one = epoch_batches(5, 2, seed=3, epoch=0, group=ProcessGroup())
+    one = epoch_batches(5, 2, seed=3, epoch=0, group=LaunchContext())
     assert len(one) == 3 and sorted(sum(one, [])[:5]) == [0, 1, 2, 3, 4]
-    assert epoch_batches(5, 2, 3, 0, ProcessGroup()) == one
-    assert epoch_batches(5, 2, 3, 1, ProcessGroup()) != one
-    ranks = [epoch_batches(5, 2, 3, 0, ProcessGroup(r, 2, r)) for r in (0, 1)]
+    assert epoch_batches(5, 2, 3, 0, LaunchContext()) == one
+    assert epoch_batches(5, 2, 3, 1, LaunchContext()) != one
+    ranks = [epoch_batches(5, 2, 3, 0, LaunchContext(r, 2, r)) for r in (0, 1)]
     assert len(ranks[0]) == len(ranks[1]) == 2
     assert set(sum(ranks[0] + ranks[1], [])) == {0, 1, 2, 3, 4}
 
