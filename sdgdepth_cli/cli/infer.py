@@ -107,12 +107,11 @@ def infer(input_path: Path, out_dir: Path, weights: Path | None, preset: str | N
         LaunchContext,
         OutputSpec,
         Shard,
-        resolve_device,
         run_inference,
     )
     from sdgdepth_cli.inference.inputs import check_dataset, find_manifest, prepare_into
     from sdgdepth_cli.manifest import read_manifest
-    from sdgdepth_cli.model import load_model
+    from sdgdepth_cli.model import load_model, resolve_device
 
     extras = {name.strip() for name in save.split(",") if name.strip()}
     if extras - set(EXTRAS):
@@ -121,8 +120,8 @@ def infer(input_path: Path, out_dir: Path, weights: Path | None, preset: str | N
     try:
         selected = Shard.parse(shard) if shard else Shard()
         launch = LaunchContext.from_env()
-        torch_device = resolve_device(device, launch)
-    except ValueError as exc:
+        torch_device = resolve_device(device, launch.local_rank)
+    except (ValueError, InputError) as exc:
         raise click.UsageError(str(exc)) from None
     if launch.world_size > 1:
         selected = selected.within(Shard(launch.rank, launch.world_size))

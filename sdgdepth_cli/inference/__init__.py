@@ -7,9 +7,8 @@ from sdgdepth_cli.inference.runner import (
     PRECISIONS,
     RunSummary,
     Shard,
-    resolve_device,
     run_inference,
 )
 
 __all__ = ["EXTRAS", "FORMATS", "PRECISIONS", "FrameFailure", "LaunchContext", "OutputSpec",
-           "RunSummary", "Shard", "plan_batches", "resolve_device", "run_inference"]
+           "RunSummary", "Shard", "plan_batches", "run_inference"]

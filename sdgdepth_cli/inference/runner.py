@@ -67,25 +67,6 @@ class Shard:
         return list(entries[self.index::self.count])
 
 
-def resolve_device(device: str, launch: LaunchContext) -> torch.device:
-    """``auto`` -> this process's GPU (``cuda:LOCAL_RANK``) when CUDA is present, else the CPU;
-    ``cuda`` -> ``cuda:LOCAL_RANK``; ``cpu`` and ``cuda:i`` as given. ValueError if unusable."""
-    if device == "auto":
-        device = "cuda" if torch.cuda.is_available() else "cpu"
-    if device == "cpu":
-        return torch.device("cpu")
-    if device == "cuda":
-        device = f"cuda:{launch.local_rank}"
-    if not device.startswith("cuda:") or not device[5:].isdigit():
-        raise ValueError(f"device must be auto, cpu, cuda or cuda:<index>, got {device!r}")
-    if not torch.cuda.is_available():
-        raise ValueError(f"device {device} asked for, but this PyTorch build sees no CUDA GPU")
-    index = int(device[5:])
-    if index >= torch.cuda.device_count():
-        raise ValueError(f"device {device} asked for, but only {torch.cuda.device_count()} GPU(s) are visible")
-    return torch.device(device)
-
-
 @dataclass
 class RunSummary:
     """What a run did; ``to_json`` is the machine-readable form ``--json`` prints."""

@@ -22,18 +22,23 @@ from sdgdepth_cli.model.predictor import DepthModel
 __all__ = ["BUNDLED_PRESET", "DepthModel", "ModelConfig", "PRESETS", "SDGDepthNet", "bundled_weights", "get_preset", "load_model", "resolve_device"]
 
 
-def resolve_device(device: str | torch.device = "auto") -> torch.device:
-    """``auto`` -> the first CUDA device if there is one, else the CPU; ``cuda:1`` etc. as given."""
+def resolve_device(device: str | torch.device = "auto", local_rank: int = 0) -> torch.device:
+    """``auto`` -> this process's GPU when CUDA is present, else the CPU; ``cuda`` -> ``cuda:local_rank``
+    (``torchrun``'s LOCAL_RANK, 0 for a single process); ``cpu`` and ``cuda:N`` as given."""
     if isinstance(device, torch.device):
         return device
     if device == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    try:
-        resolved = torch.device(device)
-    except RuntimeError:
-        raise InputError(None, f"unknown device {device!r} (use auto, cpu, cuda or cuda:N)") from None
-    if resolved.type == "cuda" and not torch.cuda.is_available():
-        raise InputError(None, f"device {device!r} requested but CUDA is not available")
+        device = "cuda" if torch.cuda.is_available() else "cpu"
+    if device == "cuda":
+        device = f"cuda:{local_rank}"
+    if device != "cpu" and not (device.startswith("cuda:") and device[5:].isdigit()):
+        raise InputError(None, f"unknown device {device!r} (use auto, cpu, cuda or cuda:N)")
+    resolved = torch.device(device)
+    if resolved.type == "cuda":
+        if not torch.cuda.is_available():
+            raise InputError(None, f"device {device!r} requested but CUDA is not available")
+        if resolved.index >= torch.cuda.device_count():
+            raise InputError(None, f"device {device!r} requested but only {torch.cuda.device_count()} GPU(s) are visible")
     return resolved
 
 

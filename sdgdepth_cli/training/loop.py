@@ -113,11 +113,10 @@ class Position:
 def join_process_group(device: str) -> tuple[LaunchContext, torch.device]:
     """Initialise ``torch.distributed`` when started by ``torchrun`` (gloo on the CPU, nccl on GPUs)."""
     group = LaunchContext.from_env()
-    resolved = resolve_device(device)
+    resolved = resolve_device(device, group.local_rank)
     if group.world_size == 1:
         return group, resolved
     if resolved.type == "cuda":
-        resolved = torch.device("cuda", group.local_rank)
         torch.cuda.set_device(resolved)
     if not dist.is_initialized():
         dist.init_process_group("nccl" if resolved.type == "cuda" else "gloo")

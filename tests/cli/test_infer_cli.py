@@ -227,3 +227,10 @@ def test_under_torchrun_each_process_takes_its_shard(manifest, authors_weights, 
     assert (_summary(result)["shard"], _summary(result)["frames"], _summary(result)["skipped"]) == ("1/2", 2, 2)
     result = CliRunner().invoke(main, [*args, "--shard", "1/2"], env=env)
     assert (_summary(result)["shard"], _summary(result)["frames"]) == ("3/4", 1)
+
+
+def test_an_unknown_device_is_a_usage_error_before_any_output(tmp_path):
+    result = CliRunner().invoke(main, ["infer", str(tmp_path), "--out", str(tmp_path / "out"), "--device", "tpu"])
+    assert result.exit_code == 2
+    assert "unknown device 'tpu'" in result.output
+    assert not (tmp_path / "out").exists()

@@ -9,7 +9,8 @@ import OpenEXR
 import pytest
 
 from sdgdepth_cli.errors import InputError
-from sdgdepth_cli.inference import LaunchContext, OutputSpec, Shard, resolve_device, run_inference
+from sdgdepth_cli.inference import LaunchContext, OutputSpec, Shard, run_inference
+from sdgdepth_cli.model import resolve_device
 from sdgdepth_cli.inference.preview import depth_preview
 from sdgdepth_cli.io.maps import read_map
 from sdgdepth_cli.manifest import read_manifest
@@ -134,9 +135,9 @@ def test_launch_context_and_device():
     assert (launch.rank, launch.world_size, launch.local_rank) == (3, 4, 1) and not launch.is_main
     with pytest.raises(ValueError):
         LaunchContext.from_env({"RANK": "4", "WORLD_SIZE": "4"})
-    assert resolve_device("cpu", launch).type == "cpu"
-    with pytest.raises(ValueError, match="device must be"):
-        resolve_device("gpu", launch)
+    assert resolve_device("cpu", launch.local_rank).type == "cpu"
+    with pytest.raises(InputError, match="unknown device 'gpu'"):
+        resolve_device("gpu", launch.local_rank)
 
 
 def test_preview_layout():
