@@ -42,8 +42,8 @@ EXTRAS = ("disparity", "confidence", "hint", "preview")
 RESERVED_FOLDERS = (*EXTRAS, "prepared")
 PREVIEW_SUFFIX = ".jpg"
 CONFIDENCE_PNG_SCALE = 65535.0
-#: Which network output each map comes from.
-NETWORK_OUTPUT = {"depth": "depth", "disparity": "disparity", "hint": "hint",
+#: Which network output each map comes from (the saved disparity is the final one, after DDC).
+NETWORK_OUTPUT = {"depth": "depth", "disparity": "refined_disparity", "hint": "hint",
                   "confidence": "confidence"}
 
 

@@ -17,7 +17,7 @@ from sdgdepth_cli.model.network import SDGDepthNet
 
 Precision = Literal["fp32", "bf16", "fp16"]
 _AUTOCAST_DTYPES = {"bf16": torch.bfloat16, "fp16": torch.float16}
-OUTPUT_KEYS = ("depth", "disparity", "disparity_s3", "disparity_s4", "hint", "confidence")
+OUTPUT_KEYS = ("depth", "refined_disparity", "disparity", "disparity_s3", "disparity_s4", "hint", "confidence")
 
 
 def symmetric_padding(height: int, width: int, multiple: int) -> tuple[int, int, int, int]:
@@ -57,8 +57,8 @@ class DepthModel:
 
         Args: ``left``, ``right`` ``(B, 3, H, W)`` RGB 0..255; ``hint_disparity`` ``(B, 1, H, W)`` px,
         0 = none; ``focal_baseline`` ``(B,)`` focal [px] x baseline [m] (a float for all).
-        Returns ``(B, H, W)`` float32 tensors on the model's device: ``depth`` [m], ``disparity``
-        (finest stereo stage, px), ``disparity_s3``, ``disparity_s4``, ``hint`` (propagated) and
+        Returns ``(B, H, W)`` float32 tensors on the model's device: ``depth`` [m],
+        ``refined_disparity`` (after DDC: depth = focal_baseline / it), ``disparity`` (finest stereo stage, px), ``disparity_s3``, ``disparity_s4``, ``hint`` (propagated) and
         ``confidence``.
         """
         fb = torch.as_tensor(focal_baseline, dtype=torch.float32)

@@ -96,7 +96,7 @@ def test_depth_equals_predict_on_the_same_frame(manifest, authors_weights, full_
     expected = model.predict(*stack_frames([load_frame(entry)], torch.device("cpu")))
     np.testing.assert_allclose(read_map(out / f"{entry.id}.exr"), expected["depth"][0].numpy(), rtol=1e-4, atol=1e-4)
     np.testing.assert_allclose(read_map(out / "disparity" / f"{entry.id}.exr", "disparity"),
-                               expected["disparity"][0].numpy(), rtol=1e-4, atol=1e-4)
+                               expected["refined_disparity"][0].numpy(), rtol=1e-4, atol=1e-4)
 
 
 @pytest.mark.slow

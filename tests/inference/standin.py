@@ -23,8 +23,10 @@ class StandInModel:
         assert left.shape == right.shape and left.shape[1] == 3 and hint_disparity.shape[1] == 1
         self.batch_sizes.append(left.shape[0])
         disparity = 2.0 + (left - right).abs().mean(1) / 8.0 + hint_disparity[:, 0]
+        refined = disparity + 0.1
         return {
-            "depth": focal_baseline[:, None, None] / disparity,
+            "depth": focal_baseline[:, None, None] / refined,
+            "refined_disparity": refined,
             "disparity": disparity,
             "disparity_s3": disparity,
             "disparity_s4": disparity,

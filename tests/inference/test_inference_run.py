@@ -48,7 +48,7 @@ def test_extras_and_their_encodings(entries, tmp_path):
     model_out = StandInModel().predict(*_inputs(entries[0]))
     frame_id = entries[0].id
     disparity = read_map(out / "disparity" / f"{frame_id}.exr", "disparity")
-    np.testing.assert_allclose(disparity, model_out["disparity"][0].numpy(), rtol=1e-6)
+    np.testing.assert_allclose(disparity, model_out["refined_disparity"][0].numpy(), rtol=1e-6)  # the final one
     np.testing.assert_allclose(read_map(out / "disparity" / f"{frame_id}.png", "disparity"), disparity, atol=0.5 / 256)
     np.testing.assert_allclose(read_map(out / "hint" / f"{frame_id}.exr", "disparity"), model_out["hint"][0].numpy(), rtol=1e-6)
     confidence_png = cv2.imread(str(out / "confidence" / f"{frame_id}.png"), cv2.IMREAD_UNCHANGED)

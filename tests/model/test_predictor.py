@@ -26,7 +26,7 @@ def _frame(seed: int, height: int = 70, width: int = 100) -> tuple[torch.Tensor,
 def test_any_size_comes_back_at_its_own_size(reference_model):
     left, right, hint = _frame(0)
     out = reference_model.predict(left, right, hint, 380.0)
-    assert set(out) == {"depth", "disparity", "disparity_s3", "disparity_s4", "hint", "confidence"}
+    assert set(out) == {"depth", "refined_disparity", "disparity", "disparity_s3", "disparity_s4", "hint", "confidence"}
     assert all(v.shape == (1, 70, 100) and v.dtype == torch.float32 for v in out.values())
     assert torch.all((out["depth"] >= 0) & (out["depth"] <= 100))
 
@@ -65,7 +65,6 @@ def test_devices_resolve_or_fail_clearly():
 def test_no_weights_for_official_is_a_clear_error():
     with pytest.raises(InputError, match="no bundled weights for preset 'official'"):
         load_model(None, preset="official")
-
 
 
 def test_bundled_weights_exist_for_lite_only():
