@@ -17,7 +17,6 @@ from typing import Protocol
 import numpy as np
 import torch
 
-from sdgdepth_cli.launch import LaunchContext
 from sdgdepth_cli.inference.frames import BatchLoader, Frame, FrameFailure, plan_batches
 from sdgdepth_cli.inference.outputs import OutputSpec, OutputWriter
 from sdgdepth_cli.manifest import ManifestEntry
