@@ -61,6 +61,12 @@ def read_training_manifest(path: str | Path) -> list[ManifestEntry]:
     missing = [e.id for e in entries if e.gt_depth is None]
     if missing:
         raise InputError(path, f"{len(missing)} frame(s) without gt_depth (first: {missing[0]}); training needs ground truth")
+    # Checked up front: a missing file would otherwise stop the run mid-epoch, or at its first validation.
+    for entry in entries:
+        for role, file in (("left", entry.left), ("right", entry.right), ("hint_disparity", entry.hint_disparity),
+                           ("gt_depth", entry.gt_depth)):
+            if not Path(file).is_file():
+                raise InputError(file, f"file not found ({role} of frame {entry.id} in {path})")
     return entries
 
 

@@ -20,6 +20,7 @@ import contextlib
 import json
 import math
 import time
+import warnings
 from collections import Counter
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -100,12 +101,26 @@ class SilentObserver:
 
 @dataclass
 class Position:
-    """Where a run stands: finished epochs, steps done inside the current epoch, counters."""
+    """Where a run stands: finished epochs, steps done inside the current epoch, counters.
+
+    The ``epoch_*`` fields accumulate the current epoch's statistics, so that an epoch resumed
+    part-way reports the same mean losses, skipped steps and time as an uninterrupted one.
+    """
 
     epoch: int = 0
     step_in_epoch: int = 0
     global_step: int = 0
     skipped: int = 0
+    epoch_loss_sums: dict[str, float] = field(default_factory=dict)
+    epoch_finite_steps: int = 0
+    epoch_skipped: int = 0
+    epoch_seconds: float = 0.0
+
+    def start_epoch(self) -> None:
+        """Close the finished epoch: the next one starts at its first step with empty statistics."""
+        self.epoch += 1
+        self.step_in_epoch = 0
+        self.epoch_loss_sums, self.epoch_finite_steps, self.epoch_skipped, self.epoch_seconds = {}, 0, 0, 0.0
 
 
 # -- processes and devices --------------------------------------------------------------------
@@ -279,7 +294,8 @@ def train(options: TrainOptions, observer: TrainingObserver | None = None) -> di
         indices = [i for batch in batches[position.step_in_epoch:] for i in batch]
         loader = DataLoader(Subset(frames, indices), batch_size=options.batch_size, shuffle=False,
                             num_workers=options.workers)
-        started, sums, finite_steps, epoch_skipped = time.monotonic(), Counter(), 0, 0
+        started = time.monotonic() - position.epoch_seconds
+        sums = Counter(position.epoch_loss_sums)
         for batch in loader:
             batch = {k: v.to(device) for k, v in batch.items()}
             optimizer.zero_grad(set_to_none=True)
@@ -298,27 +314,33 @@ def train(options: TrainOptions, observer: TrainingObserver | None = None) -> di
                     scaler.step(optimizer)
                     scaler.update()
             if ok:
-                finite_steps += 1
+                position.epoch_finite_steps += 1
                 sums.update({k: float(v.detach()) for k, v in losses.items()})
             else:
                 optimizer.zero_grad(set_to_none=True)
-                epoch_skipped += 1
+                position.epoch_skipped += 1
                 position.skipped += 1
             position.step_in_epoch += 1
             position.global_step += 1
+            position.epoch_loss_sums = dict(sums)
+            position.epoch_seconds = time.monotonic() - started
             observer.on_step(float(loss.detach()) if ok else None, optimizer.param_groups[0]["lr"])
             if options.save_every and position.global_step % options.save_every == 0:
                 save(last)
         lr = optimizer.param_groups[0]["lr"]
-        scheduler.step()
-        position.epoch += 1
-        position.step_in_epoch = 0
+        finite_steps = position.epoch_finite_steps
         record: dict[str, Any] = {
-            "epoch": position.epoch, "steps": position.global_step, "lr": lr,
+            "epoch": position.epoch + 1, "steps": position.global_step, "lr": lr,
             "loss": sums["total"] / finite_steps if finite_steps else None,
             **{f"loss_{k}": sums[k] / finite_steps if finite_steps else None for k in ("stereo", "hint", "depth")},
-            "skipped": epoch_skipped, "seconds": round(time.monotonic() - started, 3),
+            "skipped": position.epoch_skipped, "seconds": round(time.monotonic() - started, 3),
         }
+        with warnings.catch_warnings():
+            # Resumed at the very end of an epoch, this process has made no optimizer step before
+            # the scheduler's; the order across the run is still right.
+            warnings.filterwarnings("ignore", message="Detected call of `lr_scheduler.step", category=UserWarning)
+            scheduler.step()
+        position.start_epoch()
         if val_frames is not None and group.is_main:
             val_metrics = validate(network, val_frames, device)
             network.train()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import warnings
 
 import pytest
 import torch
@@ -46,7 +47,8 @@ def test_training_writes_checkpoints_history_and_weights(manifest, tiny_preset, 
     for name in ("last.pt", "epoch_001.pt", "epoch_002.pt", "model.pt"):
         assert (out / name).is_file()
     payload = read_training_checkpoint(out / "last.pt")
-    assert payload["position"] == {"epoch": 2, "step_in_epoch": 0, "global_step": 4, "skipped": 0}
+    assert payload["position"] == {"epoch": 2, "step_in_epoch": 0, "global_step": 4, "skipped": 0, "epoch_loss_sums": {},
+                                   "epoch_finite_steps": 0, "epoch_skipped": 0, "epoch_seconds": 0.0}
     assert payload["scheduler"]["last_epoch"] == 2
     model = load_model(out / "model.pt", device="cpu")
     assert model.preset == tiny_preset
@@ -89,6 +91,41 @@ def test_resume_in_the_middle_of_an_epoch_is_exact(manifest, tiny_preset, tmp_pa
     train(_options(manifest, tmp_path / "split", tiny_preset, epochs=1, save_every=1, resume=True))
     a, b = _model(tmp_path / "straight/last.pt"), _model(tmp_path / "split/last.pt")
     assert all(torch.equal(a[k], b[k]) for k in a)
+    # The epoch's record covers both steps, the one before the interruption included.
+    assert _losses(tmp_path / "split") == _losses(tmp_path / "straight")
+
+
+def _losses(out):
+    history = [json.loads(line) for line in (out / "history.jsonl").read_text().splitlines()]
+    return [(h["epoch"], h["steps"], h["loss"], h["loss_hint"], h["skipped"]) for h in history]
+
+
+def test_resume_between_the_last_step_and_the_validation_of_an_epoch(manifest, tiny_preset, tmp_path, monkeypatch):
+    train(_options(manifest, tmp_path / "straight", tiny_preset, epochs=1, val=manifest))
+    real = loop.validate
+
+    def interrupted(*args, **kwargs):
+        monkeypatch.setattr(loop, "validate", real)
+        raise _Interrupt
+
+    monkeypatch.setattr(loop, "validate", interrupted)
+    with pytest.raises(_Interrupt):  # last.pt already holds both steps of the epoch
+        train(_options(manifest, tmp_path / "split", tiny_preset, epochs=1, val=manifest, save_every=1))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        train(_options(manifest, tmp_path / "split", tiny_preset, epochs=1, val=manifest, save_every=1, resume=True))
+    assert _losses(tmp_path / "split") == _losses(tmp_path / "straight")
+    assert math.isfinite(_losses(tmp_path / "split")[0][2])
+
+
+def test_a_missing_validation_file_fails_before_training(manifest, tiny_preset, tmp_path):
+    val = tmp_path / "val" / "manifest.jsonl"
+    val.parent.mkdir()
+    lines = manifest.read_text().splitlines()
+    val.write_text(lines[0] + "\n")  # relative paths now point into val/, where no file is
+    with pytest.raises(InputError, match="file not found .*left of frame"):
+        train(_options(manifest, tmp_path / "run", tiny_preset, val=val))
+    assert not (tmp_path / "run").exists()
 
 
 def test_non_finite_losses_are_skipped_and_counted(manifest, tiny_preset, tmp_path, monkeypatch):
