@@ -186,3 +186,54 @@ def write_generic(root: Path, kinds=("bin", "npy", "png")) -> dict[str, np.ndarr
         write_depth_png(root / "gt" / f"{stem}.png", depth)
         truth[stem] = depth
     return truth
+
+
+MS2_TEST_SEQUENCE = "_2021-08-13-16-08-46"
+MS2_TRAIN_SEQUENCES = ("_2021-08-06-11-23-45", "_2021-08-13-16-14-48", "_2021-08-13-16-31-10", "_2021-08-13-17-06-04")
+MS2_K = np.array([[64.0, 0, 31.5], [0, 64.0, 23.5], [0, 0, 1]])
+MS2_SHAPE = (48, 64)
+MS2_T_RGBR_MM = np.array([[-299.7], [0.42], [-1.3]])  # right RGB camera translation, millimetres
+MS2_BASELINE_M = 0.2997
+
+
+def write_ms2_calib(path: Path, K: np.ndarray = MS2_K, T_rgbR: np.ndarray = MS2_T_RGBR_MM) -> None:
+    """An MS2 ``calib.npy``: ``np.save`` of a dict with the RGB pair and, as in MS2, other cameras."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    np.save(path, {"K_rgbL": K, "K_rgbR": K.copy(), "R_rgbR": np.eye(3), "T_rgbR": T_rgbR,
+                   "K_thrL": np.diag([400.0, 400.0, 1.0]), "T_thrR": np.array([[-250.1], [0.0], [0.0]])})
+
+
+def _encoded_png(image: np.ndarray) -> bytes:
+    ok, data = cv2.imencode(".png", image)
+    assert ok
+    return data.tobytes()
+
+
+def write_ms2(root: Path, frames: dict[str, int], content: bool = True) -> dict[str, list[str]]:
+    """MS2 sequences ``{sequence: image count}`` under ``root``; returns the image names per sequence.
+
+    ``content=False`` writes empty left images only (enough for frame listing); otherwise every
+    frame gets the same textured stereo pair of the analytic scene, a sparse hint and a filtered
+    GT (a copy of the scene depth with holes), and each sequence its ``calib.npy``.
+    """
+    names = {}
+    if content:
+        depth = analytic_depth(MS2_K, MS2_SHAPE)
+        left, right = stereo_images(depth, MS2_K[0, 0] * MS2_BASELINE_M)
+        files = {"left": _encoded_png(cv2.cvtColor(left, cv2.COLOR_RGB2BGR)),
+                 "right": _encoded_png(cv2.cvtColor(right, cv2.COLOR_RGB2BGR))}
+        for kind, values in (("depth", sparse_from(depth, 6, 1)), ("depth_filtered", sparse_from(depth, 2, 2))):
+            files[kind] = _encoded_png(np.where(values > 0, np.rint(values * 256), 0).astype(np.uint16))
+    for sequence, count in frames.items():
+        sync, proj = root / "sync_data" / sequence / "rgb", root / "proj_depth" / sequence / "rgb"
+        names[sequence] = [f"{index:06d}.png" for index in range(count)]
+        folders = {"left": sync / "img_left"}
+        if content:
+            folders |= {"right": sync / "img_right", "depth": proj / "depth", "depth_filtered": proj / "depth_filtered"}
+            write_ms2_calib(root / "sync_data" / sequence / "calib.npy")
+        for folder in folders.values():
+            folder.mkdir(parents=True, exist_ok=True)
+        for name in names[sequence]:
+            for kind, folder in folders.items():
+                (folder / name).write_bytes(files[kind] if content else b"")
+    return names

@@ -9,6 +9,7 @@ Supported sources:
   ``calib_velo_to_cam.txt`` (``R``, ``T``); see :func:`read_kitti_calibration`.
 - KITTI depth completion ``val_selection_cropped/intrinsics/*.txt``: 9 floats, K row-major.
 - Virtual KITTI 2 ``intrinsic.txt`` / ``extrinsic.txt``; see :func:`read_vkitti2_calibration`.
+- MS2 ``calib.npy`` (a dict saved with ``np.save``); see :func:`read_ms2_calibration`.
 - A generic ``calib.json``; see :func:`read_calib_json`.
 """
 
@@ -22,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.io.safe_pickle import load_npy_dict
 
 
 @dataclass(frozen=True, eq=False)
@@ -217,6 +219,37 @@ def read_vkitti2_calibration(intrinsic: str | Path, extrinsic: str | Path) -> di
         K = np.array([[fx, 0, cx], [0, fy, cy], [0, 0, 1]], dtype=np.float64)
         calibrations[frame] = StereoCalibration(float(fx), baseline, K, None, f"{intrinsic} + {extrinsic}")
     return calibrations
+
+
+# --- MS2 ---------------------------------------------------------------------------------------
+
+MS2_TRANSLATION_UNIT_M = 0.001  # MS2 stores camera translations in millimetres
+
+
+def read_ms2_calibration(path: str | Path) -> StereoCalibration:
+    """Calibration of MS2's rectified RGB pair from a sequence's ``calib.npy``.
+
+    The file is a dict saved with ``np.save``, read without running code from it (see
+    :mod:`sdgdepth_cli.io.safe_pickle`). ``K_rgbL`` is the ``(3, 3)`` left RGB intrinsics [px],
+    focal = ``K_rgbL[0, 0]``; ``T_rgbR`` the right RGB camera's translation [mm] (3 values, any
+    shape), baseline = ``|T_rgbR[0]| * 0.001`` m. Other keys (the other cameras) are ignored.
+    """
+    path = Path(path)
+    entries = load_npy_dict(path)
+    for key in ("K_rgbL", "T_rgbR"):
+        if key not in entries:
+            raise InputError(path, f"no '{key}' entry (keys: {', '.join(sorted(map(str, entries)))})")
+    try:
+        K = np.asarray(entries["K_rgbL"], dtype=np.float64)
+        T = np.asarray(entries["T_rgbR"], dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InputError(path, "'K_rgbL' and 'T_rgbR' must be numeric arrays") from None
+    if K.shape != (3, 3):
+        raise InputError(path, f"'K_rgbL' must be 3x3, got shape {K.shape}")
+    if T.size != 3:
+        raise InputError(path, f"'T_rgbR' must hold 3 values (a translation in mm), got shape {T.shape}")
+    baseline = abs(float(T.ravel()[0])) * MS2_TRANSLATION_UNIT_M
+    return StereoCalibration(float(K[0, 0]), baseline, K, None, str(path))
 
 
 # --- generic calib.json ----------------------------------------------------------------------

@@ -1,4 +1,4 @@
-"""Calibration readers: KITTI raw, KITTI cropped intrinsics, Virtual KITTI 2, generic calib.json."""
+"""Calibration readers: KITTI raw, KITTI cropped intrinsics, Virtual KITTI 2, MS2 calib.npy, generic calib.json."""
 
 from __future__ import annotations
 
@@ -12,9 +12,10 @@ from sdgdepth_cli.io.calibration import (
     read_calib_json,
     read_intrinsics_txt,
     read_kitti_calibration,
+    read_ms2_calibration,
     read_vkitti2_calibration,
 )
-from tests.dataset_fixtures import write_kitti_calib, write_vkitti2
+from tests.dataset_fixtures import MS2_K, write_kitti_calib, write_ms2_calib, write_vkitti2
 
 
 def _homogeneous(points):
@@ -141,3 +142,36 @@ def test_calib_json_errors_name_the_file(tmp_path, data, problem):
         read_calib_json(path)
     assert str(info.value).startswith(f"{path}: ") and problem in str(info.value)
 
+
+
+def test_ms2_focal_from_K_rgbL_and_baseline_from_T_rgbR_in_millimetres(tmp_path):
+    write_ms2_calib(tmp_path / "calib.npy")
+    calibration = read_ms2_calibration(tmp_path / "calib.npy")
+    assert calibration.focal_px == MS2_K[0, 0]
+    assert calibration.baseline_m == pytest.approx(0.2997, rel=1e-12)
+    np.testing.assert_array_equal(calibration.K, MS2_K)
+    assert calibration.T_cam_lidar is None and calibration.source == str(tmp_path / "calib.npy")
+    for T in (np.array([299.7, 0.4, 1.0]), np.array([[-299.7, 0.4, 1.0]], dtype=np.float32)):
+        write_ms2_calib(tmp_path / "flat.npy", T_rgbR=T)
+        assert read_ms2_calibration(tmp_path / "flat.npy").baseline_m == pytest.approx(0.2997, rel=1e-6)
+
+
+def test_ms2_calibration_problems_name_the_file(tmp_path):
+    path = tmp_path / "calib.npy"
+    with pytest.raises(InputError, match=f"^{path}: file not found$"):
+        read_ms2_calibration(path)
+    np.save(path, {"K_rgbL": MS2_K, "T_thrR": np.zeros(3)})
+    with pytest.raises(InputError, match=r"no 'T_rgbR' entry \(keys: K_rgbL, T_thrR\)"):
+        read_ms2_calibration(path)
+    write_ms2_calib(path, K=np.eye(4))
+    with pytest.raises(InputError, match=r"'K_rgbL' must be 3x3, got shape \(4, 4\)"):
+        read_ms2_calibration(path)
+    write_ms2_calib(path, T_rgbR=np.zeros(2))
+    with pytest.raises(InputError, match="'T_rgbR' must hold 3 values"):
+        read_ms2_calibration(path)
+    write_ms2_calib(path, T_rgbR=np.zeros((3, 1)))
+    with pytest.raises(InputError, match="baseline must be positive"):
+        read_ms2_calibration(path)
+    np.save(path, {"K_rgbL": "intrinsics", "T_rgbR": np.zeros(3)})
+    with pytest.raises(InputError, match="must be numeric arrays"):
+        read_ms2_calibration(path)
