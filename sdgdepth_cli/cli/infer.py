@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING
 
 import click
 
+from sdgdepth_cli.cli.prepare import LAYOUT_CHOICES
 from sdgdepth_cli.errors import InputError
 
 if TYPE_CHECKING:  # imported lazily at run time, so that `sdgdepth --help` stays fast
@@ -17,8 +18,6 @@ if TYPE_CHECKING:  # imported lazily at run time, so that `sdgdepth --help` stay
     from sdgdepth_cli.manifest import ManifestEntry
 
 FORMAT_CHOICES = {"png": ("png",), "exr": ("exr",), "both": ("png", "exr")}
-# Kept literal so that ``sdgdepth --help`` does not import the dataset code.
-LAYOUT_CHOICES = ("auto", "kitti-completion", "kitti-raw", "vkitti2", "generic")
 EXIT_SOME_FAILED = 3  # as `prepare`: some frames failed, the others were written
 EXIT_INTERRUPTED = 130
 

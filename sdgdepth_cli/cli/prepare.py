@@ -11,7 +11,7 @@ from pathlib import Path
 import click
 
 # Kept literal so that ``sdgdepth --help`` does not import the dataset code (checked by a test).
-LAYOUT_CHOICES = ("auto", "kitti-completion", "kitti-raw", "vkitti2", "generic")
+LAYOUT_CHOICES = ("auto", "kitti-completion", "ms2", "kitti-raw", "vkitti2", "generic")
 EXIT_SOME_SKIPPED = 3
 MAX_LISTED_SKIPS = 20
 
@@ -24,8 +24,9 @@ MAX_LISTED_SKIPS = 20
               help="Dataset layout; 'auto' detects it from the folder structure and says which.")
 @click.option("--split", "splits", multiple=True, metavar="NAME",
               help="Part(s) to take; repeat or comma-separate. kitti-completion: train, val, "
-                   "val_selection_cropped. kitti-raw: a date or drive name. vkitti2: train, test, "
-                   "SceneNN, a variation or SceneNN/variation. Default: all.")
+                   "val_selection_cropped. ms2: train, test, val (the authors' 300 test frames) or a "
+                   "sequence. kitti-raw: a date or drive name. vkitti2: train, test, SceneNN, a "
+                   "variation or SceneNN/variation. Default: all.")
 @click.option("--raw-root", type=click.Path(exists=True, file_okay=False, path_type=Path),
               help="kitti-completion: folder of the KITTI raw date folders (images, calibration) "
                    "when they are not under SOURCE.")
@@ -58,9 +59,10 @@ def prepare(
     Images and ground truth are referenced in place. Frames that cannot be prepared are skipped
     and listed; the exit status is then 3 (0 = all frames prepared).
 
-    Layouts: kitti-completion (train/, val/, val_selection_cropped/ + raw drives), kitti-raw
-    (<date>/<drive>_sync with velodyne_points), vkitti2 (Scene*/<variation>/frames), generic
-    (left/, right/, lidar/, calib.json). Example:
+    Layouts: kitti-completion (train/, val/, val_selection_cropped/ + raw drives), ms2
+    (sync_data/<seq>/rgb/img_left + proj_depth/), kitti-raw (<date>/<drive>_sync with
+    velodyne_points), vkitti2 (Scene*/<variation>/frames), generic (left/, right/, lidar/,
+    calib.json). Example:
 
     \b
         sdgdepth prepare data/kitti_depth --out prepared/kitti --split val
