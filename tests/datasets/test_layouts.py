@@ -99,6 +99,16 @@ def test_kitti_completion_splits(completion_root):
         open_layout(completion_root, options=LayoutOptions(splits=("test",)))
 
 
+def test_kitti_completion_val_is_the_val_drives_and_disjoint_from_train(completion_root):
+    def ids(*splits):
+        return [f.id for f in open_layout(completion_root, options=LayoutOptions(splits=splits)).frames]
+
+    val = ids("val")
+    assert val == [f"{DATE}_drive_0002_sync/0000000005", f"{DATE}_drive_0002_sync/0000000006"]
+    assert not set(val) & set(ids("train")) and not set(val) & set(ids("val_selection_cropped"))
+    assert sorted(ids("train", "val", "val_selection_cropped")) == sorted(ids())
+
+
 def test_kitti_completion_with_separate_raw_root(tmp_path):
     root, raw = tmp_path / "depth", tmp_path / "raw"
     write_kitti_completion(root, raw_root=raw, frames=1)
@@ -132,6 +142,17 @@ def test_vkitti2_frames_and_splits(vkitti2_root):
     assert ids("Scene01/fog") == ["Scene01/fog/00000"]
     with pytest.raises(InputError, match="unknown split 'Scene99'"):
         ids("Scene99")
+
+
+def test_vkitti2_paper_test_selection_is_one_variation_of_the_test_scenes(tmp_path):
+    # The authors evaluate on 15-deg-left of Scene06, Scene18 and Scene20 (README "Reproduce the paper").
+    scenes = [(scene, variation) for scene in ("Scene01", "Scene06", "Scene18", "Scene20") for variation in ("15-deg-left", "clone")]
+    write_vkitti2(tmp_path, scenes=scenes, frames=1)
+    splits = ("Scene06/15-deg-left", "Scene18/15-deg-left", "Scene20/15-deg-left")
+    frames = open_layout(tmp_path, options=LayoutOptions(splits=splits)).frames
+    assert [f.id for f in frames] == [f"{scene}/15-deg-left/00000" for scene in ("Scene06", "Scene18", "Scene20")]
+    test = [f.id for f in open_layout(tmp_path, options=LayoutOptions(splits=("test",))).frames]
+    assert len(test) == 6 and not any(i.startswith("Scene01") for i in test)
 
 
 def test_generic_matching_by_stem(tmp_path):
