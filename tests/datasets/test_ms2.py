@@ -212,3 +212,24 @@ def test_malicious_calibration_is_refused_and_runs_nothing(tmp_path):
     # An unknown split stops before any frame: exit 1, one line.
     bad = _prepare(root, "--split", "val2", "--out", tmp_path / "out")
     assert bad.exit_code == 1 and bad.output.strip().count("\n") == 0 and "unknown split 'val2' for layout ms2" in bad.output
+
+
+def test_prepare_infer_score_chain_of_the_paper(content_root, tmp_path):
+    """README "Reproduce the paper", MS2, with the bundled weights in place of the authors' checkpoint."""
+    runner = CliRunner()
+    prepared, depth = tmp_path / "prepared", tmp_path / "depth"
+    steps = (
+        ["prepare", content_root, "--out", prepared, "--split", "test", "--json"],
+        ["infer", prepared / "manifest.jsonl", "--out", depth, "--device", "cpu", "--json"],
+        ["score", depth, "--manifest", prepared / "manifest.jsonl", "--protocol", "paper", "--ranges", "0-20,20-100",
+         "--json"],
+    )
+    outputs = []
+    for step in steps:
+        result = runner.invoke(main, list(map(str, step)))
+        assert result.exit_code == 0, result.output
+        outputs.append(json.loads(result.stdout))
+    summary = outputs[-1]
+    assert summary["protocol"] == "paper" and summary["frames"] == 3
+    assert list(summary["metrics"]) == ["all", "0-20", "20-100"]
+    assert all(np.isfinite(summary["metrics"]["all"][key]) for key in ("rmse", "mae", "irmse", "imae"))
