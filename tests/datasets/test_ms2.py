@@ -59,9 +59,12 @@ def listing_root(tmp_path_factory):
     return root
 
 
-def test_detected_as_ms2_and_by_no_other_layout(listing_root):
+def test_detected_as_ms2_and_by_no_other_layout(listing_root, tmp_path):
     assert detect_layout(listing_root) == "ms2"
     assert [name for name, module in LAYOUTS.items() if module.detect(listing_root)] == ["ms2"]
+    (tmp_path / "sync_data" / MS2_TEST_SEQUENCE / "rgb").mkdir(parents=True)  # no img_left: not MS2
+    with pytest.raises(InputError, match="MS2 sync_data/<seq>/rgb/img_left"):
+        detect_layout(tmp_path)
 
 
 def test_train_is_every_third_image_of_the_concatenated_training_sequences(listing_root):
@@ -179,6 +182,22 @@ def test_prepare_detects_ms2_and_takes_the_val_selection(tmp_path):
     assert json.loads(result.stdout)["layout_detected"] is True
     chosen = [index * 2 for index in val_indices(310)[:4]]
     assert [e.id for e in read_manifest(tmp_path / "out" / "manifest.jsonl")] == [f"{MS2_TEST_SEQUENCE}/{i:06d}" for i in chosen]
+
+
+def test_a_missing_file_skips_only_its_frame(tmp_path):
+    root = tmp_path / "ms2"
+    write_ms2(root, {OTHER_SEQUENCE: 3})
+    right = root / "sync_data" / OTHER_SEQUENCE / "rgb" / "img_right" / "000000.png"
+    hint = root / "proj_depth" / OTHER_SEQUENCE / "rgb" / "depth" / "000001.png"
+    right.unlink()
+    hint.unlink()
+    result = _prepare(root, "--out", tmp_path / "out", "--json")
+    assert result.exit_code == 3
+    summary = json.loads(result.stdout)
+    assert summary["written"] == 1
+    reasons = {s["id"]: s["reason"] for s in summary["skipped"]}
+    assert reasons[f"{OTHER_SEQUENCE}/000000"].startswith(f"{right}: ")
+    assert reasons[f"{OTHER_SEQUENCE}/000001"].startswith(f"{hint}: ")
 
 
 def test_missing_calibration_skips_the_sequence_with_one_line_each(tmp_path):
