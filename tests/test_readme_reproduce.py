@@ -16,7 +16,7 @@ README = Path(__file__).resolve().parents[1] / "README.md"
 def _section_commands(title: str) -> list[list[str]]:
     text = README.read_text(encoding="utf-8")
     section = text.split(f"\n## {title}\n", 1)[1].split("\n## ", 1)[0]
-    blocks = re.findall(r"```bash\n(.*?)```", section, flags=re.S)
+    blocks = re.findall(r"```bash\n(.*?)```", section, flags=re.DOTALL)
     return [shlex.split(line) for block in blocks for line in block.splitlines() if line.startswith("sdgdepth ")]
 
 

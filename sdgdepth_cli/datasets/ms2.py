@@ -15,9 +15,10 @@ subset), each list being the sequence's left images sorted by name:
   then every third image of the concatenation (the stride runs across sequence boundaries);
 - ``test``: every second image of :data:`TEST_SEQUENCE` (the authors' ``image_set='test'``,
   which their evaluation script scores);
-- ``val``: of those, the indices among the first 300 of ``RandomState(1000).permutation(n)``,
-  kept in their original order: 300 frames when the sequence has at least 600 images (the
-  authors' ``image_set='val'``, their validation during training);
+- ``val``: of those n test frames, the ones whose index is among the first 300 of
+  ``RandomState(1000).permutation(n)`` (the authors seed numpy's global legacy generator with
+  1000: the same numbers), in their original order: 300 frames when the sequence has at least
+  599 images (the authors' ``image_set='val'``, their validation during training);
 - a sequence name: all its frames; ``all``: every frame found.
 """
 

@@ -222,7 +222,7 @@ def test_malicious_calibration_is_refused_and_runs_nothing(tmp_path):
 
     calib = root / "sync_data" / OTHER_SEQUENCE / "calib.npy"
     np.save(calib, {"K_rgbL": MS2_K, "T_rgbR": Payload()})
-    done = subprocess.run([sys.executable, "-m", "sdgdepth_cli", "prepare", str(root), "--out", str(tmp_path / "out")],
+    done = subprocess.run([sys.executable, "-m", "sdgdepth_cli", "prepare", str(root), "--out", str(tmp_path / "out")], check=False,
                           capture_output=True, text=True, cwd=REPO_ROOT, env={**os.environ, "OMP_NUM_THREADS": "1"},
                           timeout=120)
     assert done.returncode == 3, done.stderr
