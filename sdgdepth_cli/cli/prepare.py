@@ -24,7 +24,7 @@ MAX_LISTED_SKIPS = 20
               help="Dataset layout; 'auto' detects it from the folder structure and says which.")
 @click.option("--split", "splits", multiple=True, metavar="NAME",
               help="Part(s) to take; repeat or comma-separate. kitti-completion: train, val, "
-                   "val_selection_cropped. ms2: train, test, val (the authors' 300 test frames) or a "
+                   "val_selection_cropped. ms2: train, test, val (300 of the test frames) or a "
                    "sequence. kitti-raw: a date or drive name. vkitti2: train, test, SceneNN, a "
                    "variation or SceneNN/variation. Default: all.")
 @click.option("--raw-root", type=click.Path(exists=True, file_okay=False, path_type=Path),
