@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from sdgdepth_cli.datasets.options import LayoutOptions
+from sdgdepth_cli.datasets.record import sample_hints_as_authors
 from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.io.images import read_rgb
 from sdgdepth_cli.io.maps import read_map
@@ -317,3 +318,37 @@ def test_generic_point_cloud_needs_K_and_T(tmp_path):
         f"{tmp_path / 'lidar' / 'frame_bin.bin'}: cannot project: {tmp_path / 'calib.json'}: "
         "no camera matrix K: needed to project LiDAR points into the image"
     )
+
+
+def _authors_draw(codes: np.ndarray, density: float) -> np.ndarray:
+    """The authors' procedure as written in their dataset code: global generator reseeded with
+    1000, choice over np.nonzero of their validity mask, int(H * W * density) pixels."""
+    depth = (codes / 100).astype(np.float32)
+    valid = (depth > 0) & (depth < 655)
+    state = np.random.get_state()
+    np.random.seed(1000)
+    rows, cols = np.nonzero(valid)
+    picked = np.random.choice(rows.size, size=int(valid.shape[-2] * valid.shape[-1] * density), replace=False)
+    np.random.set_state(state)
+    mask = np.zeros(valid.shape, bool)
+    mask[rows[picked], cols[picked]] = True
+    return mask
+
+
+def test_vkitti2_authors_hint_sampling_picks_their_pixels(tmp_path):
+    write_vkitti2(tmp_path / "vk", scenes=(("Scene01", "clone"),), frames=2)
+    options = LayoutOptions(hint_density=0.05, seed=5, hint_sampling="authors")
+    prepare_dataset(tmp_path / "vk", tmp_path / "out", options=options)
+    entries = read_manifest(tmp_path / "out" / "manifest.jsonl")
+    for entry, number in zip(entries, ("00000", "00001")):
+        codes = cv2.imread(str(tmp_path / f"vk/Scene01/clone/frames/depth/Camera_0/depth_{number}.png"), cv2.IMREAD_UNCHANGED)
+        hint = read_map(entry.hint_depth)
+        np.testing.assert_array_equal(hint > 0, _authors_draw(codes, 0.05))
+
+
+def test_authors_hint_sampling_keeps_every_pixel_when_too_few_are_valid():
+    depth = np.zeros((4, 5), np.float32)
+    depth[0, :3] = (1.0, 2.0, 655.2)  # 655.2 m counts as no value for the authors' reader
+    hints = sample_hints_as_authors(depth, 0.5)
+    np.testing.assert_array_equal(hints[0, :3], [1.0, 2.0, 0.0])
+    assert np.count_nonzero(hints) == 2

@@ -12,6 +12,7 @@ import click
 
 # Kept literal so that ``sdgdepth --help`` does not import the dataset code (checked by a test).
 LAYOUT_CHOICES = ("auto", "kitti-completion", "ms2", "kitti-raw", "vkitti2", "generic")
+HINT_SAMPLING_CHOICES = ("per-frame", "authors")  # datasets.record.HINT_SAMPLERS, literal for the same reason
 EXIT_SOME_SKIPPED = 3
 MAX_LISTED_SKIPS = 20
 
@@ -33,6 +34,9 @@ MAX_LISTED_SKIPS = 20
 @click.option("--hint-density", type=click.FloatRange(0, 1, min_open=True), default=0.05, show_default=True,
               help="vkitti2: fraction of the pixels sampled from ground truth as hints.")
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="vkitti2: seed of the hint sampling.")
+@click.option("--hint-sampling", type=click.Choice(HINT_SAMPLING_CHOICES), default="per-frame", show_default=True,
+              help="vkitti2: per-frame = seeded by --seed and the frame id; authors = the SDG-Depth "
+                   "authors' draw (seed 1000 for every frame), for exactly their inputs.")
 @click.option("--limit", type=click.IntRange(min=1), help="Take only the first N frames (in id order).")
 @click.option("--overwrite", is_flag=True, help="Redo frames that an earlier run already prepared.")
 @click.option("--remove-see-through/--keep-see-through", default=True, show_default=True,
@@ -47,6 +51,7 @@ def prepare(
     raw_root: Path | None,
     hint_density: float,
     seed: int,
+    hint_sampling: str,
     limit: int | None,
     overwrite: bool,
     remove_see_through: bool,
@@ -74,7 +79,7 @@ def prepare(
     from sdgdepth_cli.prepare import prepare_dataset
 
     split_names = tuple(part.strip() for value in splits for part in value.split(",") if part.strip())
-    options = LayoutOptions(split_names, raw_root, hint_density, seed, remove_see_through)
+    options = LayoutOptions(split_names, raw_root, hint_density, seed, remove_see_through, hint_sampling)
     err = Console(stderr=True)
     show_progress = not as_json and err.is_terminal
     try:

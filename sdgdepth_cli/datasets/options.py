@@ -21,6 +21,9 @@ class LayoutOptions:
         hint_density: fraction of the image's pixels to keep as hints when hints are sampled
             from dense ground truth (vkitti2).
         seed: seed of that sampling.
+        hint_sampling: ``"per-frame"`` (seeded by ``seed`` and the frame id) or ``"authors"`` (the
+            SDG-Depth authors' draw, to reproduce their inputs exactly); see
+            :class:`~sdgdepth_cli.datasets.record.SampledHint`.
         remove_see_through: drop LiDAR points the camera cannot see when projecting raw scans.
     """
 
@@ -29,6 +32,7 @@ class LayoutOptions:
     hint_density: float = 0.05
     seed: int = 0
     remove_see_through: bool = True
+    hint_sampling: str = "per-frame"
 
     def wants_everything(self) -> bool:
         return not self.splits or ALL_SPLITS in self.splits

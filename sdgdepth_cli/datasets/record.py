@@ -92,17 +92,34 @@ class PointCloudHint:
 class SampledHint:
     """Hints drawn from dense ground truth: ``density`` x H x W valid pixels, without replacement.
 
-    The generator is seeded with ``(seed, crc32(frame_id))``, so a frame gets the same hints
-    whatever the order, ``--limit`` or resumption of the run.
+    ``sampler`` ``"per-frame"``: the generator is seeded with ``(seed, crc32(frame_id))``, so a
+    frame gets the same hints whatever the order, ``--limit`` or resumption of the run.
+    ``"authors"``: the SDG-Depth authors' draw (:func:`sample_hints_as_authors`; ``seed`` unused).
     """
 
     gt: GroundTruth
     density: float
     seed: int
     frame_id: str
+    sampler: str = "per-frame"
 
     def depth(self, calibration: StereoCalibration, shape: tuple[int, int]) -> np.ndarray:
-        return sample_hints(self.gt.read(shape), self.density, (self.seed, zlib.crc32(self.frame_id.encode())))
+        depth = self.gt.read(shape)
+        if self.sampler == "authors":
+            return sample_hints_as_authors(depth, self.density)
+        return sample_hints(depth, self.density, (self.seed, zlib.crc32(self.frame_id.encode())))
+
+
+HINT_SAMPLERS = ("per-frame", "authors")
+AUTHORS_HINT_SEED = 1000
+AUTHORS_MAX_DEPTH_M = 655.0
+"""The authors' Virtual KITTI 2 reader counts depth in (0, 655) m as ground truth."""
+
+
+def _keep(flat: np.ndarray, chosen: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+    out = np.zeros_like(flat, dtype=np.float32)
+    out[chosen] = flat[chosen]
+    return out.reshape(shape)
 
 
 def sample_hints(depth: np.ndarray, density: float, seed: int | tuple[int, ...]) -> np.ndarray:
@@ -112,10 +129,20 @@ def sample_hints(depth: np.ndarray, density: float, seed: int | tuple[int, ...])
     flat = depth.ravel()
     candidates = np.flatnonzero(flat > 0)
     count = min(int(round(density * flat.size)), candidates.size)
-    chosen = np.random.default_rng(list(np.atleast_1d(seed))).choice(candidates, size=count, replace=False)
-    out = np.zeros_like(flat, dtype=np.float32)
-    out[chosen] = flat[chosen]
-    return out.reshape(depth.shape)
+    return _keep(flat, np.random.default_rng(list(np.atleast_1d(seed))).choice(candidates, size=count, replace=False), depth.shape)
+
+
+def sample_hints_as_authors(depth: np.ndarray, density: float) -> np.ndarray:
+    """The authors' hint draw, pixel for pixel: numpy's legacy generator seeded with 1000 for every
+    frame chooses ``int(H * W * density)`` of the pixels with depth in (0, 655) m (in row-major
+    order) without replacement; all of them if fewer are valid (where the authors' code fails)."""
+    if not 0 < density <= 1:
+        raise ValueError(f"hint density must be in (0, 1], got {density}")
+    flat = depth.ravel()
+    candidates = np.flatnonzero((flat > 0) & (flat < AUTHORS_MAX_DEPTH_M))
+    count = min(int(flat.size * density), candidates.size)
+    picked = np.random.RandomState(AUTHORS_HINT_SEED).choice(candidates.size, size=count, replace=False)
+    return _keep(flat, candidates[picked], depth.shape)
 
 
 HintSource = DepthImageHint | PointCloudHint | SampledHint

@@ -71,7 +71,7 @@ def list_frames(root: Path, options: LayoutOptions) -> list[FrameRecord]:
                     id=frame_id,
                     left=left,
                     right=rgb / "Camera_1" / left.name,
-                    hint=SampledHint(gt, options.hint_density, options.seed, frame_id),
+                    hint=SampledHint(gt, options.hint_density, options.seed, frame_id, options.hint_sampling),
                     calibration=_calibration_loader(variation, int(number)) if number.isdigit() else _bad_name(left),
                     gt=gt,
                 )

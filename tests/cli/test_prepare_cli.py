@@ -6,11 +6,14 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 from click.testing import CliRunner
 
 from sdgdepth_cli.cli.main import main
-from sdgdepth_cli.cli.prepare import EXIT_SOME_SKIPPED, LAYOUT_CHOICES
+from sdgdepth_cli.cli.prepare import EXIT_SOME_SKIPPED, HINT_SAMPLING_CHOICES, LAYOUT_CHOICES
 from sdgdepth_cli.datasets import LAYOUTS
+from sdgdepth_cli.datasets.record import HINT_SAMPLERS
+from sdgdepth_cli.io.maps import read_map
 from tests.dataset_fixtures import DATE, write_generic, write_kitti_raw_drive, write_vkitti2
 
 
@@ -80,6 +83,17 @@ def test_user_mistakes_are_one_line_errors(tmp_path):
 
 def test_layout_choices_match_the_registry():
     assert LAYOUT_CHOICES == ("auto", *LAYOUTS)
+    assert HINT_SAMPLING_CHOICES == HINT_SAMPLERS
+
+
+def test_authors_hint_sampling_through_the_cli(tmp_path):
+    write_vkitti2(tmp_path / "vk", scenes=(("Scene02", "rain"),), frames=1)
+    for sampling in HINT_SAMPLING_CHOICES:
+        result = _run(tmp_path / "vk", "--out", tmp_path / sampling, "--json", "--hint-sampling", sampling, "--seed", "3")
+        assert result.exit_code == 0, result.output
+    hints = [read_map(tmp_path / s / "hints/Scene02/rain/00000_depth.png") > 0 for s in HINT_SAMPLING_CHOICES]
+    assert abs(int(hints[0].sum()) - int(hints[1].sum())) <= 1 and not np.array_equal(*hints)  # round vs floor
+    assert _run(tmp_path / "vk", "--out", tmp_path / "x", "--hint-sampling", "paper").exit_code == 2
 
 
 def test_cli_import_stays_light_and_module_entry_point_works():
