@@ -6,6 +6,14 @@
 Variants: full, without DP, without CG, without DDC, fixed window instead of learned offsets.
 Every variant uses the same seed, data, schedule and crop; a rerun resumes unfinished variants.
 Prints one JSON report (``evaluate`` of ``eval_synth.py``, model rows only) per variant.
+
+    PYTHONPATH=. python benchmarks/ablations.py --knockout run/model.pt --val prepared/val/manifest.jsonl \
+        --out runs/knockouts --preset lite
+
+``--knockout``: no training; the given weights of the full network are scored with each module
+switched off at inference (the same weights minus the module's). Cheap, and it shows how much
+a trained network relies on each module, which is not what the paper's table measures (each
+variant trained on its own).
 """
 
 from __future__ import annotations
@@ -21,6 +29,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from eval_synth import evaluate  # noqa: E402
 
 from sdgdepth_cli.model import DepthModel, SDGDepthNet  # noqa: E402
+from sdgdepth_cli.model.config import ablation, get_preset  # noqa: E402
 from sdgdepth_cli.model.checkpoints import load_state, read_checkpoint  # noqa: E402
 from sdgdepth_cli.training.loop import FINAL_WEIGHTS, LAST_CHECKPOINT, TrainOptions, train  # noqa: E402
 
@@ -33,9 +42,33 @@ VARIANTS = {
 }
 
 
+def knockout_network(weights: Path, preset: str, switches: dict[str, bool]) -> DepthModel:
+    """The full network's ``weights`` in the network of ``preset`` with ``switches`` off."""
+    state, _ = read_checkpoint(weights)
+    network = SDGDepthNet(ablation(get_preset(preset), **switches))
+    kept = network.state_dict()
+    load_state(network, {k: v for k, v in state.items() if k in kept}, str(weights))
+    return DepthModel(network, preset, torch.device("cpu"))
+
+
+def trained_variant(args: argparse.Namespace, name: str, switches: dict[str, bool]) -> DepthModel:
+    """Train variant ``name`` (or resume it) with the shared recipe; its final network."""
+    crop = tuple(int(v) for v in args.crop.split("x"))
+    out = args.out / name
+    options = TrainOptions(data=Path(args.data), out=out, preset=args.preset, epochs=args.epochs,
+                           batch_size=args.batch_size, crop=crop, milestones=(args.epochs,), seed=args.seed,
+                           ablation=switches, resume=(out / LAST_CHECKPOINT).is_file())
+    train(options)
+    network = SDGDepthNet(options.model_config())
+    state, _ = read_checkpoint(out / FINAL_WEIGHTS)
+    load_state(network, state, str(out / FINAL_WEIGHTS))
+    return DepthModel(network, args.preset, torch.device("cpu"))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--data", required=True)
+    parser.add_argument("--data", help="training manifest (not needed with --knockout)")
+    parser.add_argument("--knockout", type=Path, help="score these trained weights with each module off instead")
     parser.add_argument("--val", required=True)
     parser.add_argument("--out", required=True, type=Path)
     parser.add_argument("--preset", default="lite")
@@ -44,21 +77,14 @@ def main() -> None:
     parser.add_argument("--crop", default="128x512")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
-    crop = tuple(int(v) for v in args.crop.split("x"))
+    if not (args.data or args.knockout):
+        parser.error("give --data (train each variant) or --knockout WEIGHTS")
     results = {}
     for name, switches in VARIANTS.items():
-        out = args.out / name
-        options = TrainOptions(data=Path(args.data), out=out, preset=args.preset, epochs=args.epochs,
-                               batch_size=args.batch_size, crop=crop, milestones=(args.epochs,), seed=args.seed,
-                               ablation=switches, resume=(out / LAST_CHECKPOINT).is_file())
-        train(options)
-        options_config = options.model_config()
-        network = SDGDepthNet(options_config)
-        state, _ = read_checkpoint(out / FINAL_WEIGHTS)
-        load_state(network, state, str(out / FINAL_WEIGHTS))
-        report = evaluate(DepthModel(network, args.preset, torch.device("cpu")), args.val, baselines=False)
-        results[name] = report["methods"]["model"]
+        model = knockout_network(args.knockout, args.preset, switches) if args.knockout else trained_variant(args, name, switches)
+        results[name] = evaluate(model, args.val, baselines=False)["methods"]["model"]
         print(json.dumps({name: results[name]}), flush=True)
+    args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "ablations.json").write_text(json.dumps(results, indent=2) + "\n", encoding="utf-8")
 
 
