@@ -72,8 +72,9 @@ class _ProgressBar:
 
 
 @click.command("train")
-@click.option("--data", "data", required=True, type=click.Path(path_type=Path),
-              help="Training manifest (manifest.jsonl from prepare or synth); every frame needs gt_depth.")
+@click.option("--data", "data", required=True, multiple=True, type=click.Path(path_type=Path),
+              help="Training manifest (manifest.jsonl from prepare or synth); every frame needs gt_depth. "
+                   "Repeat to train on the frames of several manifests together.")
 @click.option("--val", "val", type=click.Path(path_type=Path), default=None,
               help="Validation manifest, scored (MAE, RMSE, iMAE, iRMSE) after every epoch.")
 @click.option("--out", "out", required=True, type=click.Path(file_okay=False, path_type=Path),
@@ -106,7 +107,7 @@ class _ProgressBar:
 @click.option("--no-conversion", is_flag=True, help="Ablation: without disparity-depth conversion (DDC).")
 @click.option("--fixed-window", is_flag=True, help="Ablation: DP with a fixed window instead of learned offsets.")
 @click.option("--json", "as_json", is_flag=True, help="No progress bar; print a JSON summary on stdout.")
-def train(data: Path, val: Path | None, out: Path, preset: str, init: Path | None, epochs: int, batch_size: int,
+def train(data: tuple[Path, ...], val: Path | None, out: Path, preset: str, init: Path | None, epochs: int, batch_size: int,
           lr: float, milestones: tuple[int, ...], crop: tuple[int, int], resume: bool, device: str, precision: str,
           seed: int, workers: int, save_every: int, no_propagation: bool, no_confidence_modulation: bool,
           no_conversion: bool, fixed_window: bool, as_json: bool) -> None:

@@ -53,9 +53,12 @@ _AUTOCAST = {"bf16": torch.bfloat16, "fp16": torch.float16}
 
 @dataclass(frozen=True)
 class TrainOptions:
-    """Everything a training run depends on (the defaults are the authors' KITTI schedule)."""
+    """Everything a training run depends on (the defaults are the authors' KITTI schedule).
 
-    data: Path
+    ``data``: one training manifest or several, whose frames are used together (in order).
+    """
+
+    data: Path | tuple[Path, ...]
     out: Path
     val: Path | None = None
     preset: str = "official"
@@ -77,6 +80,10 @@ class TrainOptions:
     ablation: dict[str, bool] = field(default_factory=dict)
     """Switches of :func:`sdgdepth_cli.model.config.ablation`, e.g. ``{"use_conversion": False}``."""
     loss_weights: LossWeights = LossWeights()
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.data, tuple):
+            object.__setattr__(self, "data", (Path(self.data),))
 
     def model_config(self) -> ModelConfig:
         unknown = set(self.ablation) - set(ABLATION_SWITCHES)
@@ -251,7 +258,7 @@ def train(options: TrainOptions, observer: TrainingObserver | None = None) -> di
     last = out / LAST_CHECKPOINT
     if not options.resume and last.exists():
         raise InputError(last, "output folder already holds a run (pass --resume to continue it, or another --out)")
-    frames = TrainingFrames(read_training_manifest(options.data), options.crop, options.seed)
+    frames = TrainingFrames([e for path in options.data for e in read_training_manifest(path)], options.crop, options.seed)
     val_frames = ValidationFrames(read_training_manifest(options.val)) if options.val else None
 
     torch.manual_seed(options.seed)

@@ -8,6 +8,7 @@ from click.testing import CliRunner
 
 from sdgdepth_cli.cli.main import main
 from sdgdepth_cli.model import load_model
+from tests.training.frames import write_frames
 
 
 def test_trains_lite_and_writes_loadable_weights(manifest, tmp_path):
@@ -34,3 +35,12 @@ def test_bad_input_is_one_line(manifest, tmp_path):
     assert bad.exit_code == 2 and "increasing" in bad.output
     shape = runner.invoke(main, ["train", "--data", str(manifest), "--out", str(tmp_path / "o"), "--crop", "big"])
     assert shape.exit_code == 2 and "HEIGHTxWIDTH" in shape.output
+
+
+def test_several_manifests_train_together(manifest, tmp_path):
+    other = write_frames(tmp_path / "more", count=2, seed=1)
+    args = ["train", "--data", str(manifest), "--data", str(other), "--out", str(tmp_path / "run"), "--preset", "lite",
+            "--epochs", "1", "--batch-size", "2", "--crop", "128x256", "--json", "--device", "cpu"]
+    result = CliRunner().invoke(main, args)
+    assert result.exit_code == 0, result.output
+    assert json.loads(result.stdout)["steps"] == 2  # 2 + 2 frames in batches of 2
