@@ -9,7 +9,12 @@ import cv2
 import numpy as np
 from click.testing import CliRunner
 
+from sdgdepth_cli.baselines import sgbm_depth
 from sdgdepth_cli.cli.main import main
+from sdgdepth_cli.io.images import read_rgb
+from sdgdepth_cli.io.maps import read_map
+from sdgdepth_cli.manifest import read_manifest
+from sdgdepth_cli.metrics import score_arrays
 
 SAMPLE = Path(__file__).resolve().parents[1] / "sample_data" / "kitti"
 
@@ -29,6 +34,11 @@ def test_sample_data_runs_end_to_end_with_the_bundled_weights(tmp_path):
     assert scored.exit_code == 0, scored.output
     summary = json.loads(scored.stdout)
     assert summary["frames"] == 3 and summary["frames_missing"] == 0
-    # The bundled short-trained weights: metres, not decimetres, of error; far from degenerate.
+    # The bundled weights (README "Training"): MAE 999 mm, RMSE 3576 mm when bundled, and better
+    # than stereo matching alone on the same frames (OpenCV SGBM: 5957 / 27436 mm).
     overall = summary["metrics"]["all"]
-    assert 0 < overall["mae"] < 3000 and 0 < overall["rmse"] < 8000
+    assert 0 < overall["mae"] < 1500 and 0 < overall["rmse"] < 4500
+    entries = read_manifest(out / "prepared" / "manifest.jsonl")
+    sgbm = score_arrays([(sgbm_depth(read_rgb(e.left), read_rgb(e.right), e.focal_baseline), read_map(e.gt_depth, "depth"))
+                         for e in entries]).mean["all"]
+    assert overall["mae"] < sgbm["mae"] and overall["rmse"] < sgbm["rmse"]
