@@ -55,10 +55,10 @@ _AUTOCAST = {"bf16": torch.bfloat16, "fp16": torch.float16}
 class TrainOptions:
     """Everything a training run depends on (the defaults are the authors' KITTI schedule).
 
-    ``data``: one training manifest or several, whose frames are used together (in order).
+    ``data``: the training manifests, whose frames are used together (in order).
     """
 
-    data: Path | tuple[Path, ...]
+    data: tuple[Path, ...]
     out: Path
     val: Path | None = None
     preset: str = "official"
@@ -80,10 +80,6 @@ class TrainOptions:
     ablation: dict[str, bool] = field(default_factory=dict)
     """Switches of :func:`sdgdepth_cli.model.config.ablation`, e.g. ``{"use_conversion": False}``."""
     loss_weights: LossWeights = LossWeights()
-
-    def __post_init__(self) -> None:
-        if not isinstance(self.data, tuple):
-            object.__setattr__(self, "data", (Path(self.data),))
 
     def model_config(self) -> ModelConfig:
         unknown = set(self.ablation) - set(ABLATION_SWITCHES)
@@ -120,14 +116,18 @@ class Position:
     skipped: int = 0
     epoch_loss_sums: dict[str, float] = field(default_factory=dict)
     epoch_finite_steps: int = 0
-    epoch_skipped: int = 0
     epoch_seconds: float = 0.0
+
+    @property
+    def epoch_skipped(self) -> int:
+        """Steps of the current epoch skipped for a non-finite loss or gradient."""
+        return self.step_in_epoch - self.epoch_finite_steps
 
     def start_epoch(self) -> None:
         """Close the finished epoch: the next one starts at its first step with empty statistics."""
         self.epoch += 1
         self.step_in_epoch = 0
-        self.epoch_loss_sums, self.epoch_finite_steps, self.epoch_skipped, self.epoch_seconds = {}, 0, 0, 0.0
+        self.epoch_loss_sums, self.epoch_finite_steps, self.epoch_seconds = {}, 0, 0.0
 
 
 # -- processes and devices --------------------------------------------------------------------
@@ -302,7 +302,7 @@ def train(options: TrainOptions, observer: TrainingObserver | None = None) -> di
         loader = DataLoader(Subset(frames, indices), batch_size=options.batch_size, shuffle=False,
                             num_workers=options.workers)
         started = time.monotonic() - position.epoch_seconds
-        sums = Counter(position.epoch_loss_sums)
+        sums = position.epoch_loss_sums
         for batch in loader:
             batch = {k: v.to(device) for k, v in batch.items()}
             optimizer.zero_grad(set_to_none=True)
@@ -322,14 +322,13 @@ def train(options: TrainOptions, observer: TrainingObserver | None = None) -> di
                     scaler.update()
             if ok:
                 position.epoch_finite_steps += 1
-                sums.update({k: float(v.detach()) for k, v in losses.items()})
+                for k, v in losses.items():
+                    sums[k] = sums.get(k, 0.0) + float(v.detach())
             else:
                 optimizer.zero_grad(set_to_none=True)
-                position.epoch_skipped += 1
                 position.skipped += 1
             position.step_in_epoch += 1
             position.global_step += 1
-            position.epoch_loss_sums = dict(sums)
             position.epoch_seconds = time.monotonic() - started
             observer.on_step(float(loss.detach()) if ok else None, optimizer.param_groups[0]["lr"])
             if options.save_every and position.global_step % options.save_every == 0:

@@ -17,7 +17,7 @@ from sdgdepth_cli.training.loop import Position, TrainOptions, epoch_batches, re
 
 
 def _options(manifest, out, preset, **kw) -> TrainOptions:
-    base = dict(data=manifest, out=out, preset=preset, epochs=2, batch_size=1, crop=(128, 256), milestones=(1,))
+    base = dict(data=(manifest,), out=out, preset=preset, epochs=2, batch_size=1, crop=(128, 256), milestones=(1,))
     return TrainOptions(**(base | kw))
 
 
@@ -48,7 +48,7 @@ def test_training_writes_checkpoints_history_and_weights(manifest, tiny_preset, 
         assert (out / name).is_file()
     payload = read_training_checkpoint(out / "last.pt")
     assert payload["position"] == {"epoch": 2, "step_in_epoch": 0, "global_step": 4, "skipped": 0, "epoch_loss_sums": {},
-                                   "epoch_finite_steps": 0, "epoch_skipped": 0, "epoch_seconds": 0.0}
+                                   "epoch_finite_steps": 0, "epoch_seconds": 0.0}
     assert payload["scheduler"]["last_epoch"] == 2
     model = load_model(out / "model.pt", device="cpu")
     assert model.preset == tiny_preset
