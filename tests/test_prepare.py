@@ -352,3 +352,9 @@ def test_authors_hint_sampling_keeps_every_pixel_when_too_few_are_valid():
     hints = sample_hints_as_authors(depth, 0.5)
     np.testing.assert_array_equal(hints[0, :3], [1.0, 2.0, 0.0])
     assert np.count_nonzero(hints) == 2
+
+
+def test_an_unknown_hint_sampling_is_an_input_error(tmp_path):
+    write_vkitti2(tmp_path / "vk", scenes=(("Scene01", "clone"),), frames=1)
+    with pytest.raises(InputError, match="unknown hint sampling 'paper' \\(use per-frame, authors\\)"):
+        prepare_dataset(tmp_path / "vk", tmp_path / "out", options=LayoutOptions(hint_sampling="paper"))

@@ -92,9 +92,10 @@ class PointCloudHint:
 class SampledHint:
     """Hints drawn from dense ground truth: ``density`` x H x W valid pixels, without replacement.
 
-    ``sampler`` ``"per-frame"``: the generator is seeded with ``(seed, crc32(frame_id))``, so a
-    frame gets the same hints whatever the order, ``--limit`` or resumption of the run.
-    ``"authors"``: the SDG-Depth authors' draw (:func:`sample_hints_as_authors`; ``seed`` unused).
+    ``sampler`` names one of :data:`HINT_SAMPLERS`: ``"per-frame"`` seeds the generator with
+    ``(seed, crc32(frame_id))``, so a frame gets the same hints whatever the order, ``--limit`` or
+    resumption of the run; ``"authors"`` is the SDG-Depth authors' draw
+    (:func:`sample_hints_as_authors`, ``seed`` unused).
     """
 
     gt: GroundTruth
@@ -103,17 +104,22 @@ class SampledHint:
     frame_id: str
     sampler: str = "per-frame"
 
+    def __post_init__(self) -> None:
+        if self.sampler not in HINT_SAMPLERS:
+            raise InputError(None, f"unknown hint sampling '{self.sampler}' (use {', '.join(HINT_SAMPLERS)})")
+
     def depth(self, calibration: StereoCalibration, shape: tuple[int, int]) -> np.ndarray:
-        depth = self.gt.read(shape)
-        if self.sampler == "authors":
-            return sample_hints_as_authors(depth, self.density)
-        return sample_hints(depth, self.density, (self.seed, zlib.crc32(self.frame_id.encode())))
+        return HINT_SAMPLERS[self.sampler](self, self.gt.read(shape))
 
 
-HINT_SAMPLERS = ("per-frame", "authors")
 AUTHORS_HINT_SEED = 1000
 AUTHORS_MAX_DEPTH_M = 655.0
 """The authors' Virtual KITTI 2 reader counts depth in (0, 655) m as ground truth."""
+
+
+def _check_density(density: float) -> None:
+    if not 0 < density <= 1:
+        raise ValueError(f"hint density must be in (0, 1], got {density}")
 
 
 def _keep(flat: np.ndarray, chosen: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
@@ -124,8 +130,7 @@ def _keep(flat: np.ndarray, chosen: np.ndarray, shape: tuple[int, ...]) -> np.nd
 
 def sample_hints(depth: np.ndarray, density: float, seed: int | tuple[int, ...]) -> np.ndarray:
     """Keep ``round(density * H * W)`` randomly chosen valid pixels of ``depth`` (all if fewer are valid)."""
-    if not 0 < density <= 1:
-        raise ValueError(f"hint density must be in (0, 1], got {density}")
+    _check_density(density)
     flat = depth.ravel()
     candidates = np.flatnonzero(flat > 0)
     count = min(int(round(density * flat.size)), candidates.size)
@@ -136,13 +141,19 @@ def sample_hints_as_authors(depth: np.ndarray, density: float) -> np.ndarray:
     """The authors' hint draw, pixel for pixel: numpy's legacy generator seeded with 1000 for every
     frame chooses ``int(H * W * density)`` of the pixels with depth in (0, 655) m (in row-major
     order) without replacement; all of them if fewer are valid (where the authors' code fails)."""
-    if not 0 < density <= 1:
-        raise ValueError(f"hint density must be in (0, 1], got {density}")
+    _check_density(density)
     flat = depth.ravel()
     candidates = np.flatnonzero((flat > 0) & (flat < AUTHORS_MAX_DEPTH_M))
     count = min(int(flat.size * density), candidates.size)
     picked = np.random.RandomState(AUTHORS_HINT_SEED).choice(candidates.size, size=count, replace=False)
     return _keep(flat, candidates[picked], depth.shape)
+
+
+HINT_SAMPLERS: dict[str, Callable[[SampledHint, np.ndarray], np.ndarray]] = {
+    "per-frame": lambda hint, depth: sample_hints(depth, hint.density, (hint.seed, zlib.crc32(hint.frame_id.encode()))),
+    "authors": lambda hint, depth: sample_hints_as_authors(depth, hint.density),
+}
+"""How :class:`SampledHint` draws its pixels from a frame's ground-truth depth, by name."""
 
 
 HintSource = DepthImageHint | PointCloudHint | SampledHint

@@ -83,7 +83,7 @@ def test_user_mistakes_are_one_line_errors(tmp_path):
 
 def test_layout_choices_match_the_registry():
     assert LAYOUT_CHOICES == ("auto", *LAYOUTS)
-    assert HINT_SAMPLING_CHOICES == HINT_SAMPLERS
+    assert HINT_SAMPLING_CHOICES == tuple(HINT_SAMPLERS)
 
 
 def test_authors_hint_sampling_through_the_cli(tmp_path):
