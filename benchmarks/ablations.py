@@ -42,12 +42,12 @@ VARIANTS = {
 }
 
 
-def knockout_network(weights: Path, preset: str, switches: dict[str, bool]) -> DepthModel:
-    """The full network's ``weights`` in the network of ``preset`` with ``switches`` off."""
-    state, _ = read_checkpoint(weights)
+def knockout_network(state: dict[str, torch.Tensor], source: str, preset: str, switches: dict[str, bool]) -> DepthModel:
+    """The full network's weights ``state`` (read from ``source``) in the network of ``preset``
+    with ``switches`` off."""
     network = SDGDepthNet(ablation(get_preset(preset), **switches))
     kept = network.state_dict()
-    load_state(network, {k: v for k, v in state.items() if k in kept}, str(weights))
+    load_state(network, {k: v for k, v in state.items() if k in kept}, source)
     return DepthModel(network, preset, torch.device("cpu"))
 
 
@@ -55,7 +55,7 @@ def trained_variant(args: argparse.Namespace, name: str, switches: dict[str, boo
     """Train variant ``name`` (or resume it) with the shared recipe; its final network."""
     crop = tuple(int(v) for v in args.crop.split("x"))
     out = args.out / name
-    options = TrainOptions(data=Path(args.data), out=out, preset=args.preset, epochs=args.epochs,
+    options = TrainOptions(data=(Path(args.data),), out=out, preset=args.preset, epochs=args.epochs,
                            batch_size=args.batch_size, crop=crop, milestones=(args.epochs,), seed=args.seed,
                            ablation=switches, resume=(out / LAST_CHECKPOINT).is_file())
     train(options)
@@ -79,9 +79,13 @@ def main() -> None:
     args = parser.parse_args()
     if not (args.data or args.knockout):
         parser.error("give --data (train each variant) or --knockout WEIGHTS")
+    full_state = read_checkpoint(args.knockout)[0] if args.knockout else None
     results = {}
     for name, switches in VARIANTS.items():
-        model = knockout_network(args.knockout, args.preset, switches) if args.knockout else trained_variant(args, name, switches)
+        if full_state is not None:
+            model = knockout_network(full_state, str(args.knockout), args.preset, switches)
+        else:
+            model = trained_variant(args, name, switches)
         results[name] = evaluate(model, args.val, baselines=False)["methods"]["model"]
         print(json.dumps({name: results[name]}), flush=True)
     args.out.mkdir(parents=True, exist_ok=True)
