@@ -23,8 +23,8 @@ import cv2
 import numpy as np
 
 from sdgdepth_cli.gates import Gate
-from sdgdepth_cli.io.atomic import atomic_path, write_text_atomic
-from sdgdepth_cli.io.images import write_rgb
+from sdgdepth_cli.io.atomic import write_text_atomic
+from sdgdepth_cli.io.images import write_image, write_rgb
 from sdgdepth_cli.metrics import (
     ALL_PIXELS,
     METRIC_BY_KEY,
@@ -204,9 +204,7 @@ def _draw_rmse_by_depth(curve: Sequence[tuple[float, float, float, int]], path: 
     cv2.putText(canvas, "ground-truth depth bin start [m] (5 m bins)", (left + plot_w // 2 - 170, height - 20),
                 font, 0.5, black, 1, cv2.LINE_AA)
     cv2.putText(canvas, "RMSE [mm]", (5, top - 15), font, 0.5, black, 1, cv2.LINE_AA)
-    with atomic_path(path) as tmp:
-        if not cv2.imwrite(str(tmp), canvas):
-            raise OSError(f"{path}: OpenCV could not write the PNG")
+    write_image(path, canvas)
 
 
 def format_value(value: float | None, key: str) -> str:

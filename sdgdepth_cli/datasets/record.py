@@ -17,6 +17,7 @@ import numpy as np
 
 from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.io.calibration import StereoCalibration
+from sdgdepth_cli.io.images import read_image
 from sdgdepth_cli.io.lidar import lidar_depth_map, read_points
 from sdgdepth_cli.io.maps import read_map
 
@@ -26,10 +27,7 @@ VKITTI2_NO_DEPTH_CM = 65535  # Virtual KITTI 2 stores sky / beyond range as 655.
 
 def read_vkitti2_depth(path: str | Path) -> np.ndarray:
     """Virtual KITTI 2 depth PNG (uint16 centimetres, 65535 = no value) as float32 metres."""
-    codes = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if codes is None:
-        problem = "file not found" if not Path(path).is_file() else "cannot read this PNG"
-        raise InputError(path, problem)
+    codes = read_image(path, cv2.IMREAD_UNCHANGED, "PNG")
     if codes.ndim != 2 or codes.dtype != np.uint16:
         raise InputError(path, f"expected a single-channel 16-bit depth PNG in centimetres, got {codes.dtype} {codes.shape}")
     depth = codes.astype(np.float32) / np.float32(100)

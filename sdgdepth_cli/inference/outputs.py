@@ -23,16 +23,13 @@ from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
-import cv2
 import numpy as np
-import OpenEXR
 
 from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.inference.frames import Frame, FrameFailure
 from sdgdepth_cli.inference.preview import depth_preview
-from sdgdepth_cli.io.atomic import atomic_path
-from sdgdepth_cli.io.images import write_rgb
-from sdgdepth_cli.io.maps import write_map
+from sdgdepth_cli.io.images import write_image, write_rgb
+from sdgdepth_cli.io.maps import write_exr, write_map
 from sdgdepth_cli.manifest import frame_output_path
 
 FORMATS = ("png", "exr")
@@ -94,15 +91,10 @@ class OutputSpec:
 def write_confidence(path: Path, confidence: np.ndarray) -> None:
     """Write a 0..1 confidence map atomically: PNG uint16 x 65535, or EXR float32 channel ``Y``."""
     values = np.clip(np.nan_to_num(np.asarray(confidence, np.float32)), 0.0, 1.0)
-    with atomic_path(path) as tmp:
-        if path.suffix == ".png":
-            codes = np.rint(values * CONFIDENCE_PNG_SCALE).astype(np.uint16)
-            if not cv2.imwrite(str(tmp), codes):
-                raise OSError(f"{path}: OpenCV could not write the PNG")
-        else:
-            header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
-            with OpenEXR.File(header, {"Y": values}) as exr:
-                exr.write(str(tmp))
+    if path.suffix == ".png":
+        write_image(path, np.rint(values * CONFIDENCE_PNG_SCALE).astype(np.uint16))
+    else:
+        write_exr(path, "Y", values)
 
 
 def write_frame_outputs(spec: OutputSpec, frame: Frame, maps: dict[str, np.ndarray]) -> None:

@@ -1,43 +1,133 @@
-"""Atomic file output: write to a temporary sibling, then rename over the target.
+"""Atomic file output: write a locked temporary sibling, flush it to disk, then rename it.
 
-An interrupted run therefore never leaves a half-written file under the final name, and a
-file that exists under its final name is complete, which is what resumable commands rely on.
+A file under its final name is therefore complete: the bytes were written, flushed and
+``fsync``-ed and their size checked before the rename, so a full disk or a killed process
+leaves at most a temporary ``.<stem>.<hex>.tmp<suffix>`` behind, never a truncated file under
+the final name. Each temporary is held under an exclusive ``flock`` while it is written, so
+:func:`remove_stale_temporaries` can tell those of a killed run (nobody holds the lock) from
+those another process is writing right now.
 """
 
 from __future__ import annotations
 
+import errno
+import fcntl
 import os
+import re
 import uuid
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
+from sdgdepth_cli.errors import InputError
+
+TEMPORARY_NAME = re.compile(r"^\..+\.[0-9a-f]{8}\.tmp(\.[A-Za-z0-9]+)?$")
+
+
+def _temporary_name(target: Path) -> Path:
+    return target.with_name(f".{target.stem}.{uuid.uuid4().hex[:8]}.tmp{target.suffix}")
+
+
+def _create_locked(target: Path) -> tuple[Path, int]:
+    """A new temporary beside ``target`` and an fd holding its exclusive lock."""
+    while True:
+        tmp = _temporary_name(target)
+        fd = os.open(tmp, os.O_RDWR | os.O_CREAT | os.O_EXCL, 0o644)
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        try:  # a cleaner may have removed it between creation and locking: start again
+            if os.stat(tmp).st_ino == os.fstat(fd).st_ino:
+                return tmp, fd
+        except FileNotFoundError:
+            pass
+        os.close(fd)
+
+
+def _sync_folder(folder: Path) -> None:
+    fd = os.open(folder, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
 
 @contextmanager
 def atomic_path(target: str | os.PathLike[str]) -> Iterator[Path]:
-    """Yield a temporary path beside ``target`` (same suffix); rename it to ``target`` on success.
+    """Yield a temporary path beside ``target`` (same suffix); on success flush it to disk and
+    rename it to ``target``. Writers may open the path by name (OpenEXR, ``torch.save``).
 
-    The temporary keeps the target's suffix so that writers choosing a format by extension
-    (OpenCV) still work. On any exception the temporary is removed and the target is untouched.
+    Raises ``OSError`` when the data cannot be written (a full disk: ``ENOSPC``) or when
+    ``target`` is a folder. On any exception the temporary is removed and
+    ``target`` is untouched.
     """
     target = Path(target)
+    if target.is_dir():
+        raise IsADirectoryError(errno.EISDIR, "is a folder, not a file name", str(target))
     target.parent.mkdir(parents=True, exist_ok=True)
-    tmp = target.with_name(f".{target.stem}.{uuid.uuid4().hex[:8]}.tmp{target.suffix}")
+    tmp, fd = _create_locked(target)
     try:
         yield tmp
+        os.fsync(fd)  # the writer's data, whatever handle it used, reaches the disk or fails here
         os.replace(tmp, target)
+        _sync_folder(target.parent)
     finally:
-        if tmp.exists():
-            tmp.unlink()
+        try:
+            tmp.unlink(missing_ok=True)
+        finally:
+            os.close(fd)
+
+
+def write_bytes_atomic(target: str | os.PathLike[str], data: bytes) -> None:
+    """Write ``data`` to ``target`` atomically; the written size is checked before the rename."""
+    with atomic_path(target) as tmp, open(tmp, "wb") as handle:
+        handle.write(data)
+        handle.flush()
+        os.fsync(handle.fileno())
+        if os.fstat(handle.fileno()).st_size != len(data):
+            raise OSError(errno.EIO, f"wrote {os.fstat(handle.fileno()).st_size} of {len(data)} bytes", str(target))
 
 
 def write_text_atomic(target: str | os.PathLike[str], text: str) -> None:
     """Write ``text`` (UTF-8) to ``target`` atomically."""
-    with atomic_path(target) as tmp:
-        tmp.write_text(text, encoding="utf-8")
+    write_bytes_atomic(target, text.encode("utf-8"))
 
 
-def write_bytes_atomic(target: str | os.PathLike[str], data: bytes) -> None:
-    """Write ``data`` to ``target`` atomically."""
-    with atomic_path(target) as tmp:
-        tmp.write_bytes(data)
+def remove_stale_temporaries(folder: str | os.PathLike[str]) -> int:
+    """Delete the temporaries that interrupted writes left under ``folder`` (recursively) and
+    return how many; a temporary that another process is still writing is left alone."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        return 0
+    removed = 0
+    for path in folder.rglob(".*.tmp*"):
+        if not TEMPORARY_NAME.match(path.name) or not path.is_file():
+            continue
+        try:
+            fd = os.open(path, os.O_RDONLY)
+        except OSError:
+            continue
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            continue  # being written right now
+        else:
+            path.unlink(missing_ok=True)
+            removed += 1
+        finally:
+            os.close(fd)
+    return removed
+
+
+def check_writable(folder: str | os.PathLike[str]) -> Path:
+    """Create ``folder`` if needed and prove a file can be written there, before any long work.
+
+    Raises :class:`InputError` naming the folder and the reason (permissions, read-only
+    file system, a file in the way).
+    """
+    folder = Path(folder)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        write_bytes_atomic(folder / ".sdgdepth-write-check", b"ok\n")
+        (folder / ".sdgdepth-write-check").unlink()
+    except OSError as exc:
+        raise InputError(folder, f"cannot write here ({exc.strerror or exc})") from None
+    return folder

@@ -1,22 +1,114 @@
-"""Colour images: decoding to RGB arrays and atomic writing, through OpenCV."""
+"""Image files through OpenCV, decoded from and encoded to bytes in memory.
+
+Reading goes through :func:`read_image`: only regular files are opened (a FIFO or a device
+would block), and PNG and JPEG data are checked to be complete before decoding, since libjpeg
+decodes a truncated JPEG with a grey lower half and only a warning on stderr. Writing encodes
+in memory with ``cv2.imencode`` and writes the bytes through :mod:`sdgdepth_cli.io.atomic`,
+because ``cv2.imwrite`` does not report every write error.
+"""
 
 from __future__ import annotations
 
+import stat
+import zlib
 from pathlib import Path
 
 import cv2
 import numpy as np
 
 from sdgdepth_cli.errors import InputError
-from sdgdepth_cli.io.atomic import atomic_path
+from sdgdepth_cli.io.atomic import write_bytes_atomic
+
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+JPEG_SOI, JPEG_SOS, JPEG_EOI = b"\xff\xd8", b"\xff\xda", b"\xff\xd9"
+
+
+def check_regular_file(path: str | Path, what: str = "file") -> Path:
+    """``path`` if it is a regular file; :class:`InputError` for a missing file, a folder, or a
+    FIFO or device (reading one would block or never end)."""
+    try:
+        mode = Path(path).stat().st_mode
+    except OSError:
+        raise InputError(path, "file not found") from None
+    if not stat.S_ISREG(mode):
+        raise InputError(path, f"not a regular file (a folder, FIFO or device); expected a {what}")
+    return Path(path)
+
+
+def read_bytes(path: str | Path, what: str = "file") -> bytes:
+    """The content of the regular file ``path`` (see :func:`check_regular_file`)."""
+    check_regular_file(path, what)
+    try:
+        return Path(path).read_bytes()
+    except OSError as exc:
+        raise InputError(path, f"cannot read this {what} ({exc.strerror or exc})") from None
+
+
+def png_problem(data: bytes) -> str | None:
+    """Why PNG ``data`` is incomplete or corrupt (chunk lengths and CRCs, ending IEND), or None."""
+    position = len(PNG_SIGNATURE)
+    while position + 12 <= len(data):
+        length = int.from_bytes(data[position:position + 4], "big")
+        kind = data[position + 4:position + 8]
+        end = position + 12 + length
+        if end > len(data):
+            break
+        crc = int.from_bytes(data[end - 4:end], "big")
+        if zlib.crc32(data[position + 4:end - 4]) != crc:
+            return f"corrupt PNG: {kind.decode('latin-1')} chunk at byte {position} fails its CRC"
+        if kind == b"IEND":
+            return None
+        position = end
+    return f"truncated PNG: the data end at byte {len(data)} before the IEND chunk"
+
+
+def jpeg_problem(data: bytes) -> str | None:
+    """Why JPEG ``data`` is incomplete (no end-of-image marker after the last scan), or None."""
+    last_scan = data.rfind(JPEG_SOS)
+    if last_scan < 0 or data.rfind(JPEG_EOI) < last_scan:
+        return f"truncated JPEG: no end-of-image marker after the image data ({len(data)} bytes)"
+    return None
+
+
+def container_problem(data: bytes) -> str | None:
+    """Why PNG or JPEG ``data`` cannot be a whole image, or None (other formats: not checked)."""
+    if data.startswith(PNG_SIGNATURE):
+        return png_problem(data)
+    if data.startswith(JPEG_SOI):
+        return jpeg_problem(data)
+    return None
+
+
+def read_image(path: str | Path, flags: int = cv2.IMREAD_UNCHANGED, what: str = "image") -> np.ndarray:
+    """Decode the image file ``path`` with OpenCV ``flags``; :class:`InputError` naming the file
+    for anything that is not a complete, decodable image."""
+    data = read_bytes(path, what)
+    problem = container_problem(data)
+    if problem is not None:
+        raise InputError(path, problem)
+    image = cv2.imdecode(np.frombuffer(data, np.uint8), flags) if data else None
+    if image is None:
+        raise InputError(path, f"cannot decode this {what}")
+    return image
+
+
+def encode_image(path: str | Path, image: np.ndarray) -> bytes:
+    """``image`` (OpenCV channel order) encoded in the format of ``path``'s suffix."""
+    suffix = Path(path).suffix.lower()
+    ok, encoded = cv2.imencode(suffix, image)
+    if not ok:
+        raise ValueError(f"{path}: OpenCV cannot encode a {image.dtype} {image.shape} image as {suffix}")
+    return encoded.tobytes()
+
+
+def write_image(path: str | Path, image: np.ndarray) -> None:
+    """Encode ``image`` (OpenCV channel order) by the suffix of ``path`` and write it atomically."""
+    write_bytes_atomic(path, encode_image(path, image))
 
 
 def read_rgb(path: str | Path) -> np.ndarray:
     """Read an image as uint8 RGB ``(H, W, 3)``; grey images are expanded, 16-bit ones scaled."""
-    image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if image is None:
-        problem = "file not found" if not Path(path).is_file() else "cannot decode this image"
-        raise InputError(path, problem)
+    image = read_image(path)
     if image.dtype == np.uint16:
         image = (image >> 8).astype(np.uint8)
     elif image.dtype != np.uint8:
@@ -30,6 +122,4 @@ def read_rgb(path: str | Path) -> np.ndarray:
 
 def write_rgb(path: str | Path, image: np.ndarray) -> None:
     """Write a uint8 RGB ``(H, W, 3)`` image atomically (format from the suffix)."""
-    with atomic_path(path) as tmp:
-        if not cv2.imwrite(str(tmp), cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_RGB2BGR)):
-            raise OSError(f"{path}: OpenCV could not write the image")
+    write_image(path, cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_RGB2BGR))

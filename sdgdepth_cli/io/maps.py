@@ -12,6 +12,8 @@ Conventions, everywhere in sdgdepth:
 
 from __future__ import annotations
 
+import errno
+import io
 from pathlib import Path
 from typing import Literal
 
@@ -20,7 +22,8 @@ import numpy as np
 import OpenEXR
 
 from sdgdepth_cli.errors import InputError
-from sdgdepth_cli.io.atomic import atomic_path
+from sdgdepth_cli.io.atomic import atomic_path, write_bytes_atomic
+from sdgdepth_cli.io.images import check_regular_file, read_image, write_image
 
 MapKind = Literal["depth", "disparity"]
 
@@ -49,9 +52,7 @@ def decode_png16(codes: np.ndarray) -> np.ndarray:
 
 def read_png16(path: str | Path) -> np.ndarray:
     """Read a KITTI-convention 16-bit PNG as float32 values; reject 8-bit or colour images."""
-    codes = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if codes is None:
-        raise InputError(path, "cannot read this PNG (missing, truncated or not an image)")
+    codes = read_image(path, cv2.IMREAD_UNCHANGED, "PNG")
     if codes.ndim != 2:
         raise InputError(path, f"expected a single-channel 16-bit PNG, got {codes.shape[2]} channels")
     if codes.dtype != np.uint16:
@@ -93,9 +94,7 @@ def read_npy(path: str | Path) -> np.ndarray:
 
 def read_pfm(path: str | Path) -> np.ndarray:
     """Read a single-channel PFM through OpenCV (which handles its bottom-up row order)."""
-    values = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if values is None:
-        raise InputError(path, "cannot read this PFM")
+    values = read_image(path, cv2.IMREAD_UNCHANGED, "PFM")
     if values.ndim != 2:
         raise InputError(path, f"expected a single-channel PFM, got shape {values.shape}")
     return _clean(values)
@@ -108,8 +107,7 @@ def read_map(path: str | Path, kind: MapKind = "depth") -> np.ndarray:
     """
     path = Path(path)
     suffix = path.suffix.lower()
-    if not path.is_file():
-        raise InputError(path, "file not found")
+    check_regular_file(path)
     if suffix == ".png":
         return read_png16(path)
     if suffix == ".exr":
@@ -128,16 +126,29 @@ def write_map(path: str | Path, values: np.ndarray, kind: MapKind = "depth") -> 
     if values.ndim != 2:
         raise ValueError(f"a map must be 2-D (H, W), got shape {values.shape}")
     suffix = path.suffix.lower()
+    if suffix == ".png":
+        write_image(path, encode_png16(values))
+    elif suffix == ".exr":
+        write_exr(path, EXR_CHANNEL[kind], _clean(values))
+    elif suffix == ".npy":
+        buffer = io.BytesIO()
+        np.save(buffer, _clean(values))
+        write_bytes_atomic(path, buffer.getvalue())
+    else:
+        raise ValueError(f"{path}: cannot write maps as '{suffix}' (use .png, .exr or .npy)")
+
+
+def write_exr(path: str | Path, channel: str, values: np.ndarray) -> None:
+    """Write float32 ``values`` ``(H, W)`` as the one ZIP-compressed channel ``channel``, atomically
+    (OpenEXR writes only to a named file: the temporary is flushed and checked before the rename)."""
+    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
     with atomic_path(path) as tmp:
-        if suffix == ".png":
-            if not cv2.imwrite(str(tmp), encode_png16(values)):
-                raise OSError(f"{path}: OpenCV could not write the PNG")
-        elif suffix == ".exr":
-            header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
-            with OpenEXR.File(header, {EXR_CHANNEL[kind]: _clean(values)}) as exr:
+        try:
+            with OpenEXR.File(header, {channel: np.asarray(values, np.float32)}) as exr:
                 exr.write(str(tmp))
-        elif suffix == ".npy":
-            with open(tmp, "wb") as handle:
-                np.save(handle, _clean(values))
-        else:
-            raise ValueError(f"{path}: cannot write maps as '{suffix}' (use .png, .exr or .npy)")
+            with OpenEXR.File(str(tmp)) as written:  # a short write would not read back
+                complete = channel in written.channels()
+        except RuntimeError as exc:  # OpenEXR reports write errors (a full disk) this way
+            raise OSError(errno.EIO, str(exc).replace(str(tmp), str(path)), str(path)) from None
+        if not complete:
+            raise OSError(errno.EIO, "the EXR did not read back", str(path))

@@ -57,4 +57,4 @@ def test_loader_reports_a_corrupt_frame_and_keeps_the_others(tmp_path):
     assert [[f.entry.id for f in b.frames] for b in loaded] == [["drive/0000"], ["drive/0002"]]
     failures = [f for b in loaded for f in b.failures]
     assert len(failures) == 1 and failures[0].id == "drive/0001"
-    assert "cannot decode" in failures[0].reason and str(entries[1].left) in failures[0].reason
+    assert "truncated PNG" in failures[0].reason and str(entries[1].left) in failures[0].reason
