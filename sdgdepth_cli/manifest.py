@@ -20,6 +20,8 @@ from pathlib import Path, PurePosixPath
 
 from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.io.atomic import write_text_atomic
+from sdgdepth_cli.io.files import read_text
+from sdgdepth_cli.io.plausibility import BASELINE_RANGE_M, FOCAL_RANGE_PX, plausible
 
 MANIFEST_NAME = "manifest.jsonl"
 _ID_PART = re.compile(r"^[A-Za-z0-9._+-]+$")
@@ -102,14 +104,54 @@ def write_manifest(path: str | os.PathLike[str], entries: list[ManifestEntry]) -
     write_text_atomic(path, "".join(line + "\n" for line in lines))
 
 
-def read_manifest(path: str | os.PathLike[str]) -> list[ManifestEntry]:
-    """Parse a manifest; a malformed line raises :class:`InputError` naming the file and line."""
+def _size(value: object, name: str, where: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise InputError(where, f"{name} must be a positive whole number of pixels, got {value!r}")
+    return value
+
+
+def _entry(record: object, root: Path, where: str) -> ManifestEntry:
+    """The entry of one parsed line; :class:`InputError` naming ``where`` for any bad field."""
+    if not isinstance(record, dict):
+        raise InputError(where, "expected a JSON object")
+    missing = [name for name in _REQUIRED if name not in record]
+    if missing:
+        raise InputError(where, f"missing field(s) {', '.join(missing)}")
+    if not isinstance(record["id"], str):
+        raise InputError(where, f"id must be a string, got {record['id']!r}")
+    try:
+        check_frame_id(record["id"])
+    except InputError as exc:
+        raise InputError(where, exc.problem) from None
+    values: dict[str, object] = {
+        "id": record["id"],
+        "focal_px": plausible(record["focal_px"], "focal_px", "px", FOCAL_RANGE_PX, where),
+        "baseline_m": plausible(record["baseline_m"], "baseline_m", "m", BASELINE_RANGE_M, where),
+        "height": _size(record["height"], "height", where),
+        "width": _size(record["width"], "width", where),
+    }
+    for name in _PATH_FIELDS:
+        value = record.get(name)
+        if value is None:
+            continue
+        if not isinstance(value, str) or not value:
+            raise InputError(where, f"{name} must be a file path, got {value!r}")
+        values[name] = root / value
+    return ManifestEntry(**values)
+
+
+def read_manifest(path: str | os.PathLike[str], allow_empty: bool = False) -> list[ManifestEntry]:
+    """Parse a manifest; :class:`InputError` naming the file (and line) for text that is not
+    UTF-8, a malformed line, an implausible value, an id that repeats an earlier line's, or, unless
+    ``allow_empty``, a manifest without frames."""
     path = Path(path)
     if not path.is_file():
         raise InputError(path, "manifest not found")
+    text = read_text(path, "manifest")
     root = path.parent
     entries: list[ManifestEntry] = []
-    for number, line in enumerate(path.read_text(encoding="utf-8").splitlines(), start=1):
+    lines: dict[str, int] = {}
+    for number, line in enumerate(text.splitlines(), start=1):
         if not line.strip():
             continue
         where = f"{path}:{number}"
@@ -117,26 +159,11 @@ def read_manifest(path: str | os.PathLike[str]) -> list[ManifestEntry]:
             record = json.loads(line)
         except json.JSONDecodeError as exc:
             raise InputError(where, f"not valid JSON ({exc.msg})") from None
-        if not isinstance(record, dict):
-            raise InputError(where, "expected a JSON object")
-        missing = [name for name in _REQUIRED if name not in record]
-        if missing:
-            raise InputError(where, f"missing field(s) {', '.join(missing)}")
-        try:
-            check_frame_id(str(record["id"]))
-            values = {
-                "id": str(record["id"]),
-                "focal_px": float(record["focal_px"]),
-                "baseline_m": float(record["baseline_m"]),
-                "height": int(record["height"]),
-                "width": int(record["width"]),
-            }
-        except InputError as exc:
-            raise InputError(where, exc.problem) from None
-        except (TypeError, ValueError) as exc:
-            raise InputError(where, f"bad value ({exc})") from None
-        for name in _PATH_FIELDS:
-            if record.get(name) is not None:
-                values[name] = root / str(record[name])
-        entries.append(ManifestEntry(**values))
+        entry = _entry(record, root, where)
+        if entry.id in lines:
+            raise InputError(where, f"frame id {entry.id!r} repeats line {lines[entry.id]}; ids must be unique")
+        lines[entry.id] = number
+        entries.append(entry)
+    if not entries and not allow_empty:
+        raise InputError(path, "manifest lists no frames")
     return entries

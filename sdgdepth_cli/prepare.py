@@ -182,7 +182,7 @@ def prepare_dataset(
     manifest_path = out_dir / MANIFEST_NAME
     opened = open_layout(source, layout, options)
     frames = opened.frames[:limit] if limit is not None else opened.frames
-    entries = {e.id: e for e in read_manifest(manifest_path)} if manifest_path.is_file() else {}
+    entries = {e.id: e for e in read_manifest(manifest_path, allow_empty=True)} if manifest_path.is_file() else {}
     summary = PrepareSummary(opened.name, opened.detected, manifest_path, frames=len(frames))
     dirty = False
     last_flush = time.monotonic()

@@ -65,3 +65,65 @@ def test_unsafe_ids_are_rejected(bad):
 def test_output_path_keeps_layout_folders(tmp_path):
     assert frame_output_path(tmp_path, "drive_1/0005", ".png") == tmp_path / "drive_1" / "0005.png"
     assert frame_output_path(tmp_path, "f.v2", ".exr") == tmp_path / "f.v2.exr"
+
+
+def _line(root: Path, **changes) -> str:
+    record = json.loads(json.dumps({**{k: str(v) if isinstance(v, Path) else v
+                                       for k, v in _entry(root).__dict__.items()}, **changes}))
+    return json.dumps(record)
+
+
+def test_a_repeated_id_names_both_lines(tmp_path):
+    path = tmp_path / "manifest.jsonl"
+    path.write_text(_line(tmp_path) + "\n" + _line(tmp_path, id="drive/0002") + "\n" + _line(tmp_path) + "\n")
+    with pytest.raises(InputError, match=r"manifest.jsonl:3: frame id 'drive/0001' repeats line 1"):
+        read_manifest(path)
+
+
+@pytest.mark.parametrize("content", [b"\xff\xfe{\"id\": 1}\n", bytes(range(256)) * 4])
+def test_non_utf8_and_random_bytes_are_one_line_errors(tmp_path, content):
+    path = tmp_path / "manifest.jsonl"
+    path.write_bytes(content)
+    with pytest.raises(InputError, match=r"manifest.jsonl: not a UTF-8 text manifest \(byte 0x"):
+        read_manifest(path)
+
+
+def test_random_ascii_is_not_json(tmp_path):
+    path = tmp_path / "manifest.jsonl"
+    path.write_bytes(bytes(range(32, 127)) * 3)
+    with pytest.raises(InputError, match=r"manifest.jsonl:1: not valid JSON"):
+        read_manifest(path)
+
+
+@pytest.mark.parametrize(
+    ("change", "problem"),
+    [
+        ({"focal_px": True}, "focal_px must be a finite number, got True"),
+        ({"focal_px": "721"}, "focal_px must be a finite number"),
+        ({"focal_px": 1e308}, "focal_px 1e+308 px is outside the plausible range 1 to 100000 px"),
+        ({"baseline_m": 1e-30}, "baseline_m 1e-30 m is outside the plausible range 0.001 to 10 m"),
+        ({"height": 0}, "height must be a positive whole number"),
+        ({"width": 12.5}, "width must be a positive whole number"),
+        ({"id": 7}, "id must be a string"),
+        ({"left": None}, "missing field(s) left"),
+        ({"right": ""}, "right must be a file path"),
+    ],
+)
+def test_implausible_values_name_line_and_range(tmp_path, change, problem):
+    path = tmp_path / "manifest.jsonl"
+    record = json.loads(_line(tmp_path))
+    record.update(change)
+    if change.get("left", "x") is None:
+        del record["left"]
+    path.write_text(json.dumps(record) + "\n")
+    with pytest.raises(InputError) as info:
+        read_manifest(path)
+    assert str(info.value).startswith(f"{path}:1: ") and problem in str(info.value)
+
+
+def test_an_empty_manifest_is_an_error_unless_allowed(tmp_path):
+    path = tmp_path / "manifest.jsonl"
+    path.write_text("\n  \n")
+    with pytest.raises(InputError, match="manifest lists no frames"):
+        read_manifest(path)
+    assert read_manifest(path, allow_empty=True) == []

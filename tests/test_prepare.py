@@ -275,7 +275,7 @@ def test_cropped_frames_without_right_view_are_listed(tmp_path):
     summary = prepare_dataset(tmp_path, tmp_path / "out")
     assert summary.written == [] and len(summary.skipped) == 2
     assert "no right image (KITTI's val_selection_cropped has none" in summary.skipped[0].reason
-    assert read_manifest(tmp_path / "out" / "manifest.jsonl") == []
+    assert read_manifest(tmp_path / "out" / "manifest.jsonl", allow_empty=True) == []
 
 
 def test_hints_beyond_png_range_are_dropped_in_both_maps():

@@ -117,17 +117,20 @@ def remove_stale_temporaries(folder: str | os.PathLike[str]) -> int:
     return removed
 
 
-def check_writable(folder: str | os.PathLike[str]) -> Path:
-    """Create ``folder`` if needed and prove a file can be written there, before any long work.
+def output_folder(folder: str | os.PathLike[str]) -> Path:
+    """Make ``folder`` ready before any long work: create it, prove a file can be written there,
+    and remove the temporaries killed runs left in it.
 
-    Raises :class:`InputError` naming the folder and the reason (permissions, read-only
-    file system, a file in the way).
+    Raises :class:`InputError` naming the folder and the reason (permissions, a read-only file
+    system, a file in the way).
     """
     folder = Path(folder)
+    probe = folder / f".sdgdepth-write-check-{uuid.uuid4().hex[:8]}"
     try:
         folder.mkdir(parents=True, exist_ok=True)
-        write_bytes_atomic(folder / ".sdgdepth-write-check", b"ok\n")
-        (folder / ".sdgdepth-write-check").unlink()
+        write_bytes_atomic(probe, b"ok\n")
+        probe.unlink()
     except OSError as exc:
         raise InputError(folder, f"cannot write here ({exc.strerror or exc})") from None
+    remove_stale_temporaries(folder)
     return folder

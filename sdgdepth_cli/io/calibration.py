@@ -23,6 +23,8 @@ from pathlib import Path
 import numpy as np
 
 from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.io.files import read_text
+from sdgdepth_cli.io.plausibility import BASELINE_RANGE_M, FOCAL_RANGE_PX, number, plausible
 from sdgdepth_cli.io.safe_pickle import load_npy_dict
 
 
@@ -52,6 +54,8 @@ class StereoCalibration:
             raise InputError(where, f"focal length must be positive, got {self.focal_px}")
         if not (np.isfinite(self.baseline_m) and self.baseline_m > 0):
             raise InputError(where, f"baseline must be positive (right camera to the right), got {self.baseline_m}")
+        plausible(self.focal_px, "focal length", "px", FOCAL_RANGE_PX, where)
+        plausible(self.baseline_m, "baseline", "m", BASELINE_RANGE_M, where)
         if self.K is not None:
             K = np.array(self.K, dtype=np.float64)
             if K.shape != (3, 3) or not np.all(np.isfinite(K)):
@@ -93,10 +97,7 @@ def read_kitti_calib_file(path: str | Path) -> dict[str, str]:
     path = Path(path)
     if not path.is_file():
         raise InputError(path, "calibration file not found")
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(path, f"cannot read calibration ({exc})") from None
+    text = read_text(path, "calibration file")
     entries: dict[str, str] = {}
     for line in text.splitlines():
         if ":" not in line:
@@ -161,9 +162,10 @@ def read_intrinsics_txt(path: str | Path) -> np.ndarray:
     path = Path(path)
     if not path.is_file():
         raise InputError(path, "intrinsics file not found")
+    text = read_text(path, "intrinsics file")
     try:
-        values = np.array([float(v) for v in path.read_text(encoding="utf-8").split()], dtype=np.float64)
-    except (ValueError, UnicodeDecodeError):
+        values = np.array([float(v) for v in text.split()], dtype=np.float64)
+    except ValueError:
         raise InputError(path, "intrinsics must be 9 numbers (K row-major)") from None
     if values.size != 9 or not np.all(np.isfinite(values)) or values[0] <= 0:
         raise InputError(path, f"intrinsics must be 9 finite numbers (K row-major, fx > 0), got {values.size}")
@@ -178,7 +180,7 @@ def _read_table(path: Path, columns: int) -> np.ndarray:
     if not path.is_file():
         raise InputError(path, "calibration file not found")
     rows = []
-    lines = path.read_text(encoding="utf-8").splitlines()
+    lines = read_text(path, "calibration file").splitlines()
     for number, line in enumerate(lines[1:], start=2):
         if not line.strip():
             continue
@@ -255,6 +257,19 @@ def read_ms2_calibration(path: str | Path) -> StereoCalibration:
 # --- generic calib.json ----------------------------------------------------------------------
 
 
+def _json_matrix(data: dict, key: str, path: Path) -> np.ndarray | None:
+    """``data[key]`` as a float64 array if present: nested lists of numbers (``true`` is not one)."""
+    if key not in data:
+        return None
+    rows = data[key]
+    if not isinstance(rows, list) or not all(isinstance(row, list) for row in rows):
+        raise InputError(path, f"'{key}' must be a list of rows of numbers")
+    values = [[number(v, f"'{key}' entries", path) for v in row] for row in rows]
+    if len({len(row) for row in values}) > 1:
+        raise InputError(path, f"'{key}' rows differ in length")
+    return np.array(values, dtype=np.float64)
+
+
 def read_calib_json(path: str | Path) -> StereoCalibration:
     """A custom rig's ``calib.json``.
 
@@ -265,29 +280,27 @@ def read_calib_json(path: str | Path) -> StereoCalibration:
     path = Path(path)
     if not path.is_file():
         raise InputError(path, "calibration file not found")
+    text = read_text(path, "calibration file")
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
         raise InputError(path, f"not valid JSON ({exc})") from None
     if not isinstance(data, dict):
         raise InputError(path, "expected a JSON object with 'fx' and 'baseline'")
     unknown = sorted(set(data) - {"fx", "baseline", "K", "T_cam_lidar"})
     if unknown:
         raise InputError(path, f"unknown key(s) {', '.join(unknown)} (known: fx, baseline, K, T_cam_lidar)")
-    try:
-        K = np.array(data["K"], dtype=np.float64) if "K" in data else None
-        T = np.array(data["T_cam_lidar"], dtype=np.float64) if "T_cam_lidar" in data else None
-        if "baseline" not in data:
-            raise InputError(path, "missing 'baseline' (metres)")
-        baseline = float(data["baseline"])
-        if "fx" in data:
-            fx = float(data["fx"])
-        elif K is not None and K.shape == (3, 3):
-            fx = float(K[0, 0])
-        else:
-            raise InputError(path, "missing 'fx' (pixels)")
-    except (TypeError, ValueError) as exc:
-        raise InputError(path, f"bad value ({exc})") from None
+    K = _json_matrix(data, "K", path)
+    T = _json_matrix(data, "T_cam_lidar", path)
+    if "baseline" not in data:
+        raise InputError(path, "missing 'baseline' (metres)")
+    baseline = number(data["baseline"], "'baseline'", path)
+    if "fx" in data:
+        fx = number(data["fx"], "'fx'", path)
+    elif K is not None and K.shape == (3, 3):
+        fx = float(K[0, 0])
+    else:
+        raise InputError(path, "missing 'fx' (pixels)")
     if K is not None and K.shape == (3, 3) and not np.isclose(K[0, 0], fx, rtol=1e-6):
         raise InputError(path, f"'fx' ({fx}) and K[0][0] ({K[0, 0]}) disagree")
     return StereoCalibration(fx, baseline, K, T, str(path))

@@ -9,7 +9,6 @@ because ``cv2.imwrite`` does not report every write error.
 
 from __future__ import annotations
 
-import stat
 import zlib
 from pathlib import Path
 
@@ -18,30 +17,10 @@ import numpy as np
 
 from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.io.atomic import write_bytes_atomic
+from sdgdepth_cli.io.files import read_bytes
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 JPEG_SOI, JPEG_SOS, JPEG_EOI = b"\xff\xd8", b"\xff\xda", b"\xff\xd9"
-
-
-def check_regular_file(path: str | Path, what: str = "file") -> Path:
-    """``path`` if it is a regular file; :class:`InputError` for a missing file, a folder, or a
-    FIFO or device (reading one would block or never end)."""
-    try:
-        mode = Path(path).stat().st_mode
-    except OSError:
-        raise InputError(path, "file not found") from None
-    if not stat.S_ISREG(mode):
-        raise InputError(path, f"not a regular file (a folder, FIFO or device); expected a {what}")
-    return Path(path)
-
-
-def read_bytes(path: str | Path, what: str = "file") -> bytes:
-    """The content of the regular file ``path`` (see :func:`check_regular_file`)."""
-    check_regular_file(path, what)
-    try:
-        return Path(path).read_bytes()
-    except OSError as exc:
-        raise InputError(path, f"cannot read this {what} ({exc.strerror or exc})") from None
 
 
 def png_problem(data: bytes) -> str | None:

@@ -49,7 +49,8 @@ def read_points(path: str | Path) -> np.ndarray:
     """Read a point cloud as float32 ``(N, 3)`` x, y, z in metres (LiDAR frame).
 
     ``.bin``: KITTI Velodyne, little-endian float32 x, y, z, reflectance (16 bytes a point).
-    ``.npy``: a numeric ``(N, 3)`` or ``(N, 4)`` array.
+    ``.npy``: a numeric ``(N, 3)`` or ``(N, 4)`` array. Non-finite points are dropped; a scan
+    without a finite point is an :class:`InputError` (it would give an empty hint).
     """
     path = Path(path)
     if not path.is_file():
@@ -72,7 +73,10 @@ def read_points(path: str | Path) -> np.ndarray:
     else:
         raise InputError(path, f"unsupported point file '{suffix}' (use .bin or .npy)")
     xyz = np.asarray(points[:, :3], dtype=np.float32)
-    return xyz[np.all(np.isfinite(xyz), axis=1)]
+    finite = xyz[np.all(np.isfinite(xyz), axis=1)]
+    if not len(finite):
+        raise InputError(path, "holds no points" if not len(xyz) else f"none of its {len(xyz)} points is finite")
+    return finite
 
 
 @dataclass(frozen=True)

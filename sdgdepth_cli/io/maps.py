@@ -23,7 +23,8 @@ import OpenEXR
 
 from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.io.atomic import atomic_path, write_bytes_atomic
-from sdgdepth_cli.io.images import check_regular_file, read_image, write_image
+from sdgdepth_cli.io.files import check_regular_file
+from sdgdepth_cli.io.images import read_image, write_image
 
 MapKind = Literal["depth", "disparity"]
 

@@ -175,7 +175,8 @@ def save_checkpoint(path: str | Path, state: Mapping[str, torch.Tensor], preset:
 
 
 def load_state(model: nn.Module, state: Mapping[str, torch.Tensor], source: str) -> None:
-    """Load ``state`` strictly; a mismatch is one :class:`InputError` line naming the first keys."""
+    """Load ``state`` strictly; a mismatch or a non-finite tensor is one :class:`InputError` line
+    naming the first keys."""
     expected = model.state_dict()
     missing = [k for k in expected if k not in state]
     unexpected = [k for k in state if k not in expected]
@@ -188,4 +189,15 @@ def load_state(model: nn.Module, state: Mapping[str, torch.Tensor], source: str)
             problems.append(f"{len(keys)} {label}: {', '.join(keys[:3])}{more}")
     if problems:
         raise InputError(source, "weights do not fit this network: " + "; ".join(problems))
+    check_finite(state, source)
     model.load_state_dict(state, strict=True)
+
+
+def check_finite(state: Mapping[str, torch.Tensor], source: str) -> None:
+    """:class:`InputError` naming the first tensor of ``state`` that holds NaN or infinity
+    (such weights give NaN depth everywhere, or a training run that fails after an epoch)."""
+    for key, value in state.items():
+        if value.is_floating_point() and not bool(torch.isfinite(value).all()):
+            bad = int((~torch.isfinite(value)).sum())
+            raise InputError(source, f"weights are not finite: tensor {key!r} holds {bad} NaN or infinite "
+                                     f"value(s) of {value.numel()}")

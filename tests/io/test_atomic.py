@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from sdgdepth_cli.errors import InputError
-from sdgdepth_cli.io.atomic import atomic_path, check_writable, remove_stale_temporaries, write_bytes_atomic
+from sdgdepth_cli.io.atomic import atomic_path, output_folder, remove_stale_temporaries, write_bytes_atomic
 from sdgdepth_cli.io.images import write_rgb
 from sdgdepth_cli.io.maps import read_map, write_map
 from tests.conftest import fill
@@ -79,7 +79,7 @@ def test_other_hidden_files_are_not_temporaries(tmp_path):
     assert remove_stale_temporaries(tmp_path) == 0
 
 
-def test_check_writable_names_the_folder(tmp_path):
+def test_output_folder_names_the_folder(tmp_path):
     locked = tmp_path / "ro"
     locked.mkdir()
     os.chmod(locked, 0o500)
@@ -88,7 +88,7 @@ def test_check_writable_names_the_folder(tmp_path):
             locked = tmp_path / "file"
             locked.write_text("x")
         with pytest.raises(InputError, match=str(locked)):
-            check_writable(locked / "out")
+            output_folder(locked / "out")
     finally:
         os.chmod(tmp_path / "ro", 0o700)
-    assert check_writable(tmp_path / "new" / "out").is_dir()
+    assert output_folder(tmp_path / "new" / "out").is_dir()

@@ -133,6 +133,15 @@ def test_calib_json_full_and_minimal(tmp_path):
         ({"fx": 500, "baseline": 0.1, "T_cam_lidar": [[1, 0, 0], [0, 1, 0]]}, "T_cam_lidar must be a finite 4x4"),
         ({"fx": 500, "baseline": 0.1, "focal": 3}, "unknown key(s) focal"),
         ({"fx": 500, "baseline": -0.1}, "baseline must be positive"),
+        ({"fx": True, "baseline": 0.3}, "'fx' must be a finite number, got True"),
+        ({"fx": 500, "baseline": False}, "'baseline' must be a finite number, got False"),
+        ({"fx": "500", "baseline": 0.3}, "'fx' must be a finite number, got '500'"),
+        ({"fx": 1e308, "baseline": 0.3}, "focal length 1e+308 px is outside the plausible range 1 to 100000 px"),
+        ({"fx": 0.5, "baseline": 0.3}, "focal length 0.5 px is outside the plausible range 1 to 100000 px"),
+        ({"fx": 500, "baseline": 1e-30}, "baseline 1e-30 m is outside the plausible range 0.001 to 10 m"),
+        ({"fx": 500, "baseline": 50}, "baseline 50 m is outside the plausible range 0.001 to 10 m"),
+        ({"baseline": 0.3, "K": [[True, 0, 1], [0, 1, 1], [0, 0, 1]]}, "'K' entries must be a finite number, got True"),
+        ({"fx": 500, "baseline": 0.3, "K": "eye"}, "'K' must be a list of rows of numbers"),
     ],
 )
 def test_calib_json_errors_name_the_file(tmp_path, data, problem):
@@ -175,3 +184,10 @@ def test_ms2_calibration_problems_name_the_file(tmp_path):
     np.save(path, {"K_rgbL": "intrinsics", "T_rgbR": np.zeros(3)})
     with pytest.raises(InputError, match="must be numeric arrays"):
         read_ms2_calibration(path)
+
+
+def test_a_calibration_file_that_is_not_utf8_names_the_file(tmp_path):
+    path = tmp_path / "calib_cam_to_cam.txt"
+    path.write_bytes(b"P_rect_02: \xff\xfe 1 2 3\n")
+    with pytest.raises(InputError, match=r"calib_cam_to_cam.txt: not a UTF-8 text calibration file \(byte 0xff"):
+        read_kitti_calibration(path)

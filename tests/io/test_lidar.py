@@ -43,6 +43,18 @@ def test_bin_size_not_multiple_of_16_is_rejected(tmp_path):
     )
 
 
+@pytest.mark.parametrize(("name", "points", "problem"), [
+    ("nan.bin", np.full((50, 4), np.nan, np.float32), "none of its 50 points is finite"),
+    ("nan.npy", np.full((7, 3), np.inf), "none of its 7 points is finite"),
+    ("empty.bin", np.zeros((0, 4), np.float32), "holds no points"),
+])
+def test_a_scan_without_a_finite_point_is_an_error(tmp_path, name, points, problem):
+    path = tmp_path / name
+    points.tofile(path) if name.endswith(".bin") else np.save(path, points)
+    with pytest.raises(InputError, match=f"{name}: {problem}"):
+        read_points(path)
+
+
 @pytest.mark.parametrize("columns", [3, 4])
 def test_npy_points(tmp_path, columns):
     points = np.arange(5 * columns, dtype=np.float64).reshape(5, columns)
