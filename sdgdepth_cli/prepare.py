@@ -13,9 +13,12 @@ Output (``out_dir``):
 A hint pixel is kept only where both PNGs can hold it: depth <= 65535/256 m and disparity
 <= 65535/256 px, so the depth and disparity hints always have the same valid pixels.
 
-One bad frame (unreadable file, missing calibration, size mismatch...) is skipped and reported
-with a one-line reason; the others are written. Frames already in the manifest with all their
-output files present are not redone unless ``overwrite``.
+One bad frame (unreadable file, missing calibration, size mismatch, a full disk...) is skipped
+and reported with a one-line reason (and dropped from the manifest if an earlier run had it);
+the others are written. A frame already in the manifest is reused, unless ``overwrite``, when
+its record (``.sdgdepth/prepare/<id>.json``, :mod:`sdgdepth_cli.io.provenance`) shows its files
+intact and made from the same input files, hint settings, calibration and crop; otherwise it is
+redone and listed in ``PrepareSummary.redone``.
 """
 
 from __future__ import annotations
@@ -32,8 +35,10 @@ from sdgdepth_cli.datasets.options import LayoutOptions
 from sdgdepth_cli.datasets.record import FrameRecord, check_shape
 from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.geometry import depth_to_disparity
+from sdgdepth_cli.io.atomic import output_folder
 from sdgdepth_cli.io.images import read_rgb, write_rgb
 from sdgdepth_cli.io.maps import PNG_SCALE, write_map
+from sdgdepth_cli.io.provenance import NOT_DONE, Records, describe
 from sdgdepth_cli.manifest import MANIFEST_NAME, ManifestEntry, check_frame_id, frame_output_path, read_manifest, write_manifest
 
 PNG_MAX_VALUE = 65535 / PNG_SCALE  # largest depth [m] / disparity [px] a KITTI PNG holds
@@ -60,6 +65,7 @@ class PrepareSummary:
     frames: int = 0
     written: list[str] = field(default_factory=list)
     reused: list[str] = field(default_factory=list)
+    redone: dict[str, str] = field(default_factory=dict)  # id -> why its earlier files were redone
     skipped: list[SkippedFrame] = field(default_factory=list)
     hint_fractions: list[float] = field(default_factory=list)
 
@@ -76,6 +82,7 @@ class PrepareSummary:
             "frames": self.frames,
             "written": len(self.written),
             "reused": len(self.reused),
+            "redone": [{"id": k, "reason": v} for k, v in self.redone.items()],
             "skipped": [{"id": s.id, "reason": s.reason} for s in self.skipped],
             "hint_density": self.hint_density,
         }
@@ -121,6 +128,11 @@ def prepare_frame(record: FrameRecord, out_dir: Path) -> tuple[ManifestEntry, fl
     except InputError as exc:
         raise InputError(record.left, exc.problem) from None
     paths = _outputs(out_dir, frame_id)
+    inputs = {Path(p).resolve() for p in (record.left, record.right, getattr(record.hint, "path", None),
+                                          record.gt.path if record.gt else None) if p is not None}
+    for path in paths.values():
+        if path.resolve() in inputs:
+            raise InputError(path, f"an output of frame {frame_id!r} would overwrite one of its inputs; choose another --out")
     left = read_rgb(record.left)
     shape = left.shape[:2]
     right = read_rgb(record.right)
@@ -156,11 +168,52 @@ def prepare_frame(record: FrameRecord, out_dir: Path) -> tuple[ManifestEntry, fl
     return entry, float(np.count_nonzero(hint)) / hint.size
 
 
-def _is_complete(entry: ManifestEntry, out_dir: Path) -> bool:
-    """Whether every file this run would have written for ``entry`` exists."""
-    written = [entry.hint_depth, entry.hint_disparity, entry.right, entry.gt_depth]
-    inside = [p for p in written if p is not None and Path(p).resolve().is_relative_to(out_dir.resolve())]
-    return all(Path(p).is_file() for p in inside)
+def frame_made_from(record: FrameRecord) -> dict[str, object]:
+    """What a frame's prepared files depend on: its input files (stamped), how its hint is
+    made (source, density, seed, sampler, see-through removal), its calibration and crop.
+    Raises :class:`InputError` when the calibration or crop cannot be read."""
+    calibration = record.calibration()
+    return {
+        "record": describe(record),
+        "calibration": describe({"focal_px": calibration.focal_px, "baseline_m": calibration.baseline_m,
+                                 "K": calibration.K, "T_cam_lidar": calibration.T_cam_lidar}),
+        "right_crop": None if record.right_crop is None else list(record.right_crop()),
+    }
+
+
+def _written(entry: ManifestEntry, out_dir: Path) -> list[Path]:
+    """The files of ``entry`` that prepare wrote itself (inside ``out_dir``)."""
+    files = [entry.hint_depth, entry.hint_disparity, entry.right, entry.gt_depth]
+    return [Path(p) for p in files if p is not None and Path(p).resolve().is_relative_to(out_dir.resolve())]
+
+
+def _reuse_verdict(records: Records, record: FrameRecord, previous: ManifestEntry | None) -> tuple[str | None, dict | None]:
+    """(why the frame must be prepared, or None to reuse it; what it is made from, if known)."""
+    if record.unavailable:
+        return NOT_DONE, None
+    try:
+        made_from = frame_made_from(record)
+    except InputError as exc:
+        return str(exc), None
+    if previous is None:
+        return NOT_DONE, made_from
+    return records.verdict(record.id, made_from), made_from
+
+
+def check_unique_ids(frames: list[FrameRecord]) -> None:
+    """Two frames of one dataset may not share an id (one's outputs would replace the other's)."""
+    seen: dict[str, FrameRecord] = {}
+    for record in frames:
+        if record.id in seen:
+            raise InputError(record.left, f"frame id {record.id!r} is also the id of {seen[record.id].left}; "
+                                          "ids must be unique")
+        seen[record.id] = record
+
+
+def _one_line(exc: Exception) -> str:
+    if isinstance(exc, OSError) and exc.strerror:
+        return f"{exc.filename}: {exc.strerror}" if exc.filename else exc.strerror
+    return str(exc)
 
 
 def prepare_dataset(
@@ -176,11 +229,13 @@ def prepare_dataset(
 
     ``limit`` takes the first N frames in id order (per layout). ``progress(done, total, id)``
     is called once before the first frame (``done = 0``) and after each frame.
-    Raises :class:`InputError` when the folder is not a dataset or the existing manifest is broken.
+    Raises :class:`InputError` when the folder is not a dataset, ``out_dir`` is not writable or
+    the existing manifest is broken; temporaries that killed runs left in ``out_dir`` are removed.
     """
     out_dir = Path(out_dir)
     manifest_path = out_dir / MANIFEST_NAME
     opened = open_layout(source, layout, options)
+    output_folder(out_dir)
     frames = opened.frames[:limit] if limit is not None else opened.frames
     entries = {e.id: e for e in read_manifest(manifest_path, allow_empty=True)} if manifest_path.is_file() else {}
     summary = PrepareSummary(opened.name, opened.detected, manifest_path, frames=len(frames))
@@ -190,18 +245,26 @@ def prepare_dataset(
     def flush() -> None:
         write_manifest(manifest_path, [entries[key] for key in sorted(entries)])
 
+    check_unique_ids(frames)
+    records = Records(out_dir, "prepare")
     if progress:
         progress(0, len(frames), "")
     try:
         for done, record in enumerate(frames, start=1):
             previous = entries.get(record.id)
-            if previous is not None and not overwrite and _is_complete(previous, out_dir):
+            reason, made_from = _reuse_verdict(records, record, previous)
+            if reason is None and not overwrite:
                 summary.reused.append(record.id)
             else:
+                if previous is not None and reason is not None and reason != NOT_DONE:
+                    summary.redone[record.id] = reason
+                records.forget(record.id)
                 try:
                     entry, fraction = prepare_frame(record, out_dir)
-                except InputError as exc:
-                    summary.skipped.append(SkippedFrame(record.id, str(exc)))
+                    records.record(entry.id, made_from, _written(entry, out_dir))
+                except (InputError, OSError) as exc:  # OSError: a full disk, permissions
+                    summary.skipped.append(SkippedFrame(record.id, _one_line(exc)))
+                    dirty |= entries.pop(record.id, None) is not None  # its old files are stale now
                 else:
                     entries[entry.id] = entry
                     summary.written.append(entry.id)

@@ -288,7 +288,7 @@ def test_summary_json_shape(tmp_path):
     write_kitti_raw_drive(tmp_path / "raw", 1, frames=1)
     summary = prepare_dataset(tmp_path / "raw", tmp_path / "out")
     record = json.loads(json.dumps(summary.to_json()))
-    assert set(record) == {"layout", "layout_detected", "manifest", "frames", "written", "reused", "skipped", "hint_density"}
+    assert set(record) == {"layout", "layout_detected", "manifest", "frames", "written", "reused", "redone", "skipped", "hint_density"}
 
 
 def test_ground_truth_of_other_size(tmp_path):

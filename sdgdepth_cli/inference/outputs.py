@@ -12,16 +12,19 @@ Layout under the output folder ``DIR`` (``<id>`` may contain ``/``, e.g. ``drive
 - ``DIR/preview/<id>.jpg``: the left image beside the colour-mapped depth, for people.
 
 Every file is written through :mod:`sdgdepth_cli.io.atomic`, so a file under its final name is
-complete; a frame counts as done when all its requested files exist.
+complete; a frame counts as done when all its requested files exist and its record
+(``DIR/.sdgdepth/infer/<id>.json``, :mod:`sdgdepth_cli.io.provenance`) says they were made from
+the same input files, calibration, weights, preset and precision.
 """
 
 from __future__ import annotations
 
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -30,7 +33,8 @@ from sdgdepth_cli.inference.frames import Frame, FrameFailure
 from sdgdepth_cli.inference.preview import depth_preview
 from sdgdepth_cli.io.images import write_image, write_rgb
 from sdgdepth_cli.io.maps import write_exr, write_map
-from sdgdepth_cli.manifest import frame_output_path
+from sdgdepth_cli.io.provenance import Records, stamp
+from sdgdepth_cli.manifest import ManifestEntry, frame_output_path
 
 FORMATS = ("png", "exr")
 EXTRAS = ("disparity", "confidence", "hint", "preview")
@@ -83,9 +87,39 @@ class OutputSpec:
                 paths[(extra, suffix)] = frame_output_path(self.out_dir / extra, frame_id, suffix)
         return paths
 
-    def done(self, frame_id: str) -> bool:
-        """True when every requested file of ``frame_id`` exists (written atomically, so complete)."""
-        return all(path.is_file() for path in self.paths(frame_id).values())
+    @property
+    def records(self) -> Records:
+        """What each frame's files were made from (see :mod:`sdgdepth_cli.io.provenance`)."""
+        return Records(self.out_dir, "infer")
+
+    def verdict(self, frame_id: str, made_from: Mapping[str, Any]) -> str | None:
+        """None when every requested file of ``frame_id`` exists and was made from ``made_from``;
+        else why the frame must be (re)done."""
+        return self.records.verdict(frame_id, made_from, self.paths(frame_id).values())
+
+
+def frame_made_from(entry: ManifestEntry, made_with: Mapping[str, Any]) -> dict[str, Any]:
+    """What one frame's outputs depend on: its input files and calibration, and ``made_with``
+    (the weights, preset and precision of the run)."""
+    return {**made_with, "left": stamp(entry.left), "right": stamp(entry.right),
+            "hint_disparity": stamp(entry.hint_disparity), "focal_px": entry.focal_px,
+            "baseline_m": entry.baseline_m}
+
+
+def check_outputs(spec: OutputSpec, entries: Sequence[ManifestEntry]) -> None:
+    """Before any work: every id must make safe output names, and no output may be one of the
+    run's own input files (an id ``hints/x_depth`` with ``--out`` the prepared folder would
+    overwrite a hint). Raises :class:`InputError` naming the frame and the file."""
+    inputs: dict[Path, str] = {}
+    for entry in entries:
+        for path in (entry.left, entry.right, entry.hint_depth, entry.hint_disparity, entry.gt_depth):
+            if path is not None:
+                inputs.setdefault(Path(path).resolve(), entry.id)
+    for entry in entries:
+        for path in spec.paths(entry.id).values():
+            if path.resolve() in inputs:
+                raise InputError(path, f"output of frame {entry.id!r} would overwrite an input of frame "
+                                       f"{inputs[path.resolve()]!r}; choose another --out")
 
 
 def write_confidence(path: Path, confidence: np.ndarray) -> None:
@@ -97,21 +131,26 @@ def write_confidence(path: Path, confidence: np.ndarray) -> None:
         write_exr(path, "Y", values)
 
 
-def write_frame_outputs(spec: OutputSpec, frame: Frame, maps: dict[str, np.ndarray]) -> None:
+def write_frame_outputs(spec: OutputSpec, frame: Frame, maps: dict[str, np.ndarray],
+                        made_from: Mapping[str, Any]) -> None:
     """Write the requested files of one frame; ``maps`` holds float32 ``(H, W)`` network outputs
     by name (``depth`` m, ``disparity`` and ``hint`` px, ``confidence`` 0..1). The depth files
-    are written last, so a frame whose depth exists has all its extras too."""
+    are written last, so a frame whose depth exists has all its extras too; then the frame's
+    record vouches for them as made from ``made_from``."""
     expected = (frame.entry.height, frame.entry.width)
     for name, values in maps.items():
         if values.shape != expected:
             raise RuntimeError(f"network output {name} has shape {values.shape}, expected {expected}")
-    for (name, suffix), path in sorted(spec.paths(frame.entry.id).items(), key=lambda kv: kv[0][0] == "depth"):
+    paths = spec.paths(frame.entry.id)
+    spec.records.forget(frame.entry.id)
+    for (name, suffix), path in sorted(paths.items(), key=lambda kv: kv[0][0] == "depth"):
         if name == "preview":
             write_rgb(path, depth_preview(frame.left, maps["depth"]))
         elif name == "confidence":
             write_confidence(path, maps["confidence"])
         else:
             write_map(path, maps[NETWORK_OUTPUT[name]], "depth" if name == "depth" else "disparity")
+    spec.records.record(frame.entry.id, made_from, paths.values())
 
 
 class OutputWriter:
@@ -128,10 +167,10 @@ class OutputWriter:
         self._pool = ThreadPoolExecutor(max_workers=max(1, workers),
                                         thread_name_prefix="sdgdepth-write")
 
-    def submit(self, frame: Frame, maps: dict[str, np.ndarray]) -> None:
+    def submit(self, frame: Frame, maps: dict[str, np.ndarray], made_from: Mapping[str, Any]) -> None:
         """Queue one frame's files; blocks while ``max_pending`` frames are still being written."""
         self._pending.append((frame.entry.id,
-                              self._pool.submit(write_frame_outputs, self._spec, frame, maps)))
+                              self._pool.submit(write_frame_outputs, self._spec, frame, maps, made_from)))
         while len(self._pending) > self._max_pending:
             self._finish_oldest()
         while self._pending and self._pending[0][1].done():

@@ -10,15 +10,16 @@ from __future__ import annotations
 import os
 import resource
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 import torch
 
 from sdgdepth_cli.inference.frames import BatchLoader, Frame, FrameFailure, plan_batches
-from sdgdepth_cli.inference.outputs import OutputSpec, OutputWriter
+from sdgdepth_cli.inference.outputs import OutputSpec, OutputWriter, frame_made_from
+from sdgdepth_cli.io.provenance import NOT_DONE
 from sdgdepth_cli.manifest import ManifestEntry
 
 PRECISIONS = ("fp32", "bf16", "fp16")
@@ -72,7 +73,8 @@ class RunSummary:
 
     frames: int = 0               # frames in this shard
     written: int = 0              # frames whose outputs were written in this run
-    skipped: int = 0              # frames whose outputs already existed
+    skipped: int = 0              # frames whose outputs already existed, made from the same inputs
+    redone: dict[str, str] = field(default_factory=dict)  # id -> why its existing outputs were redone
     failed: int = 0
     failures: list[FrameFailure] = field(default_factory=list)
     wall_s: float = 0.0           # from the first frame decoded to the last file written
@@ -125,6 +127,18 @@ def stack_frames(frames: Sequence[Frame], device: torch.device) -> tuple[torch.T
     return left, right, hint, focal_baseline
 
 
+def non_finite_output(maps: dict[str, np.ndarray], precision: str) -> str | None:
+    """Why a frame's network outputs cannot be written (a NaN or infinite value, which a map
+    file would store as "no value"), or None."""
+    for name, values in maps.items():
+        bad = int(np.count_nonzero(~np.isfinite(values)))
+        if bad:
+            hint = "; fp16 overflows easily, try --precision bf16 or fp32" if precision == "fp16" else ""
+            return (f"network output '{name}' has {bad} non-finite value(s) of {values.size} "
+                    f"(NaN or infinity: bad weights or an overflow{hint})")
+    return None
+
+
 def run_inference(
     model: Predictor,
     entries: Sequence[ManifestEntry],
@@ -134,14 +148,18 @@ def run_inference(
     precision: str = "fp32",
     shard: Shard = Shard(),
     overwrite: bool = False,
+    made_with: Mapping[str, Any] | None = None,
     workers: int = 2,
     on_start: Callable[[int], None] | None = None,
     on_frame: Callable[[str, FrameFailure | None], None] | None = None,
 ) -> RunSummary:
     """Run the network over ``shard`` of ``entries`` and write ``spec``'s files for each frame.
 
-    Frames whose files all exist are skipped unless ``overwrite``. A frame that fails to load,
-    predict or write is recorded in the summary and the run goes on. ``on_start`` receives the
+    Frames whose files all exist, made from the same inputs, ``made_with`` (what else the outputs
+    depend on, e.g. the weights' :func:`~sdgdepth_cli.io.provenance.stamp`), preset and precision,
+    are skipped unless ``overwrite``; frames whose outputs exist but were made otherwise are
+    redone and listed in ``summary.redone``. A frame that fails to load,
+    predict or write, or whose network output is not finite, is recorded in the summary and the run goes on. ``on_start`` receives the
     number of frames to process; ``on_frame`` is called once per processed frame (id, failure
     or None) for progress display. Raises ValueError for a bad ``batch_size`` or ``precision``.
     """
@@ -151,12 +169,18 @@ def run_inference(
     summary = RunSummary(frames=len(mine), device=str(model.device), preset=getattr(model, "preset", None),
                          precision=precision,
                          batch_size=batch_size, shard=str(shard), out_dir=str(spec.out_dir))
+    made_with = {**(made_with or {}), "preset": summary.preset, "precision": precision}
     todo = []
+    made_from: dict[str, dict[str, Any]] = {}
     for entry in mine:
-        if not overwrite and spec.done(entry.id):
+        made_from[entry.id] = frame_made_from(entry, made_with)
+        reason = None if overwrite else spec.verdict(entry.id, made_from[entry.id])
+        if not overwrite and reason is None:
             summary.skipped += 1
-        else:
-            todo.append(entry)
+            continue
+        if reason not in (None, NOT_DONE):
+            summary.redone[entry.id] = reason
+        todo.append(entry)
     batches = plan_batches(todo, batch_size)
     if on_start is not None:
         on_start(len(todo))
@@ -192,7 +216,12 @@ def run_inference(
                 finally:
                     summary.network_s += time.perf_counter() - tick
                 for i, frame in enumerate(loaded.frames):
-                    writer.submit(frame, {name: values[i] for name, values in maps.items()})
+                    frame_maps = {name: values[i] for name, values in maps.items()}
+                    problem = non_finite_output(frame_maps, precision)
+                    if problem is None:
+                        writer.submit(frame, frame_maps, made_from[frame.entry.id])
+                    else:
+                        frame_done(frame.entry.id, FrameFailure(frame.entry.id, problem))
         writer.finish()
     finally:
         writer.close()

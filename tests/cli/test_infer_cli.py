@@ -83,7 +83,7 @@ def test_formats_and_sizes_are_exact_and_png_matches_exr(manifest, full_run):
                 assert [c.pixels.shape for c in exr_file.channels().values()] == [png.shape]
         preview = cv2.imread(str(out / "preview" / f"{entry.id}.jpg"))
         assert preview.shape == (entry.height, 2 * entry.width, 3)
-    assert not list(out.rglob(".*"))
+    assert not list(out.rglob(".*.tmp*"))
 
 
 def test_depth_equals_predict_on_the_same_frame(manifest, authors_weights, full_run):
@@ -171,7 +171,7 @@ def test_an_interrupted_run_resumes(manifest, authors_weights, full_run, tmp_pat
     assert process.returncode == 130, stderr.decode()
     assert b"rerun the same command" in stderr
     finished = list(out.rglob("*.exr"))
-    assert 1 <= len(finished) < FRAMES and not list(out.rglob(".*"))
+    assert 1 <= len(finished) < FRAMES and not list(out.rglob(".*.tmp*"))
     for path in finished:
         assert read_map(path).shape in {size for size in SIZES}
     rerun = subprocess.run(command, capture_output=True, check=False, cwd=Path(__file__).parents[2],

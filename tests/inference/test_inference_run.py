@@ -39,7 +39,7 @@ def test_writes_exact_sizes_and_png_exr_agree(entries, tmp_path):
         exr = read_map(tmp_path / "out" / f"{entry.id}.exr", "depth")
         assert exr.dtype == np.float32 and exr.shape == png.shape
         assert np.abs(png / 256.0 - exr).max() <= 0.5 / 256 + 1e-6
-    assert not list((tmp_path / "out").rglob(".*"))  # no temporaries left behind
+    assert not list((tmp_path / "out").rglob(".*.tmp*"))  # no temporaries left behind
 
 
 def test_extras_and_their_encodings(entries, tmp_path):
