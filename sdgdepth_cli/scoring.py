@@ -59,23 +59,39 @@ class ScoreRun:
         return [p.id for p, f in zip(self.pairs, self.result.per_frame) if f.pixels[ALL_PIXELS] == 0]
 
 
+#: ``infer --format both`` writes each depth map twice, as ``<id>.png`` and ``<id>.exr``; the
+#: EXR (float32, not rounded to 1/256 m) is the one scored.
+BOTH_FORMATS = {".png": 0, ".exr": 1}
+
+
+def one_map_per_frame(paths: Sequence[Path]) -> Path:
+    """The file to score among the maps of one frame: the only one, or the EXR of the PNG + EXR
+    pair ``infer --format both`` writes; :class:`InputError` for any other combination."""
+    if len(paths) == 1:
+        return paths[0]
+    suffixes = sorted(p.suffix.lower() for p in paths)
+    if len(paths) == 2 and set(suffixes) == set(BOTH_FORMATS):
+        return max(paths, key=lambda p: BOTH_FORMATS[p.suffix.lower()])
+    first, second = sorted(paths)[:2]
+    raise InputError(second, f"ambiguous: {first.name} is a map of the same frame")
+
+
 def index_maps(folder: Path, suffixes: Sequence[str] = PRED_SUFFIXES) -> dict[str, Path]:
     """Map files under ``folder`` (recursively) by frame key: relative path without suffix.
 
-    In a flat folder the key is the file stem. Two files with the same key (``a.png``, ``a.npy``)
-    are ambiguous and raise :class:`InputError`.
+    In a flat folder the key is the file stem. Several files with one key are resolved by
+    :func:`one_map_per_frame` (PNG + EXR: the EXR; others, such as ``a.png`` + ``a.npy``,
+    raise :class:`InputError`).
     """
     if not folder.is_dir():
         raise InputError(folder, "not a folder")
-    found: dict[str, Path] = {}
+    found: dict[str, list[Path]] = {}
     for path in sorted(folder.rglob("*")):
         if path.suffix.lower() not in suffixes or not path.is_file() or path.name.startswith("."):
             continue
         key = PurePosixPath(path.relative_to(folder).as_posix()).with_suffix("").as_posix()
-        if key in found:
-            raise InputError(path, f"ambiguous: {found[key].name} has the same frame name")
-        found[key] = path
-    return found
+        found.setdefault(key, []).append(path)
+    return {key: one_map_per_frame(paths) for key, paths in found.items()}
 
 
 def pair_folders(pred_dir: Path, gt_dir: Path, focal_baseline: float | None = None) -> tuple[list[FramePair], int]:
@@ -89,6 +105,7 @@ def pair_folders(pred_dir: Path, gt_dir: Path, focal_baseline: float | None = No
         raise InputError(gt_dir, f"no ground-truth maps ({', '.join(PRED_SUFFIXES)}) in this folder")
     preds = index_maps(pred_dir)
     pairs = [FramePair(key, gt, preds.get(key), focal_baseline) for key, gt in sorted(gts.items())]
+    check_distinct(pairs)
     return pairs, len(set(preds) - set(gts))
 
 
@@ -109,12 +126,20 @@ def pair_manifest(pred_dir: Path, manifest: Path) -> tuple[list[FramePair], int]
             continue
         candidates = [frame_output_path(pred_dir, entry.id, s) for s in PRED_SUFFIXES]
         present = [c for c in candidates if c.is_file()]
-        if len(present) > 1:
-            raise InputError(present[1], f"ambiguous: {present[0].name} is a prediction for the same frame")
-        pairs.append(FramePair(entry.id, entry.gt_depth, present[0] if present else None, entry.focal_baseline))
+        pred = one_map_per_frame(present) if present else None
+        pairs.append(FramePair(entry.id, entry.gt_depth, pred, entry.focal_baseline))
     if not pairs:
         raise InputError(manifest, "no entry has gt_depth, nothing to score")
+    check_distinct(pairs)
     return pairs, without_gt
+
+
+def check_distinct(pairs: Sequence[FramePair]) -> None:
+    """A prediction must not be its own ground truth (PRED and GT the same folder), which would
+    score perfectly; :class:`InputError` naming the file."""
+    for pair in pairs:
+        if pair.pred is not None and pair.pred.resolve() == pair.gt.resolve():
+            raise InputError(pair.pred, f"is both the prediction and the ground truth of frame {pair.id!r}")
 
 
 def check_missing(pairs: list[FramePair], allow_missing: bool) -> tuple[list[FramePair], list[FramePair]]:

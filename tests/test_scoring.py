@@ -55,3 +55,22 @@ def test_a_bad_frame_in_a_worker_process_is_reported_with_its_file(tmp_path):
     good = [p for p in pairs if p.id != "0005"]
     frames = score_pairs(good, ScoreOptions(), jobs=2)
     assert len(frames) == 7 and all(f.metrics["all"]["rmse"] == 0 for f in frames)
+
+
+def test_the_png_and_exr_pair_infer_writes_is_scored_from_the_exr(tmp_path):
+    depth = np.full((4, 5), 7.3, np.float32)
+    for folder in ("pred", "pred/disparity"):
+        write_map(tmp_path / folder / "a.png", depth)
+        write_map(tmp_path / folder / "a.exr", depth)
+    write_map(tmp_path / "gt" / "a.png", depth)
+    pairs, _ = pair_folders(tmp_path / "pred", tmp_path / "gt")
+    assert [(p.id, p.pred.name) for p in pairs] == [("a", "a.exr")]
+    (tmp_path / "pred" / "a.npy").write_bytes(b"")
+    with pytest.raises(InputError, match="ambiguous"):
+        index_maps(tmp_path / "pred")
+
+
+def test_a_prediction_that_is_its_own_ground_truth_is_refused(tmp_path):
+    _maps(tmp_path, ["a.png"])
+    with pytest.raises(InputError, match="a.png: is both the prediction and the ground truth of frame 'a'"):
+        pair_folders(tmp_path, tmp_path)
