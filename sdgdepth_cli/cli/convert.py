@@ -3,33 +3,32 @@
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import click
 
-from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.cli.exit_codes import EXIT_STATUS_HELP, SomeFailed
+from sdgdepth_cli.cli.options import json_option, preset_option
+from sdgdepth_cli.io.plausibility import BASELINE_RANGE_M, FOCAL_RANGE_PX
 
 if TYPE_CHECKING:  # imported lazily at run time, so that `sdgdepth --help` stays fast
     from sdgdepth_cli.convert import ConvertResult
 
 MAP_FORMATS = ["png", "exr", "npy"]
-EXIT_SOME_FAILED = 3  # as `prepare` and `infer`: some files failed, the others were written
 
 
-@click.group()
+@click.group(epilog=EXIT_STATUS_HELP)
 def convert() -> None:
     """Convert maps between formats and units, and checkpoints between layouts.
 
     Map conversions take a file or a folder (converted recursively, layout mirrored); a bad
-    file is reported and the others are converted. Exit status: 0 all converted, 3 some files
-    failed, 1 nothing could be done, 2 bad command line.
+    file is reported and the others are converted (exit status 3 when some failed).
     """
 
 
 def _report(result: ConvertResult, as_json: bool) -> None:
-    """Failures on stderr, the count (or JSON) on stdout; exit 3 when some files failed."""
+    """Failures on stderr, the count (or JSON) on stdout; :class:`SomeFailed` when some files failed."""
     for path, reason in result.failures:
         click.echo(f"{path}: {reason}", err=True)
     if as_json:
@@ -38,21 +37,32 @@ def _report(result: ConvertResult, as_json: bool) -> None:
     else:
         click.echo(f"{len(result.written)} written, {len(result.failures)} failed")
     if result.failures:
-        sys.exit(EXIT_SOME_FAILED)
+        raise SomeFailed(len(result.failures))
+
+
+def _plan(source: Path, target: Path, to: str | None) -> list[tuple[Path, Path]]:
+    """The (input, output) pairs; a target folder is made ready first (writable, no stale temporaries)."""
+    from sdgdepth_cli.convert import plan_conversion
+    from sdgdepth_cli.io.atomic import output_folder
+
+    pairs = plan_conversion(source, target, to)
+    if source.is_dir():
+        output_folder(target)
+    return pairs
 
 
 _source = click.argument("source", type=click.Path(exists=True, path_type=Path))
 _target = click.argument("target", type=click.Path(path_type=Path))
 _to = click.option("--to", type=click.Choice(MAP_FORMATS), default=None,
                    help="Output format for folders (default: the input's); a file's output suffix decides.")
-_json = click.option("--json", "as_json", is_flag=True, help="Print a JSON summary on stdout.")
+_json = json_option("Print a JSON summary on stdout.")
 
 
 def _geometry_command(direction: str) -> click.Command:
     """The `disparity-to-depth` or `depth-to-disparity` subcommand (same options, opposite maps)."""
     kind_in, kind_out = direction.split("-to-")
 
-    @click.command(direction, help=f"Convert {kind_in} maps (file or folder) to {kind_out} maps: "
+    @click.command(direction, epilog=EXIT_STATUS_HELP, help=f"Convert {kind_in} maps (file or folder) to {kind_out} maps: "
                                    f"depth [m] = focal [px] x baseline [m] / disparity [px]. "
                                    f"Calibration from --manifest (per frame: a file's path below "
                                    f"SOURCE without suffix is its frame id) or --focal/--baseline.")
@@ -60,32 +70,27 @@ def _geometry_command(direction: str) -> click.Command:
     @_target
     @click.option("--manifest", type=click.Path(exists=True, dir_okay=False, path_type=Path),
                   help="manifest.jsonl of the frames (from sdgdepth prepare).")
-    @click.option("--focal", type=float, help="Focal length in pixels.")
-    @click.option("--baseline", type=float, help="Stereo baseline in metres.")
+    @click.option("--focal", type=click.FloatRange(*FOCAL_RANGE_PX), help="Focal length in pixels.")
+    @click.option("--baseline", type=click.FloatRange(*BASELINE_RANGE_M), help="Stereo baseline in metres.")
     @_to
     @_json
     def command(source: Path, target: Path, manifest: Path | None, focal: float | None,
                 baseline: float | None, to: str | None, as_json: bool) -> None:
-        from sdgdepth_cli.convert import Calibration, convert_geometry, plan_conversion
+        from sdgdepth_cli.convert import Calibration, convert_geometry
         from sdgdepth_cli.manifest import read_manifest
 
         if (manifest is None) == (focal is None or baseline is None):
             raise click.UsageError("give either --manifest or both --focal and --baseline")
-        try:
-            if manifest is not None:
-                calibration = Calibration(entries=read_manifest(manifest),
-                                          root=source if source.is_dir() else None)
-            else:
-                calibration = Calibration(focal_baseline=focal * baseline)
-            pairs = plan_conversion(source, target, to)
-        except InputError as exc:
-            raise click.ClickException(str(exc)) from None
-        _report(convert_geometry(pairs, direction, calibration), as_json)
+        if manifest is not None:
+            calibration = Calibration(entries=read_manifest(manifest), root=source if source.is_dir() else None)
+        else:
+            calibration = Calibration(focal_baseline=focal * baseline)
+        _report(convert_geometry(_plan(source, target, to), direction, calibration), as_json)
 
     return command
 
 
-@click.command("format")
+@click.command("format", epilog=EXIT_STATUS_HELP)
 @_source
 @_target
 @click.option("--kind", type=click.Choice(["depth", "disparity"]), default="depth", show_default=True,
@@ -98,22 +103,17 @@ def format_(source: Path, target: Path, kind: str, to: str | None, as_json: bool
     SOURCE is a map file (.png/.exr/.npy/.pfm) or a folder of them; TARGET is a file whose
     suffix picks the format, or a folder (then give --to).
     """
-    from sdgdepth_cli.convert import convert_format, plan_conversion
+    from sdgdepth_cli.convert import convert_format
 
     if source.is_dir() and to is None:
         raise click.UsageError("converting a folder needs --to png, exr or npy")
-    try:
-        pairs = plan_conversion(source, target, to)
-    except InputError as exc:
-        raise click.ClickException(str(exc)) from None
-    _report(convert_format(pairs, kind), as_json)
+    _report(convert_format(_plan(source, target, to), kind), as_json)
 
 
-@click.command("checkpoint")
+@click.command("checkpoint", epilog=EXIT_STATUS_HELP)
 @click.argument("source", type=click.Path(exists=True, dir_okay=False, path_type=Path))
 @_target
-@click.option("--preset", default=None,
-              help="Network configuration to record; default: the one in SOURCE, else 'official'.")
+@preset_option("Network configuration to record; default: the one in SOURCE, else 'official'.")
 @click.option("--to", "to", type=click.Choice(["sdgdepth", "authors"]), default="sdgdepth",
               show_default=True, help="sdgdepth: our format (preset recorded, infer needs no "
                                       "--preset); authors: {'model': state_dict} as the authors save.")
@@ -121,10 +121,7 @@ def checkpoint(source: Path, target: Path, preset: str | None, to: str) -> None:
     """Convert a checkpoint (the authors' .pth or ours) into our format, or back."""
     from sdgdepth_cli.convert import convert_checkpoint
 
-    try:
-        done = convert_checkpoint(source, target, preset, to)
-    except InputError as exc:
-        raise click.ClickException(str(exc)) from None
+    done = convert_checkpoint(source, target, preset, to)
     click.echo(f"{target}: {to} checkpoint, preset {done.preset}, {done.tensors} tensors")
     if done.note:
         click.echo(f"note: {done.note}", err=True)

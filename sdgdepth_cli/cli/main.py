@@ -1,36 +1,102 @@
-"""The ``sdgdepth`` command group; each subcommand lives in its own module."""
+"""The ``sdgdepth`` command group and its one error boundary; each subcommand lives in its own module.
+
+Every subcommand runs inside :meth:`Boundary.invoke`, which maps what the command raises to one
+line on stderr and one exit status of :class:`~sdgdepth_cli.cli.exit_codes.ExitCode`:
+
+===============================================  =========================================
+:class:`~sdgdepth_cli.errors.InputError`         1, ``Error: <file>: <problem>``
+``OSError`` (a full disk, permissions)           1, ``Error: <file>: <reason>``
+any other exception (a bug)                      1, one line; ``--debug`` shows the traceback
+click usage errors                               2 (click's own handling)
+:class:`~sdgdepth_cli.cli.exit_codes.SomeFailed`  3 (the command listed the failures)
+:class:`~sdgdepth_cli.cli.exit_codes.GateFailed`  4 (``score --fail-if``)
+Ctrl-C, SIGTERM                                  130
+===============================================  =========================================
+"""
 
 from __future__ import annotations
+
+import os
+import signal
+import sys
+import threading
+from typing import Any, NoReturn
 
 import click
 
 from sdgdepth_cli import __version__
+from sdgdepth_cli.cli.exit_codes import EXIT_STATUS_HELP, ExitCode, GateFailed, SomeFailed
+from sdgdepth_cli.errors import InputError
+
+INTERRUPTED_MESSAGE = "interrupted: finished files are kept; rerun the same command to resume (train: with --resume)"
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+def _interrupt(signum: int, frame: object) -> NoReturn:
+    """SIGTERM (``kill``, schedulers' time limits) stops a command as Ctrl-C does."""
+    raise KeyboardInterrupt
+
+
+def _quiet_opencv() -> None:
+    """Keep OpenCV's own ``[ WARN ]`` log lines from the user: every problem is reported by us."""
+    os.environ.setdefault("OPENCV_LOG_LEVEL", "ERROR")  # read when cv2 is first imported
+    if "cv2" in sys.modules:
+        cv2 = sys.modules["cv2"]
+        cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)
+
+
+def describe(exc: BaseException) -> tuple[ExitCode, str | None]:
+    """The exit status and the one line to print (None: the command reported it) for ``exc``."""
+    if isinstance(exc, SomeFailed):
+        return ExitCode.SOME_FAILED, None
+    if isinstance(exc, GateFailed):
+        return ExitCode.GATE, None
+    if isinstance(exc, KeyboardInterrupt):
+        return ExitCode.INTERRUPTED, INTERRUPTED_MESSAGE
+    if isinstance(exc, InputError):
+        return ExitCode.FATAL, f"Error: {exc}"
+    if isinstance(exc, OSError) and exc.strerror:
+        where = exc.filename if exc.filename is not None else "output"
+        return ExitCode.FATAL, f"Error: {where}: {exc.strerror}"
+    reason = " ".join(str(exc).split())[:300] or "no message"
+    return ExitCode.FATAL, f"Error: internal error ({type(exc).__name__}: {reason}); rerun with --debug for the traceback"
+
+
+class Boundary(click.Group):
+    """The command group whose ``invoke`` is the single place errors become exit statuses."""
+
+    def invoke(self, ctx: click.Context) -> Any:
+        _quiet_opencv()
+        in_main_thread = threading.current_thread() is threading.main_thread()  # where signals are handled
+        previous = signal.signal(signal.SIGTERM, _interrupt) if in_main_thread else None
+        try:
+            return super().invoke(ctx)
+        except (click.exceptions.Exit, click.ClickException, click.Abort):
+            raise
+        except (Exception, KeyboardInterrupt) as exc:
+            if ctx.params.get("debug"):
+                raise
+            code, message = describe(exc)
+            if message is not None:
+                click.echo(message, err=True)
+            ctx.exit(int(code))
+        finally:
+            if in_main_thread:
+                signal.signal(signal.SIGTERM, previous)
+
+
+@click.group(cls=Boundary, context_settings={"help_option_names": ["-h", "--help"]}, epilog=EXIT_STATUS_HELP)
 @click.version_option(__version__, prog_name="sdgdepth")
-def main() -> None:
+@click.option("--debug", is_flag=True, help="Show the full traceback of an error instead of one line.")
+def main(debug: bool) -> None:
     """Dense metric depth from rectified stereo and sparse LiDAR (SDG-Depth)."""
 
 
-from sdgdepth_cli.cli.prepare import prepare  # noqa: E402
-
-main.add_command(prepare)
-
-from sdgdepth_cli.cli.score import score  # noqa: E402  (subcommand modules import their work lazily)
-
-main.add_command(score)
-
+from sdgdepth_cli.cli.prepare import prepare  # noqa: E402  (subcommand modules import their work lazily)
+from sdgdepth_cli.cli.score import score  # noqa: E402
 from sdgdepth_cli.cli.synth import synth  # noqa: E402
-
-main.add_command(synth)
-
 from sdgdepth_cli.cli.infer import infer  # noqa: E402
 from sdgdepth_cli.cli.convert import convert  # noqa: E402
-
-main.add_command(infer)
-main.add_command(convert)
-
 from sdgdepth_cli.cli.train import train  # noqa: E402
 
-main.add_command(train)
+for _command in (prepare, score, synth, infer, convert, train):
+    main.add_command(_command)

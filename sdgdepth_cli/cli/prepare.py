@@ -3,31 +3,27 @@
 from __future__ import annotations
 
 import json
-import sys
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
 from pathlib import Path
 
 import click
 
+from sdgdepth_cli.cli.exit_codes import EXIT_STATUS_HELP, SomeFailed
+from sdgdepth_cli.cli.options import json_option, layout_option, split_option
+
 # Kept literal so that ``sdgdepth --help`` does not import the dataset code (checked by a test).
-LAYOUT_CHOICES = ("auto", "kitti-completion", "ms2", "kitti-raw", "vkitti2", "generic")
 HINT_SAMPLING_CHOICES = ("per-frame", "authors")  # datasets.record.HINT_SAMPLERS, literal for the same reason
-EXIT_SOME_SKIPPED = 3
 MAX_LISTED_SKIPS = 20
 
 
-@click.command("prepare")
+@click.command("prepare", epilog=EXIT_STATUS_HELP)
 @click.argument("source", type=click.Path(exists=True, file_okay=False, path_type=Path))
 @click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False, path_type=Path),
               help="Output folder: hints/, manifest.jsonl (created; a rerun resumes here).")
-@click.option("--layout", type=click.Choice(LAYOUT_CHOICES), default="auto", show_default=True,
-              help="Dataset layout; 'auto' detects it from the folder structure and says which.")
-@click.option("--split", "splits", multiple=True, metavar="NAME",
-              help="Part(s) to take; repeat or comma-separate. kitti-completion: train, val, "
-                   "val_selection_cropped. ms2: train, test, val (300 of the test frames) or a "
-                   "sequence. kitti-raw: a date or drive name. vkitti2: train, test, SceneNN, a "
-                   "variation or SceneNN/variation. Default: all.")
+@layout_option("Dataset layout; 'auto' detects it from the folder structure and says which.")
+@split_option("Part(s) to take; repeat or comma-separate. kitti-completion: train, val, "
+              "val_selection_cropped. ms2: train, test, val (300 of the test frames) or a "
+              "sequence. kitti-raw: a date or drive name. vkitti2: train, test, SceneNN, a "
+              "variation or SceneNN/variation. Default: all.")
 @click.option("--raw-root", type=click.Path(exists=True, file_okay=False, path_type=Path),
               help="kitti-completion: folder of the KITTI raw date folders (images, calibration) "
                    "when they are not under SOURCE.")
@@ -42,7 +38,7 @@ MAX_LISTED_SKIPS = 20
 @click.option("--remove-see-through/--keep-see-through", default=True, show_default=True,
               help="Raw LiDAR scans: drop points hidden from the camera by nearer objects "
                    "(the LiDAR-camera offset lets the LiDAR see behind them).")
-@click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON on stdout; no progress bar.")
+@json_option("Print the summary as JSON on stdout; no progress bar.")
 def prepare(
     source: Path,
     out_dir: Path,
@@ -74,44 +70,21 @@ def prepare(
     """
     from rich.console import Console
 
+    from sdgdepth_cli.cli.progress import progress_bar
     from sdgdepth_cli.datasets.options import LayoutOptions
-    from sdgdepth_cli.errors import InputError
     from sdgdepth_cli.prepare import prepare_dataset
 
-    split_names = tuple(part.strip() for value in splits for part in value.split(",") if part.strip())
-    options = LayoutOptions(split_names, raw_root, hint_density, seed, remove_see_through, hint_sampling)
-    err = Console(stderr=True)
-    show_progress = not as_json and err.is_terminal
-    try:
-        with _progress_bar(err, show_progress) as on_progress:
-            summary = prepare_dataset(source, out_dir, layout, options, limit, overwrite, on_progress)
-    except InputError as exc:
-        raise click.ClickException(str(exc)) from None
+    options = LayoutOptions(splits, raw_root, hint_density, seed, remove_see_through, hint_sampling)
+    with progress_bar("frames", enabled=not as_json) as bar:
+        task = bar.add_task("prepare", total=None)
+        summary = prepare_dataset(source, out_dir, layout, options, limit, overwrite,
+                                  lambda done, total, _: bar.update(task, completed=done, total=total))
     if as_json:
         click.echo(json.dumps(summary.to_json()))
     else:
         _print_summary(Console(), summary)
     if summary.skipped:
-        sys.exit(EXIT_SOME_SKIPPED)
-
-
-@contextmanager
-def _progress_bar(console, enabled: bool) -> Iterator[Callable[[int, int, str], None] | None]:
-    """A rich progress bar on stderr, fed by ``prepare_dataset``'s callback; None when hidden."""
-    if not enabled:
-        yield None
-        return
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
-
-    columns = (TextColumn("preparing"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
-               TextColumn("{task.description}"))
-    with Progress(*columns, console=console, transient=True) as bar:
-        task = bar.add_task("", total=None)
-
-        def update(done: int, total: int, frame_id: str) -> None:
-            bar.update(task, completed=done, total=total, description=frame_id)
-
-        yield update
+        raise SomeFailed(len(summary.skipped))
 
 
 def _print_summary(console, summary) -> None:
@@ -125,12 +98,15 @@ def _print_summary(console, summary) -> None:
         ("frames", str(summary.frames)),
         ("written", str(len(summary.written))),
         ("already prepared", str(len(summary.reused))),
+        ("redone (made from other inputs)", str(len(summary.redone))),
         ("skipped", str(len(summary.skipped))),
         ("hint density (written)", density),
         ("manifest", str(summary.manifest)),
     ):
         table.add_row(name, value)
     console.print(table)
+    for frame_id, reason in list(summary.redone.items())[:MAX_LISTED_SKIPS]:
+        console.print(f"  redone {frame_id}: {reason}", soft_wrap=True, markup=False, highlight=False)
     if summary.skipped:
         console.print("skipped frames (one line each: file: why):")
         for frame in summary.skipped[:MAX_LISTED_SKIPS]:

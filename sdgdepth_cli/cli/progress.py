@@ -1,9 +1,13 @@
-"""A rich progress bar on stderr for long commands, shown only on a terminal."""
+"""The one progress display of every long command: a rich bar on stderr, shown only on a terminal.
+
+In a pipe, a CI log or with ``--json`` the commands get :class:`NullProgress` instead, which
+accepts the same calls and still prints status lines (``print``) on stderr.
+"""
 
 from __future__ import annotations
 
 import sys
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 
 from rich.console import Console
@@ -49,13 +53,15 @@ class NullProgress:
 
 
 @contextmanager
-def progress_bar(unit: str, enabled: bool = True) -> Iterator[Progress | NullProgress]:
+def progress_bar(unit: str, enabled: bool = True, columns: Sequence[str] = ()) -> Iterator[Progress | NullProgress]:
     """A progress display on stderr with count, rate, elapsed time and ETA, or a silent stand-in
-    when stderr is not a terminal or ``enabled`` is False."""
+    when stderr is not a terminal or ``enabled`` is False. ``columns`` are extra text templates
+    shown after the count (e.g. ``"loss {task.fields[loss]}"``)."""
     if not (enabled and sys.stderr.isatty()):
         yield NullProgress()
         return
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+               *(TextColumn(text) for text in columns),
                RateColumn(unit), TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn())
     # Frames can take seconds each: estimate the rate over a long window so it stays steady.
     with Progress(*columns, console=Console(stderr=True), speed_estimate_period=300) as progress:

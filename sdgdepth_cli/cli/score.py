@@ -3,23 +3,17 @@
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import click
 
-from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.cli.exit_codes import EXIT_STATUS_HELP, GateFailed
+from sdgdepth_cli.cli.options import json_option
+from sdgdepth_cli.io.plausibility import FOCAL_BASELINE_RANGE
 
 if TYPE_CHECKING:
     from sdgdepth_cli.metrics import DepthRange
-    from sdgdepth_cli.scoring import FramePair, ScoreOptions, ScoreRun
-
-
-class InputProblem(click.ClickException):
-    """Bad input files: exit code 2, one line naming the file."""
-
-    exit_code = 2
 
 
 def _parse_ranges(_ctx: click.Context, _param: click.Parameter, text: str) -> tuple[DepthRange, ...]:
@@ -54,7 +48,7 @@ def _print_table(summary: dict) -> None:
     Console().print(table)
 
 
-@click.command("score")
+@click.command("score", epilog=EXIT_STATUS_HELP)
 @click.argument("pred", type=click.Path(path_type=Path))
 @click.argument("gt", required=False, type=click.Path(path_type=Path))
 @click.option("--manifest", "manifest", type=click.Path(path_type=Path),
@@ -66,7 +60,7 @@ def _print_table(summary: dict) -> None:
               help="Ignore ground-truth pixels farther than M metres (default: none, as the devkit).")
 @click.option("--ranges", "ranges", default="0-20,20-100", show_default=True, callback=_parse_ranges,
               help="Ground-truth depth ranges [lo, hi) in metres to score separately; 'none' for none.")
-@click.option("--focal-baseline", type=click.FloatRange(min=0, min_open=True), default=None, metavar="PX_M",
+@click.option("--focal-baseline", type=click.FloatRange(*FOCAL_BASELINE_RANGE), default=None, metavar="PX_M",
               help="focal [px] x baseline [m] for all frames of folder input, enabling EPE and D1 "
                    "(a manifest gives it per frame).")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path), default=None,
@@ -75,7 +69,7 @@ def _print_table(summary: dict) -> None:
 @click.option("--worst", type=click.IntRange(min=0), default=10, show_default=True,
               help="Number of worst frames (by RMSE) listed and given error images.")
 @click.option("--fail-if", "fail_if", multiple=True, metavar="COND",
-              help="Exit 1 if the condition holds, e.g. 'rmse>700' (mm) or 'irmse@20-100>3' (1/km). Repeatable.")
+              help="Exit 4 if the condition holds, e.g. 'rmse>700' (mm) or 'irmse@20-100>3' (1/km). Repeatable.")
 @click.option("--protocol", type=click.Choice(["devkit", "paper"]), default="devkit", show_default=True,
               help="devkit: fill prediction holes and score every GT pixel (the KITTI benchmark). "
                    "paper: the SDG-Depth authors' evaluation: no filling; only GT in the depth limits "
@@ -84,7 +78,7 @@ def _print_table(summary: dict) -> None:
 @click.option("--allow-missing", is_flag=True,
               help="Score the frames that have a prediction instead of failing on missing ones.")
 @click.option("--jobs", type=click.IntRange(min=1), default=None, help="Worker processes (default: all cores).")
-@click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON on stdout (no table, no progress).")
+@json_option("Print the summary as JSON on stdout (no table, no progress).")
 def score(
     pred: Path,
     gt: Path | None,
@@ -105,7 +99,8 @@ def score(
 
     PRED and GT are folders of depth maps (16-bit PNG as KITTI, EXR or NPY, in metres) matched
     by file name without suffix (relative path in nested folders). Holes (0) in predictions are
-    filled as the devkit does. Exit codes: 0 ok, 1 a --fail-if condition holds, 2 bad input.
+    filled as the devkit does. A folder `sdgdepth infer --format both` wrote (<id>.png and
+    <id>.exr) is scored from its EXR maps.
 
     \b
     Examples:
@@ -115,6 +110,7 @@ def score(
     from sdgdepth_cli.gates import parse_gate
     from sdgdepth_cli.metrics import ALL_PIXELS
     from sdgdepth_cli.reports import summary_dict, write_reports
+    from sdgdepth_cli.io.atomic import output_folder
     from sdgdepth_cli.scoring import ScoreOptions, pair_folders, pair_manifest
 
     if gt is not None and gt.suffix == ".jsonl" and gt.is_file():
@@ -136,21 +132,24 @@ def score(
         raise click.BadParameter(str(exc), param_hint="--fail-if") from None
     options = ScoreOptions(ranges=ranges, min_depth=min_depth, max_depth=max_depth, protocol=protocol)
 
-    try:
-        if manifest is not None:
-            pairs, skipped = pair_manifest(pred, manifest)
-        else:
-            pairs, skipped = pair_folders(pred, gt, focal_baseline)
-        if protocol == "paper" and any(p.focal_baseline is None for p in pairs):
-            raise click.UsageError("--protocol paper needs calibration: give --manifest or --focal-baseline")
-        run = _run_with_progress(pairs, options, allow_missing, skipped, jobs, show=not as_json)
-        summary = summary_dict(run, options, gates, worst)
-        if out_dir is not None:
-            write_reports(run, options, summary, out_dir, worst)
-    except InputError as exc:
-        raise InputProblem(str(exc)) from None
-    except OSError as exc:  # e.g. --out not writable
-        raise InputProblem(f"{exc.filename or out_dir}: {exc.strerror or exc}") from None
+    from sdgdepth_cli.cli.progress import progress_bar
+    from sdgdepth_cli.scoring import run_scoring
+
+    if manifest is not None:
+        pairs, skipped = pair_manifest(pred, manifest)
+    else:
+        pairs, skipped = pair_folders(pred, gt, focal_baseline)
+    if protocol == "paper" and any(p.focal_baseline is None for p in pairs):
+        raise click.UsageError("--protocol paper needs calibration: give --manifest or --focal-baseline")
+    if out_dir is not None:
+        output_folder(out_dir)
+    with progress_bar("frames", enabled=not as_json) as bar:
+        task = bar.add_task("score", total=sum(p.pred is not None for p in pairs))
+        run = run_scoring(pairs, options, allow_missing=allow_missing, without_gt=skipped, jobs=jobs,
+                          progress=lambda n: bar.advance(task, n))
+    summary = summary_dict(run, options, gates, worst)
+    if out_dir is not None:
+        write_reports(run, options, summary, out_dir, worst)
 
     if as_json:
         click.echo(json.dumps(summary, indent=2))
@@ -168,23 +167,5 @@ def score(
     for gate in failed:
         click.echo(f"FAILED {gate.explain(means)}", err=True)
     if failed:
-        sys.exit(1)
+        raise GateFailed()
 
-
-def _run_with_progress(
-    pairs: list[FramePair], options: ScoreOptions, allow_missing: bool, skipped: int, jobs: int | None, show: bool
-) -> ScoreRun:
-    """Score with a rich progress bar on stderr when it is a terminal."""
-    from sdgdepth_cli.scoring import run_scoring
-
-    if not (show and sys.stderr.isatty()):
-        return run_scoring(pairs, options, allow_missing=allow_missing, without_gt=skipped, jobs=jobs)
-    from rich.console import Console
-    from rich.progress import Progress
-
-    with Progress(console=Console(stderr=True), transient=True) as progress:
-        task = progress.add_task("scoring", total=sum(p.pred is not None for p in pairs))
-        return run_scoring(
-            pairs, options, allow_missing=allow_missing, without_gt=skipped, jobs=jobs,
-            progress=lambda n: progress.advance(task, n),
-        )

@@ -9,7 +9,8 @@ from pathlib import Path
 
 import click
 
-from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.cli.exit_codes import EXIT_STATUS_HELP
+from sdgdepth_cli.cli.options import json_option
 
 _LAYOUTS = ("kitti-raw", "kitti-completion", "generic")
 
@@ -24,7 +25,7 @@ def _parse_size(ctx: click.Context, param: click.Parameter, value: str) -> tuple
     return height, width
 
 
-@click.command()
+@click.command(epilog=EXIT_STATUS_HELP)
 @click.argument("out", type=click.Path(file_okay=False, path_type=Path))
 @click.option("--frames", "-n", type=click.IntRange(min=1), required=True,
               help="Number of frames to write (frames 0..N-1 of the seed).")
@@ -40,15 +41,14 @@ def _parse_size(ctx: click.Context, param: click.Parameter, value: str) -> tuple
               help="LiDAR range noise, metres (1 sigma); 0 = exact ranges.")
 @click.option("--jobs", type=click.IntRange(min=1), default=None,
               help="Worker processes rendering frames in parallel (default: all cores).")
-@click.option("--json", "as_json", is_flag=True, help="Print a JSON summary on stdout, no progress bar.")
+@json_option("Print a JSON summary on stdout, no progress bar.")
 def synth(out: Path, frames: int, size: tuple[int, int], seed: int, layout: str, split: str,
           lidar_noise: float, jobs: int | None, as_json: bool) -> None:
     """Render FRAMES synthetic driving scenes into OUT: left/right images ray-cast from their
     own camera centres, a 64-beam LiDAR scan (Velodyne .bin) with KITTI calibration, and exact
     ground-truth depth. Frames already complete in OUT are skipped, so a rerun resumes."""
-    from rich.console import Console
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
-
+    from sdgdepth_cli.cli.progress import progress_bar
+    from sdgdepth_cli.io.atomic import output_folder
     from sdgdepth_cli.synth.generate import generate
     from sdgdepth_cli.synth.lidar import LidarSpec
     from sdgdepth_cli.synth.rig import Rig
@@ -57,20 +57,13 @@ def synth(out: Path, frames: int, size: tuple[int, int], seed: int, layout: str,
         raise click.BadParameter(f"only the kitti-completion layout has splits, not {layout}",
                                  param_hint="'--split'")
     split = split or "train"
-    console = Console(stderr=True)
     rig = Rig(width=size[1], height=size[0])
     spec = LidarSpec(range_noise_m=lidar_noise)
-    progress = Progress(TextColumn("synth"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
-                        console=console, disable=as_json or not console.is_terminal)
-    try:
-        with progress:
-            task = progress.add_task("synth", total=frames)
-            summary = generate(out, frames, seed, rig, layout, split, spec, jobs=jobs or os.cpu_count() or 1,
-                               on_frame=lambda index, rendered: progress.advance(task))
-    except InputError as exc:
-        raise click.ClickException(str(exc)) from None
-    except OSError as exc:
-        raise click.ClickException(f"{out}: cannot write ({exc.strerror or exc})") from None
+    output_folder(out)
+    with progress_bar("frames", enabled=not as_json) as progress:
+        task = progress.add_task("synth", total=frames)
+        summary = generate(out, frames, seed, rig, layout, split, spec, jobs=jobs or os.cpu_count() or 1,
+                           on_frame=lambda index, rendered: progress.advance(task))
     if as_json:
         click.echo(json.dumps(summary.to_json()))
         return

@@ -9,7 +9,8 @@ from typing import Any
 
 import click
 
-from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.cli.exit_codes import EXIT_STATUS_HELP
+from sdgdepth_cli.cli.options import device_option, json_option, precision_option, preset_option
 
 
 def _parse_ints(_ctx: click.Context, _param: click.Parameter, text: str) -> tuple[int, ...]:
@@ -33,27 +34,16 @@ def _parse_crop(_ctx: click.Context, _param: click.Parameter, text: str) -> tupl
     return crop
 
 
-class _ProgressBar:
-    """A rich progress bar on stderr with the running loss and the ETA."""
+class _ProgressObserver:
+    """Training progress on the shared progress bar: the running loss and learning rate, and a
+    line per epoch with its validation scores."""
 
-    def __init__(self) -> None:
-        from rich.console import Console
-        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+    COLUMNS = ("loss {task.fields[loss]}  lr {task.fields[lr]}  skipped {task.fields[skipped]}",)
 
-        self.console = Console(stderr=True)
-        self.progress = Progress(TextColumn("train"), BarColumn(), MofNCompleteColumn(),
-                                 TextColumn("loss {task.fields[loss]}  lr {task.fields[lr]}  skipped {task.fields[skipped]}"),
-                                 TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(),
-                                 console=self.console, disable=not self.console.is_terminal)
+    def __init__(self, progress: Any) -> None:
+        self.progress = progress
         self.task = None
         self.skipped = 0
-
-    def __enter__(self) -> _ProgressBar:
-        self.progress.__enter__()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.progress.__exit__(*exc)
 
     def on_start(self, total_steps: int, done_steps: int) -> None:
         self.task = self.progress.add_task("train", total=total_steps, completed=done_steps, loss="-", lr="-", skipped=0)
@@ -68,10 +58,10 @@ class _ProgressBar:
         text = f"epoch {record['epoch']}: loss {record['loss']}, skipped {record['skipped']}"
         if val:
             text += f", val RMSE {val['rmse']:.0f} mm, MAE {val['mae']:.0f} mm"
-        self.progress.console.print(text)
+        self.progress.print(text)
 
 
-@click.command("train")
+@click.command("train", epilog=EXIT_STATUS_HELP)
 @click.option("--data", "data", required=True, multiple=True, type=click.Path(path_type=Path),
               help="Training manifest (manifest.jsonl from prepare or synth); every frame needs gt_depth. "
                    "Repeat to train on the frames of several manifests together.")
@@ -79,8 +69,7 @@ class _ProgressBar:
               help="Validation manifest, scored (MAE, RMSE, iMAE, iRMSE) after every epoch.")
 @click.option("--out", "out", required=True, type=click.Path(file_okay=False, path_type=Path),
               help="Folder for last.pt, epoch_NNN.pt, model.pt and history.jsonl.")
-@click.option("--preset", type=click.Choice(["official", "lite"]), default="official", show_default=True,
-              help="Network size: the paper's, or the CPU-sized one.")
+@preset_option("Network size: the paper's, or the CPU-sized one.", default="official")
 @click.option("--init", "init", type=click.Path(path_type=Path), default=None,
               help="Start from these weights (any checkpoint load_model reads) instead of random ones.")
 @click.option("--epochs", type=click.IntRange(min=1), default=25, show_default=True)
@@ -93,9 +82,8 @@ class _ProgressBar:
 @click.option("--crop", default="256x512", show_default=True, callback=_parse_crop,
               help="Random training crop HEIGHTxWIDTH; multiples of 128.")
 @click.option("--resume", is_flag=True, help="Continue the run in --out from its last.pt, exactly.")
-@click.option("--device", default="auto", show_default=True, help="auto, cpu, cuda or cuda:N.")
-@click.option("--precision", type=click.Choice(["fp32", "bf16", "fp16"]), default="fp32", show_default=True,
-              help="Autocast precision of the forward pass (fp16 needs CUDA).")
+@device_option()
+@precision_option("Autocast precision of the forward pass (fp16 needs CUDA).")
 @click.option("--seed", type=int, default=0, show_default=True,
               help="Seeds the initial weights, the frame order and the augmentation.")
 @click.option("--workers", type=click.IntRange(min=0), default=0, show_default=True,
@@ -106,7 +94,7 @@ class _ProgressBar:
 @click.option("--no-confidence-modulation", is_flag=True, help="Ablation: without confidence-based guidance (CG).")
 @click.option("--no-conversion", is_flag=True, help="Ablation: without disparity-depth conversion (DDC).")
 @click.option("--fixed-window", is_flag=True, help="Ablation: DP with a fixed window instead of learned offsets.")
-@click.option("--json", "as_json", is_flag=True, help="No progress bar; print a JSON summary on stdout.")
+@json_option("No progress bar; print a JSON summary on stdout.")
 def train(data: tuple[Path, ...], val: Path | None, out: Path, preset: str, init: Path | None, epochs: int, batch_size: int,
           lr: float, milestones: tuple[int, ...], crop: tuple[int, int], resume: bool, device: str, precision: str,
           seed: int, workers: int, save_every: int, no_propagation: bool, no_confidence_modulation: bool,
@@ -115,6 +103,8 @@ def train(data: tuple[Path, ...], val: Path | None, out: Path, preset: str, init
 
     Run data-parallel with e.g. `torchrun --nproc-per-node 2 -m sdgdepth_cli train ...`.
     """
+    from sdgdepth_cli.cli.progress import progress_bar
+    from sdgdepth_cli.io.atomic import output_folder
     from sdgdepth_cli.training.loop import SilentObserver, TrainOptions, train as run_training
 
     switches = {"use_propagation": not no_propagation, "use_confidence_modulation": not no_confidence_modulation,
@@ -123,14 +113,18 @@ def train(data: tuple[Path, ...], val: Path | None, out: Path, preset: str, init
                            lr=lr, milestones=milestones, crop=crop, resume=resume, device=device, precision=precision,
                            seed=seed, workers=workers, save_every=save_every,
                            ablation={k: v for k, v in switches.items() if not v})
+    created = not out.exists()
+    output_folder(out)  # an unwritable --out fails now, not after the first epoch
     try:
         if as_json:
             summary = run_training(options, SilentObserver())
         else:
-            with _ProgressBar() as bar:
-                summary = run_training(options, bar)
-    except InputError as exc:
-        raise click.ClickException(str(exc)) from None
+            with progress_bar("steps", columns=_ProgressObserver.COLUMNS) as bar:
+                summary = run_training(options, _ProgressObserver(bar))
+    except BaseException:
+        if created and out.is_dir() and not any(out.iterdir()):
+            out.rmdir()  # bad input leaves no trace
+        raise
     if as_json:
         click.echo(json.dumps(summary))
     else:

@@ -84,8 +84,11 @@ def test_calibration_must_be_given(tmp_path):
     write_map(tmp_path / "d.png", np.ones((2, 2), np.float32), "disparity")
     result = _invoke("disparity-to-depth", tmp_path / "d.png", tmp_path / "z.png", "--focal", 700)
     assert result.exit_code == 2 and "--manifest or both --focal and --baseline" in result.output
-    result = _invoke("disparity-to-depth", tmp_path / "d.png", tmp_path / "z.png", "--focal", 700, "--baseline", 0)
-    assert result.exit_code == 1 and "must be positive" in result.output
+    for focal, baseline in ((700, 0), ("inf", 0.5), (1e-30, 1e-30)):
+        result = _invoke("disparity-to-depth", tmp_path / "d.png", tmp_path / "z.png", "--focal", focal,
+                         "--baseline", baseline)
+        assert result.exit_code == 2 and "range" in result.output and "Traceback" not in result.output
+    assert not (tmp_path / "z.png").exists()
 
 
 def test_checkpoint_to_ours_records_the_preset_and_converts_back(tmp_path, authors_weights):
@@ -115,7 +118,7 @@ def test_checkpoint_bad_file_and_bad_preset(tmp_path, authors_weights):
     result = _invoke("checkpoint", tmp_path / "junk.pth", tmp_path / "out.pt")
     assert result.exit_code == 1 and "junk.pth" in result.output and len(result.output.strip().splitlines()) == 1
     result = _invoke("checkpoint", authors_weights, tmp_path / "out.pt", "--preset", "nonexistent")
-    assert result.exit_code == 1 and "unknown preset" in result.output
+    assert result.exit_code == 2 and "'nonexistent' is not one of 'official', 'lite'" in result.output
     assert not (tmp_path / "out.pt").exists()
 
 

@@ -86,6 +86,17 @@ def test_formats_and_sizes_are_exact_and_png_matches_exr(manifest, full_run):
     assert not list(out.rglob(".*.tmp*"))
 
 
+def test_score_reads_the_folder_infer_format_both_writes(manifest, full_run, tmp_path):
+    out, _ = full_run
+    for entry in read_manifest(manifest):  # its own depth as ground truth: a perfect score
+        (tmp_path / "gt" / entry.id).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(out / f"{entry.id}.png", tmp_path / "gt" / f"{entry.id}.png")
+    result = CliRunner().invoke(main, ["score", str(out), str(tmp_path / "gt"), "--json"])
+    assert result.exit_code == 0, result.output
+    summary = json.loads(result.stdout)
+    assert summary["frames"] == FRAMES and summary["metrics"]["all"]["rmse"] < 2.0  # mm: EXR vs its PNG rounding
+
+
 def test_depth_equals_predict_on_the_same_frame(manifest, authors_weights, full_run):
     """The pipeline feeds the network what predict expects (RGB order, units, calibration)."""
     from sdgdepth_cli.model import load_model
@@ -232,5 +243,5 @@ def test_under_torchrun_each_process_takes_its_shard(manifest, authors_weights, 
 def test_an_unknown_device_is_a_usage_error_before_any_output(tmp_path):
     result = CliRunner().invoke(main, ["infer", str(tmp_path), "--out", str(tmp_path / "out"), "--device", "tpu"])
     assert result.exit_code == 2
-    assert "unknown device 'tpu'" in result.output
+    assert "'tpu' is not a device" in result.output
     assert not (tmp_path / "out").exists()

@@ -10,7 +10,9 @@ import numpy as np
 from click.testing import CliRunner
 
 from sdgdepth_cli.cli.main import main
-from sdgdepth_cli.cli.prepare import EXIT_SOME_SKIPPED, HINT_SAMPLING_CHOICES, LAYOUT_CHOICES
+from sdgdepth_cli.cli.exit_codes import ExitCode
+from sdgdepth_cli.cli.options import LAYOUT_CHOICES
+from sdgdepth_cli.cli.prepare import HINT_SAMPLING_CHOICES
 from sdgdepth_cli.datasets import LAYOUTS
 from sdgdepth_cli.datasets.record import HINT_SAMPLERS
 from sdgdepth_cli.io.maps import read_map
@@ -51,7 +53,7 @@ def test_skipped_frames_give_exit_status_3_and_are_listed(tmp_path):
     drive = write_kitti_raw_drive(tmp_path / "raw", 1, frames=2)
     (drive / "velodyne_points" / "data" / "0000000001.bin").write_bytes(b"\0" * 20)
     result = _run(tmp_path / "raw", "--out", tmp_path / "out")
-    assert result.exit_code == EXIT_SOME_SKIPPED == 3
+    assert result.exit_code == ExitCode.SOME_FAILED == 3
     assert "skipped frames" in result.stdout and "not a multiple of 16" in result.stdout
     as_json = _run(tmp_path / "raw", "--out", tmp_path / "out", "--json")
     summary = json.loads(as_json.stdout)

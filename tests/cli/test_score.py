@@ -98,16 +98,16 @@ def test_json_output_and_fail_if_gates(folders):
     assert [g["failed"] for g in summary["fail_if"]] == [False, False]
 
     bad = _invoke(pred_dir, gt_dir, "--json", "--fail-if", "rmse>1", "--fail-if", "mae<0")
-    assert bad.exit_code == 1
+    assert bad.exit_code == 4  # a gate, never confused with bad input (1)
     assert json.loads(bad.stdout)["fail_if"][0]["failed"] is True
     assert "FAILED --fail-if rmse>1: rmse is" in bad.stderr and "mae<0" not in bad.stderr
 
 
-def test_missing_prediction_exits_2_naming_the_file_unless_allowed(folders):
+def test_missing_prediction_exits_1_naming_the_file_unless_allowed(folders):
     pred_dir, gt_dir = folders
     (pred_dir / f"{NAMES[2]}.png").unlink()
     result = _invoke(pred_dir, gt_dir)
-    assert result.exit_code == 2
+    assert result.exit_code == 1
     assert f"{NAMES[2]}.png" in result.stderr and "--allow-missing" in result.stderr
 
     allowed = _invoke(pred_dir, gt_dir, "--allow-missing", "--json")
@@ -117,23 +117,23 @@ def test_missing_prediction_exits_2_naming_the_file_unless_allowed(folders):
     assert "1 frame(s) without prediction" in allowed.stderr
 
 
-def test_size_mismatch_and_wrong_png_type_exit_2_naming_the_file(folders):
+def test_size_mismatch_and_wrong_png_type_exit_1_naming_the_file(folders):
     pred_dir, gt_dir = folders
     write_map(pred_dir / f"{NAMES[1]}.png", np.ones((H, W - 1), np.float32))
     result = _invoke(pred_dir, gt_dir)
-    assert result.exit_code == 2 and f"{NAMES[1]}.png" in result.stderr and "differs from ground truth" in result.stderr
+    assert result.exit_code == 1 and f"{NAMES[1]}.png" in result.stderr and "differs from ground truth" in result.stderr
 
     write_map(pred_dir / f"{NAMES[1]}.png", np.ones((H, W), np.float32))
     cv2.imwrite(str(pred_dir / f"{NAMES[3]}.png"), np.full((H, W), 7, np.uint8))
     result = _invoke(pred_dir, gt_dir)
-    assert result.exit_code == 2 and f"{NAMES[3]}.png" in result.stderr and "16-bit" in result.stderr
+    assert result.exit_code == 1 and f"{NAMES[3]}.png" in result.stderr and "16-bit" in result.stderr
 
 
-def test_all_empty_prediction_exits_2(folders):
+def test_all_empty_prediction_exits_1(folders):
     pred_dir, gt_dir = folders
     write_map(pred_dir / f"{NAMES[0]}.png", np.zeros((H, W), np.float32))
     result = _invoke(pred_dir, gt_dir)
-    assert result.exit_code == 2 and "no valid pixel" in result.stderr
+    assert result.exit_code == 1 and "no valid pixel" in result.stderr
 
 
 def test_manifest_with_calibration_gives_epe_and_d1_and_mixed_formats(tmp_path):
@@ -190,7 +190,7 @@ def test_bad_options_are_usage_errors(folders):
 def test_real_process_exit_code_and_one_line_error(tmp_path):
     run = subprocess.run([sys.executable, "-m", "sdgdepth_cli", "score", str(tmp_path), str(tmp_path / "nope")],
                          capture_output=True, text=True)
-    assert run.returncode == 2
+    assert run.returncode == 1
     assert run.stderr.strip().splitlines()[-1] == f"Error: {tmp_path / 'nope'}: not a folder"
 
 
@@ -207,8 +207,8 @@ def test_paper_protocol_needs_calibration_and_reports_its_limits(folders):
     assert p["metrics"]["all"]["rmse"] != pytest.approx(d["metrics"]["all"]["rmse"])
 
 
-def test_unwritable_out_is_exit_2_not_a_gate_failure(folders, tmp_path):
+def test_unwritable_out_is_exit_1_not_a_gate_failure(folders, tmp_path):
     pred_dir, gt_dir = folders
     (tmp_path / "a_file").write_text("")
     result = _invoke(pred_dir, gt_dir, "--out", tmp_path / "a_file" / "report")
-    assert result.exit_code == 2 and "a_file" in result.stderr
+    assert result.exit_code == 1 and "a_file" in result.stderr

@@ -1,0 +1,58 @@
+"""Option definitions that several commands share, so they read, check and document alike.
+
+Choices are literal here so that ``sdgdepth --help`` imports neither torch nor the dataset code;
+tests check them against :data:`sdgdepth_cli.model.config.PRESETS` and the layouts.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Callable
+from typing import Any, TypeVar
+
+import click
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+PRESET_CHOICES = ("official", "lite")
+PRECISION_CHOICES = ("fp32", "bf16", "fp16")
+LAYOUT_CHOICES = ("auto", "kitti-completion", "ms2", "kitti-raw", "vkitti2", "generic")
+_DEVICE = re.compile(r"^(auto|cpu|cuda|cuda:\d+)$")
+
+
+def json_option(help: str = "Print a JSON summary on stdout; no progress bar.") -> Callable[[F], F]:
+    return click.option("--json", "as_json", is_flag=True, help=help)
+
+
+def _split_names(_ctx: click.Context, _param: click.Parameter, values: tuple[str, ...]) -> tuple[str, ...]:
+    return tuple(part.strip() for value in values for part in value.split(",") if part.strip())
+
+
+def split_option(help: str) -> Callable[[F], F]:
+    """``--split NAME``, repeatable and comma-separated; the command receives a tuple of names."""
+    return click.option("--split", "splits", multiple=True, metavar="NAME", callback=_split_names, help=help)
+
+
+def layout_option(help: str) -> Callable[[F], F]:
+    return click.option("--layout", type=click.Choice(LAYOUT_CHOICES), default="auto", show_default=True, help=help)
+
+
+def _check_device(_ctx: click.Context, _param: click.Parameter, value: str) -> str:
+    if not _DEVICE.match(value):
+        raise click.BadParameter(f"{value!r} is not a device; use auto, cpu, cuda or cuda:N")
+    return value
+
+
+def device_option(help: str = "auto, cpu, cuda or cuda:N; auto picks this process's GPU if there is one."
+                  ) -> Callable[[F], F]:
+    return click.option("--device", default="auto", show_default=True, callback=_check_device, help=help)
+
+
+def precision_option(help: str) -> Callable[[F], F]:
+    return click.option("--precision", type=click.Choice(PRECISION_CHOICES), default="fp32", show_default=True,
+                        help=help)
+
+
+def preset_option(help: str, default: str | None = None) -> Callable[[F], F]:
+    return click.option("--preset", type=click.Choice(PRESET_CHOICES), default=default,
+                        show_default=default is not None, help=help)
