@@ -134,3 +134,19 @@ def test_a_single_file_takes_its_calibration_from_the_matching_frame(tmp_path):
     assert calibration(tmp_path / "0002.png") == 100.0
     with pytest.raises(InputError, match="no frame of the manifest matches"):
         calibration(tmp_path / "other.png")
+
+
+def test_a_full_disk_is_a_failed_file_and_a_rerun_converts_it(tmp_path, tiny_disk):
+    from tests.conftest import fill
+
+    values = np.random.default_rng(1).uniform(1.0, 80.0, (200, 300)).astype(np.float32)
+    write_map(tmp_path / "a.exr", values)
+    write_map(tmp_path / "size.png", values)
+    fill(tiny_disk, leave=(tmp_path / "size.png").stat().st_size - 2000)  # all but the last 2 KB fit
+    result = _invoke("format", tmp_path / "a.exr", tiny_disk / "a.png", "--json")
+    assert result.exit_code == 3, result.output
+    assert json.loads(result.stdout.strip().splitlines()[-1])["written"] == 0
+    assert "No space left on device" in result.output and not (tiny_disk / "a.png").exists()
+    (tiny_disk / "filler").unlink()
+    assert _invoke("format", tmp_path / "a.exr", tiny_disk / "a.png").exit_code == 0
+    assert np.abs(read_map(tiny_disk / "a.png") - values).max() <= 0.5 / 256 + 1e-6
