@@ -3,6 +3,11 @@
 - :func:`lidar_nearest`: every pixel takes the depth of the nearest LiDAR hint (LiDAR only).
 - :func:`lidar_linear`: linear interpolation over a Delaunay triangulation of the hints
   (LiDAR only); pixels outside the hints' convex hull take the nearest hint.
+- :func:`lidar_morphological`: Ku et al.'s classical completion, "In Defense of Classical Image
+  Processing: Fast Depth Completion on the CPU" (CRV 2018): dilations and closings of the
+  inverted depth with OpenCV (LiDAR only).
+- :func:`image_guided`: joint bilateral interpolation of the hints guided by the left image
+  (:mod:`sdgdepth_cli.model.prior`, the same prior the ``guided`` preset starts from).
 - :func:`sgbm_depth`: OpenCV's semi-global block matching on the stereo pair (no LiDAR).
 
 All take and return depth maps in metres, float32 ``(H, W)``, 0 = no value. OpenCV provides
@@ -14,6 +19,9 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
+import torch
+
+from sdgdepth_cli.model.prior import PriorConfig, joint_bilateral_prior
 
 _CHUNK_PIXELS = 1 << 20  # bounding-box pixels tested at once by lidar_linear
 SGBM_MAX_DISPARITY = 192  # px; KITTI's usual search range (depth >= 2 m at 1242 px width)
@@ -98,6 +106,54 @@ def _barycentric(corners: np.ndarray, t: np.ndarray, px: np.ndarray, py: np.ndar
     weights = np.stack([wa, wb, 1.0 - wa - wb], axis=1)
     weights[~ok] = -1.0
     return weights
+
+
+_MORPH_MAX_DEPTH = 100.0  # m; inversion pivot, so that dilation (a max) keeps the nearest surface
+_DIAMOND_5 = np.array([[0, 0, 1, 0, 0], [0, 1, 1, 1, 0], [1, 1, 1, 1, 1], [0, 1, 1, 1, 0], [0, 0, 1, 0, 0]], np.uint8)
+
+
+def lidar_morphological(hint_depth: np.ndarray) -> np.ndarray:
+    """Dense depth (H, W) float32 by Ku et al.'s morphological completion ("IP-Basic", CRV 2018).
+
+    On the inverted depth (100 m - d, so that a dilation keeps the nearest surface): 5x5 diamond
+    dilation, 5x5 closing, 7x7 dilation of the still empty pixels, each column's topmost value
+    extended up to the image's top, a 31x31 dilation of what is left, then a 5x5 median and a
+    5x5 Gaussian blur of the filled pixels (the paper's default KITTI pipeline).
+    """
+    hints = np.asarray(hint_depth, np.float32)
+    if not (hints > 0).any():
+        raise ValueError("no LiDAR hint to interpolate from")
+    depth = np.where(hints > 0.1, _MORPH_MAX_DEPTH - np.minimum(hints, _MORPH_MAX_DEPTH - 0.1), 0).astype(np.float32)
+    depth = cv2.dilate(depth, _DIAMOND_5)
+    depth = cv2.morphologyEx(depth, cv2.MORPH_CLOSE, np.ones((5, 5), np.uint8))
+    empty = depth < 0.1
+    depth[empty] = cv2.dilate(depth, np.ones((7, 7), np.uint8))[empty]
+    filled = depth > 0.1
+    rows = np.where(filled.any(axis=0), filled.argmax(axis=0), depth.shape[0])  # first filled row per column
+    above = np.arange(depth.shape[0])[:, None] < rows[None, :]
+    top_values = depth[np.minimum(rows, depth.shape[0] - 1), np.arange(depth.shape[1])]
+    depth = np.where(above & (rows < depth.shape[0])[None, :], top_values[None, :], depth)
+    empty = depth < 0.1
+    depth[empty] = cv2.dilate(depth, np.ones((31, 31), np.uint8))[empty]
+    filled = depth > 0.1
+    depth[filled] = cv2.medianBlur(depth, 5)[filled]
+    filled = depth > 0.1
+    depth[filled] = cv2.GaussianBlur(depth, (5, 5), 0)[filled]
+    return np.where(depth > 0.1, _MORPH_MAX_DEPTH - depth, 0).astype(np.float32)
+
+
+def image_guided(hint_depth: np.ndarray, left: np.ndarray, config: PriorConfig = PriorConfig()) -> np.ndarray:
+    """Dense depth (H, W) float32 by joint bilateral interpolation of the hints, weighted by a
+    spatial Gaussian (sigma 4 px, radius 9) times a CIELAB colour Gaussian (sigma 12) of the
+    uint8 RGB ``left`` image; pixels with no hint in reach are filled from coarser levels."""
+    hints = np.asarray(hint_depth, np.float32)
+    if not (hints > 0).any():
+        raise ValueError("no LiDAR hint to interpolate from")
+    as_batch = lambda x: torch.from_numpy(np.ascontiguousarray(x, np.float32))  # noqa: E731
+    image = as_batch(left).permute(2, 0, 1)[None]
+    with torch.no_grad():
+        prior, _ = joint_bilateral_prior(as_batch(hints)[None, None], image, config)
+    return prior[0, 0].numpy()
 
 
 def sgbm_depth(left: np.ndarray, right: np.ndarray, focal_baseline: float,

@@ -1,11 +1,11 @@
-"""Baselines: nearest and linear hint interpolation, SGBM stereo."""
+"""Baselines: nearest, linear, morphological and image-guided hint interpolation, SGBM stereo."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from sdgdepth_cli.baselines import lidar_linear, lidar_nearest, sgbm_depth
+from sdgdepth_cli.baselines import image_guided, lidar_linear, lidar_morphological, lidar_nearest, sgbm_depth
 from sdgdepth_cli.synth.frame import render_frame
 from sdgdepth_cli.synth.rig import Rig
 
@@ -57,3 +57,42 @@ def test_sgbm_recovers_depth_of_a_rendered_frame() -> None:
     both = (depth > 0) & (gt > 0) & (gt < 40)
     assert both.mean() > 0.3
     assert np.median(np.abs(depth[both] - gt[both]) / gt[both]) < 0.05
+
+
+class TestMorphological:
+    def test_fills_every_pixel_and_keeps_a_flat_scan(self) -> None:
+        hints = np.zeros((60, 80), np.float32)
+        hints[20::4, ::3] = 12.0
+        dense = lidar_morphological(hints)
+        assert dense.shape == hints.shape and (dense > 0).all()
+        np.testing.assert_allclose(dense, 12.0, atol=1e-3)
+
+    def test_nearest_surface_wins_where_two_meet(self) -> None:
+        hints = np.zeros((40, 40), np.float32)
+        hints[10:30:2, 18] = 5.0  # a near pole
+        hints[10:30:2, 20] = 40.0  # the wall behind it, two pixels away
+        dense = lidar_morphological(hints)
+        assert dense[20, 19] == pytest.approx(5.0, abs=0.5)  # the dilation keeps the nearer depth
+
+    def test_needs_a_hint(self) -> None:
+        with pytest.raises(ValueError, match="no LiDAR hint"):
+            lidar_morphological(np.zeros((8, 8), np.float32))
+
+
+class TestImageGuided:
+    def test_depth_follows_the_image_across_an_edge(self) -> None:
+        left = np.zeros((30, 60, 3), np.uint8)
+        left[:, 30:] = 200
+        hints = np.zeros((30, 60), np.float32)
+        hints[::3, 27] = 8.0
+        hints[::3, 33] = 30.0
+        dense = image_guided(hints, left)
+        assert (dense > 0).all()
+        np.testing.assert_allclose(dense[:, 20:30], 8.0, atol=0.01)
+        np.testing.assert_allclose(dense[:, 30:40], 30.0, atol=0.01)
+        # Linear interpolation blurs the same edge.
+        assert abs(float(lidar_linear(hints)[15, 29]) - 8.0) > 1
+
+    def test_needs_a_hint(self) -> None:
+        with pytest.raises(ValueError, match="no LiDAR hint"):
+            image_guided(np.zeros((8, 8), np.float32), np.zeros((8, 8, 3), np.uint8))

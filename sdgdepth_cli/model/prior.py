@@ -1,0 +1,125 @@
+"""A dense prior from sparse hints: joint bilateral interpolation guided by the left image.
+
+Each pixel p takes the weighted mean of the hints h_q within ``radius`` px, with weights
+``exp(-|p - q|^2 / 2 s^2) * exp(-|Lab(p) - Lab(q)|^2 / 2 c^2)`` (a spatial Gaussian times a
+CIELAB colour Gaussian of the left image: Kopf et al., "Joint Bilateral Upsampling", SIGGRAPH
+2007). Pixels with no hint in reach are filled from coarser levels of a normalised pyramid
+(push-pull), so the prior is dense wherever the image has a hint at all.
+
+Written in torch rather than taken from OpenCV (whose joint bilateral filter averages a dense
+image and cannot skip empty pixels): the network computes it on its own device, inside a
+batch, and the classical baseline of :mod:`sdgdepth_cli.baselines` is this same function.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+
+from sdgdepth_cli.model.config import PriorConfig
+
+_SRGB_TO_XYZ = (
+    (0.412453, 0.357580, 0.180423),
+    (0.212671, 0.715160, 0.072169),
+    (0.019334, 0.119193, 0.950227),
+)
+_D65_WHITE = (0.950456, 1.0, 1.088754)
+_HINTS_PER_CHUNK = 4096
+_MIN_WEIGHT = 1e-20
+"""Summed weights below this count as no hint reached (exp underflow of distant colours)."""
+
+
+def rgb_to_lab(rgb: torch.Tensor) -> torch.Tensor:
+    """``(B, 3, H, W)`` sRGB in 0..255 -> CIELAB (D65), L in 0..100; OpenCV's float formula.
+
+    >>> lab = rgb_to_lab(torch.full((1, 3, 1, 1), 255.0))
+    >>> [round(float(v), 2) for v in lab.flatten()]
+    [100.0, 0.0, 0.0]
+    """
+    x = (rgb / 255.0).clamp(0, 1)
+    linear = torch.where(x <= 0.04045, x / 12.92, ((x + 0.055) / 1.055) ** 2.4)
+    matrix = torch.tensor(_SRGB_TO_XYZ, dtype=rgb.dtype, device=rgb.device)
+    xyz = torch.einsum("ij,bjhw->bihw", matrix, linear)
+    xyz = xyz / torch.tensor(_D65_WHITE, dtype=rgb.dtype, device=rgb.device).view(1, 3, 1, 1)
+    f = torch.where(xyz > 0.008856, xyz.clamp(min=1e-12) ** (1 / 3), 7.787 * xyz + 16 / 116)
+    light = torch.where(xyz[:, 1:2] > 0.008856, 116 * f[:, 1:2] - 16, 903.3 * xyz[:, 1:2])
+    return torch.cat((light, 500 * (f[:, 0:1] - f[:, 1:2]), 200 * (f[:, 1:2] - f[:, 2:3])), dim=1)
+
+
+def push_pull_fill(values: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
+    """Fill pixels whose ``weights`` are 0 from ever coarser 2x2-averaged levels of
+    ``values * weights`` / ``weights``; ``(B, 1, H, W)`` each, returns the filled values."""
+    if bool((weights > 0).all()) or min(values.shape[-2:]) < 2:
+        return values
+    coarse_num = F.avg_pool2d(values * weights, 2, ceil_mode=True)
+    coarse_den = F.avg_pool2d(weights, 2, ceil_mode=True)
+    coarse = torch.where(coarse_den > 0, coarse_num / coarse_den.clamp(min=1e-12), torch.zeros_like(coarse_num))
+    coarse = push_pull_fill(coarse, coarse_den)
+    up = F.interpolate(coarse, scale_factor=2, mode="nearest")[..., : values.shape[-2], : values.shape[-1]]
+    return torch.where(weights > 0, values, up)
+
+
+def joint_bilateral_prior(hint: torch.Tensor, image: torch.Tensor,
+                          config: PriorConfig = PriorConfig()) -> tuple[torch.Tensor, torch.Tensor]:
+    """Dense prior and its support from sparse ``hint`` ``(B, 1, H, W)`` (0 = none) guided by
+    ``image`` ``(B, 3, H, W)`` RGB 0..255.
+
+    Returns ``prior`` (same units as the hints; dense unless a frame has no hint at all, which
+    stays 0) and ``support`` in 0..1: the summed weight of the hints reached over the summed
+    spatial weight of the whole window (1 = every neighbour a hint of the same colour).
+
+    >>> hint = torch.zeros(1, 1, 8, 8); hint[0, 0, 2, 2] = 5.0
+    >>> prior, support = joint_bilateral_prior(hint, torch.zeros(1, 3, 8, 8))
+    >>> float(prior.min()), float(prior.max())
+    (5.0, 5.0)
+    """
+    if hint.ndim != 4 or hint.shape[1] != 1 or image.shape != (hint.shape[0], 3, *hint.shape[-2:]):
+        raise ValueError(f"hint must be (B, 1, H, W) and image (B, 3, H, W) of the same size, "
+                         f"got {tuple(hint.shape)} and {tuple(image.shape)}")
+    b, _, h, w = hint.shape
+    r = config.radius
+    k = 2 * r + 1
+    hp, wp = h + 2 * r, w + 2 * r
+    hint = hint.float()
+    # Colour planes of the padded image, flat: a window's pixels are then the window's top-left
+    # index plus fixed offsets, for every hint at once. Work is proportional to the hints (a
+    # few percent of the pixels), not to the pixels, and channel-planar gathers vectorise.
+    lab = F.pad(rgb_to_lab(image.float()), (r, r, r, r), mode="replicate")
+    planes = lab.permute(1, 0, 2, 3).reshape(3, b * hp * wp)
+    steps = torch.arange(-r, r + 1, device=hint.device, dtype=torch.float32)
+    spatial = torch.exp(-(steps[:, None] ** 2 + steps[None, :] ** 2) / (2 * config.spatial_sigma**2)).view(1, -1)
+    window = (torch.arange(k, device=hint.device)[:, None] * wp + torch.arange(k, device=hint.device)[None, :]).view(1, -1)
+    colour_scale = -1.0 / (2 * config.colour_sigma**2)
+    sums = torch.zeros(b * hp * wp, 2, dtype=torch.float32, device=hint.device)  # (weighted hints, weights)
+    batch, ys, xs = torch.nonzero(hint[:, 0] > 0, as_tuple=True)
+    corners = (batch * hp + ys) * wp + xs  # each hint's window, top-left, in the padded planes
+    values = hint[batch, 0, ys, xs]
+    for chunk in torch.arange(batch.numel(), device=hint.device).split(_HINTS_PER_CHUNK):
+        targets = corners[chunk][:, None] + window  # (n, k*k)
+        centres = corners[chunk] + r * wp + r
+        distance = torch.zeros(targets.shape, dtype=torch.float32, device=hint.device)
+        for plane in planes:
+            distance += (plane[targets] - plane[centres][:, None]) ** 2
+        weight = torch.exp(colour_scale * distance) * spatial
+        sums.index_add_(0, targets.view(-1), torch.stack((weight * values[chunk][:, None], weight), dim=-1).view(-1, 2))
+    sums = sums.view(b, hp, wp, 2)[:, r : r + h, r : r + w].permute(0, 3, 1, 2)
+    numerator, denominator = sums[:, :1], sums[:, 1:]
+    denominator = torch.where(denominator > _MIN_WEIGHT, denominator, torch.zeros_like(denominator))
+    prior = torch.where(denominator > 0, numerator / denominator.clamp(min=_MIN_WEIGHT), torch.zeros_like(numerator))
+    support = denominator / spatial.sum()
+    return push_pull_fill(prior, (denominator > 0).float()).to(hint.dtype), support.clamp(max=1).to(hint.dtype)
+
+
+def dense_prior(hint_disparity: torch.Tensor, image: torch.Tensor, config: PriorConfig) -> tuple[torch.Tensor, torch.Tensor]:
+    """:func:`joint_bilateral_prior` of disparity hints ``(B, 1, H, W)`` [px] at 1/``config.scale``
+    resolution, brought back to ``(H, W)``: the prior [px] and its support (0..1)."""
+    s = config.scale
+    if s == 1:
+        return joint_bilateral_prior(hint_disparity, image, config)
+    small_hint = F.max_pool2d(hint_disparity, s) / s  # largest disparity = nearest surface
+    small_image = F.avg_pool2d(image, s)
+    prior, support = joint_bilateral_prior(small_hint, small_image, config)
+    size = hint_disparity.shape[-2:]
+    prior = F.interpolate(prior * s, size, mode="bilinear", align_corners=False)
+    support = F.interpolate(support, size, mode="bilinear", align_corners=False)
+    return prior, support

@@ -1,0 +1,86 @@
+"""The joint bilateral prior: colour conversion, edge-aware interpolation, hole filling, scales."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+import torch
+
+from sdgdepth_cli.model.config import PriorConfig
+from sdgdepth_cli.model.prior import dense_prior, joint_bilateral_prior, push_pull_fill, rgb_to_lab
+
+
+def _image(rgb: np.ndarray) -> torch.Tensor:
+    return torch.from_numpy(rgb.astype(np.float32)).permute(2, 0, 1)[None]
+
+
+class TestRgbToLab:
+    def test_matches_opencv_on_random_colours(self) -> None:
+        rgb = np.random.default_rng(0).integers(0, 256, (16, 16, 3), dtype=np.uint8)
+        ours = rgb_to_lab(_image(rgb))[0].permute(1, 2, 0).numpy()
+        reference = cv2.cvtColor(rgb.astype(np.float32) / 255, cv2.COLOR_RGB2LAB)
+        np.testing.assert_allclose(ours, reference, atol=0.5)
+
+    def test_black_and_white(self) -> None:
+        lab = rgb_to_lab(torch.tensor([0.0, 255.0]).view(1, 1, 1, 2).expand(1, 3, 1, 2))
+        np.testing.assert_allclose(lab[0, :, 0, 0].numpy(), [0, 0, 0], atol=1e-4)
+        np.testing.assert_allclose(lab[0, :, 0, 1].numpy(), [100, 0, 0], atol=1e-3)
+
+
+class TestJointBilateralPrior:
+    def test_one_hint_fills_the_whole_image(self) -> None:
+        hint = torch.zeros(1, 1, 40, 50)
+        hint[0, 0, 10, 10] = 7.5
+        prior, support = joint_bilateral_prior(hint, torch.full((1, 3, 40, 50), 90.0))
+        assert torch.allclose(prior, torch.full_like(prior, 7.5))
+        assert 0 < float(support[0, 0, 10, 10]) <= 1 and float(support[0, 0, 39, 49]) == 0
+
+    def test_hand_value_of_two_hints_of_one_colour(self) -> None:
+        hint = torch.zeros(1, 1, 9, 9)
+        hint[0, 0, 4, 2], hint[0, 0, 4, 6] = 10.0, 20.0
+        prior, _ = joint_bilateral_prior(hint, torch.zeros(1, 3, 9, 9), PriorConfig(radius=4, spatial_sigma=2.0))
+        # Pixel (4, 3) is 1 px from the first hint and 3 px from the second.
+        w1, w2 = np.exp(-1 / 8), np.exp(-9 / 8)
+        assert float(prior[0, 0, 4, 3]) == pytest.approx((10 * w1 + 20 * w2) / (w1 + w2), rel=1e-5)
+        assert float(prior[0, 0, 4, 4]) == pytest.approx(15.0, rel=1e-5)
+
+    def test_colour_edges_keep_their_own_hints(self) -> None:
+        rgb = np.zeros((20, 40, 3), np.uint8)
+        rgb[:, 20:] = 255  # black left half, white right half
+        hint = torch.zeros(1, 1, 20, 40)
+        hint[0, 0, ::3, 17] = 5.0  # near surface on the black side
+        hint[0, 0, ::3, 22] = 50.0  # far surface on the white side
+        prior, _ = joint_bilateral_prior(hint, _image(rgb))
+        assert torch.allclose(prior[..., 12:20], torch.tensor(5.0), atol=1e-3)
+        assert torch.allclose(prior[..., 20:28], torch.tensor(50.0), atol=1e-3)
+
+    def test_batch_frames_are_independent(self) -> None:
+        hint = torch.zeros(2, 1, 16, 16)
+        hint[0, 0, 3, 3], hint[1, 0, 12, 12] = 2.0, 9.0
+        prior, _ = joint_bilateral_prior(hint, torch.zeros(2, 3, 16, 16))
+        assert torch.allclose(prior[0], torch.tensor(2.0)) and torch.allclose(prior[1], torch.tensor(9.0))
+
+    def test_no_hint_gives_zeros(self) -> None:
+        prior, support = joint_bilateral_prior(torch.zeros(1, 1, 8, 8), torch.zeros(1, 3, 8, 8))
+        assert not prior.any() and not support.any()
+
+    def test_rejects_mismatched_shapes(self) -> None:
+        with pytest.raises(ValueError, match=r"\(B, 1, H, W\)"):
+            joint_bilateral_prior(torch.zeros(1, 1, 8, 8), torch.zeros(1, 3, 8, 9))
+
+
+def test_push_pull_fills_holes_from_coarser_levels() -> None:
+    values = torch.zeros(1, 1, 8, 8)
+    weights = torch.zeros(1, 1, 8, 8)
+    values[..., :4, :4], weights[..., :4, :4] = 3.0, 1.0
+    filled = push_pull_fill(values, weights)
+    assert torch.allclose(filled, torch.tensor(3.0))
+
+
+def test_dense_prior_at_half_resolution_keeps_the_nearest_surface() -> None:
+    hint = torch.zeros(1, 1, 16, 16)
+    hint[0, 0, 4, 4], hint[0, 0, 4, 5] = 40.0, 10.0  # one 2x2 block: near (40 px) and far (10 px)
+    prior, support = dense_prior(hint, torch.zeros(1, 3, 16, 16), PriorConfig(scale=2, radius=3, spatial_sigma=1.0))
+    assert prior.shape == hint.shape and support.shape == hint.shape
+    assert torch.allclose(prior, torch.tensor(40.0))  # disparity of the near point, in full-resolution px
