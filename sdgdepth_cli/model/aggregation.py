@@ -92,12 +92,19 @@ def whole_pixel_samples(low: torch.Tensor, high: torch.Tensor, count: int) -> to
     """``count`` evenly spaced samples strictly inside ``[low, high]`` plus floor(low) and ceil(high),
     truncated to whole pixels: ``(B, 1, h, w)`` -> ``(B, count + 2, h, w)``.
 
-    Whole pixels let the right features be gathered without interpolation (as published).
+    Whole pixels let the right features be gathered without interpolation (as published). The
+    published truncation (``.long()``) passes no gradient, so the learned range scale and offset
+    of each stage never trained; here the truncation is a straight-through estimate: the values
+    are exactly the truncated ones, and the gradient is that of the untruncated samples.
     """
     step = (high - low) / (count + 1)
     ranks = torch.arange(1.0, count + 1, 1, device=low.device, dtype=low.dtype).view(count, 1, 1)
     inner = low + step * ranks
-    return torch.cat((torch.floor(low), inner, torch.ceil(high)), dim=1).long().to(low.dtype)
+    samples = torch.cat((torch.floor(low), inner, torch.ceil(high)), dim=1)
+    truncated = samples.long().to(low.dtype)
+    # Exact in floating point: truncated and samples differ by less than one, so their difference
+    # is exact (Sterbenz) and adding it back gives the whole number itself.
+    return samples + (truncated - samples).detach()
 
 
 def upsample_range(values: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
