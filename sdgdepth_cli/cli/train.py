@@ -10,6 +10,7 @@ from typing import Any
 import click
 
 from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.model.config import PRESETS
 
 
 def _parse_ints(_ctx: click.Context, _param: click.Parameter, text: str) -> tuple[int, ...]:
@@ -79,8 +80,9 @@ class _ProgressBar:
               help="Validation manifest, scored (MAE, RMSE, iMAE, iRMSE) after every epoch.")
 @click.option("--out", "out", required=True, type=click.Path(file_okay=False, path_type=Path),
               help="Folder for last.pt, epoch_NNN.pt, model.pt and history.jsonl.")
-@click.option("--preset", type=click.Choice(["official", "lite"]), default="official", show_default=True,
-              help="Network size: the paper's, or the CPU-sized one.")
+@click.option("--preset", type=click.Choice(sorted(PRESETS)), default="official", show_default=True,
+              help="Network: the paper's (official), the CPU-sized one (lite), or lite with a dense "
+                   "prior from the hints fused with stereo (guided).")
 @click.option("--init", "init", type=click.Path(path_type=Path), default=None,
               help="Start from these weights (any checkpoint load_model reads) instead of random ones.")
 @click.option("--epochs", type=click.IntRange(min=1), default=25, show_default=True)
@@ -106,11 +108,14 @@ class _ProgressBar:
 @click.option("--no-confidence-modulation", is_flag=True, help="Ablation: without confidence-based guidance (CG).")
 @click.option("--no-conversion", is_flag=True, help="Ablation: without disparity-depth conversion (DDC).")
 @click.option("--fixed-window", is_flag=True, help="Ablation: DP with a fixed window instead of learned offsets.")
+@click.option("--sensor-augmentation", is_flag=True,
+              help="Also simulate real sensors: uniformly sampled hints (1-10 %) beside scan lines, exposure, "
+                   "gamma and white-balance differences, vignetting, blur, noise, JPEG, vertical mis-rectification.")
 @click.option("--json", "as_json", is_flag=True, help="No progress bar; print a JSON summary on stdout.")
 def train(data: tuple[Path, ...], val: Path | None, out: Path, preset: str, init: Path | None, epochs: int, batch_size: int,
           lr: float, milestones: tuple[int, ...], crop: tuple[int, int], resume: bool, device: str, precision: str,
           seed: int, workers: int, save_every: int, no_propagation: bool, no_confidence_modulation: bool,
-          no_conversion: bool, fixed_window: bool, as_json: bool) -> None:
+          no_conversion: bool, fixed_window: bool, sensor_augmentation: bool, as_json: bool) -> None:
     """Train SDG-Depth with the paper's objective and schedule (Adam, MultiStepLR, clipping).
 
     Run data-parallel with e.g. `torchrun --nproc-per-node 2 -m sdgdepth_cli train ...`.
@@ -122,7 +127,8 @@ def train(data: tuple[Path, ...], val: Path | None, out: Path, preset: str, init
     options = TrainOptions(data=data, out=out, val=val, preset=preset, init=init, epochs=epochs, batch_size=batch_size,
                            lr=lr, milestones=milestones, crop=crop, resume=resume, device=device, precision=precision,
                            seed=seed, workers=workers, save_every=save_every,
-                           ablation={k: v for k, v in switches.items() if not v})
+                           ablation={k: v for k, v in switches.items() if not v},
+                           sensor_augmentation=sensor_augmentation)
     try:
         if as_json:
             summary = run_training(options, SilentObserver())

@@ -15,11 +15,11 @@ import torch
 
 from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.model.checkpoints import load_state, parse_checkpoint, read_checkpoint
-from sdgdepth_cli.model.config import PRESETS, ModelConfig, get_preset
+from sdgdepth_cli.model.config import DEFAULT_PRESET, PRESETS, ModelConfig, get_preset
 from sdgdepth_cli.model.network import SDGDepthNet
 from sdgdepth_cli.model.predictor import DepthModel
 
-__all__ = ["BUNDLED_PRESET", "DepthModel", "ModelConfig", "PRESETS", "SDGDepthNet", "bundled_weights", "get_preset", "load_model", "resolve_device"]
+__all__ = ["BUNDLED_PRESET", "DEFAULT_PRESET", "bundled_presets", "DepthModel", "ModelConfig", "PRESETS", "SDGDepthNet", "bundled_weights", "get_preset", "load_model", "resolve_device"]
 
 
 def resolve_device(device: str | torch.device = "auto", local_rank: int = 0) -> torch.device:
@@ -42,16 +42,22 @@ def resolve_device(device: str | torch.device = "auto", local_rank: int = 0) -> 
     return resolved
 
 
-BUNDLED_PRESET = "lite"
-"""The preset whose trained weights ship inside the package (``sdgdepth_cli/weights/<preset>.pt``)."""
+BUNDLED_PRESET = DEFAULT_PRESET
+"""The preset whose trained weights are used when no checkpoint is given."""
+_WEIGHTS_DIR = Path(__file__).resolve().parent.parent / "weights"
+
+
+def bundled_presets() -> tuple[str, ...]:
+    """Presets whose trained weights ship inside the package (``sdgdepth_cli/weights/<preset>.pt``)."""
+    return tuple(sorted(p.stem for p in _WEIGHTS_DIR.glob("*.pt") if p.stem in PRESETS))
 
 
 def bundled_weights(preset: str) -> Path:
     """Path of the packaged weights of ``preset``; :class:`InputError` when none ship for it."""
-    path = Path(__file__).resolve().parent.parent / "weights" / f"{preset}.pt"
-    if preset != BUNDLED_PRESET or not path.is_file():
+    path = _WEIGHTS_DIR / f"{preset}.pt"
+    if preset not in bundled_presets():
         raise InputError(None, f"no bundled weights for preset {preset!r} (pass --weights with a checkpoint file; "
-                               f"bundled: {BUNDLED_PRESET})")
+                               f"bundled: {', '.join(bundled_presets())})")
     return path
 
 
@@ -61,7 +67,7 @@ def load_model(weights: str | Path | Mapping[str, torch.Tensor] | None, preset: 
 
     ``weights``: a checkpoint path (the authors' ``.pth``, a bare or ``module.``-prefixed state
     dict, or our format), a state dict in memory, or None for the weights bundled with the
-    package (preset ``lite``, trained on synthetic scenes; see the README). ``preset`` defaults to the one recorded in the
+    package (preset ``guided`` unless another is named; trained on synthetic scenes, see the README). ``preset`` defaults to the one recorded in the
     checkpoint, else ``official``. Unusable weights raise :class:`InputError` (one line).
     """
     if weights is None:

@@ -174,10 +174,16 @@ def save_checkpoint(path: str | Path, state: Mapping[str, torch.Tensor], preset:
         torch.save(payload, tmp)
 
 
-def load_state(model: nn.Module, state: Mapping[str, torch.Tensor], source: str) -> None:
-    """Load ``state`` strictly; a mismatch is one :class:`InputError` line naming the first keys."""
+def load_state(model: nn.Module, state: Mapping[str, torch.Tensor], source: str,
+               allow_missing: bool = False) -> list[str]:
+    """Load ``state`` strictly; a mismatch is one :class:`InputError` line naming the first keys.
+
+    ``allow_missing``: modules of ``model`` that ``state`` lacks keep their initial weights (to
+    start a larger preset from a smaller one's training); returns those keys.
+    """
     expected = model.state_dict()
-    missing = [k for k in expected if k not in state]
+    absent = [k for k in expected if k not in state]
+    missing = [] if allow_missing else absent
     unexpected = [k for k in state if k not in expected]
     misshaped = [f"{k} {tuple(state[k].shape)} vs {tuple(v.shape)}" for k, v in expected.items()
                  if k in state and tuple(state[k].shape) != tuple(v.shape)]
@@ -188,4 +194,5 @@ def load_state(model: nn.Module, state: Mapping[str, torch.Tensor], source: str)
             problems.append(f"{len(keys)} {label}: {', '.join(keys[:3])}{more}")
     if problems:
         raise InputError(source, "weights do not fit this network: " + "; ".join(problems))
-    model.load_state_dict(state, strict=True)
+    model.load_state_dict(state, strict=not allow_missing)
+    return absent

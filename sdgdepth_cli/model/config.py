@@ -13,6 +13,22 @@ from dataclasses import dataclass, replace
 
 
 @dataclass(frozen=True)
+class PriorConfig:
+    """Constants of the joint bilateral prior (pixels at the resolution it runs at)."""
+
+    scale: int = 1
+    """Runs at 1/scale resolution (hints max-pooled: the nearest surface of a block wins)."""
+    radius: int = 9
+    spatial_sigma: float = 4.0
+    colour_sigma: float = 12.0
+    """In CIELAB units (L in 0..100)."""
+
+    def __post_init__(self) -> None:
+        if self.scale < 1 or self.radius < 1 or self.spatial_sigma <= 0 or self.colour_sigma <= 0:
+            raise ValueError(f"prior radius and sigmas must be positive, got {self}")
+
+
+@dataclass(frozen=True)
 class ModelConfig:
     """Architecture and inference constants of one network variant."""
 
@@ -73,6 +89,20 @@ class ModelConfig:
     min_depth_ratio: float = 101.0
     """Stereo disparities below focal_baseline / min_depth_ratio give no initial depth."""
 
+    # Dense prior from the hints, fused with stereo before DDC (not in the published network).
+    prior: PriorConfig | None = None
+    """None: no prior (the published network). Else the joint bilateral prior's constants."""
+    fusion_scale: int = 4
+    """The fusion weights are predicted at 1/fusion_scale resolution."""
+    fusion_initial_logit: float = -4.0
+    """Initial stereo weight logit: sigmoid(-4) = 0.018, so an untrained network returns the prior."""
+
+    # Training.
+    aux_heads_full_volume: bool = True
+    """Training only: the two coarse auxiliary heads upsample their 1/8 cost volume to full
+    resolution before the softmax, as the authors' training does; False takes the expectation at
+    1/8 and upsamples the disparity, which halves the time of a ``lite`` training step."""
+
     # Input handling.
     size_multiple: int = 128
     """Inputs are padded (edge replication, symmetric) to a multiple of this."""
@@ -103,10 +133,20 @@ LITE = ModelConfig(
 (README: measured times). ``samples + 2`` must be a multiple of 4 (the hourglasses halve the
 disparity axis twice); gwc channels must divide by ``num_groups`` (by half of it at 1/2)."""
 
+GUIDED = replace(LITE, prior=PriorConfig(scale=1, radius=9, spatial_sigma=4.0, colour_sigma=12.0),
+                 aux_heads_full_volume=False)
+"""``lite`` plus a dense joint bilateral prior from the hints (full resolution, radius 9, spatial
+sigma 4 px, CIELAB sigma 12) and a learned per-pixel fusion of prior and stereo before DDC,
+initialised to return the prior; trained with the cheaper coarse auxiliary heads. The default
+preset."""
+
 PRESETS: dict[str, ModelConfig] = {
     "official": ModelConfig(),
     "lite": LITE,
+    "guided": GUIDED,
 }
+DEFAULT_PRESET = "guided"
+"""The preset of the bundled default weights, used when no checkpoint is given."""
 
 
 def get_preset(name: str) -> ModelConfig:

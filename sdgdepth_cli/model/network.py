@@ -26,7 +26,9 @@ from sdgdepth_cli.model.config import ModelConfig
 from sdgdepth_cli.model.conversion import DisparityDepthConversion, depth_from_disparity
 from sdgdepth_cli.model.cost_volume import INFERENCE_LAYOUT, full_range_volumes, sampled_volume
 from sdgdepth_cli.model.features import FeaturePyramid, PyramidFeatures
+from sdgdepth_cli.model.fusion import PriorFusion
 from sdgdepth_cli.model.modulation import confidence_weights, raw_hint_weights, subsample_hint
+from sdgdepth_cli.model.prior import dense_prior
 from sdgdepth_cli.model.propagation import DeformablePropagation
 
 COARSE_LEVELS = (2, 3, 4)
@@ -78,7 +80,9 @@ class SDGDepthNet(nn.Module):
 
     Returns ``(B, 1, H, W)`` maps: ``depth`` [m], ``disparity`` (finest stereo stage),
     ``disparity_s3``, ``disparity_s4``, ``refined_disparity`` (after DDC), ``hint`` (propagated,
-    raw hints written over it) and ``confidence``; in training mode also ``stereo_heads``, the
+    raw hints written over it) and ``confidence``; with a prior (``config.prior``) also ``prior``
+    (the dense joint bilateral prior [px]) and ``stereo_weight`` (0..1, the fusion's weight of
+    stereo over the prior); in training mode also ``stereo_heads``, the
     list of every supervised disparity head at full resolution (coarse to fine, DDC last).
     """
 
@@ -100,6 +104,10 @@ class SDGDepthNet(nn.Module):
         s3, s2 = cfg.refine_channels
         self.refine_s3 = RefinementStage(groups + 2 * cc + 1 + cc, s3)
         self.refine_s2 = RefinementStage(groups // 2 + cc + 1 + cc // 2, s2)
+        self.fusion = None
+        if cfg.prior is not None:
+            self.fusion = PriorFusion(cfg.max_disparity, cfg.fusion_scale, cfg.unet_channels,
+                                      cfg.unet_bottleneck_channels, cfg.fusion_initial_logit)
         self.conversion = DisparityDepthConversion(cfg) if cfg.use_conversion else None
 
     # -- stages -------------------------------------------------------------------------------
@@ -174,12 +182,18 @@ class SDGDepthNet(nn.Module):
 
         full = lambda x, f: F.interpolate(x * f, (height, width), mode="bilinear", align_corners=True)  # noqa: E731
         disparity = full(stages[1]["mean"], 2)
+        final = disparity  # what DDC converts: stereo, or stereo fused with the dense prior
+        extra: dict[str, torch.Tensor] = {}
+        if self.fusion is not None:
+            prior, support = dense_prior(hint, left, cfg.prior)
+            final, stereo_weight = self.fusion(left, right, prior, disparity, support)
+            extra = {"prior": prior, "stereo_weight": stereo_weight}
         if self.conversion is not None:
-            refined, depth = self.conversion(left, right, disparity, focal_baseline)
+            refined, depth = self.conversion(left, right, final, focal_baseline)
         else:
-            refined = disparity
+            refined = final
             fb_min = focal_baseline.view(-1, 1, 1, 1).to(disparity.dtype) / cfg.min_depth_ratio
-            depth = torch.clamp(depth_from_disparity(disparity, focal_baseline, fb_min), 0, cfg.max_depth)
+            depth = torch.clamp(depth_from_disparity(final, focal_baseline, fb_min), 0, cfg.max_depth)
         out: dict[str, torch.Tensor | list[torch.Tensor]] = {
             "depth": depth,
             "disparity": disparity,
@@ -188,6 +202,7 @@ class SDGDepthNet(nn.Module):
             "refined_disparity": refined,
             "hint": propagated,
             "confidence": confidence,
+            **extra,
         }
         if self.training:
             out["stereo_heads"] = self._training_heads(costs[0], fused, out, stages, (height, width))
@@ -199,9 +214,14 @@ class SDGDepthNet(nn.Module):
         cfg = self.config
         candidates = torch.arange(cfg.max_disparity, device=fused.device, dtype=fused.dtype).view(1, -1, 1, 1)
         heads = []
+        coarse = torch.arange(cfg.max_disparity // 8, device=fused.device, dtype=fused.dtype).view(1, -1, 1, 1)
         for head, x in zip(self.coarse_aux_heads, (cost_s4, fused)):
-            logits = F.interpolate(head(x), [cfg.max_disparity, *size], mode="trilinear", align_corners=True).squeeze(1)
-            heads.append(expected_disparity(torch.softmax(logits, dim=1), candidates))
+            if cfg.aux_heads_full_volume:
+                logits = F.interpolate(head(x), [cfg.max_disparity, *size], mode="trilinear", align_corners=True).squeeze(1)
+                heads.append(expected_disparity(torch.softmax(logits, dim=1), candidates))
+            else:
+                low = expected_disparity(torch.softmax(head(x).squeeze(1), dim=1), coarse)
+                heads.append(F.interpolate(low * 8, size, mode="bilinear", align_corners=True))
         heads.append(out["disparity_s4"])
         for stage, final in zip(stages, (out["disparity_s3"], out["disparity"])):
             heads += [F.interpolate(a * stage["factor"], size, mode="bilinear", align_corners=True) for a in stage["aux"]]

@@ -18,6 +18,8 @@ from sdgdepth_cli.model.network import SDGDepthNet
 Precision = Literal["fp32", "bf16", "fp16"]
 _AUTOCAST_DTYPES = {"bf16": torch.bfloat16, "fp16": torch.float16}
 OUTPUT_KEYS = ("depth", "refined_disparity", "disparity", "disparity_s3", "disparity_s4", "hint", "confidence")
+PRIOR_KEYS = ("prior", "stereo_weight")
+"""Also returned by presets with a dense prior (``config.prior``)."""
 
 
 def symmetric_padding(height: int, width: int, multiple: int) -> tuple[int, int, int, int]:
@@ -59,7 +61,7 @@ class DepthModel:
         0 = none; ``focal_baseline`` ``(B,)`` focal [px] x baseline [m] (a float for all).
         Returns ``(B, H, W)`` float32 tensors on the model's device: ``depth`` [m],
         ``refined_disparity`` (after DDC: depth = focal_baseline / it), ``disparity`` (finest stereo stage, px), ``disparity_s3``, ``disparity_s4``, ``hint`` (propagated) and
-        ``confidence``.
+        ``confidence``; with a dense prior also ``prior`` [px] and ``stereo_weight`` (0..1).
         """
         fb = torch.as_tensor(focal_baseline, dtype=torch.float32)
         if fb.ndim == 0:
@@ -75,4 +77,5 @@ class DepthModel:
         with autocast:
             out = self.network(*inputs, fb.to(self.device))
         top, left_pad = pad[2], pad[0]
-        return {k: out[k][:, 0, top : top + h, left_pad : left_pad + w].float() for k in OUTPUT_KEYS}
+        return {k: out[k][:, 0, top : top + h, left_pad : left_pad + w].float() for k in (*OUTPUT_KEYS, *PRIOR_KEYS)
+                if k in out}

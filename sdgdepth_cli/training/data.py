@@ -20,6 +20,7 @@ from sdgdepth_cli.io.images import read_rgb
 from sdgdepth_cli.io.maps import read_map
 from sdgdepth_cli.manifest import ManifestEntry, read_manifest
 from sdgdepth_cli.training.augment import AugmentConfig, Frame, augment
+from sdgdepth_cli.training.sensor import SensorConfig, sensor_nuisances
 
 
 def disparity_from_depth(depth: np.ndarray, focal_baseline: float) -> np.ndarray:
@@ -71,10 +72,11 @@ def read_training_manifest(path: str | Path) -> list[ManifestEntry]:
 
 
 class TrainingFrames(Dataset):
-    """Augmented, cropped samples of a manifest's frames (crop ``(h, w)``, multiples of the network's)."""
+    """Augmented, cropped samples of a manifest's frames (crop ``(h, w)``, multiples of the network's);
+    with ``sensor`` also the simulated sensor nuisances of :mod:`.sensor` (hint pattern included)."""
 
     def __init__(self, entries: list[ManifestEntry], crop: tuple[int, int], seed: int = 0,
-                 augment_config: AugmentConfig = AugmentConfig()) -> None:
+                 augment_config: AugmentConfig = AugmentConfig(), sensor: SensorConfig | None = None) -> None:
         small = [e for e in entries if e.height < crop[0] or e.width < crop[1]]
         if small:
             e = small[0]
@@ -84,6 +86,7 @@ class TrainingFrames(Dataset):
         self.seed = seed
         self.epoch = 0
         self.augment_config = augment_config
+        self.sensor = sensor
 
     def set_epoch(self, epoch: int) -> None:
         """Select the random draws of ``epoch`` (call before iterating)."""
@@ -96,6 +99,8 @@ class TrainingFrames(Dataset):
         entry = self.entries[index]
         rng = np.random.default_rng([self.seed, self.epoch, index])
         frame = augment(load_frame(entry), self.crop, rng, self.augment_config)
+        if self.sensor is not None:
+            frame = sensor_nuisances(frame, rng, self.sensor)
         return frame_tensors(frame, entry.focal_baseline)
 
 

@@ -42,6 +42,7 @@ from sdgdepth_cli.model.config import ModelConfig, ablation, get_preset
 from sdgdepth_cli.model.network import SDGDepthNet
 from sdgdepth_cli.training.data import TrainingFrames, ValidationFrames, read_training_manifest
 from sdgdepth_cli.training.losses import LossWeights, sdg_depth_loss
+from sdgdepth_cli.training.sensor import SensorConfig
 from sdgdepth_cli.training.validation import validate
 
 LAST_CHECKPOINT = "last.pt"
@@ -80,6 +81,9 @@ class TrainOptions:
     ablation: dict[str, bool] = field(default_factory=dict)
     """Switches of :func:`sdgdepth_cli.model.config.ablation`, e.g. ``{"use_conversion": False}``."""
     loss_weights: LossWeights = LossWeights()
+    sensor_augmentation: bool = False
+    """Also simulate real sensors (:mod:`sdgdepth_cli.training.sensor`): uniform hints beside scan
+    lines, exposure/white-balance differences, blur, noise, JPEG, vertical mis-rectification."""
 
     def model_config(self) -> ModelConfig:
         unknown = set(self.ablation) - set(ABLATION_SWITCHES)
@@ -196,6 +200,7 @@ def write_training_checkpoint(path: Path, network: nn.Module, optimizer: torch.o
         "scheduler": _scheduler_state(scheduler),
         "position": asdict(position),
         "seed": options.seed,
+        "sensor_augmentation": options.sensor_augmentation,
     })
 
 
@@ -215,7 +220,9 @@ def read_training_checkpoint(path: Path) -> dict[str, Any]:
 def _check_resumable(payload: dict[str, Any], options: TrainOptions, path: Path) -> None:
     for label, saved, wanted in (("preset", payload.get("preset"), options.preset),
                                  ("ablation switches", payload.get("ablation", {}), dict(options.ablation)),
-                                 ("seed", payload.get("seed"), options.seed)):
+                                 ("seed", payload.get("seed"), options.seed),
+                                 ("sensor augmentation", payload.get("sensor_augmentation", False),
+                                  options.sensor_augmentation)):
         if saved != wanted:
             raise InputError(path, f"checkpoint was trained with {label} {saved!r}, this run asks for {wanted!r}")
 
@@ -258,14 +265,19 @@ def train(options: TrainOptions, observer: TrainingObserver | None = None) -> di
     last = out / LAST_CHECKPOINT
     if not options.resume and last.exists():
         raise InputError(last, "output folder already holds a run (pass --resume to continue it, or another --out)")
-    frames = TrainingFrames([e for path in options.data for e in read_training_manifest(path)], options.crop, options.seed)
+    frames = TrainingFrames([e for path in options.data for e in read_training_manifest(path)], options.crop, options.seed,
+                            sensor=SensorConfig() if options.sensor_augmentation else None)
     val_frames = ValidationFrames(read_training_manifest(options.val)) if options.val else None
 
     torch.manual_seed(options.seed)
     network = SDGDepthNet(config)
     if options.init is not None and not options.resume:
         state, _ = read_checkpoint(options.init)
-        load_state(network, state, str(options.init))
+        fresh = load_state(network, state, str(options.init), allow_missing=True)
+        if fresh:
+            modules = sorted({k.split(".")[0] for k in fresh})
+            warnings.warn(f"{options.init}: no weights for {', '.join(modules)} ({len(fresh)} tensors); "
+                          "they start from their initialisation")
     network.to(device).train()
     optimizer = torch.optim.Adam(network.parameters(), lr=options.lr, betas=(0.9, 0.999))
     scheduler = torch.optim.lr_scheduler.MultiStepLR(optimizer, milestones=list(options.milestones), gamma=options.lr_gamma)

@@ -67,9 +67,14 @@ def test_no_weights_for_official_is_a_clear_error():
         load_model(None, preset="official")
 
 
-def test_bundled_weights_exist_for_lite_only():
-    from sdgdepth_cli.model import BUNDLED_PRESET, bundled_weights
+def test_without_weights_the_default_preset_loads_its_bundled_weights():
+    from sdgdepth_cli.model import DEFAULT_PRESET, bundled_presets, bundled_weights
 
-    assert BUNDLED_PRESET == "lite"
+    assert DEFAULT_PRESET in bundled_presets() and "official" not in bundled_presets()
+    model = load_model(None, device="cpu")
+    assert model.preset == DEFAULT_PRESET
+    reference = load_model(bundled_weights(DEFAULT_PRESET), device="cpu")
+    for (name, value), other in zip(model.network.state_dict().items(), reference.network.state_dict().values()):
+        assert torch.equal(value, other), name
     with pytest.raises(InputError, match="no bundled weights for preset 'official'"):
         bundled_weights("official")
