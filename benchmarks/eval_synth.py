@@ -1,10 +1,13 @@
-"""Held-out quality: a model against LiDAR-only linear interpolation and SGBM, overall and by range.
+"""Held-out quality: a model against every classical baseline, overall and by range.
 
     PYTHONPATH=. python benchmarks/eval_synth.py --manifest prepared/val/manifest.jsonl \\
-        [--weights run/model.pt] [--preset lite] [--out report.json]
+        [--weights run/model.pt] [--preset guided] [--hints uniform --hint-density 0.05] [--out report.json]
 
-Without ``--weights`` the bundled ``lite`` weights are used. Scores with ``sdgdepth score``'s
-devkit protocol (holes filled, every ground-truth pixel), mean over frames, RMSE/MAE in mm.
+Baselines: LiDAR nearest, linear, morphological (Ku et al.), image-guided (joint bilateral) and
+SGBM (stereo only). Without ``--weights`` the bundled default weights are used. ``--hints uniform``
+replaces the prepared LiDAR hints by ground-truth pixels drawn uniformly (``--hint-density`` of
+the image, seeded by the frame's position: the Virtual KITTI 2 protocol). Scores with ``sdgdepth
+score``'s devkit protocol (holes filled, every ground-truth pixel), mean over frames, RMSE/MAE in mm.
 """
 
 from __future__ import annotations
@@ -15,7 +18,9 @@ import time
 
 import torch
 
-from sdgdepth_cli.baselines import lidar_linear, sgbm_depth
+import numpy as np
+
+from sdgdepth_cli.baselines import image_guided, lidar_linear, lidar_morphological, lidar_nearest, sgbm_depth
 from sdgdepth_cli.io.images import read_rgb
 from sdgdepth_cli.io.maps import read_map
 from sdgdepth_cli.manifest import read_manifest
@@ -26,22 +31,45 @@ RANGES = (DepthRange(0, 20), DepthRange(20, 100))
 KEYS = ("rmse", "mae", "irmse", "imae")
 
 
-def evaluate(model: DepthModel, manifest: str, baselines: bool = True) -> dict:
+LIDAR_BASELINES = {"lidar_nearest": lidar_nearest, "lidar_linear": lidar_linear,
+                   "lidar_morphological": lidar_morphological}
+
+
+def uniform_hint_depth(gt_depth: np.ndarray, density: float, seed: int) -> np.ndarray:
+    """Depth hints at ``density`` of the pixels, drawn uniformly among the valid ground truth."""
+    rng = np.random.default_rng([seed, 1000])
+    valid = np.flatnonzero(gt_depth > 0)
+    chosen = rng.choice(valid, size=min(valid.size, int(gt_depth.size * density)), replace=False)
+    hints = np.zeros(gt_depth.size, np.float32)
+    hints[chosen] = gt_depth.reshape(-1)[chosen]
+    return hints.reshape(gt_depth.shape)
+
+
+def evaluate(model: DepthModel, manifest: str, baselines: bool = True, hints: str = "prepared",
+             hint_density: float = 0.05) -> dict:
     """Mean RMSE/MAE [mm], iRMSE/iMAE [1/km] per method, overall and per range."""
-    preds: dict[str, list] = {"model": []} | ({"lidar_linear": [], "sgbm": []} if baselines else {})
+    names = ("model", *LIDAR_BASELINES, "image_guided", "sgbm") if baselines else ("model",)
+    preds: dict[str, list] = {name: [] for name in names}
     gts, seconds = [], 0.0
-    for entry in read_manifest(manifest):
+    for index, entry in enumerate(read_manifest(manifest)):
         left, right = read_rgb(entry.left), read_rgb(entry.right)
-        hint_disp = read_map(entry.hint_disparity, "disparity")
+        gt = read_map(entry.gt_depth, "depth")
+        if hints == "uniform":
+            hint_depth = uniform_hint_depth(gt, hint_density, index)
+            hint_disp = np.where(hint_depth > 0, entry.focal_baseline / np.maximum(hint_depth, 1e-6), 0).astype(np.float32)
+        else:
+            hint_depth, hint_disp = read_map(entry.hint_depth, "depth"), read_map(entry.hint_disparity, "disparity")
         as_tensor = lambda x: torch.from_numpy(x).permute(2, 0, 1)[None].float()  # noqa: E731
         start = time.perf_counter()
         out = model.predict(as_tensor(left), as_tensor(right), torch.from_numpy(hint_disp)[None, None], entry.focal_baseline)
         seconds += time.perf_counter() - start
         preds["model"].append(out["depth"][0].numpy())
         if baselines:
-            preds["lidar_linear"].append(lidar_linear(read_map(entry.hint_depth, "depth")))
+            for name, method in LIDAR_BASELINES.items():
+                preds[name].append(method(hint_depth))
+            preds["image_guided"].append(image_guided(hint_depth, left))
             preds["sgbm"].append(sgbm_depth(left, right, entry.focal_baseline))
-        gts.append(read_map(entry.gt_depth, "depth"))
+        gts.append(gt)
     report = {"frames": len(gts), "model_seconds_per_frame": round(seconds / max(len(gts), 1), 3), "methods": {}}
     for name, maps in preds.items():
         result = score_arrays(zip(maps, gts), ranges=RANGES)
@@ -53,12 +81,16 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--manifest", required=True)
     parser.add_argument("--weights", default=None)
-    parser.add_argument("--preset", default="lite")
+    parser.add_argument("--preset", default=None, help="default: the checkpoint's, or the bundled default")
+    parser.add_argument("--hints", choices=("prepared", "uniform"), default="prepared")
+    parser.add_argument("--hint-density", type=float, default=0.05)
+    parser.add_argument("--no-baselines", action="store_true")
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--out", default=None)
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
-    report = evaluate(load_model(args.weights, preset=args.preset, device="cpu"), args.manifest)
+    model = load_model(args.weights, preset=args.preset, device="cpu")
+    report = evaluate(model, args.manifest, not args.no_baselines, args.hints, args.hint_density)
     text = json.dumps(report, indent=2)
     if args.out:
         with open(args.out, "w", encoding="utf-8") as f:
