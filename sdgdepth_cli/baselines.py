@@ -10,12 +10,16 @@
   (:mod:`sdgdepth_cli.model.prior`, the same prior the ``guided`` preset starts from).
 - :func:`sgbm_depth`: OpenCV's semi-global block matching on the stereo pair (no LiDAR).
 
-All take and return depth maps in metres, float32 ``(H, W)``, 0 = no value. OpenCV provides
+All take and return depth maps in metres, float32 ``(H, W)``, 0 = no value.
+:class:`BaselinePredictor` runs any of them behind the network's ``predict`` interface, which is
+how ``sdgdepth infer --method`` writes their depth maps like the network's. OpenCV provides
 the distance transform, the triangulation (``cv2.Subdiv2D``) and SGBM, so these need nothing
 beyond the project's dependencies; only the per-pixel barycentric interpolation is numpy.
 """
 
 from __future__ import annotations
+
+from collections.abc import Callable
 
 import cv2
 import numpy as np
@@ -176,3 +180,46 @@ def sgbm_depth(left: np.ndarray, right: np.ndarray, focal_baseline: float,
     depth = np.zeros(disparity.shape, np.float32)
     depth[valid] = np.float32(focal_baseline) / disparity[valid]
     return depth
+
+
+DepthMethod = Callable[[np.ndarray, np.ndarray, np.ndarray, float], np.ndarray]
+"""``(hint_depth (H, W) m, left, right (H, W, 3) uint8 RGB, focal_baseline px m) -> depth (H, W) m``."""
+
+METHODS: dict[str, DepthMethod] = {
+    "lidar-nearest": lambda hints, left, right, fb: lidar_nearest(hints),
+    "lidar-linear": lambda hints, left, right, fb: lidar_linear(hints),
+    "lidar-morphological": lambda hints, left, right, fb: lidar_morphological(hints),
+    "image-guided": lambda hints, left, right, fb: image_guided(hints, left),
+    "sgbm": lambda hints, left, right, fb: sgbm_depth(left, right, fb),
+}
+"""The classical methods by the name ``infer --method`` takes."""
+
+
+class BaselinePredictor:
+    """A classical method with the network's ``predict`` signature (the runner's ``Predictor``).
+
+    Returns ``depth`` [m], ``refined_disparity`` (focal_baseline / depth, px), ``hint`` (the input
+    disparity hints) and ``confidence`` (1 where the method gave a depth), each ``(B, H, W)``.
+    """
+
+    device = torch.device("cpu")
+
+    def __init__(self, name: str) -> None:
+        if name not in METHODS:
+            raise ValueError(f"unknown method {name!r} (known: {', '.join(METHODS)})")
+        self.preset = name
+        self._method = METHODS[name]
+
+    def predict(self, left: torch.Tensor, right: torch.Tensor, hint_disparity: torch.Tensor,
+                focal_baseline: torch.Tensor | float, precision: str = "fp32") -> dict[str, torch.Tensor]:
+        fb = torch.as_tensor(focal_baseline, dtype=torch.float32).expand(left.shape[0])
+        depths = []
+        for i in range(left.shape[0]):
+            disparity = hint_disparity[i, 0].float().cpu().numpy()
+            hints = np.where(disparity > 0, float(fb[i]) / np.maximum(disparity, 1e-6), 0).astype(np.float32)
+            image = lambda x: x[i].permute(1, 2, 0).clamp(0, 255).round().to(torch.uint8).cpu().numpy()  # noqa: E731
+            depths.append(torch.from_numpy(self._method(hints, image(left), image(right), float(fb[i]))))
+        depth = torch.stack(depths)
+        disparity = torch.where(depth > 0, fb.view(-1, 1, 1) / depth.clamp(min=1e-6), torch.zeros_like(depth))
+        return {"depth": depth, "refined_disparity": disparity, "hint": hint_disparity[:, 0].float().cpu(),
+                "confidence": (depth > 0).float()}

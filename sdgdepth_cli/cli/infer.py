@@ -10,6 +10,8 @@ from typing import TYPE_CHECKING
 
 import click
 
+from sdgdepth_cli.baselines import METHODS as BASELINE_METHODS
+from sdgdepth_cli.baselines import BaselinePredictor
 from sdgdepth_cli.cli.prepare import LAYOUT_CHOICES
 from sdgdepth_cli.errors import InputError
 
@@ -56,10 +58,14 @@ def _format_summary(summary: RunSummary) -> str:
 @click.option("--weights", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Checkpoint: the authors' .pth (e.g. model_kitti.pth) or ours "
                    "(`sdgdepth convert checkpoint`, which records the preset); default: the bundled "
-                   "'lite' weights.")
+                   "'guided' weights.")
 @click.option("--preset", default=None,
               help="Network configuration; default: the one recorded in the checkpoint, else 'official' "
-                   "('lite' without --weights).")
+                   "('guided' without --weights).")
+@click.option("--method", type=click.Choice(["network", *BASELINE_METHODS]), default="network", show_default=True,
+              help="network: SDG-Depth. Or a classical method to compare with, on the same frames and "
+                   "outputs: LiDAR nearest / linear / morphological (Ku et al.) interpolation, image-guided "
+                   "(joint bilateral) interpolation, or SGBM stereo (no LiDAR).")
 @click.option("--batch-size", type=click.IntRange(min=1), default=1, show_default=True,
               help="Frames per forward pass (frames of equal size are batched together).")
 @click.option("--device", default="auto", show_default=True,
@@ -83,7 +89,7 @@ def _format_summary(summary: RunSummary) -> str:
 @click.option("--workers", type=click.IntRange(min=1), default=2, show_default=True,
               help="Threads decoding inputs and writing outputs alongside the network.")
 @click.option("--json", "as_json", is_flag=True, help="No progress bar; print a JSON summary on stdout.")
-def infer(input_path: Path, out_dir: Path, weights: Path | None, preset: str | None, batch_size: int,
+def infer(input_path: Path, out_dir: Path, weights: Path | None, preset: str | None, method: str, batch_size: int,
           device: str, precision: str, output_format: str, save: str, shard: str | None,
           overwrite: bool, layout: str, splits: tuple[str, ...], raw_root: Path | None, workers: int,
           as_json: bool) -> None:
@@ -134,7 +140,8 @@ def infer(input_path: Path, out_dir: Path, weights: Path | None, preset: str | N
             _check_ids(spec, entries)
         else:
             check_dataset(input_path, layout, split_names, raw_root)
-        model = load_model(weights, preset=preset, device=torch_device)
+        model = (load_model(weights, preset=preset, device=torch_device) if method == "network"
+                 else BaselinePredictor(method))
     except InputError as exc:
         raise click.ClickException(str(exc)) from None
 
