@@ -8,12 +8,14 @@ Every variant uses the same seed, data, schedule and crop; a rerun resumes unfin
 Prints one JSON report (``evaluate`` of ``eval_synth.py``, model rows only) per variant.
 
     PYTHONPATH=. python benchmarks/ablations.py --knockout run/model.pt --val prepared/val/manifest.jsonl \
-        --out runs/knockouts --preset lite
+        --out runs/knockouts --preset guided
 
 ``--knockout``: no training; the given weights of the full network are scored with each module
 switched off at inference (the same weights minus the module's). Cheap, and it shows how much
 a trained network relies on each module, which is not what the paper's table measures (each
-variant trained on its own).
+variant trained on its own). For a preset with a dense prior (``guided``) it also scores the
+network without the prior (stereo alone into DDC) and the prior alone (the fusion's stereo weight
+forced to 0).
 """
 
 from __future__ import annotations
@@ -40,6 +42,12 @@ VARIANTS = {
     "no_ddc": {"use_conversion": False},
     "fixed_window": {"learned_offsets": False},
 }
+PRIOR_VARIANTS = {
+    "no_prior": {"prior": None},
+    "prior_only": {},
+}
+"""For presets with a dense prior: stereo alone into DDC (the fusion removed), and the prior alone
+(the fusion's stereo weight forced to 0; knock-out only)."""
 
 
 def knockout_network(state: dict[str, torch.Tensor], source: str, preset: str, switches: dict[str, bool]) -> DepthModel:
@@ -49,6 +57,13 @@ def knockout_network(state: dict[str, torch.Tensor], source: str, preset: str, s
     kept = network.state_dict()
     load_state(network, {k: v for k, v in state.items() if k in kept}, source)
     return DepthModel(network, preset, torch.device("cpu"))
+
+
+def prior_only(model: DepthModel) -> DepthModel:
+    """``model`` with the fusion's stereo weight forced to 0: DDC refines the prior alone."""
+    torch.nn.init.zeros_(model.network.fusion.weight_head.weight)
+    torch.nn.init.constant_(model.network.fusion.weight_head.bias, -1e4)
+    return model
 
 
 def trained_variant(args: argparse.Namespace, name: str, switches: dict[str, bool]) -> DepthModel:
@@ -81,9 +96,14 @@ def main() -> None:
         parser.error("give --data (train each variant) or --knockout WEIGHTS")
     full_state = read_checkpoint(args.knockout)[0] if args.knockout else None
     results = {}
-    for name, switches in VARIANTS.items():
+    variants = dict(VARIANTS)
+    if full_state is not None and get_preset(args.preset).prior is not None:
+        variants |= PRIOR_VARIANTS
+    for name, switches in variants.items():
         if full_state is not None:
             model = knockout_network(full_state, str(args.knockout), args.preset, switches)
+            if name == "prior_only":
+                model = prior_only(model)
         else:
             model = trained_variant(args, name, switches)
         results[name] = evaluate(model, args.val, baselines=False)["methods"]["model"]

@@ -1,12 +1,14 @@
 """Held-out quality: a model against every classical baseline, overall and by range.
 
     PYTHONPATH=. python benchmarks/eval_synth.py --manifest prepared/val/manifest.jsonl \\
-        [--weights run/model.pt] [--preset guided] [--hints uniform --hint-density 0.05] [--out report.json]
+        [--weights run/model.pt] [--preset guided] [--hints uniform --hint-density 0.05] [--max-depth 100] \\
+        [--out report.json]
 
 Baselines: LiDAR nearest, linear, morphological (Ku et al.), image-guided (joint bilateral) and
 SGBM (stereo only). Without ``--weights`` the bundled default weights are used. ``--hints uniform``
 replaces the prepared LiDAR hints by ground-truth pixels drawn uniformly (``--hint-density`` of
-the image, seeded by the frame's position: the Virtual KITTI 2 protocol). Scores with ``sdgdepth
+the image, seeded by the frame's position: the Virtual KITTI 2 protocol); ``--max-depth 100``
+scores dense ground truth inside the network's 100 m range only. Scores with ``sdgdepth
 score``'s devkit protocol (holes filled, every ground-truth pixel), mean over frames, RMSE/MAE in mm.
 """
 
@@ -46,14 +48,17 @@ def uniform_hint_depth(gt_depth: np.ndarray, density: float, seed: int) -> np.nd
 
 
 def evaluate(model: DepthModel, manifest: str, baselines: bool = True, hints: str = "prepared",
-             hint_density: float = 0.05) -> dict:
-    """Mean RMSE/MAE [mm], iRMSE/iMAE [1/km] per method, overall and per range."""
+             hint_density: float = 0.05, max_depth: float | None = None) -> dict:
+    """Mean RMSE/MAE [mm], iRMSE/iMAE [1/km] per method, overall and per range; with
+    ``max_depth`` [m], ground truth beyond it is not scored (nor sampled as a hint)."""
     names = ("model", *LIDAR_BASELINES, "image_guided", "sgbm") if baselines else ("model",)
     preds: dict[str, list] = {name: [] for name in names}
     gts, seconds = [], 0.0
     for index, entry in enumerate(read_manifest(manifest)):
         left, right = read_rgb(entry.left), read_rgb(entry.right)
         gt = read_map(entry.gt_depth, "depth")
+        if max_depth is not None:
+            gt = np.where(gt <= max_depth, gt, 0).astype(np.float32)
         if hints == "uniform":
             hint_depth = uniform_hint_depth(gt, hint_density, index)
             hint_disp = np.where(hint_depth > 0, entry.focal_baseline / np.maximum(hint_depth, 1e-6), 0).astype(np.float32)
@@ -85,12 +90,14 @@ def main() -> None:
     parser.add_argument("--hints", choices=("prepared", "uniform"), default="prepared")
     parser.add_argument("--hint-density", type=float, default=0.05)
     parser.add_argument("--no-baselines", action="store_true")
+    parser.add_argument("--max-depth", type=float, default=None,
+                        help="score only ground truth up to this depth [m] (the network's range is 100 m)")
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--out", default=None)
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     model = load_model(args.weights, preset=args.preset, device="cpu")
-    report = evaluate(model, args.manifest, not args.no_baselines, args.hints, args.hint_density)
+    report = evaluate(model, args.manifest, not args.no_baselines, args.hints, args.hint_density, args.max_depth)
     text = json.dumps(report, indent=2)
     if args.out:
         with open(args.out, "w", encoding="utf-8") as f:
