@@ -81,27 +81,30 @@ def joint_bilateral_prior(hint: torch.Tensor, image: torch.Tensor,
     k = 2 * r + 1
     hp, wp = h + 2 * r, w + 2 * r
     hint = hint.float()
-    # Colour planes of the padded image, flat: a window's pixels are then the window's top-left
-    # index plus fixed offsets, for every hint at once. Work is proportional to the hints (a
-    # few percent of the pixels), not to the pixels, and channel-planar gathers vectorise.
+    # Colour planes of the padded image, flat, and every pixel's window as an overlapping strided
+    # view of them: the windows of all hints are then gathered as whole rows (index_select),
+    # and work is proportional to the hints (a few percent of the pixels), not to the pixels.
     lab = F.pad(rgb_to_lab(image.float()), (r, r, r, r), mode="replicate")
-    planes = lab.permute(1, 0, 2, 3).reshape(3, b * hp * wp)
+    planes = lab.permute(1, 0, 2, 3).reshape(3, b * hp * wp).contiguous()
+    starts = b * hp * wp - (k - 1) * (wp + 1)  # top-left corners whose window stays inside
+    windows = [plane.as_strided((starts, k, k), (1, wp, 1)) for plane in planes]
     steps = torch.arange(-r, r + 1, device=hint.device, dtype=torch.float32)
-    spatial = torch.exp(-(steps[:, None] ** 2 + steps[None, :] ** 2) / (2 * config.spatial_sigma**2)).view(1, -1)
-    window = (torch.arange(k, device=hint.device)[:, None] * wp + torch.arange(k, device=hint.device)[None, :]).view(1, -1)
+    spatial = torch.exp(-(steps[:, None] ** 2 + steps[None, :] ** 2) / (2 * config.spatial_sigma**2))
+    window = torch.arange(k, device=hint.device)[:, None] * wp + torch.arange(k, device=hint.device)[None, :]
     colour_scale = -1.0 / (2 * config.colour_sigma**2)
     sums = torch.zeros(b * hp * wp, 2, dtype=torch.float32, device=hint.device)  # (weighted hints, weights)
     batch, ys, xs = torch.nonzero(hint[:, 0] > 0, as_tuple=True)
     corners = (batch * hp + ys) * wp + xs  # each hint's window, top-left, in the padded planes
     values = hint[batch, 0, ys, xs]
     for chunk in torch.arange(batch.numel(), device=hint.device).split(_HINTS_PER_CHUNK):
-        targets = corners[chunk][:, None] + window  # (n, k*k)
-        centres = corners[chunk] + r * wp + r
-        distance = torch.zeros(targets.shape, dtype=torch.float32, device=hint.device)
-        for plane in planes:
-            distance += (plane[targets] - plane[centres][:, None]) ** 2
-        weight = torch.exp(colour_scale * distance) * spatial
-        sums.index_add_(0, targets.view(-1), torch.stack((weight * values[chunk][:, None], weight), dim=-1).view(-1, 2))
+        top_left = corners[chunk]
+        centres = top_left + r * wp + r
+        distance = torch.zeros(chunk.numel(), k, k, dtype=torch.float32, device=hint.device)
+        for plane, plane_windows in zip(planes, windows):
+            distance += (plane_windows.index_select(0, top_left) - plane[centres].view(-1, 1, 1)) ** 2
+        weight = torch.exp(colour_scale * distance) * spatial  # (n, k, k)
+        targets = (top_left.view(-1, 1, 1) + window).view(-1)
+        sums.index_add_(0, targets, torch.stack((weight * values[chunk].view(-1, 1, 1), weight), dim=-1).view(-1, 2))
     sums = sums.view(b, hp, wp, 2)[:, r : r + h, r : r + w].permute(0, 3, 1, 2)
     numerator, denominator = sums[:, :1], sums[:, 1:]
     denominator = torch.where(denominator > _MIN_WEIGHT, denominator, torch.zeros_like(denominator))
