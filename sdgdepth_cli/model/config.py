@@ -107,6 +107,27 @@ class ModelConfig:
     size_multiple: int = 128
     """Inputs are padded (edge replication, symmetric) to a multiple of this."""
 
+    def __post_init__(self) -> None:
+        """The constraints the modules rely on, checked once, with the offending field named."""
+        problems = []
+        for name in ("samples_s3", "samples_s2"):
+            if (getattr(self, name) + 2) % 4:
+                problems.append(f"{name} + 2 must be a multiple of 4 (the hourglasses halve the disparity axis "
+                                f"twice), got {getattr(self, name)}")
+        if self.num_groups % 2 or self.concat_channels % 2:
+            problems.append(f"num_groups and concat_channels must be even (halved at 1/2 resolution), "
+                            f"got {self.num_groups} and {self.concat_channels}")
+        for level, channels in enumerate(self.gwc_channels):
+            groups = self.num_groups // 2 if level == 0 else self.num_groups
+            if groups and channels % groups:
+                problems.append(f"gwc_channels[{level}] = {channels} must divide by {groups} correlation groups")
+        if self.max_disparity % 32:
+            problems.append(f"max_disparity must be a multiple of 32 (the 1/32 volume), got {self.max_disparity}")
+        if self.size_multiple % 128:
+            problems.append(f"size_multiple must be a multiple of 128, got {self.size_multiple}")
+        if problems:
+            raise ValueError("invalid ModelConfig: " + "; ".join(problems))
+
     @property
     def propagation_taps(self) -> int:
         return (2 * self.propagation_radius + 1) ** 2
