@@ -61,8 +61,8 @@ def knockout_network(state: dict[str, torch.Tensor], source: str, preset: str, s
 
 def prior_only(model: DepthModel) -> DepthModel:
     """``model`` with the fusion's stereo weight forced to 0: DDC refines the prior alone."""
-    torch.nn.init.zeros_(model.network.fusion.weight_head.weight)
-    torch.nn.init.constant_(model.network.fusion.weight_head.bias, -1e4)
+    with torch.no_grad():
+        model.network.fusion.weight_head.bias[2] = -1e4
     return model
 
 

@@ -94,8 +94,14 @@ class ModelConfig:
     """None: no prior (the published network). Else the joint bilateral prior's constants."""
     fusion_scale: int = 4
     """The fusion weights are predicted at 1/fusion_scale resolution."""
-    fusion_initial_logit: float = -4.0
-    """Initial stereo weight logit: sigmoid(-4) = 0.018, so an untrained network returns the prior."""
+    fusion_stereo_logit: float = -5.0
+    """Initial stereo logit against the priors' 0: a weight of about 0.7 %, so an untrained
+    network returns the priors."""
+    fusion_switch_depth: float = 20.0
+    fusion_switch_width: float = 5.0
+    """Initial choice between the two priors [m]: the depth average gains beyond this depth,
+    logistically over this width (measured on held-out synthetic scenes: 20 m gave RMSE 2001 mm,
+    against 2364 mm for the disparity average alone and 2182 mm for the depth average alone)."""
 
     # Training.
     aux_heads_full_volume: bool = True

@@ -107,7 +107,8 @@ class SDGDepthNet(nn.Module):
         self.fusion = None
         if cfg.prior is not None:
             self.fusion = PriorFusion(cfg.max_disparity, cfg.fusion_scale, cfg.unet_channels,
-                                      cfg.unet_bottleneck_channels, cfg.fusion_initial_logit)
+                                      cfg.unet_bottleneck_channels, cfg.fusion_stereo_logit,
+                                      cfg.fusion_switch_depth, cfg.fusion_switch_width)
         self.conversion = DisparityDepthConversion(cfg) if cfg.use_conversion else None
 
     # -- stages -------------------------------------------------------------------------------
@@ -185,8 +186,8 @@ class SDGDepthNet(nn.Module):
         final = disparity  # what DDC converts: stereo, or stereo fused with the dense prior
         extra: dict[str, torch.Tensor] = {}
         if self.fusion is not None:
-            prior, support = dense_prior(hint, left, cfg.prior)
-            final, stereo_weight = self.fusion(left, right, prior, disparity, support)
+            priors, support = dense_prior(hint, left, focal_baseline, cfg.prior)
+            final, prior, stereo_weight = self.fusion(left, right, priors, disparity, support, focal_baseline)
             extra = {"prior": prior, "stereo_weight": stereo_weight}
         if self.conversion is not None:
             refined, depth = self.conversion(left, right, final, focal_baseline)

@@ -48,7 +48,7 @@ def rgb_to_lab(rgb: torch.Tensor) -> torch.Tensor:
 
 def push_pull_fill(values: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
     """Fill pixels whose ``weights`` are 0 from ever coarser 2x2-averaged levels of
-    ``values * weights`` / ``weights``; ``(B, 1, H, W)`` each, returns the filled values."""
+    ``values * weights`` / ``weights``; values ``(B, C, H, W)``, weights ``(B, 1, H, W)``."""
     if bool((weights > 0).all()) or min(values.shape[-2:]) < 2:
         return values
     coarse_num = F.avg_pool2d(values * weights, 2, ceil_mode=True)
@@ -61,22 +61,24 @@ def push_pull_fill(values: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
 
 def joint_bilateral_prior(hint: torch.Tensor, image: torch.Tensor,
                           config: PriorConfig = PriorConfig()) -> tuple[torch.Tensor, torch.Tensor]:
-    """Dense prior and its support from sparse ``hint`` ``(B, 1, H, W)`` (0 = none) guided by
-    ``image`` ``(B, 3, H, W)`` RGB 0..255.
+    """Dense prior and its support from sparse ``hint`` ``(B, C, H, W)`` (hints where channel 0
+    is > 0; the other channels are further values of the same hints, averaged with the same
+    weights) guided by ``image`` ``(B, 3, H, W)`` RGB 0..255.
 
-    Returns ``prior`` (same units as the hints; dense unless a frame has no hint at all, which
-    stays 0) and ``support`` in 0..1: the summed weight of the hints reached over the summed
-    spatial weight of the whole window (1 = every neighbour a hint of the same colour).
+    Returns ``prior`` ``(B, C, H, W)`` (the hints' units; dense unless a frame has no hint at
+    all, which stays 0) and ``support`` ``(B, 1, H, W)`` in 0..1: the summed weight of the hints
+    reached over the summed spatial weight of the whole window (1 = every neighbour a hint of
+    the same colour).
 
     >>> hint = torch.zeros(1, 1, 8, 8); hint[0, 0, 2, 2] = 5.0
     >>> prior, support = joint_bilateral_prior(hint, torch.zeros(1, 3, 8, 8))
     >>> float(prior.min()), float(prior.max())
     (5.0, 5.0)
     """
-    if hint.ndim != 4 or hint.shape[1] != 1 or image.shape != (hint.shape[0], 3, *hint.shape[-2:]):
-        raise ValueError(f"hint must be (B, 1, H, W) and image (B, 3, H, W) of the same size, "
+    if hint.ndim != 4 or image.shape != (hint.shape[0], 3, *hint.shape[-2:]):
+        raise ValueError(f"hint must be (B, C, H, W) and image (B, 3, H, W) of the same size, "
                          f"got {tuple(hint.shape)} and {tuple(image.shape)}")
-    b, _, h, w = hint.shape
+    b, c, h, w = hint.shape
     r = config.radius
     k = 2 * r + 1
     hp, wp = h + 2 * r, w + 2 * r
@@ -92,10 +94,10 @@ def joint_bilateral_prior(hint: torch.Tensor, image: torch.Tensor,
     spatial = torch.exp(-(steps[:, None] ** 2 + steps[None, :] ** 2) / (2 * config.spatial_sigma**2))
     window = torch.arange(k, device=hint.device)[:, None] * wp + torch.arange(k, device=hint.device)[None, :]
     colour_scale = -1.0 / (2 * config.colour_sigma**2)
-    sums = torch.zeros(b * hp * wp, 2, dtype=torch.float32, device=hint.device)  # (weighted hints, weights)
+    sums = torch.zeros(b * hp * wp, c + 1, dtype=torch.float32, device=hint.device)  # (weighted hints..., weights)
     batch, ys, xs = torch.nonzero(hint[:, 0] > 0, as_tuple=True)
     corners = (batch * hp + ys) * wp + xs  # each hint's window, top-left, in the padded planes
-    values = hint[batch, 0, ys, xs]
+    values = hint[batch, :, ys, xs]  # (N, C)
     for chunk in torch.arange(batch.numel(), device=hint.device).split(_HINTS_PER_CHUNK):
         top_left = corners[chunk]
         centres = top_left + r * wp + r
@@ -104,25 +106,38 @@ def joint_bilateral_prior(hint: torch.Tensor, image: torch.Tensor,
             distance += (plane_windows.index_select(0, top_left) - plane[centres].view(-1, 1, 1)) ** 2
         weight = torch.exp(colour_scale * distance) * spatial  # (n, k, k)
         targets = (top_left.view(-1, 1, 1) + window).view(-1)
-        sums.index_add_(0, targets, torch.stack((weight * values[chunk].view(-1, 1, 1), weight), dim=-1).view(-1, 2))
-    sums = sums.view(b, hp, wp, 2)[:, r : r + h, r : r + w].permute(0, 3, 1, 2)
-    numerator, denominator = sums[:, :1], sums[:, 1:]
+        weighted = torch.cat((weight[..., None] * values[chunk].view(-1, 1, 1, c), weight[..., None]), dim=-1)
+        sums.index_add_(0, targets, weighted.view(-1, c + 1))
+    sums = sums.view(b, hp, wp, c + 1)[:, r : r + h, r : r + w].permute(0, 3, 1, 2)
+    numerator, denominator = sums[:, :c], sums[:, c:]
     denominator = torch.where(denominator > _MIN_WEIGHT, denominator, torch.zeros_like(denominator))
     prior = torch.where(denominator > 0, numerator / denominator.clamp(min=_MIN_WEIGHT), torch.zeros_like(numerator))
     support = denominator / spatial.sum()
-    return push_pull_fill(prior, (denominator > 0).float()).to(hint.dtype), support.clamp(max=1).to(hint.dtype)
+    reached = (denominator > 0).float()
+    return push_pull_fill(prior, reached).to(hint.dtype), support.clamp(max=1).to(hint.dtype)
 
 
-def dense_prior(hint_disparity: torch.Tensor, image: torch.Tensor, config: PriorConfig) -> tuple[torch.Tensor, torch.Tensor]:
-    """:func:`joint_bilateral_prior` of disparity hints ``(B, 1, H, W)`` [px] at 1/``config.scale``
-    resolution, brought back to ``(H, W)``: the prior [px] and its support (0..1)."""
+def dense_prior(hint_disparity: torch.Tensor, image: torch.Tensor, focal_baseline: torch.Tensor,
+                config: PriorConfig) -> tuple[torch.Tensor, torch.Tensor]:
+    """Two dense priors of disparity hints ``(B, 1, H, W)`` [px], as disparities ``(B, 2, H, W)``
+    [px], and their support ``(B, 1, H, W)`` (0..1); ``focal_baseline`` ``(B,)`` [px m].
+
+    Channel 0 averages the hints' disparities, channel 1 their depths (shown as a disparity). The
+    same weights give both, but where a near and a far surface meet they differ: a disparity
+    average leans to the near surface (a pole at 10 m weighs 6x a wall at 60 m), which is right
+    on near objects and metres wrong on far ones; a depth average is the other way round. The
+    fusion picks per pixel. At 1/``config.scale`` resolution the nearest hint of each block is kept.
+    """
     s = config.scale
-    if s == 1:
-        return joint_bilateral_prior(hint_disparity, image, config)
-    small_hint = F.max_pool2d(hint_disparity, s) / s  # largest disparity = nearest surface
-    small_image = F.avg_pool2d(image, s)
-    prior, support = joint_bilateral_prior(small_hint, small_image, config)
+    fb = focal_baseline.view(-1, 1, 1, 1).to(hint_disparity.dtype)
     size = hint_disparity.shape[-2:]
-    prior = F.interpolate(prior * s, size, mode="bilinear", align_corners=False)
-    support = F.interpolate(support, size, mode="bilinear", align_corners=False)
-    return prior, support
+    if s > 1:
+        hint_disparity = F.max_pool2d(hint_disparity, s) / s  # largest disparity = nearest surface
+        image, fb = F.avg_pool2d(image, s), fb / s
+    as_other = lambda x: torch.where(x > 0, fb / x.clamp(min=1e-6), torch.zeros_like(x))  # noqa: E731
+    averages, support = joint_bilateral_prior(torch.cat((hint_disparity, as_other(hint_disparity)), dim=1), image, config)
+    priors = torch.cat((averages[:, :1], as_other(averages[:, 1:])), dim=1)
+    if s > 1:
+        priors = F.interpolate(priors * s, size, mode="bilinear", align_corners=False)
+        support = F.interpolate(support, size, mode="bilinear", align_corners=False)
+    return priors, support

@@ -16,17 +16,23 @@ def test_warp_to_left_undoes_a_horizontal_shift() -> None:
     assert not warped[..., :4].any()  # sampled outside the right image
 
 
-def test_fusion_starts_at_the_prior_and_moves_with_its_weight() -> None:
+def test_fusion_starts_at_the_priors_switching_with_depth() -> None:
     torch.manual_seed(0)
-    fusion = PriorFusion(192, scale=4, width=4, bottleneck=8, initial_logit=-4.0).eval()
+    fusion = PriorFusion(192, scale=4, width=4, bottleneck=8, initial_stereo_logit=-5.0,
+                         switch_depth=20.0, switch_width=5.0).eval()
     left = torch.rand(1, 3, 128, 256) * 255
-    prior, stereo = torch.full((1, 1, 128, 256), 10.0), torch.full((1, 1, 128, 256), 30.0)
-    fused, weight = fusion(left, left, prior, stereo, torch.ones_like(prior))
-    assert torch.allclose(weight, torch.sigmoid(torch.tensor(-4.0)))
-    assert torch.allclose(fused, prior + weight * 20)
-    torch.nn.init.constant_(fusion.weight_head.bias, 4.0)
-    fused, _ = fusion(left, left, prior, stereo, torch.ones_like(prior))
-    assert float(fused.detach().mean()) > 29
+    fb = torch.tensor([400.0])
+    near = torch.full((1, 1, 128, 256), 40.0)  # 10 m
+    near[..., 128:] = 8.0  # 50 m on the right half
+    priors = torch.cat((near, near * 0.9), dim=1)
+    stereo = torch.full_like(near, 30.0)
+    fused, prior, weight = fusion(left, left, priors, stereo, torch.ones_like(near), fb)
+    share = torch.softmax(torch.tensor([0.0, -2.0, -5.0]), 0)  # at 10 m: (10 - 20) / 5
+    far = torch.softmax(torch.tensor([0.0, 6.0, -5.0]), 0)  # at 50 m the depth average dominates
+    assert torch.allclose(weight[..., :128], share[2]) and torch.allclose(weight[..., 128:], far[2])
+    assert torch.allclose(prior[..., :128], (share[0] * 40 + share[1] * 36) / (share[0] + share[1]))
+    assert torch.allclose(prior[..., 128:], (far[0] * 8 + far[1] * 7.2) / (far[0] + far[1]))
+    assert torch.allclose(fused, prior * (1 - weight) + 30 * weight, atol=1e-4)
 
 
 def test_guided_preset_predicts_the_prior_keys_and_a_dense_depth() -> None:
@@ -38,4 +44,5 @@ def test_guided_preset_predicts_the_prior_keys_and_a_dense_depth() -> None:
     out = model.predict(left, torch.roll(left, -20, dims=-1), hint, 380.0)
     assert out["prior"].shape == (1, 100, 150) and out["stereo_weight"].shape == (1, 100, 150)
     assert torch.allclose(out["prior"], torch.tensor(20.0), atol=1e-3)
+    assert float(out["stereo_weight"].max()) < 0.01
     assert bool(torch.isfinite(out["depth"]).all()) and bool((out["depth"] > 0).all())

@@ -66,7 +66,7 @@ class TestJointBilateralPrior:
         assert not prior.any() and not support.any()
 
     def test_rejects_mismatched_shapes(self) -> None:
-        with pytest.raises(ValueError, match=r"\(B, 1, H, W\)"):
+        with pytest.raises(ValueError, match=r"\(B, C, H, W\)"):
             joint_bilateral_prior(torch.zeros(1, 1, 8, 8), torch.zeros(1, 3, 8, 9))
 
 
@@ -81,6 +81,23 @@ def test_push_pull_fills_holes_from_coarser_levels() -> None:
 def test_dense_prior_at_half_resolution_keeps_the_nearest_surface() -> None:
     hint = torch.zeros(1, 1, 16, 16)
     hint[0, 0, 4, 4], hint[0, 0, 4, 5] = 40.0, 10.0  # one 2x2 block: near (40 px) and far (10 px)
-    prior, support = dense_prior(hint, torch.zeros(1, 3, 16, 16), PriorConfig(scale=2, radius=3, spatial_sigma=1.0))
-    assert prior.shape == hint.shape and support.shape == hint.shape
-    assert torch.allclose(prior, torch.tensor(40.0))  # disparity of the near point, in full-resolution px
+    priors, support = dense_prior(hint, torch.zeros(1, 3, 16, 16), torch.tensor([400.0]),
+                                  PriorConfig(scale=2, radius=3, spatial_sigma=1.0))
+    assert priors.shape == (1, 2, 16, 16) and support.shape == hint.shape
+    assert torch.allclose(priors, torch.tensor(40.0))  # disparity of the near point, in full-resolution px
+
+
+def test_dense_priors_average_disparities_and_depths() -> None:
+    hint = torch.zeros(1, 1, 9, 9)
+    hint[0, 0, 4, 2], hint[0, 0, 4, 6] = 40.0, 10.0  # 10 m and 40 m at focal x baseline 400
+    priors, _ = dense_prior(hint, torch.zeros(1, 3, 9, 9), torch.tensor([400.0]), PriorConfig(radius=4, spatial_sigma=2.0))
+    assert float(priors[0, 0, 4, 4]) == pytest.approx(25.0, rel=1e-5)  # midway: 25 px (16 m)
+    assert float(priors[0, 1, 4, 4]) == pytest.approx(400.0 / 25.0, rel=1e-5)  # midway: 25 m (16 px)
+
+
+def test_several_values_share_the_weights() -> None:
+    hint = torch.zeros(1, 2, 12, 12)
+    hint[0, 0, 3, 3], hint[0, 0, 8, 8] = 1.0, 3.0
+    hint[0, 1] = hint[0, 0] * 10
+    prior, _ = joint_bilateral_prior(hint, torch.rand(1, 3, 12, 12) * 255)
+    assert torch.allclose(prior[:, 1], prior[:, 0] * 10, rtol=1e-5)
