@@ -10,6 +10,7 @@ import click
 
 from sdgdepth_cli.cli.exit_codes import EXIT_STATUS_HELP, SomeFailed
 from sdgdepth_cli.cli.options import (
+    METHOD_CHOICES,
     device_option,
     json_option,
     layout_option,
@@ -50,9 +51,13 @@ def _format_summary(summary: RunSummary) -> str:
 @click.option("--weights", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Checkpoint: the authors' .pth (e.g. model_kitti.pth) or ours "
                    "(`sdgdepth convert checkpoint`, which records the preset); default: the bundled "
-                   "'lite' weights.")
+                   "'guided' weights.")
 @preset_option("Network configuration; default: the one recorded in the checkpoint, else 'official' "
-               "('lite' without --weights).")
+               "('guided' without --weights).")
+@click.option("--method", type=click.Choice(METHOD_CHOICES), default="network", show_default=True,
+              help="network: SDG-Depth. Or a classical method to compare with, on the same frames and "
+                   "outputs: LiDAR nearest / linear / morphological (Ku et al.) interpolation, image-guided "
+                   "(joint bilateral) interpolation, or SGBM stereo (no LiDAR).")
 @click.option("--batch-size", type=click.IntRange(min=1), default=1, show_default=True,
               help="Frames per forward pass (frames of equal size are batched together).")
 @device_option()
@@ -72,7 +77,7 @@ def _format_summary(summary: RunSummary) -> str:
 @click.option("--workers", type=click.IntRange(min=1), default=2, show_default=True,
               help="Threads decoding inputs and writing outputs alongside the network.")
 @json_option("No progress bar; print a JSON summary on stdout.")
-def infer(input_path: Path, out_dir: Path, weights: Path | None, preset: str | None, batch_size: int,
+def infer(input_path: Path, out_dir: Path, weights: Path | None, preset: str | None, method: str, batch_size: int,
           device: str, precision: str, output_format: str, save: str, shard: str | None,
           overwrite: bool, layout: str, splits: tuple[str, ...], raw_root: Path | None, workers: int,
           as_json: bool) -> None:
@@ -97,6 +102,7 @@ def infer(input_path: Path, out_dir: Path, weights: Path | None, preset: str | N
     from sdgdepth_cli.io.atomic import output_folder
     from sdgdepth_cli.io.provenance import stamp
     from sdgdepth_cli.manifest import read_manifest
+    from sdgdepth_cli.baselines import BaselinePredictor
     from sdgdepth_cli.model import bundled_weights, load_model, resolve_device
 
     extras = {name.strip() for name in save.split(",") if name.strip()}
@@ -122,7 +128,8 @@ def infer(input_path: Path, out_dir: Path, weights: Path | None, preset: str | N
         check_outputs(spec, entries)
     else:
         check_dataset(input_path, layout, splits, raw_root)
-    model = load_model(weights, preset=preset, device=torch_device)
+    model = (load_model(weights, preset=preset, device=torch_device) if method == "network"
+             else BaselinePredictor(method))
     output_folder(out_dir)  # before any frame is run
 
     not_prepared: list[FrameFailure] = []
@@ -145,10 +152,12 @@ def infer(input_path: Path, out_dir: Path, weights: Path | None, preset: str | N
                 progress.print(f"frame {frame_id} failed: {failure.reason}", markup=False)
             progress.advance(task)
 
-        weights_file = weights if weights is not None else bundled_weights(model.preset)
+        made_with = {"method": method}
+        if method == "network":
+            made_with["weights"] = stamp(weights if weights is not None else bundled_weights(model.preset))
         summary = run_inference(
             model, entries, spec, batch_size=batch_size, precision=precision, shard=selected,
-            overwrite=overwrite, made_with={"weights": stamp(weights_file)}, workers=workers,
+            overwrite=overwrite, made_with=made_with, workers=workers,
             on_frame=on_frame, on_start=lambda total: progress.update(task, total=total))
         for frame_id, reason in list(summary.redone.items())[:MAX_LISTED_REDONE]:
             progress.print(f"frame {frame_id} redone: {reason}", markup=False)

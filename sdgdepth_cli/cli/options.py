@@ -1,7 +1,7 @@
 """Option definitions that several commands share, so they read, check and document alike.
 
 Choices are literal here so that ``sdgdepth --help`` imports neither torch nor the dataset code;
-tests check them against :data:`sdgdepth_cli.model.config.PRESETS` and the layouts.
+tests check them against :data:`sdgdepth_cli.model.config.PRESETS`, the baselines and the layouts.
 """
 
 from __future__ import annotations
@@ -14,7 +14,9 @@ import click
 
 F = TypeVar("F", bound=Callable[..., Any])
 
-PRESET_CHOICES = ("official", "lite")
+PRESET_CHOICES = ("official", "lite", "guided")
+METHOD_CHOICES = ("network", "lidar-nearest", "lidar-linear", "lidar-morphological", "image-guided", "sgbm")
+"""``infer --method``: the network, or a classical method of :data:`sdgdepth_cli.baselines.METHODS`."""
 PRECISION_CHOICES = ("fp32", "bf16", "fp16")
 LAYOUT_CHOICES = ("auto", "kitti-completion", "ms2", "kitti-raw", "vkitti2", "generic")
 _DEVICE = re.compile(r"^(auto|cpu|cuda|cuda:\d+)$")

@@ -174,11 +174,17 @@ def save_checkpoint(path: str | Path, state: Mapping[str, torch.Tensor], preset:
         torch.save(payload, tmp)
 
 
-def load_state(model: nn.Module, state: Mapping[str, torch.Tensor], source: str) -> None:
+def load_state(model: nn.Module, state: Mapping[str, torch.Tensor], source: str,
+               allow_missing: bool = False) -> list[str]:
     """Load ``state`` strictly; a mismatch or a non-finite tensor is one :class:`InputError` line
-    naming the first keys."""
+    naming the first keys.
+
+    ``allow_missing``: modules of ``model`` that ``state`` lacks keep their initial weights (to
+    start a larger preset from a smaller one's training); returns those keys.
+    """
     expected = model.state_dict()
-    missing = [k for k in expected if k not in state]
+    absent = [k for k in expected if k not in state]
+    missing = [] if allow_missing else absent
     unexpected = [k for k in state if k not in expected]
     misshaped = [f"{k} {tuple(state[k].shape)} vs {tuple(v.shape)}" for k, v in expected.items()
                  if k in state and tuple(state[k].shape) != tuple(v.shape)]
@@ -190,7 +196,8 @@ def load_state(model: nn.Module, state: Mapping[str, torch.Tensor], source: str)
     if problems:
         raise InputError(source, "weights do not fit this network: " + "; ".join(problems))
     check_finite(state, source)
-    model.load_state_dict(state, strict=True)
+    model.load_state_dict(state, strict=not allow_missing)
+    return absent
 
 
 def check_finite(state: Mapping[str, torch.Tensor], source: str) -> None:

@@ -13,6 +13,22 @@ from dataclasses import dataclass, replace
 
 
 @dataclass(frozen=True)
+class PriorConfig:
+    """Constants of the joint bilateral prior (pixels at the resolution it runs at)."""
+
+    scale: int = 1
+    """Runs at 1/scale resolution (hints max-pooled: the nearest surface of a block wins)."""
+    radius: int = 9
+    spatial_sigma: float = 4.0
+    colour_sigma: float = 12.0
+    """In CIELAB units (L in 0..100)."""
+
+    def __post_init__(self) -> None:
+        if self.scale < 1 or self.radius < 1 or self.spatial_sigma <= 0 or self.colour_sigma <= 0:
+            raise ValueError(f"prior radius and sigmas must be positive, got {self}")
+
+
+@dataclass(frozen=True)
 class ModelConfig:
     """Architecture and inference constants of one network variant."""
 
@@ -73,9 +89,50 @@ class ModelConfig:
     min_depth_ratio: float = 101.0
     """Stereo disparities below focal_baseline / min_depth_ratio give no initial depth."""
 
+    # Dense prior from the hints, fused with stereo before DDC (not in the published network).
+    prior: PriorConfig | None = None
+    """None: no prior (the published network). Else the joint bilateral prior's constants."""
+    fusion_scale: int = 4
+    """The fusion weights are predicted at 1/fusion_scale resolution."""
+    fusion_stereo_logit: float = -5.0
+    """Initial stereo logit against the priors' 0: a weight of about 0.7 %, so an untrained
+    network returns the priors."""
+    fusion_switch_depth: float = 20.0
+    fusion_switch_width: float = 5.0
+    """Initial choice between the two priors [m]: the depth average gains beyond this depth,
+    logistically over this width (measured on held-out synthetic scenes: 20 m gave RMSE 2001 mm,
+    against 2364 mm for the disparity average alone and 2182 mm for the depth average alone)."""
+
+    # Training.
+    aux_heads_full_volume: bool = True
+    """Training only: the two coarse auxiliary heads upsample their 1/8 cost volume to full
+    resolution before the softmax, as the authors' training does; False takes the expectation at
+    1/8 and upsamples the disparity, which halves the time of a ``lite`` training step."""
+
     # Input handling.
     size_multiple: int = 128
     """Inputs are padded (edge replication, symmetric) to a multiple of this."""
+
+    def __post_init__(self) -> None:
+        """The constraints the modules rely on, checked once, with the offending field named."""
+        problems = []
+        for name in ("samples_s3", "samples_s2"):
+            if (getattr(self, name) + 2) % 4:
+                problems.append(f"{name} + 2 must be a multiple of 4 (the hourglasses halve the disparity axis "
+                                f"twice), got {getattr(self, name)}")
+        if self.num_groups % 2 or self.concat_channels % 2:
+            problems.append(f"num_groups and concat_channels must be even (halved at 1/2 resolution), "
+                            f"got {self.num_groups} and {self.concat_channels}")
+        for level, channels in enumerate(self.gwc_channels):
+            groups = self.num_groups // 2 if level == 0 else self.num_groups
+            if groups and channels % groups:
+                problems.append(f"gwc_channels[{level}] = {channels} must divide by {groups} correlation groups")
+        if self.max_disparity % 32:
+            problems.append(f"max_disparity must be a multiple of 32 (the 1/32 volume), got {self.max_disparity}")
+        if self.size_multiple % 128:
+            problems.append(f"size_multiple must be a multiple of 128, got {self.size_multiple}")
+        if problems:
+            raise ValueError("invalid ModelConfig: " + "; ".join(problems))
 
     @property
     def propagation_taps(self) -> int:
@@ -103,10 +160,20 @@ LITE = ModelConfig(
 (README: measured times). ``samples + 2`` must be a multiple of 4 (the hourglasses halve the
 disparity axis twice); gwc channels must divide by ``num_groups`` (by half of it at 1/2)."""
 
+GUIDED = replace(LITE, prior=PriorConfig(scale=1, radius=9, spatial_sigma=4.0, colour_sigma=12.0),
+                 aux_heads_full_volume=False)
+"""``lite`` plus a dense joint bilateral prior from the hints (full resolution, radius 9, spatial
+sigma 4 px, CIELAB sigma 12) and a learned per-pixel fusion of prior and stereo before DDC,
+initialised to return the prior; trained with the cheaper coarse auxiliary heads. The default
+preset."""
+
 PRESETS: dict[str, ModelConfig] = {
     "official": ModelConfig(),
     "lite": LITE,
+    "guided": GUIDED,
 }
+DEFAULT_PRESET = "guided"
+"""The preset of the bundled default weights, used when no checkpoint is given."""
 
 
 def get_preset(name: str) -> ModelConfig:

@@ -1,0 +1,143 @@
+"""A dense prior from sparse hints: joint bilateral interpolation guided by the left image.
+
+Each pixel p takes the weighted mean of the hints h_q within ``radius`` px, with weights
+``exp(-|p - q|^2 / 2 s^2) * exp(-|Lab(p) - Lab(q)|^2 / 2 c^2)`` (a spatial Gaussian times a
+CIELAB colour Gaussian of the left image: Kopf et al., "Joint Bilateral Upsampling", SIGGRAPH
+2007). Pixels with no hint in reach are filled from coarser levels of a normalised pyramid
+(push-pull), so the prior is dense wherever the image has a hint at all.
+
+Written in torch rather than taken from OpenCV (whose joint bilateral filter averages a dense
+image and cannot skip empty pixels): the network computes it on its own device, inside a
+batch, and the classical baseline of :mod:`sdgdepth_cli.baselines` is this same function.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+
+from sdgdepth_cli.model.config import PriorConfig
+
+_SRGB_TO_XYZ = (
+    (0.412453, 0.357580, 0.180423),
+    (0.212671, 0.715160, 0.072169),
+    (0.019334, 0.119193, 0.950227),
+)
+_D65_WHITE = (0.950456, 1.0, 1.088754)
+_HINTS_PER_CHUNK = 4096
+_MIN_WEIGHT = 1e-20
+"""Summed weights below this count as no hint reached (exp underflow of distant colours)."""
+
+
+def rgb_to_lab(rgb: torch.Tensor) -> torch.Tensor:
+    """``(B, 3, H, W)`` sRGB in 0..255 -> CIELAB (D65), L in 0..100; OpenCV's float formula.
+
+    >>> lab = rgb_to_lab(torch.full((1, 3, 1, 1), 255.0))
+    >>> [round(float(v), 2) for v in lab.flatten()]
+    [100.0, 0.0, 0.0]
+    """
+    x = (rgb / 255.0).clamp(0, 1)
+    linear = torch.where(x <= 0.04045, x / 12.92, ((x + 0.055) / 1.055) ** 2.4)
+    matrix = torch.tensor(_SRGB_TO_XYZ, dtype=rgb.dtype, device=rgb.device)
+    xyz = torch.einsum("ij,bjhw->bihw", matrix, linear)
+    xyz = xyz / torch.tensor(_D65_WHITE, dtype=rgb.dtype, device=rgb.device).view(1, 3, 1, 1)
+    f = torch.where(xyz > 0.008856, xyz.clamp(min=1e-12) ** (1 / 3), 7.787 * xyz + 16 / 116)
+    light = torch.where(xyz[:, 1:2] > 0.008856, 116 * f[:, 1:2] - 16, 903.3 * xyz[:, 1:2])
+    return torch.cat((light, 500 * (f[:, 0:1] - f[:, 1:2]), 200 * (f[:, 1:2] - f[:, 2:3])), dim=1)
+
+
+def push_pull_fill(values: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
+    """Fill pixels whose ``weights`` are 0 from ever coarser 2x2-averaged levels of
+    ``values * weights`` / ``weights``; values ``(B, C, H, W)``, weights ``(B, 1, H, W)``."""
+    if bool((weights > 0).all()) or min(values.shape[-2:]) < 2:
+        return values
+    coarse_num = F.avg_pool2d(values * weights, 2, ceil_mode=True)
+    coarse_den = F.avg_pool2d(weights, 2, ceil_mode=True)
+    coarse = torch.where(coarse_den > 0, coarse_num / coarse_den.clamp(min=1e-12), torch.zeros_like(coarse_num))
+    coarse = push_pull_fill(coarse, coarse_den)
+    up = F.interpolate(coarse, scale_factor=2, mode="nearest")[..., : values.shape[-2], : values.shape[-1]]
+    return torch.where(weights > 0, values, up)
+
+
+def joint_bilateral_prior(hint: torch.Tensor, image: torch.Tensor,
+                          config: PriorConfig = PriorConfig()) -> tuple[torch.Tensor, torch.Tensor]:
+    """Dense prior and its support from sparse ``hint`` ``(B, C, H, W)`` (hints where channel 0
+    is > 0; the other channels are further values of the same hints, averaged with the same
+    weights) guided by ``image`` ``(B, 3, H, W)`` RGB 0..255.
+
+    Returns ``prior`` ``(B, C, H, W)`` (the hints' units; dense unless a frame has no hint at
+    all, which stays 0) and ``support`` ``(B, 1, H, W)`` in 0..1: the summed weight of the hints
+    reached over the summed spatial weight of the whole window (1 = every neighbour a hint of
+    the same colour).
+
+    >>> hint = torch.zeros(1, 1, 8, 8); hint[0, 0, 2, 2] = 5.0
+    >>> prior, support = joint_bilateral_prior(hint, torch.zeros(1, 3, 8, 8))
+    >>> float(prior.min()), float(prior.max())
+    (5.0, 5.0)
+    """
+    if hint.ndim != 4 or image.shape != (hint.shape[0], 3, *hint.shape[-2:]):
+        raise ValueError(f"hint must be (B, C, H, W) and image (B, 3, H, W) of the same size, "
+                         f"got {tuple(hint.shape)} and {tuple(image.shape)}")
+    b, c, h, w = hint.shape
+    r = config.radius
+    k = 2 * r + 1
+    hp, wp = h + 2 * r, w + 2 * r
+    hint = hint.float()
+    # Colour planes of the padded image, flat, and every pixel's window as an overlapping strided
+    # view of them: the windows of all hints are then gathered as whole rows (index_select),
+    # and work is proportional to the hints (a few percent of the pixels), not to the pixels.
+    lab = F.pad(rgb_to_lab(image.float()), (r, r, r, r), mode="replicate")
+    planes = lab.permute(1, 0, 2, 3).reshape(3, b * hp * wp).contiguous()
+    starts = b * hp * wp - (k - 1) * (wp + 1)  # top-left corners whose window stays inside
+    windows = [plane.as_strided((starts, k, k), (1, wp, 1)) for plane in planes]
+    steps = torch.arange(-r, r + 1, device=hint.device, dtype=torch.float32)
+    spatial = torch.exp(-(steps[:, None] ** 2 + steps[None, :] ** 2) / (2 * config.spatial_sigma**2))
+    window = torch.arange(k, device=hint.device)[:, None] * wp + torch.arange(k, device=hint.device)[None, :]
+    colour_scale = -1.0 / (2 * config.colour_sigma**2)
+    sums = torch.zeros(b * hp * wp, c + 1, dtype=torch.float32, device=hint.device)  # (weighted hints..., weights)
+    batch, ys, xs = torch.nonzero(hint[:, 0] > 0, as_tuple=True)
+    corners = (batch * hp + ys) * wp + xs  # each hint's window, top-left, in the padded planes
+    values = hint[batch, :, ys, xs]  # (N, C)
+    for chunk in torch.arange(batch.numel(), device=hint.device).split(_HINTS_PER_CHUNK):
+        top_left = corners[chunk]
+        centres = top_left + r * wp + r
+        distance = torch.zeros(chunk.numel(), k, k, dtype=torch.float32, device=hint.device)
+        for plane, plane_windows in zip(planes, windows):
+            distance += (plane_windows.index_select(0, top_left) - plane[centres].view(-1, 1, 1)) ** 2
+        weight = torch.exp(colour_scale * distance) * spatial  # (n, k, k)
+        targets = (top_left.view(-1, 1, 1) + window).view(-1)
+        weighted = torch.cat((weight[..., None] * values[chunk].view(-1, 1, 1, c), weight[..., None]), dim=-1)
+        sums.index_add_(0, targets, weighted.view(-1, c + 1))
+    sums = sums.view(b, hp, wp, c + 1)[:, r : r + h, r : r + w].permute(0, 3, 1, 2)
+    numerator, denominator = sums[:, :c], sums[:, c:]
+    denominator = torch.where(denominator > _MIN_WEIGHT, denominator, torch.zeros_like(denominator))
+    prior = torch.where(denominator > 0, numerator / denominator.clamp(min=_MIN_WEIGHT), torch.zeros_like(numerator))
+    support = denominator / spatial.sum()
+    reached = (denominator > 0).float()
+    return push_pull_fill(prior, reached).to(hint.dtype), support.clamp(max=1).to(hint.dtype)
+
+
+def dense_prior(hint_disparity: torch.Tensor, image: torch.Tensor, focal_baseline: torch.Tensor,
+                config: PriorConfig) -> tuple[torch.Tensor, torch.Tensor]:
+    """Two dense priors of disparity hints ``(B, 1, H, W)`` [px], as disparities ``(B, 2, H, W)``
+    [px], and their support ``(B, 1, H, W)`` (0..1); ``focal_baseline`` ``(B,)`` [px m].
+
+    Channel 0 averages the hints' disparities, channel 1 their depths (shown as a disparity). The
+    same weights give both, but where a near and a far surface meet they differ: a disparity
+    average leans to the near surface (a pole at 10 m weighs 6x a wall at 60 m), which is right
+    on near objects and metres wrong on far ones; a depth average is the other way round. The
+    fusion picks per pixel. At 1/``config.scale`` resolution the nearest hint of each block is kept.
+    """
+    s = config.scale
+    fb = focal_baseline.view(-1, 1, 1, 1).to(hint_disparity.dtype)
+    size = hint_disparity.shape[-2:]
+    if s > 1:
+        hint_disparity = F.max_pool2d(hint_disparity, s) / s  # largest disparity = nearest surface
+        image, fb = F.avg_pool2d(image, s), fb / s
+    as_other = lambda x: torch.where(x > 0, fb / x.clamp(min=1e-6), torch.zeros_like(x))  # noqa: E731
+    averages, support = joint_bilateral_prior(torch.cat((hint_disparity, as_other(hint_disparity)), dim=1), image, config)
+    priors = torch.cat((averages[:, :1], as_other(averages[:, 1:])), dim=1)
+    if s > 1:
+        priors = F.interpolate(priors * s, size, mode="bilinear", align_corners=False)
+        support = F.interpolate(support, size, mode="bilinear", align_corners=False)
+    return priors, support
