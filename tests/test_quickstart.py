@@ -9,7 +9,7 @@ import cv2
 import numpy as np
 from click.testing import CliRunner
 
-from sdgdepth_cli.baselines import sgbm_depth
+from sdgdepth_cli.baselines import image_guided, lidar_linear, sgbm_depth
 from sdgdepth_cli.cli.main import main
 from sdgdepth_cli.io.images import read_rgb
 from sdgdepth_cli.io.maps import read_map
@@ -34,11 +34,19 @@ def test_sample_data_runs_end_to_end_with_the_bundled_weights(tmp_path):
     assert scored.exit_code == 0, scored.output
     summary = json.loads(scored.stdout)
     assert summary["frames"] == 3 and summary["frames_missing"] == 0
-    # The bundled weights (README "Training"): MAE 999 mm, RMSE 3576 mm when bundled, and better
-    # than stereo matching alone on the same frames (OpenCV SGBM: 5957 / 27436 mm).
+    # The bundled guided weights (README "Training"): RMSE below every baseline's on these frames,
+    # and at least 20 % below LiDAR linear interpolation; MAE far below stereo alone.
     overall = summary["metrics"]["all"]
-    assert 0 < overall["mae"] < 1500 and 0 < overall["rmse"] < 4500
+    assert 0 < overall["mae"] < 600 and 0 < overall["rmse"] < 2200
     entries = read_manifest(out / "prepared" / "manifest.jsonl")
-    sgbm = score_arrays([(sgbm_depth(read_rgb(e.left), read_rgb(e.right), e.focal_baseline), read_map(e.gt_depth, "depth"))
-                         for e in entries]).mean["all"]
-    assert overall["mae"] < sgbm["mae"] and overall["rmse"] < sgbm["rmse"]
+    truth = [read_map(e.gt_depth, "depth") for e in entries]
+    hints = [read_map(e.hint_depth, "depth") for e in entries]
+    baselines = {
+        "sgbm": [sgbm_depth(read_rgb(e.left), read_rgb(e.right), e.focal_baseline) for e in entries],
+        "linear": [lidar_linear(h) for h in hints],
+        "image_guided": [image_guided(h, read_rgb(e.left)) for h, e in zip(hints, entries)],
+    }
+    scores = {name: score_arrays(zip(maps, truth)).mean["all"] for name, maps in baselines.items()}
+    assert overall["mae"] < scores["sgbm"]["mae"]
+    assert all(overall["rmse"] < score["rmse"] for score in scores.values()), scores
+    assert overall["rmse"] < 0.8 * scores["linear"]["rmse"]

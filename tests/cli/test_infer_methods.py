@@ -10,7 +10,7 @@ import pytest
 import torch
 from click.testing import CliRunner
 
-from sdgdepth_cli.baselines import METHODS, BaselinePredictor, image_guided, lidar_morphological
+from sdgdepth_cli.baselines import METHODS, BaselinePredictor, image_guided, lidar_linear, lidar_morphological
 from sdgdepth_cli.cli.main import main
 from sdgdepth_cli.io.images import read_rgb
 from sdgdepth_cli.io.maps import read_map
@@ -54,3 +54,18 @@ def test_every_method_is_offered_and_an_unknown_one_is_refused() -> None:
         assert name in help_text
     with pytest.raises(ValueError, match="unknown method"):
         BaselinePredictor("bilinear")
+
+
+def test_a_rerun_with_another_method_redoes_the_frames(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    args = ["infer", str(SAMPLE), "--layout", "kitti-completion", "--out", str(out), "--json", "--method"]
+    first = CliRunner().invoke(main, [*args, "lidar-nearest"])
+    assert first.exit_code == 0, first.output
+    again = CliRunner().invoke(main, [*args, "lidar-nearest"])
+    assert json.loads(again.stdout)["written"] == 0
+    other = CliRunner().invoke(main, [*args, "lidar-linear"])
+    summary = json.loads(other.stdout)
+    assert summary["written"] == 3 and len(summary["redone"]) == 3
+    entry = read_manifest(out / "prepared" / "manifest.jsonl")[0]
+    written = read_map(next(out.glob(f"**/{Path(entry.id).name}.png")), "depth")
+    np.testing.assert_allclose(written, lidar_linear(read_map(entry.hint_depth, "depth")), rtol=2e-3, atol=1 / 256)
