@@ -5,7 +5,9 @@ The ``lite`` preset's target: median <= 1.0 s on 2 cores. Rerun with::
     PYTHONPATH=. python benchmarks/bench_lite.py --preset lite --threads 2 --repeats 5
 
 ``--set field=value`` (repeatable) times a variant of the preset, e.g. ``--set num_groups=8``;
-tuples are written with commas: ``--set encoder_channels=16,24,32,48,64``.
+tuples are written with commas: ``--set encoder_channels=16,24,32,48,64``. ``--weights`` times
+trained weights instead of random ones (``bundled``: the preset's bundled weights); random
+weights can be several times slower (denormal numbers in untrained activations).
 """
 
 from __future__ import annotations
@@ -19,7 +21,8 @@ from dataclasses import fields, replace
 
 import torch
 
-from sdgdepth_cli.model import DepthModel, SDGDepthNet, get_preset
+from sdgdepth_cli.model import DepthModel, SDGDepthNet, bundled_weights, get_preset
+from sdgdepth_cli.model.checkpoints import load_state, read_checkpoint
 
 
 def parse_override(text: str) -> tuple[str, object]:
@@ -36,6 +39,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--height", type=int, default=384)
     parser.add_argument("--width", type=int, default=1280)
+    parser.add_argument("--weights", default=None, help="checkpoint, or 'bundled' (default: random weights)")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="FIELD=VALUE")
     args = parser.parse_args()
 
@@ -48,6 +52,9 @@ def main() -> None:
         parser.error(f"unknown config fields: {', '.join(sorted(unknown))}")
     config = replace(get_preset(args.preset), **overrides)
     model = DepthModel(SDGDepthNet(config), args.preset, torch.device("cpu"))
+    if args.weights is not None:
+        path = bundled_weights(args.preset) if args.weights == "bundled" else args.weights
+        load_state(model.network, read_checkpoint(path)[0], str(path))
     parameters = sum(p.numel() for p in model.network.parameters())
 
     h, w = args.height, args.width
@@ -63,7 +70,7 @@ def main() -> None:
         model.predict(left, right, hint, 380.0)
         times.append(time.perf_counter() - start)
     print(json.dumps({
-        "preset": args.preset, "overrides": {k: list(v) if isinstance(v, tuple) else v for k, v in overrides.items()},
+        "preset": args.preset, "weights": args.weights, "overrides": {k: list(v) if isinstance(v, tuple) else v for k, v in overrides.items()},
         "threads": args.threads, "size": [h, w], "parameters": parameters,
         "median_s": round(statistics.median(times), 3), "times_s": [round(t, 3) for t in times],
     }))
