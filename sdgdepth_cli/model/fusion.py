@@ -23,6 +23,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from sdgdepth_cli.model.context import GuidedContextNet
+from sdgdepth_cli.model.conversion import warp_right_image
 
 CANDIDATES = 3
 """The disparity-averaged prior, the depth-averaged prior, stereo."""
@@ -35,12 +36,7 @@ EXTRA_CHANNELS = CANDIDATES + 1
 def warp_to_left(right: torch.Tensor, disparity: torch.Tensor) -> torch.Tensor:
     """The right image ``(B, 3, H, W)`` resampled at ``x - disparity`` (the left view's pixel
     that sees the same point); zeros outside the image."""
-    b, _, h, w = right.shape
-    ys, xs = torch.meshgrid(torch.arange(h, device=right.device), torch.arange(w, device=right.device), indexing="ij")
-    x = xs.to(right.dtype) - disparity[:, 0]
-    y = ys.to(right.dtype).expand(b, h, w)
-    grid = torch.stack((2 * x / (w - 1) - 1, 2 * y / (h - 1) - 1), dim=-1)
-    return F.grid_sample(right, grid, mode="bilinear", padding_mode="zeros", align_corners=True)
+    return warp_right_image(right, -disparity)
 
 
 class PriorFusion(nn.Module):

@@ -213,15 +213,15 @@ class SDGDepthNet(nn.Module):
                         size: tuple[int, int]) -> list[torch.Tensor]:
         """All supervised disparity heads at full resolution, coarse to fine, DDC last."""
         cfg = self.config
-        candidates = torch.arange(cfg.max_disparity, device=fused.device, dtype=fused.dtype).view(1, -1, 1, 1)
+        levels = cfg.max_disparity if cfg.aux_heads_full_volume else cfg.max_disparity // 8
+        candidates = torch.arange(levels, device=fused.device, dtype=fused.dtype).view(1, -1, 1, 1)
         heads = []
-        coarse = torch.arange(cfg.max_disparity // 8, device=fused.device, dtype=fused.dtype).view(1, -1, 1, 1)
         for head, x in zip(self.coarse_aux_heads, (cost_s4, fused)):
             if cfg.aux_heads_full_volume:
                 logits = F.interpolate(head(x), [cfg.max_disparity, *size], mode="trilinear", align_corners=True).squeeze(1)
                 heads.append(expected_disparity(torch.softmax(logits, dim=1), candidates))
             else:
-                low = expected_disparity(torch.softmax(head(x).squeeze(1), dim=1), coarse)
+                low = expected_disparity(torch.softmax(head(x).squeeze(1), dim=1), candidates)
                 heads.append(F.interpolate(low * 8, size, mode="bilinear", align_corners=True))
         heads.append(out["disparity_s4"])
         for stage, final in zip(stages, (out["disparity_s3"], out["disparity"])):
