@@ -80,39 +80,40 @@ def joint_bilateral_prior(hint: torch.Tensor, image: torch.Tensor,
                          f"got {tuple(hint.shape)} and {tuple(image.shape)}")
     b, c, h, w = hint.shape
     r = config.radius
-    k = 2 * r + 1
     hp, wp = h + 2 * r, w + 2 * r
     hint = hint.float()
-    # Colour planes of the padded image, flat, and every pixel's window as an overlapping strided
-    # view of them: the windows of all hints are then gathered as whole rows (index_select),
-    # and work is proportional to the hints (a few percent of the pixels), not to the pixels.
+    # Colour planes of the padded image, flat: every hint's window then lies inside them, and
+    # its pixels are the hint's flat position plus a fixed list of offsets (a disc of radius r;
+    # the corners of the square carry weights below exp(-r^2 / 2 s^2)). Work is proportional to
+    # the hints (a few percent of the pixels), not to the pixels.
     lab = F.pad(rgb_to_lab(image.float()), (r, r, r, r), mode="replicate")
-    planes = lab.permute(1, 0, 2, 3).reshape(3, b * hp * wp).contiguous()
-    starts = b * hp * wp - (k - 1) * (wp + 1)  # top-left corners whose window stays inside
-    windows = [plane.as_strided((starts, k, k), (1, wp, 1)) for plane in planes]
-    steps = torch.arange(-r, r + 1, device=hint.device, dtype=torch.float32)
-    spatial = torch.exp(-(steps[:, None] ** 2 + steps[None, :] ** 2) / (2 * config.spatial_sigma**2))
-    window = torch.arange(k, device=hint.device)[:, None] * wp + torch.arange(k, device=hint.device)[None, :]
+    planes = lab.permute(1, 0, 2, 3).reshape(3, b * hp * wp)
+    dy, dx = torch.meshgrid(torch.arange(-r, r + 1, device=hint.device), torch.arange(-r, r + 1, device=hint.device),
+                            indexing="ij")
+    disc = dy**2 + dx**2 <= r**2
+    offsets = (dy * wp + dx)[disc]  # (K,) flat offsets of the window's pixels
+    log_spatial = -(dy[disc] ** 2 + dx[disc] ** 2).float() / (2 * config.spatial_sigma**2)
     colour_scale = -1.0 / (2 * config.colour_sigma**2)
-    sums = torch.zeros(b * hp * wp, c + 1, dtype=torch.float32, device=hint.device)  # (weighted hints..., weights)
+    sums = torch.zeros(c + 1, b * hp * wp, dtype=torch.float32, device=hint.device)  # weighted hints..., weights
     batch, ys, xs = torch.nonzero(hint[:, 0] > 0, as_tuple=True)
-    corners = (batch * hp + ys) * wp + xs  # each hint's window, top-left, in the padded planes
+    centres = (batch * hp + ys + r) * wp + xs + r  # each hint's flat position in the padded planes
     values = hint[batch, :, ys, xs]  # (N, C)
     for chunk in torch.arange(batch.numel(), device=hint.device).split(_HINTS_PER_CHUNK):
-        top_left = corners[chunk]
-        centres = top_left + r * wp + r
-        distance = torch.zeros(chunk.numel(), k, k, dtype=torch.float32, device=hint.device)
-        for plane, plane_windows in zip(planes, windows):
-            distance += (plane_windows.index_select(0, top_left) - plane[centres].view(-1, 1, 1)) ** 2
-        weight = torch.exp(colour_scale * distance) * spatial  # (n, k, k)
-        targets = (top_left.view(-1, 1, 1) + window).view(-1)
-        weighted = torch.cat((weight[..., None] * values[chunk].view(-1, 1, 1, c), weight[..., None]), dim=-1)
-        sums.index_add_(0, targets, weighted.view(-1, c + 1))
-    sums = sums.view(b, hp, wp, c + 1)[:, r : r + h, r : r + w].permute(0, 3, 1, 2)
+        centre = centres[chunk]
+        targets = (centre[:, None] + offsets[None]).view(-1)  # (n * K,)
+        window_lab = planes.index_select(1, targets).view(3, chunk.numel(), offsets.numel())
+        distance = ((window_lab - planes[:, centre, None]) ** 2).sum(dim=0)  # (n, K)
+        weight = torch.exp(colour_scale * distance + log_spatial)
+        # One flat index_add_ per channel: several times faster on the CPU than adding rows.
+        sums[c].index_add_(0, targets, weight.view(-1))
+        for channel in range(c):
+            sums[channel].index_add_(0, targets, (weight * values[chunk, channel, None]).view(-1))
+    spatial_total = float(log_spatial.exp().sum())
+    sums = sums.view(c + 1, b, hp, wp)[:, :, r : r + h, r : r + w].permute(1, 0, 2, 3)
     numerator, denominator = sums[:, :c], sums[:, c:]
     denominator = torch.where(denominator > _MIN_WEIGHT, denominator, torch.zeros_like(denominator))
     prior = torch.where(denominator > 0, numerator / denominator.clamp(min=_MIN_WEIGHT), torch.zeros_like(numerator))
-    support = denominator / spatial.sum()
+    support = denominator / spatial_total
     reached = (denominator > 0).float()
     return push_pull_fill(prior, reached).to(hint.dtype), support.clamp(max=1).to(hint.dtype)
 

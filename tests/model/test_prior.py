@@ -61,6 +61,13 @@ class TestJointBilateralPrior:
         prior, _ = joint_bilateral_prior(hint, torch.zeros(2, 3, 16, 16))
         assert torch.allclose(prior[0], torch.tensor(2.0)) and torch.allclose(prior[1], torch.tensor(9.0))
 
+    def test_the_window_is_a_disc(self) -> None:
+        hint = torch.zeros(1, 1, 11, 11)
+        hint[0, 0, 5, 5] = 4.0
+        _, support = joint_bilateral_prior(hint, torch.zeros(1, 3, 11, 11), PriorConfig(radius=4, spatial_sigma=2.0))
+        assert float(support[0, 0, 5, 1]) > 0 and float(support[0, 0, 1, 5]) > 0  # 4 px along an axis
+        assert float(support[0, 0, 2, 2]) == 0  # the square's corner, 4.2 px away
+
     def test_no_hint_gives_zeros(self) -> None:
         prior, support = joint_bilateral_prior(torch.zeros(1, 1, 8, 8), torch.zeros(1, 3, 8, 8))
         assert not prior.any() and not support.any()
