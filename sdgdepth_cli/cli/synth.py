@@ -13,6 +13,8 @@ from sdgdepth_cli.cli.exit_codes import EXIT_STATUS_HELP
 from sdgdepth_cli.cli.options import json_option
 
 _LAYOUTS = ("kitti-raw", "kitti-completion", "generic")
+# synth.scene.SCENE_KINDS, literal so that ``sdgdepth --help`` does not import numpy (a test checks).
+SCENE_CHOICES = ("driving", "close-range", "mixed")
 
 
 def _parse_size(ctx: click.Context, param: click.Parameter, value: str) -> tuple[int, int]:
@@ -39,14 +41,18 @@ def _parse_size(ctx: click.Context, param: click.Parameter, value: str) -> tuple
               help="kitti-completion only: the split folder the depth maps go to (default: train).")
 @click.option("--lidar-noise", type=click.FloatRange(min=0.0), default=0.02, show_default=True,
               help="LiDAR range noise, metres (1 sigma); 0 = exact ranges.")
+@click.option("--scenes", type=click.Choice(SCENE_CHOICES), default="driving", show_default=True,
+              help="Scene kind: streets, close-range yards (objects 1.8-8 m away, disparities "
+                   "up to ~210 px), or mixed (each frame's kind drawn from its seed).")
 @click.option("--jobs", type=click.IntRange(min=1), default=None,
               help="Worker processes rendering frames in parallel (default: all cores).")
 @json_option("Print a JSON summary on stdout, no progress bar.")
 def synth(out: Path, frames: int, size: tuple[int, int], seed: int, layout: str, split: str,
-          lidar_noise: float, jobs: int | None, as_json: bool) -> None:
-    """Render FRAMES synthetic driving scenes into OUT: left/right images ray-cast from their
-    own camera centres, a 64-beam LiDAR scan (Velodyne .bin) with KITTI calibration, and exact
-    ground-truth depth. Frames already complete in OUT are skipped, so a rerun resumes."""
+          lidar_noise: float, scenes: str, jobs: int | None, as_json: bool) -> None:
+    """Render FRAMES synthetic driving or close-range scenes into OUT: left/right images
+    ray-cast from their own camera centres, a 64-beam LiDAR scan (Velodyne .bin) with KITTI
+    calibration, and exact ground-truth depth. Frames already complete in OUT are skipped, so
+    a rerun resumes."""
     from sdgdepth_cli.cli.progress import progress_bar
     from sdgdepth_cli.io.atomic import output_folder
     from sdgdepth_cli.synth.generate import generate
@@ -63,10 +69,10 @@ def synth(out: Path, frames: int, size: tuple[int, int], seed: int, layout: str,
     with progress_bar("frames", enabled=not as_json) as progress:
         task = progress.add_task("synth", total=frames)
         summary = generate(out, frames, seed, rig, layout, split, spec, jobs=jobs or os.cpu_count() or 1,
-                           on_frame=lambda index, rendered: progress.advance(task))
+                           on_frame=lambda index, rendered: progress.advance(task), scenes=scenes)
     if as_json:
         click.echo(json.dumps(summary.to_json()))
         return
     speed = f", {summary.seconds_per_frame:.2f} s/frame" if summary.seconds_per_frame else ""
     click.echo(f"{out}: {summary.rendered} frame(s) written, {summary.skipped} already there "
-               f"({layout}, seed {seed}, {size[0]}x{size[1]}){speed}")
+               f"({layout}, {scenes} scenes, seed {seed}, {size[0]}x{size[1]}){speed}")

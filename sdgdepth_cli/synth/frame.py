@@ -53,11 +53,13 @@ def semidense(view: View, rig: Rig, spec: LidarSpec, rng: np.random.Generator,
     return np.where(covered, view.depth, np.float32(0)).astype(np.float32)
 
 
-def render_frame(seed: int, index: int, rig: Rig, spec: LidarSpec | None = None) -> SynthFrame:
-    """Render frame ``index`` of run ``seed``; the same arguments always give the same frame."""
+def render_frame(seed: int, index: int, rig: Rig, spec: LidarSpec | None = None,
+                 scenes: str = "driving") -> SynthFrame:
+    """Render frame ``index`` of run ``seed`` with a scene of kind ``scenes`` (see
+    :data:`~sdgdepth_cli.synth.scene.SCENE_KINDS`); the same arguments always give the same frame."""
     spec = spec or LidarSpec()
     rng = frame_rng(seed, index)
-    scene = sample_scene(rng)
+    scene = sample_scene(rng, kind=scenes)
     photometry_left, photometry_right = Photometry.sample(rng), Photometry.sample(rng)
     left = render_view(scene, rig, 2, photometry_left, rng)
     right = render_view(scene, rig, 3, photometry_right, rng)

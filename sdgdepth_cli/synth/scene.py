@@ -1,7 +1,9 @@
-"""Scene description (primitives as arrays) and random driving-like scenes from a generator.
+"""Scene description (primitives as arrays) and random scenes from a generator.
 
 A scene is a textured ground plane with a straight road, boxes (cars, vans, buildings, walls)
 yawed about the vertical axis, vertical cylinders (poles) and sky (everything a ray misses).
+:func:`sample_scene` draws one of :data:`SCENE_KINDS`: driving streets, or close-range yards
+(walls, crates, pillars and people 1.8-8 m away: disparities up to ~210 px on KITTI's rig).
 Coordinates are the world = rectified camera 0 frame of :mod:`sdgdepth_cli.synth.rig`: x right,
 y down, z forward, metres; the ground is the plane ``y = ground_y``.
 
@@ -105,6 +107,7 @@ class Scene:
     haze_m: float  # distance over which colours fade 63 % towards the horizon colour
     exposure: float
     labels: list[str] = field(default_factory=list)  # one per primitive, for inspection
+    kind: str = "driving"  # the scene kind it was sampled as, see SCENE_KINDS
 
     GROUND = 0
 
@@ -168,11 +171,13 @@ class _Builder:
         self.box_mats.append(material)
         self.box_labels.append(label)
 
-    def pole(self, s: float, l: float, radius: float, height: float, material: tuple) -> None:
+    def pole(self, s: float, l: float, radius: float, height: float, material: tuple,
+             label: str = "pole") -> None:
+        """A vertical cylinder standing on the ground at road point (s, l)."""
         foot = self.road.to_world(s, l)
         self.cylinders.append((np.array([foot[0], foot[2]]), radius, height))
         self.cyl_mats.append(material)
-        self.cyl_labels.append("pole")
+        self.cyl_labels.append(label)
 
 
 def _material(kind: int, a, b, contrast: float, scale: float, seed: int) -> tuple:
@@ -271,8 +276,11 @@ def _traffic(builder: _Builder) -> None:
             _car(builder, s, road.right_edge + 1.6)
 
 
-def sample_scene(rng: np.random.Generator, ground_y: float = CAMERA_HEIGHT_M) -> Scene:
-    """A random street scene; everything it draws comes from ``rng`` (so a seed fixes it)."""
+SCENE_KINDS = ("driving", "close-range", "mixed")
+
+
+def _street(rng: np.random.Generator, ground_y: float) -> _Builder:
+    """Road, buildings, walls, poles and traffic of a random street."""
     lane_width = rng.uniform(3.0, 3.7)
     lanes_right = int(rng.integers(1, 3))
     lanes_left = int(rng.integers(0, 3))
@@ -288,7 +296,103 @@ def sample_scene(rng: np.random.Generator, ground_y: float = CAMERA_HEIGHT_M) ->
     _side_of_street(builder, -1)
     _side_of_street(builder, +1)
     _traffic(builder)
+    return builder
 
+
+# Close-range scenes: (min, max) forward distance in metres of the objects' nearest points and
+# perpendicular distance of the walls from the camera.
+CLOSE_OBJECT_RANGE_M = (1.8, 8.0)
+CLOSE_WALL_RANGE_M = (4.0, 15.0)
+_CLOSE_HALF_FOV = 0.6  # radians either side of straight ahead where objects are placed
+
+
+def _surface(rng: np.random.Generator, colour: np.ndarray, weak: bool) -> tuple:
+    """Concrete, metal or painted wood: weakly textured (contrast ~1 %) or finely textured
+    (noise cells of 5-20 cm at high contrast)."""
+    kind = (Kind.CONCRETE, Kind.METAL, Kind.PAINT)[rng.integers(3)]
+    contrast = rng.uniform(0.005, 0.03) if weak else rng.uniform(0.25, 0.5)
+    scale = rng.uniform(0.5, 2.0) if weak else rng.uniform(0.05, 0.2)
+    return _material(kind, _jitter(rng, colour, 0.1), colour * 0.4, contrast, scale,
+                     int(rng.integers(1 << 20)))
+
+
+def _yard_walls(builder: _Builder) -> tuple[float, float, dict[int, float]]:
+    """A back wall across the view and sometimes side walls, as 0.3 m thin boxes. Returns the
+    back wall's distance and yaw and the side walls' distances by side (-1 left, +1 right)."""
+    rng = builder.rng
+    back, yaw = rng.uniform(*CLOSE_WALL_RANGE_M), rng.normal(0.0, 0.03)
+    height = rng.uniform(2.5, 7.0)
+    if rng.random() < 0.4:
+        mat = _material(Kind.BRICK, _jitter(rng, _BRICK[rng.integers(len(_BRICK))]),
+                        [0.62, 0.60, 0.56], rng.uniform(0.15, 0.35), rng.uniform(0.22, 0.3),
+                        int(rng.integers(1 << 20)))
+    else:
+        mat = _surface(rng, _PLASTER[rng.integers(len(_PLASTER))], rng.random() < 0.5)
+    # Centred 0.15 m behind ``back`` straight ahead, so its face is ``back * cos(yaw)`` away.
+    builder.box(back + 0.15, 0.0, 0.3, 60.0, height, 0.0, yaw, mat, "wall")
+    sides = {}
+    for side in (-1, 1):
+        if rng.random() < 0.6:
+            sides[side] = rng.uniform(*CLOSE_WALL_RANGE_M)
+            mat = _surface(rng, _PLASTER[rng.integers(len(_PLASTER))], rng.random() < 0.5)
+            builder.box(back / 2 - 5.0, side * (sides[side] + 0.15), back + 10.0, 0.3, height,
+                        0.0, 0.0, mat, "wall")
+    return back, yaw, sides
+
+
+def _yard_objects(builder: _Builder, back: float, back_yaw: float, sides: dict[int, float]) -> None:
+    """Crates, pillars and people-sized cylinders on the ground, their nearest points
+    ``CLOSE_OBJECT_RANGE_M`` ahead, clear of each other and in front of the walls."""
+    rng = builder.rng
+    near, far = CLOSE_OBJECT_RANGE_M
+    far = min(far, back - 0.5)
+    placed: list[tuple[float, float, float]] = []  # footprint circles (z, x, radius)
+    for _ in range(int(rng.integers(4, 10))):
+        what = str(rng.choice(["crate", "pillar", "person"], p=[0.55, 0.2, 0.25]))
+        if what == "crate":
+            length, width = rng.uniform(0.5, 2.0), rng.uniform(0.5, 1.6)
+            yaw = rng.uniform(-0.6, 0.6)
+            reach = (length * abs(np.cos(yaw)) + width * abs(np.sin(yaw))) / 2  # half extent in z
+            radius = np.hypot(length, width) / 2
+        else:
+            radius = rng.uniform(0.15, 0.4) if what == "pillar" else rng.uniform(0.18, 0.3)
+            reach = radius
+        z = rng.uniform(near, far) + reach
+        x = z * np.tan(rng.uniform(-_CLOSE_HALF_FOV, _CLOSE_HALF_FOV))
+        to_back = (back - z) * np.cos(back_yaw) - x * np.sin(back_yaw)
+        to_side = sides.get(int(np.sign(x)) or 1, np.inf) - abs(x)
+        if min(to_back, to_side) < radius or any(
+                np.hypot(z - pz, x - px) < radius + pr for pz, px, pr in placed):
+            continue
+        placed.append((z, x, radius))
+        mat = _surface(rng, _PAINT[rng.integers(len(_PAINT))], rng.random() < 0.4)
+        if what == "crate":
+            builder.box(z, x, length, width, rng.uniform(0.4, 1.8), 0.0, yaw, mat, "crate")
+        else:
+            height = rng.uniform(2.5, 6.0) if what == "pillar" else rng.uniform(1.5, 1.95)
+            builder.pole(z, x, radius, height, mat, what)
+
+
+def _yard(rng: np.random.Generator, ground_y: float) -> _Builder:
+    """A close-range yard: marked bays on the ground (road coordinates s, l = world z, x), walls
+    ``CLOSE_WALL_RANGE_M`` away and objects ``CLOSE_OBJECT_RANGE_M`` ahead."""
+    road = Road(0.0, np.array([0.0, ground_y, 0.0]), rng.uniform(2.5, 3.5),
+                int(rng.integers(1, 4)), int(rng.integers(1, 4)), rng.uniform(1.0, 3.0))
+    builder = _Builder(rng, road, ground_y)
+    _yard_objects(builder, *_yard_walls(builder))
+    return builder
+
+
+def sample_scene(rng: np.random.Generator, ground_y: float = CAMERA_HEIGHT_M,
+                 kind: str = "driving") -> Scene:
+    """A random scene of ``kind`` (see :data:`SCENE_KINDS`; ``mixed`` draws driving or
+    close-range from ``rng``); everything it draws comes from ``rng`` (so a seed fixes it)."""
+    if kind == "mixed":
+        kind = SCENE_KINDS[int(rng.integers(2))]
+    samplers = {"driving": _street, "close-range": _yard}
+    if kind not in samplers:
+        raise ValueError(f"unknown scene kind {kind!r}; expected one of {SCENE_KINDS}")
+    builder = samplers[kind](rng, ground_y)
     ground = _material(Kind.GROUND, _jitter(rng, np.array([0.16, 0.16, 0.17])),
                        _jitter(rng, np.array([0.30, 0.34, 0.18]), 0.2), rng.uniform(0.15, 0.35),
                        rng.uniform(0.5, 1.0), int(rng.integers(1 << 20)))
@@ -307,7 +411,7 @@ def sample_scene(rng: np.random.Generator, ground_y: float = CAMERA_HEIGHT_M) ->
     boxes, cyls = builder.boxes, builder.cylinders
     return Scene(
         ground_y=ground_y,
-        road=road,
+        road=builder.road,
         box_centre=np.array([b[0] for b in boxes], float).reshape(-1, 3),
         box_half=np.array([b[1] for b in boxes], float).reshape(-1, 3),
         box_yaw=np.array([b[2] for b in boxes], float),
@@ -322,4 +426,5 @@ def sample_scene(rng: np.random.Generator, ground_y: float = CAMERA_HEIGHT_M) ->
         haze_m=rng.uniform(250.0, 700.0),
         exposure=rng.uniform(0.85, 1.15),
         labels=["ground"] + builder.box_labels + builder.cyl_labels,
+        kind=kind,
     )

@@ -82,3 +82,26 @@ def test_module_entry_point_generic_layout(tmp_path: Path) -> None:
     assert run.returncode == 0, run.stderr
     assert json.loads(run.stdout)["rendered"] == 1
     assert (tmp_path / "calib.json").is_file() and (tmp_path / "gt" / "0_000000.png").is_file()
+
+
+def test_scenes_option(tmp_path: Path) -> None:
+    import cv2
+
+    from sdgdepth_cli.synth.rig import KITTI_WIDTH, Rig
+
+    runner = CliRunner()
+    base = ["-n", "1", "--seed", "3", "--size", "96x320", "--layout", "generic", "--jobs", "1", "--json"]
+    runs = {}
+    for name, extra in (("default", []), ("driving", ["--scenes", "driving"]),
+                        ("close", ["--scenes", "close-range"])):
+        result = runner.invoke(main, ["synth", str(tmp_path / name), *base, *extra])
+        assert result.exit_code == 0, result.output
+        assert json.loads(result.output)["scenes"] == (extra[1] if extra else "driving")
+        runs[name] = _files(tmp_path / name)
+    assert runs["default"] == runs["driving"]  # the default is the driving scenes, byte for byte
+    assert runs["close"]["gt/3_000000.png"] != runs["driving"]["gt/3_000000.png"]
+    depth = cv2.imread(str(tmp_path / "close" / "gt" / "3_000000.png"), cv2.IMREAD_UNCHANGED) / 256.0
+    rig = Rig(width=320, height=96)
+    assert (rig.fx * rig.baseline / depth[depth > 0]).max() * KITTI_WIDTH / rig.width > 100
+    refused = runner.invoke(main, ["synth", str(tmp_path / "x"), *base, "--scenes", "indoor"])
+    assert refused.exit_code == 2
