@@ -2,10 +2,10 @@
 
     PYTHONPATH=. python benchmarks/eval_synth.py --manifest prepared/val/manifest.jsonl \\
         [--weights run/model.pt] [--preset guided] [--hints uniform --hint-density 0.05] [--max-depth 100] \\
-        [--out report.json]
+        [--set disparity_residual_range=0.2] [--out report.json]
 
-Baselines: LiDAR nearest, linear, morphological (Ku et al.), image-guided (joint bilateral) and
-SGBM (stereo only). Without ``--weights`` the bundled default weights are used. ``--hints uniform``
+Baselines: LiDAR nearest, linear, morphological (Ku et al.), image-guided (joint bilateral; with
+the default window and with the wider ``WIDE_PRIOR``) and SGBM (stereo only). Without ``--weights`` the bundled default weights are used. ``--hints uniform``
 replaces the prepared LiDAR hints by ground-truth pixels drawn uniformly (``--hint-density`` of
 the image, seeded by the frame's position: the Virtual KITTI 2 protocol); ``--max-depth 100``
 scores dense ground truth inside the network's 100 m range only. Scores with ``sdgdepth
@@ -17,17 +17,20 @@ from __future__ import annotations
 import argparse
 import json
 import time
-
-import torch
+from collections.abc import Iterator
+from dataclasses import replace
 
 import numpy as np
+import torch
 
-from sdgdepth_cli.baselines import image_guided, lidar_linear, lidar_morphological, lidar_nearest, sgbm_depth
+from sdgdepth_cli.baselines import WIDE_PRIOR, image_guided, lidar_linear, lidar_morphological, lidar_nearest, sgbm_depth
 from sdgdepth_cli.io.images import read_rgb
 from sdgdepth_cli.io.maps import read_map
 from sdgdepth_cli.manifest import read_manifest
 from sdgdepth_cli.metrics import DepthRange, score_arrays
-from sdgdepth_cli.model import DepthModel, load_model
+from sdgdepth_cli.model import DepthModel, SDGDepthNet, load_model
+
+from bench_lite import parse_override
 
 RANGES = (DepthRange(0, 20), DepthRange(20, 100))
 KEYS = ("rmse", "mae", "irmse", "imae")
@@ -47,13 +50,10 @@ def uniform_hint_depth(gt_depth: np.ndarray, density: float, seed: int) -> np.nd
     return hints.reshape(gt_depth.shape)
 
 
-def evaluate(model: DepthModel, manifest: str, baselines: bool = True, hints: str = "prepared",
-             hint_density: float = 0.05, max_depth: float | None = None) -> dict:
-    """Mean RMSE/MAE [mm], iRMSE/iMAE [1/km] per method, overall and per range; with
-    ``max_depth`` [m], ground truth beyond it is not scored (nor sampled as a hint)."""
-    names = ("model", *LIDAR_BASELINES, "image_guided", "sgbm") if baselines else ("model",)
-    preds: dict[str, list] = {name: [] for name in names}
-    gts, seconds = [], 0.0
+def held_out_frames(manifest: str, hints: str = "prepared", hint_density: float = 0.05,
+                    max_depth: float | None = None) -> Iterator[tuple]:
+    """Per frame ``(entry, left, right, gt_depth, hint_depth, hint_disparity)``, the ground truth
+    beyond ``max_depth`` [m] removed and, with ``hints="uniform"``, hints drawn from it."""
     for index, entry in enumerate(read_manifest(manifest)):
         left, right = read_rgb(entry.left), read_rgb(entry.right)
         gt = read_map(entry.gt_depth, "depth")
@@ -64,6 +64,17 @@ def evaluate(model: DepthModel, manifest: str, baselines: bool = True, hints: st
             hint_disp = np.where(hint_depth > 0, entry.focal_baseline / np.maximum(hint_depth, 1e-6), 0).astype(np.float32)
         else:
             hint_depth, hint_disp = read_map(entry.hint_depth, "depth"), read_map(entry.hint_disparity, "disparity")
+        yield entry, left, right, gt, hint_depth, hint_disp
+
+
+def evaluate(model: DepthModel, manifest: str, baselines: bool = True, hints: str = "prepared",
+             hint_density: float = 0.05, max_depth: float | None = None) -> dict:
+    """Mean RMSE/MAE [mm], iRMSE/iMAE [1/km] per method, overall and per range; with
+    ``max_depth`` [m], ground truth beyond it is not scored (nor sampled as a hint)."""
+    names = ("model", *LIDAR_BASELINES, "image_guided", "image_guided_wide", "sgbm") if baselines else ("model",)
+    preds: dict[str, list] = {name: [] for name in names}
+    gts, seconds = [], 0.0
+    for entry, left, right, gt, hint_depth, hint_disp in held_out_frames(manifest, hints, hint_density, max_depth):
         as_tensor = lambda x: torch.from_numpy(x).permute(2, 0, 1)[None].float()  # noqa: E731
         start = time.perf_counter()
         out = model.predict(as_tensor(left), as_tensor(right), torch.from_numpy(hint_disp)[None, None], entry.focal_baseline)
@@ -73,6 +84,7 @@ def evaluate(model: DepthModel, manifest: str, baselines: bool = True, hints: st
             for name, method in LIDAR_BASELINES.items():
                 preds[name].append(method(hint_depth))
             preds["image_guided"].append(image_guided(hint_depth, left))
+            preds["image_guided_wide"].append(image_guided(hint_depth, left, WIDE_PRIOR))
             preds["sgbm"].append(sgbm_depth(left, right, entry.focal_baseline))
         gts.append(gt)
     report = {"frames": len(gts), "model_seconds_per_frame": round(seconds / max(len(gts), 1), 3), "methods": {}}
@@ -92,11 +104,18 @@ def main() -> None:
     parser.add_argument("--no-baselines", action="store_true")
     parser.add_argument("--max-depth", type=float, default=None,
                         help="score only ground truth up to this depth [m] (the network's range is 100 m)")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="FIELD=VALUE",
+                        help="run the weights in a variant of their preset, e.g. --set disparity_residual_range=0.2")
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--out", default=None)
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     model = load_model(args.weights, preset=args.preset, device="cpu")
+    if args.overrides:  # the same weights in another configuration of their network
+        config = replace(model.network.config, **dict(parse_override(o) for o in args.overrides))
+        network = SDGDepthNet(config)
+        network.load_state_dict(model.network.state_dict())
+        model = DepthModel(network, model.preset, torch.device("cpu"))
     report = evaluate(model, args.manifest, not args.no_baselines, args.hints, args.hint_density, args.max_depth)
     text = json.dumps(report, indent=2)
     if args.out:

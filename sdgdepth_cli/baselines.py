@@ -28,6 +28,9 @@ import torch
 from sdgdepth_cli.model.prior import PriorConfig, joint_bilateral_prior
 
 _CHUNK_PIXELS = 1 << 20  # bounding-box pixels tested at once by lidar_linear
+WIDE_PRIOR = PriorConfig(radius=9, spatial_sigma=4.0, colour_sigma=12.0)
+"""A wider joint bilateral window (sigma 4 px, radius 9, colour sigma 12): smoother, and on
+synthetic frames a quarter to a half worse in MAE than the default; kept for comparison."""
 SGBM_MAX_DISPARITY = 192  # px; KITTI's usual search range (depth >= 2 m at 1242 px width)
 
 
@@ -148,8 +151,9 @@ def lidar_morphological(hint_depth: np.ndarray) -> np.ndarray:
 
 def image_guided(hint_depth: np.ndarray, left: np.ndarray, config: PriorConfig = PriorConfig()) -> np.ndarray:
     """Dense depth (H, W) float32 by joint bilateral interpolation of the hints, weighted by a
-    spatial Gaussian (sigma 4 px, radius 9) times a CIELAB colour Gaussian (sigma 12) of the
-    uint8 RGB ``left`` image; pixels with no hint in reach are filled from coarser levels."""
+    spatial Gaussian times a CIELAB colour Gaussian of the uint8 RGB ``left`` image (by default
+    the ``guided`` preset's: sigma 2 px, radius 6, colour sigma 4; :data:`WIDE_PRIOR` is a wider
+    window); pixels with no hint in reach are filled from coarser levels."""
     hints = np.asarray(hint_depth, np.float32)
     if not (hints > 0).any():
         raise ValueError("no LiDAR hint to interpolate from")

@@ -5,7 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sdgdepth_cli.baselines import image_guided, lidar_linear, lidar_morphological, lidar_nearest, sgbm_depth
+import torch
+
+from sdgdepth_cli.baselines import WIDE_PRIOR, image_guided, lidar_linear, lidar_morphological, lidar_nearest, sgbm_depth
+from sdgdepth_cli.model import DEFAULT_PRESET, get_preset
+from sdgdepth_cli.model.prior import joint_bilateral_prior
 from sdgdepth_cli.synth.frame import render_frame
 from sdgdepth_cli.synth.rig import Rig
 
@@ -92,6 +96,15 @@ class TestImageGuided:
         np.testing.assert_allclose(dense[:, 30:40], 30.0, atol=0.01)
         # Linear interpolation blurs the same edge.
         assert abs(float(lidar_linear(hints)[15, 29]) - 8.0) > 1
+
+    def test_is_the_default_presets_prior(self) -> None:
+        rng = np.random.default_rng(3)
+        left = rng.integers(0, 256, (24, 40, 3), dtype=np.uint8)
+        hints = np.where(rng.random((24, 40)) < 0.1, rng.uniform(5, 50, (24, 40)), 0).astype(np.float32)
+        image = torch.from_numpy(left.astype(np.float32)).permute(2, 0, 1)[None]
+        prior, _ = joint_bilateral_prior(torch.from_numpy(hints)[None, None], image, get_preset(DEFAULT_PRESET).prior)
+        np.testing.assert_allclose(image_guided(hints, left), prior[0, 0].numpy(), rtol=1e-6)
+        assert not np.allclose(image_guided(hints, left, WIDE_PRIOR), prior[0, 0].numpy(), rtol=1e-3)
 
     def test_needs_a_hint(self) -> None:
         with pytest.raises(ValueError, match="no LiDAR hint"):

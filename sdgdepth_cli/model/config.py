@@ -18,10 +18,13 @@ class PriorConfig:
 
     scale: int = 1
     """Runs at 1/scale resolution (hints max-pooled: the nearest surface of a block wins)."""
-    radius: int = 9
-    spatial_sigma: float = 4.0
-    colour_sigma: float = 12.0
-    """In CIELAB units (L in 0..100)."""
+    radius: int = 6
+    """Window radius (a disc)."""
+    spatial_sigma: float = 2.0
+    colour_sigma: float = 4.0
+    """In CIELAB units (L in 0..100). These defaults were chosen on held-out synthetic frames
+    (``docs/guided.md``, design measurements): against sigmas 4 px / 12 (radius 9) they cut the depth
+    average's MAE by a quarter with scan-line hints and by half with uniform ones."""
 
     def __post_init__(self) -> None:
         if self.scale < 1 or self.radius < 1 or self.spatial_sigma <= 0 or self.colour_sigma <= 0:
@@ -160,10 +163,9 @@ LITE = ModelConfig(
 (README: measured times). ``samples + 2`` must be a multiple of 4 (the hourglasses halve the
 disparity axis twice); gwc channels must divide by ``num_groups`` (by half of it at 1/2)."""
 
-GUIDED = replace(LITE, prior=PriorConfig(scale=1, radius=9, spatial_sigma=4.0, colour_sigma=12.0),
-                 aux_heads_full_volume=False)
-"""``lite`` plus a dense joint bilateral prior from the hints (full resolution, radius 9, spatial
-sigma 4 px, CIELAB sigma 12) and a learned per-pixel fusion of prior and stereo before DDC,
+GUIDED = replace(LITE, prior=PriorConfig(), aux_heads_full_volume=False)
+"""``lite`` plus a dense joint bilateral prior from the hints (full resolution, radius 6, spatial
+sigma 2 px, CIELAB sigma 4) and a learned per-pixel fusion of prior and stereo before DDC,
 initialised to return the prior; trained with the cheaper coarse auxiliary heads. The default
 preset."""
 

@@ -1,0 +1,73 @@
+"""The classical priors of the ``guided`` preset under several joint bilateral settings, against
+LiDAR linear interpolation, on held-out frames (no network involved).
+
+    PYTHONPATH=. python benchmarks/prior_settings.py --manifest prep/val/manifest.jsonl \\
+        --settings 4:9:12,2:6:4 [--frames 8] [--hints uniform --hint-density 0.05 --max-depth 100]
+
+Each setting is ``spatial_sigma:radius:colour_sigma``. For each it scores the hints' depth average
+(``image_guided``) and their disparity average, the two candidates the fusion starts from, with
+``score``'s devkit protocol; prints one JSON line per method, RMSE/MAE in mm overall and by range.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from itertools import islice
+
+import numpy as np
+import torch
+
+from sdgdepth_cli.baselines import image_guided, lidar_linear
+from sdgdepth_cli.metrics import score_arrays
+from sdgdepth_cli.model.config import PriorConfig
+from sdgdepth_cli.model.prior import joint_bilateral_prior
+
+from eval_synth import RANGES, held_out_frames
+
+
+def parse_setting(text: str) -> PriorConfig:
+    """``"2:6:4"`` -> PriorConfig(spatial_sigma=2, radius=6, colour_sigma=4)."""
+    sigma, radius, colour = text.split(":")
+    return PriorConfig(radius=int(radius), spatial_sigma=float(sigma), colour_sigma=float(colour))
+
+
+def disparity_average(hint_depth: np.ndarray, left: np.ndarray, config: PriorConfig) -> np.ndarray:
+    """Depth (H, W) from the joint bilateral average of the hints' inverse depths."""
+    inverse = np.where(hint_depth > 0, 1.0 / np.maximum(hint_depth, 1e-6), 0).astype(np.float32)
+    image = torch.from_numpy(left.astype(np.float32)).permute(2, 0, 1)[None]
+    with torch.no_grad():
+        prior, _ = joint_bilateral_prior(torch.from_numpy(inverse)[None, None], image, config)
+    prior = prior[0, 0].numpy()
+    return np.where(prior > 0, 1.0 / np.maximum(prior, 1e-6), 0).astype(np.float32)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--manifest", required=True)
+    parser.add_argument("--settings", default="4:9:12,2:6:4", help="comma-separated spatial_sigma:radius:colour_sigma")
+    parser.add_argument("--frames", type=int, default=None, help="only the first N frames")
+    parser.add_argument("--hints", choices=("prepared", "uniform"), default="prepared")
+    parser.add_argument("--hint-density", type=float, default=0.05)
+    parser.add_argument("--max-depth", type=float, default=None)
+    parser.add_argument("--threads", type=int, default=2)
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    settings = {text: parse_setting(text) for text in args.settings.split(",")}
+    preds: dict[str, list] = {"lidar_linear": []}
+    gts = []
+    frames = held_out_frames(args.manifest, args.hints, args.hint_density, args.max_depth)
+    for _, left, _, gt, hint_depth, _ in islice(frames, args.frames):
+        preds["lidar_linear"].append(lidar_linear(hint_depth))
+        for text, config in settings.items():
+            preds.setdefault(f"depth_average {text}", []).append(image_guided(hint_depth, left, config))
+            preds.setdefault(f"disparity_average {text}", []).append(disparity_average(hint_depth, left, config))
+        gts.append(gt)
+    for name, maps in preds.items():
+        result = score_arrays(zip(maps, gts), ranges=RANGES)
+        print(json.dumps({"method": name, "frames": len(gts),
+                          **{region: {k: round(result.mean[region][k], 1) for k in ("rmse", "mae")} for region in result.mean}}))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,53 @@
+"""The held-out evaluation scripts under benchmarks/ run on the bundled sample frames."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from sdgdepth_cli.cli.main import main
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def sample_manifest(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("prepared")
+    result = CliRunner().invoke(main, ["prepare", str(ROOT / "sample_data" / "kitti"), "--layout", "kitti-completion",
+                                       "--out", str(out), "--json"])
+    assert result.exit_code == 0, result.output
+    return out / "manifest.jsonl"
+
+
+def _run(script: str, *args: str) -> str:
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    done = subprocess.run([sys.executable, str(ROOT / "benchmarks" / script), *args, "--threads", "1"],
+                          capture_output=True, text=True, env=env, timeout=600)
+    assert done.returncode == 0, done.stderr
+    return done.stdout
+
+
+def test_prior_settings_scores_each_setting_against_linear(sample_manifest: Path) -> None:
+    lines = [json.loads(line) for line in _run("prior_settings.py", "--manifest", str(sample_manifest), "--frames", "1",
+                                               "--settings", "4:9:12,2:6:4").splitlines()]
+    methods = [line["method"] for line in lines]
+    assert methods == ["lidar_linear", "depth_average 4:9:12", "disparity_average 4:9:12",
+                       "depth_average 2:6:4", "disparity_average 2:6:4"]
+    assert all(line["frames"] == 1 and 0 < line["all"]["mae"] <= line["all"]["rmse"] for line in lines)
+    assert len({line["all"]["rmse"] for line in lines}) == len(lines)  # the settings change the result
+
+
+@pytest.mark.slow
+def test_eval_synth_runs_a_variant_of_the_bundled_network(sample_manifest: Path) -> None:
+    def model_rmse(*extra: str) -> float:
+        report = json.loads(_run("eval_synth.py", "--manifest", str(sample_manifest), "--no-baselines", *extra))
+        assert report["frames"] == 3 and set(report["methods"]) == {"model"}
+        return report["methods"]["model"]["all"]["rmse"]
+
+    assert model_rmse() != model_rmse("--set", "disparity_residual_range=0.0")
