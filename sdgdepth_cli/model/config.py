@@ -18,8 +18,8 @@ class PriorConfig:
 
     scale: int = 1
     """Runs at 1/scale resolution (hints max-pooled: the nearest surface of a block wins)."""
-    radius: int = 6
-    """Window radius (a disc)."""
+    radius: int = 8
+    """Window radius (a disc): a hint this far away still counts where no nearer one has the colour."""
     spatial_sigma: float = 2.0
     colour_sigma: float = 4.0
     """In CIELAB units (L in 0..100). These defaults were chosen on held-out synthetic frames
@@ -163,11 +163,12 @@ LITE = ModelConfig(
 (README: measured times). ``samples + 2`` must be a multiple of 4 (the hourglasses halve the
 disparity axis twice); gwc channels must divide by ``num_groups`` (by half of it at 1/2)."""
 
-GUIDED = replace(LITE, prior=PriorConfig(), aux_heads_full_volume=False)
-"""``lite`` plus a dense joint bilateral prior from the hints (full resolution, radius 6, spatial
+GUIDED = replace(LITE, prior=PriorConfig(), disparity_residual_range=0.05, aux_heads_full_volume=False)
+"""``lite`` plus a dense joint bilateral prior from the hints (full resolution, radius 8, spatial
 sigma 2 px, CIELAB sigma 4) and a learned per-pixel fusion of prior and stereo before DDC,
-initialised to return the prior; trained with the cheaper coarse auxiliary heads. The default
-preset."""
+initialised to return the prior; trained with the cheaper coarse auxiliary heads. Its DDC residual
+is bounded by 0.05 px, not 0.2: the fused disparity is already hint-accurate, and 0.2 px is 2.6 %
+of the depth at 50 m with KITTI's rig (``docs/guided.md``). The default preset."""
 
 PRESETS: dict[str, ModelConfig] = {
     "official": ModelConfig(),
