@@ -7,6 +7,7 @@ import uuid
 from pathlib import Path
 
 import pytest
+import torch
 
 TINY_DISK_SIZE = "148k"
 
@@ -38,3 +39,22 @@ def fill(folder: Path, leave: int = 0) -> None:
     if leave:
         with open(folder / "filler", "r+b") as handle:
             handle.truncate(max(0, (folder / "filler").stat().st_size - leave))
+
+
+TF32_BACKENDS = {"conv": torch.backends.cudnn.conv, "rnn": torch.backends.cudnn.rnn, "matmul": torch.backends.cuda.matmul}
+"""Where PyTorch keeps whether fp32 convolutions and matrix products may run as TF32 on GPUs."""
+
+
+def fp32_flags() -> dict[str, str]:
+    return {name: backend.fp32_precision for name, backend in TF32_BACKENDS.items()}
+
+
+@pytest.fixture
+def tf32_defaults():
+    """PyTorch's defaults (TF32 in cuDNN), set for the test and the earlier settings put back after it."""
+    saved = fp32_flags()
+    for backend in TF32_BACKENDS.values():
+        backend.fp32_precision = "tf32"
+    yield
+    for name, value in saved.items():
+        TF32_BACKENDS[name].fp32_precision = value

@@ -61,7 +61,8 @@ def _format_summary(summary: RunSummary) -> str:
 @click.option("--batch-size", type=click.IntRange(min=1), default=1, show_default=True,
               help="Frames per forward pass (frames of equal size are batched together).")
 @device_option()
-@precision_option("Arithmetic of the forward pass (bf16/fp16: autocast).")
+@precision_option("Arithmetic of the forward pass: fp32 is IEEE fp32 (TF32 off on GPUs); tf32 allows TF32 "
+                  "convolutions and matrix products on Ampere or newer GPUs; bf16/fp16: autocast.")
 @click.option("--format", "output_format", type=click.Choice(list(FORMAT_CHOICES)), default="png",
               show_default=True, help="Depth file format: 16-bit PNG (x256), float32 EXR, or both.")
 @click.option("--save", default="", metavar="LIST",

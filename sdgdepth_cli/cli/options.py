@@ -2,6 +2,7 @@
 
 Choices are literal here so that ``sdgdepth --help`` imports neither torch nor the dataset code;
 tests check them against :data:`sdgdepth_cli.model.config.PRESETS`, the baselines and the layouts.
+Precisions come from :mod:`sdgdepth_cli.precision`, which imports no torch.
 """
 
 from __future__ import annotations
@@ -12,12 +13,13 @@ from typing import Any, TypeVar
 
 import click
 
+from sdgdepth_cli.precision import PRECISIONS
+
 F = TypeVar("F", bound=Callable[..., Any])
 
 PRESET_CHOICES = ("official", "lite", "guided")
 METHOD_CHOICES = ("network", "lidar-nearest", "lidar-linear", "lidar-morphological", "image-guided", "sgbm")
 """``infer --method``: the network, or a classical method of :data:`sdgdepth_cli.baselines.METHODS`."""
-PRECISION_CHOICES = ("fp32", "bf16", "fp16")
 LAYOUT_CHOICES = ("auto", "kitti-completion", "ms2", "kitti-raw", "vkitti2", "generic")
 _DEVICE = re.compile(r"^(auto|cpu|cuda|cuda:\d+)$")
 
@@ -50,9 +52,8 @@ def device_option(help: str = "auto, cpu, cuda or cuda:N; auto picks this proces
     return click.option("--device", default="auto", show_default=True, callback=_check_device, help=help)
 
 
-def precision_option(help: str) -> Callable[[F], F]:
-    return click.option("--precision", type=click.Choice(PRECISION_CHOICES), default="fp32", show_default=True,
-                        help=help)
+def precision_option(help: str, choices: tuple[str, ...] = PRECISIONS) -> Callable[[F], F]:
+    return click.option("--precision", type=click.Choice(choices), default="fp32", show_default=True, help=help)
 
 
 def preset_option(help: str, default: str | None = None) -> Callable[[F], F]:

@@ -84,7 +84,8 @@ class _ProgressObserver:
               help="Random training crop HEIGHTxWIDTH; multiples of 128.")
 @click.option("--resume", is_flag=True, help="Continue the run in --out from its last.pt, exactly.")
 @device_option()
-@precision_option("Autocast precision of the forward pass (fp16 needs CUDA).")
+@precision_option("fp32: IEEE fp32 (TF32 off on GPUs); tf32: TF32 convolutions and matrix products on Ampere "
+                  "or newer GPUs; bf16/fp16: autocast of the forward pass (fp16 needs CUDA).")
 @click.option("--seed", type=int, default=0, show_default=True,
               help="Seeds the initial weights, the frame order and the augmentation.")
 @click.option("--workers", type=click.IntRange(min=0), default=0, show_default=True,

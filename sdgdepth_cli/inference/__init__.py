@@ -4,11 +4,10 @@ from sdgdepth_cli.inference.frames import FrameFailure, plan_batches
 from sdgdepth_cli.inference.outputs import EXTRAS, FORMATS, OutputSpec
 from sdgdepth_cli.launch import LaunchContext
 from sdgdepth_cli.inference.runner import (
-    PRECISIONS,
     RunSummary,
     Shard,
     run_inference,
 )
 
-__all__ = ["EXTRAS", "FORMATS", "PRECISIONS", "FrameFailure", "LaunchContext", "OutputSpec",
+__all__ = ["EXTRAS", "FORMATS", "FrameFailure", "LaunchContext", "OutputSpec",
            "RunSummary", "Shard", "plan_batches", "run_inference"]

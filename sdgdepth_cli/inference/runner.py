@@ -21,8 +21,7 @@ from sdgdepth_cli.inference.frames import BatchLoader, Frame, FrameFailure, plan
 from sdgdepth_cli.inference.outputs import OutputSpec, OutputWriter, frame_made_from
 from sdgdepth_cli.io.provenance import NOT_DONE
 from sdgdepth_cli.manifest import ManifestEntry
-
-PRECISIONS = ("fp32", "bf16", "fp16")
+from sdgdepth_cli.precision import check_precision
 
 
 class Predictor(Protocol):
@@ -163,8 +162,7 @@ def run_inference(
     number of frames to process; ``on_frame`` is called once per processed frame (id, failure
     or None) for progress display. Raises ValueError for a bad ``batch_size`` or ``precision``.
     """
-    if precision not in PRECISIONS:
-        raise ValueError(f"precision must be one of {PRECISIONS}, got {precision!r}")
+    check_precision(precision)
     mine = shard.select(entries)
     summary = RunSummary(frames=len(mine), device=str(model.device), preset=getattr(model, "preset", None),
                          precision=precision,

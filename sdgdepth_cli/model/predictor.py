@@ -6,17 +6,13 @@ replication (as the authors' evaluation does: KITTI's 375x1242 becomes 384x1280)
 
 from __future__ import annotations
 
-import contextlib
-from typing import Literal
-
 import torch
 import torch.nn.functional as F
 
 from sdgdepth_cli.model.config import ModelConfig
 from sdgdepth_cli.model.network import SDGDepthNet
+from sdgdepth_cli.precision import check_precision, precision_scope
 
-Precision = Literal["fp32", "bf16", "fp16"]
-_AUTOCAST_DTYPES = {"bf16": torch.bfloat16, "fp16": torch.float16}
 OUTPUT_KEYS = ("depth", "refined_disparity", "disparity", "disparity_s3", "disparity_s4", "hint", "confidence")
 PRIOR_KEYS = ("prior", "stereo_weight")
 """Also returned by presets with a dense prior (``config.prior``)."""
@@ -54,7 +50,7 @@ class DepthModel:
 
     @torch.no_grad()
     def predict(self, left: torch.Tensor, right: torch.Tensor, hint_disparity: torch.Tensor,
-                focal_baseline: torch.Tensor | float, precision: Precision = "fp32") -> dict[str, torch.Tensor]:
+                focal_baseline: torch.Tensor | float, precision: str = "fp32") -> dict[str, torch.Tensor]:
         """Dense depth for a batch of rectified stereo pairs with sparse disparity hints.
 
         Args: ``left``, ``right`` ``(B, 3, H, W)`` RGB 0..255; ``hint_disparity`` ``(B, 1, H, W)`` px,
@@ -62,19 +58,17 @@ class DepthModel:
         Returns ``(B, H, W)`` float32 tensors on the model's device: ``depth`` [m],
         ``refined_disparity`` (after DDC: depth = focal_baseline / it), ``disparity`` (finest stereo stage, px), ``disparity_s3``, ``disparity_s4``, ``hint`` (propagated) and
         ``confidence``; with a dense prior also ``prior`` [px] and ``stereo_weight`` (0..1).
+        ``precision``: one of :data:`~sdgdepth_cli.precision.PRECISIONS` (``fp32`` is IEEE fp32, on GPUs too).
         """
         fb = torch.as_tensor(focal_baseline, dtype=torch.float32)
         if fb.ndim == 0:
             fb = fb.expand(left.shape[0])
         self._check(left, right, hint_disparity, fb)
-        if precision != "fp32" and precision not in _AUTOCAST_DTYPES:
-            raise ValueError(f"precision must be fp32, bf16 or fp16, got {precision!r}")
+        check_precision(precision)
         h, w = left.shape[-2:]
         pad = symmetric_padding(h, w, self.config.size_multiple)
         inputs = [F.pad(x.to(self.device, torch.float32), pad, mode="replicate") for x in (left, right, hint_disparity)]
-        autocast = (torch.autocast(self.device.type, dtype=_AUTOCAST_DTYPES[precision])
-                    if precision != "fp32" else contextlib.nullcontext())
-        with autocast:
+        with precision_scope(self.device.type, precision):
             out = self.network(*inputs, fb.to(self.device))
         top, left_pad = pad[2], pad[0]
         return {k: out[k][:, 0, top : top + h, left_pad : left_pad + w].float() for k in (*OUTPUT_KEYS, *PRIOR_KEYS)

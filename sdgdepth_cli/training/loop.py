@@ -16,7 +16,6 @@ same device and number of processes).
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
 import time
@@ -40,6 +39,7 @@ from sdgdepth_cli.model import resolve_device
 from sdgdepth_cli.model.checkpoints import FORMAT_NAME, load_state, read_checkpoint, save_checkpoint
 from sdgdepth_cli.model.config import ModelConfig, ablation, get_preset
 from sdgdepth_cli.model.network import SDGDepthNet
+from sdgdepth_cli.precision import autocast, check_precision, fp32_arithmetic
 from sdgdepth_cli.training.data import TrainingFrames, ValidationFrames, read_training_manifest
 from sdgdepth_cli.training.losses import LossWeights, sdg_depth_loss
 from sdgdepth_cli.training.sensor import SensorConfig
@@ -49,7 +49,6 @@ LAST_CHECKPOINT = "last.pt"
 FINAL_WEIGHTS = "model.pt"
 HISTORY = "history.jsonl"
 ABLATION_SWITCHES = ("use_propagation", "use_confidence_modulation", "use_conversion", "learned_offsets")
-_AUTOCAST = {"bf16": torch.bfloat16, "fp16": torch.float16}
 
 
 @dataclass(frozen=True)
@@ -234,12 +233,6 @@ def _append_history(path: Path, record: dict[str, Any]) -> None:
     write_text_atomic(path, old + json.dumps(record) + "\n")
 
 
-def _autocast(device: torch.device, precision: str) -> contextlib.AbstractContextManager:
-    if precision == "fp32":
-        return contextlib.nullcontext()
-    return torch.autocast(device.type, dtype=_AUTOCAST[precision])
-
-
 def check_options(options: TrainOptions, config: ModelConfig) -> None:
     """Reject settings the network or the run cannot use, before any work is done."""
     m = config.size_multiple
@@ -247,17 +240,25 @@ def check_options(options: TrainOptions, config: ModelConfig) -> None:
         raise InputError(None, f"crop {options.crop[0]}x{options.crop[1]} must be a multiple of {m} in both sides")
     if options.epochs < 1 or options.batch_size < 1:
         raise InputError(None, "epochs and batch size must be at least 1")
-    if options.precision not in ("fp32", "bf16", "fp16"):
-        raise InputError(None, f"precision must be fp32, bf16 or fp16, not {options.precision!r}")
+    try:
+        check_precision(options.precision)
+    except ValueError as exc:
+        raise InputError(None, str(exc)) from None
     if list(options.milestones) != sorted(options.milestones) or any(m < 1 for m in options.milestones):
         raise InputError(None, f"milestones must be increasing epoch numbers, got {list(options.milestones)}")
 
 
 def train(options: TrainOptions, observer: TrainingObserver | None = None) -> dict[str, Any]:
-    """Run (or resume) training; returns a summary (epochs, steps, skipped, last validation)."""
-    observer = observer or SilentObserver()
+    """Run (or resume) training; returns a summary (epochs, steps, skipped, last validation).
+
+    TF32 is allowed only for precision ``tf32``, in the forward and backward passes alike."""
     config = options.model_config()
     check_options(options, config)
+    with fp32_arithmetic(options.precision):
+        return _train(options, config, observer or SilentObserver())
+
+
+def _train(options: TrainOptions, config: ModelConfig, observer: TrainingObserver) -> dict[str, Any]:
     group, device = join_process_group(options.device)
     if options.precision == "fp16" and device.type != "cuda":
         raise InputError(None, "fp16 training needs a CUDA device (use bf16 or fp32 on the CPU)")
@@ -318,7 +319,7 @@ def train(options: TrainOptions, observer: TrainingObserver | None = None) -> di
         for batch in loader:
             batch = {k: v.to(device) for k, v in batch.items()}
             optimizer.zero_grad(set_to_none=True)
-            with _autocast(device, options.precision):
+            with autocast(device.type, options.precision):
                 outputs = model(batch["left"], batch["right"], batch["hint"], batch["focal_baseline"])
             outputs = {k: (v.float() if torch.is_tensor(v) else [x.float() for x in v]) for k, v in outputs.items()}
             losses = compute_loss(outputs, batch, config, options.loss_weights)

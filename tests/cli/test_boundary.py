@@ -17,7 +17,7 @@ from click.testing import CliRunner
 
 from sdgdepth_cli.cli.exit_codes import EXIT_STATUS_HELP, ExitCode
 from sdgdepth_cli.cli.main import main
-from sdgdepth_cli.cli.options import METHOD_CHOICES, PRECISION_CHOICES, PRESET_CHOICES
+from sdgdepth_cli.cli.options import METHOD_CHOICES, PRESET_CHOICES
 from sdgdepth_cli.io.maps import write_map
 from sdgdepth_cli.manifest import read_manifest, write_manifest
 from tests.inference.synthetic_frames import write_frames
@@ -113,10 +113,9 @@ def test_every_help_documents_the_exit_statuses():
 
 def test_shared_choices_follow_the_code():
     from sdgdepth_cli.baselines import METHODS
-    from sdgdepth_cli.inference import PRECISIONS
     from sdgdepth_cli.model.config import PRESETS
 
-    assert PRESET_CHOICES == tuple(PRESETS) and PRECISION_CHOICES == PRECISIONS
+    assert PRESET_CHOICES == tuple(PRESETS)
     assert METHOD_CHOICES == ("network", *METHODS)
 
 

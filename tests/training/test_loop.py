@@ -181,3 +181,19 @@ def test_each_ablation_trains(manifest, tiny_preset, tmp_path, switch):
 
 def test_position_round_trips():
     assert Position(**vars(Position(1, 2, 3, 4))) == Position(1, 2, 3, 4)
+
+
+@pytest.mark.parametrize("precision, expected", [("fp32", "ieee"), ("tf32", "tf32")])
+def test_training_allows_tf32_only_for_tf32(manifest, tiny_preset, tmp_path, monkeypatch, tf32_defaults,
+                                            precision, expected):
+    conv = torch.backends.cudnn.conv
+    real, seen = loop.compute_loss, []
+
+    def recording(*args, **kwargs):
+        seen.append(conv.fp32_precision)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(loop, "compute_loss", recording)
+    train(_options(manifest, tmp_path / "run", tiny_preset, epochs=1, precision=precision))
+    assert seen == [expected, expected] and conv.fp32_precision == "tf32"
+

@@ -1,0 +1,45 @@
+"""Precisions: fp32 is IEEE fp32 on GPUs too (TF32 only when asked for), named in one place."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from click.testing import CliRunner
+
+from sdgdepth_cli.cli.main import main
+from sdgdepth_cli.model import DepthModel, SDGDepthNet
+from sdgdepth_cli.precision import PRECISIONS, check_precision, fp32_arithmetic
+from tests.conftest import TF32_BACKENDS, fp32_flags
+from tests.training.frames import tiny_config
+
+
+@pytest.mark.parametrize("precision, expected", [("fp32", "ieee"), ("tf32", "tf32"), ("bf16", "ieee")])
+def test_predict_allows_tf32_only_for_tf32_and_restores_the_settings(tf32_defaults, precision, expected):
+    torch.manual_seed(0)
+    model = DepthModel(SDGDepthNet(tiny_config()), "tiny", torch.device("cpu"))
+    seen = []
+    model.network.register_forward_pre_hook(lambda *_: seen.append(fp32_flags()))
+    before = fp32_flags()
+    frame = torch.rand(1, 3, 128, 128) * 255
+    model.predict(frame, frame, torch.zeros(1, 1, 128, 128), 100.0, precision=precision)
+    assert seen == [dict.fromkeys(TF32_BACKENDS, expected)]
+    assert fp32_flags() == before
+
+
+def test_settings_come_back_after_an_error(tf32_defaults):
+    before = fp32_flags()
+    with pytest.raises(RuntimeError, match="boom"), fp32_arithmetic("fp32"):
+        raise RuntimeError("boom")
+    assert fp32_flags() == before
+
+
+def test_unknown_precisions_are_named():
+    assert check_precision("tf32") == "tf32"
+    with pytest.raises(ValueError, match="precision must be one of fp32, tf32, bf16, fp16, got 'fp64'"):
+        check_precision("fp64")
+
+
+@pytest.mark.parametrize("command", ["infer", "train"])
+def test_the_commands_offer_every_precision(command):
+    text = CliRunner().invoke(main, [command, "--help"]).output
+    assert all(name in text for name in PRECISIONS) and "IEEE" in text
