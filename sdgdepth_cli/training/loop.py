@@ -248,6 +248,22 @@ def check_options(options: TrainOptions, config: ModelConfig) -> None:
         raise InputError(None, f"milestones must be increasing epoch numbers, got {list(options.milestones)}")
 
 
+def optimizer_step(loss: torch.Tensor, network: nn.Module, optimizer: torch.optim.Optimizer,
+                   scaler: torch.amp.GradScaler, clip_norm: float) -> bool:
+    """Backpropagate ``loss``, clip the gradient and update the weights; False (no update) when the
+    gradient is not finite. The scaler is updated after every step, skipped ones too: that is what
+    lowers the fp16 loss scale after an overflow, and a scaler left un-updated refuses the next
+    ``unscale_``."""
+    scaler.scale(loss).backward()
+    scaler.unscale_(optimizer)
+    norm = torch.nn.utils.clip_grad_norm_(network.parameters(), clip_norm)
+    ok = bool(torch.isfinite(norm))  # gradients are all-reduced: the same on every process
+    if ok:
+        scaler.step(optimizer)
+    scaler.update()
+    return ok
+
+
 def train(options: TrainOptions, observer: TrainingObserver | None = None) -> dict[str, Any]:
     """Run (or resume) training; returns a summary (epochs, steps, skipped, last validation).
 
@@ -325,14 +341,7 @@ def _train(options: TrainOptions, config: ModelConfig, observer: TrainingObserve
             losses = compute_loss(outputs, batch, config, options.loss_weights)
             loss = losses["total"]
             ok = _all_true(bool(torch.isfinite(loss)), device, group)
-            if ok:
-                scaler.scale(loss).backward()
-                scaler.unscale_(optimizer)
-                norm = torch.nn.utils.clip_grad_norm_(network.parameters(), options.clip_norm)
-                ok = bool(torch.isfinite(norm))  # gradients are all-reduced: the same on every process
-                if ok:
-                    scaler.step(optimizer)
-                    scaler.update()
+            ok = ok and optimizer_step(loss, network, optimizer, scaler, options.clip_norm)
             if ok:
                 position.epoch_finite_steps += 1
                 for k, v in losses.items():

@@ -197,3 +197,17 @@ def test_training_allows_tf32_only_for_tf32(manifest, tiny_preset, tmp_path, mon
     train(_options(manifest, tmp_path / "run", tiny_preset, epochs=1, precision=precision))
     assert seen == [expected, expected] and conv.fp32_precision == "tf32"
 
+
+def test_a_step_skipped_for_a_non_finite_gradient_still_updates_the_scaler():
+    network = torch.nn.Linear(1, 1, bias=False)
+    torch.nn.init.zeros_(network.weight)
+    optimizer = torch.optim.SGD(network.parameters(), lr=0.1)
+    scaler = torch.amp.GradScaler("cpu", init_scale=1024.0)
+    # sqrt at 0: a finite loss with an infinite gradient, as an fp16 overflow in the backward pass
+    assert not loop.optimizer_step(network.weight.sqrt().sum(), network, optimizer, scaler, clip_norm=1.0)
+    assert scaler.get_scale() == 512.0 and network.weight.item() == 0.0  # backed off, no update
+    optimizer.zero_grad(set_to_none=True)
+    with torch.no_grad():
+        network.weight.fill_(1.0)
+    assert loop.optimizer_step(network.weight.square().sum(), network, optimizer, scaler, clip_norm=1.0)
+    assert network.weight.item() < 1.0
