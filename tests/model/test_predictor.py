@@ -78,3 +78,20 @@ def test_without_weights_the_default_preset_loads_its_bundled_weights():
         assert torch.equal(value, other), name
     with pytest.raises(InputError, match="no bundled weights for preset 'official'"):
         bundled_weights("official")
+
+
+def test_auto_takes_this_process_gpu_under_torchrun(monkeypatch, authors_state):
+    import sdgdepth_cli.model as model_api
+
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
+    monkeypatch.setattr(torch.cuda, "device_count", lambda: 2)
+    monkeypatch.setenv("RANK", "1")
+    monkeypatch.setenv("WORLD_SIZE", "2")
+    monkeypatch.setenv("LOCAL_RANK", "1")
+    assert resolve_device("auto") == resolve_device("cuda") == torch.device("cuda:1")
+    assert resolve_device("auto", local_rank=0) == torch.device("cuda:0")
+    monkeypatch.setattr(model_api, "DepthModel", lambda network, preset, device: device)  # no GPU to move to
+    assert load_model(authors_state, preset="official", device="auto") == torch.device("cuda:1")
+    monkeypatch.setenv("LOCAL_RANK", "one")
+    with pytest.raises(InputError, match="torchrun environment: .*must be integers"):
+        resolve_device("auto")
