@@ -19,7 +19,6 @@ PRECISIONS = ("fp32", "tf32", "bf16", "fp16")
 AUTO = "auto"
 """``infer --precision auto``: bf16 where it is faster than fp32 and close to it, else fp32
 (:mod:`sdgdepth_cli.inference.auto_precision`)."""
-AUTO_CANDIDATES = ("fp32", "bf16")
 _AUTOCAST_DTYPES = {"bf16": "bfloat16", "fp16": "float16"}
 
 

@@ -19,6 +19,7 @@ from sdgdepth_cli.cli.options import (
     split_option,
 )
 from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.precision import AUTO, PRECISIONS
 
 if TYPE_CHECKING:  # imported lazily at run time, so that `sdgdepth --help` stays fast
     from sdgdepth_cli.inference import RunSummary
@@ -39,7 +40,8 @@ def _format_summary(summary: RunSummary) -> str:
             memory += f", {summary.peak_gpu_mib / 1024:.2f} GiB GPU"
         lines.append(f"{summary.seconds_per_frame:.3f} s/frame ({summary.frames_per_s:.2f} frames/s), "
                      f"network {summary.network_s / summary.written:.3f} s/frame, {memory}")
-    lines.append(f"device {summary.device}, preset {summary.preset}, {summary.precision}, batch size {summary.batch_size}; "
+    lines.append(f"device {summary.device}, preset {summary.preset}, {summary.precision_choice or summary.precision}, "
+                 f"batch size {summary.batch_size}; "
                  f"outputs in {summary.out_dir}")
     return "\n".join(lines)
 
@@ -62,7 +64,11 @@ def _format_summary(summary: RunSummary) -> str:
               help="Frames per forward pass (frames of equal size are batched together).")
 @device_option()
 @precision_option("Arithmetic of the forward pass: fp32 is IEEE fp32 (TF32 off on GPUs); tf32 allows TF32 "
-                  "convolutions and matrix products on Ampere or newer GPUs; bf16/fp16: autocast.")
+                  "convolutions and matrix products on Ampere or newer GPUs; bf16/fp16: autocast. auto: on the "
+                  "first batch, time fp32 and bf16 (each after a warm-up call) and take bf16 only if it is faster "
+                  "and its depth is within 1 % (mean relative) of fp32's, else fp32; a rerun keeps the precision "
+                  "its finished frames were made with (each frame's record holds it).",
+                  choices=(AUTO, *PRECISIONS))
 @click.option("--format", "output_format", type=click.Choice(list(FORMAT_CHOICES)), default="png",
               show_default=True, help="Depth file format: 16-bit PNG (x256), float32 EXR, or both.")
 @click.option("--save", default="", metavar="LIST",
@@ -154,6 +160,8 @@ def infer(input_path: Path, out_dir: Path, weights: Path | None, preset: str | N
             progress.advance(task)
 
         made_with = {"method": method}
+        if method != "network" and precision == AUTO:
+            precision = "fp32"  # a classical method has no arithmetic to choose
         if method == "network":
             made_with["weights"] = stamp(weights if weights is not None else bundled_weights(model.preset))
         summary = run_inference(

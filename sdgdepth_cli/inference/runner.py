@@ -17,11 +17,12 @@ from typing import Any, Protocol
 import numpy as np
 import torch
 
+from sdgdepth_cli.inference.auto_precision import CANDIDATES, choose_precision
 from sdgdepth_cli.inference.frames import BatchLoader, Frame, FrameFailure, plan_batches
 from sdgdepth_cli.inference.outputs import OutputSpec, OutputWriter, frame_made_from
 from sdgdepth_cli.io.provenance import NOT_DONE
 from sdgdepth_cli.manifest import ManifestEntry
-from sdgdepth_cli.precision import check_precision
+from sdgdepth_cli.precision import AUTO, check_precision
 
 
 class Predictor(Protocol):
@@ -82,7 +83,8 @@ class RunSummary:
     peak_gpu_mib: float | None = None
     device: str = "cpu"
     preset: str | None = None
-    precision: str = "fp32"
+    precision: str = "fp32"       # the one used (what ``auto`` chose)
+    precision_choice: str | None = None  # how ``auto`` chose it
     batch_size: int = 1
     shard: str = "0/1"
     out_dir: str = ""
@@ -138,6 +140,15 @@ def non_finite_output(maps: dict[str, np.ndarray], precision: str) -> str | None
     return None
 
 
+def _earlier_choice(spec: OutputSpec, entries: Sequence[ManifestEntry], made_with: Mapping[str, Any]) -> str | None:
+    """The candidate of ``auto`` that most of ``entries`` were already made with, or None."""
+    done = {precision: sum(spec.verdict(e.id, frame_made_from(e, {**made_with, "precision": precision})) is None
+                           for e in entries)
+            for precision in CANDIDATES}
+    best = max(CANDIDATES, key=done.__getitem__)
+    return best if done[best] else None
+
+
 def run_inference(
     model: Predictor,
     entries: Sequence[ManifestEntry],
@@ -157,17 +168,23 @@ def run_inference(
     Frames whose files all exist, made from the same inputs, ``made_with`` (what else the outputs
     depend on, e.g. the weights' :func:`~sdgdepth_cli.io.provenance.stamp`), preset and precision,
     are skipped unless ``overwrite``; frames whose outputs exist but were made otherwise are
-    redone and listed in ``summary.redone``. A frame that fails to load,
+    redone and listed in ``summary.redone``. ``precision`` ``auto`` keeps the precision that this
+    shard's finished frames were made with, else measures fp32 and bf16 on the first batch
+    (:mod:`~sdgdepth_cli.inference.auto_precision`); the records hold the precision used. A frame that fails to load,
     predict or write, or whose network output is not finite, is recorded in the summary and the run goes on. ``on_start`` receives the
     number of frames to process; ``on_frame`` is called once per processed frame (id, failure
     or None) for progress display. Raises ValueError for a bad ``batch_size`` or ``precision``.
     """
-    check_precision(precision)
     mine = shard.select(entries)
     summary = RunSummary(frames=len(mine), device=str(model.device), preset=getattr(model, "preset", None),
-                         precision=precision,
                          batch_size=batch_size, shard=str(shard), out_dir=str(spec.out_dir))
-    made_with = {**(made_with or {}), "preset": summary.preset, "precision": precision}
+    made_with = {**(made_with or {}), "preset": summary.preset}
+    chosen: str | None = check_precision(precision) if precision != AUTO else None
+    if chosen is None and not overwrite:
+        chosen = _earlier_choice(spec, mine, made_with)
+        summary.precision_choice = None if chosen is None else f"{chosen} (auto: as the finished frames of this shard)"
+    made_with["precision"] = chosen or CANDIDATES[0]  # until the first batch decides
+    summary.precision = made_with["precision"]
     todo = []
     made_from: dict[str, dict[str, Any]] = {}
     for entry in mine:
@@ -205,7 +222,15 @@ def run_inference(
                     continue
                 tick = time.perf_counter()
                 try:
-                    outputs = model.predict(*stack_frames(loaded.frames, model.device), precision=precision)
+                    inputs = stack_frames(loaded.frames, model.device)
+                    if chosen is None:
+                        choice, outputs = choose_precision(model, inputs)
+                        chosen = summary.precision = choice.precision
+                        summary.precision_choice = choice.describe()
+                        for record in made_from.values():
+                            record["precision"] = chosen
+                    else:
+                        outputs = model.predict(*inputs, precision=chosen)
                     maps = {name: outputs[name].float().cpu().numpy() for name in spec.network_outputs}
                 except (RuntimeError, ValueError) as exc:  # e.g. out of memory on a huge frame
                     for frame in loaded.frames:
@@ -215,7 +240,7 @@ def run_inference(
                     summary.network_s += time.perf_counter() - tick
                 for i, frame in enumerate(loaded.frames):
                     frame_maps = {name: values[i] for name, values in maps.items()}
-                    problem = non_finite_output(frame_maps, precision)
+                    problem = non_finite_output(frame_maps, chosen)
                     if problem is None:
                         writer.submit(frame, frame_maps, made_from[frame.entry.id])
                     else:
