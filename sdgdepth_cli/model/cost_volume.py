@@ -15,10 +15,16 @@ INFERENCE_LAYOUT = torch.channels_last_3d
 
 
 def group_correlation(left: torch.Tensor, right: torch.Tensor, groups: int) -> torch.Tensor:
-    """Mean of ``left * right`` over the channels of each group: ``(B, C, ...)`` -> ``(B, G, ...)``."""
+    """Mean of ``left * right`` over the channels of each group: ``(B, C, ...)`` -> ``(B, G, ...)``.
+
+    fp16 features are multiplied in fp32 (their products overflow fp16 long before the mean does)
+    and the mean is returned in fp16; other dtypes (bf16 has fp32's range) stay as they are.
+    """
     b, c = left.shape[:2]
     if c % groups:
         raise ValueError(f"{c} feature channels cannot be split into {groups} groups")
+    if left.dtype == torch.float16:
+        return group_correlation(left.float(), right.float(), groups).half()
     return (left * right).view(b, groups, c // groups, *left.shape[2:]).mean(dim=2)
 
 

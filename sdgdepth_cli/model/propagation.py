@@ -53,26 +53,41 @@ class DeformablePropagation(nn.Module):
         """Where each pixel's taps land: ``(B, T, h, w, 2)`` pixel coordinates (x, y).
 
         Taps come out row by row (dy slower than dx); the offset head's channels ``2t, 2t + 1``
-        displace tap ``t`` of :func:`window_offsets` (dx slower), the published layout.
+        displace tap ``t`` of :func:`window_offsets` (dx slower), the published layout. Always
+        float32: in bf16, coordinates past x = 256 step by 2 px, more than the learned offsets.
         """
         b, _, h, w = features.shape
         side = 2 * self.radius + 1
-        offsets = window_offsets(self.radius, features.device).to(features.dtype).view(1, -1, 1, 1, 2)
+        offsets = window_offsets(self.radius, features.device).float().view(1, -1, 1, 1, 2)
         if self.offset_head is not None:
-            learned = self.offset_range * (torch.sigmoid(self.offset_head(features)) - 0.5) * 2.0
+            learned = self.offset_range * (torch.sigmoid(self.offset_head(features).float()) - 0.5) * 2.0
             centre = offsets.shape[1] // 2
             learned[:, 2 * centre : 2 * centre + 2] = 0  # the centre tap stays on the pixel itself
             offsets = offsets + learned.view(b, -1, 2, h, w).permute(0, 1, 3, 4, 2)
         offsets = offsets.view(offsets.shape[0], side, side, *offsets.shape[2:]).transpose(1, 2).reshape(offsets.shape)
         ys, xs = torch.meshgrid(torch.arange(h, device=features.device), torch.arange(w, device=features.device), indexing="ij")
-        pixels = torch.stack((xs, ys), dim=-1).to(features.dtype)  # (h, w, 2)
+        pixels = torch.stack((xs, ys), dim=-1).float()  # (h, w, 2)
         return pixels.view(1, 1, h, w, 2) + offsets
 
     def forward(self, guide: torch.Tensor, left: torch.Tensor, hint: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         features = self.context(*self.context.encode_inputs(guide, left, self.scale))  # (B, C, h, w)
+        return self.propagate(features, hint)
+
+    def propagate(self, features: torch.Tensor, hint: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Spread ``hint`` ``(B, 1, H, W)`` px with the self-correlation of ``features`` ``(B, C, H/s, W/s)``.
+
+        Only the offset head follows autocast: the taps' positions, their correlation with the
+        centre and the weighted hints are float32 (the correlations of fp16 features overflow it).
+        """
+        positions = self.tap_positions(features)  # (B or 1 for a fixed window, T, h, w, 2)
+        with torch.autocast(features.device.type, enabled=False):
+            return self._weighted_hints(features.float(), positions, hint.float())
+
+    def _weighted_hints(self, features: torch.Tensor, positions: torch.Tensor,
+                        hint: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         b, c, h, w = features.shape
         low_hint = F.interpolate(hint, [hint.shape[-2] // self.scale, hint.shape[-1] // self.scale], mode="nearest") * (1 / self.scale)
-        grid = _normalised_grid(self.tap_positions(features), h, w)  # (B or 1 for a fixed window, T, h, w, 2)
+        grid = _normalised_grid(positions, h, w)
         grid = grid.expand(b, *grid.shape[1:])
         taps = grid.shape[1]
         centre = features.view(b, c, h * w).permute(0, 2, 1).reshape(b * h * w, 1, c).contiguous()
