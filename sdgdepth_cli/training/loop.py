@@ -167,6 +167,14 @@ def _all_true(flag: bool, device: torch.device, group: LaunchContext) -> bool:
     return bool(value.item() > 0)
 
 
+def _share_buffers(network: nn.Module, group: LaunchContext) -> None:
+    """Give every process rank 0's batch-norm statistics (those its checkpoint holds): DDP sends
+    them at the start of each forward pass, which then updates them with the process's own batch."""
+    if group.world_size > 1:
+        for buffer in network.buffers():
+            dist.broadcast(buffer, 0)
+
+
 # -- checkpoints ------------------------------------------------------------------------------
 
 def _scheduler_state(scheduler: torch.optim.lr_scheduler.MultiStepLR) -> dict[str, Any]:
@@ -369,8 +377,9 @@ def _train(options: TrainOptions, config: ModelConfig, observer: TrainingObserve
             warnings.filterwarnings("ignore", message="Detected call of `lr_scheduler.step", category=UserWarning)
             scheduler.step()
         position.start_epoch()
-        if val_frames is not None and group.is_main:
-            val_metrics = validate(network, val_frames, device)
+        if val_frames is not None:  # on every process, each a share of the frames
+            _share_buffers(network, group)
+            val_metrics = validate(network, val_frames, device, group)
             network.train()
             record["val"] = val_metrics
         if group.is_main:

@@ -16,6 +16,6 @@ if __name__ == "__main__":
     torch.set_num_threads(1)
     model_config.PRESETS[TINY_PRESET] = tiny_config()
     manifest, out = Path(sys.argv[1]), Path(sys.argv[2])
-    summary = train(TrainOptions(data=(manifest,), out=out, preset=TINY_PRESET, epochs=2, batch_size=1,
+    summary = train(TrainOptions(data=(manifest,), out=out, val=manifest, preset=TINY_PRESET, epochs=2, batch_size=1,
                                  crop=(128, 256), milestones=(1,), device="cpu"))
     print("SUMMARY " + json.dumps(summary), flush=True)
