@@ -16,7 +16,6 @@ same device and number of processes).
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
 import time
@@ -40,6 +39,7 @@ from sdgdepth_cli.model import resolve_device
 from sdgdepth_cli.model.checkpoints import FORMAT_NAME, load_state, read_checkpoint, save_checkpoint
 from sdgdepth_cli.model.config import ModelConfig, ablation, get_preset
 from sdgdepth_cli.model.network import SDGDepthNet
+from sdgdepth_cli.precision import autocast, check_precision, fp32_arithmetic
 from sdgdepth_cli.training.data import TrainingFrames, ValidationFrames, read_training_manifest
 from sdgdepth_cli.training.losses import LossWeights, sdg_depth_loss
 from sdgdepth_cli.training.sensor import SensorConfig
@@ -49,7 +49,6 @@ LAST_CHECKPOINT = "last.pt"
 FINAL_WEIGHTS = "model.pt"
 HISTORY = "history.jsonl"
 ABLATION_SWITCHES = ("use_propagation", "use_confidence_modulation", "use_conversion", "learned_offsets")
-_AUTOCAST = {"bf16": torch.bfloat16, "fp16": torch.float16}
 
 
 @dataclass(frozen=True)
@@ -168,6 +167,14 @@ def _all_true(flag: bool, device: torch.device, group: LaunchContext) -> bool:
     return bool(value.item() > 0)
 
 
+def _share_buffers(network: nn.Module, group: LaunchContext) -> None:
+    """Give every process rank 0's batch-norm statistics (those its checkpoint holds): DDP sends
+    them at the start of each forward pass, which then updates them with the process's own batch."""
+    if group.world_size > 1:
+        for buffer in network.buffers():
+            dist.broadcast(buffer, 0)
+
+
 # -- checkpoints ------------------------------------------------------------------------------
 
 def _scheduler_state(scheduler: torch.optim.lr_scheduler.MultiStepLR) -> dict[str, Any]:
@@ -234,12 +241,6 @@ def _append_history(path: Path, record: dict[str, Any]) -> None:
     write_text_atomic(path, old + json.dumps(record) + "\n")
 
 
-def _autocast(device: torch.device, precision: str) -> contextlib.AbstractContextManager:
-    if precision == "fp32":
-        return contextlib.nullcontext()
-    return torch.autocast(device.type, dtype=_AUTOCAST[precision])
-
-
 def check_options(options: TrainOptions, config: ModelConfig) -> None:
     """Reject settings the network or the run cannot use, before any work is done."""
     m = config.size_multiple
@@ -247,17 +248,41 @@ def check_options(options: TrainOptions, config: ModelConfig) -> None:
         raise InputError(None, f"crop {options.crop[0]}x{options.crop[1]} must be a multiple of {m} in both sides")
     if options.epochs < 1 or options.batch_size < 1:
         raise InputError(None, "epochs and batch size must be at least 1")
-    if options.precision not in ("fp32", "bf16", "fp16"):
-        raise InputError(None, f"precision must be fp32, bf16 or fp16, not {options.precision!r}")
+    try:
+        check_precision(options.precision)
+    except ValueError as exc:
+        raise InputError(None, str(exc)) from None
     if list(options.milestones) != sorted(options.milestones) or any(m < 1 for m in options.milestones):
         raise InputError(None, f"milestones must be increasing epoch numbers, got {list(options.milestones)}")
 
 
+def optimizer_step(loss: torch.Tensor, network: nn.Module, optimizer: torch.optim.Optimizer,
+                   scaler: torch.amp.GradScaler, clip_norm: float) -> bool:
+    """Backpropagate ``loss``, clip the gradient and update the weights; False (no update) when the
+    gradient is not finite. The scaler is updated after every step, skipped ones too: that is what
+    lowers the fp16 loss scale after an overflow, and a scaler left un-updated refuses the next
+    ``unscale_``."""
+    scaler.scale(loss).backward()
+    scaler.unscale_(optimizer)
+    norm = torch.nn.utils.clip_grad_norm_(network.parameters(), clip_norm)
+    ok = bool(torch.isfinite(norm))  # gradients are all-reduced: the same on every process
+    if ok:
+        scaler.step(optimizer)
+    scaler.update()
+    return ok
+
+
 def train(options: TrainOptions, observer: TrainingObserver | None = None) -> dict[str, Any]:
-    """Run (or resume) training; returns a summary (epochs, steps, skipped, last validation)."""
-    observer = observer or SilentObserver()
+    """Run (or resume) training; returns a summary (epochs, steps, skipped, last validation).
+
+    TF32 is allowed only for precision ``tf32``, in the forward and backward passes alike."""
     config = options.model_config()
     check_options(options, config)
+    with fp32_arithmetic(options.precision):
+        return _train(options, config, observer or SilentObserver())
+
+
+def _train(options: TrainOptions, config: ModelConfig, observer: TrainingObserver) -> dict[str, Any]:
     group, device = join_process_group(options.device)
     if options.precision == "fp16" and device.type != "cuda":
         raise InputError(None, "fp16 training needs a CUDA device (use bf16 or fp32 on the CPU)")
@@ -318,20 +343,13 @@ def train(options: TrainOptions, observer: TrainingObserver | None = None) -> di
         for batch in loader:
             batch = {k: v.to(device) for k, v in batch.items()}
             optimizer.zero_grad(set_to_none=True)
-            with _autocast(device, options.precision):
+            with autocast(device.type, options.precision):
                 outputs = model(batch["left"], batch["right"], batch["hint"], batch["focal_baseline"])
             outputs = {k: (v.float() if torch.is_tensor(v) else [x.float() for x in v]) for k, v in outputs.items()}
             losses = compute_loss(outputs, batch, config, options.loss_weights)
             loss = losses["total"]
             ok = _all_true(bool(torch.isfinite(loss)), device, group)
-            if ok:
-                scaler.scale(loss).backward()
-                scaler.unscale_(optimizer)
-                norm = torch.nn.utils.clip_grad_norm_(network.parameters(), options.clip_norm)
-                ok = bool(torch.isfinite(norm))  # gradients are all-reduced: the same on every process
-                if ok:
-                    scaler.step(optimizer)
-                    scaler.update()
+            ok = ok and optimizer_step(loss, network, optimizer, scaler, options.clip_norm)
             if ok:
                 position.epoch_finite_steps += 1
                 for k, v in losses.items():
@@ -359,8 +377,9 @@ def train(options: TrainOptions, observer: TrainingObserver | None = None) -> di
             warnings.filterwarnings("ignore", message="Detected call of `lr_scheduler.step", category=UserWarning)
             scheduler.step()
         position.start_epoch()
-        if val_frames is not None and group.is_main:
-            val_metrics = validate(network, val_frames, device)
+        if val_frames is not None:  # on every process, each a share of the frames
+            _share_buffers(network, group)
+            val_metrics = validate(network, val_frames, device, group)
             network.train()
             record["val"] = val_metrics
         if group.is_main:
