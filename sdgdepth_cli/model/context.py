@@ -21,6 +21,8 @@ class GuidedContextNet(nn.Module):
     are concatenated after the image and guide encodings.
     """
 
+    CONV_NORM_PAIRS = (("guide_conv", "guide_norm.0"),)  # resampled in between: still foldable
+
     def __init__(self, guide_channels: int, extra_channels: int = 0, width: int = 32, bottleneck: int = 48) -> None:
         super().__init__()
         self.image_stem = nn.Sequential(ConvBnAct(3, 16, 3), ConvBnAct(16, 16, 3))

@@ -43,6 +43,8 @@ class DisparityDepthConversion(nn.Module):
     """``(left, right (B, 3, H, W), disparity (B, 1, H, W), focal_baseline (B,))`` -> refined disparity
     and depth ``(B, 1, H, W)``."""
 
+    CONV_NORM_PAIRS = (("disparity_conv", "encoding_norm.0"), ("depth_conv", "encoding_norm.0"))
+
     def __init__(self, config: ModelConfig) -> None:
         super().__init__()
         self.config = config

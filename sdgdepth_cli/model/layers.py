@@ -60,10 +60,8 @@ class ConvTranspose3d(nn.ConvTranspose3d):
             taps = [_PARITY_TAPS[p] for p in parity]
             kernel = weight[:, :, list(taps[0])][:, :, :, list(taps[1])][:, :, :, :, list(taps[2])].contiguous()
             padded = F.pad(x, (0, parity[2], 0, parity[1], 0, parity[0]))
-            part = torch.mkldnn_convolution(padded, kernel, None, (0, 0, 0), (1, 1, 1), (1, 1, 1), 1)
+            part = torch.mkldnn_convolution(padded, kernel, self.bias, (0, 0, 0), (1, 1, 1), (1, 1, 1), 1)
             out[:, :, parity[0]::2, parity[1]::2, parity[2]::2] = part
-        if self.bias is not None:
-            out = out + self.bias.view(1, -1, 1, 1, 1)
         return out
 
 
@@ -89,6 +87,8 @@ def deconv_bn(in_ch: int, out_ch: int) -> nn.Sequential:
 
 class ConvBnAct(nn.Module):
     """2D convolution (or transposed convolution), batch norm, optional ReLU."""
+
+    CONV_NORM_PAIRS = (("conv", "bn"),)
 
     def __init__(self, in_ch: int, out_ch: int, kernel: int, stride: int = 1, pad: int = 1,
                  transposed: bool = False, relu: bool = True) -> None:

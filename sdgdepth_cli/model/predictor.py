@@ -13,6 +13,7 @@ import torch
 import torch.nn.functional as F
 
 from sdgdepth_cli.model.config import ModelConfig
+from sdgdepth_cli.model.folding import fold_batch_norm, weights_signature
 from sdgdepth_cli.model.network import SDGDepthNet
 
 Precision = Literal["fp32", "bf16", "fp16"]
@@ -30,12 +31,27 @@ def symmetric_padding(height: int, width: int, multiple: int) -> tuple[int, int,
 
 
 class DepthModel:
-    """Inference wrapper: ``predict(left, right, hint_disparity, focal_baseline) -> dict``."""
+    """Inference wrapper: ``predict(left, right, hint_disparity, focal_baseline) -> dict``.
+
+    ``network`` stays the trainable network (batch norms, ``state_dict()``); ``predict`` runs a copy
+    with the batch norms folded into the convolutions, made here and redone whenever a weight of
+    ``network`` changes.
+    """
 
     def __init__(self, network: SDGDepthNet, preset: str, device: torch.device) -> None:
         self.network = network.to(device).eval()
         self.preset = preset
         self.device = device
+        self._folded = fold_batch_norm(self.network)
+        self._signature = weights_signature(self.network)
+
+    @property
+    def inference_network(self) -> SDGDepthNet:
+        """The batch-norm-folded eval copy of ``network``, refolded if its weights changed."""
+        signature = weights_signature(self.network)
+        if signature != self._signature:
+            self._folded, self._signature = fold_batch_norm(self.network), signature
+        return self._folded
 
     @property
     def config(self) -> ModelConfig:
@@ -75,7 +91,7 @@ class DepthModel:
         autocast = (torch.autocast(self.device.type, dtype=_AUTOCAST_DTYPES[precision])
                     if precision != "fp32" else contextlib.nullcontext())
         with autocast:
-            out = self.network(*inputs, fb.to(self.device))
+            out = self.inference_network(*inputs, fb.to(self.device))
         top, left_pad = pad[2], pad[0]
         return {k: out[k][:, 0, top : top + h, left_pad : left_pad + w].float() for k in (*OUTPUT_KEYS, *PRIOR_KEYS)
                 if k in out}
