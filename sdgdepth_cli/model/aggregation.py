@@ -10,6 +10,12 @@ from torch import nn
 from sdgdepth_cli.model.layers import Conv3d, conv_bn, conv_bn_relu, deconv_bn
 
 
+def add_relu(x: torch.Tensor, shortcut: torch.Tensor) -> torch.Tensor:
+    """``relu(x + shortcut)`` written into ``x``, a fresh layer output that nothing else reads (batch
+    norm's backward does not need its output), so that no third volume is allocated."""
+    return torch.relu_(x.add_(shortcut))
+
+
 class ResidualStem3d(nn.Module):
     """Two conv layers into ``channels``, then a residual pair: the entry of every volume branch."""
 
@@ -20,7 +26,7 @@ class ResidualStem3d(nn.Module):
 
     def forward(self, volume: torch.Tensor) -> torch.Tensor:
         x = self.enter(volume)
-        return self.refine(x) + x
+        return self.refine(x).add_(x)  # in place: one volume fewer at the peak
 
 
 class Hourglass(nn.Module):
@@ -40,8 +46,8 @@ class Hourglass(nn.Module):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         conv2 = self.conv2(self.conv1(x))
         conv4 = self.conv4(self.conv3(conv2))
-        conv5 = torch.relu(self.conv5(conv4) + self.redir2(conv2))
-        return torch.relu(self.conv6(conv5) + self.redir1(x))
+        conv5 = add_relu(self.conv5(conv4), self.redir2(conv2))
+        return add_relu(self.conv6(conv5), self.redir1(x))
 
 
 class FusionHourglass(nn.Module):
@@ -63,8 +69,8 @@ class FusionHourglass(nn.Module):
     def forward(self, x: torch.Tensor, mid: torch.Tensor, low: torch.Tensor) -> torch.Tensor:
         conv2 = self.conv2(self.combine1(torch.cat((self.conv1(x), mid), dim=1)))
         conv4 = self.conv4(self.combine2(torch.cat((self.conv3(conv2), low), dim=1)))
-        conv8 = torch.relu(self.conv8(conv4) + self.redir2(conv2))
-        return torch.relu(self.conv9(conv8) + self.redir1(x))
+        conv8 = add_relu(self.conv8(conv4), self.redir2(conv2))
+        return add_relu(self.conv9(conv8), self.redir1(x))
 
 
 def cost_head(ch: int) -> nn.Sequential:

@@ -35,6 +35,13 @@ COARSE_LEVELS = (2, 3, 4)
 """Pyramid levels (1/8, 1/16, 1/32) of the full-range volumes."""
 
 
+def _release(level: int, *levels: list[torch.Tensor | None]) -> None:
+    """Drop the forward's references to one level of feature lists once its volume is built, so
+    that inference frees them before the 3D CNN runs (training keeps what autograd needs anyway)."""
+    for maps in levels:
+        maps[level] = None
+
+
 class RefinementStage(nn.Module):
     """One coarse-to-fine step: sample disparities inside the previous stage's uncertainty range,
     build and regularise the sampled cost volume, regress a finer disparity."""
@@ -60,13 +67,18 @@ class RefinementStage(nn.Module):
     def forward(self, volume: torch.Tensor, samples: torch.Tensor) -> dict[str, torch.Tensor]:
         cost = self.stem(volume)
         mid = self.hourglasses[0](cost)
-        probability = torch.softmax(self.head(self.hourglasses[1](mid)).squeeze(1), dim=1)
+        aux_inputs = (cost, mid) if self.training else ()
+        del cost  # in eval, each volume is freed as soon as the next one exists
+        last = self.hourglasses[1](mid)
+        del mid
+        probability = torch.softmax(self.head(last).squeeze(1), dim=1)
+        del last
         mean = expected_disparity(probability, samples)
         out = {"mean": mean, "std": disparity_std(probability, samples, mean.detach())}
         if self.training:
             out["aux"] = [
                 expected_disparity(torch.softmax(head(x).squeeze(1), dim=1), samples)
-                for head, x in zip(self.aux_heads, (cost, mid))
+                for head, x in zip(self.aux_heads, aux_inputs)
             ]
         return out
 
@@ -157,12 +169,19 @@ class SDGDepthNet(nn.Module):
             d = cfg.max_disparity // factor
             volume = full_range_volumes(feat_l.gwc[level], feat_r.gwc[level], feat_l.concat[level],
                                         feat_r.concat[level], hint_feat[level], d, cfg.num_groups, layout)
+            _release(level, feat_l.gwc, feat_r.gwc, feat_l.concat, feat_r.concat, hint_feat)
             candidates = torch.arange(d, device=left.device, dtype=volume.dtype).view(1, d, 1, 1)
             costs.append(stem(self._modulate(volume, candidates, factor, hint, propagated, cg_confidence)))
+            del volume
         fused = self.coarse_fusion(*costs)
+        training_inputs = (costs[0], fused) if self.training else ()
+        del costs
         d8 = cfg.max_disparity // 8
         candidates = torch.arange(d8, device=left.device, dtype=fused.dtype).view(1, d8, 1, 1)
-        probability = torch.softmax(self.coarse_head(self.coarse_hourglass(fused)).squeeze(1), dim=1)
+        last = self.coarse_hourglass(fused)
+        del fused
+        probability = torch.softmax(self.coarse_head(last).squeeze(1), dim=1)
+        del last
         mean_s4 = expected_disparity(probability, candidates)
         std_s4 = disparity_std(probability, candidates, mean_s4.detach())
 
@@ -176,7 +195,9 @@ class SDGDepthNet(nn.Module):
             groups = cfg.num_groups if level else cfg.num_groups // 2
             volume = sampled_volume(feat_l.gwc[level], feat_r.gwc[level], feat_l.concat[level],
                                     feat_r.concat[level], hint_feat[level], samples, groups, layout)
+            _release(level, feat_l.gwc, feat_r.gwc, feat_l.concat, feat_r.concat, hint_feat)
             result = stage(self._modulate(volume, samples, factor, hint, propagated, cg_confidence), samples)
+            del volume
             result["factor"] = factor
             stages.append(result)
             mean, std = result["mean"], result["std"]
@@ -206,7 +227,7 @@ class SDGDepthNet(nn.Module):
             **extra,
         }
         if self.training:
-            out["stereo_heads"] = self._training_heads(costs[0], fused, out, stages, (height, width))
+            out["stereo_heads"] = self._training_heads(*training_inputs, out, stages, (height, width))
         return out
 
     def _training_heads(self, cost_s4: torch.Tensor, fused: torch.Tensor, out: dict, stages: list[dict],
