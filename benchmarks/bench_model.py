@@ -1,16 +1,25 @@
-"""Speed and peak memory of ``DepthModel.predict`` on one 384x1280 frame (KITTI's padded size).
+"""Speed and peak memory of ``DepthModel.predict`` on one frame (384x1280 by default, KITTI's padded
+size), against what the machine can do and, optionally, against the authors' own code.
 
-Each precision runs in its own subprocess, so that its peak resident memory is its own. Reports the
-median wall time of ``--runs`` calls after one warm-up, CPU seconds per call divided by the thread
-count (a load-independent estimate of wall time on an idle machine), the peak RSS, and for bf16 its
-deviation from fp32 on the reference fixture.
+Prints one JSON object per line: the CPU (model, AVX-512 F, AVX512_BF16 and AMX flags), a matrix
+product probe (fp32 and bf16 GFLOP/s of ``torch.mm`` on the same thread count), then one line per
+precision, each measured in its own subprocess so that its peak resident memory is its own: median
+wall time of ``--runs`` calls after one warm-up, CPU seconds per call divided by the thread count (a
+load-independent estimate of wall time on an idle machine), peak RSS, the network's FLOPs (counted
+on the warm-up call) and the GFLOP/s achieved, and for reduced precisions the depth deviation from
+fp32 on the reference fixture. Variants timed side by side in the same process, alternating call by
+call: ``--unfolded`` (the network with its batch norms, as trained) and ``--reference DIR`` (a
+CPU-runnable copy of the authors' repository, never part of this one; its fp32 forward pass, with
+the same weights and inputs). Peak RSS is taken before any variant is loaded.
 
-    python benchmarks/bench_model.py --threads 2 --runs 3
+    python benchmarks/bench_model.py --threads 2 --runs 3 [--preset official] [--reference DIR]
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
+import importlib
 import json
 import os
 import resource
@@ -18,63 +27,255 @@ import statistics
 import subprocess
 import sys
 import time
+from argparse import Namespace
+from collections.abc import Callable
 from pathlib import Path
+from types import ModuleType
 
 ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+CPU_FLAGS = {"avx512f": "AVX-512 F", "avx512_bf16": "AVX512_BF16", "amx_tile": "AMX", "amx_bf16": "AMX-BF16"}
+REFERENCE_MODULE = "core.sdg_depth.net"
+REFERENCE_ARGS = {  # the paper configuration (the repository's scripts/eval.sh and its parser defaults)
+    "max_disp": 192, "guided_flag": 1, "cfnet_confidence_value": 0.4, "gsm_validhint": "conf_04",
+    "gaussian_h": 2.0, "gaussian_w": 8.0, "refine_spn_r": 4, "refine_spn_resolution": 4,
+    "refine_spn_conf_pixel": "sparse_valid_all", "refine_spn_offset_flag": 1, "refine_spn_offset_range": 1.0,
+    "disp_to_depth_convert_flag": 1, "disp_to_depth_convert_resolution": 2, "disp_to_depth_convert_gate": 0.1,
+    "disp_to_depth_convert_disp_range": 0.2, "disp_to_depth_convert_depth_range": 0.6, "expand_flag": 1,
+    "hints_density": 0.05, "more_bottom": 0.0, "mixed_precision": False,
+}
 
 
-def _measure(precision: str, threads: int, runs: int) -> dict[str, float]:
-    import numpy as np
+def cpu_info() -> dict[str, object]:
+    """CPU model name and the instruction-set flags that decide fp32/bf16 speed (Linux /proc/cpuinfo)."""
+    try:
+        text = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return {"cpu": "unknown (no /proc/cpuinfo)"}
+    fields = dict(line.split(":", 1) for line in text.split("\n\n")[0].splitlines() if ":" in line)
+    fields = {k.strip(): v.strip() for k, v in fields.items()}
+    flags = set(fields.get("flags", "").split())
+    return {"cpu": fields.get("model name", "unknown"), "logical_cpus": os.cpu_count(),
+            **{name: flag in flags for flag, name in CPU_FLAGS.items()}}
+
+
+def matmul_probe(threads: int, size: int, repeats: int = 3) -> dict[str, float]:
+    """Best-of-``repeats`` GFLOP/s of a ``size`` x ``size`` ``torch.mm`` in fp32 and bf16: what this
+    machine's matrix units reach on ``threads`` threads right now."""
     import torch
 
-    sys.path.insert(0, str(ROOT))
-    from sdgdepth_cli.model import load_model
-    from tests.model.reference_weights import REFERENCE_DIR, authors_state_dict
-
     torch.set_num_threads(threads)
-    model = load_model(authors_state_dict(), preset="official", device="cpu")
-    g = torch.Generator().manual_seed(0)
-    left = torch.rand(1, 3, 384, 1280, generator=g) * 255
-    right = torch.roll(left, -12, dims=3)
-    hint = torch.where(torch.rand(1, 1, 384, 1280, generator=g) < 0.05, torch.full((1, 1, 384, 1280), 12.0), torch.zeros(1))
-    model.predict(left, right, hint, 389.0, precision=precision)  # warm-up
-    walls, cpus = [], []
-    for _ in range(runs):
-        wall, cpu = time.perf_counter(), time.process_time()
-        model.predict(left, right, hint, 389.0, precision=precision)
-        walls.append(time.perf_counter() - wall)
-        cpus.append((time.process_time() - cpu) / threads)
-    result = {"precision": precision, "median_s": statistics.median(walls), "cpu_per_thread_s": statistics.median(cpus),
-              "peak_rss_gb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6}
-    if precision != "fp32":  # deviation from fp32 on the fixture's first case
-        case = np.load(REFERENCE_DIR / "case0_inputs.npz")
-        img = lambda a: torch.from_numpy(a).permute(2, 0, 1)[None].float()  # noqa: E731
-        args = (img(case["left"]), img(case["right"]), torch.from_numpy(case["hint_disparity"])[None, None],
-                float(case["conversion_rate"]))
-        full = model.predict(*args)["depth"]
-        low = model.predict(*args, precision=precision)["depth"]
-        diff = (low - full).abs()
-        result |= {"fixture_depth_max_abs_m": diff.max().item(), "fixture_depth_mean_abs_m": diff.mean().item(),
-                   "fixture_depth_rel_mean": (diff / full.clamp(min=1e-3)).mean().item()}
+    result = {}
+    for name, dtype in (("fp32", torch.float32), ("bf16", torch.bfloat16)):
+        a, b = torch.randn(size, size, dtype=dtype), torch.randn(size, size, dtype=dtype)
+        torch.mm(a, b)
+        best = min(_seconds(lambda: torch.mm(a, b)) for _ in range(repeats))
+        result[f"mm_{name}_gflops"] = round(2 * size**3 / best / 1e9, 1)
     return result
 
 
-def main() -> None:
+def _seconds(call: Callable[[], object]) -> float:
+    start = time.perf_counter()
+    call()
+    return time.perf_counter() - start
+
+
+def count_flops(call: Callable[[], object]) -> int:
+    """FLOPs (2 x multiply-accumulates) of ``call()``, counting the direct oneDNN convolutions of
+    :mod:`sdgdepth_cli.model.layers`, which ``FlopCounterMode`` does not know by itself."""
+    import torch
+    from torch.utils.flop_counter import FlopCounterMode, conv_flop_count
+
+    def mkldnn_conv(x_shape, w_shape, *args, out_shape, **kwargs) -> int:
+        return conv_flop_count(x_shape, w_shape, out_shape, transposed=False)
+
+    counter = FlopCounterMode(display=False, custom_mapping={torch.ops.aten.mkldnn_convolution: mkldnn_conv})
+    with counter:
+        call()
+    return counter.get_total_flops()
+
+
+def import_reference(directory: Path) -> ModuleType:
+    """The authors' network module from a copy of their repository at ``directory``; ``SystemExit``
+    with one line when the copy is missing or does not import."""
+    if not (directory / "core" / "sdg_depth" / "net.py").is_file():
+        raise SystemExit(f"bench_model: --reference {directory}: no core/sdg_depth/net.py there "
+                         "(give a CPU-runnable copy of the authors' repository)")
+    sys.path.insert(0, str(directory))
+    try:
+        return importlib.import_module(REFERENCE_MODULE)
+    except Exception as exc:  # whatever their code raises: one line, not a traceback
+        raise SystemExit(f"bench_model: --reference {directory}: cannot import {REFERENCE_MODULE} ({_one_line(exc)})") from None
+    finally:
+        sys.path.remove(str(directory))
+
+
+def _one_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return f"{type(exc).__name__}: {text.splitlines()[0][:200]}" if text else type(exc).__name__
+
+
+def load_reference(directory: Path, state: dict) -> Callable:
+    """The authors' network (see :func:`import_reference`) in eval mode with ``state`` loaded:
+    ``f(left, right, hint, focal_baseline) -> depth (B, H, W)``; ``SystemExit`` with one line
+    when it cannot be built."""
+    import torch
+
+    module = import_reference(directory)
+    try:
+        network = module.SDGDepth(REFERENCE_ARGS["max_disp"], use_concat_volume=True, args=Namespace(**REFERENCE_ARGS))
+        network.load_state_dict(state, strict=True)
+    except Exception as exc:
+        raise SystemExit(f"bench_model: --reference {directory}: cannot build the authors' network ({_one_line(exc)})") from None
+    network.eval()
+
+    @torch.no_grad()
+    def run(left, right, hint, focal_baseline):
+        return network(left, right, sparse=hint, sparse_mask=(hint > 0).int(), conversion_rate=focal_baseline)[0][-1]
+
+    return run
+
+
+def _frame(height: int, width: int):
+    import torch
+
+    g = torch.Generator().manual_seed(0)
+    left = torch.rand(1, 3, height, width, generator=g) * 255
+    right = torch.roll(left, -12, dims=3)
+    hint = torch.where(torch.rand(1, 1, height, width, generator=g) < 0.05, torch.full((1, 1, height, width), 12.0),
+                       torch.zeros(1))
+    return left, right, hint, 389.0
+
+
+def _load(preset: str):
+    from sdgdepth_cli.model import load_model
+    from tests.model.reference_weights import authors_state_dict
+
+    if preset == "official":  # the fixture's stand-in for the published weights
+        return load_model(authors_state_dict(), preset="official", device="cpu")
+    return load_model(None, preset=preset, device="cpu")  # bundled trained weights
+
+
+def _fixture_deviation(model, precision: str) -> dict[str, float]:
+    """Depth deviation of ``precision`` from fp32 on the fixture's first case."""
+    import numpy as np
+    import torch
+    from tests.model.reference_weights import REFERENCE_DIR
+
+    case = np.load(REFERENCE_DIR / "case0_inputs.npz")
+    image = lambda a: torch.from_numpy(a).permute(2, 0, 1)[None].float()  # noqa: E731
+    args = (image(case["left"]), image(case["right"]), torch.from_numpy(case["hint_disparity"])[None, None],
+            float(case["conversion_rate"]))
+    full = model.predict(*args)["depth"]
+    diff = (model.predict(*args, precision=precision)["depth"] - full).abs()
+    return {"fixture_depth_max_abs_m": diff.max().item(), "fixture_depth_mean_abs_m": diff.mean().item(),
+            "fixture_depth_rel_mean": (diff / full.clamp(min=1e-3)).mean().item()}
+
+
+def measure(options: Namespace) -> dict[str, object]:
+    """One precision in this process: timings of ours and of the requested variants, side by side."""
+    import torch
+
+    torch.set_num_threads(options.threads)
+    model = _load(options.preset)
+    left, right, hint, fb = _frame(options.height, options.width)
+    ours = lambda: model.predict(left, right, hint, fb, precision=options.child)  # noqa: E731
+    flops = count_flops(ours)  # doubles as the warm-up
+    variants: dict[str, Callable[[], object]] = {"ours": ours}
+    walls: dict[str, list[float]] = {"ours": []}
+    cpus: dict[str, list[float]] = {"ours": []}
+    for _ in range(options.runs):
+        _timed(ours, options.threads, walls["ours"], cpus["ours"])
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6
+    if options.unfolded:  # the bare networks on the same (already padded) frame, same precision
+        for name, network in (("unfolded", model.network.eval()), ("folded", model.inference_network)):
+            variants[name] = functools.partial(_forward, network, (left, right, hint, torch.tensor([fb])), options.child)
+    if options.reference:
+        from tests.model.reference_weights import authors_state_dict
+
+        reference = load_reference(Path(options.reference), authors_state_dict())
+        variants["reference"] = lambda: reference(left, right, hint, torch.tensor([fb]))
+    if len(variants) > 1:  # alternate call by call so that load changes hit every variant alike
+        walls, cpus = {k: [] for k in variants}, {k: [] for k in variants}
+        for name in variants:
+            variants[name]()  # warm-up
+        for _ in range(options.runs):
+            for name, call in variants.items():
+                _timed(call, options.threads, walls[name], cpus[name])
+    wall = {k: statistics.median(v) for k, v in walls.items()}
+    cpu = {k: statistics.median(v) for k, v in cpus.items()}
+    result: dict[str, object] = {
+        "preset": options.preset, "precision": options.child, "size": [options.height, options.width],
+        "threads": options.threads, "median_s": round(wall["ours"], 3), "cpu_per_thread_s": round(cpu["ours"], 3),
+        "peak_rss_gb": round(peak, 3), "gflop": round(flops / 1e9, 1),
+        "achieved_gflops": round(flops / wall["ours"] / 1e9, 1),
+        "achieved_gflops_cpu": round(flops / cpu["ours"] / 1e9, 1),
+    }
+    for name in variants:
+        if name != "ours":
+            result[f"{name}_median_s"] = round(wall[name], 3)
+            result[f"{name}_cpu_per_thread_s"] = round(cpu[name], 3)
+    if "reference" in variants:
+        result["speedup_vs_reference"] = round(wall["reference"] / wall["ours"], 3)
+        result["speedup_vs_reference_cpu"] = round(cpu["reference"] / cpu["ours"], 3)
+    if options.unfolded:
+        result["fold_speedup"] = round(wall["unfolded"] / wall["folded"], 3)
+        result["fold_speedup_cpu"] = round(cpu["unfolded"] / cpu["folded"], 3)
+    if options.child != "fp32" and options.preset == "official":
+        result |= _fixture_deviation(model, options.child)
+    return result
+
+
+def _forward(network, inputs: tuple, precision: str) -> None:
+    import torch
+
+    dtype = {"bf16": torch.bfloat16, "fp16": torch.float16}.get(precision)
+    with torch.no_grad(), torch.autocast("cpu", dtype=dtype, enabled=dtype is not None):
+        network(*inputs)
+
+
+def _timed(call: Callable[[], object], threads: int, walls: list[float], cpus: list[float]) -> None:
+    wall, cpu = time.perf_counter(), time.process_time()
+    call()
+    walls.append(time.perf_counter() - wall)
+    cpus.append((time.process_time() - cpu) / threads)
+
+
+def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--preset", default="official", choices=("official", "lite", "guided"),
+                        help="official: the fixture's stand-in weights; lite, guided: the bundled weights")
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--runs", type=int, default=3)
+    parser.add_argument("--height", type=int, default=384)
+    parser.add_argument("--width", type=int, default=1280)
     parser.add_argument("--precisions", default="fp32,bf16")
+    parser.add_argument("--probe-size", type=int, default=2048, help="matrix side of the torch.mm probe")
+    parser.add_argument("--unfolded", action="store_true", help="also time the network with its batch norms")
+    parser.add_argument("--reference", metavar="DIR", help="a CPU-runnable copy of the authors' repository")
     parser.add_argument("--child", help=argparse.SUPPRESS)
-    args = parser.parse_args()
-    if args.child:
-        print(json.dumps(_measure(args.child, args.threads, args.runs)))
+    options = parser.parse_args(argv)
+    if options.reference and options.preset != "official":
+        parser.error("--reference needs --preset official (the authors' architecture)")
+    if options.unfolded and (options.height % 128 or options.width % 128):
+        parser.error("--unfolded times the bare network: --height and --width must be multiples of 128")
+    if options.child:
+        print(json.dumps(measure(options)))
         return
-    print(f"load average before: {os.getloadavg()[0]:.2f}")
-    for precision in args.precisions.split(","):
-        out = subprocess.run([sys.executable, __file__, "--child", precision, "--threads", str(args.threads),
-                              "--runs", str(args.runs)], check=True, capture_output=True, text=True).stdout
-        print(json.dumps(json.loads(out.strip().splitlines()[-1])))
-    print(f"load average after: {os.getloadavg()[0]:.2f}")
+    if options.reference:
+        import_reference(Path(options.reference))  # fail in one line before anything is timed
+    print(json.dumps({**cpu_info(), "load_average": os.getloadavg()[0]}))
+    print(json.dumps({"threads": options.threads, **matmul_probe(options.threads, options.probe_size)}))
+    forwarded = argv if argv is not None else sys.argv[1:]
+    for precision in options.precisions.split(","):
+        done = subprocess.run([sys.executable, __file__, *forwarded, "--child", precision],
+                              capture_output=True, text=True)
+        if done.returncode:
+            raise SystemExit(done.stderr.strip().splitlines()[-1] if done.stderr.strip() else f"{precision} failed")
+        print(json.dumps(json.loads(done.stdout.strip().splitlines()[-1])))
+    print(json.dumps({"load_average_after": os.getloadavg()[0]}))
 
 
 if __name__ == "__main__":

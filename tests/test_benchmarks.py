@@ -1,0 +1,74 @@
+"""The benchmark scripts run, report what they promise, and fail clearly on bad options."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+from sdgdepth_cli.model.layers import Conv3d
+
+ROOT = Path(__file__).resolve().parents[1]
+BENCH_MODEL = ROOT / "benchmarks" / "bench_model.py"
+
+
+def _script(path: Path):
+    spec = importlib.util.spec_from_file_location(path.stem, path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _run(*args: str, timeout: float = 900) -> subprocess.CompletedProcess:
+    env = os.environ | {"OMP_NUM_THREADS": "1"}
+    return subprocess.run([sys.executable, *args], cwd=ROOT, capture_output=True, text=True, timeout=timeout, env=env)
+
+
+def _lines(text: str) -> list[dict]:
+    return [json.loads(line) for line in text.splitlines() if line.startswith("{")]
+
+
+def test_flop_count_includes_the_direct_onednn_convolutions():
+    conv = Conv3d(4, 8, 3, 1, 1, bias=False)
+    x = torch.randn(1, 4, 4, 6, 10)
+    with torch.no_grad():
+        flops = _script(BENCH_MODEL).count_flops(lambda: conv(x))
+    assert flops == 2 * (8 * 4 * 6 * 10) * 4 * 27
+
+
+def test_cpu_info_names_the_model_and_the_flags():
+    info = _script(BENCH_MODEL).cpu_info()
+    assert isinstance(info["cpu"], str) and info["cpu"]
+    if Path("/proc/cpuinfo").is_file():
+        assert {"AVX-512 F", "AVX512_BF16", "AMX"} <= set(info)
+
+
+def test_reference_option_fails_in_one_line(tmp_path):
+    missing = _run(str(BENCH_MODEL), "--reference", str(tmp_path / "nowhere"))
+    assert missing.returncode != 0
+    assert missing.stderr.strip().count("\n") == 0 and "no core/sdg_depth/net.py" in missing.stderr
+    broken = tmp_path / "copy" / "core" / "sdg_depth"
+    broken.mkdir(parents=True)
+    (broken / "net.py").write_text("import a_module_that_is_not_there\n")
+    failed = _run(str(BENCH_MODEL), "--reference", str(tmp_path / "copy"))
+    assert failed.returncode != 0
+    assert failed.stderr.strip().count("\n") == 0 and "cannot import core.sdg_depth.net" in failed.stderr
+
+
+@pytest.mark.slow
+def test_bench_model_reports_the_machine_and_the_network(tmp_path):
+    done = _run(str(BENCH_MODEL), "--preset", "lite", "--height", "128", "--width", "256", "--runs", "1",
+                "--threads", "1", "--precisions", "fp32", "--probe-size", "256", "--unfolded")
+    assert done.returncode == 0, done.stderr
+    cpu, probe, fp32, _ = _lines(done.stdout)
+    assert {"cpu", "AVX-512 F", "AVX512_BF16", "AMX"} <= set(cpu)
+    assert probe["mm_fp32_gflops"] > 0 and probe["mm_bf16_gflops"] > 0
+    assert fp32["precision"] == "fp32" and fp32["size"] == [128, 256]
+    assert fp32["gflop"] > 0 and fp32["achieved_gflops"] > 0 and 0 < fp32["peak_rss_gb"] < 4
+    assert fp32["fold_speedup"] > 0 and fp32["unfolded_median_s"] > 0
