@@ -16,6 +16,7 @@ from sdgdepth_cli.model.layers import Conv3d
 
 ROOT = Path(__file__).resolve().parents[1]
 BENCH_MODEL = ROOT / "benchmarks" / "bench_model.py"
+BENCH_GPU = ROOT / "benchmarks" / "bench_gpu.py"
 
 
 def _script(path: Path):
@@ -72,3 +73,30 @@ def test_bench_model_reports_the_machine_and_the_network(tmp_path):
     assert fp32["precision"] == "fp32" and fp32["size"] == [128, 256]
     assert fp32["gflop"] > 0 and fp32["achieved_gflops"] > 0 and 0 < fp32["peak_rss_gb"] < 4
     assert fp32["fold_speedup"] > 0 and fp32["unfolded_median_s"] > 0
+
+
+def test_bench_gpu_without_cuda_exits_2(tmp_path):
+    if torch.cuda.is_available():
+        pytest.skip("a CUDA device is present")
+    done = _run(str(BENCH_GPU), "--out", str(tmp_path / "r.jsonl"), "--device", "cuda")
+    assert done.returncode == 2
+    records = _lines((tmp_path / "r.jsonl").read_text())
+    assert records[0]["check"] == "env" and records[0]["ok"] is False and records[-1]["check"] == "summary"
+
+
+@pytest.mark.slow
+def test_bench_gpu_runs_every_check_on_the_cpu(tmp_path):
+    out = tmp_path / "r.jsonl"
+    done = _run(str(BENCH_GPU), "--out", str(out), "--device", "cpu", "--tiny")
+    records = _lines(out.read_text())
+    checks = [r["check"] for r in records]
+    assert checks == ["env", "parity/case0", "speed/fp32", "speed/bf16", "speed/fp16", "infer_cli", "train_cli",
+                      "summary"], done.stdout + done.stderr
+    by_name = {r["check"]: r for r in records}
+    assert by_name["parity/case0"]["ok"] is True
+    assert by_name["speed/fp32"]["ok"] is True and by_name["speed/fp32"]["fps"] > 0
+    assert by_name["infer_cli"]["ok"] is True and by_name["infer_cli"]["written"] == 3
+    assert by_name["train_cli"]["ok"] is True and by_name["train_cli"]["steps"] == 2
+    failed = [r["check"] for r in records if r.get("ok") is False]
+    assert by_name["summary"]["failed"] == failed
+    assert done.returncode == (1 if failed else 0)
