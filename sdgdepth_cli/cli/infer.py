@@ -27,6 +27,19 @@ FORMAT_CHOICES = {"png": ("png",), "exr": ("exr",), "both": ("png", "exr")}
 MAX_LISTED_REDONE = 5
 
 
+def _parse_scale(_ctx: click.Context, _param: click.Parameter, value: str) -> float | None:
+    """``--scale``: a number in (0, 1], or ``auto`` (None)."""
+    if value.strip().lower() == "auto":
+        return None
+    try:
+        scale = float(value)
+    except ValueError:
+        raise click.BadParameter(f"{value!r} is not a number or 'auto'") from None
+    if not 0 < scale <= 1:
+        raise click.BadParameter(f"{value} is not in (0, 1]; the network never runs larger than the input")
+    return scale
+
+
 def _format_summary(summary: RunSummary) -> str:
     """The human-readable summary printed at the end of a run."""
     shard = "" if summary.shard == "0/1" else f" (shard {summary.shard})"
@@ -39,8 +52,12 @@ def _format_summary(summary: RunSummary) -> str:
             memory += f", {summary.peak_gpu_mib / 1024:.2f} GiB GPU"
         lines.append(f"{summary.seconds_per_frame:.3f} s/frame ({summary.frames_per_s:.2f} frames/s), "
                      f"network {summary.network_s / summary.written:.3f} s/frame, {memory}")
-    lines.append(f"device {summary.device}, preset {summary.preset}, {summary.precision}, batch size {summary.batch_size}; "
-                 f"outputs in {summary.out_dir}")
+    scales = ", ".join(f"{s:g} ({size})" for size, s in summary.scales.items() if s != 1)
+    scaled = f", scale {scales}" if scales else ""
+    lines.append(f"device {summary.device}, preset {summary.preset}, {summary.precision}, batch size {summary.batch_size}"
+                 f"{scaled}; outputs in {summary.out_dir}")
+    if summary.beyond_range:
+        lines.append(f"{summary.beyond_range} frame(s) had hinted disparities beyond the network's range")
     return "\n".join(lines)
 
 
@@ -76,11 +93,20 @@ def _format_summary(summary: RunSummary) -> str:
               help="Dataset folder INPUT (kitti-completion): where the KITTI raw drives are.")
 @click.option("--workers", type=click.IntRange(min=1), default=2, show_default=True,
               help="Threads decoding inputs and writing outputs alongside the network.")
+@click.option("--scale", default="1", show_default=True, metavar="F|auto", callback=_parse_scale,
+              help="Run the network on images resized by F (0 < F <= 1; focal length and hints follow) and "
+                   "bring its maps back to the input size. auto: the largest scale that fits the memory "
+                   "limit and keeps the hinted disparities inside the network's range.")
+@click.option("--max-width", type=click.IntRange(min=1), default=None, metavar="PX",
+              help="Also shrink wider images so the network runs at most PX pixels wide.")
+@click.option("--memory-limit", "memory_limit_gib", type=click.FloatRange(min=0, min_open=True), default=None,
+              metavar="GIB", help="CPU: refuse, before the first frame, a run whose estimated peak memory "
+                                  "exceeds GIB GiB (default: the memory available now).")
 @json_option("No progress bar; print a JSON summary on stdout.")
 def infer(input_path: Path, out_dir: Path, weights: Path | None, preset: str | None, method: str, batch_size: int,
           device: str, precision: str, output_format: str, save: str, shard: str | None,
           overwrite: bool, layout: str, splits: tuple[str, ...], raw_root: Path | None, workers: int,
-          as_json: bool) -> None:
+          scale: float | None, max_width: int | None, memory_limit_gib: float | None, as_json: bool) -> None:
     """Predict depth for every frame of INPUT: a manifest.jsonl from `sdgdepth prepare`, a
     prepared folder, or a dataset folder prepare understands (prepared into DIR/prepared).
 
@@ -99,6 +125,7 @@ def infer(input_path: Path, out_dir: Path, weights: Path | None, preset: str | N
     from sdgdepth_cli.inference import EXTRAS, FrameFailure, LaunchContext, OutputSpec, Shard, run_inference
     from sdgdepth_cli.inference.inputs import check_dataset, find_manifest, prepare_into
     from sdgdepth_cli.inference.outputs import check_outputs
+    from sdgdepth_cli.inference.plan import ScaleRequest
     from sdgdepth_cli.io.atomic import output_folder
     from sdgdepth_cli.io.provenance import stamp
     from sdgdepth_cli.manifest import read_manifest
@@ -157,8 +184,10 @@ def infer(input_path: Path, out_dir: Path, weights: Path | None, preset: str | N
             made_with["weights"] = stamp(weights if weights is not None else bundled_weights(model.preset))
         summary = run_inference(
             model, entries, spec, batch_size=batch_size, precision=precision, shard=selected,
-            overwrite=overwrite, made_with=made_with, workers=workers,
-            on_frame=on_frame, on_start=lambda total: progress.update(task, total=total))
+            overwrite=overwrite, made_with=made_with, workers=workers, scale=ScaleRequest(scale, max_width),
+            memory_limit_mib=None if memory_limit_gib is None else memory_limit_gib * 1024,
+            on_frame=on_frame, on_start=lambda total: progress.update(task, total=total),
+            on_warning=lambda line: progress.print(f"warning: {line}", markup=False))
         for frame_id, reason in list(summary.redone.items())[:MAX_LISTED_REDONE]:
             progress.print(f"frame {frame_id} redone: {reason}", markup=False)
 

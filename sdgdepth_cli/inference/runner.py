@@ -18,7 +18,10 @@ import numpy as np
 import torch
 
 from sdgdepth_cli.inference.frames import BatchLoader, Frame, FrameFailure, plan_batches
+from sdgdepth_cli.inference.memory import available_mib
 from sdgdepth_cli.inference.outputs import OutputSpec, OutputWriter, frame_made_from
+from sdgdepth_cli.inference.plan import ScalePlan, ScaleRequest, check_memory, plan_scales
+from sdgdepth_cli.inference.scaling import resample_hint, resize_image, restore_maps, scaled_size
 from sdgdepth_cli.io.provenance import NOT_DONE
 from sdgdepth_cli.manifest import ManifestEntry
 
@@ -87,6 +90,9 @@ class RunSummary:
     batch_size: int = 1
     shard: str = "0/1"
     out_dir: str = ""
+    scales: dict[str, float] = field(default_factory=dict)  # "HxW" input size -> scale it runs at (auto: at most)
+    beyond_range: int = 0         # frames run with hinted disparities beyond the network's range
+    warnings: list[str] = field(default_factory=list)  # said once per run
 
     @property
     def seconds_per_frame(self) -> float | None:
@@ -112,19 +118,40 @@ def peak_rss_mib() -> float:
     return peak / (1024 * 1024) if os.uname().sysname == "Darwin" else peak / 1024
 
 
-def stack_frames(frames: Sequence[Frame], device: torch.device) -> tuple[torch.Tensor, ...]:
-    """Network inputs of equal-size frames: images ``(B, 3, H, W)`` float 0..255, hint
-    ``(B, 1, H, W)`` px, focal x baseline ``(B,)``."""
+def stack_frames(frames: Sequence[Frame], device: torch.device, scale: float = 1.0) -> tuple[torch.Tensor, ...]:
+    """Network inputs of equal-size frames resized by ``scale`` (see :mod:`~sdgdepth_cli.inference.scaling`):
+    images ``(B, 3, h, w)`` float 0..255, hint ``(B, 1, h, w)`` px, focal x baseline ``(B,)``, the
+    focal length scaled with the width."""
+    height, width = frames[0].hint_disparity.shape
+    size = scaled_size(height, width, scale)
+
     def images(arrays: list[np.ndarray]) -> torch.Tensor:
-        batch = torch.from_numpy(np.stack(arrays)).permute(0, 3, 1, 2)
+        batch = torch.from_numpy(np.stack([resize_image(a, size) for a in arrays])).permute(0, 3, 1, 2)
         return batch.to(device).float()
 
     left = images([f.left for f in frames])
     right = images([f.right for f in frames])
-    hint = torch.from_numpy(np.stack([f.hint_disparity for f in frames])[:, None]).to(device)
-    focal_baseline = torch.tensor([f.entry.focal_baseline for f in frames],
+    hint = torch.from_numpy(np.stack([resample_hint(f.hint_disparity, size) for f in frames])[:, None]).to(device)
+    focal_baseline = torch.tensor([f.entry.focal_baseline * size[1] / width for f in frames],
                                   dtype=torch.float32, device=device)
     return left, right, hint, focal_baseline
+
+
+def predict_maps(model: Predictor, frames: Sequence[Frame], scale: float, names: Sequence[str],
+                 precision: str) -> list[dict[str, np.ndarray]]:
+    """The ``names`` maps of each of ``frames`` (equal size), predicted at ``scale`` and brought
+    back to the frames' own size."""
+    outputs = model.predict(*stack_frames(frames, model.device, scale), precision=precision)
+    maps = {name: outputs[name].float().cpu().numpy() for name in names}
+    size = frames[0].hint_disparity.shape
+    return [restore_maps({name: values[i] for name, values in maps.items()}, size) for i in range(len(frames))]
+
+
+def range_warning(plan: ScalePlan, frame: Frame, scale: float, fits: float, preset: str | None) -> str:
+    """The one line said when a frame's hints exceed the network's disparity range."""
+    reach = float(frame.hint_disparity.max()) * scale
+    return (f"frame {frame.entry.id}: hinted disparities reach {reach:.0f} px at scale {scale:g}, beyond the "
+            f"{plan.usable_disparity} px range of preset {preset}; --scale {fits:g} (or auto) brings them inside")
 
 
 def non_finite_output(maps: dict[str, np.ndarray], precision: str) -> str | None:
@@ -150,8 +177,11 @@ def run_inference(
     overwrite: bool = False,
     made_with: Mapping[str, Any] | None = None,
     workers: int = 2,
+    scale: ScaleRequest = ScaleRequest(),
+    memory_limit_mib: float | None = None,
     on_start: Callable[[int], None] | None = None,
     on_frame: Callable[[str, FrameFailure | None], None] | None = None,
+    on_warning: Callable[[str], None] | None = None,
 ) -> RunSummary:
     """Run the network over ``shard`` of ``entries`` and write ``spec``'s files for each frame.
 
@@ -161,7 +191,14 @@ def run_inference(
     redone and listed in ``summary.redone``. A frame that fails to load,
     predict or write, or whose network output is not finite, is recorded in the summary and the run goes on. ``on_start`` receives the
     number of frames to process; ``on_frame`` is called once per processed frame (id, failure
-    or None) for progress display. Raises ValueError for a bad ``batch_size`` or ``precision``.
+    or None) for progress display.
+
+    The network runs at ``scale`` (:mod:`~sdgdepth_cli.inference.plan`), its maps brought back to
+    each input's size. On the CPU, a run whose estimated peak memory for one batch exceeds
+    ``memory_limit_mib`` (default: what the system has available) is refused before the first
+    frame with :class:`~sdgdepth_cli.errors.InputError`. Hints beyond the network's disparity
+    range are said once, through ``on_warning`` and ``summary.warnings``. Raises ValueError for a
+    bad ``batch_size`` or ``precision``.
     """
     if precision not in PRECISIONS:
         raise ValueError(f"precision must be one of {PRECISIONS}, got {precision!r}")
@@ -170,10 +207,16 @@ def run_inference(
                          precision=precision,
                          batch_size=batch_size, shard=str(shard), out_dir=str(spec.out_dir))
     made_with = {**(made_with or {}), "preset": summary.preset, "precision": precision}
+    if memory_limit_mib is None and model.device.type == "cpu":
+        memory_limit_mib = available_mib()
+    config = getattr(model, "config", None)
+    plan = plan_scales(scale, [(e.height, e.width) for e in mine], summary.preset, batch_size, memory_limit_mib,
+                       getattr(config, "max_disparity", None))
+    summary.scales = {f"{h}x{w}": s for (h, w), s in sorted(plan.by_size.items())}
     todo = []
     made_from: dict[str, dict[str, Any]] = {}
     for entry in mine:
-        made_from[entry.id] = frame_made_from(entry, made_with)
+        made_from[entry.id] = frame_made_from(entry, {**made_with, **plan.record((entry.height, entry.width))})
         reason = None if overwrite else spec.verdict(entry.id, made_from[entry.id])
         if not overwrite and reason is None:
             summary.skipped += 1
@@ -181,6 +224,7 @@ def run_inference(
         if reason not in (None, NOT_DONE):
             summary.redone[entry.id] = reason
         todo.append(entry)
+    check_memory(plan, [(e.height, e.width) for e in todo], summary.preset, batch_size, memory_limit_mib)
     batches = plan_batches(todo, batch_size)
     if on_start is not None:
         on_start(len(todo))
@@ -196,6 +240,20 @@ def run_inference(
         if on_frame is not None:
             on_frame(frame_id, failure)
 
+    def frame_scales(frames: list[Frame]) -> dict[float, list[Frame]]:
+        """The frames of a batch by the scale each runs at; says the first range problem of the run."""
+        groups: dict[float, list[Frame]] = {}
+        for frame in frames:
+            chosen, fits = plan.frame_scale((frame.entry.height, frame.entry.width), frame.hint_disparity)
+            if fits < chosen:
+                summary.beyond_range += 1
+                if not summary.warnings:
+                    summary.warnings.append(range_warning(plan, frame, chosen, fits, summary.preset))
+                    if on_warning is not None:
+                        on_warning(summary.warnings[-1])
+            groups.setdefault(chosen, []).append(frame)
+        return groups
+
     start = time.perf_counter()
     writer = OutputWriter(spec, frame_done, workers=workers, max_pending=2 * batch_size + 2)
     try:
@@ -205,23 +263,22 @@ def run_inference(
                     frame_done(failure.id, failure)
                 if not loaded.frames:
                     continue
-                tick = time.perf_counter()
-                try:
-                    outputs = model.predict(*stack_frames(loaded.frames, model.device), precision=precision)
-                    maps = {name: outputs[name].float().cpu().numpy() for name in spec.network_outputs}
-                except (RuntimeError, ValueError) as exc:  # e.g. out of memory on a huge frame
-                    for frame in loaded.frames:
-                        frame_done(frame.entry.id, FrameFailure(frame.entry.id, f"network failed: {exc}"))
-                    continue
-                finally:
-                    summary.network_s += time.perf_counter() - tick
-                for i, frame in enumerate(loaded.frames):
-                    frame_maps = {name: values[i] for name, values in maps.items()}
-                    problem = non_finite_output(frame_maps, precision)
-                    if problem is None:
-                        writer.submit(frame, frame_maps, made_from[frame.entry.id])
-                    else:
-                        frame_done(frame.entry.id, FrameFailure(frame.entry.id, problem))
+                for frame_scale, frames in frame_scales(loaded.frames).items():
+                    tick = time.perf_counter()
+                    try:
+                        maps = predict_maps(model, frames, frame_scale, spec.network_outputs, precision)
+                    except (RuntimeError, ValueError) as exc:  # e.g. out of memory on a huge frame
+                        for frame in frames:
+                            frame_done(frame.entry.id, FrameFailure(frame.entry.id, f"network failed: {exc}"))
+                        continue
+                    finally:
+                        summary.network_s += time.perf_counter() - tick
+                    for frame, frame_maps in zip(frames, maps):
+                        problem = non_finite_output(frame_maps, precision)
+                        if problem is None:
+                            writer.submit(frame, frame_maps, made_from[frame.entry.id])
+                        else:
+                            frame_done(frame.entry.id, FrameFailure(frame.entry.id, problem))
         writer.finish()
     finally:
         writer.close()

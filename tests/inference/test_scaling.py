@@ -94,3 +94,12 @@ def test_scales_are_checked_and_floored_to_steps():
     with pytest.raises(ValueError, match="scale must be in"):
         scaled_size(10, 10, 1.5)
     assert floor_scale(0.629) == 0.62 and range_scale(300.0, 190.0) == 0.63 and range_scale(190.0, 190.0) == 1.0
+
+
+@pytest.mark.parametrize("module", ["scaling", "memory", "plan"])
+def test_the_examples_in_the_docstrings_hold(module):
+    import doctest
+    import importlib
+
+    failed, tried = doctest.testmod(importlib.import_module(f"sdgdepth_cli.inference.{module}"))
+    assert failed == 0 and (tried > 0 or module == "plan")

@@ -1,0 +1,94 @@
+"""How much memory one batch will take, estimated before the first frame, and how much there is.
+
+The estimate is the whole process's peak resident memory [MiB] while the network predicts one
+batch on the CPU: ``base + per_megapixel * padded megapixels * batch``. The network runs on the
+input padded to a multiple of 128 (see :mod:`sdgdepth_cli.model.predictor`), so the padded size
+is what costs memory. Only presets with a measured model get an estimate.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+from sdgdepth_cli.inference.scaling import SCALE_STEP, scaled_size
+
+SIZE_MULTIPLE = 128
+"""The network's padding multiple (``ModelConfig.size_multiple`` of every preset)."""
+
+
+@dataclass(frozen=True)
+class MemoryModel:
+    """Peak RSS ``base_mib + per_megapixel_mib * padded megapixels * batch`` of one forward pass."""
+
+    base_mib: float
+    per_megapixel_mib: float
+
+
+# Measured with ``benchmarks/bench_scaling.py --threads 1 --fit`` (torch 2.13, CPU, fp32): one
+# ``predict`` per size in a fresh process, peak from ``ru_maxrss``, a least-squares line through
+# the peaks against the padded megapixels. ``guided`` (bundled weights): 256x512, 384x1280,
+# 768x1280, 1152x1920, peaks 396, 536, 812, 1423 MiB. ``official`` (stand-in weights, the same
+# tensors as the authors'): 256x512, 384x1280, 768x1280, peaks 922, 1714, 2777 MiB.
+MEMORY_MODELS: dict[str, MemoryModel] = {
+    "official": MemoryModel(base_mib=639.0, per_megapixel_mib=2176.0),
+    "guided": MemoryModel(base_mib=314.0, per_megapixel_mib=500.0),
+}
+
+
+def padded_megapixels(height: int, width: int, multiple: int = SIZE_MULTIPLE) -> float:
+    """Pixels of ``height x width`` padded up to ``multiple``, in millions.
+
+    >>> padded_megapixels(375, 1242)  # KITTI: 384 x 1280
+    0.49152
+    """
+    return (-(-height // multiple) * multiple) * (-(-width // multiple) * multiple) / 1e6
+
+
+def estimate_peak_mib(preset: str | None, height: int, width: int, batch_size: int = 1) -> float | None:
+    """Estimated peak RSS [MiB] of one batch of ``height x width`` frames (the size the network
+    runs at), or None for a preset without a measured model."""
+    model = MEMORY_MODELS.get(preset or "")
+    if model is None:
+        return None
+    return model.base_mib + model.per_megapixel_mib * padded_megapixels(height, width) * batch_size
+
+
+def largest_fitting_scale(preset: str | None, height: int, width: int, batch_size: int,
+                          limit_mib: float, upper: float = 1.0) -> float | None:
+    """The largest scale, a multiple of :data:`SCALE_STEP` up to ``upper``, at which one batch of
+    ``height x width`` frames is estimated to fit in ``limit_mib``; None when none does.
+
+    >>> largest_fitting_scale("guided", 1200, 1920, 1, limit_mib=2048.0)
+    1.0
+    >>> largest_fitting_scale("guided", 1200, 1920, 1, limit_mib=1024.0)
+    0.74
+    """
+    steps = round(upper / SCALE_STEP)
+    for step in range(steps, 0, -1):
+        scale = round(step * SCALE_STEP, 6)
+        estimate = estimate_peak_mib(preset, *scaled_size(height, width, scale), batch_size)
+        if estimate is None or estimate <= limit_mib:
+            return scale
+    return None
+
+
+def available_mib() -> float:
+    """Memory this process may grow to [MiB]: what it holds now plus the system's MemAvailable
+    (``/proc/meminfo``; free physical pages where that file is missing)."""
+    try:
+        with open("/proc/meminfo", encoding="ascii") as handle:
+            fields = dict(line.split(":", 1) for line in handle)
+        free_mib = int(fields["MemAvailable"].split()[0]) / 1024
+    except (OSError, KeyError, ValueError):
+        free_mib = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE") / 2**20
+    return current_rss_mib() + free_mib
+
+
+def current_rss_mib() -> float:
+    """Resident memory of this process now [MiB] (``/proc/self/statm``; 0 where it is missing)."""
+    try:
+        with open("/proc/self/statm", encoding="ascii") as handle:
+            return int(handle.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+    except (OSError, ValueError, IndexError):
+        return 0.0
