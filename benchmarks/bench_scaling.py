@@ -1,0 +1,150 @@
+"""Time and peak memory of ``predict`` against image size, and what ``--scale 0.5`` costs in quality.
+
+Each (preset, size) runs in its own process, so its peak resident memory (``ru_maxrss``) is that
+one forward pass's and no earlier one's: load the model, one ``predict`` on a generated frame,
+report. ``official`` runs the reference fixture's stand-in weights (the authors' network and
+cost, meaningless values), ``guided`` its bundled weights. ``--fit`` fits the per-preset linear
+memory model of :mod:`sdgdepth_cli.inference.memory` to the measured peaks and prints it.
+
+    python benchmarks/bench_scaling.py --threads 1                       # the table, both presets
+    python benchmarks/bench_scaling.py --threads 1 --sizes 256x512,384x1280 --fit
+    python benchmarks/bench_scaling.py --threads 1 --quality --frames 2  # scale 0.5 against 1 at 750x2484
+
+The quality part renders ``sdgdepth synth --size 750x2484`` frames, runs ``infer`` (default
+preset) at scale 1 and 0.5 and scores both at the full size with ``sdgdepth score``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+DEFAULT_SIZES = "256x512,384x1280,768x1280,1152x1920"
+PRESETS = ("official", "guided")
+
+
+def parse_size(text: str) -> tuple[int, int]:
+    height, width = (int(v) for v in text.lower().split("x"))
+    return height, width
+
+
+def measure_here(preset: str, height: int, width: int) -> dict[str, float]:
+    """One ``predict`` at ``height x width`` in this process: seconds, RSS before and peak [MiB]."""
+    import torch
+
+    from sdgdepth_cli.inference.memory import current_rss_mib
+    from sdgdepth_cli.inference.runner import peak_rss_mib
+    from sdgdepth_cli.model import load_model
+
+    if preset == "official":
+        from tests.model.reference_weights import authors_state_dict
+
+        model = load_model(authors_state_dict(), preset="official", device="cpu")
+    else:
+        model = load_model(None, preset=preset, device="cpu")
+    rng = np.random.default_rng(0)
+    left = torch.from_numpy(rng.uniform(0, 255, (1, 3, height, width)).astype(np.float32))
+    right = torch.roll(left, -8, dims=3)
+    hint = torch.from_numpy(np.where(rng.random((1, 1, height, width)) < 0.05, 8.0, 0.0).astype(np.float32))
+    loaded_mib = current_rss_mib()
+    tick = time.perf_counter()
+    model.predict(left, right, hint, 200.0)
+    return {"seconds": time.perf_counter() - tick, "loaded_rss_mib": loaded_mib, "peak_rss_mib": peak_rss_mib()}
+
+
+def measure(preset: str, height: int, width: int, threads: int) -> dict[str, float]:
+    """:func:`measure_here` in a fresh process with ``threads`` threads."""
+    env = {**os.environ, "OMP_NUM_THREADS": str(threads), "MKL_NUM_THREADS": str(threads)}
+    done = subprocess.run([sys.executable, __file__, "--measure-one", preset, f"{height}x{width}"],
+                          capture_output=True, text=True, env=env, check=True)
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def fit(rows: list[dict]) -> dict[str, tuple[float, float]]:
+    """Least-squares ``peak MiB = base + per_mpx * padded megapixels`` per preset."""
+    from sdgdepth_cli.inference.memory import padded_megapixels
+
+    models = {}
+    for preset in {r["preset"] for r in rows}:
+        mine = [r for r in rows if r["preset"] == preset]
+        x = np.array([padded_megapixels(r["height"], r["width"]) for r in mine])
+        y = np.array([r["peak_rss_mib"] for r in mine])
+        per_mpx, base = np.polyfit(x, y, 1) if len(mine) > 1 else (0.0, float(y[0]))
+        models[preset] = (round(float(base)), round(float(per_mpx)))
+    return models
+
+
+def quality(frames: int, threads: int) -> dict[str, dict]:
+    """Score ``infer`` at scale 1 and 0.5 on synthetic 750x2484 frames, at the full size."""
+    env = {**os.environ, "OMP_NUM_THREADS": str(threads)}
+    cli = [sys.executable, "-c", "from sdgdepth_cli.cli.main import main; main()"]
+    results = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp)
+        subprocess.run([*cli, "synth", str(root / "synth"), "--frames", str(frames), "--size", "750x2484",
+                        "--jobs", "1", "--json"], check=True, env=env, capture_output=True)
+        subprocess.run([*cli, "prepare", str(root / "synth"), "--out", str(root / "prepared"), "--json"],
+                       check=True, env=env, capture_output=True)
+        for scale in ("1", "0.5"):
+            out = root / f"scale{scale}"
+            tick = time.perf_counter()
+            ran = subprocess.run([*cli, "infer", str(root / "prepared" / "manifest.jsonl"), "--out", str(out),
+                                  "--scale", scale, "--workers", "1", "--json"],
+                                 check=True, env=env, capture_output=True, text=True)
+            infer = json.loads(ran.stdout)
+            scored = subprocess.run([*cli, "score", str(out), "--manifest", str(root / "prepared" / "manifest.jsonl"),
+                                     "--json"], check=True, env=env, capture_output=True, text=True)
+            results[scale] = {"seconds": round(time.perf_counter() - tick, 1),
+                              "network_s_per_frame": round(infer["network_seconds_per_frame"], 2),
+                              "peak_rss_mib": round(infer["peak_rss_mib"]), "score": json.loads(scored.stdout)}
+    return results
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--sizes", default=DEFAULT_SIZES, help="comma-separated HEIGHTxWIDTH list")
+    parser.add_argument("--presets", default=",".join(PRESETS))
+    parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--fit", action="store_true", help="also print the fitted memory model")
+    parser.add_argument("--quality", action="store_true", help="only the quality cost of --scale 0.5")
+    parser.add_argument("--frames", type=int, default=2, help="--quality: synthetic frames to score")
+    parser.add_argument("--measure-one", nargs=2, metavar=("PRESET", "SIZE"), help=argparse.SUPPRESS)
+    args = parser.parse_args()
+
+    if args.measure_one:
+        print(json.dumps(measure_here(args.measure_one[0], *parse_size(args.measure_one[1]))))
+        return
+    if args.quality:
+        print(json.dumps(quality(args.frames, args.threads)))
+        return
+    from sdgdepth_cli.inference.memory import estimate_peak_mib
+
+    rows = []
+    for preset in args.presets.split(","):
+        for size in args.sizes.split(","):
+            height, width = parse_size(size)
+            row = {"preset": preset, "height": height, "width": width,
+                   **measure(preset, height, width, args.threads)}
+            row["estimated_peak_mib"] = estimate_peak_mib(preset, height, width)
+            rows.append(row)
+            print(f"{preset:9s} {height:5d}x{width:<5d} {row['seconds']:8.2f} s  peak {row['peak_rss_mib']:7.0f} MiB"
+                  f"  (loaded {row['loaded_rss_mib']:5.0f}, model estimate {row['estimated_peak_mib'] or 0:7.0f})",
+                  flush=True)
+    print(json.dumps({"threads": args.threads, "rows": rows, "load_average": os.getloadavg()[0]}))
+    if args.fit:
+        print(json.dumps({"fit_base_mib_per_megapixel": fit(rows)}))
+
+
+if __name__ == "__main__":
+    main()
