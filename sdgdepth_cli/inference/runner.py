@@ -207,7 +207,9 @@ def run_inference(
                          precision=precision,
                          batch_size=batch_size, shard=str(shard), out_dir=str(spec.out_dir))
     made_with = {**(made_with or {}), "preset": summary.preset, "precision": precision}
-    if memory_limit_mib is None and model.device.type == "cpu":
+    if model.device.type != "cpu":  # the memory model is of the CPU's resident memory
+        memory_limit_mib = None
+    elif memory_limit_mib is None:
         memory_limit_mib = available_mib()
     config = getattr(model, "config", None)
     plan = plan_scales(scale, [(e.height, e.width) for e in mine], summary.preset, batch_size, memory_limit_mib,
