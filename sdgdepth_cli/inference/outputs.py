@@ -14,7 +14,7 @@ Layout under the output folder ``DIR`` (``<id>`` may contain ``/``, e.g. ``drive
 Every file is written through :mod:`sdgdepth_cli.io.atomic`, so a file under its final name is
 complete; a frame counts as done when all its requested files exist and its record
 (``DIR/.sdgdepth/infer/<id>.json``, :mod:`sdgdepth_cli.io.provenance`) says they were made from
-the same input files, calibration, weights, preset and precision.
+the same input files, calibration, weights, preset, precision and scale.
 """
 
 from __future__ import annotations
