@@ -12,7 +12,7 @@ import torch
 from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.inference import OutputSpec, run_inference
 from sdgdepth_cli.inference.memory import estimate_peak_mib
-from sdgdepth_cli.inference.plan import ScaleRequest
+from sdgdepth_cli.inference.plan import ScaleRequest, plan_scales
 from sdgdepth_cli.inference.scaling import scaled_size
 from sdgdepth_cli.io.maps import read_map, write_map
 from sdgdepth_cli.manifest import read_manifest
@@ -116,3 +116,13 @@ def test_a_batch_that_would_not_fit_is_refused_before_any_frame_with_a_scale_tha
     assert model.seen == [] and not list((tmp_path / "out").rglob("*.exr"))
     summary = run(entries, tmp_path / "out", model, memory_limit_mib=limit, scale=ScaleRequest(None))
     assert summary.written == 1 and summary.scales == {"1200x1920": suggested}
+
+
+def test_scale_1_records_nothing_so_outputs_made_before_scaling_existed_stay_valid():
+    sizes = [(40, 60)]
+    assert plan_scales(ScaleRequest(), sizes, None, 1, None).record((40, 60)) == {}
+    assert plan_scales(ScaleRequest(0.5), sizes, None, 1, None).record((40, 60)) == {"scale": 0.5}
+    auto = plan_scales(ScaleRequest(None), sizes, None, 1, None).record((40, 60))
+    assert auto == {"scale": {"auto": True, "at_most": 1.0}}
+    with pytest.raises(ValueError, match="scale must be in"):
+        ScaleRequest(0.0)
