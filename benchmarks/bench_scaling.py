@@ -32,6 +32,8 @@ sys.path.insert(0, str(ROOT))
 
 DEFAULT_SIZES = "256x512,384x1280,768x1280,1152x1920"
 PRESETS = ("official", "guided")
+SCORED = ("mae", "rmse", "abs_rel", "delta1", "d1")
+"""Metrics of ``sdgdepth score`` the quality part reports (all pixels; mm, mm, ratio, fraction, %)."""
 
 
 def parse_size(text: str) -> tuple[int, int]:
@@ -85,29 +87,31 @@ def fit(rows: list[dict]) -> dict[str, tuple[float, float]]:
     return models
 
 
-def quality(frames: int, threads: int) -> dict[str, dict]:
-    """Score ``infer`` at scale 1 and 0.5 on synthetic 750x2484 frames, at the full size."""
-    env = {**os.environ, "OMP_NUM_THREADS": str(threads)}
-    cli = [sys.executable, "-c", "from sdgdepth_cli.cli.main import main; main()"]
+def sdgdepth(*args: str, threads: int) -> dict:
+    """Run one ``sdgdepth`` command with ``--json``; its summary, or exit with its error line."""
+    done = subprocess.run([sys.executable, "-c", "from sdgdepth_cli.cli.main import main; main()", *args, "--json"],
+                          capture_output=True, text=True, env={**os.environ, "OMP_NUM_THREADS": str(threads)})
+    if done.returncode != 0:
+        sys.exit(f"sdgdepth {args[0]} failed: {done.stderr.strip()}")
+    return json.loads(done.stdout)
+
+
+def quality(frames: int, size: str, threads: int) -> dict[str, dict]:
+    """Score ``infer`` (default preset) at scale 1 and 0.5 on synthetic frames of ``size``, at the full size."""
     results = {}
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
-        subprocess.run([*cli, "synth", str(root / "synth"), "--frames", str(frames), "--size", "750x2484",
-                        "--jobs", "1", "--json"], check=True, env=env, capture_output=True)
-        subprocess.run([*cli, "prepare", str(root / "synth"), "--out", str(root / "prepared"), "--json"],
-                       check=True, env=env, capture_output=True)
+        manifest = str(root / "prepared" / "manifest.jsonl")
+        sdgdepth("synth", str(root / "synth"), "--frames", str(frames), "--size", size, "--layout", "kitti-completion",
+                 "--jobs", "1", threads=threads)
+        sdgdepth("prepare", str(root / "synth"), "--out", str(root / "prepared"), threads=threads)
         for scale in ("1", "0.5"):
-            out = root / f"scale{scale}"
-            tick = time.perf_counter()
-            ran = subprocess.run([*cli, "infer", str(root / "prepared" / "manifest.jsonl"), "--out", str(out),
-                                  "--scale", scale, "--workers", "1", "--json"],
-                                 check=True, env=env, capture_output=True, text=True)
-            infer = json.loads(ran.stdout)
-            scored = subprocess.run([*cli, "score", str(out), "--manifest", str(root / "prepared" / "manifest.jsonl"),
-                                     "--json"], check=True, env=env, capture_output=True, text=True)
-            results[scale] = {"seconds": round(time.perf_counter() - tick, 1),
-                              "network_s_per_frame": round(infer["network_seconds_per_frame"], 2),
-                              "peak_rss_mib": round(infer["peak_rss_mib"]), "score": json.loads(scored.stdout)}
+            out = str(root / f"scale{scale}")
+            infer = sdgdepth("infer", manifest, "--out", out, "--scale", scale, "--workers", "1", threads=threads)
+            scored = sdgdepth("score", out, "--manifest", manifest, "--jobs", "1", threads=threads)
+            results[scale] = {"network_s_per_frame": round(infer["network_seconds_per_frame"], 2),
+                              "peak_rss_mib": round(infer["peak_rss_mib"]),
+                              **{key: round(scored["metrics"]["all"][key], 4) for key in SCORED}}
     return results
 
 
@@ -119,6 +123,7 @@ def main() -> None:
     parser.add_argument("--fit", action="store_true", help="also print the fitted memory model")
     parser.add_argument("--quality", action="store_true", help="only the quality cost of --scale 0.5")
     parser.add_argument("--frames", type=int, default=2, help="--quality: synthetic frames to score")
+    parser.add_argument("--quality-size", default="750x2484", help="--quality: HEIGHTxWIDTH of the frames")
     parser.add_argument("--measure-one", nargs=2, metavar=("PRESET", "SIZE"), help=argparse.SUPPRESS)
     args = parser.parse_args()
 
@@ -126,7 +131,7 @@ def main() -> None:
         print(json.dumps(measure_here(args.measure_one[0], *parse_size(args.measure_one[1]))))
         return
     if args.quality:
-        print(json.dumps(quality(args.frames, args.threads)))
+        print(json.dumps(quality(args.frames, args.quality_size, args.threads)))
         return
     from sdgdepth_cli.inference.memory import estimate_peak_mib
 
