@@ -29,9 +29,10 @@ class MemoryModel:
 # ``predict`` per size in a fresh process, peak from ``ru_maxrss``, a least-squares line through
 # the peaks against the padded megapixels. ``guided`` (bundled weights): 256x512, 384x1280,
 # 768x1280, 1152x1920, peaks 396, 536, 812, 1423 MiB. ``official`` (stand-in weights, the same
-# tensors as the authors'): 256x512, 384x1280, 768x1280, peaks 922, 1714, 2777 MiB.
+# tensors as the authors'): the same sizes, peaks 922, 1714, 2777, 5117 MiB. Both lines lie
+# within 7 % of every measured peak.
 MEMORY_MODELS: dict[str, MemoryModel] = {
-    "official": MemoryModel(base_mib=639.0, per_megapixel_mib=2176.0),
+    "official": MemoryModel(base_mib=719.0, per_megapixel_mib=2005.0),
     "guided": MemoryModel(base_mib=314.0, per_megapixel_mib=500.0),
 }
 
