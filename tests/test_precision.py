@@ -21,7 +21,7 @@ def test_predict_allows_tf32_only_for_tf32_and_restores_the_settings(tf32_defaul
     torch.manual_seed(0)
     model = DepthModel(SDGDepthNet(tiny_config()), "tiny", torch.device("cpu"))
     seen = []
-    model.network.register_forward_pre_hook(lambda *_: seen.append(fp32_flags()))
+    model.inference_network.register_forward_pre_hook(lambda *_: seen.append(fp32_flags()))
     before = fp32_flags()
     frame = torch.rand(1, 3, 128, 128) * 255
     model.predict(frame, frame, torch.zeros(1, 1, 128, 128), 100.0, precision=precision)
