@@ -51,3 +51,11 @@ def test_eval_synth_runs_a_variant_of_the_bundled_network(sample_manifest: Path)
         return report["methods"]["model"]["all"]["rmse"]
 
     assert model_rmse() != model_rmse("--set", "disparity_residual_range=0.0")
+
+
+@pytest.mark.slow
+def test_precision_drift_compares_bf16_with_fp32(sample_manifest: Path) -> None:
+    report = json.loads(_run("precision_drift.py", "--manifest", str(sample_manifest), "--precisions", "bf16"))
+    assert report["preset"] == "guided" and report["frames"] == 3
+    assert set(report["median_s"]) == {"fp32", "bf16"}
+    assert 0 < report["drift_mean"]["bf16"] <= report["drift_max"]["bf16"] < 1
