@@ -1,6 +1,6 @@
 """Time and peak memory of ``predict`` against image size, and what ``--scale 0.5`` costs in quality.
 
-Each (preset, size) runs in its own process, so its peak resident memory (``ru_maxrss``) is that
+Each (preset, size) runs in its own process, so its peak resident memory (``VmHWM``) is that
 one forward pass's and no earlier one's: load the model, one ``predict`` on a generated frame,
 report. ``official`` runs the reference fixture's stand-in weights (the authors' network and
 cost, meaningless values), ``guided`` its bundled weights. ``--fit`` fits the per-preset linear

@@ -97,6 +97,6 @@ def test_bench_gpu_runs_every_check_on_the_cpu(tmp_path):
     assert by_name["speed/fp32"]["ok"] is True and by_name["speed/fp32"]["fps"] > 0
     assert by_name["infer_cli"]["ok"] is True and by_name["infer_cli"]["written"] == 3
     assert by_name["train_cli"]["ok"] is True and by_name["train_cli"]["steps"] == 2
-    failed = [r["check"] for r in records if r.get("ok") is False]
+    failed = [r["check"] for r in records if r.get("ok") is False and r["check"] != "summary"]
     assert by_name["summary"]["failed"] == failed
     assert done.returncode == (1 if failed else 0)

@@ -26,7 +26,7 @@ class MemoryModel:
 
 
 # Measured with ``benchmarks/bench_scaling.py --threads 1 --fit`` (torch 2.13, CPU, fp32): one
-# ``predict`` per size in a fresh process, peak from ``ru_maxrss``, a least-squares line through
+# ``predict`` per size in a fresh process, peak from ``runner.peak_rss_mib`` (VmHWM), a least-squares line through
 # the peaks against the padded megapixels. ``guided`` (bundled weights): 256x512, 384x1280,
 # 768x1280, 1152x1920, peaks 396, 536, 812, 1423 MiB. ``official`` (stand-in weights, the same
 # tensors as the authors'): the same sizes, peaks 922, 1714, 2777, 5117 MiB. Both lines lie
