@@ -5,7 +5,8 @@ LiDAR linear interpolation, on held-out frames (no network involved).
         --settings 4:9:12,2:6:4 [--frames 8] [--hints uniform --hint-density 0.05 --max-depth 100]
 
 Each setting is ``spatial_sigma:radius:colour_sigma``. For each it scores the hints' depth average
-(``image_guided``) and their disparity average, the two candidates the fusion starts from, with
+and their disparity average, the two candidates the fusion starts from (``dense_prior``; the depth
+average is the ``image_guided`` baseline), with
 ``score``'s devkit protocol; prints one JSON line per method, RMSE/MAE in mm overall and by range.
 """
 
@@ -18,10 +19,10 @@ from itertools import islice
 import numpy as np
 import torch
 
-from sdgdepth_cli.baselines import image_guided, lidar_linear
+from sdgdepth_cli.baselines import lidar_linear
 from sdgdepth_cli.metrics import score_arrays
 from sdgdepth_cli.model.config import PriorConfig
-from sdgdepth_cli.model.prior import joint_bilateral_prior
+from sdgdepth_cli.model.prior import dense_prior
 
 from eval_synth import RANGES, held_out_frames
 
@@ -32,14 +33,15 @@ def parse_setting(text: str) -> PriorConfig:
     return PriorConfig(radius=int(radius), spatial_sigma=float(sigma), colour_sigma=float(colour))
 
 
-def disparity_average(hint_depth: np.ndarray, left: np.ndarray, config: PriorConfig) -> np.ndarray:
-    """Depth (H, W) from the joint bilateral average of the hints' inverse depths."""
-    inverse = np.where(hint_depth > 0, 1.0 / np.maximum(hint_depth, 1e-6), 0).astype(np.float32)
+def both_averages(hint_disparity: np.ndarray, left: np.ndarray, focal_baseline: float,
+                  config: PriorConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Depths (H, W) of the network's two priors (``dense_prior``): the hints' disparity average
+    and their depth average (the latter is ``image_guided``)."""
     image = torch.from_numpy(left.astype(np.float32)).permute(2, 0, 1)[None]
     with torch.no_grad():
-        prior, _ = joint_bilateral_prior(torch.from_numpy(inverse)[None, None], image, config)
-    prior = prior[0, 0].numpy()
-    return np.where(prior > 0, 1.0 / np.maximum(prior, 1e-6), 0).astype(np.float32)
+        priors, _ = dense_prior(torch.from_numpy(hint_disparity)[None, None], image, torch.tensor([focal_baseline]), config)
+    depths = [np.where(p > 0, focal_baseline / np.maximum(p, 1e-6), 0).astype(np.float32) for p in priors[0].numpy()]
+    return depths[0], depths[1]
 
 
 def main() -> None:
@@ -57,11 +59,12 @@ def main() -> None:
     preds: dict[str, list] = {"lidar_linear": []}
     gts = []
     frames = held_out_frames(args.manifest, args.hints, args.hint_density, args.max_depth)
-    for _, left, _, gt, hint_depth, _ in islice(frames, args.frames):
+    for entry, left, _, gt, hint_depth, hint_disparity in islice(frames, args.frames):
         preds["lidar_linear"].append(lidar_linear(hint_depth))
         for text, config in settings.items():
-            preds.setdefault(f"depth_average {text}", []).append(image_guided(hint_depth, left, config))
-            preds.setdefault(f"disparity_average {text}", []).append(disparity_average(hint_depth, left, config))
+            by_disparity, by_depth = both_averages(hint_disparity, left, entry.focal_baseline, config)
+            preds.setdefault(f"depth_average {text}", []).append(by_depth)
+            preds.setdefault(f"disparity_average {text}", []).append(by_disparity)
         gts.append(gt)
     for name, maps in preds.items():
         result = score_arrays(zip(maps, gts), ranges=RANGES)
