@@ -11,7 +11,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from sdgdepth_cli.model.layers import FEATURE_LAYOUT, ConvBnAct, ScaleFuse, inference_layout
+from sdgdepth_cli.model.layers import FEATURE_LAYOUT, ConvBnAct, ScaleFuse, conv_bilinear_downsampled, inference_layout
 
 
 class GuidedContextNet(nn.Module):
@@ -51,9 +51,7 @@ class GuidedContextNet(nn.Module):
             image = F.interpolate(image, [image.shape[-2] // scale, image.shape[-1] // scale],
                                   mode="bilinear", align_corners=False)
         image_code = self.image_stem(image)
-        guide_code = self.guide_conv(guide)
-        if guide_code.shape[-2:] != image_code.shape[-2:]:
-            guide_code = F.interpolate(guide_code, image_code.shape[-2:], mode="bilinear", align_corners=False)
+        guide_code = conv_bilinear_downsampled(self.guide_conv, guide, image_code.shape[-2:])
         return image_code, self.guide_norm(guide_code)
 
     def forward(self, image_code: torch.Tensor, guide_code: torch.Tensor,

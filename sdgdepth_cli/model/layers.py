@@ -29,11 +29,14 @@ class Conv3d(nn.Conv3d):
     """``nn.Conv3d`` that always takes oneDNN on the CPU.
 
     PyTorch's dispatcher sends 3D convolutions whose N*C*D*H is small (wide, flat volumes such as
-    ours) to its slow reference kernel, about 5x slower here; the arithmetic is the same.
+    ours) to its slow reference kernel, about 5x slower here; the arithmetic is the same. The
+    exception is a 1x1x1 kernel on a contiguous volume, a plain matrix product where PyTorch's own
+    path is 3-9x faster than oneDNN's (``lite``'s volumes, measured per call shape).
     """
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        if not _fast_cpu_path(x) or self.padding_mode != "zeros":
+        pointwise = self.kernel_size == (1, 1, 1) and x.is_contiguous()
+        if not _fast_cpu_path(x) or self.padding_mode != "zeros" or pointwise:
             return super().forward(x)
         return torch.mkldnn_convolution(x, self.weight, self.bias, self.padding, self.stride, self.dilation, self.groups)
 
@@ -101,6 +104,34 @@ class ConvBnAct(nn.Module):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         x = self.bn(self.conv(x))
         return torch.relu(x) if self.relu else x
+
+
+def conv_bilinear_downsampled(conv: nn.Conv2d, x: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
+    """``F.interpolate(conv(x), size, mode="bilinear", align_corners=False)``, evaluated at ``size`` only.
+
+    Where ``x`` is exactly ``s`` times ``size`` (an integer ``s >= 2``) and ``conv`` is a 3x3 "same"
+    convolution, the resampling reads one pixel of ``conv(x)`` per output (odd ``s``) or the mean of a
+    2x2 block (even ``s``): both linear, so they fold into the kernel, and one stride-``s``
+    convolution computes the result with ``s^2`` times less work (the guide encodings of the fusion
+    and of DDC run at full resolution otherwise). Same sums in another order; other cases resample.
+    """
+    h, w = x.shape[-2:]
+    if (h, w) == tuple(size):
+        return conv(x)
+    s = h // size[0]
+    same_3x3 = (conv.kernel_size, conv.stride, conv.padding, conv.dilation, conv.groups, conv.padding_mode) == (
+        (3, 3), (1, 1), (1, 1), (1, 1), 1, "zeros")
+    if not same_3x3 or s < 2 or (h, w) != (s * size[0], s * size[1]):
+        return F.interpolate(conv(x), size, mode="bilinear", align_corners=False)
+    # Output i reads conv(x) at row s*i + (s - 1) / 2 (odd s), or the two rows around it (even s);
+    # the first row of x it needs is that minus the kernel's padding of 1.
+    weight, first = conv.weight, (s - 1) // 2 - 1
+    if s % 2 == 0:  # the 2x2 mean of neighbouring outputs: the kernel spread over a 4x4 footprint
+        weight = sum(F.pad(weight, (left, 1 - left, top, 1 - top)) for top in (0, 1) for left in (0, 1)) / 4
+        first = s // 2 - 2
+    if first < 0:  # s = 2: one row and column of zero padding on each side, as conv(x) had
+        return F.conv2d(x, weight, conv.bias, stride=s, padding=-first)
+    return F.conv2d(x[..., first:, first:], weight, conv.bias, stride=s)
 
 
 class ScaleFuse(nn.Module):

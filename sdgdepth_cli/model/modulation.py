@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import torch
 
+from sdgdepth_cli.model.numerics import flushed_exp
+
 
 def subsample_hint(hint: torch.Tensor, factor: int, rescale: bool = True) -> torch.Tensor:
     """Every ``factor``-th pixel of a full-resolution map, divided by ``factor`` for disparities.
@@ -27,7 +29,7 @@ def subsample_hint(hint: torch.Tensor, factor: int, rescale: bool = True) -> tor
 
 
 def _gaussian(hint: torch.Tensor, disparities: torch.Tensor, width: float) -> torch.Tensor:
-    return torch.exp(-torch.square(hint - disparities) / (2 * width**2))
+    return flushed_exp(-torch.square(hint - disparities) / (2 * width**2))
 
 
 def raw_hint_weights(disparities: torch.Tensor, hint: torch.Tensor, gain: float, width: float) -> torch.Tensor:

@@ -17,6 +17,7 @@ import torch
 import torch.nn.functional as F
 
 from sdgdepth_cli.model.config import PriorConfig
+from sdgdepth_cli.model.numerics import flushed_exp
 
 _SRGB_TO_XYZ = (
     (0.412453, 0.357580, 0.180423),
@@ -102,8 +103,8 @@ def joint_bilateral_prior(hint: torch.Tensor, image: torch.Tensor,
         centre = centres[chunk]
         targets = (centre[:, None] + offsets[None]).view(-1)  # (n * K,)
         window_lab = planes.index_select(1, targets).view(3, chunk.numel(), offsets.numel())
-        distance = ((window_lab - planes[:, centre, None]) ** 2).sum(dim=0)  # (n, K)
-        weight = torch.exp(colour_scale * distance + log_spatial)
+        distance = (window_lab - planes[:, centre, None]).square_().sum(dim=0)  # (n, K)
+        weight = flushed_exp(colour_scale * distance + log_spatial)
         # One flat index_add_ per channel: several times faster on the CPU than adding rows.
         sums[c].index_add_(0, targets, weight.view(-1))
         for channel in range(c):
