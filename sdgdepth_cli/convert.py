@@ -179,27 +179,30 @@ def _unused_shapes(source: Path) -> dict[str, tuple[int, ...]]:
 def convert_checkpoint(source: Path, target: Path, preset: str | None = None,
                        to: CheckpointTarget = "sdgdepth") -> CheckpointConversion:
     """Convert a checkpoint (ours, or the authors' ``.pth`` in any of its variants) to our
-    format, recording the preset so ``infer`` needs no ``--preset``, or back to the authors'
-    layout ``{"model": state_dict}``. The weights are checked by building the network from
-    them first; :class:`InputError` for unusable weights."""
+    format, recording the network's config and preset so ``infer`` needs no ``--preset``, or
+    back to the authors' layout ``{"model": state_dict}``. The weights are checked by building
+    the network from them first; :class:`InputError` for unusable weights."""
     import torch
 
     from sdgdepth_cli.io.atomic import atomic_path
-    from sdgdepth_cli.model import load_model
-    from sdgdepth_cli.model.checkpoints import read_checkpoint, save_checkpoint, to_authors_state_dict
+    from sdgdepth_cli.model.checkpoints import (load_state, network_config, read_checkpoint, save_checkpoint,
+                                                to_authors_state_dict)
+    from sdgdepth_cli.model.network import SDGDepthNet
 
     if source.resolve() == target.resolve():
         raise InputError(target, "output would overwrite the input checkpoint")
-    state, recorded = read_checkpoint(source)
-    model = load_model(state, preset=preset or recorded, device="cpu")  # InputError if they do not fit
+    checkpoint = read_checkpoint(source)
+    name, config = network_config(checkpoint, preset, str(source))
+    state = checkpoint.state
+    load_state(SDGDepthNet(config), state, str(source))  # InputError if they do not fit
     unused = _unused_shapes(source)
     if to == "sdgdepth":
-        save_checkpoint(target, state, model.preset, {UNUSED_SHAPES_KEY: {k: list(v) for k, v in unused.items()}}
+        save_checkpoint(target, state, config, name, {UNUSED_SHAPES_KEY: {k: list(v) for k, v in unused.items()}}
                         if unused else None)
-        return CheckpointConversion(model.preset, len(state))
+        return CheckpointConversion(name, len(state))
     authors = to_authors_state_dict(state, unused)
     with atomic_path(target) as tmp:
         torch.save({"model": authors}, tmp)
     note = None if unused else ("the modules the network never uses (sparse_convolution, ...) are "
                                 "not in this file; the research code loads it with --strict_resume 0")
-    return CheckpointConversion(model.preset, len(authors), note)
+    return CheckpointConversion(name, len(authors), note)

@@ -2,15 +2,21 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import sys
+from collections.abc import Callable
+from dataclasses import fields, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import click
 
+from sdgdepth_cli.ablation import Ablation
 from sdgdepth_cli.cli.exit_codes import EXIT_STATUS_HELP
 from sdgdepth_cli.cli.options import device_option, json_option, precision_option, preset_option
+
+F = TypeVar("F", bound=Callable[..., Any])
 
 
 def _parse_ints(_ctx: click.Context, _param: click.Parameter, text: str) -> tuple[int, ...]:
@@ -32,6 +38,20 @@ def _parse_crop(_ctx: click.Context, _param: click.Parameter, text: str) -> tupl
     if not sep or min(crop) <= 0:
         raise click.BadParameter(f"expected HEIGHTxWIDTH in pixels, e.g. 256x512, got {text!r}")
     return crop
+
+
+def ablation_options(command: F) -> F:
+    """One flag per switch of :class:`Ablation` (``--no-propagation``, ...), which turns it off;
+    the command receives them together as ``ablation``."""
+    @functools.wraps(command)
+    def with_ablation(**kwargs: Any) -> Any:
+        given = {f.name: kwargs.pop(f"without_{f.name}") for f in fields(Ablation)}
+        return command(ablation=Ablation(**{name: not flag for name, flag in given.items()}), **kwargs)
+
+    for switch in reversed(fields(Ablation)):  # click lists the options of a command bottom-up
+        with_ablation = click.option(f"--{switch.metadata['flag']}", f"without_{switch.name}", is_flag=True,
+                                     help=switch.metadata["help"])(with_ablation)
+    return with_ablation  # type: ignore[return-value]
 
 
 class _ProgressObserver:
@@ -92,32 +112,27 @@ class _ProgressObserver:
               help="Data-loading worker processes.")
 @click.option("--save-every", type=click.IntRange(min=0), default=0, show_default=True,
               help="Also update last.pt every N steps (0: at the end of each epoch only).")
-@click.option("--no-propagation", is_flag=True, help="Ablation: without deformable propagation (DP).")
-@click.option("--no-confidence-modulation", is_flag=True, help="Ablation: without confidence-based guidance (CG).")
-@click.option("--no-conversion", is_flag=True, help="Ablation: without disparity-depth conversion (DDC).")
-@click.option("--fixed-window", is_flag=True, help="Ablation: DP with a fixed window instead of learned offsets.")
+@ablation_options
 @click.option("--sensor-augmentation", is_flag=True,
               help="Also simulate real sensors: uniformly sampled hints (1-10 %) beside scan lines, exposure, "
                    "gamma and white-balance differences, vignetting, blur, noise, JPEG, vertical mis-rectification.")
 @json_option("No progress bar; print a JSON summary on stdout.")
 def train(data: tuple[Path, ...], val: Path | None, out: Path, preset: str, init: Path | None, epochs: int, batch_size: int,
           lr: float, milestones: tuple[int, ...], crop: tuple[int, int], resume: bool, device: str, precision: str,
-          seed: int, workers: int, save_every: int, no_propagation: bool, no_confidence_modulation: bool,
-          no_conversion: bool, fixed_window: bool, sensor_augmentation: bool, as_json: bool) -> None:
+          seed: int, workers: int, save_every: int, ablation: Ablation, sensor_augmentation: bool, as_json: bool) -> None:
     """Train SDG-Depth with the paper's objective and schedule (Adam, MultiStepLR, clipping).
 
     Run data-parallel with e.g. `torchrun --nproc-per-node 2 -m sdgdepth_cli train ...`.
     """
     from sdgdepth_cli.cli.progress import progress_bar
     from sdgdepth_cli.io.atomic import output_folder
+    from sdgdepth_cli.model.config import get_preset
     from sdgdepth_cli.training.loop import SilentObserver, TrainOptions, train as run_training
 
-    switches = {"use_propagation": not no_propagation, "use_confidence_modulation": not no_confidence_modulation,
-                "use_conversion": not no_conversion, "learned_offsets": not fixed_window}
-    options = TrainOptions(data=data, out=out, val=val, preset=preset, init=init, epochs=epochs, batch_size=batch_size,
-                           lr=lr, milestones=milestones, crop=crop, resume=resume, device=device, precision=precision,
-                           seed=seed, workers=workers, save_every=save_every,
-                           ablation={k: v for k, v in switches.items() if not v},
+    config = replace(get_preset(preset), ablation=ablation)
+    options = TrainOptions(data=data, out=out, config=config, preset=preset, val=val, init=init, epochs=epochs,
+                           batch_size=batch_size, lr=lr, milestones=milestones, crop=crop, resume=resume, device=device,
+                           precision=precision, seed=seed, workers=workers, save_every=save_every,
                            sensor_augmentation=sensor_augmentation)
     created = not out.exists()
     output_folder(out)  # an unwritable --out fails now, not after the first epoch

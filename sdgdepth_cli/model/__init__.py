@@ -15,7 +15,7 @@ import torch
 
 from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.launch import LaunchContext
-from sdgdepth_cli.model.checkpoints import load_state, parse_checkpoint, read_checkpoint
+from sdgdepth_cli.model.checkpoints import load_state, network_config, parse_checkpoint, read_checkpoint
 from sdgdepth_cli.model.config import DEFAULT_PRESET, PRESETS, ModelConfig, get_preset
 from sdgdepth_cli.model.network import SDGDepthNet
 from sdgdepth_cli.model.predictor import DepthModel
@@ -73,23 +73,16 @@ def load_model(weights: str | Path | Mapping[str, torch.Tensor] | None, preset: 
 
     ``weights``: a checkpoint path (the authors' ``.pth``, a bare or ``module.``-prefixed state
     dict, or our format), a state dict in memory, or None for the weights bundled with the
-    package (preset ``guided`` unless another is named; trained on synthetic scenes, see the README). ``preset`` defaults to the one recorded in the
-    checkpoint, else ``official``. Unusable weights raise :class:`InputError` (one line).
+    package (preset ``guided`` unless another is named; trained on synthetic scenes, see the README).
+    The network is built from the config the checkpoint records; for files that record none, from
+    ``preset``'s (default: the recorded preset, else ``official``). Unusable weights raise
+    :class:`InputError` (one line).
     """
     if weights is None:
         weights = bundled_weights(preset or BUNDLED_PRESET)
-    if isinstance(weights, Mapping):
-        state, recorded, source = *parse_checkpoint(weights, "state dict"), "state dict"
-    else:
-        state, recorded = read_checkpoint(weights)
-        source = str(weights)
-    name = preset or recorded or "official"
-    if preset and recorded and preset != recorded:
-        raise InputError(source, f"checkpoint was saved for preset {recorded!r}, not {preset!r}")
-    try:
-        config = get_preset(name)
-    except KeyError as exc:
-        raise InputError(source, str(exc.args[0])) from None
+    source = "state dict" if isinstance(weights, Mapping) else str(weights)
+    checkpoint = parse_checkpoint(weights, source) if isinstance(weights, Mapping) else read_checkpoint(weights)
+    name, config = network_config(checkpoint, preset, source)
     network = SDGDepthNet(config)
-    load_state(network, state, source)
+    load_state(network, checkpoint.state, source)
     return DepthModel(network, name, resolve_device(device))

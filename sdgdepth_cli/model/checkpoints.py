@@ -6,7 +6,11 @@ built by :func:`authors_key_table` maps one to the other by key prefix, both way
 modules never take part in the published forward pass; their weights are dropped on loading
 (:data:`UNUSED_AUTHORS_PREFIXES`) and restored as zeros when writing the authors' format.
 
-Our format: ``{"format": "sdgdepth", "version": 1, "preset": name, "model": state_dict, ...}``.
+Our format: ``{"format": "sdgdepth", "version": 2, "preset": name, "config": config, "model":
+state_dict, ...}``: ``config`` is the network's full :class:`ModelConfig` as plain data, so that a
+checkpoint keeps its meaning when a preset is edited; ``preset`` is the name it was made from, a
+label. Version 1 files have no ``config``: their network is the named preset's with the components
+their ``ablation`` entry (``{switch: False}``) switches off.
 """
 
 from __future__ import annotations
@@ -15,16 +19,18 @@ import pickle
 from collections.abc import Mapping
 from functools import lru_cache
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import torch
 from torch import nn
 
 from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.io.atomic import atomic_path
+from sdgdepth_cli.model.config import PRESETS, ModelConfig, config_from_dict, config_to_dict, get_preset, switched_off
 
 FORMAT_NAME = "sdgdepth"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+READABLE_VERSIONS = (1, FORMAT_VERSION)
 
 UNUSED_AUTHORS_PREFIXES = (
     "sparse_convolution.",
@@ -128,13 +134,38 @@ def _strip_module_prefix(state: Mapping[str, Any]) -> dict[str, Any]:
     return dict(state)
 
 
-def parse_checkpoint(obj: Any, source: str) -> tuple[dict[str, torch.Tensor], str | None]:
-    """Our state dict and recorded preset (None when unknown) from any supported checkpoint object."""
-    preset = None
+class Checkpoint(NamedTuple):
+    """What a checkpoint holds for building a network."""
+
+    state: dict[str, torch.Tensor]
+    """Our state dict (the authors' key names already mapped)."""
+    preset: str | None
+    """The preset name it records (a label), None when it records none."""
+    config: ModelConfig | None
+    """The network's config it records, None when it records none (the authors' files, bare state
+    dicts, version 1 files of a preset this version does not know)."""
+
+
+def recorded_config(obj: Mapping[str, Any], source: str) -> ModelConfig | None:
+    """The config an object of our format records (see the module docstring); :class:`InputError`
+    for an unusable one."""
+    try:
+        if obj.get("version") == 1:
+            name = obj.get("preset")
+            off = [switch for switch, on in (obj.get("ablation") or {}).items() if not on]
+            return switched_off(PRESETS[name], off) if name in PRESETS else None
+        return config_from_dict(obj["config"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise InputError(source, f"checkpoint config is not usable ({exc})") from None
+
+
+def parse_checkpoint(obj: Any, source: str) -> Checkpoint:
+    """Our state dict, recorded preset and config from any supported checkpoint object."""
+    preset = config = None
     if isinstance(obj, Mapping) and obj.get("format") == FORMAT_NAME:
-        if obj.get("version") != FORMAT_VERSION:
+        if obj.get("version") not in READABLE_VERSIONS:
             raise InputError(source, f"unsupported sdgdepth checkpoint version {obj.get('version')!r}")
-        state, preset = obj.get("model"), obj.get("preset")
+        state, preset, config = obj.get("model"), obj.get("preset"), recorded_config(obj, source)
     elif isinstance(obj, Mapping) and isinstance(obj.get("model"), Mapping):
         state = obj["model"]  # the authors' {'model': ..., 'optimizer': ..., 'step': ...}
     elif isinstance(obj, Mapping) and isinstance(obj.get("state_dict"), Mapping):
@@ -146,11 +177,26 @@ def parse_checkpoint(obj: Any, source: str) -> tuple[dict[str, torch.Tensor], st
     state = _strip_module_prefix(state)
     if is_authors_state_dict(state):
         state = from_authors_state_dict(state)
-    return state, preset
+    return Checkpoint(state, preset, config)
 
 
-def read_checkpoint(path: str | Path) -> tuple[dict[str, torch.Tensor], str | None]:
-    """Load a checkpoint file safely (``weights_only=True``): our state dict and its preset."""
+def network_config(checkpoint: Checkpoint, preset: str | None, source: str) -> tuple[str, ModelConfig]:
+    """The preset name and config to build ``checkpoint``'s network with: the config it records,
+    else that of ``preset``, of its recorded preset, or ``official``. :class:`InputError` when
+    ``preset`` contradicts the recorded one or names no preset."""
+    if preset and checkpoint.preset and preset != checkpoint.preset:
+        raise InputError(source, f"checkpoint was saved for preset {checkpoint.preset!r}, not {preset!r}")
+    name = checkpoint.preset or preset or "official"
+    if checkpoint.config is not None:
+        return name, checkpoint.config
+    try:
+        return name, get_preset(name)
+    except KeyError as exc:
+        raise InputError(source, str(exc.args[0])) from None
+
+
+def read_checkpoint(path: str | Path) -> Checkpoint:
+    """Load a checkpoint file safely (``weights_only=True``): our state dict, its preset and config."""
     path = Path(path)
     if not path.is_file():
         raise InputError(path, "weights file not found")
@@ -166,10 +212,12 @@ def read_checkpoint(path: str | Path) -> tuple[dict[str, torch.Tensor], str | No
     return parse_checkpoint(obj, str(path))
 
 
-def save_checkpoint(path: str | Path, state: Mapping[str, torch.Tensor], preset: str,
+def save_checkpoint(path: str | Path, state: Mapping[str, torch.Tensor], config: ModelConfig, preset: str,
                     extra: Mapping[str, Any] | None = None) -> None:
-    """Write our format atomically; ``extra`` (optimizer state, epoch, ...) is stored beside."""
-    payload = {"format": FORMAT_NAME, "version": FORMAT_VERSION, "preset": preset, "model": dict(state), **(extra or {})}
+    """Write our format atomically: the weights, their full ``config`` and the ``preset`` name it
+    was made from; ``extra`` (optimizer state, epoch, ...) is stored beside."""
+    payload = {"format": FORMAT_NAME, "version": FORMAT_VERSION, "preset": preset, "config": config_to_dict(config),
+               "model": dict(state), **(extra or {})}
     with atomic_path(path) as tmp:
         torch.save(payload, tmp)
 

@@ -9,7 +9,11 @@ learned offsets, CG with k=2, w=8, rho=0.4, conversion at 1/2 resolution with re
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from collections.abc import Iterable, Mapping
+from dataclasses import asdict, dataclass, fields, replace
+from typing import Any
+
+from sdgdepth_cli.ablation import Ablation
 
 
 @dataclass(frozen=True)
@@ -62,8 +66,6 @@ class ModelConfig:
     """Window radius: (2r+1)^2 taps, 9x9 for r=4."""
     propagation_scale: int = 4
     """DP runs at 1/propagation_scale resolution."""
-    learned_offsets: bool = True
-    """False: a fixed window (the paper's ablation)."""
     offset_range: float = 1.0
     """Learned offsets lie in (-offset_range, offset_range) px at DP resolution."""
     unet_channels: int = 32
@@ -77,11 +79,8 @@ class ModelConfig:
     cg_width: float = 8.0
     cg_threshold: float = 0.4
     """Confidence-based modulation (CG) from the propagated hints: k=2, w=8, rho=0.4."""
-    use_propagation: bool = True
-    use_confidence_modulation: bool = True
 
     # Disparity-depth conversion (DDC).
-    use_conversion: bool = True
     conversion_scale: int = 2
     disparity_residual_range: float = 0.2
     depth_residual_range: float = 0.6
@@ -105,6 +104,9 @@ class ModelConfig:
     """Initial choice between the two priors [m]: the depth average gains beyond this depth,
     logistically over this width (measured on held-out synthetic scenes: 20 m gave RMSE 2001 mm,
     against 2364 mm for the disparity average alone and 2182 mm for the depth average alone)."""
+
+    ablation: Ablation = Ablation()
+    """Which of the paper's components the network has (all of them in every preset)."""
 
     # Training.
     aux_heads_full_volume: bool = True
@@ -187,6 +189,35 @@ def get_preset(name: str) -> ModelConfig:
         raise KeyError(f"unknown preset {name!r} (known: {', '.join(sorted(PRESETS))})") from None
 
 
-def ablation(config: ModelConfig, **switches: bool) -> ModelConfig:
-    """A copy of ``config`` with ablation switches changed (e.g. ``use_propagation=False``)."""
-    return replace(config, **switches)
+def switched_off(config: ModelConfig, names: Iterable[str]) -> ModelConfig:
+    """A copy of ``config`` with the components ``names`` off too (fields of
+    :class:`~sdgdepth_cli.ablation.Ablation`); ValueError naming an unknown one."""
+    return replace(config, ablation=config.ablation.without(names))
+
+
+_NESTED: dict[str, type] = {"prior": PriorConfig, "ablation": Ablation}
+"""The fields of ModelConfig that hold a config of their own."""
+
+
+def config_to_dict(config: ModelConfig) -> dict[str, Any]:
+    """``config`` as plain data (dicts, lists, numbers, None), as a checkpoint stores it: it loads
+    with ``weights_only`` and reads without this package's classes."""
+    return {key: list(value) if isinstance(value, tuple) else value for key, value in asdict(config).items()}
+
+
+def config_from_dict(data: Mapping[str, Any]) -> ModelConfig:
+    """The :class:`ModelConfig` that :func:`config_to_dict` wrote. Fields it lacks take their
+    defaults (a config saved before the field existed); unknown or invalid ones raise ValueError."""
+    known = {f.name for f in fields(ModelConfig)}
+    unknown = sorted(set(data) - known)
+    if unknown:
+        raise ValueError(f"unknown config field(s): {', '.join(unknown)}")
+    values = {}
+    try:
+        for key, value in data.items():
+            if key in _NESTED and isinstance(value, Mapping):
+                value = _NESTED[key](**value)
+            values[key] = tuple(value) if isinstance(value, list) else value
+        return ModelConfig(**values)
+    except TypeError as exc:  # an unknown field of a nested config
+        raise ValueError(str(exc)) from None

@@ -105,7 +105,7 @@ class SDGDepthNet(nn.Module):
         cc, groups = cfg.concat_channels, cfg.num_groups
         self.image_features = FeaturePyramid(cfg, 3, with_gwc_heads=True)
         self.hint_features = FeaturePyramid(cfg, 1, with_gwc_heads=False)
-        self.propagation = DeformablePropagation(cfg, cfg.gwc_channels[0]) if cfg.use_propagation else None
+        self.propagation = DeformablePropagation(cfg, cfg.gwc_channels[0]) if cfg.ablation.use_propagation else None
         coarse_in = groups + 2 * cc + cc
         self.coarse_stems = nn.ModuleList(ResidualStem3d(coarse_in, c) for c in cfg.coarse_channels)
         c8, c16, c32 = cfg.coarse_channels
@@ -121,7 +121,7 @@ class SDGDepthNet(nn.Module):
             self.fusion = PriorFusion(cfg.max_disparity, cfg.fusion_scale, cfg.unet_channels,
                                       cfg.unet_bottleneck_channels, cfg.fusion_stereo_logit,
                                       cfg.fusion_switch_depth, cfg.fusion_switch_width)
-        self.conversion = DisparityDepthConversion(cfg) if cfg.use_conversion else None
+        self.conversion = DisparityDepthConversion(cfg) if cfg.ablation.use_conversion else None
 
     # -- stages -------------------------------------------------------------------------------
 
@@ -159,7 +159,7 @@ class SDGDepthNet(nn.Module):
             propagated = torch.where(hint > 0, hint, propagated)
         else:
             propagated, confidence = hint, (hint > 0).to(hint.dtype)
-        cg_confidence = confidence if self.propagation is not None and cfg.use_confidence_modulation else None
+        cg_confidence = confidence if self.propagation is not None and cfg.ablation.use_confidence_modulation else None
         hint_feat = self.hint_features(propagated).concat
 
         # Full-range volumes at 1/8, 1/16, 1/32, fused by an hourglass at 1/8.

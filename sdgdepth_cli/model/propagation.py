@@ -46,7 +46,7 @@ class DeformablePropagation(nn.Module):
         width = config.unet_channels
         self.context = GuidedContextNet(guide_channels, width=width, bottleneck=config.unet_bottleneck_channels)
         self.offset_head = None
-        if config.learned_offsets:
+        if config.ablation.learned_offsets:
             self.offset_head = nn.Sequential(ConvBnAct(width, taps, 3), ConvBnAct(taps, 2 * taps, 3, relu=False))
 
     def tap_positions(self, features: torch.Tensor) -> torch.Tensor:

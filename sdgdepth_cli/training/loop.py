@@ -21,7 +21,7 @@ import math
 import time
 import warnings
 from collections import Counter
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -36,8 +36,8 @@ from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.io.atomic import write_text_atomic
 from sdgdepth_cli.launch import LaunchContext
 from sdgdepth_cli.model import resolve_device
-from sdgdepth_cli.model.checkpoints import FORMAT_NAME, load_state, read_checkpoint, save_checkpoint
-from sdgdepth_cli.model.config import ModelConfig, ablation, get_preset
+from sdgdepth_cli.model.checkpoints import FORMAT_NAME, load_state, read_checkpoint, recorded_config, save_checkpoint
+from sdgdepth_cli.model.config import Ablation, ModelConfig, config_to_dict
 from sdgdepth_cli.model.network import SDGDepthNet
 from sdgdepth_cli.precision import autocast, check_precision, fp32_arithmetic
 from sdgdepth_cli.training.data import TrainingFrames, ValidationFrames, read_training_manifest
@@ -48,7 +48,6 @@ from sdgdepth_cli.training.validation import validate
 LAST_CHECKPOINT = "last.pt"
 FINAL_WEIGHTS = "model.pt"
 HISTORY = "history.jsonl"
-ABLATION_SWITCHES = ("use_propagation", "use_confidence_modulation", "use_conversion", "learned_offsets")
 
 
 @dataclass(frozen=True)
@@ -60,8 +59,11 @@ class TrainOptions:
 
     data: tuple[Path, ...]
     out: Path
+    config: ModelConfig
+    """The network to train (a preset's config, possibly with components switched off)."""
+    preset: str = "custom"
+    """The name checkpoints record beside ``config`` (the preset it was made from); a label only."""
     val: Path | None = None
-    preset: str = "official"
     init: Path | None = None
     epochs: int = 25
     batch_size: int = 4
@@ -77,18 +79,10 @@ class TrainOptions:
     workers: int = 0
     save_every: int = 0
     """Also write ``last.pt`` every this many steps (0: only at the end of each epoch)."""
-    ablation: dict[str, bool] = field(default_factory=dict)
-    """Switches of :func:`sdgdepth_cli.model.config.ablation`, e.g. ``{"use_conversion": False}``."""
     loss_weights: LossWeights = LossWeights()
     sensor_augmentation: bool = False
     """Also simulate real sensors (:mod:`sdgdepth_cli.training.sensor`): uniform hints beside scan
     lines, exposure/white-balance differences, blur, noise, JPEG, vertical mis-rectification."""
-
-    def model_config(self) -> ModelConfig:
-        unknown = set(self.ablation) - set(ABLATION_SWITCHES)
-        if unknown:
-            raise ValueError(f"unknown ablation switch(es): {', '.join(sorted(unknown))}")
-        return ablation(get_preset(self.preset), **self.ablation)
 
 
 class TrainingObserver(Protocol):
@@ -201,8 +195,7 @@ def write_training_checkpoint(path: Path, network: nn.Module, optimizer: torch.o
                               options: TrainOptions) -> None:
     """Our checkpoint format with everything needed to resume exactly."""
     _check_finite(network)
-    save_checkpoint(path, network.state_dict(), options.preset, extra={
-        "ablation": dict(options.ablation),
+    save_checkpoint(path, network.state_dict(), options.config, options.preset, extra={
         "optimizer": optimizer.state_dict(),
         "scheduler": _scheduler_state(scheduler),
         "position": asdict(position),
@@ -225,13 +218,27 @@ def read_training_checkpoint(path: Path) -> dict[str, Any]:
 
 
 def _check_resumable(payload: dict[str, Any], options: TrainOptions, path: Path) -> None:
-    for label, saved, wanted in (("preset", payload.get("preset"), options.preset),
-                                 ("ablation switches", payload.get("ablation", {}), dict(options.ablation)),
-                                 ("seed", payload.get("seed"), options.seed),
-                                 ("sensor augmentation", payload.get("sensor_augmentation", False),
-                                  options.sensor_augmentation)):
-        if saved != wanted:
-            raise InputError(path, f"checkpoint was trained with {label} {saved!r}, this run asks for {wanted!r}")
+    """:class:`InputError` when the run in ``payload`` was made with other settings than ``options``."""
+    saved = recorded_config(payload, str(path))
+    if saved is None:
+        raise InputError(path, f"checkpoint was trained with preset {payload.get('preset')!r}, whose config "
+                               "this version does not know")
+    for label, before, wanted in (("preset", payload.get("preset"), options.preset),
+                                  ("ablation switches off", list(saved.ablation.off), list(options.config.ablation.off)),
+                                  ("network config", *_differing_fields(saved, options.config)),
+                                  ("seed", payload.get("seed"), options.seed),
+                                  ("sensor augmentation", payload.get("sensor_augmentation", False),
+                                   options.sensor_augmentation)):
+        if before != wanted:
+            raise InputError(path, f"checkpoint was trained with {label} {before!r}, this run asks for {wanted!r}")
+
+
+def _differing_fields(saved: ModelConfig, wanted: ModelConfig) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The fields (switches aside) whose values differ: ``saved``'s and ``wanted``'s."""
+    before = config_to_dict(replace(saved, ablation=Ablation()))
+    after = config_to_dict(replace(wanted, ablation=Ablation()))
+    keys = [key for key in before if before[key] != after[key]]
+    return {key: before[key] for key in keys}, {key: after[key] for key in keys}
 
 
 # -- the loop ---------------------------------------------------------------------------------
@@ -241,9 +248,9 @@ def _append_history(path: Path, record: dict[str, Any]) -> None:
     write_text_atomic(path, old + json.dumps(record) + "\n")
 
 
-def check_options(options: TrainOptions, config: ModelConfig) -> None:
+def check_options(options: TrainOptions) -> None:
     """Reject settings the network or the run cannot use, before any work is done."""
-    m = config.size_multiple
+    m = options.config.size_multiple
     if options.crop[0] % m or options.crop[1] % m:
         raise InputError(None, f"crop {options.crop[0]}x{options.crop[1]} must be a multiple of {m} in both sides")
     if options.epochs < 1 or options.batch_size < 1:
@@ -276,13 +283,12 @@ def train(options: TrainOptions, observer: TrainingObserver | None = None) -> di
     """Run (or resume) training; returns a summary (epochs, steps, skipped, last validation).
 
     TF32 is allowed only for precision ``tf32``, in the forward and backward passes alike."""
-    config = options.model_config()
-    check_options(options, config)
+    check_options(options)
     with fp32_arithmetic(options.precision):
-        return _train(options, config, observer or SilentObserver())
+        return _train(options, observer or SilentObserver())
 
 
-def _train(options: TrainOptions, config: ModelConfig, observer: TrainingObserver) -> dict[str, Any]:
+def _train(options: TrainOptions, observer: TrainingObserver) -> dict[str, Any]:
     group, device = join_process_group(options.device)
     if options.precision == "fp16" and device.type != "cuda":
         raise InputError(None, "fp16 training needs a CUDA device (use bf16 or fp32 on the CPU)")
@@ -295,10 +301,9 @@ def _train(options: TrainOptions, config: ModelConfig, observer: TrainingObserve
     val_frames = ValidationFrames(read_training_manifest(options.val)) if options.val else None
 
     torch.manual_seed(options.seed)
-    network = SDGDepthNet(config)
+    network = SDGDepthNet(options.config)
     if options.init is not None and not options.resume:
-        state, _ = read_checkpoint(options.init)
-        fresh = load_state(network, state, str(options.init), allow_missing=True)
+        fresh = load_state(network, read_checkpoint(options.init).state, str(options.init), allow_missing=True)
         if fresh:
             modules = sorted({k.split(".")[0] for k in fresh})
             warnings.warn(f"{options.init}: no weights for {', '.join(modules)} ({len(fresh)} tensors); "
@@ -346,7 +351,7 @@ def _train(options: TrainOptions, config: ModelConfig, observer: TrainingObserve
             with autocast(device.type, options.precision):
                 outputs = model(batch["left"], batch["right"], batch["hint"], batch["focal_baseline"])
             outputs = {k: (v.float() if torch.is_tensor(v) else [x.float() for x in v]) for k, v in outputs.items()}
-            losses = compute_loss(outputs, batch, config, options.loss_weights)
+            losses = compute_loss(outputs, batch, options.config, options.loss_weights)
             loss = losses["total"]
             ok = _all_true(bool(torch.isfinite(loss)), device, group)
             ok = ok and optimizer_step(loss, network, optimizer, scaler, options.clip_norm)
@@ -392,8 +397,7 @@ def _train(options: TrainOptions, config: ModelConfig, observer: TrainingObserve
 
     if group.is_main:
         _check_finite(network)
-        save_checkpoint(out / FINAL_WEIGHTS, network.state_dict(), options.preset,
-                        extra={"ablation": dict(options.ablation)})
+        save_checkpoint(out / FINAL_WEIGHTS, network.state_dict(), options.config, options.preset)
     return {"out": str(out), "epochs": position.epoch, "steps": position.global_step, "skipped": position.skipped,
             "val": val_metrics, "processes": group.world_size, "device": str(device)}
 
@@ -402,4 +406,5 @@ def compute_loss(outputs: dict, batch: dict[str, torch.Tensor], config: ModelCon
                  weights: LossWeights) -> dict[str, torch.Tensor]:
     """The objective for one batch; a seam so tests can inject non-finite losses."""
     return sdg_depth_loss(outputs, batch["gt_disparity"], batch["focal_baseline"], config.max_disparity, weights,
-                          with_propagation=config.use_propagation, with_conversion=config.use_conversion)
+                          with_propagation=config.ablation.use_propagation,
+                          with_conversion=config.ablation.use_conversion)

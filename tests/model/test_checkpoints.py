@@ -3,19 +3,22 @@
 from __future__ import annotations
 
 import pickle
+from dataclasses import replace
 
 import pytest
 import torch
 
 from sdgdepth_cli.errors import InputError
-from sdgdepth_cli.model import load_model
+from sdgdepth_cli.model import SDGDepthNet, load_model
 from sdgdepth_cli.model.checkpoints import (
+    FORMAT_VERSION,
     UNUSED_AUTHORS_PREFIXES,
     from_authors_state_dict,
     read_checkpoint,
     save_checkpoint,
     to_authors_state_dict,
 )
+from sdgdepth_cli.model.config import config_to_dict, get_preset, switched_off
 
 
 def test_every_published_key_maps_to_our_network(authors_state, reference_model):
@@ -37,17 +40,66 @@ def test_published_file_variants_load(tmp_path, authors_state, wrap):
     state = {"module." + k: v for k, v in authors_state.items()} if wrap == "module" else authors_state
     payload = {"model": state, "optimizer": {}, "step": 7, "epoch": 1} if wrap == "authors" else state
     torch.save(payload, tmp_path / "model_kitti.pth")
-    ours, preset = read_checkpoint(tmp_path / "model_kitti.pth")
-    assert preset is None
+    ours, preset, config = read_checkpoint(tmp_path / "model_kitti.pth")
+    assert preset is None and config is None
     assert "propagation.offset_head.0.conv.weight" in ours
 
 
 def test_our_format_records_the_preset(tmp_path, reference_model):
-    save_checkpoint(tmp_path / "w.pt", reference_model.network.state_dict(), "official", {"epoch": 3})
+    save_checkpoint(tmp_path / "w.pt", reference_model.network.state_dict(), reference_model.config, "official",
+                    {"epoch": 3})
     model = load_model(tmp_path / "w.pt", device="cpu")
     assert model.preset == "official"
     with pytest.raises(InputError, match="saved for preset 'official', not 'lite'"):
         load_model(tmp_path / "w.pt", preset="lite", device="cpu")
+
+
+def test_our_format_records_the_whole_config(tmp_path):
+    """The network is built from the stored config, not from today's preset of that name."""
+    config = switched_off(replace(get_preset("lite"), max_disparity=64, samples_s3=6), ["learned_offsets"])
+    save_checkpoint(tmp_path / "w.pt", SDGDepthNet(config).state_dict(), config, "lite")
+    payload = torch.load(tmp_path / "w.pt", weights_only=True)
+    assert payload["version"] == FORMAT_VERSION == 2 and payload["preset"] == "lite"
+    assert payload["config"] == config_to_dict(config) and payload["config"]["ablation"]["learned_offsets"] is False
+    assert read_checkpoint(tmp_path / "w.pt").config == config
+    model = load_model(tmp_path / "w.pt", preset="lite", device="cpu")
+    assert model.config == config and model.preset == "lite"
+
+
+def test_version_1_files_take_their_preset_and_switches(tmp_path):
+    config = switched_off(get_preset("lite"), ["use_conversion"])
+    state = SDGDepthNet(config).state_dict()
+    torch.save({"format": "sdgdepth", "version": 1, "preset": "lite", "model": state,
+                "ablation": {"use_conversion": False}}, tmp_path / "v1.pt")
+    assert read_checkpoint(tmp_path / "v1.pt").config == config
+    assert load_model(tmp_path / "v1.pt", device="cpu").config == config
+    torch.save({"format": "sdgdepth", "version": 1, "preset": "huge", "model": state}, tmp_path / "unknown.pt")
+    assert read_checkpoint(tmp_path / "unknown.pt").config is None
+    with pytest.raises(InputError, match="unknown.pt: unknown preset 'huge'"):
+        load_model(tmp_path / "unknown.pt", device="cpu")
+
+
+def test_bundled_weights_of_version_1_still_load():
+    for preset in ("lite", "guided"):
+        model = load_model(None, preset=preset, device="cpu")
+        assert model.preset == preset and model.config == get_preset(preset)
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"version": 3}, "unsupported sdgdepth checkpoint version 3"),
+    ({"config": {"max_disparity": 64, "wings": 2}}, "checkpoint config is not usable \\(unknown config field\\(s\\): wings\\)"),
+    ({"config": {"max_disparity": 100}}, "checkpoint config is not usable \\(invalid ModelConfig: max_disparity"),
+    ({"config": {"ablation": {"use_wings": False}}}, "checkpoint config is not usable"),
+    ({"config": None}, "checkpoint config is not usable"),
+])
+def test_a_broken_record_is_one_line(tmp_path, change, message):
+    config = get_preset("lite")
+    save_checkpoint(tmp_path / "w.pt", SDGDepthNet(config).state_dict(), config, "lite")
+    payload = torch.load(tmp_path / "w.pt", weights_only=True) | change
+    torch.save(payload, tmp_path / "w.pt")
+    with pytest.raises(InputError, match=message) as err:
+        read_checkpoint(tmp_path / "w.pt")
+    assert "\n" not in str(err.value)
 
 
 def test_mismatched_weights_name_the_first_bad_keys(tmp_path, authors_state):

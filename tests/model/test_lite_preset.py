@@ -10,7 +10,7 @@ from sdgdepth_cli.model import DepthModel, SDGDepthNet, get_preset
 def test_lite_is_the_official_architecture_narrowed():
     lite, official = get_preset("lite"), get_preset("official")
     assert lite.max_disparity == official.max_disparity and lite.size_multiple == official.size_multiple
-    assert lite.use_propagation and lite.use_confidence_modulation and lite.use_conversion and lite.learned_offsets
+    assert not lite.ablation.off  # every component
     assert all(c % lite.num_groups == 0 for c in lite.gwc_channels[1:]) and lite.gwc_channels[0] % (lite.num_groups // 2) == 0
     assert (lite.samples_s3 + 2) % 4 == 0 and (lite.samples_s2 + 2) % 4 == 0
     params = lambda cfg: sum(p.numel() for p in SDGDepthNet(cfg).parameters())  # noqa: E731

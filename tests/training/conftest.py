@@ -1,4 +1,4 @@
-"""Fixtures: generated frames, a registered tiny preset, single-threaded torch for stable speed."""
+"""Fixtures: generated frames, single-threaded torch for stable speed."""
 
 from __future__ import annotations
 
@@ -7,19 +7,12 @@ from pathlib import Path
 import pytest
 import torch
 
-from sdgdepth_cli.model import config as model_config
-from tests.training.frames import TINY_PRESET, tiny_config, write_frames
+from tests.training.frames import write_frames
 
 
 @pytest.fixture
 def manifest(tmp_path: Path) -> Path:
     return write_frames(tmp_path / "data")
-
-
-@pytest.fixture
-def tiny_preset(monkeypatch: pytest.MonkeyPatch) -> str:
-    monkeypatch.setitem(model_config.PRESETS, TINY_PRESET, tiny_config())
-    return TINY_PRESET
 
 
 @pytest.fixture(autouse=True)

@@ -8,14 +8,12 @@ from pathlib import Path
 
 import torch
 
-from sdgdepth_cli.model import config as model_config
 from sdgdepth_cli.training.loop import TrainOptions, train
 from tests.training.frames import TINY_PRESET, tiny_config
 
 if __name__ == "__main__":
     torch.set_num_threads(1)
-    model_config.PRESETS[TINY_PRESET] = tiny_config()
     manifest, out = Path(sys.argv[1]), Path(sys.argv[2])
-    summary = train(TrainOptions(data=(manifest,), out=out, val=manifest, preset=TINY_PRESET, epochs=2, batch_size=1,
-                                 crop=(128, 256), milestones=(1,), device="cpu"))
+    summary = train(TrainOptions(data=(manifest,), out=out, config=tiny_config(), preset=TINY_PRESET, val=manifest,
+                                 epochs=2, batch_size=1, crop=(128, 256), milestones=(1,), device="cpu"))
     print("SUMMARY " + json.dumps(summary), flush=True)

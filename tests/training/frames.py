@@ -1,4 +1,4 @@
-"""Tiny generated stereo frames in a manifest, and a tiny network preset, for training tests."""
+"""Tiny generated stereo frames in a manifest, and a tiny network config, for training tests."""
 
 from __future__ import annotations
 
@@ -13,6 +13,7 @@ from sdgdepth_cli.manifest import ManifestEntry, write_manifest
 from sdgdepth_cli.model.config import ModelConfig, get_preset
 
 TINY_PRESET = "tiny"
+"""The name training tests record for :func:`tiny_config` (no preset of that name exists)."""
 FOCAL_PX, BASELINE_M = 200.0, 0.5
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import warnings
+from dataclasses import replace
 
 import pytest
 import torch
@@ -13,11 +14,16 @@ from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.model import load_model
 from sdgdepth_cli.training import loop
 from sdgdepth_cli.launch import LaunchContext
+from sdgdepth_cli.ablation import ABLATION_SWITCHES
+from sdgdepth_cli.model.checkpoints import recorded_config
+from sdgdepth_cli.model.config import switched_off
 from sdgdepth_cli.training.loop import Position, TrainOptions, epoch_batches, read_training_checkpoint, train
+from tests.training.frames import TINY_PRESET, tiny_config
 
 
-def _options(manifest, out, preset, **kw) -> TrainOptions:
-    base = dict(data=(manifest,), out=out, preset=preset, epochs=2, batch_size=1, crop=(128, 256), milestones=(1,))
+def _options(manifest, out, **kw) -> TrainOptions:
+    base = dict(data=(manifest,), out=out, config=tiny_config(), preset=TINY_PRESET, epochs=2, batch_size=1,
+                crop=(128, 256), milestones=(1,))
     return TrainOptions(**(base | kw))
 
 
@@ -35,9 +41,9 @@ def test_epoch_batches_cover_every_frame_and_agree_across_processes():
     assert set(sum(ranks[0] + ranks[1], [])) == {0, 1, 2, 3, 4}
 
 
-def test_training_writes_checkpoints_history_and_weights(manifest, tiny_preset, tmp_path):
+def test_training_writes_checkpoints_history_and_weights(manifest, tmp_path):
     out = tmp_path / "run"
-    summary = train(_options(manifest, out, tiny_preset, val=manifest))
+    summary = train(_options(manifest, out, val=manifest))
     assert summary["epochs"] == 2 and summary["steps"] == 4 and summary["skipped"] == 0
     history = [json.loads(line) for line in (out / "history.jsonl").read_text().splitlines()]
     assert [h["epoch"] for h in history] == [1, 2]
@@ -50,14 +56,14 @@ def test_training_writes_checkpoints_history_and_weights(manifest, tiny_preset, 
     assert payload["position"] == {"epoch": 2, "step_in_epoch": 0, "global_step": 4, "skipped": 0, "epoch_loss_sums": {},
                                    "epoch_finite_steps": 0, "epoch_seconds": 0.0}
     assert payload["scheduler"]["last_epoch"] == 2
-    model = load_model(out / "model.pt", device="cpu")
-    assert model.preset == tiny_preset
+    model = load_model(out / "model.pt", device="cpu")  # the config is the checkpoint's: no preset of that name
+    assert model.preset == TINY_PRESET and model.config == tiny_config()
 
 
-def test_resume_continues_exactly(manifest, tiny_preset, tmp_path):
-    train(_options(manifest, tmp_path / "straight", tiny_preset))
-    train(_options(manifest, tmp_path / "split", tiny_preset, epochs=1))
-    train(_options(manifest, tmp_path / "split", tiny_preset, resume=True))
+def test_resume_continues_exactly(manifest, tmp_path):
+    train(_options(manifest, tmp_path / "straight"))
+    train(_options(manifest, tmp_path / "split", epochs=1))
+    train(_options(manifest, tmp_path / "split", resume=True))
     a, b = _model(tmp_path / "straight/last.pt"), _model(tmp_path / "split/last.pt")
     assert all(torch.equal(a[k], b[k]) for k in a)
     opt_a = read_training_checkpoint(tmp_path / "straight/last.pt")["optimizer"]["state"]
@@ -83,12 +89,12 @@ class _StopAfter:
     def on_epoch(self, record) -> None: ...
 
 
-def test_resume_in_the_middle_of_an_epoch_is_exact(manifest, tiny_preset, tmp_path):
-    train(_options(manifest, tmp_path / "straight", tiny_preset, epochs=1))
+def test_resume_in_the_middle_of_an_epoch_is_exact(manifest, tmp_path):
+    train(_options(manifest, tmp_path / "straight", epochs=1))
     with pytest.raises(_Interrupt):  # stopped during the 2nd step, after last.pt of step 1
-        train(_options(manifest, tmp_path / "split", tiny_preset, epochs=1, save_every=1), _StopAfter(1))
+        train(_options(manifest, tmp_path / "split", epochs=1, save_every=1), _StopAfter(1))
     assert read_training_checkpoint(tmp_path / "split/last.pt")["position"]["step_in_epoch"] == 1
-    train(_options(manifest, tmp_path / "split", tiny_preset, epochs=1, save_every=1, resume=True))
+    train(_options(manifest, tmp_path / "split", epochs=1, save_every=1, resume=True))
     a, b = _model(tmp_path / "straight/last.pt"), _model(tmp_path / "split/last.pt")
     assert all(torch.equal(a[k], b[k]) for k in a)
     # The epoch's record covers both steps, the one before the interruption included.
@@ -100,8 +106,8 @@ def _losses(out):
     return [(h["epoch"], h["steps"], h["loss"], h["loss_hint"], h["skipped"]) for h in history]
 
 
-def test_resume_between_the_last_step_and_the_validation_of_an_epoch(manifest, tiny_preset, tmp_path, monkeypatch):
-    train(_options(manifest, tmp_path / "straight", tiny_preset, epochs=1, val=manifest))
+def test_resume_between_the_last_step_and_the_validation_of_an_epoch(manifest, tmp_path, monkeypatch):
+    train(_options(manifest, tmp_path / "straight", epochs=1, val=manifest))
     real = loop.validate
 
     def interrupted(*args, **kwargs):
@@ -110,25 +116,25 @@ def test_resume_between_the_last_step_and_the_validation_of_an_epoch(manifest, t
 
     monkeypatch.setattr(loop, "validate", interrupted)
     with pytest.raises(_Interrupt):  # last.pt already holds both steps of the epoch
-        train(_options(manifest, tmp_path / "split", tiny_preset, epochs=1, val=manifest, save_every=1))
+        train(_options(manifest, tmp_path / "split", epochs=1, val=manifest, save_every=1))
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        train(_options(manifest, tmp_path / "split", tiny_preset, epochs=1, val=manifest, save_every=1, resume=True))
+        train(_options(manifest, tmp_path / "split", epochs=1, val=manifest, save_every=1, resume=True))
     assert _losses(tmp_path / "split") == _losses(tmp_path / "straight")
     assert math.isfinite(_losses(tmp_path / "split")[0][2])
 
 
-def test_a_missing_validation_file_fails_before_training(manifest, tiny_preset, tmp_path):
+def test_a_missing_validation_file_fails_before_training(manifest, tmp_path):
     val = tmp_path / "val" / "manifest.jsonl"
     val.parent.mkdir()
     lines = manifest.read_text().splitlines()
     val.write_text(lines[0] + "\n")  # relative paths now point into val/, where no file is
     with pytest.raises(InputError, match="file not found .*left of frame"):
-        train(_options(manifest, tmp_path / "run", tiny_preset, val=val))
+        train(_options(manifest, tmp_path / "run", val=val))
     assert not (tmp_path / "run").exists()
 
 
-def test_non_finite_losses_are_skipped_and_counted(manifest, tiny_preset, tmp_path, monkeypatch):
+def test_non_finite_losses_are_skipped_and_counted(manifest, tmp_path, monkeypatch):
     real = loop.compute_loss
     calls = []
 
@@ -141,7 +147,7 @@ def test_non_finite_losses_are_skipped_and_counted(manifest, tiny_preset, tmp_pa
 
     monkeypatch.setattr(loop, "compute_loss", poisoned)
     out = tmp_path / "run"
-    summary = train(_options(manifest, out, tiny_preset))
+    summary = train(_options(manifest, out))
     assert summary["skipped"] == 2 and summary["steps"] == 4
     history = [json.loads(line) for line in (out / "history.jsonl").read_text().splitlines()]
     assert [h["skipped"] for h in history] == [1, 1] and all(math.isfinite(h["loss"]) for h in history)
@@ -150,33 +156,36 @@ def test_non_finite_losses_are_skipped_and_counted(manifest, tiny_preset, tmp_pa
     assert read_training_checkpoint(out / "last.pt")["position"]["skipped"] == 2
 
 
-def test_refuses_to_overwrite_or_to_resume_nothing(manifest, tiny_preset, tmp_path):
+def test_refuses_to_overwrite_or_to_resume_nothing(manifest, tmp_path):
     with pytest.raises(InputError, match="no checkpoint to resume"):
-        train(_options(manifest, tmp_path / "run", tiny_preset, resume=True))
-    train(_options(manifest, tmp_path / "run", tiny_preset, epochs=1))
+        train(_options(manifest, tmp_path / "run", resume=True))
+    train(_options(manifest, tmp_path / "run", epochs=1))
     with pytest.raises(InputError, match="already holds a run"):
-        train(_options(manifest, tmp_path / "run", tiny_preset, epochs=1))
-    with pytest.raises(InputError, match="ablation switches"):
-        train(_options(manifest, tmp_path / "run", tiny_preset, resume=True, ablation={"use_conversion": False}))
+        train(_options(manifest, tmp_path / "run", epochs=1))
+    with pytest.raises(InputError, match="ablation switches off \\[\\], this run asks for \\['use_conversion'\\]"):
+        train(_options(manifest, tmp_path / "run", resume=True, config=switched_off(tiny_config(), ["use_conversion"])))
+    with pytest.raises(InputError, match="network config {'max_disparity': 64}, this run asks for {'max_disparity': 96}"):
+        train(_options(manifest, tmp_path / "run", resume=True, config=replace(tiny_config(), max_disparity=96)))
 
 
-def test_bad_options_are_input_errors(manifest, tiny_preset, tmp_path):
+def test_bad_options_are_input_errors(manifest, tmp_path):
     with pytest.raises(InputError, match="multiple of 128"):
-        train(_options(manifest, tmp_path / "run", tiny_preset, crop=(100, 128)))
+        train(_options(manifest, tmp_path / "run", crop=(100, 128)))
     with pytest.raises(InputError, match="fp16 training needs a CUDA"):
-        train(_options(manifest, tmp_path / "run", tiny_preset, precision="fp16", device="cpu"))
+        train(_options(manifest, tmp_path / "run", precision="fp16", device="cpu"))
 
 
-@pytest.mark.parametrize("switch", ["use_propagation", "use_confidence_modulation", "use_conversion", "learned_offsets"])
-def test_each_ablation_trains(manifest, tiny_preset, tmp_path, switch):
+@pytest.mark.parametrize("switch", ABLATION_SWITCHES)
+def test_each_ablation_trains(manifest, tmp_path, switch):
     out = tmp_path / switch
-    summary = train(_options(manifest, out, tiny_preset, epochs=1, batch_size=2, ablation={switch: False}))
+    summary = train(_options(manifest, out, epochs=1, batch_size=2, config=switched_off(tiny_config(), [switch])))
     assert summary["skipped"] == 0
     history = json.loads((out / "history.jsonl").read_text())
     assert math.isfinite(history["loss"])
     if switch == "use_propagation":
         assert history["loss_hint"] == 0.0
-    assert read_training_checkpoint(out / "last.pt")["ablation"] == {switch: False}
+    assert recorded_config(read_training_checkpoint(out / "last.pt"), "last.pt").ablation.off == (switch,)
+    assert load_model(out / "model.pt", device="cpu").config.ablation.off == (switch,)
 
 
 def test_position_round_trips():
@@ -184,7 +193,7 @@ def test_position_round_trips():
 
 
 @pytest.mark.parametrize("precision, expected", [("fp32", "ieee"), ("tf32", "tf32")])
-def test_training_allows_tf32_only_for_tf32(manifest, tiny_preset, tmp_path, monkeypatch, tf32_defaults,
+def test_training_allows_tf32_only_for_tf32(manifest, tmp_path, monkeypatch, tf32_defaults,
                                             precision, expected):
     conv = torch.backends.cudnn.conv
     real, seen = loop.compute_loss, []
@@ -194,7 +203,7 @@ def test_training_allows_tf32_only_for_tf32(manifest, tiny_preset, tmp_path, mon
         return real(*args, **kwargs)
 
     monkeypatch.setattr(loop, "compute_loss", recording)
-    train(_options(manifest, tmp_path / "run", tiny_preset, epochs=1, precision=precision))
+    train(_options(manifest, tmp_path / "run", epochs=1, precision=precision))
     assert seen == [expected, expected] and conv.fp32_precision == "tf32"
 
 

@@ -3,11 +3,16 @@
 from __future__ import annotations
 
 import json
+from dataclasses import fields
 
+import pytest
 from click.testing import CliRunner
 
+from sdgdepth_cli.ablation import Ablation
 from sdgdepth_cli.cli.main import main
 from sdgdepth_cli.model import load_model
+from sdgdepth_cli.model.config import get_preset, switched_off
+from sdgdepth_cli.training import loop
 from tests.training.frames import write_frames
 
 
@@ -44,3 +49,32 @@ def test_several_manifests_train_together(manifest, tmp_path):
     result = CliRunner().invoke(main, args)
     assert result.exit_code == 0, result.output
     assert json.loads(result.stdout)["steps"] == 2  # 2 + 2 frames in batches of 2
+
+
+def _options_of(monkeypatch, manifest, tmp_path, *flags: str) -> loop.TrainOptions:
+    """The options ``train`` hands the training loop for these command-line flags."""
+    seen = []
+
+    def record(options, observer=None):
+        seen.append(options)
+        return {"out": str(options.out), "epochs": 0, "steps": 0, "skipped": 0}
+
+    monkeypatch.setattr(loop, "train", record)
+    args = ["train", "--data", str(manifest), "--out", str(tmp_path / "run"), "--preset", "lite", "--json", *flags]
+    result = CliRunner().invoke(main, args)
+    assert result.exit_code == 0, result.output
+    return seen[0]
+
+
+@pytest.mark.parametrize("switch", fields(Ablation), ids=lambda f: f.name)
+def test_each_switch_has_a_flag_that_turns_it_off(monkeypatch, manifest, tmp_path, switch):
+    options = _options_of(monkeypatch, manifest, tmp_path, f"--{switch.metadata['flag']}")
+    assert options.config == switched_off(get_preset("lite"), [switch.name]) and options.preset == "lite"
+    help_text = " ".join(CliRunner().invoke(main, ["train", "--help"]).output.split())
+    assert f"--{switch.metadata['flag']} {switch.metadata['help']}" in help_text
+
+
+def test_without_flags_every_component_is_on_and_flags_combine(monkeypatch, manifest, tmp_path):
+    assert _options_of(monkeypatch, manifest, tmp_path).config == get_preset("lite")
+    both = _options_of(monkeypatch, manifest, tmp_path, "--no-propagation", "--fixed-window")
+    assert both.config.ablation.off == ("use_propagation", "learned_offsets")
