@@ -289,6 +289,49 @@ def train(options: TrainOptions, observer: TrainingObserver | None = None) -> di
 
 
 def _train(options: TrainOptions, observer: TrainingObserver) -> dict[str, Any]:
+    run = _build_run(options, observer)
+    steps_per_epoch = len(epoch_batches(len(run.frames), options.batch_size, options.seed, 0, run.group))
+    position = run.position
+    observer.on_start(options.epochs * steps_per_epoch,
+                      min(position.epoch, options.epochs) * steps_per_epoch + position.step_in_epoch)
+    while position.epoch < options.epochs:
+        started = _run_epoch(run)
+        _end_epoch(run, started)
+    if run.group.is_main:
+        _check_finite(run.network)
+        save_checkpoint(run.out / FINAL_WEIGHTS, run.network.state_dict(), options.config, options.preset)
+    return {"out": str(run.out), "epochs": position.epoch, "steps": position.global_step, "skipped": position.skipped,
+            "val": run.val_metrics, "processes": run.group.world_size, "device": str(run.device)}
+
+
+@dataclass
+class _Run:
+    """What the steps of one training run share: its data, network, optimisation state and position."""
+
+    options: TrainOptions
+    observer: TrainingObserver
+    group: LaunchContext
+    device: torch.device
+    out: Path
+    frames: TrainingFrames
+    val_frames: ValidationFrames | None
+    network: SDGDepthNet
+    model: nn.Module
+    """``network``, wrapped for data parallelism under torchrun."""
+    optimizer: torch.optim.Optimizer
+    scheduler: torch.optim.lr_scheduler.MultiStepLR
+    scaler: torch.amp.GradScaler
+    position: Position
+    val_metrics: dict[str, float] | None = None
+
+    def save(self, path: Path) -> None:
+        """A training checkpoint of the current state (by the main process only)."""
+        if self.group.is_main:
+            write_training_checkpoint(path, self.network, self.optimizer, self.scheduler, self.position, self.options)
+
+
+def _build_run(options: TrainOptions, observer: TrainingObserver) -> _Run:
+    """Processes, data, the network (initial, ``init`` or resumed weights) and its optimiser."""
     group, device = join_process_group(options.device)
     if options.precision == "fp16" and device.type != "cuda":
         raise InputError(None, "fp16 training needs a CUDA device (use bf16 or fp32 on the CPU)")
@@ -299,26 +342,11 @@ def _train(options: TrainOptions, observer: TrainingObserver) -> dict[str, Any]:
     frames = TrainingFrames([e for path in options.data for e in read_training_manifest(path)], options.crop, options.seed,
                             sensor=SensorConfig() if options.sensor_augmentation else None)
     val_frames = ValidationFrames(read_training_manifest(options.val)) if options.val else None
-
-    torch.manual_seed(options.seed)
-    network = SDGDepthNet(options.config)
-    if options.init is not None and not options.resume:
-        fresh = load_state(network, read_checkpoint(options.init).state, str(options.init), allow_missing=True)
-        if fresh:
-            modules = sorted({k.split(".")[0] for k in fresh})
-            warnings.warn(f"{options.init}: no weights for {', '.join(modules)} ({len(fresh)} tensors); "
-                          "they start from their initialisation")
+    network = _initial_network(options)
     network.to(device).train()
     optimizer = torch.optim.Adam(network.parameters(), lr=options.lr, betas=(0.9, 0.999))
     scheduler = torch.optim.lr_scheduler.MultiStepLR(optimizer, milestones=list(options.milestones), gamma=options.lr_gamma)
-    position = Position()
-    if options.resume:
-        payload = read_training_checkpoint(last)
-        _check_resumable(payload, options, last)
-        load_state(network, payload["model"], str(last))
-        optimizer.load_state_dict(payload["optimizer"])
-        _restore_scheduler(scheduler, payload["scheduler"])
-        position = Position(**payload["position"])
+    position = _resume(last, options, network, optimizer, scheduler) if options.resume else Position()
     model: nn.Module = network
     if group.world_size > 1:
         # Some modules (e.g. DDC's unused depth-residual head) take no part in the loss.
@@ -327,79 +355,104 @@ def _train(options: TrainOptions, observer: TrainingObserver) -> dict[str, Any]:
     scaler = torch.amp.GradScaler(device.type, enabled=options.precision == "fp16")
     if group.is_main:
         out.mkdir(parents=True, exist_ok=True)
+    return _Run(options, observer, group, device, out, frames, val_frames, network, model, optimizer, scheduler,
+                scaler, position)
 
-    steps_per_epoch = len(epoch_batches(len(frames), options.batch_size, options.seed, 0, group))
-    observer.on_start(options.epochs * steps_per_epoch, min(position.epoch, options.epochs) * steps_per_epoch + position.step_in_epoch)
-    val_metrics: dict[str, float] | None = None
 
-    def save(path: Path) -> None:
-        if group.is_main:
-            write_training_checkpoint(path, network, optimizer, scheduler, position, options)
+def _initial_network(options: TrainOptions) -> SDGDepthNet:
+    """The network seeded by ``options.seed``, with the weights of ``options.init`` where it has them."""
+    torch.manual_seed(options.seed)
+    network = SDGDepthNet(options.config)
+    if options.init is not None and not options.resume:
+        fresh = load_state(network, read_checkpoint(options.init).state, str(options.init), allow_missing=True)
+        if fresh:
+            modules = sorted({k.split(".")[0] for k in fresh})
+            warnings.warn(f"{options.init}: no weights for {', '.join(modules)} ({len(fresh)} tensors); "
+                          "they start from their initialisation")
+    return network
 
-    while position.epoch < options.epochs:
-        epoch = position.epoch
-        frames.set_epoch(epoch)
-        batches = epoch_batches(len(frames), options.batch_size, options.seed, epoch, group)
-        indices = [i for batch in batches[position.step_in_epoch:] for i in batch]
-        loader = DataLoader(Subset(frames, indices), batch_size=options.batch_size, shuffle=False,
-                            num_workers=options.workers)
-        started = time.monotonic() - position.epoch_seconds
-        sums = position.epoch_loss_sums
-        for batch in loader:
-            batch = {k: v.to(device) for k, v in batch.items()}
-            optimizer.zero_grad(set_to_none=True)
-            with autocast(device.type, options.precision):
-                outputs = model(batch["left"], batch["right"], batch["hint"], batch["focal_baseline"])
-            outputs = {k: (v.float() if torch.is_tensor(v) else [x.float() for x in v]) for k, v in outputs.items()}
-            losses = compute_loss(outputs, batch, options.config, options.loss_weights)
-            loss = losses["total"]
-            ok = _all_true(bool(torch.isfinite(loss)), device, group)
-            ok = ok and optimizer_step(loss, network, optimizer, scaler, options.clip_norm)
-            if ok:
-                position.epoch_finite_steps += 1
-                for k, v in losses.items():
-                    sums[k] = sums.get(k, 0.0) + float(v.detach())
-            else:
-                optimizer.zero_grad(set_to_none=True)
-                position.skipped += 1
-            position.step_in_epoch += 1
-            position.global_step += 1
-            position.epoch_seconds = time.monotonic() - started
-            observer.on_step(float(loss.detach()) if ok else None, optimizer.param_groups[0]["lr"])
-            if options.save_every and position.global_step % options.save_every == 0:
-                save(last)
-        lr = optimizer.param_groups[0]["lr"]
-        finite_steps = position.epoch_finite_steps
-        record: dict[str, Any] = {
-            "epoch": position.epoch + 1, "steps": position.global_step, "lr": lr,
-            "loss": sums["total"] / finite_steps if finite_steps else None,
-            **{f"loss_{k}": sums[k] / finite_steps if finite_steps else None for k in ("stereo", "hint", "depth")},
-            "skipped": position.epoch_skipped, "seconds": round(time.monotonic() - started, 3),
-        }
-        with warnings.catch_warnings():
-            # Resumed at the very end of an epoch, this process has made no optimizer step before
-            # the scheduler's; the order across the run is still right.
-            warnings.filterwarnings("ignore", message="Detected call of `lr_scheduler.step", category=UserWarning)
-            scheduler.step()
-        position.start_epoch()
-        if val_frames is not None:  # on every process, each a share of the frames
-            _share_buffers(network, group)
-            val_metrics = validate(network, val_frames, device, group)
-            network.train()
-            record["val"] = val_metrics
-        if group.is_main:
-            save(out / f"epoch_{position.epoch:03d}.pt")
-            save(last)
-            _append_history(out / HISTORY, record)
-        observer.on_epoch(record)
-        if group.world_size > 1:
-            dist.barrier()
 
+def _resume(last: Path, options: TrainOptions, network: nn.Module, optimizer: torch.optim.Optimizer,
+            scheduler: torch.optim.lr_scheduler.MultiStepLR) -> Position:
+    """Load the state of ``last`` into the network and optimiser; where that run stands."""
+    payload = read_training_checkpoint(last)
+    _check_resumable(payload, options, last)
+    load_state(network, payload["model"], str(last))
+    optimizer.load_state_dict(payload["optimizer"])
+    _restore_scheduler(scheduler, payload["scheduler"])
+    return Position(**payload["position"])
+
+
+def _run_epoch(run: _Run) -> float:
+    """The remaining steps of the current epoch; returns its (resume-adjusted) start time."""
+    options, position = run.options, run.position
+    run.frames.set_epoch(position.epoch)
+    batches = epoch_batches(len(run.frames), options.batch_size, options.seed, position.epoch, run.group)
+    indices = [i for batch in batches[position.step_in_epoch:] for i in batch]
+    loader = DataLoader(Subset(run.frames, indices), batch_size=options.batch_size, shuffle=False,
+                        num_workers=options.workers)
+    started = time.monotonic() - position.epoch_seconds
+    for batch in loader:
+        loss = _train_step(run, {k: v.to(run.device) for k, v in batch.items()})
+        position.epoch_seconds = time.monotonic() - started
+        run.observer.on_step(loss, run.optimizer.param_groups[0]["lr"])
+        if options.save_every and position.global_step % options.save_every == 0:
+            run.save(run.out / LAST_CHECKPOINT)
+    return started
+
+
+def _train_step(run: _Run, batch: dict[str, torch.Tensor]) -> float | None:
+    """One optimiser step on ``batch``; its loss, or None when the step was skipped (and counted)
+    for a loss or gradient that is not finite."""
+    options, position, optimizer = run.options, run.position, run.optimizer
+    optimizer.zero_grad(set_to_none=True)
+    with autocast(run.device.type, options.precision):
+        outputs = run.model(batch["left"], batch["right"], batch["hint"], batch["focal_baseline"])
+    outputs = {k: (v.float() if torch.is_tensor(v) else [x.float() for x in v]) for k, v in outputs.items()}
+    losses = compute_loss(outputs, batch, options.config, options.loss_weights)
+    loss = losses["total"]
+    ok = _all_true(bool(torch.isfinite(loss)), run.device, run.group)
+    ok = ok and optimizer_step(loss, run.network, optimizer, run.scaler, options.clip_norm)
+    if ok:
+        position.epoch_finite_steps += 1
+        for k, v in losses.items():
+            position.epoch_loss_sums[k] = position.epoch_loss_sums.get(k, 0.0) + float(v.detach())
+    else:
+        optimizer.zero_grad(set_to_none=True)
+        position.skipped += 1
+    position.step_in_epoch += 1
+    position.global_step += 1
+    return float(loss.detach()) if ok else None
+
+
+def _end_epoch(run: _Run, started: float) -> None:
+    """Close the epoch: its record, the learning-rate schedule, validation, checkpoints, history."""
+    position, group = run.position, run.group
+    sums, finite_steps = position.epoch_loss_sums, position.epoch_finite_steps
+    record: dict[str, Any] = {
+        "epoch": position.epoch + 1, "steps": position.global_step, "lr": run.optimizer.param_groups[0]["lr"],
+        "loss": sums["total"] / finite_steps if finite_steps else None,
+        **{f"loss_{k}": sums[k] / finite_steps if finite_steps else None for k in ("stereo", "hint", "depth")},
+        "skipped": position.epoch_skipped, "seconds": round(time.monotonic() - started, 3),
+    }
+    with warnings.catch_warnings():
+        # Resumed at the very end of an epoch, this process has made no optimizer step before
+        # the scheduler's; the order across the run is still right.
+        warnings.filterwarnings("ignore", message="Detected call of `lr_scheduler.step", category=UserWarning)
+        run.scheduler.step()
+    position.start_epoch()
+    if run.val_frames is not None:  # on every process, each a share of the frames
+        _share_buffers(run.network, group)
+        run.val_metrics = validate(run.network, run.val_frames, run.device, group)
+        run.network.train()
+        record["val"] = run.val_metrics
     if group.is_main:
-        _check_finite(network)
-        save_checkpoint(out / FINAL_WEIGHTS, network.state_dict(), options.config, options.preset)
-    return {"out": str(out), "epochs": position.epoch, "steps": position.global_step, "skipped": position.skipped,
-            "val": val_metrics, "processes": group.world_size, "device": str(device)}
+        run.save(run.out / f"epoch_{position.epoch:03d}.pt")
+        run.save(run.out / LAST_CHECKPOINT)
+        _append_history(run.out / HISTORY, record)
+    run.observer.on_epoch(record)
+    if group.world_size > 1:
+        dist.barrier()
 
 
 def compute_loss(outputs: dict, batch: dict[str, torch.Tensor], config: ModelConfig,
