@@ -195,19 +195,10 @@ def _earlier_choice(spec: OutputSpec, entries: Sequence[ManifestEntry], made_wit
 
 
 def run_inference(
-    model: Predictor,
-    entries: Sequence[ManifestEntry],
-    spec: OutputSpec,
-    *,
-    batch_size: int = 1,
-    precision: str = "fp32",
-    shard: Shard = Shard(),
-    overwrite: bool = False,
-    made_with: Mapping[str, Any] | None = None,
-    workers: int = 2,
-    scale: ScaleRequest = ScaleRequest(),
-    memory_limit_mib: float | None = None,
-    on_start: Callable[[int], None] | None = None,
+    model: Predictor, entries: Sequence[ManifestEntry], spec: OutputSpec, *, batch_size: int = 1,
+    precision: str = "fp32", shard: Shard = Shard(), overwrite: bool = False,
+    made_with: Mapping[str, Any] | None = None, workers: int = 2, scale: ScaleRequest = ScaleRequest(),
+    memory_limit_mib: float | None = None, on_start: Callable[[int], None] | None = None,
     on_frame: Callable[[str, FrameFailure | None], None] | None = None,
     on_warning: Callable[[str], None] | None = None,
 ) -> RunSummary:
@@ -234,23 +225,48 @@ def run_inference(
     summary = RunSummary(frames=len(mine), device=str(model.device), preset=getattr(model, "preset", None),
                          batch_size=batch_size, shard=str(shard), out_dir=str(spec.out_dir))
     made_with = {**(made_with or {}), "preset": summary.preset}
+    chosen = _start_precision(precision, overwrite, spec, mine, made_with, summary)
+    memory_limit_mib = _memory_limit(model.device, memory_limit_mib)
+    plan = plan_scales(scale, [(e.height, e.width) for e in mine], summary.preset, batch_size, memory_limit_mib,
+                       getattr(getattr(model, "config", None), "max_disparity", None))
+    summary.scales = {f"{h}x{w}": s for (h, w), s in sorted(plan.by_size.items())}
+    todo, made_from = _frames_to_do(mine, spec, made_with, plan, overwrite, summary)
+    check_memory(plan, [(e.height, e.width) for e in todo], summary.preset, batch_size, memory_limit_mib)
+    batches = plan_batches(todo, batch_size)
+    if on_start is not None:
+        on_start(len(todo))
+    _Pass(model, spec, plan, summary, made_from, chosen, on_frame, on_warning).run(batches, workers, batch_size)
+    return summary
+
+
+def _start_precision(precision: str, overwrite: bool, spec: OutputSpec, entries: Sequence[ManifestEntry],
+                     made_with: dict[str, Any], summary: RunSummary) -> str | None:
+    """The precision to run at, None while ``auto`` has not decided; records it in ``made_with``
+    and ``summary`` (``auto`` keeps the one the finished frames were made with)."""
     chosen: str | None = check_precision(precision) if precision != AUTO else None
     if chosen is None and not overwrite:
-        chosen = _earlier_choice(spec, mine, made_with)
+        chosen = _earlier_choice(spec, entries, made_with)
         summary.precision_choice = None if chosen is None else f"{chosen} (auto: as the finished frames of this shard)"
     made_with["precision"] = chosen or CANDIDATES[0]  # until the first batch decides
     summary.precision = made_with["precision"]
-    if model.device.type != "cpu":  # the memory model is of the CPU's resident memory
-        memory_limit_mib = None
-    elif memory_limit_mib is None:
-        memory_limit_mib = available_mib()
-    config = getattr(model, "config", None)
-    plan = plan_scales(scale, [(e.height, e.width) for e in mine], summary.preset, batch_size, memory_limit_mib,
-                       getattr(config, "max_disparity", None))
-    summary.scales = {f"{h}x{w}": s for (h, w), s in sorted(plan.by_size.items())}
+    return chosen
+
+
+def _memory_limit(device: torch.device, limit_mib: float | None) -> float | None:
+    """The CPU memory a run may use (default: what is available now); None on GPUs, since the
+    memory model is of the CPU's resident memory."""
+    if device.type != "cpu":
+        return None
+    return available_mib() if limit_mib is None else limit_mib
+
+
+def _frames_to_do(entries: Sequence[ManifestEntry], spec: OutputSpec, made_with: Mapping[str, Any], plan: ScalePlan,
+                  overwrite: bool, summary: RunSummary) -> tuple[list[ManifestEntry], dict[str, dict[str, Any]]]:
+    """The entries to (re)compute, and what each entry's outputs are made from; counts the
+    skipped frames and lists the redone ones in ``summary``."""
     todo = []
     made_from: dict[str, dict[str, Any]] = {}
-    for entry in mine:
+    for entry in entries:
         made_from[entry.id] = frame_made_from(entry, {**made_with, **plan.record((entry.height, entry.width))})
         reason = None if overwrite else spec.verdict(entry.id, made_from[entry.id])
         if not overwrite and reason is None:
@@ -259,74 +275,96 @@ def run_inference(
         if reason not in (None, NOT_DONE):
             summary.redone[entry.id] = reason
         todo.append(entry)
-    check_memory(plan, [(e.height, e.width) for e in todo], summary.preset, batch_size, memory_limit_mib)
-    batches = plan_batches(todo, batch_size)
-    if on_start is not None:
-        on_start(len(todo))
-    if model.device.type == "cuda":
-        torch.cuda.reset_peak_memory_stats(model.device)
+    return todo, made_from
 
-    def frame_done(frame_id: str, failure: FrameFailure | None) -> None:
+
+@dataclass
+class _Pass:
+    """One pass of the network over a run's batches: what its steps share and the summary they fill."""
+
+    model: Predictor
+    spec: OutputSpec
+    plan: ScalePlan
+    summary: RunSummary
+    made_from: dict[str, dict[str, Any]]
+    chosen: str | None
+    """The precision; None until ``auto`` decides on the first batch."""
+    on_frame: Callable[[str, FrameFailure | None], None] | None
+    on_warning: Callable[[str], None] | None
+
+    def run(self, batches: list[list[ManifestEntry]], workers: int, batch_size: int) -> None:
+        """Load, predict and write every batch; the run's times and peak memory into the summary."""
+        device, summary = self.model.device, self.summary
+        if device.type == "cuda":
+            torch.cuda.reset_peak_memory_stats(device)
+        start = time.perf_counter()
+        writer = OutputWriter(self.spec, self.frame_done, workers=workers, max_pending=2 * batch_size + 2)
+        try:
+            with BatchLoader(batches, workers=workers, prefetch=2) as loader:
+                for loaded in loader:
+                    for failure in loaded.failures:
+                        self.frame_done(failure.id, failure)
+                    for frame_scale, frames in self.by_scale(loaded.frames).items():
+                        self.predict_and_write(frames, frame_scale, writer)
+            writer.finish()
+        finally:
+            writer.close()
+            summary.wall_s = time.perf_counter() - start
+            summary.peak_rss_mib = peak_rss_mib()
+            if device.type == "cuda":
+                summary.peak_gpu_mib = torch.cuda.max_memory_allocated(device) / 2**20
+
+    def frame_done(self, frame_id: str, failure: FrameFailure | None) -> None:
+        """Count a finished frame (written, or failed) and tell ``on_frame``."""
         if failure is None:
-            summary.written += 1
+            self.summary.written += 1
         else:
-            summary.failed += 1
-            summary.failures.append(failure)
-        if on_frame is not None:
-            on_frame(frame_id, failure)
+            self.summary.failed += 1
+            self.summary.failures.append(failure)
+        if self.on_frame is not None:
+            self.on_frame(frame_id, failure)
 
-    def frame_scales(frames: list[Frame]) -> dict[float, list[Frame]]:
+    def by_scale(self, frames: list[Frame]) -> dict[float, list[Frame]]:
         """The frames of a batch by the scale each runs at; says the first range problem of the run."""
         groups: dict[float, list[Frame]] = {}
         for frame in frames:
-            chosen, fits = plan.frame_scale((frame.entry.height, frame.entry.width), frame.hint_disparity)
+            chosen, fits = self.plan.frame_scale((frame.entry.height, frame.entry.width), frame.hint_disparity)
             if fits < chosen:
-                summary.beyond_range += 1
-                if not summary.warnings:
-                    summary.warnings.append(range_warning(plan, frame, chosen, fits, summary.preset))
-                    if on_warning is not None:
-                        on_warning(summary.warnings[-1])
+                self.summary.beyond_range += 1
+                if not self.summary.warnings:
+                    self.summary.warnings.append(range_warning(self.plan, frame, chosen, fits, self.summary.preset))
+                    if self.on_warning is not None:
+                        self.on_warning(self.summary.warnings[-1])
             groups.setdefault(chosen, []).append(frame)
         return groups
 
-    start = time.perf_counter()
-    writer = OutputWriter(spec, frame_done, workers=workers, max_pending=2 * batch_size + 2)
-    try:
-        with BatchLoader(batches, workers=workers, prefetch=2) as loader:
-            for loaded in loader:
-                for failure in loaded.failures:
-                    frame_done(failure.id, failure)
-                if not loaded.frames:
-                    continue
-                for frame_scale, frames in frame_scales(loaded.frames).items():
-                    tick = time.perf_counter()
-                    try:
-                        if chosen is None:  # auto: the first batch decides, by measuring both
-                            choice, outputs = choose_precision(model, stack_frames(frames, model.device, frame_scale))
-                            chosen = summary.precision = choice.precision
-                            summary.precision_choice = choice.describe()
-                            for record in made_from.values():
-                                record["precision"] = chosen
-                            maps = frame_maps(outputs, frames, spec.network_outputs)
-                        else:
-                            maps = predict_maps(model, frames, frame_scale, spec.network_outputs, chosen)
-                    except (RuntimeError, ValueError) as exc:  # e.g. out of memory on a huge frame
-                        for frame in frames:
-                            frame_done(frame.entry.id, FrameFailure(frame.entry.id, f"network failed: {exc}"))
-                        continue
-                    finally:
-                        summary.network_s += time.perf_counter() - tick
-                    for frame, maps_of_frame in zip(frames, maps):
-                        problem = non_finite_output(maps_of_frame, chosen)
-                        if problem is None:
-                            writer.submit(frame, maps_of_frame, made_from[frame.entry.id])
-                        else:
-                            frame_done(frame.entry.id, FrameFailure(frame.entry.id, problem))
-        writer.finish()
-    finally:
-        writer.close()
-        summary.wall_s = time.perf_counter() - start
-        summary.peak_rss_mib = peak_rss_mib()
-        if model.device.type == "cuda":
-            summary.peak_gpu_mib = torch.cuda.max_memory_allocated(model.device) / 2**20
-    return summary
+    def predict_and_write(self, frames: list[Frame], scale: float, writer: OutputWriter) -> None:
+        """Predict equal-size ``frames`` at ``scale`` and hand their finite maps to ``writer``;
+        a network failure or a non-finite output fails the frames it concerns."""
+        tick = time.perf_counter()
+        try:
+            maps = self.predict(frames, scale)
+        except (RuntimeError, ValueError) as exc:  # e.g. out of memory on a huge frame
+            for frame in frames:
+                self.frame_done(frame.entry.id, FrameFailure(frame.entry.id, f"network failed: {exc}"))
+            return
+        finally:
+            self.summary.network_s += time.perf_counter() - tick
+        for frame, maps_of_frame in zip(frames, maps):
+            problem = non_finite_output(maps_of_frame, self.chosen)
+            if problem is None:
+                writer.submit(frame, maps_of_frame, self.made_from[frame.entry.id])
+            else:
+                self.frame_done(frame.entry.id, FrameFailure(frame.entry.id, problem))
+
+    def predict(self, frames: list[Frame], scale: float) -> list[dict[str, np.ndarray]]:
+        """The maps of ``frames``; under ``auto``, the first call decides the precision by
+        measuring both candidates, and records it in the summary and in every frame's record."""
+        if self.chosen is not None:
+            return predict_maps(self.model, frames, scale, self.spec.network_outputs, self.chosen)
+        choice, outputs = choose_precision(self.model, stack_frames(frames, self.model.device, scale))
+        self.chosen = self.summary.precision = choice.precision
+        self.summary.precision_choice = choice.describe()
+        for record in self.made_from.values():
+            record["precision"] = choice.precision
+        return frame_maps(outputs, frames, self.spec.network_outputs)
