@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import click
 
@@ -22,10 +22,11 @@ from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.precision import AUTO, PRECISIONS
 
 if TYPE_CHECKING:  # imported lazily at run time, so that `sdgdepth --help` stays fast
-    from sdgdepth_cli.inference import RunSummary
+    from sdgdepth_cli.cli.progress import DeferredProgress
+    from sdgdepth_cli.inference import RunSummary, Shard
+    from sdgdepth_cli.launch import LaunchContext
 
 FORMAT_CHOICES = {"png": ("png",), "exr": ("exr",), "both": ("png", "exr")}
-MAX_LISTED_REDONE = 5
 
 
 def _parse_scale(_ctx: click.Context, _param: click.Parameter, value: str) -> float | None:
@@ -39,6 +40,68 @@ def _parse_scale(_ctx: click.Context, _param: click.Parameter, value: str) -> fl
     if not 0 < scale <= 1:
         raise click.BadParameter(f"{value} is not in (0, 1]; the network never runs larger than the input")
     return scale
+
+
+def _parse_save(save: str) -> frozenset[str]:
+    """``--save``: the extra outputs named, comma separated."""
+    from sdgdepth_cli.inference import EXTRAS
+
+    extras = {name.strip() for name in save.split(",") if name.strip()}
+    if extras - set(EXTRAS):
+        raise click.BadParameter(f"unknown output(s) {', '.join(sorted(extras - set(EXTRAS)))}; "
+                                 f"choose from {', '.join(EXTRAS)}", param_hint="--save")
+    return frozenset(extras)
+
+
+def _parse_shard(text: str | None) -> Shard:
+    """``--shard K/N`` (default: all frames)."""
+    from sdgdepth_cli.inference import Shard
+
+    try:
+        return Shard.parse(text) if text else Shard()
+    except ValueError as exc:
+        raise click.BadParameter(str(exc), param_hint="--shard") from None
+
+
+def _launch_context() -> LaunchContext:
+    """This process's place under torchrun (alone: process 0 of 1)."""
+    from sdgdepth_cli.launch import LaunchContext
+
+    try:
+        return LaunchContext.from_env()
+    except ValueError as exc:
+        raise InputError(None, f"torchrun environment: {exc}") from None
+
+
+class _ProgressReport:
+    """A job's progress on the shared progress bar: a ``prepare`` task for dataset folders, then
+    the ``infer`` task; each line said above the bar."""
+
+    def __init__(self, display: DeferredProgress) -> None:
+        self.display = display
+        self.prepare_task: Any = None
+        self.infer_task: Any = None
+
+    @property
+    def progress(self) -> Any:
+        return self.display.bar
+
+    def on_prepare(self, done: int, total: int | None) -> None:
+        if self.prepare_task is None:
+            self.prepare_task = self.progress.add_task("prepare", total=None)
+        self.progress.update(self.prepare_task, completed=done, total=total)
+
+    def on_infer(self, label: str) -> None:
+        self.infer_task = self.progress.add_task(label, total=None)
+
+    def on_total(self, frames: int) -> None:
+        self.progress.update(self.infer_task, total=frames)
+
+    def on_frame(self) -> None:
+        self.progress.advance(self.infer_task)
+
+    def say(self, line: str) -> None:
+        self.progress.print(line, markup=False)
 
 
 def _format_summary(summary: RunSummary) -> str:
@@ -127,81 +190,19 @@ def infer(input_path: Path, out_dir: Path, weights: Path | None, preset: str | N
         sdgdepth infer prepared/manifest.jsonl --out depth/ --weights model_kitti.pth
         sdgdepth infer data/kitti_raw/2011_09_26 --out depth/ --weights model_kitti.pth --format both
     """
-    from sdgdepth_cli.cli.progress import progress_bar
-    from sdgdepth_cli.inference import EXTRAS, FrameFailure, LaunchContext, OutputSpec, Shard, run_inference
-    from sdgdepth_cli.inference.inputs import check_dataset, find_manifest, prepare_into
-    from sdgdepth_cli.inference.outputs import check_outputs
+    from sdgdepth_cli.cli.progress import DeferredProgress
+    from sdgdepth_cli.inference.job import InferRequest, infer_job
     from sdgdepth_cli.inference.plan import ScaleRequest
-    from sdgdepth_cli.io.atomic import output_folder
-    from sdgdepth_cli.io.provenance import stamp
-    from sdgdepth_cli.manifest import read_manifest
-    from sdgdepth_cli.baselines import BaselinePredictor
-    from sdgdepth_cli.model import bundled_weights, load_model, resolve_device
 
-    extras = {name.strip() for name in save.split(",") if name.strip()}
-    if extras - set(EXTRAS):
-        raise click.BadParameter(f"unknown output(s) {', '.join(sorted(extras - set(EXTRAS)))}; "
-                                 f"choose from {', '.join(EXTRAS)}", param_hint="--save")
-    try:
-        selected = Shard.parse(shard) if shard else Shard()
-    except ValueError as exc:
-        raise click.BadParameter(str(exc), param_hint="--shard") from None
-    try:
-        launch = LaunchContext.from_env()
-    except ValueError as exc:
-        raise InputError(None, f"torchrun environment: {exc}") from None
-    torch_device = resolve_device(device, launch.local_rank)
-    if launch.world_size > 1:
-        selected = selected.within(Shard(launch.rank, launch.world_size))
-    spec = OutputSpec(out_dir, FORMAT_CHOICES[output_format], frozenset(extras))
-
-    manifest = find_manifest(input_path)
-    if manifest is not None:
-        entries = read_manifest(manifest)
-        check_outputs(spec, entries)
-    else:
-        check_dataset(input_path, layout, splits, raw_root)
-    model = (load_model(weights, preset=preset, device=torch_device) if method == "network"
-             else BaselinePredictor(method))
-    output_folder(out_dir)  # before any frame is run
-
-    not_prepared: list[FrameFailure] = []
-    with progress_bar("frames", enabled=not as_json and launch.local_rank == 0) as progress:
-        if manifest is None:
-            task = progress.add_task("prepare", total=None)
-            prepared = prepare_into(input_path, out_dir, layout, splits, raw_root,
-                                    lambda done, total, _: progress.update(task, completed=done, total=total))
-            check_outputs(spec, prepared.entries)
-            entries = prepared.entries
-            if selected.index == 0:  # one process reports the frames prepare skipped
-                not_prepared = prepared.skipped
-            for failure in not_prepared:
-                progress.print(f"frame {failure.id} failed: {failure.reason}", markup=False)
-
-        task = progress.add_task("infer" if selected.count == 1 else f"infer shard {selected}", total=None)
-
-        def on_frame(frame_id: str, failure: FrameFailure | None) -> None:
-            if failure is not None:
-                progress.print(f"frame {frame_id} failed: {failure.reason}", markup=False)
-            progress.advance(task)
-
-        made_with = {"method": method}
-        if method != "network" and precision == AUTO:
-            precision = "fp32"  # a classical method has no arithmetic to choose
-        if method == "network":
-            made_with["weights"] = stamp(weights if weights is not None else bundled_weights(model.preset))
-        summary = run_inference(
-            model, entries, spec, batch_size=batch_size, precision=precision, shard=selected,
-            overwrite=overwrite, made_with=made_with, workers=workers, scale=ScaleRequest(scale, max_width),
-            memory_limit_mib=None if memory_limit_gib is None else memory_limit_gib * 1024,
-            on_frame=on_frame, on_start=lambda total: progress.update(task, total=total),
-            on_warning=lambda line: progress.print(f"warning: {line}", markup=False))
-        for frame_id, reason in list(summary.redone.items())[:MAX_LISTED_REDONE]:
-            progress.print(f"frame {frame_id} redone: {reason}", markup=False)
-
-    summary.failures[:0] = not_prepared
-    summary.failed += len(not_prepared)
-    summary.frames += len(not_prepared)
+    request = InferRequest(
+        input_path=input_path, out_dir=out_dir, weights=weights, preset=preset, method=method, batch_size=batch_size,
+        device=device, precision=precision, formats=FORMAT_CHOICES[output_format], extras=_parse_save(save),
+        shard=_parse_shard(shard), overwrite=overwrite, layout=layout, splits=splits, raw_root=raw_root,
+        workers=workers, scale=ScaleRequest(scale, max_width),
+        memory_limit_mib=None if memory_limit_gib is None else memory_limit_gib * 1024)
+    launch = _launch_context()
+    with DeferredProgress("frames", enabled=not as_json and launch.local_rank == 0) as display:
+        summary = infer_job(request, launch, _ProgressReport(display))
     click.echo(json.dumps(summary.to_json()) if as_json else _format_summary(summary))
     if summary.failed:
         raise SomeFailed(summary.failed)

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import sys
 from collections.abc import Iterator, Sequence
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 
 from rich.console import Console
 from rich.progress import (
@@ -66,3 +66,29 @@ def progress_bar(unit: str, enabled: bool = True, columns: Sequence[str] = ()) -
     # Frames can take seconds each: estimate the rate over a long window so it stays steady.
     with Progress(*columns, console=Console(stderr=True), speed_estimate_period=300) as progress:
         yield progress
+
+
+class DeferredProgress:
+    """A :func:`progress_bar` opened at its first use and closed by :meth:`close` (or at the end of
+    a ``with``): commands whose library call reports progress through it show no bar for the input
+    errors found before the work starts."""
+
+    def __init__(self, unit: str, enabled: bool = True) -> None:
+        self.unit, self.enabled = unit, enabled
+        self._stack = ExitStack()
+        self._bar: Progress | NullProgress | None = None
+
+    @property
+    def bar(self) -> Progress | NullProgress:
+        if self._bar is None:
+            self._bar = self._stack.enter_context(progress_bar(self.unit, self.enabled))
+        return self._bar
+
+    def close(self) -> None:
+        self._stack.close()
+
+    def __enter__(self) -> DeferredProgress:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

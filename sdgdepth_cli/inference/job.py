@@ -1,0 +1,149 @@
+"""An ``infer`` job end to end: the input (a manifest, a prepared folder or a dataset folder to
+prepare first), the model or classical method, the run, and the frames prepare could not make.
+
+:func:`infer_job` is what ``sdgdepth infer`` calls once; it reports progress and one-line
+messages through an :class:`InferObserver`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Protocol
+
+import torch
+
+from sdgdepth_cli.inference.frames import FrameFailure
+from sdgdepth_cli.inference.inputs import check_dataset, find_manifest, prepare_into
+from sdgdepth_cli.inference.outputs import OutputSpec, check_outputs
+from sdgdepth_cli.inference.plan import ScaleRequest
+from sdgdepth_cli.inference.runner import Predictor, RunSummary, Shard, run_inference
+from sdgdepth_cli.launch import LaunchContext
+from sdgdepth_cli.manifest import ManifestEntry, read_manifest
+from sdgdepth_cli.precision import AUTO
+
+MAX_LISTED_REDONE = 5
+"""Frames redone for other inputs are named up to this many; all are counted."""
+
+
+@dataclass(frozen=True)
+class InferRequest:
+    """What ``sdgdepth infer`` was asked to do (its options, parsed)."""
+
+    input_path: Path
+    out_dir: Path
+    weights: Path | None = None
+    preset: str | None = None
+    method: str = "network"
+    batch_size: int = 1
+    device: str = "auto"
+    precision: str = "fp32"
+    formats: tuple[str, ...] = ("png",)
+    extras: frozenset[str] = frozenset()
+    shard: Shard = Shard()
+    overwrite: bool = False
+    layout: str = "auto"
+    splits: tuple[str, ...] = ()
+    raw_root: Path | None = None
+    workers: int = 2
+    scale: ScaleRequest = ScaleRequest()
+    memory_limit_mib: float | None = None
+
+
+class InferObserver(Protocol):
+    """What a job reports as it goes; the CLI draws its progress bar with it."""
+
+    def on_prepare(self, done: int, total: int | None) -> None:
+        """Frames of a dataset folder prepared so far (first called with ``done = 0``)."""
+
+    def on_infer(self, label: str) -> None:
+        """The network's part starts (``infer``, or ``infer shard K/N``)."""
+
+    def on_total(self, frames: int) -> None:
+        """The number of frames it will process."""
+
+    def on_frame(self) -> None:
+        """One frame processed (written or failed)."""
+
+    def say(self, line: str) -> None:
+        """A line for the user: a failed or redone frame, a warning."""
+
+
+def infer_job(request: InferRequest, launch: LaunchContext, observer: InferObserver) -> RunSummary:
+    """Run ``request`` as process ``launch`` (of torchrun, or alone): its shard of the frames.
+
+    Input problems found before the first frame raise :class:`~sdgdepth_cli.errors.InputError`;
+    the summary counts the frames that failed, those prepare could not make included."""
+    from sdgdepth_cli.io.atomic import output_folder
+    from sdgdepth_cli.model import resolve_device
+
+    device = resolve_device(request.device, launch.local_rank)
+    shard = request.shard.within(Shard(launch.rank, launch.world_size)) if launch.world_size > 1 else request.shard
+    spec = OutputSpec(request.out_dir, request.formats, request.extras)
+    manifest = find_manifest(request.input_path)
+    if manifest is not None:
+        entries = read_manifest(manifest)
+        check_outputs(spec, entries)
+    else:
+        check_dataset(request.input_path, request.layout, request.splits, request.raw_root)
+    model, made_with = _predictor(request, device)
+    output_folder(request.out_dir)  # before any frame is run
+    not_prepared: list[FrameFailure] = []
+    if manifest is None:
+        entries, not_prepared = _prepare(request, spec, shard, observer)
+    summary = _run(request, model, made_with, entries, spec, shard, observer)
+    summary.failures[:0] = not_prepared
+    summary.failed += len(not_prepared)
+    summary.frames += len(not_prepared)
+    return summary
+
+
+def _predictor(request: InferRequest, device: torch.device) -> tuple[Predictor, dict[str, Any]]:
+    """The network with ``request``'s weights, or the classical method it names; and what its
+    outputs depend on besides the inputs (the method, the weights' stamp)."""
+    from sdgdepth_cli.baselines import BaselinePredictor
+    from sdgdepth_cli.io.provenance import stamp
+    from sdgdepth_cli.model import bundled_weights, load_model
+
+    if request.method != "network":
+        return BaselinePredictor(request.method), {"method": request.method}
+    model = load_model(request.weights, preset=request.preset, device=device)
+    weights = request.weights if request.weights is not None else bundled_weights(model.preset)
+    return model, {"method": request.method, "weights": stamp(weights)}
+
+
+def _prepare(request: InferRequest, spec: OutputSpec, shard: Shard,
+             observer: InferObserver) -> tuple[list[ManifestEntry], list[FrameFailure]]:
+    """Prepare the dataset folder into ``out_dir/prepared``: its entries, and the frames it could
+    not make (reported by the first shard only, so that each is said once)."""
+    observer.on_prepare(0, None)
+    prepared = prepare_into(request.input_path, request.out_dir, request.layout, request.splits, request.raw_root,
+                            lambda done, total, _: observer.on_prepare(done, total))
+    check_outputs(spec, prepared.entries)
+    not_prepared = prepared.skipped if shard.index == 0 else []
+    for failure in not_prepared:
+        observer.say(f"frame {failure.id} failed: {failure.reason}")
+    return prepared.entries, not_prepared
+
+
+def _run(request: InferRequest, model: Predictor, made_with: dict[str, Any], entries: list[ManifestEntry],
+         spec: OutputSpec, shard: Shard, observer: InferObserver) -> RunSummary:
+    """The network (or method) over this shard of ``entries``; names the first frames redone."""
+    observer.on_infer("infer" if shard.count == 1 else f"infer shard {shard}")
+
+    def on_frame(frame_id: str, failure: FrameFailure | None) -> None:
+        if failure is not None:
+            observer.say(f"frame {frame_id} failed: {failure.reason}")
+        observer.on_frame()
+
+    precision = request.precision
+    if request.method != "network" and precision == AUTO:
+        precision = "fp32"  # a classical method has no arithmetic to choose
+    summary = run_inference(
+        model, entries, spec, batch_size=request.batch_size, precision=precision, shard=shard,
+        overwrite=request.overwrite, made_with=made_with, workers=request.workers, scale=request.scale,
+        memory_limit_mib=request.memory_limit_mib,
+        on_frame=on_frame, on_start=observer.on_total, on_warning=lambda line: observer.say(f"warning: {line}"))
+    for frame_id, reason in list(summary.redone.items())[:MAX_LISTED_REDONE]:
+        observer.say(f"frame {frame_id} redone: {reason}")
+    return summary
