@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import click
 
@@ -13,7 +13,10 @@ from sdgdepth_cli.cli.options import json_option
 from sdgdepth_cli.io.plausibility import FOCAL_BASELINE_RANGE
 
 if TYPE_CHECKING:
+    from sdgdepth_cli.cli.progress import DeferredProgress
+    from sdgdepth_cli.gates import Gate
     from sdgdepth_cli.metrics import DepthRange
+    from sdgdepth_cli.scoring import ScoreRun
 
 
 def _parse_ranges(_ctx: click.Context, _param: click.Parameter, text: str) -> tuple[DepthRange, ...]:
@@ -107,12 +110,26 @@ def score(
       sdgdepth score out/depth data/val_selection_cropped/groundtruth_depth --out report/
       sdgdepth score out/depth --manifest prepared/manifest.jsonl --fail-if "rmse>700"
     """
-    from sdgdepth_cli.gates import parse_gate
-    from sdgdepth_cli.metrics import ALL_PIXELS
-    from sdgdepth_cli.reports import summary_dict, write_reports
-    from sdgdepth_cli.io.atomic import output_folder
-    from sdgdepth_cli.scoring import ScoreOptions, pair_folders, pair_manifest
+    from sdgdepth_cli.cli.progress import DeferredProgress
+    from sdgdepth_cli.score_job import ScoreRequest, score_job
+    from sdgdepth_cli.scoring import ScoreOptions
 
+    manifest, gt = _ground_truth(pred, gt, manifest)
+    if min_depth is not None and max_depth is not None and min_depth >= max_depth:
+        raise click.BadParameter("--min-depth must be below --max-depth")
+    gates = _parse_gates(fail_if, ranges)
+    if protocol == "paper" and manifest is None and focal_baseline is None:
+        raise click.UsageError("--protocol paper needs calibration: give --manifest or --focal-baseline")
+    options = ScoreOptions(ranges=ranges, min_depth=min_depth, max_depth=max_depth, protocol=protocol)
+    request = ScoreRequest(pred, gt, manifest, options, focal_baseline=focal_baseline, gates=gates, worst=worst,
+                           out_dir=out_dir, allow_missing=allow_missing, jobs=jobs)
+    with DeferredProgress("frames", enabled=not as_json) as display:
+        run, summary = score_job(request, _ScoreProgress(display))
+    _report(run, summary, gates, out_dir, as_json)
+
+
+def _ground_truth(pred: Path, gt: Path | None, manifest: Path | None) -> tuple[Path | None, Path | None]:
+    """``(manifest, gt folder)``, exactly one of them: a GT argument ending in .jsonl is the manifest."""
     if gt is not None and gt.suffix == ".jsonl" and gt.is_file():
         if manifest is not None:
             raise click.UsageError("give the manifest either as GT or as --manifest, not both")
@@ -123,34 +140,40 @@ def score(
         raise click.UsageError("give either a GT folder or --manifest, not both")
     if pred.suffix == ".jsonl" and pred.is_file():
         raise click.BadParameter("PRED is the folder of predictions; pass the manifest as --manifest", param_hint="PRED")
-    if min_depth is not None and max_depth is not None and min_depth >= max_depth:
-        raise click.BadParameter("--min-depth must be below --max-depth")
+    return manifest, gt
+
+
+def _parse_gates(fail_if: tuple[str, ...], ranges: tuple[DepthRange, ...]) -> list[Gate]:
+    """``--fail-if`` conditions, over all pixels or one of ``ranges``."""
+    from sdgdepth_cli.gates import parse_gate
+    from sdgdepth_cli.metrics import ALL_PIXELS
+
     regions = (ALL_PIXELS, *(r.name for r in ranges))
     try:
-        gates = [parse_gate(text, regions) for text in fail_if]
+        return [parse_gate(text, regions) for text in fail_if]
     except ValueError as exc:
         raise click.BadParameter(str(exc), param_hint="--fail-if") from None
-    options = ScoreOptions(ranges=ranges, min_depth=min_depth, max_depth=max_depth, protocol=protocol)
 
-    from sdgdepth_cli.cli.progress import progress_bar
-    from sdgdepth_cli.scoring import run_scoring
 
-    if manifest is not None:
-        pairs, skipped = pair_manifest(pred, manifest)
-    else:
-        pairs, skipped = pair_folders(pred, gt, focal_baseline)
-    if protocol == "paper" and any(p.focal_baseline is None for p in pairs):
-        raise click.UsageError("--protocol paper needs calibration: give --manifest or --focal-baseline")
-    if out_dir is not None:
-        output_folder(out_dir)
-    with progress_bar("frames", enabled=not as_json) as bar:
-        task = bar.add_task("score", total=sum(p.pred is not None for p in pairs))
-        run = run_scoring(pairs, options, allow_missing=allow_missing, without_gt=skipped, jobs=jobs,
-                          progress=lambda n: bar.advance(task, n))
-    summary = summary_dict(run, options, gates, worst)
-    if out_dir is not None:
-        write_reports(run, options, summary, out_dir, worst)
+class _ScoreProgress:
+    """Scoring progress on the shared progress bar, shown while the frames are scored."""
 
+    def __init__(self, display: DeferredProgress) -> None:
+        self.display = display
+        self.task: Any = None
+
+    def start(self, frames: int) -> None:
+        self.task = self.display.bar.add_task("score", total=frames)
+
+    def advance(self, frames: int) -> None:
+        self.display.bar.advance(self.task, frames)
+
+    def done(self) -> None:
+        self.display.close()
+
+
+def _report(run: ScoreRun, summary: dict, gates: list[Gate], out_dir: Path | None, as_json: bool) -> None:
+    """The summary (JSON or a table), the warnings, and the conditions that fail (exit status 4)."""
     if as_json:
         click.echo(json.dumps(summary, indent=2))
     else:
@@ -168,4 +191,3 @@ def score(
         click.echo(f"FAILED {gate.explain(means)}", err=True)
     if failed:
         raise GateFailed()
-
