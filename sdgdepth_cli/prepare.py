@@ -233,49 +233,77 @@ def prepare_dataset(
     the existing manifest is broken; temporaries that killed runs left in ``out_dir`` are removed.
     """
     out_dir = Path(out_dir)
-    manifest_path = out_dir / MANIFEST_NAME
     opened = open_layout(source, layout, options)
     output_folder(out_dir)
     frames = opened.frames[:limit] if limit is not None else opened.frames
-    entries = {e.id: e for e in read_manifest(manifest_path, allow_empty=True)} if manifest_path.is_file() else {}
-    summary = PrepareSummary(opened.name, opened.detected, manifest_path, frames=len(frames))
-    dirty = False
-    last_flush = time.monotonic()
-
-    def flush() -> None:
-        write_manifest(manifest_path, [entries[key] for key in sorted(entries)])
-
+    manifest = _Manifest(out_dir / MANIFEST_NAME)
+    summary = PrepareSummary(opened.name, opened.detected, manifest.path, frames=len(frames))
     check_unique_ids(frames)
     records = Records(out_dir, "prepare")
     if progress:
         progress(0, len(frames), "")
     try:
         for done, record in enumerate(frames, start=1):
-            previous = entries.get(record.id)
-            reason, made_from = _reuse_verdict(records, record, previous)
-            if reason is None and not overwrite:
-                summary.reused.append(record.id)
-            else:
-                if previous is not None and reason is not None and reason != NOT_DONE:
-                    summary.redone[record.id] = reason
-                records.forget(record.id)
-                try:
-                    entry, fraction = prepare_frame(record, out_dir)
-                    records.record(entry.id, made_from, _written(entry, out_dir))
-                except (InputError, OSError) as exc:  # OSError: a full disk, permissions
-                    summary.skipped.append(SkippedFrame(record.id, _one_line(exc)))
-                    dirty |= entries.pop(record.id, None) is not None  # its old files are stale now
-                else:
-                    entries[entry.id] = entry
-                    summary.written.append(entry.id)
-                    summary.hint_fractions.append(fraction)
-                    dirty = True
-            if dirty and time.monotonic() - last_flush > MANIFEST_FLUSH_S:
-                flush()
-                dirty, last_flush = False, time.monotonic()
+            _prepare_or_reuse(record, out_dir, overwrite, records, manifest, summary)
+            manifest.flush_if_due()
             if progress:
                 progress(done, len(frames), record.id)
     finally:
-        if dirty or not manifest_path.is_file():
-            flush()
+        manifest.close()
     return summary
+
+
+class _Manifest:
+    """The manifest a run updates: its entries by id, rewritten while they change (at most every
+    :data:`MANIFEST_FLUSH_S`) and at the end, so that a killed run keeps what it finished."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.entries = {e.id: e for e in read_manifest(path, allow_empty=True)} if path.is_file() else {}
+        self.dirty = False
+        self.last_flush = time.monotonic()
+
+    def put(self, entry: ManifestEntry) -> None:
+        self.entries[entry.id] = entry
+        self.dirty = True
+
+    def drop(self, frame_id: str) -> None:
+        """Forget the entry of ``frame_id`` (its old files are stale now), if there is one."""
+        self.dirty |= self.entries.pop(frame_id, None) is not None
+
+    def flush_if_due(self) -> None:
+        if self.dirty and time.monotonic() - self.last_flush > MANIFEST_FLUSH_S:
+            self._write()
+            self.dirty, self.last_flush = False, time.monotonic()
+
+    def close(self) -> None:
+        """The final write: of the changes, or of an empty manifest when there was none."""
+        if self.dirty or not self.path.is_file():
+            self._write()
+
+    def _write(self) -> None:
+        write_manifest(self.path, [self.entries[key] for key in sorted(self.entries)])
+
+
+def _prepare_or_reuse(record: FrameRecord, out_dir: Path, overwrite: bool, records: Records, manifest: _Manifest,
+                      summary: PrepareSummary) -> None:
+    """Reuse the frame's earlier files if they are intact and made from the same inputs, else
+    prepare it; a frame that cannot be prepared is skipped with its reason."""
+    previous = manifest.entries.get(record.id)
+    reason, made_from = _reuse_verdict(records, record, previous)
+    if reason is None and not overwrite:
+        summary.reused.append(record.id)
+        return
+    if previous is not None and reason is not None and reason != NOT_DONE:
+        summary.redone[record.id] = reason
+    records.forget(record.id)
+    try:
+        entry, fraction = prepare_frame(record, out_dir)
+        records.record(entry.id, made_from, _written(entry, out_dir))
+    except (InputError, OSError) as exc:  # OSError: a full disk, permissions
+        summary.skipped.append(SkippedFrame(record.id, _one_line(exc)))
+        manifest.drop(record.id)
+    else:
+        manifest.put(entry)
+        summary.written.append(entry.id)
+        summary.hint_fractions.append(fraction)
