@@ -41,7 +41,8 @@ class Ablation:
         names = tuple(names)
         unknown = sorted(set(names) - set(ABLATION_SWITCHES))
         if unknown:
-            raise ValueError(f"unknown ablation switch(es): {', '.join(unknown)} (known: {', '.join(ABLATION_SWITCHES)})")
+            raise ValueError(f"unknown ablation switch(es): {', '.join(unknown)} "
+                             f"(known: {', '.join(ABLATION_SWITCHES)})")
         return replace(self, **dict.fromkeys(names, False))
 
 

@@ -32,12 +32,13 @@ from torch import nn
 from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import DataLoader, Subset
 
+from sdgdepth_cli.ablation import Ablation
 from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.io.atomic import write_text_atomic
 from sdgdepth_cli.launch import LaunchContext
 from sdgdepth_cli.model import resolve_device
 from sdgdepth_cli.model.checkpoints import FORMAT_NAME, load_state, read_checkpoint, recorded_config, save_checkpoint
-from sdgdepth_cli.model.config import Ablation, ModelConfig, config_to_dict
+from sdgdepth_cli.model.config import ModelConfig, config_to_dict
 from sdgdepth_cli.model.network import SDGDepthNet
 from sdgdepth_cli.precision import autocast, check_precision, fp32_arithmetic
 from sdgdepth_cli.training.data import TrainingFrames, ValidationFrames, read_training_manifest
