@@ -29,6 +29,10 @@ def _parse_ints(_ctx: click.Context, _param: click.Parameter, text: str) -> tupl
     return values
 
 
+def _parse_names(_ctx: click.Context, _param: click.Parameter, text: str) -> tuple[str, ...]:
+    return tuple(dict.fromkeys(part.strip() for part in text.split(",") if part.strip()))
+
+
 def _parse_crop(_ctx: click.Context, _param: click.Parameter, text: str) -> tuple[int, int]:
     h, sep, w = text.lower().partition("x")
     try:
@@ -113,13 +117,17 @@ class _ProgressObserver:
 @click.option("--save-every", type=click.IntRange(min=0), default=0, show_default=True,
               help="Also update last.pt every N steps (0: at the end of each epoch only).")
 @ablation_options
+@click.option("--train-only", "train_only", default="", metavar="MODULE[,MODULE...]", callback=_parse_names,
+              help="Only these top-level modules of the network learn (e.g. fusion,conversion); the others keep "
+                   "their weights and batch-norm statistics. Default: all.")
 @click.option("--sensor-augmentation", is_flag=True,
               help="Also simulate real sensors: uniformly sampled hints (1-10 %) beside scan lines, exposure, "
                    "gamma and white-balance differences, vignetting, blur, noise, JPEG, vertical mis-rectification.")
 @json_option("No progress bar; print a JSON summary on stdout.")
 def train(data: tuple[Path, ...], val: Path | None, out: Path, preset: str, init: Path | None, epochs: int, batch_size: int,
           lr: float, milestones: tuple[int, ...], crop: tuple[int, int], resume: bool, device: str, precision: str,
-          seed: int, workers: int, save_every: int, ablation: Ablation, sensor_augmentation: bool, as_json: bool) -> None:
+          seed: int, workers: int, save_every: int, ablation: Ablation, train_only: tuple[str, ...], sensor_augmentation: bool,
+          as_json: bool) -> None:
     """Train SDG-Depth with the paper's objective and schedule (Adam, MultiStepLR, clipping).
 
     Run data-parallel with e.g. `torchrun --nproc-per-node 2 -m sdgdepth_cli train ...`.
@@ -133,7 +141,7 @@ def train(data: tuple[Path, ...], val: Path | None, out: Path, preset: str, init
     options = TrainOptions(data=data, out=out, config=config, preset=preset, val=val, init=init, epochs=epochs,
                            batch_size=batch_size, lr=lr, milestones=milestones, crop=crop, resume=resume, device=device,
                            precision=precision, seed=seed, workers=workers, save_every=save_every,
-                           sensor_augmentation=sensor_augmentation)
+                           train_only=train_only, sensor_augmentation=sensor_augmentation)
     created = not out.exists()
     output_folder(out)  # an unwritable --out fails now, not after the first epoch
     try:

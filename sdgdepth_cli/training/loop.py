@@ -81,6 +81,9 @@ class TrainOptions:
     save_every: int = 0
     """Also write ``last.pt`` every this many steps (0: only at the end of each epoch)."""
     loss_weights: LossWeights = LossWeights()
+    train_only: tuple[str, ...] = ()
+    """Top-level modules of the network that learn (e.g. ``("fusion", "conversion")``); the others
+    keep their weights and batch-norm statistics. Empty: all of them."""
     sensor_augmentation: bool = False
     """Also simulate real sensors (:mod:`sdgdepth_cli.training.sensor`): uniform hints beside scan
     lines, exposure/white-balance differences, blur, noise, JPEG, vertical mis-rectification."""
@@ -202,6 +205,7 @@ def write_training_checkpoint(path: Path, network: nn.Module, optimizer: torch.o
         "position": asdict(position),
         "seed": options.seed,
         "sensor_augmentation": options.sensor_augmentation,
+        "train_only": list(options.train_only),
     })
 
 
@@ -229,7 +233,8 @@ def _check_resumable(payload: dict[str, Any], options: TrainOptions, path: Path)
                                   ("network config", *_differing_fields(saved, options.config)),
                                   ("seed", payload.get("seed"), options.seed),
                                   ("sensor augmentation", payload.get("sensor_augmentation", False),
-                                   options.sensor_augmentation)):
+                                   options.sensor_augmentation),
+                                  ("modules that learn", payload.get("train_only", []), list(options.train_only))):
         if before != wanted:
             raise InputError(path, f"checkpoint was trained with {label} {before!r}, this run asks for {wanted!r}")
 
@@ -344,8 +349,10 @@ def _build_run(options: TrainOptions, observer: TrainingObserver) -> _Run:
                             sensor=SensorConfig() if options.sensor_augmentation else None)
     val_frames = ValidationFrames(read_training_manifest(options.val)) if options.val else None
     network = _initial_network(options)
-    network.to(device).train()
-    optimizer = torch.optim.Adam(network.parameters(), lr=options.lr, betas=(0.9, 0.999))
+    network.to(device)
+    learning = _learning_parameters(network, options.train_only)
+    training_mode(network, options.train_only)
+    optimizer = torch.optim.Adam(learning, lr=options.lr, betas=(0.9, 0.999))
     scheduler = torch.optim.lr_scheduler.MultiStepLR(optimizer, milestones=list(options.milestones), gamma=options.lr_gamma)
     position = _resume(last, options, network, optimizer, scheduler) if options.resume else Position()
     model: nn.Module = network
@@ -371,6 +378,29 @@ def _initial_network(options: TrainOptions) -> SDGDepthNet:
             warnings.warn(f"{options.init}: no weights for {', '.join(modules)} ({len(fresh)} tensors); "
                           "they start from their initialisation")
     return network
+
+
+def _learning_parameters(network: SDGDepthNet, train_only: tuple[str, ...]) -> list[nn.Parameter]:
+    """The parameters the optimiser updates: all, or those of the ``train_only`` modules (the
+    others stop requiring gradients, so their part of the backward pass is not computed)."""
+    modules = dict(network.named_children())
+    unknown = sorted(set(train_only) - set(modules))
+    if unknown:
+        raise InputError(None, f"no module {', '.join(unknown)} in this network (its modules: {', '.join(modules)})")
+    for name, module in modules.items():
+        module.requires_grad_(not train_only or name in train_only)
+    return [p for p in network.parameters() if p.requires_grad]
+
+
+def training_mode(network: SDGDepthNet, train_only: tuple[str, ...] = ()) -> None:
+    """``network.train()``, with the batch norms of the modules outside ``train_only`` (when given)
+    in eval mode: a frozen module keeps its trained statistics, and its training-only outputs."""
+    network.train()
+    for name, module in network.named_children():
+        if train_only and name not in train_only:
+            for layer in module.modules():
+                if isinstance(layer, nn.modules.batchnorm._BatchNorm):
+                    layer.eval()
 
 
 def _resume(last: Path, options: TrainOptions, network: nn.Module, optimizer: torch.optim.Optimizer,
@@ -445,7 +475,7 @@ def _end_epoch(run: _Run, started: float) -> None:
     if run.val_frames is not None:  # on every process, each a share of the frames
         _share_buffers(run.network, group)
         run.val_metrics = validate(run.network, run.val_frames, run.device, group)
-        run.network.train()
+        training_mode(run.network, run.options.train_only)
         record["val"] = run.val_metrics
     if group.is_main:
         run.save(run.out / f"epoch_{position.epoch:03d}.pt")

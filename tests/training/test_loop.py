@@ -220,3 +220,26 @@ def test_a_step_skipped_for_a_non_finite_gradient_still_updates_the_scaler():
         network.weight.fill_(1.0)
     assert loop.optimizer_step(network.weight.square().sum(), network, optimizer, scaler, clip_norm=1.0)
     assert network.weight.item() < 1.0
+
+
+def test_train_only_updates_the_named_modules_and_keeps_the_others_exact(manifest, tmp_path):
+    out = tmp_path / "run"
+    train(_options(manifest, tmp_path / "full", epochs=1))
+    init = tmp_path / "full" / "model.pt"
+    train(_options(manifest, out, epochs=1, init=init, train_only=("conversion",)))
+    before, after = load_model(init, device="cpu").network.state_dict(), _model(out / "last.pt")
+    changed = {k.split(".")[0] for k in before if not torch.equal(before[k], after[k])}
+    assert changed == {"conversion"}  # weights and batch-norm statistics of every other module untouched
+    with pytest.raises(InputError, match="modules that learn \\['conversion'\\], this run asks for \\[\\]"):
+        train(_options(manifest, out, epochs=2, init=init, resume=True))
+    with pytest.raises(InputError, match="no module fusions in this network"):
+        train(_options(manifest, tmp_path / "bad", epochs=1, train_only=("fusions",)))
+
+
+def test_training_mode_leaves_frozen_modules_in_eval():
+    network = loop.SDGDepthNet(tiny_config())
+    loop.training_mode(network, ("conversion",))
+    norms = lambda module: [m for m in module.modules() if isinstance(m, torch.nn.modules.batchnorm._BatchNorm)]  # noqa: E731
+    assert network.training and network.refine_s2.training  # frozen modules still give their training outputs
+    assert all(m.training for m in norms(network.conversion))
+    assert norms(network.refine_s2) and not any(m.training for m in norms(network.refine_s2))
