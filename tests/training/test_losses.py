@@ -85,3 +85,19 @@ def test_wrong_number_of_heads_is_refused():
     outputs["stereo_heads"] = outputs["stereo_heads"][:5]
     with pytest.raises(ValueError, match="5 disparity heads"):
         sdg_depth_loss(outputs, gt, torch.tensor([10.0]), 192)
+
+
+REFERENCE_HEAD_WEIGHTS = (0.5 * 0.5, 0.5 * 0.7, 0.5 * 1.0, 1.0 * 0.5, 1.0 * 0.7, 1.0 * 1.0, 2.0 * 0.5, 2.0 * 0.7, 2.0 * 1.0, 2.0)
+"""The authors' weights of the ten heads, coarse to fine, DDC last: scale x per-head weight."""
+
+
+def test_stereo_term_is_the_reference_formula_on_a_fixed_input():
+    g = torch.Generator().manual_seed(7)
+    gt = torch.rand(2, 1, 6, 8, generator=g) * 200  # some beyond the 192 px volume
+    gt[0, 0, 0] = 0.0  # and some without ground truth
+    heads = [gt + torch.randn(gt.shape, generator=g) * (i + 1) for i in range(10)]
+    outputs = {"stereo_heads": heads, "hint": gt, "depth": torch.ones_like(gt)}
+    mask = (gt > 0) & (gt < 192)
+    expected = sum(w * torch.nn.functional.smooth_l1_loss(h[mask], gt[mask], beta=1.0)
+                   for w, h in zip(REFERENCE_HEAD_WEIGHTS, heads))
+    assert torch.equal(sdg_depth_loss(outputs, gt, torch.tensor([10.0, 20.0]), 192)["stereo"], expected)
