@@ -14,6 +14,7 @@ from torch import nn
 from sdgdepth_cli.model.config import ModelConfig
 from sdgdepth_cli.model.context import GuidedContextNet
 from sdgdepth_cli.model.layers import ConvBnAct
+from sdgdepth_cli.model.shapes import check_stereo_inputs
 
 
 def warp_right_image(right: torch.Tensor, disparity: torch.Tensor) -> torch.Tensor:
@@ -59,6 +60,7 @@ class DisparityDepthConversion(nn.Module):
 
     def forward(self, left: torch.Tensor, right: torch.Tensor, disparity: torch.Tensor,
                 focal_baseline: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        check_stereo_inputs(left, right, disparity, focal_baseline, map_name="disparity")
         cfg = self.config
         fb_min = focal_baseline.view(-1, 1, 1, 1).to(disparity.dtype) / cfg.min_depth_ratio
         depth = depth_from_disparity(disparity, focal_baseline, fb_min)

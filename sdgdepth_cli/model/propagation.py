@@ -17,6 +17,7 @@ from torch import nn
 from sdgdepth_cli.model.config import ModelConfig
 from sdgdepth_cli.model.context import GuidedContextNet
 from sdgdepth_cli.model.layers import ConvBnAct
+from sdgdepth_cli.model.shapes import check_shape
 
 
 def _normalised_grid(points: torch.Tensor, height: int, width: int) -> torch.Tensor:
@@ -70,6 +71,10 @@ class DeformablePropagation(nn.Module):
         return pixels.view(1, 1, h, w, 2) + offsets
 
     def forward(self, guide: torch.Tensor, left: torch.Tensor, hint: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        check_shape("left", left, (None, 3, None, None))
+        b, _, h, w = left.shape
+        check_shape("guide", guide, (b, None, h // 2, w // 2))
+        check_shape("hint", hint, (b, 1, h, w))
         features = self.context(*self.context.encode_inputs(guide, left, self.scale))  # (B, C, h, w)
         return self.propagate(features, hint)
 
@@ -79,6 +84,8 @@ class DeformablePropagation(nn.Module):
         Only the offset head follows autocast: the taps' positions, their correlation with the
         centre and the weighted hints are float32 (the correlations of fp16 features overflow it).
         """
+        b, _, h, w = features.shape
+        check_shape("hint", hint, (b, 1, h * self.scale, w * self.scale))
         positions = self.tap_positions(features)  # (B or 1 for a fixed window, T, h, w, 2)
         with torch.autocast(features.device.type, enabled=False):
             return self._weighted_hints(features.float(), positions, hint.float())
