@@ -78,14 +78,39 @@ def cost_head(ch: int) -> nn.Sequential:
     return nn.Sequential(*conv_bn_relu(ch, ch, dims=3), Conv3d(ch, 1, 3, 1, 1, bias=False))
 
 
+def cost_probability(cost: torch.Tensor) -> torch.Tensor:
+    """A cost head's output ``(B, 1, D, h, w)`` as a distribution over its disparities, ``(B, D, h, w)``.
+
+    >>> cost_probability(torch.zeros(1, 1, 4, 1, 1)).flatten().tolist()
+    [0.25, 0.25, 0.25, 0.25]
+    """
+    return torch.softmax(cost.squeeze(1), dim=1)
+
+
 def expected_disparity(probability: torch.Tensor, disparities: torch.Tensor) -> torch.Tensor:
-    """Soft-argmax: ``sum_d p(d) * d`` over dim 1, keeping it: ``(B, D, h, w)`` -> ``(B, 1, h, w)``."""
+    """Soft-argmax: ``sum_d p(d) * d`` over dim 1, keeping it: ``(B, D, h, w)`` -> ``(B, 1, h, w)``.
+
+    >>> expected_disparity(torch.tensor([0.25, 0.75]).view(1, 2, 1, 1), torch.tensor([2.0, 6.0]).view(1, 2, 1, 1)).item()
+    5.0
+    """
     return torch.sum(probability * disparities, dim=1, keepdim=True)
 
 
 def disparity_std(probability: torch.Tensor, disparities: torch.Tensor, mean: torch.Tensor) -> torch.Tensor:
-    """Standard deviation of the disparity distribution, ``(B, 1, h, w)``: the stage's uncertainty."""
+    """Standard deviation of the disparity distribution, ``(B, 1, h, w)``: the stage's uncertainty.
+
+    >>> disparity_std(torch.tensor([0.5, 0.5]).view(1, 2, 1, 1), torch.tensor([2.0, 6.0]).view(1, 2, 1, 1),
+    ...               torch.tensor(4.0)).item()
+    2.0
+    """
     return torch.sum(probability * (disparities - mean) ** 2, dim=1, keepdim=True).sqrt()
+
+
+def disparity_moments(probability: torch.Tensor, disparities: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Mean and standard deviation ``(B, 1, h, w)`` of ``probability`` ``(B, D, h, w)`` over
+    ``disparities``; the std's gradient goes through the probabilities only, not the mean (as published)."""
+    mean = expected_disparity(probability, disparities)
+    return mean, disparity_std(probability, disparities, mean.detach())
 
 
 def search_range(low: torch.Tensor, high: torch.Tensor, min_width: int, limit: int) -> tuple[torch.Tensor, torch.Tensor]:

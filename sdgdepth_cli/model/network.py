@@ -1,11 +1,18 @@
 """SDG-Depth assembled: features -> DP -> modulated cost volumes -> coarse-to-fine 3D CNN -> DDC.
 
-``SDGDepthNet.forward`` reads top to bottom like the paper's figure. It takes inputs whose height
-and width are multiples of ``config.size_multiple`` (see :mod:`sdgdepth_cli.model.predictor` for
-arbitrary sizes).
+``SDGDepthNet.forward`` reads top to bottom like the paper's figure, one method per box. It takes
+inputs whose height and width are multiples of ``config.size_multiple`` (see
+:mod:`sdgdepth_cli.model.predictor` for arbitrary sizes) and returns a
+:class:`~sdgdepth_cli.model.outputs.NetworkOutput`.
+
+Inference memory: every cost volume is built from one pyramid level's features, which are dropped
+as soon as it exists (:class:`VolumeFeatures`), and each volume is freed once the next layer's
+output exists; training keeps what autograd needs anyway.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass, replace
 
 import torch
 import torch.nn.functional as F
@@ -16,7 +23,8 @@ from sdgdepth_cli.model.aggregation import (
     Hourglass,
     ResidualStem3d,
     cost_head,
-    disparity_std,
+    cost_probability,
+    disparity_moments,
     expected_disparity,
     search_range,
     upsample_range,
@@ -28,18 +36,68 @@ from sdgdepth_cli.model.cost_volume import INFERENCE_LAYOUT, full_range_volumes,
 from sdgdepth_cli.model.features import FeaturePyramid, PyramidFeatures
 from sdgdepth_cli.model.fusion import PriorFusion
 from sdgdepth_cli.model.modulation import confidence_weights, raw_hint_weights, subsample_hint
+from sdgdepth_cli.model.outputs import STAGE_HEADS, Head, NetworkOutput, SupervisedHead
 from sdgdepth_cli.model.prior import dense_prior
 from sdgdepth_cli.model.propagation import DeformablePropagation
+from sdgdepth_cli.model.shapes import check_stereo_inputs
 
 COARSE_LEVELS = (2, 3, 4)
 """Pyramid levels (1/8, 1/16, 1/32) of the full-range volumes."""
 
 
-def _release(level: int, *levels: list[torch.Tensor | None]) -> None:
-    """Drop the forward's references to one level of feature lists once its volume is built, so
-    that inference frees them before the 3D CNN runs (training keeps what autograd needs anyway)."""
-    for maps in levels:
-        maps[level] = None
+def to_full_resolution(disparity: torch.Tensor, factor: int, size: tuple[int, int]) -> torch.Tensor:
+    """A disparity ``(B, 1, h, w)`` at 1/``factor`` resolution as ``(B, 1, *size)`` full-resolution pixels.
+
+    >>> to_full_resolution(torch.tensor([[[[1.0, 2.0]]]]), 2, (2, 4)).tolist()
+    [[[[2.0, 2.6666667461395264, 3.3333334922790527, 4.0], [2.0, 2.6666667461395264, 3.3333334922790527, 4.0]]]]
+    """
+    return F.interpolate(disparity * factor, size, mode="bilinear", align_corners=True)
+
+
+class VolumeFeatures:
+    """The five maps each cost volume is built from, per pyramid level: left and right correlation
+    features, left and right concat features, hint features. Each level is handed out once and
+    dropped here, so that inference frees it before the 3D CNN runs."""
+
+    def __init__(self, left: PyramidFeatures, right: PyramidFeatures, hint: list[torch.Tensor]) -> None:
+        self._maps: list[list[torch.Tensor | None]] = [left.gwc, right.gwc, left.concat, right.concat, hint]
+
+    def take(self, level: int) -> tuple[torch.Tensor, ...]:
+        """The maps of ``level`` (1/2 ** (level + 1) resolution), no longer referenced here."""
+        maps = tuple(m[level] for m in self._maps)
+        for m in self._maps:
+            m[level] = None
+        return maps
+
+
+@dataclass(frozen=True)
+class Hints:
+    """The hint maps the cost volumes are modulated with, all ``(B, 1, H, W)`` [px]."""
+
+    raw: torch.Tensor
+    propagated: torch.Tensor
+    """DP's output with the raw hints written over it (without DP: the raw hints)."""
+    confidence: torch.Tensor
+    cg_confidence: torch.Tensor | None
+    """The confidence CG modulates with; None where CG is off."""
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """One stage's disparity distribution at 1/``factor`` resolution, ``mean`` and ``std`` ``(B, 1, h, w)``
+    [px at that resolution]."""
+
+    mean: torch.Tensor
+    std: torch.Tensor
+    factor: int
+    aux: tuple[torch.Tensor, ...] = ()
+    """Training only, what the auxiliary heads need: at 1/8 the two volumes they read, at 1/4 and 1/2
+    their disparities [px at that resolution]. Made full-resolution heads after the whole forward,
+    so that backward accumulates gradients in the published order, bit for bit."""
+
+    def full(self, size: tuple[int, int]) -> torch.Tensor:
+        """The mean as ``(B, 1, *size)`` full-resolution pixels."""
+        return to_full_resolution(self.mean, self.factor, size)
 
 
 class RefinementStage(nn.Module):
@@ -64,38 +122,29 @@ class RefinementStage(nn.Module):
         low, high = search_range(low, high, count + 1, limit)
         return whole_pixel_samples(low, high, count)
 
-    def forward(self, volume: torch.Tensor, samples: torch.Tensor) -> dict[str, torch.Tensor]:
+    def forward(self, volume: torch.Tensor, samples: torch.Tensor
+                ) -> tuple[torch.Tensor, torch.Tensor, tuple[torch.Tensor, ...]]:
+        """Mean and std ``(B, 1, h, w)`` over ``samples`` ``(B, S, h, w)``, and in training the two
+        auxiliary heads' means (after the stem and the first hourglass)."""
         cost = self.stem(volume)
         mid = self.hourglasses[0](cost)
         aux_inputs = (cost, mid) if self.training else ()
         del cost  # in eval, each volume is freed as soon as the next one exists
         last = self.hourglasses[1](mid)
         del mid
-        probability = torch.softmax(self.head(last).squeeze(1), dim=1)
+        probability = cost_probability(self.head(last))
         del last
-        mean = expected_disparity(probability, samples)
-        out = {"mean": mean, "std": disparity_std(probability, samples, mean.detach())}
-        if self.training:
-            out["aux"] = [
-                expected_disparity(torch.softmax(head(x).squeeze(1), dim=1), samples)
-                for head, x in zip(self.aux_heads, aux_inputs)
-            ]
-        return out
+        mean, std = disparity_moments(probability, samples)
+        return mean, std, tuple(expected_disparity(cost_probability(head(x)), samples)
+                                for head, x in zip(self.aux_heads, aux_inputs))
 
 
 class SDGDepthNet(nn.Module):
-    """The network. ``forward(left, right, hint, focal_baseline)``:
+    """The network. ``forward(left, right, hint, focal_baseline) -> NetworkOutput``:
 
     - ``left``, ``right``: ``(B, 3, H, W)`` RGB in 0..255, unnormalised;
     - ``hint``: ``(B, 1, H, W)`` sparse disparity [px], 0 = none;
     - ``focal_baseline``: ``(B,)`` focal [px] x baseline [m].
-
-    Returns ``(B, 1, H, W)`` maps: ``depth`` [m], ``disparity`` (finest stereo stage),
-    ``disparity_s3``, ``disparity_s4``, ``refined_disparity`` (after DDC), ``hint`` (propagated,
-    raw hints written over it) and ``confidence``; with a prior (``config.prior``) also ``prior``
-    (the dense joint bilateral prior [px]) and ``stereo_weight`` (0..1, the fusion's weight of
-    stereo over the prior); in training mode also ``stereo_heads``, the
-    list of every supervised disparity head at full resolution (coarse to fine, DDC last).
     """
 
     def __init__(self, config: ModelConfig) -> None:
@@ -123,9 +172,30 @@ class SDGDepthNet(nn.Module):
                                       cfg.fusion_switch_depth, cfg.fusion_switch_width)
         self.conversion = DisparityDepthConversion(cfg) if cfg.use_conversion else None
 
-    # -- stages -------------------------------------------------------------------------------
+    def forward(self, left: torch.Tensor, right: torch.Tensor, hint: torch.Tensor,
+                focal_baseline: torch.Tensor) -> NetworkOutput:
+        """Features -> DP -> full-range volumes at 1/8 -> refinement at 1/4, 1/2 -> (prior fusion) -> DDC."""
+        cfg = self.config
+        check_stereo_inputs(left, right, hint, focal_baseline, cfg.size_multiple)
+        feat_l, feat_r = self._stereo_features(left, right)
+        hints = self._propagate(feat_l.gwc[0], left, hint)
+        features = VolumeFeatures(feat_l, feat_r, self.hint_features(hints.propagated).concat)
+        eighth = self._coarse(features, hints)
+        quarter = self._refine(self.refine_s3, 1, cfg.samples_s3, features, hints, eighth)
+        half = self._refine(self.refine_s2, 0, cfg.samples_s2, features, hints, quarter)
+        size = left.shape[-2:]
+        stereo = half.full(size)
+        final, prior, stereo_weight = self._fuse(left, right, hint, stereo, focal_baseline)
+        refined, depth = self._convert(left, right, final, focal_baseline)
+        out = NetworkOutput(depth=depth, disparity_full=refined, disparity_half=stereo,
+                            disparity_quarter=quarter.full(size), disparity_eighth=eighth.full(size),
+                            hint=hints.propagated, confidence=hints.confidence, prior=prior, stereo_weight=stereo_weight)
+        return replace(out, heads=self._supervised_heads(out, (eighth, quarter, half))) if self.training else out
+
+    # -- the boxes of the figure ------------------------------------------------------------
 
     def _stereo_features(self, left: torch.Tensor, right: torch.Tensor) -> tuple[PyramidFeatures, PyramidFeatures]:
+        """Both views' feature pyramids (one batched pass in eval, per view in training)."""
         if self.training:  # batch-norm statistics per view, as trained
             return self.image_features(left), self.image_features(right)
         both = self.image_features(torch.cat((left, right), dim=0))
@@ -133,120 +203,109 @@ class SDGDepthNet(nn.Module):
         return (PyramidFeatures([m[:b] for m in both.gwc], [m[:b] for m in both.concat]),
                 PyramidFeatures([m[b:] for m in both.gwc], [m[b:] for m in both.concat]))
 
-    def _modulate(self, volume: torch.Tensor, disparities: torch.Tensor, factor: int,
-                  hint: torch.Tensor, propagated: torch.Tensor, confidence: torch.Tensor | None) -> torch.Tensor:
+    def _propagate(self, guide: torch.Tensor, left: torch.Tensor, hint: torch.Tensor) -> Hints:
+        """DP, the raw hints written over its output; without DP the raw hints, confident where present."""
+        if self.propagation is None:
+            return Hints(hint, hint, (hint > 0).to(hint.dtype), None)
+        propagated, confidence = self.propagation(guide, left, hint)
+        cg_confidence = confidence if self.config.use_confidence_modulation else None
+        return Hints(hint, torch.where(hint > 0, hint, propagated), confidence, cg_confidence)
+
+    def _coarse(self, features: VolumeFeatures, hints: Hints) -> Estimate:
+        """Full-range volumes at 1/8, 1/16, 1/32, fused by an hourglass at 1/8: the 1/8 disparity."""
+        costs = [stem(self._full_range_volume(features, hints, level)) for stem, level in zip(self.coarse_stems, COARSE_LEVELS)]
+        fused = self.coarse_fusion(*costs)
+        aux = (costs[0], fused) if self.training else ()
+        del costs
+        last = self.coarse_hourglass(fused)
+        del fused
+        probability = cost_probability(self.coarse_head(last))
+        del last
+        return Estimate(*disparity_moments(probability, self._candidates(8, probability)), 8, aux)
+
+    def _refine(self, stage: RefinementStage, level: int, count: int, features: VolumeFeatures, hints: Hints,
+                previous: Estimate) -> Estimate:
+        """Uncertainty-driven search at pyramid ``level``: ``count`` samples around ``previous``."""
+        cfg = self.config
+        factor = 2 ** (level + 1)
+        size = (hints.raw.shape[-2] // factor, hints.raw.shape[-1] // factor)
+        samples = stage.sample_disparities(previous.mean.detach(), previous.std, size, count, cfg.max_disparity // factor - 1)
+        groups = cfg.num_groups if level else cfg.num_groups // 2
+        volume = sampled_volume(*features.take(level), samples, groups, self._layout)
+        mean, std, aux = stage(self._modulate(volume, samples, factor, hints), samples)
+        return Estimate(mean, std, factor, aux)
+
+    def _fuse(self, left: torch.Tensor, right: torch.Tensor, hint: torch.Tensor, stereo: torch.Tensor,
+              focal_baseline: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None, torch.Tensor | None]:
+        """With a prior: the fused disparity, the prior and the stereo weight; else stereo alone."""
+        if self.fusion is None:
+            return stereo, None, None
+        priors, support = dense_prior(hint, left, focal_baseline, self.config.prior)
+        return self.fusion(left, right, priors, stereo, support, focal_baseline)
+
+    def _convert(self, left: torch.Tensor, right: torch.Tensor, disparity: torch.Tensor,
+                 focal_baseline: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """DDC: refined disparity and depth; without it, depth = bf / disparity (clamped)."""
+        if self.conversion is not None:
+            return self.conversion(left, right, disparity, focal_baseline)
+        cfg = self.config
+        fb_min = focal_baseline.view(-1, 1, 1, 1).to(disparity.dtype) / cfg.min_depth_ratio
+        return disparity, torch.clamp(depth_from_disparity(disparity, focal_baseline, fb_min), 0, cfg.max_depth)
+
+    # -- cost volumes -----------------------------------------------------------------------
+
+    @property
+    def _layout(self) -> torch.memory_format:
+        return torch.contiguous_format if self.training else INFERENCE_LAYOUT
+
+    def _candidates(self, factor: int, like: torch.Tensor) -> torch.Tensor:
+        """Every whole disparity of the full-range volume at 1/``factor``, ``(1, D, 1, 1)``."""
+        count = self.config.max_disparity // factor
+        return torch.arange(count, device=like.device, dtype=like.dtype).view(1, count, 1, 1)
+
+    def _full_range_volume(self, features: VolumeFeatures, hints: Hints, level: int) -> torch.Tensor:
+        """The modulated full-range volume of pyramid ``level``."""
+        factor = 2 ** (level + 1)
+        volume = full_range_volumes(*features.take(level), self.config.max_disparity // factor,
+                                    self.config.num_groups, self._layout)
+        return self._modulate(volume, self._candidates(factor, volume), factor, hints)
+
+    def _modulate(self, volume: torch.Tensor, disparities: torch.Tensor, factor: int, hints: Hints) -> torch.Tensor:
         """Raw-hint modulation and CG from the propagated hints, at 1/``factor`` resolution."""
         cfg = self.config
-        weights = raw_hint_weights(disparities, subsample_hint(hint, factor), cfg.raw_hint_gain, cfg.raw_hint_width)
-        if confidence is not None:
-            weights = weights * confidence_weights(disparities, subsample_hint(propagated, factor),
-                                                   subsample_hint(confidence, factor, rescale=False),
+        weights = raw_hint_weights(disparities, subsample_hint(hints.raw, factor), cfg.raw_hint_gain, cfg.raw_hint_width)
+        if hints.cg_confidence is not None:
+            weights = weights * confidence_weights(disparities, subsample_hint(hints.propagated, factor),
+                                                   subsample_hint(hints.cg_confidence, factor, rescale=False),
                                                    cfg.cg_gain, cfg.cg_width, cfg.cg_threshold)
         weights = weights.unsqueeze(1)
         # In place where autograd does not need the unmodulated volume: saves a volume-sized copy.
         return volume * weights if volume.requires_grad or weights.requires_grad else volume.mul_(weights)
 
-    def forward(self, left: torch.Tensor, right: torch.Tensor, hint: torch.Tensor,
-                focal_baseline: torch.Tensor) -> dict[str, torch.Tensor | list[torch.Tensor]]:
+    # -- training ---------------------------------------------------------------------------
+
+    def _coarse_aux_heads(self, cost: torch.Tensor, fused: torch.Tensor, size: tuple[int, int]) -> tuple[torch.Tensor, ...]:
+        """The two auxiliary 1/8 heads (after the stem and the fusion) at full resolution."""
         cfg = self.config
-        height, width = left.shape[-2:]
-        layout = torch.contiguous_format if self.training else INFERENCE_LAYOUT
-        feat_l, feat_r = self._stereo_features(left, right)
-
-        # Deformable propagation; the raw hints are written over the propagated map.
-        if self.propagation is not None:
-            propagated, confidence = self.propagation(feat_l.gwc[0], left, hint)
-            propagated = torch.where(hint > 0, hint, propagated)
-        else:
-            propagated, confidence = hint, (hint > 0).to(hint.dtype)
-        cg_confidence = confidence if self.propagation is not None and cfg.use_confidence_modulation else None
-        hint_feat = self.hint_features(propagated).concat
-
-        # Full-range volumes at 1/8, 1/16, 1/32, fused by an hourglass at 1/8.
-        costs = []
-        for stem, level in zip(self.coarse_stems, COARSE_LEVELS):
-            factor = 2 ** (level + 1)
-            d = cfg.max_disparity // factor
-            volume = full_range_volumes(feat_l.gwc[level], feat_r.gwc[level], feat_l.concat[level],
-                                        feat_r.concat[level], hint_feat[level], d, cfg.num_groups, layout)
-            _release(level, feat_l.gwc, feat_r.gwc, feat_l.concat, feat_r.concat, hint_feat)
-            candidates = torch.arange(d, device=left.device, dtype=volume.dtype).view(1, d, 1, 1)
-            costs.append(stem(self._modulate(volume, candidates, factor, hint, propagated, cg_confidence)))
-            del volume
-        fused = self.coarse_fusion(*costs)
-        training_inputs = (costs[0], fused) if self.training else ()
-        del costs
-        d8 = cfg.max_disparity // 8
-        candidates = torch.arange(d8, device=left.device, dtype=fused.dtype).view(1, d8, 1, 1)
-        last = self.coarse_hourglass(fused)
-        del fused
-        probability = torch.softmax(self.coarse_head(last).squeeze(1), dim=1)
-        del last
-        mean_s4 = expected_disparity(probability, candidates)
-        std_s4 = disparity_std(probability, candidates, mean_s4.detach())
-
-        # Uncertainty-driven search at 1/4 and 1/2.
-        stages = []
-        mean, std = mean_s4, std_s4
-        for stage, level, count in ((self.refine_s3, 1, cfg.samples_s3), (self.refine_s2, 0, cfg.samples_s2)):
-            factor = 2 ** (level + 1)
-            size = (height // factor, width // factor)
-            samples = stage.sample_disparities(mean.detach(), std, size, count, cfg.max_disparity // factor - 1)
-            groups = cfg.num_groups if level else cfg.num_groups // 2
-            volume = sampled_volume(feat_l.gwc[level], feat_r.gwc[level], feat_l.concat[level],
-                                    feat_r.concat[level], hint_feat[level], samples, groups, layout)
-            _release(level, feat_l.gwc, feat_r.gwc, feat_l.concat, feat_r.concat, hint_feat)
-            result = stage(self._modulate(volume, samples, factor, hint, propagated, cg_confidence), samples)
-            del volume
-            result["factor"] = factor
-            stages.append(result)
-            mean, std = result["mean"], result["std"]
-
-        full = lambda x, f: F.interpolate(x * f, (height, width), mode="bilinear", align_corners=True)  # noqa: E731
-        disparity = full(stages[1]["mean"], 2)
-        final = disparity  # what DDC converts: stereo, or stereo fused with the dense prior
-        extra: dict[str, torch.Tensor] = {}
-        if self.fusion is not None:
-            priors, support = dense_prior(hint, left, focal_baseline, cfg.prior)
-            final, prior, stereo_weight = self.fusion(left, right, priors, disparity, support, focal_baseline)
-            extra = {"prior": prior, "stereo_weight": stereo_weight}
-        if self.conversion is not None:
-            refined, depth = self.conversion(left, right, final, focal_baseline)
-        else:
-            refined = final
-            fb_min = focal_baseline.view(-1, 1, 1, 1).to(disparity.dtype) / cfg.min_depth_ratio
-            depth = torch.clamp(depth_from_disparity(final, focal_baseline, fb_min), 0, cfg.max_depth)
-        out: dict[str, torch.Tensor | list[torch.Tensor]] = {
-            "depth": depth,
-            "disparity": disparity,
-            "disparity_s3": full(stages[0]["mean"], 4),
-            "disparity_s4": full(mean_s4, 8),
-            "refined_disparity": refined,
-            "hint": propagated,
-            "confidence": confidence,
-            **extra,
-        }
-        if self.training:
-            out["stereo_heads"] = self._training_heads(*training_inputs, out, stages, (height, width))
-        return out
-
-    def _training_heads(self, cost_s4: torch.Tensor, fused: torch.Tensor, out: dict, stages: list[dict],
-                        size: tuple[int, int]) -> list[torch.Tensor]:
-        """All supervised disparity heads at full resolution, coarse to fine, DDC last."""
-        cfg = self.config
-        levels = cfg.max_disparity if cfg.aux_heads_full_volume else cfg.max_disparity // 8
-        candidates = torch.arange(levels, device=fused.device, dtype=fused.dtype).view(1, -1, 1, 1)
         heads = []
-        for head, x in zip(self.coarse_aux_heads, (cost_s4, fused)):
-            if cfg.aux_heads_full_volume:
-                logits = F.interpolate(head(x), [cfg.max_disparity, *size], mode="trilinear", align_corners=True).squeeze(1)
-                heads.append(expected_disparity(torch.softmax(logits, dim=1), candidates))
+        for head, x in zip(self.coarse_aux_heads, (cost, fused)):
+            logits = head(x)
+            if cfg.aux_heads_full_volume:  # the whole volume upsampled before the softmax, as the authors train
+                logits = F.interpolate(logits, [cfg.max_disparity, *size], mode="trilinear", align_corners=True)
+                heads.append(expected_disparity(cost_probability(logits), self._candidates(1, x)))
             else:
-                low = expected_disparity(torch.softmax(head(x).squeeze(1), dim=1), candidates)
-                heads.append(F.interpolate(low * 8, size, mode="bilinear", align_corners=True))
-        heads.append(out["disparity_s4"])
-        for stage, final in zip(stages, (out["disparity_s3"], out["disparity"])):
-            heads += [F.interpolate(a * stage["factor"], size, mode="bilinear", align_corners=True) for a in stage["aux"]]
-            heads.append(final)
-        heads.append(out["refined_disparity"])
-        return heads
+                heads.append(to_full_resolution(expected_disparity(cost_probability(logits), self._candidates(8, x)), 8, size))
+        return tuple(heads)
+
+    def _supervised_heads(self, out: NetworkOutput, stages: tuple[Estimate, Estimate, Estimate]) -> tuple[SupervisedHead, ...]:
+        """Every supervised disparity head at full resolution, named (their order carries no meaning)."""
+        eighth, quarter, half = stages
+        size = out.depth.shape[-2:]
+        maps = [*self._coarse_aux_heads(*eighth.aux, size), out.disparity_eighth]
+        for stage, output in ((quarter, out.disparity_quarter), (half, out.disparity_half)):
+            maps += [*(to_full_resolution(a, stage.factor, size) for a in stage.aux), output]
+        heads = [SupervisedHead(head, disparity) for head, disparity in
+                 zip((*STAGE_HEADS[8], *STAGE_HEADS[4], *STAGE_HEADS[2]), maps, strict=True)]
+        if self.conversion is not None:
+            heads.append(SupervisedHead(Head.REFINED, out.disparity_full))
+        return tuple(heads)

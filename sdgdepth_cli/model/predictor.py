@@ -12,11 +12,22 @@ import torch.nn.functional as F
 from sdgdepth_cli.model.config import ModelConfig
 from sdgdepth_cli.model.folding import fold_batch_norm, weights_signature
 from sdgdepth_cli.model.network import SDGDepthNet
+from sdgdepth_cli.model.shapes import check_stereo_inputs
 from sdgdepth_cli.precision import check_precision, precision_scope
 
-OUTPUT_KEYS = ("depth", "refined_disparity", "disparity", "disparity_s3", "disparity_s4", "hint", "confidence")
-PRIOR_KEYS = ("prior", "stereo_weight")
-"""Also returned by presets with a dense prior (``config.prior``)."""
+PREDICT_FIELDS = {
+    "depth": "depth",
+    "refined_disparity": "disparity_full",
+    "disparity": "disparity_half",
+    "disparity_s3": "disparity_quarter",
+    "disparity_s4": "disparity_eighth",
+    "hint": "hint",
+    "confidence": "confidence",
+    "prior": "prior",
+    "stereo_weight": "stereo_weight",
+}
+"""``predict``'s keys (a stable API) -> the :class:`~sdgdepth_cli.model.outputs.NetworkOutput` field each
+comes from; ``prior`` and ``stereo_weight`` only for presets with a dense prior (``config.prior``)."""
 
 
 def symmetric_padding(height: int, width: int, multiple: int) -> tuple[int, int, int, int]:
@@ -53,33 +64,31 @@ class DepthModel:
     def config(self) -> ModelConfig:
         return self.network.config
 
-    def _check(self, left: torch.Tensor, right: torch.Tensor, hint: torch.Tensor, fb: torch.Tensor) -> None:
-        if left.ndim != 4 or left.shape[1] != 3:
-            raise ValueError(f"left must be (B, 3, H, W), got {tuple(left.shape)}")
-        if right.shape != left.shape:
-            raise ValueError(f"right {tuple(right.shape)} must match left {tuple(left.shape)}")
-        b, _, h, w = left.shape
-        if hint.shape != (b, 1, h, w):
-            raise ValueError(f"hint_disparity must be {(b, 1, h, w)}, got {tuple(hint.shape)}")
-        if fb.shape != (b,) or not bool(torch.all(fb > 0)):
-            raise ValueError(f"focal_baseline must be ({b},) and positive, got {tuple(fb.shape)}")
-
     @torch.no_grad()
     def predict(self, left: torch.Tensor, right: torch.Tensor, hint_disparity: torch.Tensor,
                 focal_baseline: torch.Tensor | float, precision: str = "fp32") -> dict[str, torch.Tensor]:
         """Dense depth for a batch of rectified stereo pairs with sparse disparity hints.
 
         Args: ``left``, ``right`` ``(B, 3, H, W)`` RGB 0..255; ``hint_disparity`` ``(B, 1, H, W)`` px,
-        0 = none; ``focal_baseline`` ``(B,)`` focal [px] x baseline [m] (a float for all).
-        Returns ``(B, H, W)`` float32 tensors on the model's device: ``depth`` [m],
-        ``refined_disparity`` (after DDC: depth = focal_baseline / it), ``disparity`` (finest stereo stage, px), ``disparity_s3``, ``disparity_s4``, ``hint`` (propagated) and
-        ``confidence``; with a dense prior also ``prior`` [px] and ``stereo_weight`` (0..1).
-        ``precision``: one of :data:`~sdgdepth_cli.precision.PRECISIONS` (``fp32`` is IEEE fp32, on GPUs too).
+        0 = none; ``focal_baseline`` ``(B,)`` focal [px] x baseline [m] (a float for all); ``precision``:
+        one of :data:`~sdgdepth_cli.precision.PRECISIONS` (``fp32`` is IEEE fp32, on GPUs too). A bad
+        shape raises :class:`~sdgdepth_cli.model.shapes.ShapeError` (a ``ValueError``) naming it.
+
+        Returns ``(B, H, W)`` float32 tensors on the model's device, under these keys (a stable API,
+        :data:`PREDICT_FIELDS`):
+
+        - ``depth`` [m];
+        - ``refined_disparity`` [px]: after DDC, depth = focal_baseline / it;
+        - ``disparity``, ``disparity_s3``, ``disparity_s4`` [px]: the stereo stages at 1/2, 1/4, 1/8 resolution;
+        - ``hint`` [px]: the propagated hints, raw hints written over them; ``confidence`` (0..1);
+        - with a dense prior only: ``prior`` [px] and ``stereo_weight`` (0..1, stereo's share).
         """
         fb = torch.as_tensor(focal_baseline, dtype=torch.float32)
         if fb.ndim == 0:
             fb = fb.expand(left.shape[0])
-        self._check(left, right, hint_disparity, fb)
+        check_stereo_inputs(left, right, hint_disparity, fb, map_name="hint_disparity")
+        if not bool(torch.all(fb > 0)):
+            raise ValueError(f"focal_baseline must be positive, got {fb.tolist()}")
         check_precision(precision)
         h, w = left.shape[-2:]
         pad = symmetric_padding(h, w, self.config.size_multiple)
@@ -87,5 +96,5 @@ class DepthModel:
         with precision_scope(self.device.type, precision):
             out = self.inference_network(*inputs, fb.to(self.device))
         top, left_pad = pad[2], pad[0]
-        return {k: out[k][:, 0, top : top + h, left_pad : left_pad + w].float() for k in (*OUTPUT_KEYS, *PRIOR_KEYS)
-                if k in out}
+        maps = {key: getattr(out, field) for key, field in PREDICT_FIELDS.items()}
+        return {key: m[:, 0, top : top + h, left_pad : left_pad + w].float() for key, m in maps.items() if m is not None}

@@ -39,6 +39,7 @@ from sdgdepth_cli.model import resolve_device
 from sdgdepth_cli.model.checkpoints import FORMAT_NAME, load_state, read_checkpoint, save_checkpoint
 from sdgdepth_cli.model.config import ModelConfig, ablation, get_preset
 from sdgdepth_cli.model.network import SDGDepthNet
+from sdgdepth_cli.model.outputs import NetworkOutput
 from sdgdepth_cli.precision import autocast, check_precision, fp32_arithmetic
 from sdgdepth_cli.training.data import TrainingFrames, ValidationFrames, read_training_manifest
 from sdgdepth_cli.training.losses import LossWeights, sdg_depth_loss
@@ -345,7 +346,7 @@ def _train(options: TrainOptions, config: ModelConfig, observer: TrainingObserve
             optimizer.zero_grad(set_to_none=True)
             with autocast(device.type, options.precision):
                 outputs = model(batch["left"], batch["right"], batch["hint"], batch["focal_baseline"])
-            outputs = {k: (v.float() if torch.is_tensor(v) else [x.float() for x in v]) for k, v in outputs.items()}
+            outputs = outputs.float()
             losses = compute_loss(outputs, batch, config, options.loss_weights)
             loss = losses["total"]
             ok = _all_true(bool(torch.isfinite(loss)), device, group)
@@ -398,8 +399,8 @@ def _train(options: TrainOptions, config: ModelConfig, observer: TrainingObserve
             "val": val_metrics, "processes": group.world_size, "device": str(device)}
 
 
-def compute_loss(outputs: dict, batch: dict[str, torch.Tensor], config: ModelConfig,
+def compute_loss(outputs: NetworkOutput, batch: dict[str, torch.Tensor], config: ModelConfig,
                  weights: LossWeights) -> dict[str, torch.Tensor]:
     """The objective for one batch; a seam so tests can inject non-finite losses."""
     return sdg_depth_loss(outputs, batch["gt_disparity"], batch["focal_baseline"], config.max_disparity, weights,
-                          with_propagation=config.use_propagation, with_conversion=config.use_conversion)
+                          with_propagation=config.use_propagation)

@@ -83,8 +83,8 @@ def test_folded_network_agrees_with_the_unfolded_one(preset, authors_state):
     with torch.no_grad():
         folded = model.inference_network(*inputs)
         unfolded = model.network.eval()(*inputs)
-    for key in ("depth", "disparity", "disparity_s3", "disparity_s4", "hint", "confidence"):
-        diff = (folded[key] - unfolded[key]).abs()
+    for key in ("depth", "disparity_half", "disparity_quarter", "disparity_eighth", "hint", "confidence"):
+        diff = (getattr(folded, key) - getattr(unfolded, key)).abs()
         assert float((diff <= 1e-3).float().mean()) >= 0.999, key
         assert float(diff.max()) <= 1.0, key  # a whole-pixel sample may move by one on a few pixels
 

@@ -10,6 +10,7 @@ import torch.nn.functional as F
 from sdgdepth_cli.model import SDGDepthNet, get_preset
 from sdgdepth_cli.model.aggregation import whole_pixel_samples
 from sdgdepth_cli.model.layers import Conv3d, ConvTranspose3d
+from sdgdepth_cli.model.outputs import Head
 from sdgdepth_cli.training.losses import sdg_depth_loss
 
 NEVER_TRAINED = ("conversion.depth_head.",)
@@ -63,8 +64,9 @@ def test_every_parameter_receives_a_gradient(preset: str) -> None:
     gt = torch.full((2, 1, 128, 128), 8.0)
     hint = torch.where(torch.rand(2, 1, 128, 128) < 0.05, gt, torch.zeros_like(gt))
     fb = torch.tensor([380.0, 380.0])
-    losses = sdg_depth_loss(network(left, right, hint, fb), gt, fb, network.config.max_disparity)
-    losses["total"].backward()
+    out = network(left, right, hint, fb)
+    assert [h.head for h in out.heads] == list(Head)  # every supervised head, DDC's included
+    sdg_depth_loss(out, gt, fb, network.config.max_disparity)["total"].backward()
     silent = [name for name, p in network.named_parameters()
               if not name.startswith(NEVER_TRAINED) and (p.grad is None or not bool(p.grad.abs().sum() > 0))]
     assert silent == []

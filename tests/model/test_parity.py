@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 import torch
 
+from sdgdepth_cli.model.outputs import Head
 from tests.model.reference_weights import REFERENCE_DIR, authors_state_dict, checksums
 
 SAMPLE_STEP_PX = 1.0  # spacing of the whole-pixel disparity samples
@@ -87,8 +88,9 @@ def test_training_mode_outputs_match_reference(reference_model):
     finally:
         network.eval()
         torch.set_num_threads(threads)
-    ours = {f"disparity_{i}": out["stereo_heads"][i][:, 0] for i in range(3)}
-    ours |= {"propagated_hint": out["hint"][:, 0], "propagated_confidence": out["confidence"][:, 0]}
+    heads = {h.head: h.disparity[:, 0] for h in out.heads}
+    ours = {f"disparity_{i}": heads[h] for i, h in enumerate((Head.EIGHTH_AUX1, Head.EIGHTH_AUX2, Head.EIGHTH))}
+    ours |= {"propagated_hint": out.hint[:, 0], "propagated_confidence": out.confidence[:, 0]}
     for name, values in ours.items():
         _compare(f"train {name}", values.numpy(), expected[name], 4e-3, 0.999, 1e-2)
 

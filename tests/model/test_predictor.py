@@ -95,3 +95,19 @@ def test_auto_takes_this_process_gpu_under_torchrun(monkeypatch, authors_state):
     monkeypatch.setenv("LOCAL_RANK", "one")
     with pytest.raises(InputError, match="torchrun environment: .*must be integers"):
         resolve_device("auto")
+
+
+def test_predict_keys_are_documented_and_come_from_their_network_fields():
+    from sdgdepth_cli.model.predictor import PREDICT_FIELDS, DepthModel
+
+    assert list(PREDICT_FIELDS) == ["depth", "refined_disparity", "disparity", "disparity_s3", "disparity_s4",
+                                    "hint", "confidence", "prior", "stereo_weight"]
+    assert all(f"``{key}``" in DepthModel.predict.__doc__ for key in PREDICT_FIELDS)
+    model = load_model(None, preset="guided", device="cpu")
+    left, right, hint = _frame(3, 128, 128)  # a multiple of 128: nothing padded
+    out = model.predict(left, right, hint, 380.0)
+    with torch.no_grad():
+        network = model.inference_network(left, right, hint, torch.tensor([380.0]))
+    assert list(out) == list(PREDICT_FIELDS)
+    for key, field in PREDICT_FIELDS.items():
+        assert torch.equal(out[key], getattr(network, field)[:, 0]), key
