@@ -1,5 +1,6 @@
 """Gradients: the fast CPU convolutions against PyTorch's reference ops, and every parameter the
-loss should train receives a gradient (a layer that detached its weights fails here)."""
+loss should train, in every preset, receives a finite nonzero gradient (a layer that detached its
+weights fails here; ``official`` at a small input, marked slow)."""
 
 from __future__ import annotations
 
@@ -51,8 +52,8 @@ def test_whole_pixel_samples_keep_truncated_values_and_pass_gradients() -> None:
     assert low.grad is not None and high.grad is not None and float(low.grad) != 0
 
 
-@pytest.mark.parametrize("preset", ["lite", "guided"])
-def test_every_parameter_receives_a_gradient(preset: str) -> None:
+@pytest.mark.parametrize("preset", ["lite", "guided", pytest.param("official", marks=pytest.mark.slow)])
+def test_every_parameter_receives_a_finite_nonzero_gradient(preset: str) -> None:
     torch.manual_seed(0)
     network = SDGDepthNet(get_preset(preset)).train()
     if network.fusion is not None:
@@ -70,3 +71,5 @@ def test_every_parameter_receives_a_gradient(preset: str) -> None:
     silent = [name for name, p in network.named_parameters()
               if not name.startswith(NEVER_TRAINED) and (p.grad is None or not bool(p.grad.abs().sum() > 0))]
     assert silent == []
+    broken = [name for name, p in network.named_parameters() if p.grad is not None and not bool(p.grad.isfinite().all())]
+    assert broken == []
