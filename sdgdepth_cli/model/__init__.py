@@ -1,9 +1,13 @@
 """The SDG-Depth network and its stable Python API.
 
->>> from sdgdepth_cli.model import load_model          # doctest: +SKIP
->>> model = load_model("model_kitti.pth", preset="official", device="cpu")  # doctest: +SKIP
->>> out = model.predict(left, right, hint_disparity, focal_baseline)         # doctest: +SKIP
->>> out["depth"].shape  # (B, H, W), metres                                  # doctest: +SKIP
+>>> import torch
+>>> from sdgdepth_cli.model import load_model
+>>> model = load_model(None, preset="lite", device="cpu")  # or a checkpoint: load_model("model_kitti.pth")
+>>> left = torch.rand(1, 3, 60, 90) * 255                   # RGB 0..255, any size
+>>> right, hint_disparity = left.roll(-2, dims=-1), torch.zeros(1, 1, 60, 90)  # hints [px], 0 = none
+>>> out = model.predict(left, right, hint_disparity, focal_baseline=380.0)
+>>> out["depth"].shape  # (B, H, W), metres
+torch.Size([1, 60, 90])
 """
 
 from __future__ import annotations

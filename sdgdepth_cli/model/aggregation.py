@@ -114,7 +114,11 @@ def disparity_moments(probability: torch.Tensor, disparities: torch.Tensor) -> t
 
 
 def search_range(low: torch.Tensor, high: torch.Tensor, min_width: int, limit: int) -> tuple[torch.Tensor, torch.Tensor]:
-    """Widen ``[low, high]`` symmetrically to at least ``min_width`` and clamp it to ``[0, limit]``."""
+    """Widen ``[low, high]`` symmetrically to at least ``min_width`` and clamp it to ``[0, limit]``.
+
+    >>> [float(x) for x in search_range(torch.tensor(5.0), torch.tensor(6.0), min_width=4, limit=10)]
+    [3.5, 7.5]
+    """
     widen = torch.clamp(min_width - high + low, min=0) / 2.0
     return torch.clamp(low - widen, min=0, max=limit), torch.clamp(high + widen, min=0, max=limit)
 
@@ -127,6 +131,9 @@ def whole_pixel_samples(low: torch.Tensor, high: torch.Tensor, count: int) -> to
     published truncation (``.long()``) passes no gradient, so the learned range scale and offset
     of each stage never trained; here the truncation is a straight-through estimate: the values
     are exactly the truncated ones, and the gradient is that of the untruncated samples.
+
+    >>> whole_pixel_samples(torch.full((1, 1, 1, 1), 2.5), torch.full((1, 1, 1, 1), 4.5), 3).flatten().tolist()
+    [2.0, 3.0, 3.0, 4.0, 5.0]
     """
     step = (high - low) / (count + 1)
     ranks = torch.arange(1.0, count + 1, 1, device=low.device, dtype=low.dtype).view(count, 1, 1)
@@ -139,5 +146,9 @@ def whole_pixel_samples(low: torch.Tensor, high: torch.Tensor, count: int) -> to
 
 
 def upsample_range(values: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
-    """Disparity map ``(B, 1, h, w)`` to the next finer stage: values x2, bilinear (corners aligned)."""
+    """Disparity map ``(B, 1, h, w)`` to the next finer stage: values x2, bilinear (corners aligned).
+
+    >>> upsample_range(torch.tensor([[[[1.0, 3.0]]]]), (1, 3)).flatten().tolist()
+    [2.0, 4.0, 6.0]
+    """
     return F.interpolate(values * 2, size, mode="bilinear", align_corners=True)

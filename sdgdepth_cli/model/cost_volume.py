@@ -19,6 +19,10 @@ def group_correlation(left: torch.Tensor, right: torch.Tensor, groups: int) -> t
 
     fp16 features are multiplied in fp32 (their products overflow fp16 long before the mean does)
     and the mean is returned in fp16; other dtypes (bf16 has fp32's range) stay as they are.
+
+    >>> left, right = torch.tensor([1.0, 2.0, 3.0, 4.0]).view(1, 4), torch.tensor([1.0, 1.0, 2.0, 2.0]).view(1, 4)
+    >>> group_correlation(left, right, 2).tolist()  # (1 + 2) / 2, (6 + 8) / 2
+    [[1.5, 7.0]]
     """
     b, c = left.shape[:2]
     if c % groups:
@@ -53,6 +57,10 @@ def shift_right_features(right: torch.Tensor, disparity: torch.Tensor) -> torch.
     """Right features at ``x - d`` for a whole-pixel disparity map ``(B, h, w)``: ``(B, C, h, w)``.
 
     Positions that fall left of the image are zero.
+
+    >>> row = torch.tensor([10.0, 20.0, 30.0, 40.0]).view(1, 1, 1, 4)
+    >>> shift_right_features(row, torch.tensor([[[0.0, 1.0, 1.0, 5.0]]])).flatten().tolist()
+    [10.0, 10.0, 20.0, 0.0]
     """
     b, c, h, w = right.shape
     source = torch.arange(w, device=right.device, dtype=disparity.dtype) - disparity  # (B, h, w)

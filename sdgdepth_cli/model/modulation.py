@@ -21,6 +21,9 @@ def subsample_hint(hint: torch.Tensor, factor: int, rescale: bool = True) -> tor
 
     Point sampling (not pooling) keeps hint values exact at the coarse grid: ``(B, 1, H, W)`` ->
     ``(B, 1, H/factor, W/factor)``.
+
+    >>> subsample_hint(torch.arange(16.0).view(1, 1, 4, 4), 2).flatten().tolist()
+    [0.0, 1.0, 4.0, 5.0]
     """
     sub = hint[:, :, ::factor, ::factor]
     return sub / factor if rescale else sub
@@ -34,6 +37,10 @@ def raw_hint_weights(disparities: torch.Tensor, hint: torch.Tensor, gain: float,
     """GSM-style weights ``(B, D, h, w)`` around raw hints ``(B, 1, h, w)`` (0 = none).
 
     ``disparities``: the candidate disparity of every cell, ``(1 or B, D, 1 or h, 1 or w)``.
+
+    >>> hint = torch.tensor([3.0, 0.0]).view(1, 1, 1, 2)  # a hint of 3 px, then none
+    >>> raw_hint_weights(torch.tensor([3.0]).view(1, 1, 1, 1), hint, gain=10.0, width=1.0).flatten().tolist()
+    [10.0, 1.0]
     """
     mask = (hint > 0).to(hint.dtype)
     return 1 - mask + mask * gain * _gaussian(hint, disparities, width)

@@ -48,8 +48,8 @@ COARSE_LEVELS = (2, 3, 4)
 def to_full_resolution(disparity: torch.Tensor, factor: int, size: tuple[int, int]) -> torch.Tensor:
     """A disparity ``(B, 1, h, w)`` at 1/``factor`` resolution as ``(B, 1, *size)`` full-resolution pixels.
 
-    >>> to_full_resolution(torch.tensor([[[[1.0, 2.0]]]]), 2, (2, 4)).tolist()
-    [[[[2.0, 2.6666667461395264, 3.3333334922790527, 4.0], [2.0, 2.6666667461395264, 3.3333334922790527, 4.0]]]]
+    >>> to_full_resolution(torch.tensor([[[[1.0, 3.0]]]]), 2, (1, 3)).flatten().tolist()
+    [2.0, 4.0, 6.0]
     """
     return F.interpolate(disparity * factor, size, mode="bilinear", align_corners=True)
 

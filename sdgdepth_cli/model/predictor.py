@@ -31,7 +31,11 @@ comes from; ``prior`` and ``stereo_weight`` only for presets with a dense prior 
 
 
 def symmetric_padding(height: int, width: int, multiple: int) -> tuple[int, int, int, int]:
-    """``(left, right, top, bottom)`` padding up to the next multiple, the odd pixel at the end."""
+    """``(left, right, top, bottom)`` padding up to the next multiple, the odd pixel at the end.
+
+    >>> symmetric_padding(375, 1242, 128)  # KITTI's 375x1242 -> 384x1280
+    (19, 19, 4, 5)
+    """
     pad_h = -height % multiple
     pad_w = -width % multiple
     return pad_w // 2, pad_w - pad_w // 2, pad_h // 2, pad_h - pad_h // 2

@@ -28,7 +28,11 @@ def _normalised_grid(points: torch.Tensor, height: int, width: int) -> torch.Ten
 
 
 def window_offsets(radius: int, device: torch.device | None = None) -> torch.Tensor:
-    """Regular window taps ``(T, 2)`` as (dx, dy), dx the slower-varying index (published order)."""
+    """Regular window taps ``(T, 2)`` as (dx, dy), dx the slower-varying index (published order).
+
+    >>> window_offsets(1)[:4].tolist()
+    [[-1, -1], [-1, 0], [-1, 1], [0, -1]]
+    """
     steps = torch.arange(-radius, radius + 1, device=device)
     dx, dy = torch.meshgrid(steps, steps, indexing="ij")
     return torch.stack((dx, dy)).reshape(2, -1).t()
