@@ -90,7 +90,8 @@ def cost_probability(cost: torch.Tensor) -> torch.Tensor:
 def expected_disparity(probability: torch.Tensor, disparities: torch.Tensor) -> torch.Tensor:
     """Soft-argmax: ``sum_d p(d) * d`` over dim 1, keeping it: ``(B, D, h, w)`` -> ``(B, 1, h, w)``.
 
-    >>> expected_disparity(torch.tensor([0.25, 0.75]).view(1, 2, 1, 1), torch.tensor([2.0, 6.0]).view(1, 2, 1, 1)).item()
+    >>> probability, disparities = torch.tensor([0.25, 0.75]).view(1, 2, 1, 1), torch.tensor([2.0, 6.0]).view(1, 2, 1, 1)
+    >>> expected_disparity(probability, disparities).item()
     5.0
     """
     return torch.sum(probability * disparities, dim=1, keepdim=True)

@@ -34,7 +34,8 @@ def warp_right_image(right: torch.Tensor, disparity: torch.Tensor) -> torch.Tens
 def depth_from_disparity(disparity: torch.Tensor, focal_baseline: torch.Tensor, min_disparity: torch.Tensor | None = None) -> torch.Tensor:
     """``bf / (d + 1e-6)``; where ``min_disparity`` is given, 0 at or below it. ``focal_baseline`` (B,).
 
-    >>> depth_from_disparity(torch.tensor([8.0, 0.5]).view(1, 1, 1, 2), torch.tensor([400.0]), torch.tensor(1.0)).flatten().tolist()
+    >>> disparity = torch.tensor([8.0, 0.5]).view(1, 1, 1, 2)
+    >>> depth_from_disparity(disparity, torch.tensor([400.0]), min_disparity=torch.tensor(1.0)).flatten().tolist()
     [50.0, 0.0]
     """
     fb = focal_baseline.view(-1, 1, 1, 1).to(disparity.dtype)

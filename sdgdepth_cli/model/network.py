@@ -92,8 +92,9 @@ class Estimate:
     factor: int
     aux: tuple[torch.Tensor, ...] = ()
     """Training only, what the auxiliary heads need: at 1/8 the two volumes they read, at 1/4 and 1/2
-    their disparities [px at that resolution]. Made full-resolution heads after the whole forward,
-    so that backward accumulates gradients in the published order, bit for bit."""
+    their disparities [px at that resolution]. They become full-resolution heads after the whole
+    forward (``_supervised_heads``): built earlier, they would change the order in which backward
+    accumulates gradients, and with it the gradients' last bits."""
 
     def full(self, size: tuple[int, int]) -> torch.Tensor:
         """The mean as ``(B, 1, *size)`` full-resolution pixels."""
@@ -213,7 +214,8 @@ class SDGDepthNet(nn.Module):
 
     def _coarse(self, features: VolumeFeatures, hints: Hints) -> Estimate:
         """Full-range volumes at 1/8, 1/16, 1/32, fused by an hourglass at 1/8: the 1/8 disparity."""
-        costs = [stem(self._full_range_volume(features, hints, level)) for stem, level in zip(self.coarse_stems, COARSE_LEVELS)]
+        costs = [stem(self._full_range_volume(features, hints, level))
+                 for stem, level in zip(self.coarse_stems, COARSE_LEVELS)]
         fused = self.coarse_fusion(*costs)
         aux = (costs[0], fused) if self.training else ()
         del costs
@@ -229,7 +231,8 @@ class SDGDepthNet(nn.Module):
         cfg = self.config
         factor = 2 ** (level + 1)
         size = (hints.raw.shape[-2] // factor, hints.raw.shape[-1] // factor)
-        samples = stage.sample_disparities(previous.mean.detach(), previous.std, size, count, cfg.max_disparity // factor - 1)
+        limit = cfg.max_disparity // factor - 1
+        samples = stage.sample_disparities(previous.mean.detach(), previous.std, size, count, limit)
         groups = cfg.num_groups if level else cfg.num_groups // 2
         volume = sampled_volume(*features.take(level), samples, groups, self._layout)
         mean, std, aux = stage(self._modulate(volume, samples, factor, hints), samples)
@@ -284,7 +287,8 @@ class SDGDepthNet(nn.Module):
 
     # -- training ---------------------------------------------------------------------------
 
-    def _coarse_aux_heads(self, cost: torch.Tensor, fused: torch.Tensor, size: tuple[int, int]) -> tuple[torch.Tensor, ...]:
+    def _coarse_aux_heads(self, cost: torch.Tensor, fused: torch.Tensor,
+                          size: tuple[int, int]) -> tuple[torch.Tensor, ...]:
         """The two auxiliary 1/8 heads (after the stem and the fusion) at full resolution."""
         cfg = self.config
         heads = []
@@ -294,10 +298,12 @@ class SDGDepthNet(nn.Module):
                 logits = F.interpolate(logits, [cfg.max_disparity, *size], mode="trilinear", align_corners=True)
                 heads.append(expected_disparity(cost_probability(logits), self._candidates(1, x)))
             else:
-                heads.append(to_full_resolution(expected_disparity(cost_probability(logits), self._candidates(8, x)), 8, size))
+                low = expected_disparity(cost_probability(logits), self._candidates(8, x))
+                heads.append(to_full_resolution(low, 8, size))
         return tuple(heads)
 
-    def _supervised_heads(self, out: NetworkOutput, stages: tuple[Estimate, Estimate, Estimate]) -> tuple[SupervisedHead, ...]:
+    def _supervised_heads(self, out: NetworkOutput,
+                          stages: tuple[Estimate, Estimate, Estimate]) -> tuple[SupervisedHead, ...]:
         """Every supervised disparity head at full resolution, named (their order carries no meaning)."""
         eighth, quarter, half = stages
         size = out.depth.shape[-2:]
