@@ -10,9 +10,6 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "sdgdepth_cli"
 MAX_LINES = 60
-PENDING = {"sdgdepth_cli/model/network.py::SDGDepthNet.forward"}
-"""Known long functions, being split in other work; delete an entry once its function is short
-(the second test fails until then, so that the list cannot go stale)."""
 
 
 def function_lengths(root: Path = PACKAGE, base: Path = ROOT) -> dict[str, int]:
@@ -36,15 +33,9 @@ def function_lengths(root: Path = PACKAGE, base: Path = ROOT) -> dict[str, int]:
 
 
 def test_no_function_is_longer_than_the_limit():
-    long = {name: n for name, n in function_lengths().items() if n > MAX_LINES and name not in PENDING}
+    long = {name: n for name, n in function_lengths().items() if n > MAX_LINES}
     assert not long, f"functions over {MAX_LINES} lines (split them into named steps):\n" + "\n".join(
         f"  {name}: {n} lines" for name, n in sorted(long.items()))
-
-
-def test_every_pending_exception_is_still_long():
-    lengths = function_lengths()
-    done = sorted(name for name in PENDING if lengths.get(name, 0) <= MAX_LINES)
-    assert not done, f"no longer over {MAX_LINES} lines (or gone): delete from PENDING: {', '.join(done)}"
 
 
 def test_the_walk_counts_from_the_def_line_and_finds_methods_and_nested_functions(tmp_path):

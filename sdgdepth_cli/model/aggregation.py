@@ -78,18 +78,48 @@ def cost_head(ch: int) -> nn.Sequential:
     return nn.Sequential(*conv_bn_relu(ch, ch, dims=3), Conv3d(ch, 1, 3, 1, 1, bias=False))
 
 
+def cost_probability(cost: torch.Tensor) -> torch.Tensor:
+    """A cost head's output ``(B, 1, D, h, w)`` as a distribution over its disparities, ``(B, D, h, w)``.
+
+    >>> cost_probability(torch.zeros(1, 1, 4, 1, 1)).flatten().tolist()
+    [0.25, 0.25, 0.25, 0.25]
+    """
+    return torch.softmax(cost.squeeze(1), dim=1)
+
+
 def expected_disparity(probability: torch.Tensor, disparities: torch.Tensor) -> torch.Tensor:
-    """Soft-argmax: ``sum_d p(d) * d`` over dim 1, keeping it: ``(B, D, h, w)`` -> ``(B, 1, h, w)``."""
+    """Soft-argmax: ``sum_d p(d) * d`` over dim 1, keeping it: ``(B, D, h, w)`` -> ``(B, 1, h, w)``.
+
+    >>> probability, disparities = torch.tensor([0.25, 0.75]).view(1, 2, 1, 1), torch.tensor([2.0, 6.0]).view(1, 2, 1, 1)
+    >>> expected_disparity(probability, disparities).item()
+    5.0
+    """
     return torch.sum(probability * disparities, dim=1, keepdim=True)
 
 
 def disparity_std(probability: torch.Tensor, disparities: torch.Tensor, mean: torch.Tensor) -> torch.Tensor:
-    """Standard deviation of the disparity distribution, ``(B, 1, h, w)``: the stage's uncertainty."""
+    """Standard deviation of the disparity distribution, ``(B, 1, h, w)``: the stage's uncertainty.
+
+    >>> disparity_std(torch.tensor([0.5, 0.5]).view(1, 2, 1, 1), torch.tensor([2.0, 6.0]).view(1, 2, 1, 1),
+    ...               torch.tensor(4.0)).item()
+    2.0
+    """
     return torch.sum(probability * (disparities - mean) ** 2, dim=1, keepdim=True).sqrt()
 
 
+def disparity_moments(probability: torch.Tensor, disparities: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Mean and standard deviation ``(B, 1, h, w)`` of ``probability`` ``(B, D, h, w)`` over
+    ``disparities``; the std's gradient goes through the probabilities only, not the mean (as published)."""
+    mean = expected_disparity(probability, disparities)
+    return mean, disparity_std(probability, disparities, mean.detach())
+
+
 def search_range(low: torch.Tensor, high: torch.Tensor, min_width: int, limit: int) -> tuple[torch.Tensor, torch.Tensor]:
-    """Widen ``[low, high]`` symmetrically to at least ``min_width`` and clamp it to ``[0, limit]``."""
+    """Widen ``[low, high]`` symmetrically to at least ``min_width`` and clamp it to ``[0, limit]``.
+
+    >>> [float(x) for x in search_range(torch.tensor(5.0), torch.tensor(6.0), min_width=4, limit=10)]
+    [3.5, 7.5]
+    """
     widen = torch.clamp(min_width - high + low, min=0) / 2.0
     return torch.clamp(low - widen, min=0, max=limit), torch.clamp(high + widen, min=0, max=limit)
 
@@ -102,6 +132,9 @@ def whole_pixel_samples(low: torch.Tensor, high: torch.Tensor, count: int) -> to
     published truncation (``.long()``) passes no gradient, so the learned range scale and offset
     of each stage never trained; here the truncation is a straight-through estimate: the values
     are exactly the truncated ones, and the gradient is that of the untruncated samples.
+
+    >>> whole_pixel_samples(torch.full((1, 1, 1, 1), 2.5), torch.full((1, 1, 1, 1), 4.5), 3).flatten().tolist()
+    [2.0, 3.0, 3.0, 4.0, 5.0]
     """
     step = (high - low) / (count + 1)
     ranks = torch.arange(1.0, count + 1, 1, device=low.device, dtype=low.dtype).view(count, 1, 1)
@@ -114,5 +147,9 @@ def whole_pixel_samples(low: torch.Tensor, high: torch.Tensor, count: int) -> to
 
 
 def upsample_range(values: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
-    """Disparity map ``(B, 1, h, w)`` to the next finer stage: values x2, bilinear (corners aligned)."""
+    """Disparity map ``(B, 1, h, w)`` to the next finer stage: values x2, bilinear (corners aligned).
+
+    >>> upsample_range(torch.tensor([[[[1.0, 3.0]]]]), (1, 3)).flatten().tolist()
+    [2.0, 4.0, 6.0]
+    """
     return F.interpolate(values * 2, size, mode="bilinear", align_corners=True)

@@ -14,6 +14,7 @@ from torch import nn
 from sdgdepth_cli.model.config import ModelConfig
 from sdgdepth_cli.model.context import GuidedContextNet
 from sdgdepth_cli.model.layers import ConvBnAct
+from sdgdepth_cli.model.shapes import check_stereo_inputs
 
 
 def warp_right_image(right: torch.Tensor, disparity: torch.Tensor) -> torch.Tensor:
@@ -31,7 +32,12 @@ def warp_right_image(right: torch.Tensor, disparity: torch.Tensor) -> torch.Tens
 
 
 def depth_from_disparity(disparity: torch.Tensor, focal_baseline: torch.Tensor, min_disparity: torch.Tensor | None = None) -> torch.Tensor:
-    """``bf / (d + 1e-6)``; where ``min_disparity`` is given, 0 at or below it. ``focal_baseline`` (B,)."""
+    """``bf / (d + 1e-6)``; where ``min_disparity`` is given, 0 at or below it. ``focal_baseline`` (B,).
+
+    >>> disparity = torch.tensor([8.0, 0.5]).view(1, 1, 1, 2)
+    >>> depth_from_disparity(disparity, torch.tensor([400.0]), min_disparity=torch.tensor(1.0)).flatten().tolist()
+    [50.0, 0.0]
+    """
     fb = focal_baseline.view(-1, 1, 1, 1).to(disparity.dtype)
     depth = fb / (disparity + 1e-6)
     if min_disparity is None:
@@ -59,6 +65,7 @@ class DisparityDepthConversion(nn.Module):
 
     def forward(self, left: torch.Tensor, right: torch.Tensor, disparity: torch.Tensor,
                 focal_baseline: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        check_stereo_inputs(left, right, disparity, focal_baseline, map_name="disparity")
         cfg = self.config
         fb_min = focal_baseline.view(-1, 1, 1, 1).to(disparity.dtype) / cfg.min_depth_ratio
         depth = depth_from_disparity(disparity, focal_baseline, fb_min)

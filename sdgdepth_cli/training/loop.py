@@ -40,6 +40,7 @@ from sdgdepth_cli.model import resolve_device
 from sdgdepth_cli.model.checkpoints import FORMAT_NAME, load_state, read_checkpoint, recorded_config, save_checkpoint
 from sdgdepth_cli.model.config import ModelConfig, config_to_dict
 from sdgdepth_cli.model.network import SDGDepthNet
+from sdgdepth_cli.model.outputs import NetworkOutput
 from sdgdepth_cli.precision import autocast, check_precision, fp32_arithmetic
 from sdgdepth_cli.training.data import TrainingFrames, ValidationFrames, read_training_manifest
 from sdgdepth_cli.training.losses import LossWeights, sdg_depth_loss
@@ -439,7 +440,7 @@ def _train_step(run: _Run, batch: dict[str, torch.Tensor]) -> float | None:
     optimizer.zero_grad(set_to_none=True)
     with autocast(run.device.type, options.precision):
         outputs = run.model(batch["left"], batch["right"], batch["hint"], batch["focal_baseline"])
-    outputs = {k: (v.float() if torch.is_tensor(v) else [x.float() for x in v]) for k, v in outputs.items()}
+    outputs = outputs.float()
     losses = compute_loss(outputs, batch, options.config, options.loss_weights)
     loss = losses["total"]
     ok = _all_true(bool(torch.isfinite(loss)), run.device, run.group)
@@ -486,9 +487,8 @@ def _end_epoch(run: _Run, started: float) -> None:
         dist.barrier()
 
 
-def compute_loss(outputs: dict, batch: dict[str, torch.Tensor], config: ModelConfig,
+def compute_loss(outputs: NetworkOutput, batch: dict[str, torch.Tensor], config: ModelConfig,
                  weights: LossWeights) -> dict[str, torch.Tensor]:
     """The objective for one batch; a seam so tests can inject non-finite losses."""
     return sdg_depth_loss(outputs, batch["gt_disparity"], batch["focal_baseline"], config.max_disparity, weights,
-                          with_propagation=config.ablation.use_propagation,
-                          with_conversion=config.ablation.use_conversion)
+                          with_propagation=config.ablation.use_propagation)

@@ -1,5 +1,6 @@
 """Gradients: the fast CPU convolutions against PyTorch's reference ops, and every parameter the
-loss should train receives a gradient (a layer that detached its weights fails here)."""
+loss should train, in every preset, receives a finite nonzero gradient (a layer that detached its
+weights fails here; ``official`` at a small input, marked slow)."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ import torch.nn.functional as F
 from sdgdepth_cli.model import SDGDepthNet, get_preset
 from sdgdepth_cli.model.aggregation import whole_pixel_samples
 from sdgdepth_cli.model.layers import Conv3d, ConvTranspose3d
+from sdgdepth_cli.model.outputs import Head
 from sdgdepth_cli.training.losses import sdg_depth_loss
 
 NEVER_TRAINED = ("conversion.depth_head.",)
@@ -50,8 +52,8 @@ def test_whole_pixel_samples_keep_truncated_values_and_pass_gradients() -> None:
     assert low.grad is not None and high.grad is not None and float(low.grad) != 0
 
 
-@pytest.mark.parametrize("preset", ["lite", "guided"])
-def test_every_parameter_receives_a_gradient(preset: str) -> None:
+@pytest.mark.parametrize("preset", ["lite", "guided", pytest.param("official", marks=pytest.mark.slow)])
+def test_every_parameter_receives_a_finite_nonzero_gradient(preset: str) -> None:
     torch.manual_seed(0)
     network = SDGDepthNet(get_preset(preset)).train()
     if network.fusion is not None:
@@ -63,8 +65,11 @@ def test_every_parameter_receives_a_gradient(preset: str) -> None:
     gt = torch.full((2, 1, 128, 128), 8.0)
     hint = torch.where(torch.rand(2, 1, 128, 128) < 0.05, gt, torch.zeros_like(gt))
     fb = torch.tensor([380.0, 380.0])
-    losses = sdg_depth_loss(network(left, right, hint, fb), gt, fb, network.config.max_disparity)
-    losses["total"].backward()
+    out = network(left, right, hint, fb)
+    assert [h.head for h in out.heads] == list(Head)  # every supervised head, DDC's included
+    sdg_depth_loss(out, gt, fb, network.config.max_disparity)["total"].backward()
     silent = [name for name, p in network.named_parameters()
               if not name.startswith(NEVER_TRAINED) and (p.grad is None or not bool(p.grad.abs().sum() > 0))]
     assert silent == []
+    broken = [name for name, p in network.named_parameters() if p.grad is not None and not bool(p.grad.isfinite().all())]
+    assert broken == []
