@@ -34,12 +34,12 @@ from rich.table import Table  # noqa: E402
 from sdgdepth_cli.baselines import lidar_linear, lidar_nearest, sgbm_depth  # noqa: E402
 from sdgdepth_cli.io.images import read_rgb  # noqa: E402
 from sdgdepth_cli.io.maps import read_map  # noqa: E402
-from sdgdepth_cli.metrics import METRIC_BY_KEY, DepthRange, score_arrays  # noqa: E402
+from sdgdepth_cli.evaluation.metrics import METRIC_BY_KEY, DepthRange, score_arrays  # noqa: E402
 from sdgdepth_cli.synth.generate import generate  # noqa: E402
 from sdgdepth_cli.synth.rig import Rig  # noqa: E402
 from sdgdepth_cli.datasets.options import LayoutOptions  # noqa: E402
 from sdgdepth_cli.manifest import read_manifest  # noqa: E402
-from sdgdepth_cli.prepare import prepare_dataset  # noqa: E402
+from sdgdepth_cli.datasets.prepare import prepare_dataset  # noqa: E402
 
 HELDOUT_SEED = 1000  # training uses seeds < 1000
 RANGES = (DepthRange(0, 20), DepthRange(20, 100))

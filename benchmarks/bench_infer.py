@@ -31,7 +31,8 @@ from sdgdepth_cli.inference import OutputSpec, run_inference  # noqa: E402
 from sdgdepth_cli.inference.runner import peak_rss_mib  # noqa: E402
 from sdgdepth_cli.io.images import read_rgb  # noqa: E402
 from sdgdepth_cli.io.maps import read_map, write_map  # noqa: E402
-from sdgdepth_cli.manifest import frame_output_path, read_manifest  # noqa: E402
+from sdgdepth_cli.io.output_paths import frame_output_path  # noqa: E402
+from sdgdepth_cli.manifest import read_manifest  # noqa: E402
 from sdgdepth_cli.model import load_model  # noqa: E402
 from tests.inference.synthetic_frames import write_frames  # noqa: E402
 

@@ -24,10 +24,10 @@ import numpy as np
 import torch
 
 from sdgdepth_cli.baselines import WIDE_PRIOR, image_guided, lidar_linear, lidar_morphological, lidar_nearest, sgbm_depth
+from sdgdepth_cli.evaluation.metrics import DepthRange, score_arrays
 from sdgdepth_cli.io.images import read_rgb
 from sdgdepth_cli.io.maps import read_map
 from sdgdepth_cli.manifest import read_manifest
-from sdgdepth_cli.metrics import DepthRange, score_arrays
 from sdgdepth_cli.model import DepthModel, SDGDepthNet, load_model
 
 from bench_lite import parse_override

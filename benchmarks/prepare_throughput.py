@@ -15,7 +15,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from sdgdepth_cli.prepare import prepare_dataset
+from sdgdepth_cli.datasets.prepare import prepare_dataset
 from tests.dataset_fixtures import kitti_scan, write_kitti_raw_drive
 
 

@@ -20,7 +20,7 @@ import numpy as np
 import torch
 
 from sdgdepth_cli.baselines import lidar_linear
-from sdgdepth_cli.metrics import score_arrays
+from sdgdepth_cli.evaluation.metrics import score_arrays
 from sdgdepth_cli.model.config import PriorConfig
 from sdgdepth_cli.model.prior import dense_prior
 

@@ -16,6 +16,7 @@ import numpy as np
 
 from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.io.maps import MAP_SUFFIXES, MapKind, read_map, write_map
+from sdgdepth_cli.io.output_paths import RESERVED_FOLDERS
 from sdgdepth_cli.manifest import ManifestEntry
 
 WRITABLE_SUFFIXES = (".png", ".exr", ".npy")
@@ -36,8 +37,6 @@ def map_files(root: Path) -> list[Path]:
     ``infer`` keeps its other outputs in (``disparity/``, ``hint/``, ``confidence/``,
     ``preview/``, ``prepared/``): converting an ``infer`` output folder converts its depth
     maps; give ``DIR/disparity`` itself (``--kind disparity``) to convert those."""
-    from sdgdepth_cli.inference.outputs import RESERVED_FOLDERS
-
     def wanted(path: Path) -> bool:
         parts = path.relative_to(root).parts
         return (path.is_file() and path.suffix.lower() in MAP_SUFFIXES

@@ -7,24 +7,24 @@ One JSON object per line::
      "focal_px": 721.5377, "baseline_m": 0.5372, "height": 375, "width": 1242}
 
 Paths are relative to the manifest's folder (absolute where outside it). Frame ids become output
-file names, so they are restricted to relative POSIX paths without ``..`` (see :func:`check_frame_id`).
+file names, so they are restricted to relative POSIX paths without ``..``
+(see :func:`sdgdepth_cli.io.output_paths.check_frame_id`).
 """
 
 from __future__ import annotations
 
 import json
 import os
-import re
 from dataclasses import dataclass, fields
-from pathlib import Path, PurePosixPath
+from pathlib import Path
 
 from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.io.atomic import write_text_atomic
 from sdgdepth_cli.io.files import read_text
+from sdgdepth_cli.io.output_paths import check_frame_id
 from sdgdepth_cli.io.plausibility import BASELINE_RANGE_M, FOCAL_RANGE_PX, plausible
 
 MANIFEST_NAME = "manifest.jsonl"
-_ID_PART = re.compile(r"^[A-Za-z0-9._+-]+$")
 
 
 @dataclass(frozen=True)
@@ -50,31 +50,6 @@ class ManifestEntry:
 
 _PATH_FIELDS = ("left", "right", "hint_depth", "hint_disparity", "gt_depth")
 _REQUIRED = tuple(f.name for f in fields(ManifestEntry) if f.name != "gt_depth")
-
-
-def check_frame_id(frame_id: str, max_depth: int = 4) -> str:
-    """Return ``frame_id`` if it is safe as a relative output path, else raise :class:`InputError`.
-
-    Safe: non-empty parts of letters, digits, ``. _ + -`` joined by ``/`` (at most ``max_depth``
-    parts), no absolute path, no ``.``/``..`` part, no backslash.
-    """
-    parts = frame_id.split("/")
-    if (
-        not frame_id
-        or frame_id.startswith("/")
-        or "\\" in frame_id
-        or len(parts) > max_depth
-        or any(part in ("", ".", "..") or not _ID_PART.match(part) for part in parts)
-    ):
-        raise InputError(None, f"frame id {frame_id!r} is not a safe relative file name")
-    return frame_id
-
-
-def frame_output_path(out_dir: Path, frame_id: str, suffix: str) -> Path:
-    """``out_dir / <frame_id><suffix>``, after checking that the id cannot escape ``out_dir``."""
-    return Path(out_dir, *PurePosixPath(check_frame_id(frame_id)).parts).with_name(
-        PurePosixPath(frame_id).name + suffix
-    )
 
 
 def _relative(path: Path, root: Path) -> str:

@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from sdgdepth_cli.gates import parse_gate
+from sdgdepth_cli.evaluation.gates import parse_gate
 
 MEANS = {"all": {"rmse": 750.0, "irmse": 2.0, "epe": math.nan}, "20-100": {"rmse": 1500.0}}
 

@@ -8,13 +8,7 @@ from pathlib import Path
 import pytest
 
 from sdgdepth_cli.errors import InputError
-from sdgdepth_cli.manifest import (
-    ManifestEntry,
-    check_frame_id,
-    frame_output_path,
-    read_manifest,
-    write_manifest,
-)
+from sdgdepth_cli.manifest import ManifestEntry, read_manifest, write_manifest
 
 
 def _entry(root: Path, frame_id: str = "drive/0001", gt: bool = True) -> ManifestEntry:
@@ -54,17 +48,6 @@ def test_bad_lines_name_file_and_line(tmp_path):
     path.write_text("\n{not json\n")
     with pytest.raises(InputError, match="manifest.jsonl:2: not valid JSON"):
         read_manifest(path)
-
-
-@pytest.mark.parametrize("bad", ["", "/abs", "../up", "a/../b", "a\\b", "a//b", "a/./b", "sp ace"])
-def test_unsafe_ids_are_rejected(bad):
-    with pytest.raises(InputError, match="not a safe relative file name"):
-        check_frame_id(bad)
-
-
-def test_output_path_keeps_layout_folders(tmp_path):
-    assert frame_output_path(tmp_path, "drive_1/0005", ".png") == tmp_path / "drive_1" / "0005.png"
-    assert frame_output_path(tmp_path, "f.v2", ".exr") == tmp_path / "f.v2.exr"
 
 
 def _line(root: Path, **changes) -> str:

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from sdgdepth_cli.metrics import (
+from sdgdepth_cli.evaluation.metrics import (
     DepthRange,
     depth_metrics,
     fill_holes_like_devkit,

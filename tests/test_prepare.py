@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 
 from sdgdepth_cli.datasets.options import LayoutOptions
+from sdgdepth_cli.datasets.prepare import prepare_dataset, representable_hint
 from sdgdepth_cli.datasets.record import sample_hints_as_authors
 from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.io.images import read_rgb
 from sdgdepth_cli.io.maps import read_map
 from sdgdepth_cli.manifest import read_manifest
-from sdgdepth_cli.prepare import prepare_dataset, representable_hint
 from tests.dataset_fixtures import (
     CROP_H,
     CROP_W,
@@ -169,7 +169,7 @@ def test_manifest_merges_entries_of_earlier_runs(tmp_path):
 
 
 def test_manifest_is_kept_when_a_run_is_interrupted(tmp_path, monkeypatch):
-    import sdgdepth_cli.prepare as module
+    import sdgdepth_cli.datasets.prepare as module
 
     write_kitti_raw_drive(tmp_path / "raw", 1, frames=3)
     real = module.prepare_frame

@@ -11,10 +11,10 @@ from click.testing import CliRunner
 
 from sdgdepth_cli.baselines import image_guided, lidar_linear, sgbm_depth
 from sdgdepth_cli.cli.main import main
+from sdgdepth_cli.evaluation.metrics import score_arrays
 from sdgdepth_cli.io.images import read_rgb
 from sdgdepth_cli.io.maps import read_map
 from sdgdepth_cli.manifest import read_manifest
-from sdgdepth_cli.metrics import score_arrays
 
 SAMPLE = Path(__file__).resolve().parents[1] / "sample_data" / "kitti"
 

@@ -8,9 +8,9 @@ from pathlib import Path
 
 import numpy as np
 
-from sdgdepth_cli.metrics import DepthRange, summarise, frame_metrics
-from sdgdepth_cli.reports import LOG_COLORS, error_image, per_frame_csv, stats_depth_text
-from sdgdepth_cli.scoring import FramePair, ScoreRun
+from sdgdepth_cli.evaluation.metrics import DepthRange, summarise, frame_metrics
+from sdgdepth_cli.evaluation.reports import LOG_COLORS, error_image, per_frame_csv, stats_depth_text
+from sdgdepth_cli.evaluation.scoring import FramePair, ScoreRun
 
 DEVKIT_NAMES = ["mae", "rmse", "inverse mae", "inverse rmse", "log mae", "log rmse",
                 "scale invariant log", "abs relative", "squared relative"]

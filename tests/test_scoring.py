@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.evaluation.scoring import ScoreOptions, check_missing, index_maps, pair_folders, score_pairs
 from sdgdepth_cli.io.maps import write_map
-from sdgdepth_cli.scoring import ScoreOptions, check_missing, index_maps, pair_folders, score_pairs
 
 
 def _maps(folder: Path, names: list[str], shape=(6, 8), value=5.0) -> None:

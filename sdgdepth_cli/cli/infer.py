@@ -136,7 +136,8 @@ def infer(input_path: Path, out_dir: Path, weights: Path | None, preset: str | N
     from sdgdepth_cli.io.provenance import stamp
     from sdgdepth_cli.manifest import read_manifest
     from sdgdepth_cli.baselines import BaselinePredictor
-    from sdgdepth_cli.model import bundled_weights, load_model, resolve_device
+    from sdgdepth_cli.devices import resolve_device
+    from sdgdepth_cli.model import bundled_weights, load_model
 
     extras = {name.strip() for name in save.split(",") if name.strip()}
     if extras - set(EXTRAS):

@@ -1,4 +1,4 @@
-"""``sdgdepth prepare``: a dataset folder -> sparse hint maps + ``manifest.jsonl`` (see :mod:`sdgdepth_cli.prepare`)."""
+"""``sdgdepth prepare``: a dataset folder -> sparse hint maps + ``manifest.jsonl`` (see :mod:`sdgdepth_cli.datasets.prepare`)."""
 
 from __future__ import annotations
 
@@ -72,7 +72,7 @@ def prepare(
 
     from sdgdepth_cli.cli.progress import progress_bar
     from sdgdepth_cli.datasets.options import LayoutOptions
-    from sdgdepth_cli.prepare import prepare_dataset
+    from sdgdepth_cli.datasets.prepare import prepare_dataset
 
     options = LayoutOptions(splits, raw_root, hint_density, seed, remove_see_through, hint_sampling)
     with progress_bar("frames", enabled=not as_json) as bar:

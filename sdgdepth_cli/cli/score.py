@@ -13,11 +13,11 @@ from sdgdepth_cli.cli.options import json_option
 from sdgdepth_cli.io.plausibility import FOCAL_BASELINE_RANGE
 
 if TYPE_CHECKING:
-    from sdgdepth_cli.metrics import DepthRange
+    from sdgdepth_cli.evaluation.metrics import DepthRange
 
 
 def _parse_ranges(_ctx: click.Context, _param: click.Parameter, text: str) -> tuple[DepthRange, ...]:
-    from sdgdepth_cli.metrics import DepthRange
+    from sdgdepth_cli.evaluation.metrics import DepthRange
 
     if text.strip().lower() in ("", "none"):
         return ()
@@ -34,8 +34,8 @@ def _print_table(summary: dict) -> None:
     from rich.console import Console
     from rich.table import Table
 
-    from sdgdepth_cli.metrics import METRIC_BY_KEY
-    from sdgdepth_cli.reports import format_value
+    from sdgdepth_cli.evaluation.metrics import METRIC_BY_KEY
+    from sdgdepth_cli.evaluation.reports import format_value
 
     regions = list(summary["metrics"])
     table = Table(title=f"KITTI depth metrics, {summary['frames']} frames (mean over frames)")
@@ -107,11 +107,11 @@ def score(
       sdgdepth score out/depth data/val_selection_cropped/groundtruth_depth --out report/
       sdgdepth score out/depth --manifest prepared/manifest.jsonl --fail-if "rmse>700"
     """
-    from sdgdepth_cli.gates import parse_gate
-    from sdgdepth_cli.metrics import ALL_PIXELS
-    from sdgdepth_cli.reports import summary_dict, write_reports
+    from sdgdepth_cli.evaluation.gates import parse_gate
+    from sdgdepth_cli.evaluation.metrics import ALL_PIXELS
+    from sdgdepth_cli.evaluation.reports import summary_dict, write_reports
     from sdgdepth_cli.io.atomic import output_folder
-    from sdgdepth_cli.scoring import ScoreOptions, pair_folders, pair_manifest
+    from sdgdepth_cli.evaluation.scoring import ScoreOptions, pair_folders, pair_manifest
 
     if gt is not None and gt.suffix == ".jsonl" and gt.is_file():
         if manifest is not None:
@@ -133,7 +133,7 @@ def score(
     options = ScoreOptions(ranges=ranges, min_depth=min_depth, max_depth=max_depth, protocol=protocol)
 
     from sdgdepth_cli.cli.progress import progress_bar
-    from sdgdepth_cli.scoring import run_scoring
+    from sdgdepth_cli.evaluation.scoring import run_scoring
 
     if manifest is not None:
         pairs, skipped = pair_manifest(pred, manifest)

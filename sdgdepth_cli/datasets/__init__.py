@@ -3,7 +3,7 @@
 Layouts (see each module): ``kitti-completion``, ``ms2``, ``kitti-raw``, ``vkitti2``, ``generic``. Every
 layout module has ``NAME``, ``SPLITS_HELP``, ``detect(root) -> bool`` and
 ``list_frames(root, options) -> list[FrameRecord]``; add a layout by writing such a module and
-listing it in :data:`LAYOUTS`.
+listing it in :data:`LAYOUTS`. :mod:`.prepare` turns a layout's frames into hint maps and a manifest.
 """
 
 from __future__ import annotations

@@ -55,7 +55,7 @@ def prepare_into(source: Path, out_dir: Path, layout: str = "auto", splits: Sequ
     preparation there) and return this dataset's frames. Raises :class:`InputError` when
     ``source`` is no dataset ``prepare`` understands."""
     from sdgdepth_cli.datasets.options import LayoutOptions
-    from sdgdepth_cli.prepare import prepare_dataset
+    from sdgdepth_cli.datasets.prepare import prepare_dataset
 
     summary = prepare_dataset(source, out_dir / PREPARED_FOLDER, layout,
                               LayoutOptions(tuple(splits), raw_root), progress=progress)

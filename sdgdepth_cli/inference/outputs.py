@@ -33,14 +33,11 @@ from sdgdepth_cli.inference.frames import Frame, FrameFailure
 from sdgdepth_cli.inference.preview import depth_preview
 from sdgdepth_cli.io.images import write_image, write_rgb
 from sdgdepth_cli.io.maps import write_exr, write_map
+from sdgdepth_cli.io.output_paths import EXTRAS, RESERVED_FOLDERS, frame_output_path
 from sdgdepth_cli.io.provenance import Records, stamp
-from sdgdepth_cli.manifest import ManifestEntry, frame_output_path
+from sdgdepth_cli.manifest import ManifestEntry
 
 FORMATS = ("png", "exr")
-EXTRAS = ("disparity", "confidence", "hint", "preview")
-#: Sub-folders of the output folder that ``infer`` itself uses (``prepared`` holds a dataset
-#: prepared on the fly); a frame id may not start with one of them.
-RESERVED_FOLDERS = (*EXTRAS, "prepared")
 PREVIEW_SUFFIX = ".jpg"
 CONFIDENCE_PNG_SCALE = 65535.0
 #: Which network output each map comes from (the saved disparity is the final one, after DDC).

@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from sdgdepth_cli.io.atomic import write_text_atomic
-from sdgdepth_cli.manifest import frame_output_path
+from sdgdepth_cli.io.output_paths import frame_output_path
 
 RECORDS_FOLDER = ".sdgdepth"
 NOT_DONE = "not done yet"

@@ -13,39 +13,14 @@ from pathlib import Path
 
 import torch
 
+from sdgdepth_cli.devices import resolve_device
 from sdgdepth_cli.errors import InputError
-from sdgdepth_cli.launch import LaunchContext
 from sdgdepth_cli.model.checkpoints import load_state, parse_checkpoint, read_checkpoint
 from sdgdepth_cli.model.config import DEFAULT_PRESET, PRESETS, ModelConfig, get_preset
 from sdgdepth_cli.model.network import SDGDepthNet
 from sdgdepth_cli.model.predictor import DepthModel
 
-__all__ = ["BUNDLED_PRESET", "DEFAULT_PRESET", "bundled_presets", "DepthModel", "ModelConfig", "PRESETS", "SDGDepthNet", "bundled_weights", "get_preset", "load_model", "resolve_device"]
-
-
-def resolve_device(device: str | torch.device = "auto", local_rank: int | None = None) -> torch.device:
-    """``auto`` -> this process's GPU when CUDA is present, else the CPU; ``cuda`` -> ``cuda:local_rank``
-    (by default ``torchrun``'s LOCAL_RANK, 0 for a single process); ``cpu`` and ``cuda:N`` as given."""
-    if isinstance(device, torch.device):
-        return device
-    if device == "auto":
-        device = "cuda" if torch.cuda.is_available() else "cpu"
-    if device == "cuda":
-        if local_rank is None:
-            try:
-                local_rank = LaunchContext.from_env().local_rank
-            except ValueError as exc:
-                raise InputError(None, f"torchrun environment: {exc}") from None
-        device = f"cuda:{local_rank}"
-    if device != "cpu" and not (device.startswith("cuda:") and device[5:].isdigit()):
-        raise InputError(None, f"unknown device {device!r} (use auto, cpu, cuda or cuda:N)")
-    resolved = torch.device(device)
-    if resolved.type == "cuda":
-        if not torch.cuda.is_available():
-            raise InputError(None, f"device {device!r} requested but CUDA is not available")
-        if resolved.index >= torch.cuda.device_count():
-            raise InputError(None, f"device {device!r} requested but only {torch.cuda.device_count()} GPU(s) are visible")
-    return resolved
+__all__ = ["BUNDLED_PRESET", "DEFAULT_PRESET", "bundled_presets", "DepthModel", "ModelConfig", "PRESETS", "SDGDepthNet", "bundled_weights", "get_preset", "load_model"]
 
 
 BUNDLED_PRESET = DEFAULT_PRESET

@@ -1,6 +1,6 @@
 """The per-epoch validation pass: ``sdgdepth score``'s KITTI depth metrics on whole frames.
 
-Each frame is scored with :func:`sdgdepth_cli.metrics.depth_metrics` (devkit protocol); the
+Each frame is scored with :func:`sdgdepth_cli.evaluation.metrics.depth_metrics` (devkit protocol); the
 figure of the set is the mean over frames. Units: MAE/RMSE mm, iMAE/iRMSE 1/km.
 """
 
@@ -10,8 +10,8 @@ import torch
 import torch.distributed as dist
 from torch.utils.data import DataLoader, Subset
 
+from sdgdepth_cli.evaluation.metrics import depth_metrics, mean_over_frames
 from sdgdepth_cli.launch import LaunchContext
-from sdgdepth_cli.metrics import depth_metrics, mean_over_frames
 from sdgdepth_cli.model.network import SDGDepthNet
 from sdgdepth_cli.model.predictor import DepthModel
 from sdgdepth_cli.training.data import ValidationFrames

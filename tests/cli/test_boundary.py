@@ -127,12 +127,12 @@ def test_convert_checkpoint_into_a_folder_is_one_line(tmp_path, authors_weights)
 
 
 def test_an_unexpected_error_is_one_line_and_debug_shows_it(tmp_path, monkeypatch):
-    import sdgdepth_cli.scoring
+    import sdgdepth_cli.evaluation.scoring
 
     def broken(*args, **kwargs):
         raise RuntimeError("something nobody expected")
 
-    monkeypatch.setattr(sdgdepth_cli.scoring, "pair_folders", broken)
+    monkeypatch.setattr(sdgdepth_cli.evaluation.scoring, "pair_folders", broken)
     result = _invoke("score", tmp_path, tmp_path)
     assert result.exit_code == 1
     _one_line_error(result, "internal error (RuntimeError: something nobody expected); rerun with --debug")

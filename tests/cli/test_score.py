@@ -15,9 +15,10 @@ import pytest
 from click.testing import CliRunner
 
 from sdgdepth_cli.cli.main import main
+from sdgdepth_cli.evaluation.metrics import DepthRange, score_arrays
 from sdgdepth_cli.io.maps import read_map, write_map
-from sdgdepth_cli.manifest import ManifestEntry, frame_output_path, write_manifest
-from sdgdepth_cli.metrics import DepthRange, score_arrays
+from sdgdepth_cli.io.output_paths import frame_output_path
+from sdgdepth_cli.manifest import ManifestEntry, write_manifest
 
 H, W = 24, 64
 NAMES = [f"2011_09_26_drive_0002_sync_groundtruth_depth_{i:010d}_image_02" for i in (5, 6, 7, 8, 9)]

@@ -10,7 +10,7 @@ import pytest
 
 from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.inference import LaunchContext, OutputSpec, Shard, run_inference
-from sdgdepth_cli.model import resolve_device
+from sdgdepth_cli.devices import resolve_device
 from sdgdepth_cli.inference.preview import depth_preview
 from sdgdepth_cli.io.maps import read_map
 from sdgdepth_cli.manifest import read_manifest

@@ -5,8 +5,9 @@ from __future__ import annotations
 import pytest
 import torch
 
+from sdgdepth_cli.devices import resolve_device
 from sdgdepth_cli.errors import InputError
-from sdgdepth_cli.model import load_model, resolve_device
+from sdgdepth_cli.model import load_model
 from sdgdepth_cli.model.predictor import symmetric_padding
 
 

@@ -1,6 +1,6 @@
 """Accuracy gates for CI: conditions such as ``rmse>700`` or ``irmse@20-100>=3.5`` on summary metrics.
 
-A condition names a metric key of :data:`sdgdepth_cli.metrics.METRICS` (in its summary unit,
+A condition names a metric key of :data:`sdgdepth_cli.evaluation.metrics.METRICS` (in its summary unit,
 e.g. mm for ``rmse``), optionally ``@<range>`` for a ``--ranges`` entry, a comparison
 (``> >= < <= == !=``) and a number. A condition that *holds* is a failure ("fail if ...").
 """
@@ -13,7 +13,7 @@ import re
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
-from sdgdepth_cli.metrics import ALL_PIXELS, METRIC_BY_KEY, METRIC_KEYS
+from sdgdepth_cli.evaluation.metrics import ALL_PIXELS, METRIC_BY_KEY, METRIC_KEYS
 
 _OPERATORS: dict[str, Callable[[float, float], bool]] = {
     ">=": operator.ge,

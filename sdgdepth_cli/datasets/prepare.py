@@ -38,8 +38,9 @@ from sdgdepth_cli.geometry import depth_to_disparity
 from sdgdepth_cli.io.atomic import output_folder
 from sdgdepth_cli.io.images import read_rgb, write_rgb
 from sdgdepth_cli.io.maps import PNG_SCALE, write_map
+from sdgdepth_cli.io.output_paths import check_frame_id, frame_output_path
 from sdgdepth_cli.io.provenance import NOT_DONE, Records, describe
-from sdgdepth_cli.manifest import MANIFEST_NAME, ManifestEntry, check_frame_id, frame_output_path, read_manifest, write_manifest
+from sdgdepth_cli.manifest import MANIFEST_NAME, ManifestEntry, read_manifest, write_manifest
 
 PNG_MAX_VALUE = 65535 / PNG_SCALE  # largest depth [m] / disparity [px] a KITTI PNG holds
 MANIFEST_FLUSH_S = 10.0  # rewrite the manifest at least this often during a run

@@ -1,7 +1,7 @@
 """Scoring depth maps on disk: pair predictions with ground truth, score frames in parallel.
 
 Pairing (:func:`pair_folders`, :func:`pair_manifest`) yields :class:`FramePair` records;
-:func:`score_pairs` reads and scores them in worker processes with :mod:`sdgdepth_cli.metrics`
+:func:`score_pairs` reads and scores them in worker processes with :mod:`sdgdepth_cli.evaluation.metrics`
 and returns a :class:`ScoreRun`. Nothing here knows about the command line.
 """
 
@@ -16,9 +16,10 @@ from pathlib import Path, PurePosixPath
 import numpy as np
 
 from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.evaluation.metrics import ALL_PIXELS, DepthRange, FrameScore, Protocol, ScoreResult, frame_metrics, summarise
 from sdgdepth_cli.io.maps import read_map
-from sdgdepth_cli.manifest import frame_output_path, read_manifest
-from sdgdepth_cli.metrics import ALL_PIXELS, DepthRange, FrameScore, Protocol, ScoreResult, frame_metrics, summarise
+from sdgdepth_cli.io.output_paths import frame_output_path
+from sdgdepth_cli.manifest import read_manifest
 
 PRED_SUFFIXES = (".png", ".exr", ".npy")
 

@@ -22,10 +22,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from sdgdepth_cli.gates import Gate
-from sdgdepth_cli.io.atomic import write_text_atomic
-from sdgdepth_cli.io.images import write_image, write_rgb
-from sdgdepth_cli.metrics import (
+from sdgdepth_cli.evaluation.gates import Gate
+from sdgdepth_cli.evaluation.metrics import (
     ALL_PIXELS,
     METRIC_BY_KEY,
     METRICS,
@@ -33,7 +31,9 @@ from sdgdepth_cli.metrics import (
     PAPER_MIN_DEPTH_M,
     fill_holes_like_devkit,
 )
-from sdgdepth_cli.scoring import FramePair, ScoreOptions, ScoreRun, load_pair
+from sdgdepth_cli.evaluation.scoring import FramePair, ScoreOptions, ScoreRun, load_pair
+from sdgdepth_cli.io.atomic import write_text_atomic
+from sdgdepth_cli.io.images import write_image, write_rgb
 
 # The devkit's log colour map (log_colormap.h): normalised error [lo, hi) -> RGB.
 LOG_COLORS: tuple[tuple[float, float, tuple[int, int, int]], ...] = (

@@ -1,0 +1,19 @@
+"""Frame ids as output paths: unsafe ids refused, folders inside an id kept."""
+
+from __future__ import annotations
+
+import pytest
+
+from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.io.output_paths import check_frame_id, frame_output_path
+
+
+@pytest.mark.parametrize("bad", ["", "/abs", "../up", "a/../b", "a\\b", "a//b", "a/./b", "sp ace"])
+def test_unsafe_ids_are_rejected(bad):
+    with pytest.raises(InputError, match="not a safe relative file name"):
+        check_frame_id(bad)
+
+
+def test_output_path_keeps_layout_folders(tmp_path):
+    assert frame_output_path(tmp_path, "drive_1/0005", ".png") == tmp_path / "drive_1" / "0005.png"
+    assert frame_output_path(tmp_path, "f.v2", ".exr") == tmp_path / "f.v2.exr"
