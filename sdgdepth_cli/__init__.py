@@ -1,3 +1,8 @@
-"""sdgdepth: dense metric depth from rectified stereo images and sparse LiDAR (SDG-Depth)."""
+"""sdgdepth: dense metric depth from rectified stereo images and sparse LiDAR (SDG-Depth).
+
+The packages are layered (core, platform, records, domain, applications, interface, entry): a module
+imports only from its own package and from lower layers. The table is in ``docs/architecture.md``
+and ``tests/test_layering.py`` enforces it.
+"""
 
 __version__ = "0.1.0"
