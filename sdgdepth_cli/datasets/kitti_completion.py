@@ -16,7 +16,6 @@ Splits:
 from __future__ import annotations
 
 import re
-from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +25,7 @@ from sdgdepth_cli.datasets.options import LayoutOptions, unknown_split
 from sdgdepth_cli.datasets.record import DepthImageHint, FrameRecord, GroundTruth, no_calibration
 from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.io.calibration import StereoCalibration, read_intrinsics_txt
+from sdgdepth_cli.io.file_cache import cached_by_file_identity
 
 NAME = "kitti-completion"
 DRIVE_SPLITS = ("train", "val")
@@ -93,9 +93,7 @@ def _drive_frames(root: Path, split: str, roots: list[Path]) -> list[FrameRecord
     return frames
 
 
-@lru_cache(maxsize=2048)
-def _cropped_intrinsics(path: Path) -> np.ndarray:
-    return read_intrinsics_txt(path)
+_cropped_intrinsics = cached_by_file_identity(maxsize=2048)(read_intrinsics_txt)
 
 
 def _crop_offset(intrinsics: Path, raw: StereoCalibration) -> tuple[int, int]:

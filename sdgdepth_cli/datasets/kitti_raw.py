@@ -9,12 +9,12 @@ were unpacked into the drive folders. Frame id: ``<drive>/<frame>``.
 
 from __future__ import annotations
 
-from functools import lru_cache
 from pathlib import Path
 
 from sdgdepth_cli.datasets.options import LayoutOptions, unknown_split
 from sdgdepth_cli.datasets.record import FrameRecord, GroundTruth, PointCloudHint
 from sdgdepth_cli.io.calibration import StereoCalibration, read_kitti_calibration
+from sdgdepth_cli.io.file_cache import cached_by_file_identity
 
 NAME = "kitti-raw"
 SPLITS_HELP = "all, a date (2011_09_26) or a drive (2011_09_26_drive_0001_sync)"
@@ -38,9 +38,9 @@ def detect(root: Path) -> bool:
     return any((drive.parent / CAM_TO_CAM).is_file() for drive in find_drives(root))
 
 
-@lru_cache(maxsize=64)
+@cached_by_file_identity(maxsize=64)
 def cached_calibration(cam_to_cam: Path, velo_to_cam: Path | None) -> StereoCalibration:
-    """Calibration files are shared by all frames of a date: read each pair once."""
+    """Calibration files are shared by all frames of a date: read each pair once, and again after it changes."""
     return read_kitti_calibration(cam_to_cam, velo_to_cam)
 
 

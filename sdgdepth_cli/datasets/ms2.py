@@ -24,7 +24,6 @@ subset), each list being the sequence's left images sorted by name:
 
 from __future__ import annotations
 
-from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -33,6 +32,7 @@ from sdgdepth_cli.datasets.options import ALL_SPLITS, LayoutOptions, unknown_spl
 from sdgdepth_cli.datasets.record import DepthImageHint, FrameRecord, GroundTruth
 from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.io.calibration import StereoCalibration, read_ms2_calibration
+from sdgdepth_cli.io.file_cache import cached_by_file_identity
 
 NAME = "ms2"
 TRAIN_SEQUENCES = ("_2021-08-06-11-23-45", "_2021-08-13-16-14-48", "_2021-08-13-16-31-10", "_2021-08-13-17-06-04")
@@ -84,9 +84,7 @@ def _select(root: Path, split: str, present: list[str]) -> list[Frame]:
     return [(split, name) for name in _image_names(root, split)]
 
 
-@lru_cache(maxsize=16)
-def _calibration(path: Path) -> StereoCalibration:
-    return read_ms2_calibration(path)
+_calibration = cached_by_file_identity(maxsize=16)(read_ms2_calibration)
 
 
 def list_frames(root: Path, options: LayoutOptions) -> list[FrameRecord]:

@@ -8,13 +8,13 @@ frame from the variation's ``intrinsic.txt``/``extrinsic.txt``. Frame id ``<Scen
 
 from __future__ import annotations
 
-from functools import lru_cache
 from pathlib import Path
 
 from sdgdepth_cli.datasets.options import LayoutOptions, unknown_split
 from sdgdepth_cli.datasets.record import FrameRecord, GroundTruth, SampledHint
 from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.io.calibration import StereoCalibration, read_vkitti2_calibration
+from sdgdepth_cli.io.file_cache import cached_by_file_identity
 
 NAME = "vkitti2"
 # The SDG-Depth paper's split of the five scenes.
@@ -30,14 +30,12 @@ def detect(root: Path) -> bool:
     return bool(_variations(root))
 
 
-@lru_cache(maxsize=64)
-def _calibrations(variation: Path) -> dict[int, StereoCalibration]:
-    return read_vkitti2_calibration(variation / "intrinsic.txt", variation / "extrinsic.txt")
+_calibrations = cached_by_file_identity(maxsize=64)(read_vkitti2_calibration)
 
 
 def _calibration_loader(variation: Path, frame: int):
     def load() -> StereoCalibration:
-        table = _calibrations(variation)
+        table = _calibrations(variation / "intrinsic.txt", variation / "extrinsic.txt")
         if frame not in table:
             raise InputError(variation / "intrinsic.txt", f"no Camera_0 row for frame {frame}")
         return table[frame]
