@@ -1,4 +1,5 @@
-"""The README's "Reproduce the paper" commands use only subcommands, options and choices that exist."""
+"""The README's "Reproduce the paper" commands: one chain per benchmark whose steps feed each other,
+using only subcommands, options and choices that exist."""
 
 from __future__ import annotations
 
@@ -13,17 +14,41 @@ from sdgdepth_cli.cli.main import main
 README = Path(__file__).resolve().parents[1] / "README.md"
 
 
-def _section_commands(title: str) -> list[list[str]]:
-    text = README.read_text(encoding="utf-8")
-    section = text.split(f"\n## {title}\n", 1)[1].split("\n## ", 1)[0]
+def _section(title: str) -> str:
+    return README.read_text(encoding="utf-8").split(f"\n## {title}\n", 1)[1].split("\n## ", 1)[0]
+
+
+def _chains(section: str) -> list[list[list[str]]]:
+    """The ``sdgdepth`` commands of each ``bash`` block, split into words."""
     blocks = re.findall(r"```bash\n(.*?)```", section, flags=re.DOTALL)
-    return [shlex.split(line) for block in blocks for line in block.splitlines() if line.startswith("sdgdepth ")]
+    return [[shlex.split(line) for line in block.splitlines() if line.startswith("sdgdepth ")] for block in blocks]
+
+
+def _value(words: list[str], option: str) -> str:
+    return words[words.index(option) + 1]
+
+
+def test_each_benchmark_is_one_chain_prepare_infer_score():
+    """One block per row of the benchmarks table, in its order: ``prepare`` takes the frames the
+    row names, ``infer`` reads the manifest ``prepare`` wrote, and every ``score`` scores what
+    ``infer`` wrote against that manifest."""
+    section = _section("Reproduce the paper")
+    rows = re.findall(r"^\| (?!benchmark |---)[^|]+\| `([^`]+)`", section, flags=re.MULTILINE)
+    chains = _chains(section)
+    assert rows and len(chains) == len(rows)
+    for frames, (prepare, infer, *scores) in zip(rows, chains):
+        assert (prepare[1], infer[1]) == ("prepare", "infer") and scores
+        splits = _value(prepare, "--split").split(",")
+        assert {split.split("/")[-1] for split in splits} == {frames}, (frames, prepare)
+        manifest = f"{_value(prepare, '--out')}/manifest.jsonl"
+        assert infer[2] == manifest, f"infer reads {infer[2]}, prepare wrote {manifest}"
+        for score in scores:
+            assert score[1] == "score" and score[2] == _value(infer, "--out"), score
+            assert _value(score, "--manifest") == manifest, score
 
 
 def test_every_reproduce_command_parses():
-    commands = _section_commands("Reproduce the paper")
-    names = [c[1] for c in commands]
-    assert (names.count("prepare"), names.count("infer"), names.count("score")) == (3, 3, 5)
+    commands = [words for chain in _chains(_section("Reproduce the paper")) for words in chain]
     for words in commands:
         command = main.commands[words[1]]
         options = {opt: param for param in command.params if isinstance(param, click.Option) for opt in param.opts}

@@ -93,6 +93,21 @@ def test_training_mode_outputs_match_reference(reference_model):
         _compare(f"train {name}", values.numpy(), expected[name], 4e-3, 0.999, 1e-2)
 
 
-def test_fixture_sizes_are_recorded():
+def test_cases_json_describes_the_fixture_arrays():
+    """``cases.json`` (what the reference README cites) matches the arrays the parity tests read:
+    per case its size, conversion rate and each output's min/mean/max; two different sizes, so
+    parity is pinned at more than one shape."""
     cases = json.loads((REFERENCE_DIR / "cases.json").read_text())["cases"]
-    assert [(c["height"], c["width"]) for c in cases] == [(128, 256), (256, 384)]
+    assert len({(c["height"], c["width"]) for c in cases}) == len(cases) == 2
+    for case in cases:
+        inputs = np.load(REFERENCE_DIR / f"case{case['case']}_inputs.npz")
+        outputs = np.load(REFERENCE_DIR / f"case{case['case']}_eval_outputs.npz")
+        size = (case["height"], case["width"])
+        assert inputs["left"].shape == inputs["right"].shape == (*size, 3)
+        assert inputs["hint_disparity"].shape == size
+        assert float(inputs["conversion_rate"]) == pytest.approx(case["conversion_rate"], rel=1e-6)
+        assert sorted(outputs.files) == sorted(case["eval_stats"]) == sorted(EVAL_OUTPUTS.values())
+        for name, (low, mean, high) in case["eval_stats"].items():
+            values = outputs[name].astype(np.float64)
+            assert values.shape == size, name
+            assert (values.min(), values.mean(), values.max()) == pytest.approx((low, mean, high), rel=1e-5, abs=1e-6), name

@@ -7,7 +7,8 @@ import torch
 
 from sdgdepth_cli.devices import resolve_device
 from sdgdepth_cli.errors import InputError
-from sdgdepth_cli.model import load_model
+from sdgdepth_cli.model import DEFAULT_PRESET, bundled_presets, bundled_weights, load_model
+from sdgdepth_cli.model.checkpoints import read_checkpoint
 from sdgdepth_cli.model.predictor import symmetric_padding
 
 
@@ -68,15 +69,27 @@ def test_no_weights_for_official_is_a_clear_error():
         load_model(None, preset="official")
 
 
-def test_without_weights_the_default_preset_loads_its_bundled_weights():
-    from sdgdepth_cli.model import DEFAULT_PRESET, bundled_presets, bundled_weights
+def _assert_holds_weights_of(model, path) -> None:
+    state, _ = read_checkpoint(path)
+    loaded = model.network.state_dict()
+    assert sorted(loaded) == sorted(state)
+    for name, value in state.items():
+        assert torch.equal(loaded[name], value), name
 
-    assert DEFAULT_PRESET in bundled_presets() and "official" not in bundled_presets()
+
+@pytest.mark.parametrize("preset", ["guided", "lite"])  # the weights the README says ship
+def test_each_bundled_preset_loads_the_weights_saved_for_it(preset):
+    assert read_checkpoint(bundled_weights(preset))[1] == preset
+    model = load_model(None, preset=preset, device="cpu")
+    assert model.preset == preset
+    _assert_holds_weights_of(model, bundled_weights(preset))
+
+
+def test_without_weights_the_default_preset_guided_loads_its_bundled_weights():
+    assert bundled_presets() == ("guided", "lite") and DEFAULT_PRESET == "guided"
     model = load_model(None, device="cpu")
-    assert model.preset == DEFAULT_PRESET
-    reference = load_model(bundled_weights(DEFAULT_PRESET), device="cpu")
-    for (name, value), other in zip(model.network.state_dict().items(), reference.network.state_dict().values()):
-        assert torch.equal(value, other), name
+    assert model.preset == "guided"
+    _assert_holds_weights_of(model, bundled_weights("guided"))
     with pytest.raises(InputError, match="no bundled weights for preset 'official'"):
         bundled_weights("official")
 

@@ -11,6 +11,8 @@ import torch
 
 from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.model import load_model
+from sdgdepth_cli.model.config import get_preset
+from sdgdepth_cli.model.network import SDGDepthNet
 from sdgdepth_cli.training import loop
 from sdgdepth_cli.launch import LaunchContext
 from sdgdepth_cli.training.loop import Position, TrainOptions, epoch_batches, read_training_checkpoint, train
@@ -179,8 +181,18 @@ def test_each_ablation_trains(manifest, tiny_preset, tmp_path, switch):
     assert read_training_checkpoint(out / "last.pt")["ablation"] == {switch: False}
 
 
-def test_position_round_trips():
-    assert Position(**vars(Position(1, 2, 3, 4))) == Position(1, 2, 3, 4)
+def test_a_position_inside_an_epoch_reads_back_from_the_training_checkpoint(manifest, tiny_preset, tmp_path):
+    """Every field of :class:`Position`, the part-done epoch's statistics included, comes back from
+    ``last.pt`` as ``--resume`` rebuilds it (a field lost there would change the resumed epoch)."""
+    network = SDGDepthNet(get_preset(tiny_preset))
+    optimizer = torch.optim.Adam(network.parameters())
+    scheduler = torch.optim.lr_scheduler.MultiStepLR(optimizer, milestones=[1])
+    position = Position(epoch=3, step_in_epoch=7, global_step=52, skipped=2, epoch_loss_sums={"loss": 12.5, "loss_hint": 0.25},
+                        epoch_finite_steps=6, epoch_seconds=81.75)
+    loop.write_training_checkpoint(tmp_path / "last.pt", network, optimizer, scheduler, position,
+                                   _options(manifest, tmp_path, tiny_preset))
+    restored = Position(**read_training_checkpoint(tmp_path / "last.pt")["position"])
+    assert restored == position and restored.epoch_skipped == 1
 
 
 @pytest.mark.parametrize("precision, expected", [("fp32", "ieee"), ("tf32", "tf32")])
