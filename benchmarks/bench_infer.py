@@ -34,7 +34,7 @@ from sdgdepth_cli.io.maps import read_map, write_map  # noqa: E402
 from sdgdepth_cli.io.output_paths import frame_output_path  # noqa: E402
 from sdgdepth_cli.manifest import read_manifest  # noqa: E402
 from sdgdepth_cli.model import load_model  # noqa: E402
-from tests.inference.synthetic_frames import write_frames  # noqa: E402
+from tests.fixtures.frames import write_ramp_frames  # noqa: E402
 
 
 def read_inputs(entry) -> tuple[torch.Tensor, ...]:
@@ -84,7 +84,7 @@ def main() -> None:
     load_before = os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
-        entries = read_manifest(write_frames(root / "data", [(args.height, args.width)] * args.frames))
+        entries = read_manifest(write_ramp_frames(root / "data", [(args.height, args.width)] * args.frames))
         model.predict(*read_inputs(entries[0]))  # warm-up: first-call allocations
         loop_s, loop_network_s = predict_loop(model, entries, root / "loop")
         summary = run_inference(model, entries, OutputSpec(root / "infer", ("png",)),

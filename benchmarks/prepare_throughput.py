@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 
 from sdgdepth_cli.datasets.prepare import prepare_dataset
-from tests.dataset_fixtures import kitti_scan, write_kitti_raw_drive
+from tests.fixtures.datasets import kitti_scan, write_kitti_raw_drive
 
 
 def main() -> None:

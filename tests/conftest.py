@@ -28,19 +28,6 @@ def tiny_disk(tmp_path: Path):
         subprocess.run(["umount", "-l", str(mount)], capture_output=True)
 
 
-def fill(folder: Path, leave: int = 0) -> None:
-    """Fill the file system of ``folder`` until at most ``leave`` bytes are free."""
-    with open(folder / "filler", "wb", buffering=0) as handle:
-        try:
-            while handle.write(b"\0" * 4096):
-                pass
-        except OSError:
-            pass
-    if leave:
-        with open(folder / "filler", "r+b") as handle:
-            handle.truncate(max(0, (folder / "filler").stat().st_size - leave))
-
-
 TF32_BACKENDS = {"conv": torch.backends.cudnn.conv, "rnn": torch.backends.cudnn.rnn, "matmul": torch.backends.cuda.matmul}
 """Where PyTorch keeps whether fp32 convolutions and matrix products may run as TF32 on GPUs."""
 

@@ -9,9 +9,8 @@ import sys
 from pathlib import Path
 
 import pytest
-from click.testing import CliRunner
+from tests.fixtures.cli import run_cli
 
-from sdgdepth_cli.cli.main import main
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -19,8 +18,8 @@ ROOT = Path(__file__).resolve().parents[1]
 @pytest.fixture(scope="module")
 def sample_manifest(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("prepared")
-    result = CliRunner().invoke(main, ["prepare", str(ROOT / "sample_data" / "kitti"), "--layout", "kitti-completion",
-                                       "--out", str(out), "--json"])
+    result = run_cli("prepare", str(ROOT / "sample_data" / "kitti"), "--layout", "kitti-completion",
+                                       "--out", str(out), "--json")
     assert result.exit_code == 0, result.output
     return out / "manifest.jsonl"
 

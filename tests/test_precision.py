@@ -7,13 +7,12 @@ from pathlib import Path
 
 import pytest
 import torch
-from click.testing import CliRunner
 
-from sdgdepth_cli.cli.main import main
 from sdgdepth_cli.model import DepthModel, SDGDepthNet
 from sdgdepth_cli.precision import PRECISIONS, check_precision, fp32_arithmetic
 from tests.conftest import TF32_BACKENDS, fp32_flags
-from tests.training.frames import tiny_config
+from tests.fixtures.cli import run_cli
+from tests.fixtures.tiny_preset import tiny_config
 
 
 @pytest.mark.parametrize("precision, expected", [("fp32", "ieee"), ("tf32", "tf32"), ("bf16", "ieee")])
@@ -44,21 +43,21 @@ def test_unknown_precisions_are_named():
 
 @pytest.mark.parametrize("command", ["infer", "train"])
 def test_the_commands_offer_every_precision(command):
-    text = CliRunner().invoke(main, [command, "--help"]).output
+    text = run_cli(command, "--help").output
     assert all(name in text for name in PRECISIONS) and "IEEE" in text
 
 
 def test_only_infer_offers_auto_and_says_how_it_chooses():
-    infer_help = " ".join(CliRunner().invoke(main, ["infer", "--help"]).output.split())
+    infer_help = " ".join(run_cli("infer", "--help").output.split())
     assert "auto: on the first batch, time fp32 and bf16" in infer_help and "within 1 %" in infer_help
-    result = CliRunner().invoke(main, ["train", "--data", "m.jsonl", "--out", "o", "--precision", "auto"])
+    result = run_cli("train", "--data", "m.jsonl", "--out", "o", "--precision", "auto")
     assert result.exit_code == 2 and "'auto' is not one of" in result.output
 
 
 def test_infer_auto_with_a_classical_method_runs_fp32(tmp_path):
     sample = Path(__file__).resolve().parents[1] / "sample_data" / "kitti"
-    result = CliRunner().invoke(main, ["infer", str(sample), "--layout", "kitti-completion", "--out", str(tmp_path / "o"),
-                                       "--method", "lidar-nearest", "--precision", "auto", "--json"])
+    result = run_cli("infer", str(sample), "--layout", "kitti-completion", "--out", str(tmp_path / "o"),
+                                       "--method", "lidar-nearest", "--precision", "auto", "--json")
     assert result.exit_code == 0, result.output
     summary = json.loads(result.stdout)
     assert (summary["precision"], summary["precision_choice"]) == ("fp32", None)

@@ -16,7 +16,8 @@ from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.io.images import read_rgb
 from sdgdepth_cli.io.maps import read_map
 from sdgdepth_cli.manifest import read_manifest
-from tests.dataset_fixtures import (
+from tests.fixtures.calibration import KITTI_BASELINE_M
+from tests.fixtures.datasets import (
     CROP_H,
     CROP_W,
     CROP_X,
@@ -31,7 +32,6 @@ from tests.dataset_fixtures import (
     write_val_selection_cropped,
     write_vkitti2,
 )
-from tests.synthetic_scene import KITTI_BASELINE_M
 
 DRIVE = f"{DATE}_drive_0001_sync"
 

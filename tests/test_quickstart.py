@@ -7,22 +7,20 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-from click.testing import CliRunner
 
 from sdgdepth_cli.baselines import image_guided, lidar_linear, sgbm_depth
-from sdgdepth_cli.cli.main import main
 from sdgdepth_cli.evaluation.metrics import score_arrays
 from sdgdepth_cli.io.images import read_rgb
 from sdgdepth_cli.io.maps import read_map
 from sdgdepth_cli.manifest import read_manifest
+from tests.fixtures.cli import run_cli
 
 SAMPLE = Path(__file__).resolve().parents[1] / "sample_data" / "kitti"
 
 
 def test_sample_data_runs_end_to_end_with_the_bundled_weights(tmp_path):
-    runner = CliRunner()
     out = tmp_path / "sample"
-    result = runner.invoke(main, ["infer", str(SAMPLE), "--layout", "kitti-completion", "--out", str(out), "--json"])
+    result = run_cli("infer", str(SAMPLE), "--layout", "kitti-completion", "--out", str(out), "--json")
     assert result.exit_code == 0, result.output
     depth_maps = sorted(out.glob("2011_09_26_drive_0007_sync/*.png"))
     assert len(depth_maps) == 3
@@ -30,7 +28,7 @@ def test_sample_data_runs_end_to_end_with_the_bundled_weights(tmp_path):
         codes = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
         assert codes.dtype == np.uint16 and codes.shape == (375, 1242)
         assert (codes > 0).mean() > 0.9
-    scored = runner.invoke(main, ["score", str(out), "--manifest", str(out / "prepared" / "manifest.jsonl"), "--json"])
+    scored = run_cli("score", str(out), "--manifest", str(out / "prepared" / "manifest.jsonl"), "--json")
     assert scored.exit_code == 0, scored.output
     summary = json.loads(scored.stdout)
     assert summary["frames"] == 3 and summary["frames_missing"] == 0

@@ -13,21 +13,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
 
 from sdgdepth_cli.cli.exit_codes import EXIT_STATUS_HELP, ExitCode
-from sdgdepth_cli.cli.main import main
 from sdgdepth_cli.cli.options import METHOD_CHOICES, PRESET_CHOICES
 from sdgdepth_cli.io.maps import write_map
 from sdgdepth_cli.manifest import read_manifest, write_manifest
-from tests.inference.synthetic_frames import write_frames
-
-ROOT = Path(__file__).parents[2]
-ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
+from tests.fixtures.cli import CHILD_ENV, module_command, run_cli, run_module
+from tests.fixtures.frames import write_ramp_frames
 
 
-def _invoke(*args):
-    return CliRunner().invoke(main, [str(a) for a in args])
 
 
 def _one_line_error(result, *fragments):
@@ -57,57 +51,57 @@ def test_a_bad_manifest_is_exit_1_and_one_line_in_every_reader(tmp_path, content
     manifest = tmp_path / "manifest.jsonl"
     manifest.write_bytes(content)
     for name, args in _commands_reading(manifest, tmp_path).items():
-        result = _invoke(*args)
+        result = run_cli(*args)
         assert result.exit_code == ExitCode.FATAL, (name, result.output)
         _one_line_error(result, str(manifest))
 
 
 def test_prepare_with_a_broken_manifest_in_out_is_exit_1(tmp_path):
-    from tests.dataset_fixtures import write_generic
+    from tests.fixtures.datasets import write_generic
 
     write_generic(tmp_path / "a", kinds=("png",))
     (tmp_path / "out").mkdir()
     (tmp_path / "out" / "manifest.jsonl").write_bytes(b"\x80\x81\x82")
-    result = _invoke("prepare", tmp_path / "a", "--out", tmp_path / "out")
+    result = run_cli("prepare", tmp_path / "a", "--out", tmp_path / "out")
     assert result.exit_code == 1
     _one_line_error(result, "manifest.jsonl: not a UTF-8 text manifest")
 
 
 def test_a_repeated_id_is_refused_naming_both_lines(tmp_path):
-    entries = read_manifest(write_frames(tmp_path / "data", [(40, 60)] * 3))
+    entries = read_manifest(write_ramp_frames(tmp_path / "data", [(40, 60)] * 3))
     write_manifest(tmp_path / "dup.jsonl", [entries[0], entries[1], entries[0]])
     for name, args in _commands_reading(tmp_path / "dup.jsonl", tmp_path).items():
-        result = _invoke(*args)
+        result = run_cli(*args)
         assert result.exit_code == 1, (name, result.output)
         _one_line_error(result, "dup.jsonl:3: frame id 'drive/0000' repeats line 1")
 
 
 def test_a_frame_id_may_not_name_an_input_of_the_run(tmp_path, authors_weights):
     root = tmp_path / "data"
-    [entry] = read_manifest(write_frames(root, [(40, 60)], prefix=""))
+    [entry] = read_manifest(write_ramp_frames(root, [(40, 60)], prefix=""))
     clash = dataclasses.replace(entry, id=f"frames/left/{entry.id}")
     write_manifest(root / "manifest.jsonl", [entry, clash])
-    result = _invoke("infer", root / "manifest.jsonl", "--out", root, "--weights", authors_weights)
+    result = run_cli("infer", root / "manifest.jsonl", "--out", root, "--weights", authors_weights)
     assert result.exit_code == 1
     _one_line_error(result, f"output of frame 'frames/left/{entry.id}' would overwrite an input of frame '{entry.id}'")
     assert entry.left.read_bytes()[:4] == b"\x89PNG"
 
 
 def test_the_same_mistake_gets_the_same_code_everywhere(tmp_path):
-    manifest = write_frames(tmp_path / "data", [(40, 60)])
-    infer = _invoke("infer", manifest, "--out", tmp_path / "o", "--device", "tpu")
-    train = _invoke("train", "--data", manifest, "--out", tmp_path / "t", "--device", "tpu")
+    manifest = write_ramp_frames(tmp_path / "data", [(40, 60)])
+    infer = run_cli("infer", manifest, "--out", tmp_path / "o", "--device", "tpu")
+    train = run_cli("train", "--data", manifest, "--out", tmp_path / "t", "--device", "tpu")
     assert infer.exit_code == train.exit_code == ExitCode.USAGE
     for command in (["infer", manifest, "--out", tmp_path / "o"], ["train", "--data", manifest, "--out", tmp_path / "t"],
                     ["convert", "checkpoint", manifest, tmp_path / "c.pt"]):
-        assert _invoke(*command, "--preset", "huge").exit_code == ExitCode.USAGE
+        assert run_cli(*command, "--preset", "huge").exit_code == ExitCode.USAGE
 
 
 def test_every_help_documents_the_exit_statuses():
     commands = [[], ["prepare"], ["infer"], ["score"], ["synth"], ["train"], ["convert"],
                 ["convert", "format"], ["convert", "checkpoint"], ["convert", "disparity-to-depth"]]
     for command in commands:
-        text = " ".join(_invoke(*command, "--help").output.split())
+        text = " ".join(run_cli(*command, "--help").output.split())
         assert " ".join(EXIT_STATUS_HELP.split()) in text, command
 
 
@@ -121,7 +115,7 @@ def test_shared_choices_follow_the_code():
 
 def test_convert_checkpoint_into_a_folder_is_one_line(tmp_path, authors_weights):
     (tmp_path / "existing").mkdir()
-    result = _invoke("convert", "checkpoint", authors_weights, tmp_path / "existing")
+    result = run_cli("convert", "checkpoint", authors_weights, tmp_path / "existing")
     assert result.exit_code == 1
     _one_line_error(result, f"{tmp_path / 'existing'}: is a folder, not a file name")
 
@@ -133,19 +127,17 @@ def test_an_unexpected_error_is_one_line_and_debug_shows_it(tmp_path, monkeypatc
         raise RuntimeError("something nobody expected")
 
     monkeypatch.setattr(sdgdepth_cli.evaluation.scoring, "pair_folders", broken)
-    result = _invoke("score", tmp_path, tmp_path)
+    result = run_cli("score", tmp_path, tmp_path)
     assert result.exit_code == 1
     _one_line_error(result, "internal error (RuntimeError: something nobody expected); rerun with --debug")
-    debug = _invoke("--debug", "score", tmp_path, tmp_path)
+    debug = run_cli("--debug", "score", tmp_path, tmp_path)
     assert isinstance(debug.exception, RuntimeError)
 
 
 def test_debug_prints_the_traceback_in_a_real_process(tmp_path):
     (tmp_path / "m.jsonl").write_bytes(b"\xff")
-    plain = subprocess.run([sys.executable, "-m", "sdgdepth_cli", "infer", str(tmp_path / "m.jsonl"), "--out",
-                            str(tmp_path / "o")], capture_output=True, text=True, env=ENV)
-    debug = subprocess.run([sys.executable, "-m", "sdgdepth_cli", "--debug", "infer", str(tmp_path / "m.jsonl"),
-                            "--out", str(tmp_path / "o")], capture_output=True, text=True, env=ENV)
+    plain = run_module("infer", tmp_path / "m.jsonl", "--out", tmp_path / "o")
+    debug = run_module("--debug", "infer", tmp_path / "m.jsonl", "--out", tmp_path / "o")
     assert plain.returncode == 1 and plain.stderr.count("\n") == 1 and "Traceback" not in plain.stderr
     assert debug.returncode == 1 and "Traceback" in debug.stderr and "InputError" in debug.stderr
 
@@ -156,28 +148,26 @@ def test_library_warnings_do_not_reach_the_user(tmp_path):
     write_map(pred / "a.png", np.ones((8, 8), np.float32))
     data = (pred / "a.png").read_bytes()
     (pred / "a.png").write_bytes(data[: len(data) - 20])
-    run = subprocess.run([sys.executable, "-m", "sdgdepth_cli", "score", str(pred), str(gt)],
-                         capture_output=True, text=True, env=ENV)
+    run = run_module("score", pred, gt)
     assert run.returncode == 1
     assert run.stderr.strip().splitlines() == [f"Error: {pred / 'a.png'}: truncated PNG: the data end at byte "
                                                f"{len(data) - 20} before the IEND chunk"]
 
 
 def test_an_unwritable_out_is_found_before_any_frame_runs(tmp_path, authors_weights):
-    manifest = write_frames(tmp_path / "data", [(40, 60)])
+    manifest = write_ramp_frames(tmp_path / "data", [(40, 60)])
     (tmp_path / "file").write_text("")
-    result = _invoke("infer", manifest, "--out", tmp_path / "file" / "out", "--weights", authors_weights, "--json")
+    result = run_cli("infer", manifest, "--out", tmp_path / "file" / "out", "--weights", authors_weights, "--json")
     assert result.exit_code == 1 and "{" not in result.output  # no run summary: no frame was run
     _one_line_error(result, f"{tmp_path / 'file' / 'out'}: cannot write here")
 
 
 def test_a_fifo_as_input_image_fails_its_frame_without_hanging(tmp_path, authors_weights):
-    entries = read_manifest(write_frames(tmp_path / "data", [(40, 60)] * 2))
+    entries = read_manifest(write_ramp_frames(tmp_path / "data", [(40, 60)] * 2))
     entries[1].left.unlink()
     os.mkfifo(entries[1].left)
-    command = [sys.executable, "-m", "sdgdepth_cli", "infer", str(tmp_path / "data" / "manifest.jsonl"),
-               "--out", str(tmp_path / "out"), "--weights", str(authors_weights), "--json"]
-    run = subprocess.run(command, capture_output=True, text=True, env=ENV, timeout=120)
+    run = run_module("infer", tmp_path / "data" / "manifest.jsonl", "--out", tmp_path / "out",
+                     "--weights", authors_weights, "--json", timeout=120)
     assert run.returncode == ExitCode.SOME_FAILED, run.stderr
     summary = json.loads(run.stdout.strip().splitlines()[-1])
     assert (summary["written"], summary["failed"]) == (1, 1)
@@ -186,24 +176,23 @@ def test_a_fifo_as_input_image_fails_its_frame_without_hanging(tmp_path, authors
 
 @pytest.mark.slow
 def test_after_kill_9_the_rerun_finishes_and_leaves_no_temporaries(tmp_path, authors_weights):
-    manifest = write_frames(tmp_path / "data", [(64, 96)] * 6)
+    manifest = write_ramp_frames(tmp_path / "data", [(64, 96)] * 6)
     out = tmp_path / "out"
     stale = out / "drive" / ".0003.0123abcd.tmp.exr"  # what a writer killed mid-file leaves
     code = ("import os, signal, sys; from sdgdepth_cli.io.atomic import atomic_path\n"
             "with atomic_path(sys.argv[1]) as tmp:\n"
             "    tmp.write_bytes(b'half'); os.kill(os.getpid(), signal.SIGKILL)\n")
-    subprocess.run([sys.executable, "-c", code, str(stale.with_name("0003.exr"))], env=ENV)
+    subprocess.run([sys.executable, "-c", code, str(stale.with_name("0003.exr"))], env=CHILD_ENV)
     assert len(list(out.rglob(".*.tmp*"))) == 1
-    command = [sys.executable, "-m", "sdgdepth_cli", "infer", str(manifest), "--out", str(out),
-               "--weights", str(authors_weights), "--format", "exr", "--json"]
-    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=ENV)
+    command = module_command("infer", manifest, "--out", out, "--weights", authors_weights, "--format", "exr", "--json")
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=CHILD_ENV)
     deadline = time.monotonic() + 120
     while not list(out.rglob("[!.]*.exr")) and time.monotonic() < deadline and process.poll() is None:
         time.sleep(0.01)
     process.send_signal(signal.SIGKILL)
     process.communicate(timeout=60)
     assert process.returncode == -9
-    rerun = subprocess.run(command, capture_output=True, text=True, env=ENV)
+    rerun = subprocess.run(command, capture_output=True, text=True, env=CHILD_ENV)
     assert rerun.returncode == 0, rerun.stderr
     summary = json.loads(rerun.stdout.strip().splitlines()[-1])
     assert summary["written"] + summary["skipped"] == 6 and summary["written"] >= 1

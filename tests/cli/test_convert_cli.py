@@ -7,15 +7,11 @@ import json
 import numpy as np
 import torch
 import pytest
-from click.testing import CliRunner
 
-from sdgdepth_cli.cli.main import main
 from sdgdepth_cli.io.maps import read_map, write_map
 from sdgdepth_cli.manifest import ManifestEntry, write_manifest
+from tests.fixtures.cli import run_cli
 
-
-def _invoke(*args):
-    return CliRunner().invoke(main, ["convert", *map(str, args)])
 
 
 @pytest.fixture
@@ -28,7 +24,7 @@ def depth():
 @pytest.mark.parametrize("first,second", [(".png", ".exr"), (".exr", ".npy"), (".npy", ".png")])
 def test_format_round_trip_of_a_file(tmp_path, depth, first, second):
     write_map(tmp_path / f"a{first}", depth, "depth")
-    result = _invoke("format", tmp_path / f"a{first}", tmp_path / f"b{second}")
+    result = run_cli("convert", "format", tmp_path / f"a{first}", tmp_path / f"b{second}")
     assert result.exit_code == 0, result.output
     assert "1 written, 0 failed" in result.output
     converted = read_map(tmp_path / f"b{second}", "depth")
@@ -41,7 +37,7 @@ def test_format_of_a_folder_mirrors_it_and_reports_bad_files(tmp_path, depth):
     for name in ("x/0001", "x/0002", "y/0003", "disparity/x/0001", "prepared/hints/x"):
         write_map(tmp_path / "in" / f"{name}.png", depth, "disparity")  # infer's own folders are skipped
     (tmp_path / "in" / "x" / "0002.png").write_bytes(b"broken")
-    result = _invoke("format", tmp_path / "in", tmp_path / "out", "--kind", "disparity", "--to", "exr", "--json")
+    result = run_cli("convert", "format", tmp_path / "in", tmp_path / "out", "--kind", "disparity", "--to", "exr", "--json")
     assert result.exit_code == 3
     record = json.loads(result.stdout.strip().splitlines()[-1])
     assert record["written"] == 2 and record["failed"] == 1 and "0002.png" in record["failures"][0]["path"]
@@ -52,17 +48,17 @@ def test_format_of_a_folder_mirrors_it_and_reports_bad_files(tmp_path, depth):
 
 def test_format_of_a_folder_needs_to(tmp_path, depth):
     write_map(tmp_path / "in" / "a.png", depth)
-    result = _invoke("format", tmp_path / "in", tmp_path / "out")
+    result = run_cli("convert", "format", tmp_path / "in", tmp_path / "out")
     assert result.exit_code == 2 and "--to" in result.output
 
 
 def test_disparity_to_depth_with_focal_and_baseline_and_back(tmp_path):
     disparity = np.array([[0.0, 10.0], [20.0, 40.0]], np.float32)
     write_map(tmp_path / "d.exr", disparity, "disparity")
-    result = _invoke("disparity-to-depth", tmp_path / "d.exr", tmp_path / "z.exr", "--focal", 720, "--baseline", 0.5)
+    result = run_cli("convert", "disparity-to-depth", tmp_path / "d.exr", tmp_path / "z.exr", "--focal", 720, "--baseline", 0.5)
     assert result.exit_code == 0, result.output
     np.testing.assert_allclose(read_map(tmp_path / "z.exr", "depth"), [[0, 36], [18, 9]], rtol=1e-6)
-    result = _invoke("depth-to-disparity", tmp_path / "z.exr", tmp_path / "back.npy", "--focal", 720, "--baseline", 0.5)
+    result = run_cli("convert", "depth-to-disparity", tmp_path / "z.exr", tmp_path / "back.npy", "--focal", 720, "--baseline", 0.5)
     assert result.exit_code == 0, result.output
     np.testing.assert_allclose(np.load(tmp_path / "back.npy"), disparity, rtol=1e-6)
 
@@ -74,7 +70,7 @@ def test_disparity_to_depth_per_frame_from_a_manifest(tmp_path):
     write_manifest(tmp_path / "manifest.jsonl", entries)
     for i in range(2):
         write_map(tmp_path / "disp" / "drive" / f"{i}.png", np.full((2, 2), 10.0, np.float32), "disparity")
-    result = _invoke("disparity-to-depth", tmp_path / "disp", tmp_path / "depth", "--manifest", tmp_path / "manifest.jsonl")
+    result = run_cli("convert", "disparity-to-depth", tmp_path / "disp", tmp_path / "depth", "--manifest", tmp_path / "manifest.jsonl")
     assert result.exit_code == 0, result.output
     assert read_map(tmp_path / "depth" / "drive" / "0.png")[0, 0] == 5.0
     assert read_map(tmp_path / "depth" / "drive" / "1.png")[0, 0] == 10.0
@@ -82,10 +78,10 @@ def test_disparity_to_depth_per_frame_from_a_manifest(tmp_path):
 
 def test_calibration_must_be_given(tmp_path):
     write_map(tmp_path / "d.png", np.ones((2, 2), np.float32), "disparity")
-    result = _invoke("disparity-to-depth", tmp_path / "d.png", tmp_path / "z.png", "--focal", 700)
+    result = run_cli("convert", "disparity-to-depth", tmp_path / "d.png", tmp_path / "z.png", "--focal", 700)
     assert result.exit_code == 2 and "--manifest or both --focal and --baseline" in result.output
     for focal, baseline in ((700, 0), ("inf", 0.5), (1e-30, 1e-30)):
-        result = _invoke("disparity-to-depth", tmp_path / "d.png", tmp_path / "z.png", "--focal", focal,
+        result = run_cli("convert", "disparity-to-depth", tmp_path / "d.png", tmp_path / "z.png", "--focal", focal,
                          "--baseline", baseline)
         assert result.exit_code == 2 and "range" in result.output and "Traceback" not in result.output
     assert not (tmp_path / "z.png").exists()
@@ -95,12 +91,12 @@ def test_checkpoint_to_ours_records_the_preset_and_converts_back(tmp_path, autho
     from sdgdepth_cli.model.checkpoints import UNUSED_AUTHORS_PREFIXES, read_checkpoint
     from tests.model.reference_weights import authors_state_dict
 
-    result = _invoke("checkpoint", authors_weights, tmp_path / "ours.pt")
+    result = run_cli("convert", "checkpoint", authors_weights, tmp_path / "ours.pt")
     assert result.exit_code == 0, result.output
     assert "sdgdepth checkpoint, preset official" in result.output
     saved = torch.load(tmp_path / "ours.pt", weights_only=True)
     assert saved["format"] == "sdgdepth" and saved["preset"] == "official"
-    result = _invoke("checkpoint", tmp_path / "ours.pt", tmp_path / "back.pth", "--to", "authors")
+    result = run_cli("convert", "checkpoint", tmp_path / "ours.pt", tmp_path / "back.pth", "--to", "authors")
     assert result.exit_code == 0, result.output
     back = torch.load(tmp_path / "back.pth", weights_only=True)["model"]
     original = authors_state_dict()
@@ -115,9 +111,9 @@ def test_checkpoint_to_ours_records_the_preset_and_converts_back(tmp_path, autho
 
 def test_checkpoint_bad_file_and_bad_preset(tmp_path, authors_weights):
     (tmp_path / "junk.pth").write_bytes(b"junk")
-    result = _invoke("checkpoint", tmp_path / "junk.pth", tmp_path / "out.pt")
+    result = run_cli("convert", "checkpoint", tmp_path / "junk.pth", tmp_path / "out.pt")
     assert result.exit_code == 1 and "junk.pth" in result.output and len(result.output.strip().splitlines()) == 1
-    result = _invoke("checkpoint", authors_weights, tmp_path / "out.pt", "--preset", "nonexistent")
+    result = run_cli("convert", "checkpoint", authors_weights, tmp_path / "out.pt", "--preset", "nonexistent")
     assert result.exit_code == 2 and "'nonexistent' is not one of 'official', 'lite'" in result.output
     assert not (tmp_path / "out.pt").exists()
 
@@ -137,16 +133,16 @@ def test_a_single_file_takes_its_calibration_from_the_matching_frame(tmp_path):
 
 
 def test_a_full_disk_is_a_failed_file_and_a_rerun_converts_it(tmp_path, tiny_disk):
-    from tests.conftest import fill
+    from tests.fixtures.disk import fill
 
     values = np.random.default_rng(1).uniform(1.0, 80.0, (200, 300)).astype(np.float32)
     write_map(tmp_path / "a.exr", values)
     write_map(tmp_path / "size.png", values)
     fill(tiny_disk, leave=(tmp_path / "size.png").stat().st_size - 2000)  # all but the last 2 KB fit
-    result = _invoke("format", tmp_path / "a.exr", tiny_disk / "a.png", "--json")
+    result = run_cli("convert", "format", tmp_path / "a.exr", tiny_disk / "a.png", "--json")
     assert result.exit_code == 3, result.output
     assert json.loads(result.stdout.strip().splitlines()[-1])["written"] == 0
     assert "No space left on device" in result.output and not (tiny_disk / "a.png").exists()
     (tiny_disk / "filler").unlink()
-    assert _invoke("format", tmp_path / "a.exr", tiny_disk / "a.png").exit_code == 0
+    assert run_cli("convert", "format", tmp_path / "a.exr", tiny_disk / "a.png").exit_code == 0
     assert np.abs(read_map(tiny_disk / "a.png") - values).max() <= 0.5 / 256 + 1e-6

@@ -4,27 +4,23 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
 import shutil
 import signal
 import subprocess
-import sys
 import time
-from pathlib import Path
 
 import cv2
 import numpy as np
 import OpenEXR
 import pytest
 import torch
-from click.testing import CliRunner
 
-from sdgdepth_cli.cli.main import main
 from sdgdepth_cli.inference.frames import load_frame
 from sdgdepth_cli.inference.runner import stack_frames
 from sdgdepth_cli.io.maps import read_map
 from sdgdepth_cli.manifest import read_manifest, write_manifest
-from tests.inference.synthetic_frames import write_frames
+from tests.fixtures.cli import CHILD_ENV, ROOT, module_command, run_cli
+from tests.fixtures.frames import write_ramp_frames
 
 # Three frames of one size (one batch of 3) and one of another, all padded to 128x256 by the
 # network (the smallest size it runs: a padded width of 128 fails inside the network).
@@ -44,12 +40,12 @@ def assert_same_depth(actual: np.ndarray, expected: np.ndarray) -> None:
 
 @pytest.fixture(scope="module")
 def manifest(tmp_path_factory):
-    return write_frames(tmp_path_factory.mktemp("data"), SIZES)
+    return write_ramp_frames(tmp_path_factory.mktemp("data"), SIZES)
 
 
 def _infer(manifest, out, weights, *extra):
     args = ["infer", str(manifest), "--out", str(out), "--weights", str(weights), "--json", *map(str, extra)]
-    return CliRunner().invoke(main, args)
+    return run_cli(*args)
 
 
 def _summary(result):
@@ -91,7 +87,7 @@ def test_score_reads_the_folder_infer_format_both_writes(manifest, full_run, tmp
     for entry in read_manifest(manifest):  # its own depth as ground truth: a perfect score
         (tmp_path / "gt" / entry.id).parent.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(out / f"{entry.id}.png", tmp_path / "gt" / f"{entry.id}.png")
-    result = CliRunner().invoke(main, ["score", str(out), str(tmp_path / "gt"), "--json"])
+    result = run_cli("score", str(out), str(tmp_path / "gt"), "--json")
     assert result.exit_code == 0, result.output
     summary = json.loads(result.stdout)
     assert summary["frames"] == FRAMES and summary["metrics"]["all"]["rmse"] < 2.0  # mm: EXR vs its PNG rounding
@@ -170,10 +166,8 @@ def test_unsafe_frame_id_is_rejected(manifest, authors_weights, tmp_path):
 @pytest.mark.slow
 def test_an_interrupted_run_resumes(manifest, authors_weights, full_run, tmp_path):
     out = tmp_path / "out"
-    command = [sys.executable, "-m", "sdgdepth_cli", "infer", str(manifest), "--out", str(out),
-               "--weights", str(authors_weights), "--format", "exr", "--json"]
-    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                               cwd=Path(__file__).parents[2], env={**os.environ, "PYTHONPATH": str(Path(__file__).parents[2])})
+    command = module_command("infer", manifest, "--out", out, "--weights", authors_weights, "--format", "exr", "--json")
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=ROOT, env=CHILD_ENV)
     deadline = time.monotonic() + 120
     while not list(out.rglob("*.exr")) and time.monotonic() < deadline and process.poll() is None:
         time.sleep(0.02)
@@ -185,8 +179,7 @@ def test_an_interrupted_run_resumes(manifest, authors_weights, full_run, tmp_pat
     assert 1 <= len(finished) < FRAMES and not list(out.rglob(".*.tmp*"))
     for path in finished:
         assert read_map(path).shape in {size for size in SIZES}
-    rerun = subprocess.run(command, capture_output=True, check=False, cwd=Path(__file__).parents[2],
-                           env={**os.environ, "PYTHONPATH": str(Path(__file__).parents[2])})
+    rerun = subprocess.run(command, capture_output=True, check=False, cwd=ROOT, env=CHILD_ENV)
     assert rerun.returncode == 0, rerun.stderr.decode()
     summary = json.loads(rerun.stdout.decode().strip().splitlines()[-1])
     assert (summary["skipped"], summary["written"]) == (len(finished), FRAMES - len(finished))
@@ -233,15 +226,15 @@ def test_under_torchrun_each_process_takes_its_shard(manifest, authors_weights, 
     args = ["infer", str(manifest), "--out", str(out), "--weights", str(authors_weights), "--json",
             "--format", "both", "--save", "disparity,confidence,hint,preview"]
     env = {"RANK": "1", "WORLD_SIZE": "2", "LOCAL_RANK": "1"}
-    result = CliRunner().invoke(main, args, env=env)
+    result = run_cli(*args, env=env)
     assert result.exit_code == 0, result.output
     assert (_summary(result)["shard"], _summary(result)["frames"], _summary(result)["skipped"]) == ("1/2", 2, 2)
-    result = CliRunner().invoke(main, [*args, "--shard", "1/2"], env=env)
+    result = run_cli(*args, "--shard", "1/2", env=env)
     assert (_summary(result)["shard"], _summary(result)["frames"]) == ("3/4", 1)
 
 
 def test_an_unknown_device_is_a_usage_error_before_any_output(tmp_path):
-    result = CliRunner().invoke(main, ["infer", str(tmp_path), "--out", str(tmp_path / "out"), "--device", "tpu"])
+    result = run_cli("infer", str(tmp_path), "--out", str(tmp_path / "out"), "--device", "tpu")
     assert result.exit_code == 2
     assert "'tpu' is not a device" in result.output
     assert not (tmp_path / "out").exists()

@@ -8,13 +8,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from click.testing import CliRunner
 
 from sdgdepth_cli.baselines import METHODS, BaselinePredictor, image_guided, lidar_linear, lidar_morphological
-from sdgdepth_cli.cli.main import main
 from sdgdepth_cli.io.images import read_rgb
 from sdgdepth_cli.io.maps import read_map
 from sdgdepth_cli.manifest import read_manifest
+from tests.fixtures.cli import run_cli
 
 SAMPLE = Path(__file__).resolve().parents[2] / "sample_data" / "kitti"
 
@@ -25,7 +24,7 @@ def test_infer_writes_the_baselines_depth(tmp_path: Path, method: str, function)
     out = tmp_path / method
     args = ["infer", str(SAMPLE), "--layout", "kitti-completion", "--out", str(out), "--method", method,
             "--save", "disparity", "--json"]
-    result = CliRunner().invoke(main, args)
+    result = run_cli(*args)
     assert result.exit_code == 0, result.output
     assert json.loads(result.stdout)["written"] == 3
     entry = read_manifest(out / "prepared" / "manifest.jsonl")[0]
@@ -49,7 +48,7 @@ def test_baseline_predictor_returns_the_network_keys_in_consistent_units() -> No
 
 
 def test_every_method_is_offered_and_an_unknown_one_is_refused() -> None:
-    help_text = CliRunner().invoke(main, ["infer", "--help"]).output
+    help_text = run_cli("infer", "--help").output
     for name in METHODS:
         assert name in help_text
     with pytest.raises(ValueError, match="unknown method"):
@@ -59,11 +58,11 @@ def test_every_method_is_offered_and_an_unknown_one_is_refused() -> None:
 def test_a_rerun_with_another_method_redoes_the_frames(tmp_path: Path) -> None:
     out = tmp_path / "out"
     args = ["infer", str(SAMPLE), "--layout", "kitti-completion", "--out", str(out), "--json", "--method"]
-    first = CliRunner().invoke(main, [*args, "lidar-nearest"])
+    first = run_cli(*args, "lidar-nearest")
     assert first.exit_code == 0, first.output
-    again = CliRunner().invoke(main, [*args, "lidar-nearest"])
+    again = run_cli(*args, "lidar-nearest")
     assert json.loads(again.stdout)["written"] == 0
-    other = CliRunner().invoke(main, [*args, "lidar-linear"])
+    other = run_cli(*args, "lidar-linear")
     summary = json.loads(other.stdout)
     assert summary["written"] == 3 and len(summary["redone"]) == 3
     entry = read_manifest(out / "prepared" / "manifest.jsonl")[0]

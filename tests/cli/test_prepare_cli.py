@@ -7,25 +7,21 @@ import subprocess
 import sys
 
 import numpy as np
-from click.testing import CliRunner
 
-from sdgdepth_cli.cli.main import main
 from sdgdepth_cli.cli.exit_codes import ExitCode
 from sdgdepth_cli.cli.options import LAYOUT_CHOICES
 from sdgdepth_cli.cli.prepare import HINT_SAMPLING_CHOICES
 from sdgdepth_cli.datasets import LAYOUTS
 from sdgdepth_cli.datasets.record import HINT_SAMPLERS
 from sdgdepth_cli.io.maps import read_map
-from tests.dataset_fixtures import DATE, write_generic, write_kitti_raw_drive, write_vkitti2
+from tests.fixtures.cli import run_cli, run_module
+from tests.fixtures.datasets import DATE, write_generic, write_kitti_raw_drive, write_vkitti2
 
-
-def _run(*args):
-    return CliRunner().invoke(main, ["prepare", *map(str, args)])
 
 
 def test_json_summary_and_manifest(tmp_path):
     write_vkitti2(tmp_path / "vk", scenes=(("Scene02", "rain"),), frames=2)
-    result = _run(tmp_path / "vk", "--out", tmp_path / "out", "--json", "--hint-density", "0.02", "--seed", "3")
+    result = run_cli("prepare", tmp_path / "vk", "--out", tmp_path / "out", "--json", "--hint-density", "0.02", "--seed", "3")
     assert result.exit_code == 0, result.output
     summary = json.loads(result.stdout)
     assert summary["layout"] == "vkitti2" and summary["layout_detected"] is True
@@ -42,20 +38,20 @@ def test_json_summary_and_manifest(tmp_path):
 
 def test_summary_table_says_which_layout(tmp_path):
     write_kitti_raw_drive(tmp_path / "raw", 1, frames=1)
-    result = _run(tmp_path / "raw", "--out", tmp_path / "out")
+    result = run_cli("prepare", tmp_path / "raw", "--out", tmp_path / "out")
     assert result.exit_code == 0, result.output
     assert "kitti-raw (detected)" in result.stdout and "written" in result.stdout
-    rerun = _run(tmp_path / "raw", "--out", tmp_path / "out", "--layout", "kitti-raw", "--json")
+    rerun = run_cli("prepare", tmp_path / "raw", "--out", tmp_path / "out", "--layout", "kitti-raw", "--json")
     assert json.loads(rerun.stdout)["reused"] == 1 and json.loads(rerun.stdout)["layout_detected"] is False
 
 
 def test_skipped_frames_give_exit_status_3_and_are_listed(tmp_path):
     drive = write_kitti_raw_drive(tmp_path / "raw", 1, frames=2)
     (drive / "velodyne_points" / "data" / "0000000001.bin").write_bytes(b"\0" * 20)
-    result = _run(tmp_path / "raw", "--out", tmp_path / "out")
+    result = run_cli("prepare", tmp_path / "raw", "--out", tmp_path / "out")
     assert result.exit_code == ExitCode.SOME_FAILED == 3
     assert "skipped frames" in result.stdout and "not a multiple of 16" in result.stdout
-    as_json = _run(tmp_path / "raw", "--out", tmp_path / "out", "--json")
+    as_json = run_cli("prepare", tmp_path / "raw", "--out", tmp_path / "out", "--json")
     summary = json.loads(as_json.stdout)
     assert as_json.exit_code == 3 and summary["reused"] == 1
     assert summary["skipped"][0]["id"] == f"{DATE}_drive_0001_sync/0000000001"
@@ -64,7 +60,7 @@ def test_skipped_frames_give_exit_status_3_and_are_listed(tmp_path):
 def test_split_and_limit(tmp_path):
     write_kitti_raw_drive(tmp_path / "raw", 1, frames=3)
     write_kitti_raw_drive(tmp_path / "raw", 2, frames=3)
-    result = _run(tmp_path / "raw", "--out", tmp_path / "out", "--split", f"{DATE}_drive_0002_sync", "--limit", "2", "--json")
+    result = run_cli("prepare", tmp_path / "raw", "--out", tmp_path / "out", "--split", f"{DATE}_drive_0002_sync", "--limit", "2", "--json")
     assert json.loads(result.stdout)["written"] == 2
     ids = [json.loads(line)["id"] for line in (tmp_path / "out" / "manifest.jsonl").read_text().splitlines()]
     assert ids == [f"{DATE}_drive_0002_sync/0000000000", f"{DATE}_drive_0002_sync/0000000001"]
@@ -72,14 +68,14 @@ def test_split_and_limit(tmp_path):
 
 def test_user_mistakes_are_one_line_errors(tmp_path):
     write_generic(tmp_path / "rig", kinds=("png",))
-    result = _run(tmp_path / "rig", "--out", tmp_path / "out", "--split", "train")
+    result = run_cli("prepare", tmp_path / "rig", "--out", tmp_path / "out", "--split", "train")
     assert result.exit_code == 1
     assert result.output.strip() == "Error: unknown split 'train' for layout generic (use all)"
     (tmp_path / "empty").mkdir()
-    result = _run(tmp_path / "empty", "--out", tmp_path / "out")
+    result = run_cli("prepare", tmp_path / "empty", "--out", tmp_path / "out")
     assert result.exit_code == 1 and "no known dataset layout here" in result.output
     assert "Traceback" not in result.output
-    result = _run(tmp_path / "rig", "--out", tmp_path / "out", "--hint-density", "0")
+    result = run_cli("prepare", tmp_path / "rig", "--out", tmp_path / "out", "--hint-density", "0")
     assert result.exit_code == 2 and "--hint-density" in result.output
 
 
@@ -91,15 +87,15 @@ def test_layout_choices_match_the_registry():
 def test_authors_hint_sampling_through_the_cli(tmp_path):
     write_vkitti2(tmp_path / "vk", scenes=(("Scene02", "rain"),), frames=1)
     for sampling in HINT_SAMPLING_CHOICES:
-        result = _run(tmp_path / "vk", "--out", tmp_path / sampling, "--json", "--hint-sampling", sampling, "--seed", "3")
+        result = run_cli("prepare", tmp_path / "vk", "--out", tmp_path / sampling, "--json", "--hint-sampling", sampling, "--seed", "3")
         assert result.exit_code == 0, result.output
     hints = [read_map(tmp_path / s / "hints/Scene02/rain/00000_depth.png") > 0 for s in HINT_SAMPLING_CHOICES]
     assert abs(int(hints[0].sum()) - int(hints[1].sum())) <= 1 and not np.array_equal(*hints)  # round vs floor
-    assert _run(tmp_path / "vk", "--out", tmp_path / "x", "--hint-sampling", "paper").exit_code == 2
+    assert run_cli("prepare", tmp_path / "vk", "--out", tmp_path / "x", "--hint-sampling", "paper").exit_code == 2
 
 
 def test_cli_import_stays_light_and_module_entry_point_works():
     code = "import sys, sdgdepth_cli.cli.main; print(any(m.startswith('sdgdepth_cli.datasets') or m == 'torch' for m in sys.modules))"
     assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip() == "False"
-    result = subprocess.run([sys.executable, "-m", "sdgdepth_cli", "prepare", "--help"], capture_output=True, text=True)
+    result = run_module("prepare", "--help")
     assert result.returncode == 0 and "--raw-root" in result.stdout

@@ -5,41 +5,37 @@ from __future__ import annotations
 import json
 import shutil
 
-from click.testing import CliRunner
 
-from sdgdepth_cli.cli.main import main
 from sdgdepth_cli.io.maps import read_map
 from sdgdepth_cli.manifest import read_manifest
-from tests.conftest import fill
-from tests.dataset_fixtures import write_generic
+from tests.fixtures.cli import run_cli
+from tests.fixtures.datasets import write_generic
+from tests.fixtures.disk import fill
 
-
-def _run(*args):
-    return CliRunner().invoke(main, ["prepare", *map(str, args)])
 
 
 def test_other_inputs_with_the_same_ids_are_redone_not_reused(tmp_path):
     write_generic(tmp_path / "a", kinds=("png", "bin"))
     shutil.copytree(tmp_path / "a", tmp_path / "b")
-    assert _run(tmp_path / "a", "--out", tmp_path / "out", "--json").exit_code == 0
-    result = _run(tmp_path / "b", "--out", tmp_path / "out", "--json")
+    assert run_cli("prepare", tmp_path / "a", "--out", tmp_path / "out", "--json").exit_code == 0
+    result = run_cli("prepare", tmp_path / "b", "--out", tmp_path / "out", "--json")
     assert result.exit_code == 0, result.output
     summary = json.loads(result.stdout)
     assert (summary["written"], summary["reused"]) == (2, 0)
     assert {r["id"] for r in summary["redone"]} == {"frame_png", "frame_bin"}
     assert "made from other inputs (record differs)" in summary["redone"][0]["reason"]
     assert all(str(tmp_path / "b") in str(e.left) for e in read_manifest(tmp_path / "out" / "manifest.jsonl"))
-    again = json.loads(_run(tmp_path / "b", "--out", tmp_path / "out", "--json").stdout)
+    again = json.loads(run_cli("prepare", tmp_path / "b", "--out", tmp_path / "out", "--json").stdout)
     assert (again["written"], again["reused"], again["redone"]) == (0, 2, [])
 
 
 def test_changed_calibration_redoes_the_frames(tmp_path):
     write_generic(tmp_path / "a", kinds=("png",))
-    _run(tmp_path / "a", "--out", tmp_path / "out")
+    run_cli("prepare", tmp_path / "a", "--out", tmp_path / "out")
     calib = json.loads((tmp_path / "a" / "calib.json").read_text())
     calib["baseline"] = 0.31
     (tmp_path / "a" / "calib.json").write_text(json.dumps(calib))
-    summary = json.loads(_run(tmp_path / "a", "--out", tmp_path / "out", "--json").stdout)
+    summary = json.loads(run_cli("prepare", tmp_path / "a", "--out", tmp_path / "out", "--json").stdout)
     assert summary["redone"] == [{"id": "frame_png", "reason": "made from other inputs (calibration differs)"}]
     assert read_manifest(tmp_path / "out" / "manifest.jsonl")[0].baseline_m == 0.31
 
@@ -49,7 +45,7 @@ def test_implausible_calibration_skips_the_frame_naming_the_range(tmp_path):
     for fx, problem in ((True, "'fx' must be a finite number, got True"),
                         (1e308, "focal length 1e+308 px is outside the plausible range 1 to 100000 px")):
         (tmp_path / "a" / "calib.json").write_text(json.dumps({"fx": fx, "baseline": 0.3}))
-        result = _run(tmp_path / "a", "--out", tmp_path / f"out{fx}", "--json")
+        result = run_cli("prepare", tmp_path / "a", "--out", tmp_path / f"out{fx}", "--json")
         assert result.exit_code == 3 and "Traceback" not in result.output
         assert problem in json.loads(result.stdout)["skipped"][0]["reason"]
 
@@ -57,14 +53,14 @@ def test_implausible_calibration_skips_the_frame_naming_the_range(tmp_path):
 def test_a_full_disk_is_a_skipped_frame_not_a_traceback_or_a_truncated_hint(tmp_path, tiny_disk):
     write_generic(tmp_path / "a", kinds=("png", "bin", "npy"))
     fill(tiny_disk, leave=6000)
-    result = _run(tmp_path / "a", "--out", tiny_disk / "out", "--json")
+    result = run_cli("prepare", tmp_path / "a", "--out", tiny_disk / "out", "--json")
     assert result.exit_code in (1, 3) and "Traceback" not in result.output, result.output
     assert "No space left on device" in result.output
     for hint in (tiny_disk / "out").rglob("*.png"):
         read_map(hint)  # whole, or not there at all
     assert not list(tiny_disk.rglob(".*.tmp*"))
     (tiny_disk / "filler").unlink()
-    rerun = _run(tmp_path / "a", "--out", tiny_disk / "out", "--json")
+    rerun = run_cli("prepare", tmp_path / "a", "--out", tiny_disk / "out", "--json")
     assert rerun.exit_code == 0, rerun.output
     summary = json.loads(rerun.stdout)
     assert summary["written"] + summary["reused"] == 3 and summary["skipped"] == []
@@ -78,6 +74,6 @@ def test_an_output_that_would_overwrite_an_input_is_refused(tmp_path):
     (tmp_path / "a" / "lidar").rmdir()
     (tmp_path / "a" / "lidar").symlink_to(hint.parent)
     (tmp_path / "a" / "lidar" / "frame_png.png").symlink_to(hint)
-    result = _run(tmp_path / "a", "--out", tmp_path / "a", "--json")
+    result = run_cli("prepare", tmp_path / "a", "--out", tmp_path / "a", "--json")
     assert result.exit_code == 3, result.output
     assert "would overwrite one of its inputs" in json.loads(result.stdout)["skipped"][0]["reason"]

@@ -5,20 +5,17 @@ from __future__ import annotations
 
 import csv
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
-from click.testing import CliRunner
 
-from sdgdepth_cli.cli.main import main
 from sdgdepth_cli.evaluation.metrics import DepthRange, score_arrays
 from sdgdepth_cli.io.maps import read_map, write_map
 from sdgdepth_cli.io.output_paths import frame_output_path
 from sdgdepth_cli.manifest import ManifestEntry, write_manifest
+from tests.fixtures.cli import run_cli, run_module
 
 H, W = 24, 64
 NAMES = [f"2011_09_26_drive_0002_sync_groundtruth_depth_{i:010d}_image_02" for i in (5, 6, 7, 8, 9)]
@@ -45,14 +42,11 @@ def folders(tmp_path: Path) -> tuple[Path, Path]:
     return pred_dir, gt_dir
 
 
-def _invoke(*args: str):
-    return CliRunner().invoke(main, ["score", *map(str, args)])
-
 
 def test_end_to_end_writes_every_output_file(folders, tmp_path):
     pred_dir, gt_dir = folders
     out = tmp_path / "report"
-    result = _invoke(pred_dir, gt_dir, "--out", out, "--worst", "2", "--jobs", "2")
+    result = run_cli("score", pred_dir, gt_dir, "--out", out, "--worst", "2", "--jobs", "2")
     assert result.exit_code == 0, result.output + result.stderr
     assert "RMSE" in result.output and "20-100 m" in result.output
 
@@ -93,12 +87,12 @@ def test_end_to_end_writes_every_output_file(folders, tmp_path):
 
 def test_json_output_and_fail_if_gates(folders):
     pred_dir, gt_dir = folders
-    ok = _invoke(pred_dir, gt_dir, "--json", "--fail-if", "rmse>1e9", "--fail-if", "irmse@0-20>1e9")
+    ok = run_cli("score", pred_dir, gt_dir, "--json", "--fail-if", "rmse>1e9", "--fail-if", "irmse@0-20>1e9")
     assert ok.exit_code == 0, ok.stderr
     summary = json.loads(ok.stdout)
     assert [g["failed"] for g in summary["fail_if"]] == [False, False]
 
-    bad = _invoke(pred_dir, gt_dir, "--json", "--fail-if", "rmse>1", "--fail-if", "mae<0")
+    bad = run_cli("score", pred_dir, gt_dir, "--json", "--fail-if", "rmse>1", "--fail-if", "mae<0")
     assert bad.exit_code == 4  # a gate, never confused with bad input (1)
     assert json.loads(bad.stdout)["fail_if"][0]["failed"] is True
     assert "FAILED --fail-if rmse>1: rmse is" in bad.stderr and "mae<0" not in bad.stderr
@@ -107,11 +101,11 @@ def test_json_output_and_fail_if_gates(folders):
 def test_missing_prediction_exits_1_naming_the_file_unless_allowed(folders):
     pred_dir, gt_dir = folders
     (pred_dir / f"{NAMES[2]}.png").unlink()
-    result = _invoke(pred_dir, gt_dir)
+    result = run_cli("score", pred_dir, gt_dir)
     assert result.exit_code == 1
     assert f"{NAMES[2]}.png" in result.stderr and "--allow-missing" in result.stderr
 
-    allowed = _invoke(pred_dir, gt_dir, "--allow-missing", "--json")
+    allowed = run_cli("score", pred_dir, gt_dir, "--allow-missing", "--json")
     assert allowed.exit_code == 0
     summary = json.loads(allowed.stdout)
     assert summary["frames"] == 4 and summary["frames_missing"] == 1 and summary["missing_ids"] == [NAMES[2]]
@@ -121,19 +115,19 @@ def test_missing_prediction_exits_1_naming_the_file_unless_allowed(folders):
 def test_size_mismatch_and_wrong_png_type_exit_1_naming_the_file(folders):
     pred_dir, gt_dir = folders
     write_map(pred_dir / f"{NAMES[1]}.png", np.ones((H, W - 1), np.float32))
-    result = _invoke(pred_dir, gt_dir)
+    result = run_cli("score", pred_dir, gt_dir)
     assert result.exit_code == 1 and f"{NAMES[1]}.png" in result.stderr and "differs from ground truth" in result.stderr
 
     write_map(pred_dir / f"{NAMES[1]}.png", np.ones((H, W), np.float32))
     cv2.imwrite(str(pred_dir / f"{NAMES[3]}.png"), np.full((H, W), 7, np.uint8))
-    result = _invoke(pred_dir, gt_dir)
+    result = run_cli("score", pred_dir, gt_dir)
     assert result.exit_code == 1 and f"{NAMES[3]}.png" in result.stderr and "16-bit" in result.stderr
 
 
 def test_all_empty_prediction_exits_1(folders):
     pred_dir, gt_dir = folders
     write_map(pred_dir / f"{NAMES[0]}.png", np.zeros((H, W), np.float32))
-    result = _invoke(pred_dir, gt_dir)
+    result = run_cli("score", pred_dir, gt_dir)
     assert result.exit_code == 1 and "no valid pixel" in result.stderr
 
 
@@ -155,13 +149,13 @@ def test_manifest_with_calibration_gives_epe_and_d1_and_mixed_formats(tmp_path):
     manifest = tmp_path / "prepared" / "manifest.jsonl"
     write_manifest(manifest, entries)
 
-    result = _invoke(pred_dir, "--manifest", manifest, "--json", "--fail-if", "d1>100")
+    result = run_cli("score", pred_dir, "--manifest", manifest, "--json", "--fail-if", "d1>100")
     assert result.exit_code == 0, result.stderr
     summary = json.loads(result.stdout)
     assert summary["frames"] == 3 and summary["without_gt"] == 1
     assert summary["metrics"]["all"]["epe"] > 0 and 0 <= summary["metrics"]["all"]["d1"] <= 100
     # the manifest may also stand in place of GT
-    positional = _invoke(pred_dir, manifest, "--json")
+    positional = run_cli("score", pred_dir, manifest, "--json")
     assert positional.exit_code == 0 and json.loads(positional.stdout)["metrics"] == summary["metrics"]
 
 
@@ -171,7 +165,7 @@ def test_nested_folders_match_by_relative_path(tmp_path):
         pred, gt = _frame(rng)
         write_map(tmp_path / "gt" / drive / "0000000005.png", gt)
         write_map(tmp_path / "pred" / drive / "0000000005.npy", pred)
-    result = _invoke(tmp_path / "pred", tmp_path / "gt", "--json", "--out", tmp_path / "rep", "--worst", "1")
+    result = run_cli("score", tmp_path / "pred", tmp_path / "gt", "--json", "--out", tmp_path / "rep", "--worst", "1")
     assert result.exit_code == 0, result.stderr
     summary = json.loads(result.stdout)
     assert summary["frames"] == 2
@@ -183,24 +177,23 @@ def test_bad_options_are_usage_errors(folders):
     for args, message in [(["--ranges", "20-10"], "lo < hi"), (["--fail-if", "speed>1"], "unknown metric"),
                           (["--fail-if", "rmse@0-5>1"], "not one of --ranges"),
                           (["--min-depth", "50", "--max-depth", "10"], "below --max-depth")]:
-        result = _invoke(pred_dir, gt_dir, *args)
+        result = run_cli("score", pred_dir, gt_dir, *args)
         assert result.exit_code == 2 and message in result.stderr, (args, result.stderr)
-    assert _invoke(pred_dir).exit_code == 2  # neither GT nor --manifest
+    assert run_cli("score", pred_dir).exit_code == 2  # neither GT nor --manifest
 
 
 def test_real_process_exit_code_and_one_line_error(tmp_path):
-    run = subprocess.run([sys.executable, "-m", "sdgdepth_cli", "score", str(tmp_path), str(tmp_path / "nope")],
-                         capture_output=True, text=True)
+    run = run_module("score", tmp_path, tmp_path / "nope")
     assert run.returncode == 1
     assert run.stderr.strip().splitlines()[-1] == f"Error: {tmp_path / 'nope'}: not a folder"
 
 
 def test_paper_protocol_needs_calibration_and_reports_its_limits(folders):
     pred_dir, gt_dir = folders
-    result = _invoke(pred_dir, gt_dir, "--protocol", "paper")
+    result = run_cli("score", pred_dir, gt_dir, "--protocol", "paper")
     assert result.exit_code == 2 and "needs calibration" in result.stderr
-    paper = _invoke(pred_dir, gt_dir, "--protocol", "paper", "--focal-baseline", "387.6", "--json")
-    devkit = _invoke(pred_dir, gt_dir, "--focal-baseline", "387.6", "--json")
+    paper = run_cli("score", pred_dir, gt_dir, "--protocol", "paper", "--focal-baseline", "387.6", "--json")
+    devkit = run_cli("score", pred_dir, gt_dir, "--focal-baseline", "387.6", "--json")
     assert paper.exit_code == 0 and devkit.exit_code == 0, paper.stderr
     p, d = json.loads(paper.stdout), json.loads(devkit.stdout)
     assert p["protocol"] == "paper" and (p["min_depth_m"], p["max_depth_m"]) == (0.0, 100.0)
@@ -211,5 +204,5 @@ def test_paper_protocol_needs_calibration_and_reports_its_limits(folders):
 def test_unwritable_out_is_exit_1_not_a_gate_failure(folders, tmp_path):
     pred_dir, gt_dir = folders
     (tmp_path / "a_file").write_text("")
-    result = _invoke(pred_dir, gt_dir, "--out", tmp_path / "a_file" / "report")
+    result = run_cli("score", pred_dir, gt_dir, "--out", tmp_path / "a_file" / "report")
     assert result.exit_code == 1 and "a_file" in result.stderr

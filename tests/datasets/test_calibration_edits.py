@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from sdgdepth_cli.datasets import open_layout
-from tests.dataset_fixtures import (
+from tests.fixtures.datasets import (
     DATE,
     MS2_K,
     MS2_TEST_SEQUENCE,

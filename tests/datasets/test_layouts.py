@@ -10,7 +10,7 @@ from sdgdepth_cli.datasets import LAYOUTS, detect_layout, open_layout
 from sdgdepth_cli.datasets.options import LayoutOptions
 from sdgdepth_cli.datasets.record import DepthImageHint, PointCloudHint, SampledHint
 from sdgdepth_cli.errors import InputError
-from tests.dataset_fixtures import (
+from tests.fixtures.datasets import (
     DATE,
     write_generic,
     write_kitti_completion,

@@ -11,9 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
 
-from sdgdepth_cli.cli.main import main
 from sdgdepth_cli.datasets import LAYOUTS, detect_layout, open_layout
 from sdgdepth_cli.datasets.ms2 import val_indices
 from sdgdepth_cli.datasets.options import LayoutOptions
@@ -21,7 +19,8 @@ from sdgdepth_cli.datasets.record import DepthImageHint
 from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.io.maps import read_map
 from sdgdepth_cli.manifest import read_manifest
-from tests.dataset_fixtures import (
+from tests.fixtures.cli import run_cli
+from tests.fixtures.datasets import (
     MS2_BASELINE_M,
     MS2_K,
     MS2_SHAPE,
@@ -151,12 +150,9 @@ def test_each_sequence_reads_its_own_calibration(tmp_path):
     assert (by_id[OTHER_SEQUENCE].focal_px, by_id[OTHER_SEQUENCE].baseline_m) == (96.0, pytest.approx(0.25))
 
 
-def _prepare(*args):
-    return CliRunner().invoke(main, ["prepare", *map(str, args)])
-
 
 def test_prepare_end_to_end_writes_metric_calibration(content_root, tmp_path):
-    result = _prepare(content_root, "--layout", "ms2", "--split", "test", "--out", tmp_path / "out", "--json")
+    result = run_cli("prepare", content_root, "--layout", "ms2", "--split", "test", "--out", tmp_path / "out", "--json")
     assert result.exit_code == 0, result.output
     summary = json.loads(result.stdout)
     assert (summary["layout"], summary["layout_detected"], summary["written"]) == ("ms2", False, 3)
@@ -177,7 +173,7 @@ def test_prepare_end_to_end_writes_metric_calibration(content_root, tmp_path):
 
 def test_prepare_detects_ms2_and_takes_the_val_selection(tmp_path):
     write_ms2(tmp_path / "ms2", {MS2_TEST_SEQUENCE: 620})
-    result = _prepare(tmp_path / "ms2", "--split", "val", "--limit", "4", "--out", tmp_path / "out", "--json")
+    result = run_cli("prepare", tmp_path / "ms2", "--split", "val", "--limit", "4", "--out", tmp_path / "out", "--json")
     assert result.exit_code == 0, result.output
     assert json.loads(result.stdout)["layout_detected"] is True
     chosen = [index * 2 for index in val_indices(310)[:4]]
@@ -191,7 +187,7 @@ def test_a_missing_file_skips_only_its_frame(tmp_path):
     hint = root / "proj_depth" / OTHER_SEQUENCE / "rgb" / "depth" / "000001.png"
     right.unlink()
     hint.unlink()
-    result = _prepare(root, "--out", tmp_path / "out", "--json")
+    result = run_cli("prepare", root, "--out", tmp_path / "out", "--json")
     assert result.exit_code == 3
     summary = json.loads(result.stdout)
     assert summary["written"] == 1
@@ -204,7 +200,7 @@ def test_missing_calibration_skips_the_sequence_with_one_line_each(tmp_path):
     root = tmp_path / "ms2"
     write_ms2(root, {OTHER_SEQUENCE: 2})
     (root / "sync_data" / OTHER_SEQUENCE / "calib.npy").unlink()
-    result = _prepare(root, "--out", tmp_path / "out", "--json")
+    result = run_cli("prepare", root, "--out", tmp_path / "out", "--json")
     assert result.exit_code == 3
     skipped = json.loads(result.stdout)["skipped"]
     calib = root / "sync_data" / OTHER_SEQUENCE / "calib.npy"
@@ -229,13 +225,12 @@ def test_malicious_calibration_is_refused_and_runs_nothing(tmp_path):
     assert f"{calib}: refused pickle global builtins.eval" in done.stdout.replace("\n", "")
     assert not marker.exists()
     # An unknown split stops before any frame: exit 1, one line.
-    bad = _prepare(root, "--split", "val2", "--out", tmp_path / "out")
+    bad = run_cli("prepare", root, "--split", "val2", "--out", tmp_path / "out")
     assert bad.exit_code == 1 and bad.output.strip().count("\n") == 0 and "unknown split 'val2' for layout ms2" in bad.output
 
 
 def test_prepare_infer_score_chain_of_the_paper(content_root, tmp_path):
     """README "Reproduce the paper", MS2, with the bundled weights in place of the authors' checkpoint."""
-    runner = CliRunner()
     prepared, depth = tmp_path / "prepared", tmp_path / "depth"
     steps = (
         ["prepare", content_root, "--out", prepared, "--split", "test", "--json"],
@@ -245,7 +240,7 @@ def test_prepare_infer_score_chain_of_the_paper(content_root, tmp_path):
     )
     outputs = []
     for step in steps:
-        result = runner.invoke(main, list(map(str, step)))
+        result = run_cli(*step)
         assert result.exit_code == 0, result.output
         outputs.append(json.loads(result.stdout))
     summary = outputs[-1]

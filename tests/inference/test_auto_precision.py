@@ -11,8 +11,8 @@ import torch
 from sdgdepth_cli.inference import OutputSpec, auto_precision, run_inference
 from sdgdepth_cli.io.provenance import Records
 from sdgdepth_cli.manifest import read_manifest
-from tests.inference.standin import StandInModel
-from tests.inference.synthetic_frames import write_frames
+from tests.fixtures.frames import write_ramp_frames
+from tests.fixtures.standin import StandInModel
 
 
 class DriftingModel(StandInModel):
@@ -85,7 +85,7 @@ def _made_with_precision(out, entries):
 
 
 def test_a_run_records_what_auto_chose_and_a_rerun_keeps_it(tmp_path, monkeypatch):
-    entries = read_manifest(write_frames(tmp_path / "data", [(32, 48)] * 3))
+    entries = read_manifest(write_ramp_frames(tmp_path / "data", [(32, 48)] * 3))
     out = tmp_path / "out"
     _timings(monkeypatch, fp32=2.0, bf16=1.0)
     model = DriftingModel(0.001)

@@ -8,21 +8,21 @@ import numpy as np
 import OpenEXR
 import pytest
 
+from sdgdepth_cli.devices import resolve_device
 from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.inference import LaunchContext, OutputSpec, Shard, run_inference
-from sdgdepth_cli.devices import resolve_device
 from sdgdepth_cli.inference.preview import depth_preview
 from sdgdepth_cli.io.maps import read_map
 from sdgdepth_cli.manifest import read_manifest
-from tests.inference.standin import StandInModel
-from tests.inference.synthetic_frames import write_frames
+from tests.fixtures.frames import write_ramp_frames
+from tests.fixtures.standin import StandInModel
 
 SIZES = [(40, 60), (32, 48), (40, 60), (40, 60), (32, 48)]
 
 
 @pytest.fixture
 def entries(tmp_path):
-    return read_manifest(write_frames(tmp_path / "data", SIZES))
+    return read_manifest(write_ramp_frames(tmp_path / "data", SIZES))
 
 
 def _run(entries, out, **kwargs):
@@ -150,8 +150,8 @@ def test_preview_layout():
 
 
 def test_a_frame_that_cannot_be_written_fails_alone(tmp_path):
-    entries = read_manifest(write_frames(tmp_path / "data", [(40, 60)] * 2, prefix="")) + \
-        read_manifest(write_frames(tmp_path / "more", [(40, 60)], prefix="blocked/"))
+    entries = read_manifest(write_ramp_frames(tmp_path / "data", [(40, 60)] * 2, prefix="")) + \
+        read_manifest(write_ramp_frames(tmp_path / "more", [(40, 60)], prefix="blocked/"))
     (tmp_path / "out").mkdir()
     (tmp_path / "out" / "blocked").write_text("a file where the frame's folder would go")
     summary = _run(entries, tmp_path / "out", batch_size=3)

@@ -12,9 +12,9 @@ from sdgdepth_cli.inference import OutputSpec, run_inference
 from sdgdepth_cli.io.maps import read_map
 from sdgdepth_cli.io.provenance import Records
 from sdgdepth_cli.manifest import read_manifest
-from tests.conftest import fill
-from tests.inference.standin import StandInModel
-from tests.inference.synthetic_frames import write_frames
+from tests.fixtures.disk import fill
+from tests.fixtures.frames import write_ramp_frames
+from tests.fixtures.standin import StandInModel
 
 SIZES = [(40, 60), (40, 60), (32, 48)]
 
@@ -27,8 +27,8 @@ def _run(entries, out, model=None, **kwargs):
 @pytest.fixture
 def two_datasets(tmp_path):
     """Datasets A and B with the same frame ids but other images and sizes."""
-    a = read_manifest(write_frames(tmp_path / "a", SIZES))
-    b = read_manifest(write_frames(tmp_path / "b", [(48, 64)] * len(SIZES)))
+    a = read_manifest(write_ramp_frames(tmp_path / "a", SIZES))
+    b = read_manifest(write_ramp_frames(tmp_path / "b", [(48, 64)] * len(SIZES)))
     assert [e.id for e in a] == [e.id for e in b]
     return a, b
 
@@ -104,7 +104,7 @@ def test_a_non_finite_network_output_fails_the_frame_and_writes_nothing(two_data
 
 
 def test_a_full_disk_fails_frames_leaves_no_partial_file_and_is_redone_later(tmp_path, tiny_disk):
-    entries = read_manifest(write_frames(tmp_path / "data", [(256, 256)] * 3))
+    entries = read_manifest(write_ramp_frames(tmp_path / "data", [(256, 256)] * 3))
     big = StandInModel()
     noise = torch.from_numpy(np.random.default_rng(0).uniform(0.5, 1.5, (256, 256)).astype(np.float32))
     original = big.predict

@@ -16,8 +16,8 @@ from sdgdepth_cli.inference.plan import ScaleRequest, plan_scales
 from sdgdepth_cli.inference.scaling import scaled_size
 from sdgdepth_cli.io.maps import read_map, write_map
 from sdgdepth_cli.manifest import read_manifest
-from tests.inference.standin import StandInModel
-from tests.inference.synthetic_frames import FOCAL_PX, BASELINE_M, write_frames
+from tests.fixtures.frames import FOCAL_PX, BASELINE_M, write_ramp_frames
+from tests.fixtures.standin import StandInModel
 
 
 class HintModel(StandInModel):
@@ -39,7 +39,7 @@ class HintModel(StandInModel):
 
 def frames_with_hint(root, sizes, disparity: float) -> list:
     """Generated frames whose hints are all ``disparity`` px."""
-    entries = read_manifest(write_frames(root, sizes))
+    entries = read_manifest(write_ramp_frames(root, sizes))
     for entry in entries:
         hint = read_map(entry.hint_disparity, "disparity")
         write_map(entry.hint_disparity, np.where(hint > 0, disparity, 0).astype(np.float32), "disparity")

@@ -14,7 +14,7 @@ from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.io.atomic import atomic_path, output_folder, remove_stale_temporaries, write_bytes_atomic
 from sdgdepth_cli.io.images import write_rgb
 from sdgdepth_cli.io.maps import read_map, write_map
-from tests.conftest import fill
+from tests.fixtures.disk import fill
 
 
 def _noise(shape=(200, 300)):

@@ -15,7 +15,8 @@ from sdgdepth_cli.io.calibration import (
     read_ms2_calibration,
     read_vkitti2_calibration,
 )
-from tests.dataset_fixtures import MS2_K, write_kitti_calib, write_ms2_calib, write_vkitti2
+from tests.fixtures.calibration import write_kitti_calib
+from tests.fixtures.datasets import MS2_K, write_ms2_calib, write_vkitti2
 
 
 def _homogeneous(points):

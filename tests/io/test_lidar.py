@@ -16,8 +16,9 @@ from sdgdepth_cli.io.lidar import (
     remove_see_through,
     zbuffer,
 )
-from tests.dataset_fixtures import analytic_depth, kitti_scan
-from tests.synthetic_scene import HEIGHT, WIDTH, kitti_calibration
+from tests.fixtures.calibration import kitti_calibration
+from tests.fixtures.datasets import analytic_depth, kitti_scan
+from tests.fixtures.scene import HEIGHT, WIDTH
 
 K = np.array([[100.0, 0, 20], [0, 100.0, 10], [0, 0, 1]])
 

@@ -4,16 +4,15 @@ from __future__ import annotations
 
 import pytest
 import torch
-from click.testing import CliRunner
 
-from sdgdepth_cli.cli.main import main
 from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.model import load_model
 from sdgdepth_cli.model.checkpoints import UNUSED_AUTHORS_PREFIXES, check_finite, from_authors_state_dict
 from sdgdepth_cli.model.config import get_preset
 from sdgdepth_cli.model.network import SDGDepthNet
+from tests.fixtures.cli import run_cli
+from tests.fixtures.frames import write_plane_frames
 from tests.model.reference_weights import authors_state_dict
-from tests.training.frames import write_frames
 
 
 def _poisoned(value: float = float("nan")) -> tuple[dict[str, torch.Tensor], str]:
@@ -45,7 +44,7 @@ def test_the_first_bad_tensor_is_named_and_integers_are_not_checked():
 def test_convert_checkpoint_refuses_them_and_writes_nothing(tmp_path):
     state, _ = _poisoned()
     torch.save({"model": state}, tmp_path / "bad.pth")
-    result = CliRunner().invoke(main, ["convert", "checkpoint", str(tmp_path / "bad.pth"), str(tmp_path / "ours.pt")])
+    result = run_cli("convert", "checkpoint", str(tmp_path / "bad.pth"), str(tmp_path / "ours.pt"))
     assert result.exit_code == 1 and "weights are not finite" in result.output
     assert len(result.output.strip().splitlines()) == 1 and not (tmp_path / "ours.pt").exists()
 
@@ -56,9 +55,9 @@ def test_train_init_refuses_them_before_the_first_step(tmp_path):
     first = next(k for k, v in state.items() if v.is_floating_point())
     state[first].view(-1)[0] = float("nan")
     torch.save({"model": state}, tmp_path / "nan.pt")
-    manifest = write_frames(tmp_path / "data", count=2)
-    result = CliRunner().invoke(main, ["train", "--data", str(manifest), "--out", str(tmp_path / "run"), "--preset",
+    manifest = write_plane_frames(tmp_path / "data", count=2)
+    result = run_cli("train", "--data", str(manifest), "--out", str(tmp_path / "run"), "--preset",
                                        "lite", "--init", str(tmp_path / "nan.pt"), "--epochs", "1", "--crop", "128x256",
-                                       "--device", "cpu", "--json"])
+                                       "--device", "cpu", "--json")
     assert result.exit_code == 1 and f"tensor '{first}'" in result.output, result.output
     assert not (tmp_path / "run" / "last.pt").exists()

@@ -7,15 +7,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
 
-from sdgdepth_cli.cli.main import main
 from sdgdepth_cli.io.maps import read_map
 from sdgdepth_cli.manifest import read_manifest
 from sdgdepth_cli.synth.frame import render_frame
 from sdgdepth_cli.synth.lidar import LidarSpec
 from sdgdepth_cli.synth.rig import Rig
 from sdgdepth_cli.synth.writers import frame_outputs
+from tests.fixtures.cli import run_cli
 
 SIZE = (96, 256)
 RIG = Rig(width=SIZE[1], height=SIZE[0])
@@ -29,12 +28,11 @@ EXPECTED_IDS = {
 
 @pytest.mark.parametrize("layout", sorted(EXPECTED_IDS))
 def test_prepare_reads_synth_output(tmp_path: Path, layout: str) -> None:
-    runner = CliRunner()
     src, prepared = tmp_path / "src", tmp_path / "prepared"
-    made = runner.invoke(main, ["synth", str(src), "-n", "2", "--seed", str(SEED), "--size", "96x256",
-                                "--layout", layout, "--lidar-noise", "0", "--jobs", "1", "--json"])
+    made = run_cli("synth", str(src), "-n", "2", "--seed", str(SEED), "--size", "96x256",
+                                "--layout", layout, "--lidar-noise", "0", "--jobs", "1", "--json")
     assert made.exit_code == 0, made.output
-    result = runner.invoke(main, ["prepare", str(src), "--out", str(prepared), "--json"])
+    result = run_cli("prepare", str(src), "--out", str(prepared), "--json")
     assert result.exit_code == 0, result.output
     summary = json.loads(result.output)
     assert summary["layout"] == layout  # detected from the folder structure alone
@@ -65,13 +63,12 @@ def test_prepare_reads_synth_output(tmp_path: Path, layout: str) -> None:
 
 
 def test_velodyne_raw_maps_equal_prepares_projection_of_the_scans(tmp_path: Path) -> None:
-    runner = CliRunner()
     for layout in ("kitti-raw", "kitti-completion"):
-        made = runner.invoke(main, ["synth", str(tmp_path / "src"), "-n", "2", "--seed", "5", "--size", "96x256",
-                                    "--layout", layout, "--jobs", "1"])
+        made = run_cli("synth", str(tmp_path / "src"), "-n", "2", "--seed", "5", "--size", "96x256",
+                                    "--layout", layout, "--jobs", "1")
         assert made.exit_code == 0, made.output
-    result = runner.invoke(main, ["prepare", str(tmp_path / "src" / "2011_09_26"), "--out", str(tmp_path / "p"),
-                                  "--layout", "kitti-raw", "--keep-see-through", "--json"])
+    result = run_cli("prepare", str(tmp_path / "src" / "2011_09_26"), "--out", str(tmp_path / "p"),
+                                  "--layout", "kitti-raw", "--keep-see-through", "--json")
     assert result.exit_code == 0, result.output
     for index, entry in enumerate(sorted(read_manifest(tmp_path / "p" / "manifest.jsonl"), key=lambda e: e.id)):
         written = frame_outputs(tmp_path / "src", "kitti-completion", 5, index)["velodyne_raw_image_02"]

@@ -8,12 +8,13 @@ import pytest
 import torch
 
 from sdgdepth_cli.model import config as model_config
-from tests.training.frames import TINY_PRESET, tiny_config, write_frames
+from tests.fixtures.frames import write_plane_frames
+from tests.fixtures.tiny_preset import TINY_PRESET, tiny_config
 
 
 @pytest.fixture
 def manifest(tmp_path: Path) -> Path:
-    return write_frames(tmp_path / "data")
+    return write_plane_frames(tmp_path / "data")
 
 
 @pytest.fixture

@@ -10,7 +10,7 @@ import torch
 
 from sdgdepth_cli.model import config as model_config
 from sdgdepth_cli.training.loop import TrainOptions, train
-from tests.training.frames import TINY_PRESET, tiny_config
+from tests.fixtures.tiny_preset import TINY_PRESET, tiny_config
 
 if __name__ == "__main__":
     torch.set_num_threads(1)

@@ -12,7 +12,7 @@ from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.io.maps import write_map
 from sdgdepth_cli.manifest import read_manifest, write_manifest
 from sdgdepth_cli.training.data import TrainingFrames, ValidationFrames, disparity_from_depth, read_training_manifest
-from tests.training.frames import BASELINE_M, FOCAL_PX
+from tests.fixtures.frames import BASELINE_M, FOCAL_PX
 
 
 def test_disparity_from_depth_keeps_holes():

@@ -4,43 +4,41 @@ from __future__ import annotations
 
 import json
 
-from click.testing import CliRunner
 
-from sdgdepth_cli.cli.main import main
 from sdgdepth_cli.model import load_model
-from tests.training.frames import write_frames
+from tests.fixtures.cli import run_cli
+from tests.fixtures.frames import write_plane_frames
 
 
 def test_trains_lite_and_writes_loadable_weights(manifest, tmp_path):
     out = tmp_path / "run"
     args = ["train", "--data", str(manifest), "--out", str(out), "--preset", "lite", "--epochs", "1",
             "--batch-size", "2", "--crop", "128x256", "--json", "--device", "cpu"]
-    result = CliRunner().invoke(main, args)
+    result = run_cli(*args)
     assert result.exit_code == 0, result.output
     summary = json.loads(result.stdout)
     assert summary["epochs"] == 1 and summary["steps"] == 1 and summary["skipped"] == 0
     assert load_model(out / "model.pt", device="cpu").preset == "lite"
-    again = CliRunner().invoke(main, args[:-2] + ["--resume", "--epochs", "1", "--json"])
+    again = run_cli(*args[:-2] + ["--resume", "--epochs", "1", "--json"])
     assert again.exit_code == 0 and json.loads(again.stdout)["steps"] == 1  # nothing left to do
 
 
 def test_bad_input_is_one_line(manifest, tmp_path):
-    runner = CliRunner()
-    missing = runner.invoke(main, ["train", "--data", str(tmp_path / "nope.jsonl"), "--out", str(tmp_path / "o")])
+    missing = run_cli("train", "--data", str(tmp_path / "nope.jsonl"), "--out", str(tmp_path / "o"))
     assert missing.exit_code != 0 and "nope.jsonl: manifest not found" in missing.output
     assert "Traceback" not in missing.output
-    crop = runner.invoke(main, ["train", "--data", str(manifest), "--out", str(tmp_path / "o"), "--crop", "100x256"])
+    crop = run_cli("train", "--data", str(manifest), "--out", str(tmp_path / "o"), "--crop", "100x256")
     assert crop.exit_code != 0 and "multiple of 128" in crop.output
-    bad = runner.invoke(main, ["train", "--data", str(manifest), "--out", str(tmp_path / "o"), "--milestones", "5,3"])
+    bad = run_cli("train", "--data", str(manifest), "--out", str(tmp_path / "o"), "--milestones", "5,3")
     assert bad.exit_code == 2 and "increasing" in bad.output
-    shape = runner.invoke(main, ["train", "--data", str(manifest), "--out", str(tmp_path / "o"), "--crop", "big"])
+    shape = run_cli("train", "--data", str(manifest), "--out", str(tmp_path / "o"), "--crop", "big")
     assert shape.exit_code == 2 and "HEIGHTxWIDTH" in shape.output
 
 
 def test_several_manifests_train_together(manifest, tmp_path):
-    other = write_frames(tmp_path / "more", count=2, seed=1)
+    other = write_plane_frames(tmp_path / "more", count=2, seed=1)
     args = ["train", "--data", str(manifest), "--data", str(other), "--out", str(tmp_path / "run"), "--preset", "lite",
             "--epochs", "1", "--batch-size", "2", "--crop", "128x256", "--json", "--device", "cpu"]
-    result = CliRunner().invoke(main, args)
+    result = run_cli(*args)
     assert result.exit_code == 0, result.output
     assert json.loads(result.stdout)["steps"] == 2  # 2 + 2 frames in batches of 2
