@@ -3,7 +3,9 @@
 Calibration files are shared by many frames, so their readers are cached. A cache keyed by the
 path alone would go on serving the old values to a long-lived process (a notebook, a service
 that prepares folder after folder) after a file was edited in place or replaced; keyed by
-:func:`file_identity` the next read after any change reads the file again.
+:func:`file_identity` the next read after a change reads the file again. (An edit that keeps the
+size and lands within the file system's timestamp resolution of the previous write goes unseen,
+as with any check of a file's status.)
 """
 
 from __future__ import annotations
