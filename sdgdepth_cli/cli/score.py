@@ -14,13 +14,13 @@ from sdgdepth_cli.io.plausibility import FOCAL_BASELINE_RANGE
 
 if TYPE_CHECKING:
     from sdgdepth_cli.cli.progress import DeferredProgress
-    from sdgdepth_cli.gates import Gate
-    from sdgdepth_cli.metrics import DepthRange
-    from sdgdepth_cli.scoring import ScoreRun
+    from sdgdepth_cli.evaluation.gates import Gate
+    from sdgdepth_cli.evaluation.metrics import DepthRange
+    from sdgdepth_cli.evaluation.scoring import ScoreRun
 
 
 def _parse_ranges(_ctx: click.Context, _param: click.Parameter, text: str) -> tuple[DepthRange, ...]:
-    from sdgdepth_cli.metrics import DepthRange
+    from sdgdepth_cli.evaluation.metrics import DepthRange
 
     if text.strip().lower() in ("", "none"):
         return ()
@@ -37,8 +37,8 @@ def _print_table(summary: dict) -> None:
     from rich.console import Console
     from rich.table import Table
 
-    from sdgdepth_cli.metrics import METRIC_BY_KEY
-    from sdgdepth_cli.reports import format_value
+    from sdgdepth_cli.evaluation.metrics import METRIC_BY_KEY
+    from sdgdepth_cli.evaluation.reports import format_value
 
     regions = list(summary["metrics"])
     table = Table(title=f"KITTI depth metrics, {summary['frames']} frames (mean over frames)")
@@ -111,8 +111,8 @@ def score(
       sdgdepth score out/depth --manifest prepared/manifest.jsonl --fail-if "rmse>700"
     """
     from sdgdepth_cli.cli.progress import DeferredProgress
-    from sdgdepth_cli.score_job import ScoreRequest, score_job
-    from sdgdepth_cli.scoring import ScoreOptions
+    from sdgdepth_cli.evaluation.score_job import ScoreRequest, score_job
+    from sdgdepth_cli.evaluation.scoring import ScoreOptions
 
     manifest, gt = _ground_truth(pred, gt, manifest)
     if min_depth is not None and max_depth is not None and min_depth >= max_depth:
@@ -145,8 +145,8 @@ def _ground_truth(pred: Path, gt: Path | None, manifest: Path | None) -> tuple[P
 
 def _parse_gates(fail_if: tuple[str, ...], ranges: tuple[DepthRange, ...]) -> list[Gate]:
     """``--fail-if`` conditions, over all pixels or one of ``ranges``."""
-    from sdgdepth_cli.gates import parse_gate
-    from sdgdepth_cli.metrics import ALL_PIXELS
+    from sdgdepth_cli.evaluation.gates import parse_gate
+    from sdgdepth_cli.evaluation.metrics import ALL_PIXELS
 
     regions = (ALL_PIXELS, *(r.name for r in ranges))
     try:

@@ -36,7 +36,7 @@ from sdgdepth_cli.ablation import Ablation
 from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.io.atomic import write_text_atomic
 from sdgdepth_cli.launch import LaunchContext
-from sdgdepth_cli.model import resolve_device
+from sdgdepth_cli.devices import resolve_device
 from sdgdepth_cli.model.checkpoints import FORMAT_NAME, load_state, read_checkpoint, recorded_config, save_checkpoint
 from sdgdepth_cli.model.config import ModelConfig, config_to_dict
 from sdgdepth_cli.model.network import SDGDepthNet

@@ -7,12 +7,12 @@ from pathlib import Path
 import pytest
 import torch
 
-from tests.training.frames import write_frames
+from tests.fixtures.frames import write_plane_frames
 
 
 @pytest.fixture
 def manifest(tmp_path: Path) -> Path:
-    return write_frames(tmp_path / "data")
+    return write_plane_frames(tmp_path / "data")
 
 
 @pytest.fixture(autouse=True)

@@ -9,7 +9,7 @@ from pathlib import Path
 import torch
 
 from sdgdepth_cli.training.loop import TrainOptions, train
-from tests.training.frames import TINY_PRESET, tiny_config
+from tests.fixtures.tiny_preset import TINY_PRESET, tiny_config
 
 if __name__ == "__main__":
     torch.set_num_threads(1)

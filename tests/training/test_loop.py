@@ -12,13 +12,14 @@ import torch
 
 from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.model import load_model
+from sdgdepth_cli.model.network import SDGDepthNet
 from sdgdepth_cli.training import loop
 from sdgdepth_cli.launch import LaunchContext
 from sdgdepth_cli.ablation import ABLATION_SWITCHES
 from sdgdepth_cli.model.checkpoints import recorded_config
 from sdgdepth_cli.model.config import switched_off
 from sdgdepth_cli.training.loop import Position, TrainOptions, epoch_batches, read_training_checkpoint, train
-from tests.training.frames import TINY_PRESET, tiny_config
+from tests.fixtures.tiny_preset import TINY_PRESET, tiny_config
 
 
 def _options(manifest, out, **kw) -> TrainOptions:
@@ -188,8 +189,18 @@ def test_each_ablation_trains(manifest, tmp_path, switch):
     assert load_model(out / "model.pt", device="cpu").config.ablation.off == (switch,)
 
 
-def test_position_round_trips():
-    assert Position(**vars(Position(1, 2, 3, 4))) == Position(1, 2, 3, 4)
+def test_a_position_inside_an_epoch_reads_back_from_the_training_checkpoint(manifest, tmp_path):
+    """Every field of :class:`Position`, the part-done epoch's statistics included, comes back from
+    ``last.pt`` as ``--resume`` rebuilds it (a field lost there would change the resumed epoch)."""
+    network = SDGDepthNet(tiny_config())
+    optimizer = torch.optim.Adam(network.parameters())
+    scheduler = torch.optim.lr_scheduler.MultiStepLR(optimizer, milestones=[1])
+    position = Position(epoch=3, step_in_epoch=7, global_step=52, skipped=2, epoch_loss_sums={"loss": 12.5, "loss_hint": 0.25},
+                        epoch_finite_steps=6, epoch_seconds=81.75)
+    loop.write_training_checkpoint(tmp_path / "last.pt", network, optimizer, scheduler, position,
+                                   _options(manifest, tmp_path))
+    restored = Position(**read_training_checkpoint(tmp_path / "last.pt")["position"])
+    assert restored == position and restored.epoch_skipped == 1
 
 
 @pytest.mark.parametrize("precision, expected", [("fp32", "ieee"), ("tf32", "tf32")])

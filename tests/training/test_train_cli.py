@@ -6,47 +6,45 @@ import json
 from dataclasses import fields
 
 import pytest
-from click.testing import CliRunner
 
 from sdgdepth_cli.ablation import Ablation
-from sdgdepth_cli.cli.main import main
 from sdgdepth_cli.model import load_model
 from sdgdepth_cli.model.config import get_preset, switched_off
 from sdgdepth_cli.training import loop
-from tests.training.frames import write_frames
+from tests.fixtures.cli import run_cli
+from tests.fixtures.frames import write_plane_frames
 
 
 def test_trains_lite_and_writes_loadable_weights(manifest, tmp_path):
     out = tmp_path / "run"
     args = ["train", "--data", str(manifest), "--out", str(out), "--preset", "lite", "--epochs", "1",
             "--batch-size", "2", "--crop", "128x256", "--json", "--device", "cpu"]
-    result = CliRunner().invoke(main, args)
+    result = run_cli(*args)
     assert result.exit_code == 0, result.output
     summary = json.loads(result.stdout)
     assert summary["epochs"] == 1 and summary["steps"] == 1 and summary["skipped"] == 0
     assert load_model(out / "model.pt", device="cpu").preset == "lite"
-    again = CliRunner().invoke(main, args[:-2] + ["--resume", "--epochs", "1", "--json"])
+    again = run_cli(*args[:-2] + ["--resume", "--epochs", "1", "--json"])
     assert again.exit_code == 0 and json.loads(again.stdout)["steps"] == 1  # nothing left to do
 
 
 def test_bad_input_is_one_line(manifest, tmp_path):
-    runner = CliRunner()
-    missing = runner.invoke(main, ["train", "--data", str(tmp_path / "nope.jsonl"), "--out", str(tmp_path / "o")])
+    missing = run_cli("train", "--data", str(tmp_path / "nope.jsonl"), "--out", str(tmp_path / "o"))
     assert missing.exit_code != 0 and "nope.jsonl: manifest not found" in missing.output
     assert "Traceback" not in missing.output
-    crop = runner.invoke(main, ["train", "--data", str(manifest), "--out", str(tmp_path / "o"), "--crop", "100x256"])
+    crop = run_cli("train", "--data", str(manifest), "--out", str(tmp_path / "o"), "--crop", "100x256")
     assert crop.exit_code != 0 and "multiple of 128" in crop.output
-    bad = runner.invoke(main, ["train", "--data", str(manifest), "--out", str(tmp_path / "o"), "--milestones", "5,3"])
+    bad = run_cli("train", "--data", str(manifest), "--out", str(tmp_path / "o"), "--milestones", "5,3")
     assert bad.exit_code == 2 and "increasing" in bad.output
-    shape = runner.invoke(main, ["train", "--data", str(manifest), "--out", str(tmp_path / "o"), "--crop", "big"])
+    shape = run_cli("train", "--data", str(manifest), "--out", str(tmp_path / "o"), "--crop", "big")
     assert shape.exit_code == 2 and "HEIGHTxWIDTH" in shape.output
 
 
 def test_several_manifests_train_together(manifest, tmp_path):
-    other = write_frames(tmp_path / "more", count=2, seed=1)
+    other = write_plane_frames(tmp_path / "more", count=2, seed=1)
     args = ["train", "--data", str(manifest), "--data", str(other), "--out", str(tmp_path / "run"), "--preset", "lite",
             "--epochs", "1", "--batch-size", "2", "--crop", "128x256", "--json", "--device", "cpu"]
-    result = CliRunner().invoke(main, args)
+    result = run_cli(*args)
     assert result.exit_code == 0, result.output
     assert json.loads(result.stdout)["steps"] == 2  # 2 + 2 frames in batches of 2
 
@@ -61,7 +59,7 @@ def _options_of(monkeypatch, manifest, tmp_path, *flags: str) -> loop.TrainOptio
 
     monkeypatch.setattr(loop, "train", record)
     args = ["train", "--data", str(manifest), "--out", str(tmp_path / "run"), "--preset", "lite", "--json", *flags]
-    result = CliRunner().invoke(main, args)
+    result = run_cli(*args)
     assert result.exit_code == 0, result.output
     return seen[0]
 
@@ -70,7 +68,7 @@ def _options_of(monkeypatch, manifest, tmp_path, *flags: str) -> loop.TrainOptio
 def test_each_switch_has_a_flag_that_turns_it_off(monkeypatch, manifest, tmp_path, switch):
     options = _options_of(monkeypatch, manifest, tmp_path, f"--{switch.metadata['flag']}")
     assert options.config == switched_off(get_preset("lite"), [switch.name]) and options.preset == "lite"
-    help_text = " ".join(CliRunner().invoke(main, ["train", "--help"]).output.split())
+    help_text = " ".join(run_cli("train", "--help").output.split())
     assert f"--{switch.metadata['flag']} {switch.metadata['help']}" in help_text
 
 

@@ -12,11 +12,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
-from sdgdepth_cli.gates import Gate
+from sdgdepth_cli.evaluation.gates import Gate
 from sdgdepth_cli.io.atomic import output_folder
-from sdgdepth_cli.reports import summary_dict, write_reports
-from sdgdepth_cli import scoring
-from sdgdepth_cli.scoring import ScoreOptions, ScoreRun
+from sdgdepth_cli.evaluation.reports import summary_dict, write_reports
+from sdgdepth_cli.evaluation import scoring
+from sdgdepth_cli.evaluation.scoring import ScoreOptions, ScoreRun
 
 
 @dataclass(frozen=True)
@@ -56,7 +56,7 @@ class ScoreProgress(Protocol):
 
 
 def score_job(request: ScoreRequest, progress: ScoreProgress) -> tuple[ScoreRun, dict[str, Any]]:
-    """Score ``request``: the run and its summary (:func:`~sdgdepth_cli.reports.summary_dict`),
+    """Score ``request``: the run and its summary (:func:`~sdgdepth_cli.evaluation.reports.summary_dict`),
     the reports written to ``out_dir`` when given. Bad input (no ground truth, a missing
     prediction, an unreadable map) raises :class:`~sdgdepth_cli.errors.InputError`."""
     if request.manifest is not None:
