@@ -64,7 +64,10 @@ class DisparityDepthConversion(nn.Module):
         self.depth_head = ConvBnAct(width + 8, 1, 3, relu=False)
 
     def forward(self, left: torch.Tensor, right: torch.Tensor, disparity: torch.Tensor,
-                focal_baseline: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+                focal_baseline: torch.Tensor, residual_share: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """``residual_share`` ``(B, 1, H, W)`` in 0..1: how much of the disparity residual to apply per
+        pixel (None: all of it). A network with a prior fusion passes its stereo weight, so DDC
+        corrects what stereo contributed and leaves the LiDAR prior as it is."""
         check_stereo_inputs(left, right, disparity, focal_baseline, map_name="disparity")
         cfg = self.config
         fb_min = focal_baseline.view(-1, 1, 1, 1).to(disparity.dtype) / cfg.min_depth_ratio
@@ -76,6 +79,8 @@ class DisparityDepthConversion(nn.Module):
         depth_code = F.interpolate(self.encoding_norm(self.depth_conv(depth)), size, mode="bilinear", align_corners=True)
         x = self.context(image_code, error_code, (disparity_code, depth_code))
         disparity_residual = self._residual(self.disparity_head(torch.cat((x, disparity_code), 1)), cfg.disparity_residual_range)
+        if residual_share is not None:
+            disparity_residual = disparity_residual * residual_share
         refined = torch.clamp(disparity + disparity_residual, min=0, max=cfg.max_disparity)
         depth = depth_from_disparity(refined, focal_baseline)
         if cfg.apply_depth_residual:

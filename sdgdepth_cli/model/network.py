@@ -187,7 +187,7 @@ class SDGDepthNet(nn.Module):
         size = left.shape[-2:]
         stereo = half.full(size)
         final, prior, stereo_weight = self._fuse(left, right, hint, stereo, focal_baseline)
-        refined, depth = self._convert(left, right, final, focal_baseline)
+        refined, depth = self._convert(left, right, final, focal_baseline, stereo_weight)
         out = NetworkOutput(depth=depth, disparity_full=refined, disparity_half=stereo,
                             disparity_quarter=quarter.full(size), disparity_eighth=eighth.full(size),
                             hint=hints.propagated, confidence=hints.confidence, prior=prior, stereo_weight=stereo_weight)
@@ -246,11 +246,13 @@ class SDGDepthNet(nn.Module):
         priors, support = dense_prior(hint, left, focal_baseline, self.config.prior)
         return self.fusion(left, right, priors, stereo, support, focal_baseline)
 
-    def _convert(self, left: torch.Tensor, right: torch.Tensor, disparity: torch.Tensor,
-                 focal_baseline: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """DDC: refined disparity and depth; without it, depth = bf / disparity (clamped)."""
+    def _convert(self, left: torch.Tensor, right: torch.Tensor, disparity: torch.Tensor, focal_baseline: torch.Tensor,
+                 stereo_weight: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor]:
+        """DDC: refined disparity and depth; without it, depth = bf / disparity (clamped). After a
+        prior fusion DDC corrects the stereo share of the disparity only (``stereo_weight``): its
+        residual was measured to be uncorrelated with the fused disparity's error (docs/guided.md)."""
         if self.conversion is not None:
-            return self.conversion(left, right, disparity, focal_baseline)
+            return self.conversion(left, right, disparity, focal_baseline, stereo_weight)
         cfg = self.config
         fb_min = focal_baseline.view(-1, 1, 1, 1).to(disparity.dtype) / cfg.min_depth_ratio
         return disparity, torch.clamp(depth_from_disparity(disparity, focal_baseline, fb_min), 0, cfg.max_depth)

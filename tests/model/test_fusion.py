@@ -46,3 +46,35 @@ def test_guided_preset_predicts_the_prior_keys_and_a_dense_depth() -> None:
     assert torch.allclose(out["prior"], torch.tensor(20.0), atol=1e-3)
     assert float(out["stereo_weight"].max()) < 0.01
     assert bool(torch.isfinite(out["depth"]).all()) and bool((out["depth"] > 0).all())
+
+
+def test_ddc_corrects_only_the_stereo_share_of_a_fused_disparity() -> None:
+    from sdgdepth_cli.model.conversion import DisparityDepthConversion
+
+    torch.manual_seed(0)
+    ddc = DisparityDepthConversion(get_preset("guided")).eval()
+    torch.nn.init.normal_(ddc.disparity_head.conv.weight, std=1.0)  # a residual far from zero
+    left, right = torch.rand(1, 3, 128, 256) * 255, torch.rand(1, 3, 128, 256) * 255
+    disparity, fb = torch.full((1, 1, 128, 256), 12.0), torch.tensor([380.0])
+    share = torch.zeros(1, 1, 128, 256)
+    share[..., 64:] = 1.0
+    with torch.no_grad():
+        full, _ = ddc(left, right, disparity, fb)
+        shared, depth = ddc(left, right, disparity, fb, residual_share=share)
+    assert float((full - disparity).abs().max()) > 1e-3
+    assert torch.equal(shared[..., :64], disparity[..., :64])  # the prior's pixels are left exact
+    assert torch.equal(shared[..., 64:], full[..., 64:])
+    assert torch.allclose(depth, 380.0 / (shared + 1e-6))
+
+
+def test_guided_network_hands_its_stereo_weight_to_ddc(monkeypatch) -> None:
+    torch.manual_seed(0)
+    network = SDGDepthNet(get_preset("guided")).eval()
+    seen = []
+    real = network.conversion.forward
+    monkeypatch.setattr(network.conversion, "forward", lambda *a: seen.append(a[-1]) or real(*a))
+    hint = torch.zeros(1, 1, 128, 256)
+    hint[..., ::4, ::3] = 10.0
+    with torch.no_grad():
+        out = network(torch.rand(1, 3, 128, 256) * 255, torch.rand(1, 3, 128, 256) * 255, hint, torch.tensor([380.0]))
+    assert len(seen) == 1 and torch.equal(seen[0], out.stereo_weight)
