@@ -13,6 +13,9 @@ batch, and the classical baseline of :mod:`sdgdepth_cli.baselines` is this same 
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
+from contextlib import nullcontext
+
 import torch
 import torch.nn.functional as F
 
@@ -99,16 +102,7 @@ def joint_bilateral_prior(hint: torch.Tensor, image: torch.Tensor,
     batch, ys, xs = torch.nonzero(hint[:, 0] > 0, as_tuple=True)
     centres = (batch * hp + ys + r) * wp + xs + r  # each hint's flat position in the padded planes
     values = hint[batch, :, ys, xs]  # (N, C)
-    for chunk in torch.arange(batch.numel(), device=hint.device).split(_HINTS_PER_CHUNK):
-        centre = centres[chunk]
-        targets = (centre[:, None] + offsets[None]).view(-1)  # (n * K,)
-        window_lab = planes.index_select(1, targets).view(3, chunk.numel(), offsets.numel())
-        distance = (window_lab - planes[:, centre, None]).square_().sum(dim=0)  # (n, K)
-        weight = flushed_exp(colour_scale * distance + log_spatial)
-        # One flat index_add_ per channel: several times faster on the CPU than adding rows.
-        sums[c].index_add_(0, targets, weight.view(-1))
-        for channel in range(c):
-            sums[channel].index_add_(0, targets, (weight * values[chunk, channel, None]).view(-1))
+    _add_windows(sums, planes, centres, values, offsets, log_spatial, colour_scale)
     spatial_total = float(log_spatial.exp().sum())
     sums = sums.view(c + 1, b, hp, wp)[:, :, r : r + h, r : r + w].permute(1, 0, 2, 3)
     numerator, denominator = sums[:, :c], sums[:, c:]
@@ -117,6 +111,27 @@ def joint_bilateral_prior(hint: torch.Tensor, image: torch.Tensor,
     support = denominator / spatial_total
     reached = (denominator > 0).float()
     return push_pull_fill(prior, reached).to(hint.dtype), support.clamp(max=1).to(hint.dtype)
+
+
+def _add_windows(sums: torch.Tensor, planes: torch.Tensor, centres: torch.Tensor, values: torch.Tensor,
+                 offsets: torch.Tensor, log_spatial: torch.Tensor, colour_scale: float) -> None:
+    """Add each hint's window into ``sums`` ``(C + 1, P)`` (weighted values..., weights): hints at
+    flat ``centres`` ``(N,)`` of the Lab ``planes`` ``(3, P)`` with ``values`` ``(N, C)``."""
+    rows = values.shape[1] + 1
+    # One flat index_add_ per row: several times faster on the CPU than adding rows together. It
+    # runs on one thread there, so the rows (independent) are added by a thread each.
+    workers = min(rows, torch.get_num_threads()) if sums.device.type == "cpu" else 1
+    with ThreadPoolExecutor(workers) if workers > 1 else nullcontext() as pool:
+        for chunk in torch.arange(centres.numel(), device=centres.device).split(_HINTS_PER_CHUNK):
+            centre = centres[chunk]
+            targets = (centre[:, None] + offsets[None]).view(-1)  # (n * K,)
+            window_lab = planes.index_select(1, targets).view(3, chunk.numel(), offsets.numel())
+            distance = (window_lab - planes[:, centre, None]).square_().sum(dim=0)  # (n, K)
+            weight = flushed_exp(colour_scale * distance + log_spatial)
+            sources = [(weight * values[chunk, channel, None]).view(-1) for channel in range(rows - 1)]
+            sources.append(weight.view(-1))
+            add = lambda row: sums[row].index_add_(0, targets, sources[row])  # noqa: E731
+            list(pool.map(add, range(rows)) if pool is not None else map(add, range(rows)))
 
 
 def dense_prior(hint_disparity: torch.Tensor, image: torch.Tensor, focal_baseline: torch.Tensor,

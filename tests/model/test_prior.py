@@ -108,3 +108,19 @@ def test_several_values_share_the_weights() -> None:
     hint[0, 1] = hint[0, 0] * 10
     prior, _ = joint_bilateral_prior(hint, torch.rand(1, 3, 12, 12) * 255)
     assert torch.allclose(prior[:, 1], prior[:, 0] * 10, rtol=1e-5)
+
+
+def test_the_rows_added_by_several_threads_equal_one_threads():
+    torch.manual_seed(3)
+    hint = torch.zeros(2, 2, 40, 64)
+    hint[:, :, ::3, ::2] = torch.rand(2, 2, 14, 32) * 40 + 1
+    image = torch.rand(2, 3, 40, 64) * 255
+    before = torch.get_num_threads()
+    try:
+        torch.set_num_threads(1)
+        one = joint_bilateral_prior(hint, image)
+        torch.set_num_threads(2)
+        two = joint_bilateral_prior(hint, image)
+    finally:
+        torch.set_num_threads(before)
+    assert torch.equal(one[0], two[0]) and torch.equal(one[1], two[1])
