@@ -54,7 +54,11 @@ class Gate:
 
 
 def parse_gate(text: str, regions: tuple[str, ...] = (ALL_PIXELS,)) -> Gate:
-    """Parse ``metric[@lo-hi] op number``; raises ValueError with a message for the user."""
+    """Parse ``metric[@lo-hi] op number``; raises ValueError with a message for the user.
+
+    >>> parse_gate("rmse>700")
+    Gate(text='rmse>700', metric='rmse', region='all', op='>', threshold=700.0)
+    """
     match = _CONDITION.match(text)
     if not match:
         raise ValueError(f"cannot parse {text!r}; expected e.g. 'rmse>700' or 'irmse@20-100>=3.5'")

@@ -144,6 +144,9 @@ def fill_holes_like_devkit(pred: np.ndarray) -> np.ndarray:
     each column). Divergence, only where the devkit gives undefined results: an empty row
     *between* filled rows, which the devkit leaves at its invalid marker -1 (and then scores as
     depth -1), takes the smaller of the rows above and below here. An all-empty map stays 0.
+
+    >>> fill_holes_like_devkit(np.array([[0, 2.0, 0, 5.0, 0]])).tolist()
+    [[2.0, 2.0, 2.0, 5.0, 5.0]]
     """
     pred = np.asarray(pred, dtype=np.float32)
     if pred.ndim != 2:
@@ -271,6 +274,10 @@ def depth_metrics(
     ``protocol="devkit"``: holes in ``pred`` are filled first and every valid GT pixel (within
     the optional limits, inclusive) is scored. ``"paper"``: no filling, pixels of
     :func:`paper_mask` only (needs ``focal_baseline``). Units as in the module docstring.
+
+    >>> m = depth_metrics(np.array([[10.0, 20.0]]), np.array([[10.0, 22.0]]))
+    >>> round(m["rmse"], 1), round(m["mae"], 1)  # millimetres
+    (1414.2, 1000.0)
     """
     return frame_metrics(
         pred, gt, min_depth=min_depth, max_depth=max_depth, focal_baseline=focal_baseline, protocol=protocol
@@ -343,7 +350,11 @@ def frame_metrics(
 
 
 def mean_over_frames(per_frame: Iterable[dict[str, float]]) -> dict[str, float]:
-    """The benchmark figure: each metric's plain mean over the frames where it is defined (not NaN)."""
+    """The benchmark figure: each metric's plain mean over the frames where it is defined (not NaN).
+
+    >>> mean_over_frames([{"rmse": 1.0}, {"rmse": 3.0}])["rmse"]
+    2.0
+    """
     rows = list(per_frame)
     out: dict[str, float] = {}
     for key in METRIC_KEYS:
