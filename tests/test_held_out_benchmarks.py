@@ -49,7 +49,7 @@ def test_eval_synth_runs_a_variant_of_the_bundled_network(sample_manifest: Path)
         assert report["frames"] == 3 and set(report["methods"]) == {"model"}
         return report["methods"]["model"]["all"]["rmse"]
 
-    assert model_rmse() != model_rmse("--set", "disparity_residual_range=0.0")
+    assert model_rmse() < model_rmse("--set", "max_depth=40.0")  # depth clamped at 40 m: worse
 
 
 @pytest.mark.slow
