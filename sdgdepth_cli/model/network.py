@@ -12,8 +12,6 @@ output exists; training keeps what autograd needs anyway.
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 
 import torch
@@ -42,9 +40,6 @@ from sdgdepth_cli.model.outputs import STAGE_HEADS, Head, NetworkOutput, Supervi
 from sdgdepth_cli.model.prior import dense_prior
 from sdgdepth_cli.model.propagation import DeformablePropagation
 from sdgdepth_cli.model.shapes import check_stereo_inputs
-
-_PRIOR_THREAD = ThreadPoolExecutor(max_workers=1, thread_name_prefix="sdgdepth-prior")
-"""Where CPU inference computes the dense prior while the stereo branch runs (see ``_start_prior``)."""
 
 COARSE_LEVELS = (2, 3, 4)
 """Pyramid levels (1/8, 1/16, 1/32) of the full-range volumes."""
@@ -104,12 +99,6 @@ class Estimate:
     def full(self, size: tuple[int, int]) -> torch.Tensor:
         """The mean as ``(B, 1, *size)`` full-resolution pixels."""
         return to_full_resolution(self.mean, self.factor, size)
-
-
-def _without_grad(compute: Callable[[], tuple[torch.Tensor, torch.Tensor]]) -> tuple[torch.Tensor, torch.Tensor]:
-    """``compute()`` with autograd off, as in the thread that asked for it (grad mode is per thread)."""
-    with torch.no_grad():
-        return compute()
 
 
 class RefinementStage(nn.Module):
@@ -189,7 +178,6 @@ class SDGDepthNet(nn.Module):
         """Features -> DP -> full-range volumes at 1/8 -> refinement at 1/4, 1/2 -> (prior fusion) -> DDC."""
         cfg = self.config
         check_stereo_inputs(left, right, hint, focal_baseline, cfg.size_multiple)
-        priors = self._start_prior(hint, left, focal_baseline)
         feat_l, feat_r = self._stereo_features(left, right)
         hints = self._propagate(feat_l.gwc[0], left, hint)
         features = VolumeFeatures(feat_l, feat_r, self.hint_features(hints.propagated).concat)
@@ -198,7 +186,7 @@ class SDGDepthNet(nn.Module):
         half = self._refine(self.refine_s2, 0, cfg.samples_s2, features, hints, quarter)
         size = left.shape[-2:]
         stereo = half.full(size)
-        final, prior, stereo_weight = self._fuse(left, right, priors, stereo, focal_baseline)
+        final, prior, stereo_weight = self._fuse(left, right, hint, stereo, focal_baseline)
         refined, depth = self._convert(left, right, final, focal_baseline, stereo_weight)
         out = NetworkOutput(depth=depth, disparity_full=refined, disparity_half=stereo,
                             disparity_quarter=quarter.full(size), disparity_eighth=eighth.full(size),
@@ -250,30 +238,13 @@ class SDGDepthNet(nn.Module):
         mean, std, aux = stage(self._modulate(volume, samples, factor, hints), samples)
         return Estimate(mean, std, factor, aux)
 
-    def _start_prior(self, hint: torch.Tensor, left: torch.Tensor,
-                     focal_baseline: torch.Tensor) -> Callable[[], tuple[torch.Tensor, torch.Tensor]] | None:
-        """The dense priors and their support, as a function to call where the fusion needs them
-        (None without a prior). In CPU inference in fp32 a second thread computes them meanwhile:
-        they depend on the hints and the left image only, and the stereo branch's many small
-        operations leave the cores partly idle (same values, about 0.15 s less per 384x1280 frame
-        on 2 cores)."""
-        if self.fusion is None:
-            return None
-        compute = lambda: dense_prior(hint, left, focal_baseline, self.config.prior)  # noqa: E731
-        concurrent = (not self.training and not torch.is_grad_enabled() and left.device.type == "cpu"
-                      and not torch.is_autocast_enabled("cpu") and torch.get_num_threads() > 1)
-        if not concurrent:
-            return compute
-        return _PRIOR_THREAD.submit(_without_grad, compute).result
-
-    def _fuse(self, left: torch.Tensor, right: torch.Tensor,
-              priors: Callable[[], tuple[torch.Tensor, torch.Tensor]] | None, stereo: torch.Tensor,
+    def _fuse(self, left: torch.Tensor, right: torch.Tensor, hint: torch.Tensor, stereo: torch.Tensor,
               focal_baseline: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None, torch.Tensor | None]:
         """With a prior: the fused disparity, the prior and the stereo weight; else stereo alone."""
-        if priors is None:
+        if self.fusion is None:
             return stereo, None, None
-        dense, support = priors()
-        return self.fusion(left, right, dense, stereo, support, focal_baseline)
+        priors, support = dense_prior(hint, left, focal_baseline, self.config.prior)
+        return self.fusion(left, right, priors, stereo, support, focal_baseline)
 
     def _convert(self, left: torch.Tensor, right: torch.Tensor, disparity: torch.Tensor, focal_baseline: torch.Tensor,
                  stereo_weight: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor]:

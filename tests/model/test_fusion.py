@@ -78,30 +78,3 @@ def test_guided_network_hands_its_stereo_weight_to_ddc(monkeypatch) -> None:
     with torch.no_grad():
         out = network(torch.rand(1, 3, 128, 256) * 255, torch.rand(1, 3, 128, 256) * 255, hint, torch.tensor([380.0]))
     assert len(seen) == 1 and torch.equal(seen[0], out.stereo_weight)
-
-
-def test_cpu_inference_computes_the_prior_on_a_second_thread_with_the_same_values(monkeypatch) -> None:
-    import threading
-
-    from sdgdepth_cli.model import network as network_module
-
-    torch.manual_seed(1)
-    network = SDGDepthNet(get_preset("guided")).eval()
-    threads = []
-    real = network_module.dense_prior
-    monkeypatch.setattr(network_module, "dense_prior",
-                        lambda *a: threads.append(threading.current_thread().name) or real(*a))
-    left, right = torch.rand(1, 3, 128, 256) * 255, torch.rand(1, 3, 128, 256) * 255
-    hint = torch.zeros(1, 1, 128, 256)
-    hint[..., ::4, ::3] = 10.0
-    fb = torch.tensor([380.0])
-    before = torch.get_num_threads()
-    try:
-        torch.set_num_threads(2)
-        with torch.no_grad():
-            concurrent = network(left, right, hint, fb)
-        sequential = network(left, right, hint, fb)  # autograd on: computed in line
-    finally:
-        torch.set_num_threads(before)
-    assert threads[0].startswith("sdgdepth-prior") and threads[1] == threading.current_thread().name
-    assert torch.equal(concurrent.depth, sequential.depth.detach()) and torch.equal(concurrent.prior, sequential.prior)
