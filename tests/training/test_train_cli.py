@@ -40,6 +40,19 @@ def test_bad_input_is_one_line(manifest, tmp_path):
     assert shape.exit_code == 2 and "HEIGHTxWIDTH" in shape.output
 
 
+def test_train_only_names_modules_and_refuses_unknown_ones_in_one_line(monkeypatch, manifest, tmp_path):
+    options = _options_of(monkeypatch, manifest, tmp_path, "--train-only", "fusion, conversion,fusion")
+    assert options.train_only == ("fusion", "conversion")
+    assert _options_of(monkeypatch, manifest, tmp_path / "all").train_only == ()
+    monkeypatch.undo()
+    bad = run_cli("train", "--data", str(manifest), "--out", str(tmp_path / "bad"), "--preset", "lite",
+                  "--train-only", "fusion", "--epochs", "1", "--crop", "128x256", "--device", "cpu")
+    assert bad.exit_code != 0 and "Traceback" not in bad.output
+    assert "no module fusion in this network (its modules: image_features," in bad.output
+    assert len(bad.output.strip().splitlines()) == 1 and not (tmp_path / "bad").exists()
+    assert "--train-only" in run_cli("train", "--help").output
+
+
 def test_several_manifests_train_together(manifest, tmp_path):
     other = write_plane_frames(tmp_path / "more", count=2, seed=1)
     args = ["train", "--data", str(manifest), "--data", str(other), "--out", str(tmp_path / "run"), "--preset", "lite",
