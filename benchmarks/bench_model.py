@@ -6,7 +6,7 @@ product probe (fp32 and bf16 GFLOP/s of ``torch.mm`` on the same thread count), 
 precision, each measured in its own subprocess so that its peak resident memory is its own: median
 wall time of ``--runs`` calls after one warm-up, CPU seconds per call divided by the thread count (a
 load-independent estimate of wall time on an idle machine), peak RSS, the network's FLOPs (counted
-on the warm-up call) and the GFLOP/s achieved, and for reduced precisions the depth deviation from
+on one more call, after the peak is taken) and the GFLOP/s achieved, and for reduced precisions the depth deviation from
 fp32 on the reference fixture. Variants timed side by side in the same process, alternating call by
 call: ``--unfolded`` (the network with its batch norms, as trained) and ``--reference DIR`` (a
 CPU-runnable copy of the authors' repository, never part of this one; its fp32 forward pass, with
@@ -149,13 +149,18 @@ def _frame(height: int, width: int):
     return left, right, hint, 389.0
 
 
-def _load(preset: str):
+def _load(preset: str, inference_only: bool):
+    """The model as ``infer`` loads it (``inference_only``) or with its batch-norm network kept."""
     from sdgdepth_cli.model import load_model
     from tests.model.reference_weights import authors_state_dict
 
-    if preset == "official":  # the fixture's stand-in for the published weights
-        return load_model(authors_state_dict(), preset="official", device="cpu")
-    return load_model(None, preset=preset, device="cpu")  # bundled trained weights
+    from sdgdepth_cli.heap import release_free_memory
+
+    weights = authors_state_dict() if preset == "official" else None  # the fixture's stand-in, or the bundle
+    model = load_model(weights, preset=preset, device="cpu", inference_only=inference_only)
+    del weights  # what infer frees inside load_model, since it reads its weights from a file
+    release_free_memory()
+    return model
 
 
 def _fixture_deviation(model, precision: str) -> dict[str, float]:
@@ -179,16 +184,17 @@ def measure(options: Namespace) -> dict[str, object]:
     import torch
 
     torch.set_num_threads(options.threads)
-    model = _load(options.preset)
+    model = _load(options.preset, inference_only=not options.unfolded)
     left, right, hint, fb = _frame(options.height, options.width)
     ours = lambda: model.predict(left, right, hint, fb, precision=options.child)  # noqa: E731
-    flops = count_flops(ours)  # doubles as the warm-up
+    ours()  # warm-up
     variants: dict[str, Callable[[], object]] = {"ours": ours}
     walls: dict[str, list[float]] = {"ours": []}
     cpus: dict[str, list[float]] = {"ours": []}
     for _ in range(options.runs):
         _timed(ours, options.threads, walls["ours"], cpus["ours"])
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6
+    flops = count_flops(ours)  # after the peak: the counter's bookkeeping is not the network's memory
     if options.unfolded:  # the bare networks on the same (already padded) frame, same precision
         for name, network in (("unfolded", model.network.eval()), ("folded", model.inference_network)):
             variants[name] = functools.partial(_forward, network, (left, right, hint, torch.tensor([fb])), options.child)

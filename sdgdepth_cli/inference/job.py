@@ -107,7 +107,7 @@ def _predictor(request: InferRequest, device: torch.device) -> tuple[Predictor, 
 
     if request.method != "network":
         return BaselinePredictor(request.method), {"method": request.method}
-    model = load_model(request.weights, preset=request.preset, device=device)
+    model = load_model(request.weights, preset=request.preset, device=device, inference_only=True)
     weights = request.weights if request.weights is not None else bundled_weights(model.preset)
     return model, {"method": request.method, "weights": stamp(weights)}
 

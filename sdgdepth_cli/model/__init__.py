@@ -19,6 +19,7 @@ import torch
 
 from sdgdepth_cli.devices import resolve_device
 from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.heap import release_free_memory
 from sdgdepth_cli.model.checkpoints import load_state, network_config, parse_checkpoint, read_checkpoint
 from sdgdepth_cli.model.config import DEFAULT_PRESET, PRESETS, ModelConfig, get_preset
 from sdgdepth_cli.model.network import SDGDepthNet
@@ -47,7 +48,7 @@ def bundled_weights(preset: str) -> Path:
 
 
 def load_model(weights: str | Path | Mapping[str, torch.Tensor] | None, preset: str | None = None,
-               device: str | torch.device = "auto") -> DepthModel:
+               device: str | torch.device = "auto", inference_only: bool = False) -> DepthModel:
     """Build the network of ``preset`` and load ``weights`` into it.
 
     ``weights``: a checkpoint path (the authors' ``.pth``, a bare or ``module.``-prefixed state
@@ -55,7 +56,8 @@ def load_model(weights: str | Path | Mapping[str, torch.Tensor] | None, preset: 
     package (preset ``guided`` unless another is named; trained on synthetic scenes, see the README).
     The network is built from the config the checkpoint records; for files that record none, from
     ``preset``'s (default: the recorded preset, else ``official``). Unusable weights raise
-    :class:`InputError` (one line).
+    :class:`InputError` (one line). ``inference_only`` keeps the batch-norm-folded network alone
+    (:class:`DepthModel`): what ``infer`` runs, with one copy of the weights less in memory.
     """
     if weights is None:
         weights = bundled_weights(preset or BUNDLED_PRESET)
@@ -64,4 +66,9 @@ def load_model(weights: str | Path | Mapping[str, torch.Tensor] | None, preset: 
     name, config = network_config(checkpoint, preset, source)
     network = SDGDepthNet(config)
     load_state(network, checkpoint.state, source)
-    return DepthModel(network, name, resolve_device(device))
+    del checkpoint  # its tensors were copied into the network: free them before folding makes more
+    model = DepthModel(network, name, resolve_device(device), inference_only)
+    if inference_only:
+        del network
+        release_free_memory()  # the checkpoint's and the unfolded network's tensors
+    return model

@@ -46,27 +46,34 @@ class DepthModel:
 
     ``network`` stays the trainable network (batch norms, ``state_dict()``); ``predict`` runs a copy
     with the batch norms folded into the convolutions, made here and redone whenever a weight of
-    ``network`` changes.
+    ``network`` changes. With ``inference_only`` only the folded copy is kept: one copy of the
+    weights less in memory (144 MB for ``official``), and no ``network`` to change or save.
     """
 
-    def __init__(self, network: SDGDepthNet, preset: str, device: torch.device) -> None:
-        self.network = network.to(device).eval()
+    def __init__(self, network: SDGDepthNet, preset: str, device: torch.device, inference_only: bool = False) -> None:
+        network = network.to(device).eval()
         self.preset = preset
         self.device = device
-        self._folded = fold_batch_norm(self.network)
-        self._signature = weights_signature(self.network)
+        self.config: ModelConfig = network.config
+        self._folded = fold_batch_norm(network)
+        self._trainable = None if inference_only else network
+        self._signature = None if inference_only else weights_signature(network)
+
+    @property
+    def network(self) -> SDGDepthNet:
+        """The network with its batch norms (its weights, ``state_dict()``), if it was kept."""
+        if self._trainable is None:
+            raise RuntimeError("this model was loaded inference_only: it keeps the folded network alone")
+        return self._trainable
 
     @property
     def inference_network(self) -> SDGDepthNet:
         """The batch-norm-folded eval copy of ``network``, refolded if its weights changed."""
-        signature = weights_signature(self.network)
-        if signature != self._signature:
-            self._folded, self._signature = fold_batch_norm(self.network), signature
+        if self._trainable is not None:
+            signature = weights_signature(self._trainable)
+            if signature != self._signature:
+                self._folded, self._signature = fold_batch_norm(self._trainable), signature
         return self._folded
-
-    @property
-    def config(self) -> ModelConfig:
-        return self.network.config
 
     @torch.no_grad()
     def predict(self, left: torch.Tensor, right: torch.Tensor, hint_disparity: torch.Tensor,

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import gc
+import weakref
+
 import pytest
 import torch
 from torch import nn
@@ -99,3 +102,19 @@ def test_predict_refolds_when_the_weights_change():
     fresh = DepthModel(model.network, "lite", torch.device("cpu")).predict(*args)["depth"]
     assert not torch.equal(first, second)
     assert torch.equal(second, fresh)
+
+
+def test_an_inference_only_model_keeps_the_folded_network_alone():
+    network = SDGDepthNet(get_preset("lite"))
+    _randomise_statistics(network)
+    kept = DepthModel(network, "lite", torch.device("cpu"))
+    alone = DepthModel(network, "lite", torch.device("cpu"), inference_only=True)
+    args = _fixture_inputs()
+    assert torch.equal(alone.predict(*args)["depth"], kept.predict(*args)["depth"])
+    with pytest.raises(RuntimeError, match="inference_only"):
+        alone.network  # noqa: B018
+    gone = weakref.ref(network)
+    del network, kept
+    gc.collect()
+    assert gone() is None, "the network with batch norms is still referenced"
+    assert not any(isinstance(m, _BatchNorm) for m in alone.inference_network.modules())

@@ -1,0 +1,32 @@
+"""Handing the C heap's free memory back to the operating system after a large load.
+
+glibc keeps freed blocks below its (self-raising, up to 32 MB) mmap threshold inside the heap.
+Loading a checkpoint frees two copies of the weights (the file's tensors and, for an inference-only
+model, the network before batch-norm folding): about 300 MB for ``official`` that stay resident,
+and that the forward pass's differently sized volumes reuse only in part, so peak RSS grows by
+most of it. ``malloc_trim`` returns those pages; there is no Python or torch call for it.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+from collections.abc import Callable
+
+
+@functools.cache
+def _malloc_trim() -> Callable[[int], int] | None:
+    """glibc's ``malloc_trim`` from the running process, or None where the C library has none."""
+    try:
+        return getattr(ctypes.CDLL(None), "malloc_trim", None)
+    except (OSError, TypeError):  # TypeError: no handle for the process itself (Windows)
+        return None
+
+
+def release_free_memory() -> bool:
+    """Return the heap's free pages to the operating system; False where that is not possible."""
+    trim = _malloc_trim()
+    if trim is None:
+        return False
+    trim(0)
+    return True
