@@ -12,7 +12,7 @@ call: ``--unfolded`` (the network with its batch norms, as trained) and ``--refe
 CPU-runnable copy of the authors' repository, never part of this one; its fp32 forward pass, with
 the same weights and inputs). Peak RSS is taken before any variant is loaded.
 
-    python benchmarks/bench_model.py --threads 2 --runs 3 [--preset official] [--reference DIR]
+    python benchmarks/bench_model.py --threads 2 --runs 3 [--preset official] [--reference DIR] [--processes 5]
 """
 
 from __future__ import annotations
@@ -249,6 +249,29 @@ def _timed(call: Callable[[], object], threads: int, walls: list[float], cpus: l
     cpus.append((time.process_time() - cpu) / threads)
 
 
+def _child(forwarded: list[str], precision: str) -> dict[str, object]:
+    """One precision measured in a fresh process (its peak RSS is its own)."""
+    done = subprocess.run([sys.executable, __file__, *forwarded, "--child", precision], capture_output=True, text=True)
+    if done.returncode:
+        raise SystemExit(done.stderr.strip().splitlines()[-1] if done.stderr.strip() else f"{precision} failed")
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def merge_processes(results: list[dict[str, object]]) -> dict[str, object]:
+    """One line from the same measurement in several processes: the median of every number, and
+    each process's peak RSS (it varies from process to process with the heap's fragmentation).
+
+    >>> merge_processes([{"precision": "fp32", "peak_rss_gb": 1.4}, {"precision": "fp32", "peak_rss_gb": 1.6},
+    ...                  {"precision": "fp32", "peak_rss_gb": 1.5}])
+    {'precision': 'fp32', 'peak_rss_gb': 1.5, 'processes': 3, 'peak_rss_gb_each': [1.4, 1.6, 1.5]}
+    """
+    if len(results) == 1:
+        return results[0]
+    merged = {key: statistics.median(r[key] for r in results) if isinstance(value, (int, float)) else value
+              for key, value in results[0].items()}
+    return merged | {"processes": len(results), "peak_rss_gb_each": [r["peak_rss_gb"] for r in results]}
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--preset", default="official", choices=("official", "lite", "guided"),
@@ -259,6 +282,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--width", type=int, default=1280)
     parser.add_argument("--precisions", default="fp32,bf16")
     parser.add_argument("--probe-size", type=int, default=2048, help="matrix side of the torch.mm probe")
+    parser.add_argument("--processes", type=int, default=1,
+                        help="measure each precision in this many fresh processes; print medians and each peak")
     parser.add_argument("--unfolded", action="store_true", help="also time the network with its batch norms")
     parser.add_argument("--reference", metavar="DIR", help="a CPU-runnable copy of the authors' repository")
     parser.add_argument("--child", help=argparse.SUPPRESS)
@@ -276,11 +301,7 @@ def main(argv: list[str] | None = None) -> None:
     print(json.dumps({"threads": options.threads, **matmul_probe(options.threads, options.probe_size)}))
     forwarded = argv if argv is not None else sys.argv[1:]
     for precision in options.precisions.split(","):
-        done = subprocess.run([sys.executable, __file__, *forwarded, "--child", precision],
-                              capture_output=True, text=True)
-        if done.returncode:
-            raise SystemExit(done.stderr.strip().splitlines()[-1] if done.stderr.strip() else f"{precision} failed")
-        print(json.dumps(json.loads(done.stdout.strip().splitlines()[-1])))
+        print(json.dumps(merge_processes([_child(forwarded, precision) for _ in range(options.processes)])))
     print(json.dumps({"load_average_after": os.getloadavg()[0]}))
 
 

@@ -65,7 +65,7 @@ def test_reference_option_fails_in_one_line(tmp_path):
 @pytest.mark.slow
 def test_bench_model_reports_the_machine_and_the_network(tmp_path):
     done = _run(str(BENCH_MODEL), "--preset", "lite", "--height", "128", "--width", "256", "--runs", "1",
-                "--threads", "1", "--precisions", "fp32", "--probe-size", "256", "--unfolded")
+                "--threads", "1", "--precisions", "fp32", "--probe-size", "256", "--unfolded", "--processes", "2")
     assert done.returncode == 0, done.stderr
     cpu, probe, fp32, _ = _lines(done.stdout)
     assert {"cpu", "AVX-512 F", "AVX512_BF16", "AMX"} <= set(cpu)
@@ -73,6 +73,15 @@ def test_bench_model_reports_the_machine_and_the_network(tmp_path):
     assert fp32["precision"] == "fp32" and fp32["size"] == [128, 256]
     assert fp32["gflop"] > 0 and fp32["achieved_gflops"] > 0 and 0 < fp32["peak_rss_gb"] < 4
     assert fp32["fold_speedup"] > 0 and fp32["unfolded_median_s"] > 0
+    assert fp32["processes"] == 2 and len(fp32["peak_rss_gb_each"]) == 2
+
+
+def test_bench_model_takes_the_median_of_its_processes():
+    merge = _script(BENCH_MODEL).merge_processes
+    runs = [{"precision": "fp32", "median_s": s, "peak_rss_gb": p} for s, p in ((3.0, 1.2), (1.0, 1.6), (2.0, 1.4))]
+    assert merge(runs) == {"precision": "fp32", "median_s": 2.0, "peak_rss_gb": 1.4, "processes": 3,
+                           "peak_rss_gb_each": [1.2, 1.6, 1.4]}
+    assert merge(runs[:1]) == runs[0]
 
 
 def test_bench_gpu_without_cuda_exits_2(tmp_path):
