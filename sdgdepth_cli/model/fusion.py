@@ -13,7 +13,8 @@ weights ``w`` over them::
 Its last layer starts at zero weights, so an untrained network returns a fixed blend of the
 priors (the depth average beyond ``switch_depth``, a logistic of width ``switch_width``) with a
 small stereo weight (``initial_stereo_logit``): training only learns corrections to a classical
-method, and the hints are the easy path.
+method, and the hints are the easy path. A frame without a single hint (a LiDAR drop-out) has no
+prior at all: it gets stereo alone.
 """
 
 from __future__ import annotations
@@ -27,6 +28,8 @@ from sdgdepth_cli.model.conversion import warp_right_image
 
 CANDIDATES = 3
 """The disparity-averaged prior, the depth-averaged prior, stereo."""
+PRIOR_CANDIDATES = torch.tensor([True, True, False]).view(1, CANDIDATES, 1, 1)
+"""Which candidates are priors (broadcasts over the logits)."""
 GUIDE_CHANNELS = 3 * CANDIDATES + 2
 """Warp error of each candidate (RGB), their disparity differences to the near prior."""
 EXTRA_CHANNELS = CANDIDATES + 1
@@ -75,7 +78,10 @@ class PriorFusion(nn.Module):
                               align_corners=False)
         learned = self.weight_head(self.context(image_code, guide_code, (extra,)))
         learned = F.interpolate(learned, priors.shape[-2:], mode="bilinear", align_corners=False)
-        weights = torch.softmax(learned + self.initial_logits(near, focal_baseline), dim=1)
+        logits = learned + self.initial_logits(near, focal_baseline)
+        # A frame without a single hint has no prior (0 everywhere, read as infinitely far): stereo alone.
+        logits = logits.masked_fill((near <= 0) & PRIOR_CANDIDATES.to(logits.device), float("-inf"))
+        weights = torch.softmax(logits, dim=1)
         fused = (weights * candidates).sum(dim=1, keepdim=True)
         prior_weights = weights[:, :2]
         prior = (prior_weights * priors).sum(dim=1, keepdim=True) / prior_weights.sum(dim=1, keepdim=True).clamp(min=1e-12)

@@ -16,6 +16,19 @@ def test_warp_to_left_undoes_a_horizontal_shift() -> None:
     assert not warped[..., :4].any()  # sampled outside the right image
 
 
+def test_a_frame_without_hints_gets_stereo_not_the_empty_prior() -> None:
+    torch.manual_seed(0)
+    model = DepthModel(SDGDepthNet(get_preset("guided")), "guided", torch.device("cpu"))
+    left = torch.rand(2, 3, 128, 256) * 255
+    hints = torch.zeros(2, 1, 128, 256)
+    hints[1, :, ::4, ::3] = 10.0  # the second frame has hints: its prior stays
+    out = model.predict(left, torch.roll(left, -10, dims=-1), hints, torch.tensor([400.0, 400.0]))
+    assert torch.equal(out["stereo_weight"][0], torch.ones_like(out["stereo_weight"][0]))
+    assert torch.allclose(out["depth"][0], 400.0 / out["refined_disparity"][0].clamp(min=400.0 / 250.0), rtol=1e-4)
+    assert float(out["depth"][0].max()) < 250.0  # not the empty prior read as infinitely far
+    assert float(out["stereo_weight"][1].max()) < 0.5
+
+
 def test_fusion_starts_at_the_priors_switching_with_depth() -> None:
     torch.manual_seed(0)
     fusion = PriorFusion(192, scale=4, width=4, bottleneck=8, initial_stereo_logit=-5.0,
