@@ -61,14 +61,18 @@ def cpu_info() -> dict[str, object]:
             **{name: flag in flags for flag, name in CPU_FLAGS.items()}}
 
 
-def matmul_probe(threads: int, size: int, repeats: int = 3) -> dict[str, float]:
-    """Best-of-``repeats`` GFLOP/s of a ``size`` x ``size`` ``torch.mm`` in fp32 and bf16: what this
-    machine's matrix units reach on ``threads`` threads right now."""
+def matmul_probe(threads: int, size: int, precisions: tuple[str, ...] = ("fp32", "bf16"),
+                 repeats: int = 3) -> dict[str, float]:
+    """Best-of-``repeats`` GFLOP/s of a ``size`` x ``size`` ``torch.mm`` in each of ``precisions``
+    (fp32, bf16): what this machine's matrix units reach on ``threads`` threads right now. Without
+    bf16 instructions a bf16 probe takes minutes (0.3 GFLOP/s on an AVX2-only EPYC), so it runs
+    only when bf16 is measured."""
     import torch
 
     torch.set_num_threads(threads)
     result = {}
-    for name, dtype in (("fp32", torch.float32), ("bf16", torch.bfloat16)):
+    dtypes = {"fp32": torch.float32, "bf16": torch.bfloat16}
+    for name, dtype in ((name, dtypes[name]) for name in precisions if name in dtypes):
         a, b = torch.randn(size, size, dtype=dtype), torch.randn(size, size, dtype=dtype)
         torch.mm(a, b)
         best = min(_seconds(lambda: torch.mm(a, b)) for _ in range(repeats))
@@ -297,10 +301,11 @@ def main(argv: list[str] | None = None) -> None:
         return
     if options.reference:
         import_reference(Path(options.reference))  # fail in one line before anything is timed
+    precisions = tuple(options.precisions.split(","))
     print(json.dumps({**cpu_info(), "load_average": os.getloadavg()[0]}))
-    print(json.dumps({"threads": options.threads, **matmul_probe(options.threads, options.probe_size)}))
+    print(json.dumps({"threads": options.threads, **matmul_probe(options.threads, options.probe_size, tuple(dict.fromkeys(("fp32", *precisions))))}))
     forwarded = argv if argv is not None else sys.argv[1:]
-    for precision in options.precisions.split(","):
+    for precision in precisions:
         print(json.dumps(merge_processes([_child(forwarded, precision) for _ in range(options.processes)])))
     print(json.dumps({"load_average_after": os.getloadavg()[0]}))
 
