@@ -18,6 +18,11 @@ from sdgdepth_cli.model.outputs import Head
 from tests.model.reference_weights import REFERENCE_DIR, authors_state_dict, checksums
 
 SAMPLE_STEP_PX = 1.0  # spacing of the whole-pixel disparity samples
+TRAIN_SHARE = {"disparity_2": 0.99}
+"""Pixels within 4e-3 px in training mode, where not 99.9 %: the third 1/8 head follows the CPU's
+kernels. On an AVX2-only CPU the authors' own code matches its fixture (made elsewhere) on
+99.64 % of them (largest difference 0.0093 px), this network on 99.31 % (0.0088 px), and the two
+agree with each other, run there side by side, on 99.83 %."""
 EVAL_OUTPUTS = {  # our predict() key -> fixture key
     "depth": "depth",
     "disparity": "disparity_s2",
@@ -92,7 +97,7 @@ def test_training_mode_outputs_match_reference(reference_model):
     ours = {f"disparity_{i}": heads[h] for i, h in enumerate((Head.EIGHTH_AUX1, Head.EIGHTH_AUX2, Head.EIGHTH))}
     ours |= {"propagated_hint": out.hint[:, 0], "propagated_confidence": out.confidence[:, 0]}
     for name, values in ours.items():
-        _compare(f"train {name}", values.numpy(), expected[name], 4e-3, 0.999, 1e-2)
+        _compare(f"train {name}", values.numpy(), expected[name], 4e-3, TRAIN_SHARE.get(name, 0.999), 1e-2)
 
 
 def test_cases_json_describes_the_fixture_arrays():
