@@ -26,19 +26,48 @@ def _fast_cpu_path(x: torch.Tensor) -> bool:
 
 
 class Conv3d(nn.Conv3d):
-    """``nn.Conv3d`` that always takes oneDNN on the CPU.
+    """``nn.Conv3d`` that always takes oneDNN on the CPU, or a matrix product where that is faster.
 
     PyTorch's dispatcher sends 3D convolutions whose N*C*D*H is small (wide, flat volumes such as
-    ours) to its slow reference kernel, about 5x slower here; the arithmetic is the same. The
-    exception is a 1x1x1 kernel on a contiguous volume, a plain matrix product where PyTorch's own
-    path is 3-9x faster than oneDNN's (``lite``'s volumes, measured per call shape).
+    ours) to its slow reference kernel, about 5x slower here; the arithmetic is the same. Two
+    shapes take another way in inference, measured per call shape on ``official``'s 384x1280
+    volumes (training keeps the published network's numerics, which its fixture checks):
+
+    - a 1x1x1 kernel on a contiguous volume is one batched matrix product, ``W @ x`` over the
+      voxels: 52 against 129 ms at (1, 16, 12, 192, 640), where ``F.conv3d`` takes oneDNN and
+      reorders the volume twice (and faster than PyTorch's own path on ``lite``'s volumes);
+    - a single-output-channel head (the cost heads) reads a contiguous volume 3x slower than a
+      channels-last one, so it gets the volume channels-last (120 against 185 ms, copy included).
     """
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        pointwise = self.kernel_size == (1, 1, 1) and x.is_contiguous()
-        if not _fast_cpu_path(x) or self.padding_mode != "zeros" or pointwise:
+        if not _fast_cpu_path(x) or self.padding_mode != "zeros":
             return super().forward(x)
+        if self.kernel_size == (1, 1, 1) and x.is_contiguous():
+            if self.training or not self._plain_pointwise():  # training keeps the published numerics
+                return super().forward(x)
+            return pointwise_conv3d(x, self.weight, self.bias)
+        if self.out_channels == 1 and x.is_contiguous() and not self.training:
+            x = x.contiguous(memory_format=torch.channels_last_3d)
         return torch.mkldnn_convolution(x, self.weight, self.bias, self.padding, self.stride, self.dilation, self.groups)
+
+    def _plain_pointwise(self) -> bool:
+        return self.stride == (1, 1, 1) and self.padding == (0, 0, 0) and self.groups == 1
+
+
+def pointwise_conv3d(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | None) -> torch.Tensor:
+    """A 1x1x1 convolution of a contiguous ``x`` ``(B, C, D, H, W)`` with ``weight``
+    ``(C_out, C, 1, 1, 1)`` as one batched matrix product over the voxels; contiguous output.
+
+    >>> x, w = torch.randn(2, 3, 2, 4, 5), torch.randn(4, 3, 1, 1, 1)
+    >>> torch.allclose(pointwise_conv3d(x, w, None), F.conv3d(x, w), atol=1e-5)
+    True
+    """
+    b, c = x.shape[:2]
+    matrix = weight.view(weight.shape[0], c).expand(b, -1, -1)
+    flat = x.view(b, c, -1)
+    out = torch.bmm(matrix, flat) if bias is None else torch.baddbmm(bias.view(1, -1, 1), matrix, flat)
+    return out.view(b, -1, *x.shape[2:])
 
 
 # Per output parity of a stride-2, kernel-3, padding-1 transposed convolution: which kernel taps

@@ -61,11 +61,20 @@ def test_downsampled_convolution_passes_gradients_like_the_plain_formula():
 
 
 @pytest.mark.parametrize("channels_last", [False, True])
-def test_pointwise_conv3d_matches_the_reference_kernel_in_either_layout(channels_last: bool):
+@pytest.mark.parametrize("training", [False, True])
+def test_pointwise_conv3d_matches_the_reference_kernel_in_either_layout(channels_last: bool, training: bool):
     torch.manual_seed(2)
-    conv = Conv3d(4, 3, 1, 1, 0, bias=False)
-    x = torch.randn(1, 4, 3, 5, 9)
+    conv = Conv3d(4, 3, 1, 1, 0, bias=True).train(training)
+    x = torch.randn(2, 4, 3, 5, 9)
     if channels_last:
         x = x.contiguous(memory_format=torch.channels_last_3d)
     with torch.no_grad():
-        assert torch.allclose(conv(x), F.conv3d(x, conv.weight), atol=1e-6)
+        assert torch.allclose(conv(x), F.conv3d(x, conv.weight, conv.bias), atol=1e-6)
+
+
+def test_a_single_channel_cost_head_matches_the_reference_kernel():
+    torch.manual_seed(3)
+    conv = Conv3d(8, 1, 3, 1, 1, bias=False).eval()
+    x = torch.randn(1, 8, 6, 10, 14)
+    with torch.no_grad():
+        assert torch.allclose(conv(x), F.conv3d(x, conv.weight, padding=1), atol=1e-5)
