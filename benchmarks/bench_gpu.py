@@ -8,7 +8,8 @@ Checks, in order, each one JSON line in ``--out`` (and a short line on stdout):
   at least 99.9 % of pixels within 1e-3 of the fixture in every output;
 - ``speed/<precision>``: frames per second of ``predict`` at 384x1280 in fp32, bf16 and fp16 (warm-up
   first, ``torch.cuda.synchronize`` around the timed calls), peak GPU memory
-  (``torch.cuda.max_memory_allocated``); ok when every output is finite;
+  (``torch.cuda.max_memory_allocated``); ok when every output is finite; skipped (``ok`` null) on a
+  CPU without kernels for that precision, where it would take minutes;
 - ``infer_cli``: ``sdgdepth infer`` on the prepared ``sample_data/`` frames with ``--device``;
 - ``train_cli``: a 2-step ``sdgdepth train`` on the device, reloaded afterwards;
 - ``summary``: every check's verdict.
@@ -40,6 +41,7 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from sdgdepth_cli.model import DepthModel, load_model  # noqa: E402
+from sdgdepth_cli.precision import has_native_kernels  # noqa: E402
 from tests.model.reference_weights import REFERENCE_DIR, authors_state_dict  # noqa: E402
 
 PARITY_OUTPUTS = {"depth": "depth", "disparity": "disparity_s2", "disparity_s3": "disparity_s3",
@@ -140,6 +142,9 @@ def check_speed(results: Results, model: DepthModel, size: tuple[int, int], warm
     hint = torch.where(torch.rand(1, 1, *size, generator=g) < 0.05, 12.0, 0.0).to(device)
     for precision in PRECISIONS:
         record: dict = {"check": f"speed/{precision}", "size": list(size), "runs": runs}
+        if not has_native_kernels(device.type, precision):
+            results.emit(record | {"ok": None, "skipped": f"no {precision} kernels on this {device.type}"})
+            continue
         try:
             call: Callable[[], dict] = lambda: model.predict(left, right, hint, 389.0, precision=precision)  # noqa: E731
             for _ in range(warmup):

@@ -29,6 +29,25 @@ def check_precision(precision: str) -> str:
     return precision
 
 
+_ONEDNN_PROBES = {"bf16": "_is_mkldnn_bf16_supported", "fp16": "_is_mkldnn_fp16_supported"}
+
+
+def has_native_kernels(device_type: str, precision: str) -> bool:
+    """Whether ``precision`` runs on kernels of its own on ``device_type``. On a CPU without them
+    (oneDNN's bf16 and fp16 need AVX-512) autocast falls back to reference kernels about 100x
+    slower than fp32: 128 s against 1.1 s per 128x256 frame of ``official`` on an AVX2-only CPU.
+    True for fp32, tf32 and other devices (a missing GPU kernel shows when it runs)."""
+    import torch
+
+    check_precision(precision)
+    if device_type != "cpu" or precision not in _ONEDNN_PROBES:
+        return True
+    try:
+        return bool(getattr(torch.ops.mkldnn, _ONEDNN_PROBES[precision])())
+    except (AttributeError, RuntimeError):  # a build without oneDNN's probe: let the timing decide
+        return True
+
+
 @contextlib.contextmanager
 def fp32_arithmetic(precision: str) -> Iterator[None]:
     """Allow TF32 in CUDA's fp32 convolutions and matrix products only for ``tf32``, within the

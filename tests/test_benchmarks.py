@@ -13,6 +13,7 @@ import pytest
 import torch
 
 from sdgdepth_cli.model.layers import Conv3d
+from sdgdepth_cli.precision import has_native_kernels
 
 ROOT = Path(__file__).resolve().parents[1]
 BENCH_MODEL = ROOT / "benchmarks" / "bench_model.py"
@@ -104,6 +105,9 @@ def test_bench_gpu_runs_every_check_on_the_cpu(tmp_path):
     by_name = {r["check"]: r for r in records}
     assert by_name["parity/case0"]["ok"] is True
     assert by_name["speed/fp32"]["ok"] is True and by_name["speed/fp32"]["fps"] > 0
+    for precision in ("bf16", "fp16"):  # measured where this CPU has the kernels, else skipped as such
+        record = by_name[f"speed/{precision}"]
+        assert (record["ok"] is None and "skipped" in record) == (not has_native_kernels("cpu", precision))
     assert by_name["infer_cli"]["ok"] is True and by_name["infer_cli"]["written"] == 3
     assert by_name["train_cli"]["ok"] is True and by_name["train_cli"]["steps"] == 2
     failed = [r["check"] for r in records if r.get("ok") is False and r["check"] != "summary"]

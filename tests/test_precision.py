@@ -61,3 +61,17 @@ def test_infer_auto_with_a_classical_method_runs_fp32(tmp_path):
     assert result.exit_code == 0, result.output
     summary = json.loads(result.stdout)
     assert (summary["precision"], summary["precision_choice"]) == ("fp32", None)
+
+
+def test_native_kernels_follow_onednn_on_the_cpu_and_are_assumed_elsewhere(monkeypatch):
+    import torch
+
+    from sdgdepth_cli.precision import has_native_kernels
+
+    assert has_native_kernels("cpu", "fp32") and has_native_kernels("cuda", "bf16")
+    monkeypatch.setattr(torch.ops.mkldnn, "_is_mkldnn_bf16_supported", lambda: False, raising=False)
+    assert not has_native_kernels("cpu", "bf16")
+    monkeypatch.setattr(torch.ops.mkldnn, "_is_mkldnn_bf16_supported", lambda: True, raising=False)
+    assert has_native_kernels("cpu", "bf16")
+    with pytest.raises(ValueError):
+        has_native_kernels("cpu", "int8")

@@ -1,5 +1,6 @@
 """``infer --precision auto``: bf16 only where, on this machine, it is both faster than fp32 and
-within :data:`MAX_DRIFT` of its depth; else fp32.
+within :data:`MAX_DRIFT` of its depth; else fp32. A CPU without bf16 kernels
+(:func:`~sdgdepth_cli.precision.has_native_kernels`) keeps fp32 without trying bf16.
 
 Measured once per run, on its first batch: each candidate runs twice and the second (warm) call
 is timed, so one-time costs (kernel selection, allocation) count for neither. That batch's
@@ -15,6 +16,8 @@ from dataclasses import dataclass
 from typing import Any
 
 import torch
+
+from sdgdepth_cli.precision import has_native_kernels
 
 CANDIDATES = ("fp32", "bf16")
 MAX_DRIFT = 0.01
@@ -32,6 +35,8 @@ class PrecisionChoice:
 
     def describe(self) -> str:
         """One line for the run's summary, e.g. ``bf16 (auto: 1.20 s vs fp32 2.40 s, depth within 0.31 %)``."""
+        if math.isinf(self.seconds["bf16"]):
+            return f"{self.precision} (auto: no usable bf16 on this device; fp32 {self.seconds['fp32']:.3g} s per batch)"
         return (f"{self.precision} (auto: bf16 {self.seconds['bf16']:.3g} s vs fp32 {self.seconds['fp32']:.3g} s "
                 f"per batch, bf16 depth {100 * self.drift:.3g} % from fp32)")
 
@@ -64,6 +69,9 @@ def choose_precision(model: Any, inputs: Sequence[torch.Tensor]) -> tuple[Precis
     seconds: dict[str, float] = {}
     outputs: dict[str, dict[str, torch.Tensor]] = {}
     for precision in CANDIDATES:
+        if not has_native_kernels(model.device.type, precision):
+            seconds[precision] = math.inf  # minutes per batch, not worth measuring
+            continue
         try:
             seconds[precision], outputs[precision] = timed_predict(model, inputs, precision)
         except RuntimeError:

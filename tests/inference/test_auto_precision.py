@@ -32,6 +32,12 @@ class DriftingModel(StandInModel):
         return out
 
 
+@pytest.fixture(autouse=True)
+def _bf16_kernels(monkeypatch):
+    """Every test here runs as on a CPU with bf16 kernels, whatever this one has."""
+    monkeypatch.setattr(auto_precision, "has_native_kernels", lambda device_type, precision: True)
+
+
 def _timings(monkeypatch, **seconds):
     """Make each candidate's warm forward pass take ``seconds[precision]``."""
     real = auto_precision.timed_predict
@@ -60,6 +66,14 @@ def test_bf16_only_where_faster_and_within_one_percent(monkeypatch, seconds, dri
     assert choice.drift == pytest.approx(drift, rel=1e-4, abs=1e-6)
     fp32 = model.predict(*_inputs()[:3], torch.tensor([100.0]))["depth"]
     assert torch.allclose(outputs["depth"], fp32 * (1 + drift if expected == "bf16" else 1))
+
+
+def test_a_cpu_without_bf16_kernels_keeps_fp32_without_trying_bf16(monkeypatch):
+    monkeypatch.setattr(auto_precision, "has_native_kernels", lambda device_type, precision: precision != "bf16")
+    model = DriftingModel()
+    choice, _ = auto_precision.choose_precision(model, _inputs())
+    assert choice.precision == "fp32" and choice.seconds["bf16"] == math.inf and "bf16" not in model.calls
+    assert "no usable bf16" in choice.describe()
 
 
 def test_a_device_without_bf16_keeps_fp32():
