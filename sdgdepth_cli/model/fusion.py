@@ -28,8 +28,6 @@ from sdgdepth_cli.model.conversion import warp_right_image
 
 CANDIDATES = 3
 """The disparity-averaged prior, the depth-averaged prior, stereo."""
-PRIOR_CANDIDATES = torch.tensor([True, True, False]).view(1, CANDIDATES, 1, 1)
-"""Which candidates are priors (broadcasts over the logits)."""
 GUIDE_CHANNELS = 3 * CANDIDATES + 2
 """Warp error of each candidate (RGB), their disparity differences to the near prior."""
 EXTRA_CHANNELS = CANDIDATES + 1
@@ -80,8 +78,8 @@ class PriorFusion(nn.Module):
         learned = F.interpolate(learned, priors.shape[-2:], mode="bilinear", align_corners=False)
         logits = learned + self.initial_logits(near, focal_baseline)
         # A frame without a single hint has no prior (0 everywhere, read as infinitely far): stereo alone.
-        logits = logits.masked_fill((near <= 0) & PRIOR_CANDIDATES.to(logits.device), float("-inf"))
-        weights = torch.softmax(logits, dim=1)
+        no_prior = logits[:, :2].masked_fill(near <= 0, float("-inf"))
+        weights = torch.softmax(torch.cat((no_prior, logits[:, 2:]), dim=1), dim=1)
         fused = (weights * candidates).sum(dim=1, keepdim=True)
         prior_weights = weights[:, :2]
         prior = (prior_weights * priors).sum(dim=1, keepdim=True) / prior_weights.sum(dim=1, keepdim=True).clamp(min=1e-12)

@@ -34,25 +34,24 @@ class Conv3d(nn.Conv3d):
     volumes (training keeps the published network's numerics, which its fixture checks):
 
     - a 1x1x1 kernel on a contiguous volume is one batched matrix product, ``W @ x`` over the
-      voxels: 52 against 129 ms at (1, 16, 12, 192, 640), where ``F.conv3d`` takes oneDNN and
-      reorders the volume twice (and faster than PyTorch's own path on ``lite``'s volumes);
+      voxels: 51 against 129 ms at (1, 16, 12, 192, 640) and 43 against 91 ms at (1, 32, 16, 96,
+      320), where ``F.conv3d`` takes oneDNN and reorders the volume twice (the other volumes of
+      ``official`` and ``lite``: within 2 ms either way);
     - a single-output-channel head (the cost heads) reads a contiguous volume 3x slower than a
       channels-last one, so it gets the volume channels-last (120 against 185 ms, copy included).
     """
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        if not _fast_cpu_path(x) or self.padding_mode != "zeros":
+        pointwise = self.kernel_size == (1, 1, 1) and x.is_contiguous()
+        plain = self.stride == (1, 1, 1) and self.padding == (0, 0, 0) and self.groups == 1
+        inference = not self.training  # training keeps the published numerics
+        if not _fast_cpu_path(x) or self.padding_mode != "zeros" or (pointwise and not (inference and plain)):
             return super().forward(x)
-        if self.kernel_size == (1, 1, 1) and x.is_contiguous():
-            if self.training or not self._plain_pointwise():  # training keeps the published numerics
-                return super().forward(x)
+        if pointwise:
             return pointwise_conv3d(x, self.weight, self.bias)
-        if self.out_channels == 1 and x.is_contiguous() and not self.training:
+        if inference and self.out_channels == 1 and x.is_contiguous():
             x = x.contiguous(memory_format=torch.channels_last_3d)
         return torch.mkldnn_convolution(x, self.weight, self.bias, self.padding, self.stride, self.dilation, self.groups)
-
-    def _plain_pointwise(self) -> bool:
-        return self.stride == (1, 1, 1) and self.padding == (0, 0, 0) and self.groups == 1
 
 
 def pointwise_conv3d(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | None) -> torch.Tensor:
