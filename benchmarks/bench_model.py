@@ -2,8 +2,8 @@
 size), against what the machine can do and, optionally, against the authors' own code.
 
 Prints one JSON object per line: the CPU (model, AVX-512 F, AVX512_BF16 and AMX flags), a matrix
-product probe (fp32 and bf16 GFLOP/s of ``torch.mm`` on the same thread count), then one line per
-precision, each measured in its own subprocess so that its peak resident memory is its own: median
+product probe (GFLOP/s of ``torch.mm`` on the same thread count, in fp32 and, when it is measured,
+bf16), then one line per precision, each measured in its own subprocess so that its peak resident memory is its own: median
 wall time of ``--runs`` calls after one warm-up, CPU seconds per call divided by the thread count (a
 load-independent estimate of wall time on an idle machine), peak RSS, the network's FLOPs (counted
 on one more call, after the peak is taken) and the GFLOP/s achieved, and for reduced precisions the depth deviation from
@@ -61,18 +61,17 @@ def cpu_info() -> dict[str, object]:
             **{name: flag in flags for flag, name in CPU_FLAGS.items()}}
 
 
-def matmul_probe(threads: int, size: int, precisions: tuple[str, ...] = ("fp32", "bf16"),
-                 repeats: int = 3) -> dict[str, float]:
-    """Best-of-``repeats`` GFLOP/s of a ``size`` x ``size`` ``torch.mm`` in each of ``precisions``
-    (fp32, bf16): what this machine's matrix units reach on ``threads`` threads right now. Without
-    bf16 instructions a bf16 probe takes minutes (0.3 GFLOP/s on an AVX2-only EPYC), so it runs
-    only when bf16 is measured."""
+def matmul_probe(threads: int, size: int, bf16: bool = True, repeats: int = 3) -> dict[str, float]:
+    """Best-of-``repeats`` GFLOP/s of a ``size`` x ``size`` ``torch.mm`` in fp32 and, with ``bf16``,
+    in bf16: what this machine's matrix units reach on ``threads`` threads right now. Without bf16
+    instructions a bf16 probe takes minutes (0.3 GFLOP/s on an AVX2-only EPYC), so ``main`` asks for
+    it only when bf16 is measured."""
     import torch
 
     torch.set_num_threads(threads)
     result = {}
-    dtypes = {"fp32": torch.float32, "bf16": torch.bfloat16}
-    for name, dtype in ((name, dtypes[name]) for name in precisions if name in dtypes):
+    dtypes = {"fp32": torch.float32} | ({"bf16": torch.bfloat16} if bf16 else {})
+    for name, dtype in dtypes.items():
         a, b = torch.randn(size, size, dtype=dtype), torch.randn(size, size, dtype=dtype)
         torch.mm(a, b)
         best = min(_seconds(lambda: torch.mm(a, b)) for _ in range(repeats))
@@ -303,7 +302,8 @@ def main(argv: list[str] | None = None) -> None:
         import_reference(Path(options.reference))  # fail in one line before anything is timed
     precisions = tuple(options.precisions.split(","))
     print(json.dumps({**cpu_info(), "load_average": os.getloadavg()[0]}))
-    print(json.dumps({"threads": options.threads, **matmul_probe(options.threads, options.probe_size, tuple(dict.fromkeys(("fp32", *precisions))))}))
+    probe = matmul_probe(options.threads, options.probe_size, bf16="bf16" in precisions)
+    print(json.dumps({"threads": options.threads, **probe}))
     forwarded = argv if argv is not None else sys.argv[1:]
     for precision in precisions:
         print(json.dumps(merge_processes([_child(forwarded, precision) for _ in range(options.processes)])))
