@@ -291,6 +291,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--reference", metavar="DIR", help="a CPU-runnable copy of the authors' repository")
     parser.add_argument("--child", help=argparse.SUPPRESS)
     options = parser.parse_args(argv)
+    if options.processes < 1:
+        parser.error(f"--processes must be at least 1, got {options.processes}")
     if options.reference and options.preset != "official":
         parser.error("--reference needs --preset official (the authors' architecture)")
     if options.unfolded and (options.height % 128 or options.width % 128):

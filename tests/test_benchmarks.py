@@ -17,6 +17,7 @@ from sdgdepth_cli.precision import has_native_kernels
 
 ROOT = Path(__file__).resolve().parents[1]
 BENCH_MODEL = ROOT / "benchmarks" / "bench_model.py"
+BENCH_CONV3D = ROOT / "benchmarks" / "bench_conv3d_paths.py"
 BENCH_GPU = ROOT / "benchmarks" / "bench_gpu.py"
 
 
@@ -75,6 +76,21 @@ def test_bench_model_reports_the_machine_and_the_network(tmp_path):
     assert fp32["gflop"] > 0 and fp32["achieved_gflops"] > 0 and 0 < fp32["peak_rss_gb"] < 4
     assert fp32["fold_speedup"] > 0 and fp32["unfolded_median_s"] > 0
     assert fp32["processes"] == 2 and len(fp32["peak_rss_gb_each"]) == 2
+
+
+def test_bench_conv3d_paths_times_every_routed_shape_of_a_preset():
+    done = _run(str(BENCH_CONV3D), "--preset", "lite", "--height", "128", "--width", "256", "--threads", "1",
+                "--repeats", "1")
+    assert done.returncode == 0, done.stderr
+    records = _lines(done.stdout)
+    kinds = {(tuple(r["kernel"]), r["out_channels"] == 1) for r in records}
+    assert ((1, 1, 1), False) in kinds and ((3, 3, 3), True) in kinds  # both routed shapes were found
+    assert all(r["ours_ms"] > 0 and r["before_ms"] > 0 and len(r["shape"]) == 5 for r in records)
+
+
+def test_bench_model_refuses_no_processes_in_one_line():
+    done = _run(str(BENCH_MODEL), "--processes", "0")
+    assert done.returncode == 2 and "--processes must be at least 1, got 0" in done.stderr.strip().splitlines()[-1]
 
 
 def test_bench_model_takes_the_median_of_its_processes():

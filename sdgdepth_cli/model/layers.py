@@ -30,15 +30,17 @@ class Conv3d(nn.Conv3d):
 
     PyTorch's dispatcher sends 3D convolutions whose N*C*D*H is small (wide, flat volumes such as
     ours) to its slow reference kernel, about 5x slower here; the arithmetic is the same. Two
-    shapes take another way in inference, measured per call shape on ``official``'s 384x1280
-    volumes (training keeps the published network's numerics, which its fixture checks):
+    shapes take another way in inference, timed per call shape on ``official``'s 384x1280 volumes
+    by ``benchmarks/bench_conv3d_paths.py`` on an AVX2 CPU (training keeps the published network's
+    numerics, which its fixture checks):
 
     - a 1x1x1 kernel on a contiguous volume is one batched matrix product, ``W @ x`` over the
-      voxels: 51 against 129 ms at (1, 16, 12, 192, 640) and 43 against 91 ms at (1, 32, 16, 96,
-      320), where ``F.conv3d`` takes oneDNN and reorders the volume twice (the other volumes of
+      voxels: 49 against 128 ms at (1, 16, 12, 192, 640) and 40 against 92 ms at (1, 32, 16, 96,
+      320), where ``F.conv3d`` takes oneDNN and reorders the volume twice (the small volumes of
       ``official`` and ``lite``: within 2 ms either way);
-    - a single-output-channel head (the cost heads) reads a contiguous volume 3x slower than a
-      channels-last one, so it gets the volume channels-last (120 against 185 ms, copy included).
+    - a single-output-channel head (the cost heads) reads a contiguous volume more slowly than a
+      channels-last one, so it gets the volume channels-last: 126 against 167 ms at (1, 16, 12,
+      192, 640), copy included.
     """
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
