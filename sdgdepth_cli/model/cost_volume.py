@@ -53,6 +53,15 @@ def full_range_volumes(left_gwc: torch.Tensor, right_gwc: torch.Tensor, left_cat
     return volume
 
 
+def _source_columns(disparity: torch.Tensor, width: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """For a whole-pixel disparity map ``(B, h, w)``: the right column ``x - d`` clamped into the
+    image as an index ``(B, 1, h, w)``, and a mask ``(B, 1, h, w)``, true where it lies inside."""
+    source = torch.arange(width, device=disparity.device, dtype=disparity.dtype) - disparity
+    index = source.clamp(0, width - 1).long().unsqueeze(1)
+    inside = ((source >= 0) & (source <= width - 1)).unsqueeze(1)
+    return index, inside
+
+
 def shift_right_features(right: torch.Tensor, disparity: torch.Tensor) -> torch.Tensor:
     """Right features at ``x - d`` for a whole-pixel disparity map ``(B, h, w)``: ``(B, C, h, w)``.
 
@@ -62,11 +71,8 @@ def shift_right_features(right: torch.Tensor, disparity: torch.Tensor) -> torch.
     >>> shift_right_features(row, torch.tensor([[[0.0, 1.0, 1.0, 5.0]]])).flatten().tolist()
     [10.0, 10.0, 20.0, 0.0]
     """
-    b, c, h, w = right.shape
-    source = torch.arange(w, device=right.device, dtype=disparity.dtype) - disparity  # (B, h, w)
-    index = source.clamp(0, w - 1).long().unsqueeze(1).expand(b, c, h, w)
-    inside = ((source >= 0) & (source <= w - 1)).unsqueeze(1).to(right.dtype)
-    return torch.gather(right, 3, index) * inside
+    index, inside = _source_columns(disparity, right.shape[-1])
+    return torch.gather(right, 3, index.expand_as(right)) * inside.to(right.dtype)
 
 
 def sampled_volume(left_gwc: torch.Tensor, right_gwc: torch.Tensor, left_cat: torch.Tensor,
@@ -76,17 +82,56 @@ def sampled_volume(left_gwc: torch.Tensor, right_gwc: torch.Tensor, left_cat: to
 
     ``samples``: whole-pixel disparities ``(B, S, h, w)``. Returns
     ``(B, groups + 2 * C_cat + 1 + Cx, S, h, w)``; the left features are not masked. Built one
-    sample at a time so that no ``(B, C, S, h, w)`` copy of the warped correlation features is held.
+    sample at a time so that no ``(B, C, S, h, w)`` copy of the warped correlation features is held;
+    without autograd (inference) by :class:`_SampleWriter`, in fewer passes over memory.
     """
     b, s, h, w = samples.shape
     c = left_cat.shape[1]
     volume = torch.empty(b, groups + 2 * c + 1 + context.shape[1], s, h, w, dtype=left_gwc.dtype,
                          device=left_gwc.device, memory_format=memory_format)
+    differentiable = torch.is_grad_enabled() or left_gwc.dtype == torch.float16
+    fill = _fill_sample if differentiable else _SampleWriter(left_gwc, right_cat, groups)
     for k in range(s):
-        disparity = samples[:, k]
-        volume[:, :groups, k] = group_correlation(left_gwc, shift_right_features(right_gwc, disparity), groups)
-        volume[:, groups + c : groups + 2 * c, k] = shift_right_features(right_cat, disparity)
+        fill(volume, k, left_gwc, right_gwc, right_cat, samples[:, k], groups)
     volume[:, groups : groups + c] = left_cat.unsqueeze(2)
     volume[:, groups + 2 * c] = samples
     volume[:, groups + 2 * c + 1 :] = context.unsqueeze(2)
     return volume
+
+
+def _fill_sample(volume: torch.Tensor, k: int, left_gwc: torch.Tensor, right_gwc: torch.Tensor,
+                 right_cat: torch.Tensor, disparity: torch.Tensor, groups: int) -> None:
+    """Sample ``k``'s correlation and right features into ``volume`` (differentiable; fp16 safe)."""
+    c = right_cat.shape[1]
+    volume[:, :groups, k] = group_correlation(left_gwc, shift_right_features(right_gwc, disparity), groups)
+    volume[:, groups + c : groups + 2 * c, k] = shift_right_features(right_cat, disparity)
+
+
+class _SampleWriter:
+    """:func:`_fill_sample` without autograd, in fewer passes over memory.
+
+    The shifted features go into buffers reused for every sample (a fresh 40 MB tensor costs its
+    page faults each time), the products are taken in place, and the out-of-image mask is applied
+    to the group means on their way into the volume instead of to every feature channel. A factor
+    of 1 or 0 commutes with the mean, so the cells are bit for bit those of :func:`_fill_sample`
+    (not for fp16, whose products :func:`group_correlation` takes in fp32).
+    """
+
+    def __init__(self, left_gwc: torch.Tensor, right_cat: torch.Tensor, groups: int) -> None:
+        b, _, h, w = left_gwc.shape
+        self.shifted_gwc = torch.empty_like(left_gwc, memory_format=torch.contiguous_format)
+        self.shifted_cat = torch.empty_like(right_cat, memory_format=torch.contiguous_format)
+        self.means = torch.empty(b, groups, h, w, dtype=left_gwc.dtype, device=left_gwc.device)
+
+    def __call__(self, volume: torch.Tensor, k: int, left_gwc: torch.Tensor, right_gwc: torch.Tensor,
+                 right_cat: torch.Tensor, disparity: torch.Tensor, groups: int) -> None:
+        b, c, h, w = left_gwc.shape
+        c_cat = right_cat.shape[1]
+        index, inside = _source_columns(disparity, w)
+        inside = inside.to(volume.dtype)
+        torch.gather(right_gwc, 3, index.expand(b, c, h, w), out=self.shifted_gwc)
+        products = self.shifted_gwc.mul_(left_gwc).view(b, groups, c // groups, h, w)
+        torch.mean(products, dim=2, out=self.means)
+        torch.mul(self.means, inside, out=volume[:, :groups, k])
+        torch.gather(right_cat, 3, index.expand(b, c_cat, h, w), out=self.shifted_cat)
+        torch.mul(self.shifted_cat, inside, out=volume[:, groups + c_cat : groups + 2 * c_cat, k])

@@ -49,3 +49,20 @@ def test_sampled_cells_pair_x_with_x_minus_its_own_samples():
     assert volume[0, 2, 0, 0].tolist() == [10.0, 10.0, 20.0, 10.0]
     assert torch.equal(volume[0, 3, :, 0], samples[0, :, 0])
     assert bool((volume[0, 4] == 7.0).all())
+
+
+@pytest.mark.parametrize("layout", [torch.contiguous_format, torch.channels_last_3d])
+@pytest.mark.parametrize("dtype", [torch.float32, torch.bfloat16])
+def test_inference_sampled_volume_is_bitwise_the_differentiable_one(layout, dtype):
+    # the buffered no-grad writer (in-place products, mask on the group means) against the
+    # autograd path, with samples that fall left of the image
+    torch.manual_seed(3)
+    b, c, c_cat, h, w, groups = 2, 8, 3, 5, 12, 4
+    maps = [torch.randn(b, n, h, w, dtype=dtype) for n in (c, c, c_cat, c_cat, 2)]
+    samples = torch.randint(0, w + 3, (b, 3, h, w)).to(dtype)
+    with torch.no_grad():
+        fast = sampled_volume(*maps, samples, groups, memory_format=layout)
+    with torch.enable_grad():
+        reference = sampled_volume(*maps, samples, groups, memory_format=layout)
+    assert torch.equal(fast, reference)
+    assert bool((fast[:, :groups][(samples > torch.arange(w)).unsqueeze(1).expand(b, groups, 3, h, w)] == 0).all())
