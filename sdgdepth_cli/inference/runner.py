@@ -25,7 +25,7 @@ from sdgdepth_cli.inference.plan import ScalePlan, ScaleRequest, check_memory, p
 from sdgdepth_cli.inference.scaling import resample_hint, resize_image, restore_maps, scaled_size
 from sdgdepth_cli.io.provenance import NOT_DONE
 from sdgdepth_cli.manifest import ManifestEntry
-from sdgdepth_cli.precision import AUTO, check_precision
+from sdgdepth_cli.precision import AUTO, check_precision, has_native_kernels
 
 
 class Predictor(Protocol):
@@ -218,7 +218,8 @@ def run_inference(
     each input's size. On the CPU, a run whose estimated peak memory for one batch exceeds
     ``memory_limit_mib`` (default: what the system has available) is refused before the first
     frame with :class:`~sdgdepth_cli.errors.InputError`. Hints beyond the network's disparity
-    range are said once, through ``on_warning`` and ``summary.warnings``. Raises ValueError for a
+    range are said once, through ``on_warning`` and ``summary.warnings``, and so is a reduced
+``precision`` asked for on a CPU without kernels for it. Raises ValueError for a
     bad ``batch_size`` or ``precision``.
     """
     mine = shard.select(entries)
@@ -233,10 +234,20 @@ def run_inference(
     todo, made_from = _frames_to_do(mine, spec, made_with, plan, overwrite, summary)
     check_memory(plan, [(e.height, e.width) for e in todo], summary.preset, batch_size, memory_limit_mib)
     batches = plan_batches(todo, batch_size)
+    if todo and chosen is not None and not has_native_kernels(model.device.type, chosen):
+        _warn(summary, on_warning, f"{chosen} has no native kernels on this CPU (oneDNN's need AVX-512): it runs "
+                                   f"about 100x slower than fp32; --precision fp32 or auto avoids that")
     if on_start is not None:
         on_start(len(todo))
     _Pass(model, spec, plan, summary, made_from, chosen, on_frame, on_warning).run(batches, workers, batch_size)
     return summary
+
+
+def _warn(summary: RunSummary, on_warning: Callable[[str], None] | None, line: str) -> None:
+    """Record a run-wide warning in ``summary`` and pass it to ``on_warning``."""
+    summary.warnings.append(line)
+    if on_warning is not None:
+        on_warning(line)
 
 
 def _start_precision(precision: str, overwrite: bool, spec: OutputSpec, entries: Sequence[ManifestEntry],
@@ -331,10 +342,8 @@ class _Pass:
             chosen, fits = self.plan.frame_scale((frame.entry.height, frame.entry.width), frame.hint_disparity)
             if fits < chosen:
                 self.summary.beyond_range += 1
-                if not self.summary.warnings:
-                    self.summary.warnings.append(range_warning(self.plan, frame, chosen, fits, self.summary.preset))
-                    if self.on_warning is not None:
-                        self.on_warning(self.summary.warnings[-1])
+                if self.summary.beyond_range == 1:
+                    _warn(self.summary, self.on_warning, range_warning(self.plan, frame, chosen, fits, self.summary.preset))
             groups.setdefault(chosen, []).append(frame)
         return groups
 

@@ -8,7 +8,7 @@ import math
 import pytest
 import torch
 
-from sdgdepth_cli.inference import OutputSpec, auto_precision, run_inference
+from sdgdepth_cli.inference import OutputSpec, auto_precision, run_inference, runner
 from sdgdepth_cli.io.provenance import Records
 from sdgdepth_cli.manifest import read_manifest
 from tests.fixtures.frames import write_ramp_frames
@@ -115,3 +115,14 @@ def test_a_run_records_what_auto_chose_and_a_rerun_keeps_it(tmp_path, monkeypatc
     assert (again.written, again.skipped, again.precision) == (1, 2, "bf16") and model.calls == ["bf16"]
     assert "finished frames" in again.precision_choice and _made_with_precision(out, entries) == {"bf16"}
     assert run_inference(DriftingModel(), entries, OutputSpec(out), precision="fp32").skipped == 0
+
+
+def test_a_precision_asked_for_on_a_cpu_without_its_kernels_is_warned_once(tmp_path, monkeypatch):
+    monkeypatch.setattr(runner, "has_native_kernels", lambda device_type, precision: precision != "bf16")
+    entries = read_manifest(write_ramp_frames(tmp_path / "data", [(32, 48)] * 3))
+    said = []
+    summary = run_inference(DriftingModel(), entries, OutputSpec(tmp_path / "out"), precision="bf16", on_warning=said.append)
+    assert summary.written == 3 and said == summary.warnings and len(said) == 1
+    assert said[0].startswith("bf16 has no native kernels on this CPU") and "--precision fp32 or auto" in said[0]
+    fp32 = run_inference(DriftingModel(), entries, OutputSpec(tmp_path / "fp32"), precision="fp32", on_warning=said.append)
+    assert fp32.written == 3 and fp32.warnings == [] and len(said) == 1
