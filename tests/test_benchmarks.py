@@ -129,3 +129,13 @@ def test_bench_gpu_runs_every_check_on_the_cpu(tmp_path):
     failed = [r["check"] for r in records if r.get("ok") is False and r["check"] != "summary"]
     assert by_name["summary"]["failed"] == failed
     assert done.returncode == (1 if failed else 0)
+
+
+def test_bench_volumes_builds_each_sampled_volume_both_ways_and_they_agree():
+    done = _run(str(ROOT / "benchmarks" / "bench_volumes.py"), "--preset", "lite", "--height", "128", "--width", "256",
+                "--threads", "1", "--repeats", "1")
+    assert done.returncode == 0, done.stderr
+    records = _lines(done.stdout)
+    assert len(records) == 2  # the 1/4 and 1/2 refinement stages
+    assert all(r["identical"] and r["inference_ms"] > 0 and r["differentiable_ms"] > 0 for r in records)
+    assert [r["features"][-1] for r in records] == [64, 128]
