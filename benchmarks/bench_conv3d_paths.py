@@ -1,10 +1,12 @@
-"""Per call shape: ``Conv3d``'s inference paths against the ones they replaced, on a preset's own volumes.
+"""Per call shape: the 3D convolutions' inference paths against the ones they replaced, on a preset's own volumes.
 
 Runs one ``predict`` of ``--preset`` on a synthetic frame to record the input shape of every
 1x1x1 and single-output-channel 3D convolution (the two shapes ``model.layers.Conv3d`` routes
-its own way in inference), then times each shape on random contiguous data, best of ``--repeats``
-calls in milliseconds: ``ours_ms`` (the layer) against ``before_ms`` (1x1x1: ``F.conv3d``; single
-channel: oneDNN on the contiguous volume). Prints one JSON line per shape.
+its own way in inference) and of every transposed one (``model.layers.ConvTranspose3d``), then
+times each shape on random contiguous data, best of ``--repeats`` calls in milliseconds:
+``ours_ms`` (the layer) against ``before_ms`` (1x1x1: ``F.conv3d``; single channel: oneDNN on
+the contiguous volume; transposed: eight oneDNN convolutions, one per output parity). Prints one
+JSON line per shape.
 
     PYTHONPATH=. python benchmarks/bench_conv3d_paths.py --preset official --threads 2
 """
@@ -27,18 +29,22 @@ for path in (ROOT, ROOT / "benchmarks"):
         sys.path.insert(0, str(path))
 
 from bench_model import _frame, _load  # noqa: E402
-from sdgdepth_cli.model.layers import Conv3d  # noqa: E402
+from sdgdepth_cli.model.layers import Conv3d, ConvTranspose3d  # noqa: E402
 
 
-def routed_shapes(preset: str, height: int, width: int) -> list[tuple[tuple[int, ...], Conv3d]]:
-    """Each distinct (input shape, layer) among the preset's 1x1x1 and single-channel Conv3d calls."""
+Routed = Conv3d | ConvTranspose3d
+
+
+def routed_shapes(preset: str, height: int, width: int) -> list[tuple[tuple[int, ...], Routed]]:
+    """Each distinct (input shape, layer) among the preset's 1x1x1 and single-channel Conv3d calls
+    and its transposed convolutions."""
     model = _load(preset, inference_only=True)
-    seen: dict[tuple, Conv3d] = {}
-    layers = [m for m in model.inference_network.modules()
-              if isinstance(m, Conv3d) and (m.kernel_size == (1, 1, 1) or m.out_channels == 1)]
+    seen: dict[tuple, Routed] = {}
+    layers = [m for m in model.inference_network.modules() if isinstance(m, ConvTranspose3d)
+              or (isinstance(m, Conv3d) and (m.kernel_size == (1, 1, 1) or m.out_channels == 1))]
 
-    def record(layer: Conv3d, args: tuple[torch.Tensor, ...]) -> None:  # a pre-hook returning None keeps its input
-        seen.setdefault((tuple(args[0].shape), layer.kernel_size, layer.out_channels), layer)
+    def record(layer: Routed, args: tuple[torch.Tensor, ...]) -> None:  # a pre-hook returning None keeps its input
+        seen.setdefault((tuple(args[0].shape), type(layer).__name__, layer.kernel_size, layer.out_channels), layer)
 
     hooks = [layer.register_forward_pre_hook(record) for layer in layers]
     model.predict(*_frame(height, width))
@@ -47,9 +53,12 @@ def routed_shapes(preset: str, height: int, width: int) -> list[tuple[tuple[int,
     return [(key[0], layer) for key, layer in sorted(seen.items(), key=lambda item: item[0])]
 
 
-def previous_path(layer: Conv3d, x: torch.Tensor) -> torch.Tensor:
-    """What ``layer`` ran on a contiguous ``x`` before its inference paths: PyTorch's own 1x1x1
-    convolution, oneDNN on the contiguous volume otherwise."""
+def previous_path(layer: Routed, x: torch.Tensor) -> torch.Tensor:
+    """What ``layer`` ran on a contiguous ``x`` before its inference paths: the parity
+    convolutions for a transposed layer, PyTorch's own 1x1x1 convolution, else oneDNN on the
+    contiguous volume."""
+    if isinstance(layer, ConvTranspose3d):
+        return layer._by_parity(x)
     if layer.kernel_size == (1, 1, 1):
         return F.conv3d(x, layer.weight, layer.bias)
     return torch.mkldnn_convolution(x, layer.weight, layer.bias, layer.padding, layer.stride, layer.dilation,
@@ -80,8 +89,8 @@ def main(argv: list[str] | None = None) -> None:
         with torch.no_grad():
             ours = best_ms(lambda: layer(x), options.repeats)
             before = best_ms(lambda: previous_path(layer, x), options.repeats)
-        print(json.dumps({"shape": list(shape), "kernel": list(layer.kernel_size), "out_channels": layer.out_channels,
-                          "ours_ms": ours, "before_ms": before}))
+        print(json.dumps({"layer": type(layer).__name__, "shape": list(shape), "kernel": list(layer.kernel_size),
+                          "out_channels": layer.out_channels, "ours_ms": ours, "before_ms": before}))
 
 
 if __name__ == "__main__":

@@ -83,8 +83,8 @@ def test_bench_conv3d_paths_times_every_routed_shape_of_a_preset():
                 "--repeats", "1")
     assert done.returncode == 0, done.stderr
     records = _lines(done.stdout)
-    kinds = {(tuple(r["kernel"]), r["out_channels"] == 1) for r in records}
-    assert ((1, 1, 1), False) in kinds and ((3, 3, 3), True) in kinds  # both routed shapes were found
+    kinds = {(r["layer"], tuple(r["kernel"]), r["out_channels"] == 1) for r in records}
+    assert {("Conv3d", (1, 1, 1), False), ("Conv3d", (3, 3, 3), True), ("ConvTranspose3d", (3, 3, 3), False)} <= kinds
     assert all(r["ours_ms"] > 0 and r["before_ms"] > 0 and len(r["shape"]) == 5 for r in records)
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pytest
 import torch
 from torch import nn
 
@@ -19,14 +20,19 @@ def test_conv3d_matches_the_reference_kernel():
     assert x.grad is not None and x.grad.shape == x.shape
 
 
-def test_transposed_conv3d_by_parity_matches_the_reference_kernel():
+@pytest.mark.parametrize("autograd", [True, False], ids=["by parity", "onednn transposed"])
+def test_transposed_conv3d_matches_the_reference_kernel(autograd):
     torch.manual_seed(1)
     fast = ConvTranspose3d(8, 4, 3, stride=2, padding=1, output_padding=1, bias=True)
     x = torch.randn(2, 8, 3, 5, 7)
-    expected = nn.ConvTranspose3d.forward(fast, x)
-    got = fast(x)
+    with torch.no_grad():
+        expected = nn.ConvTranspose3d.forward(fast, x)
+    with torch.set_grad_enabled(autograd):
+        got = fast(x)
     assert got.shape == expected.shape == (2, 4, 6, 10, 14)
     assert torch.allclose(got, expected, atol=1e-5)
+    # inference hands on oneDNN's channels-last result; the parity path writes a contiguous one
+    assert got.is_contiguous() == autograd and got.is_contiguous(memory_format=torch.channels_last_3d) != autograd
 
 
 def test_other_configurations_fall_back_to_pytorch():
