@@ -78,13 +78,12 @@ def test_bench_model_reports_the_machine_and_the_network(tmp_path):
     assert fp32["processes"] == 2 and len(fp32["peak_rss_gb_each"]) == 2
 
 
-def test_bench_conv3d_paths_times_every_routed_shape_of_a_preset():
+def test_bench_conv3d_paths_times_every_transposed_shape_of_a_preset():
     done = _run(str(BENCH_CONV3D), "--preset", "lite", "--height", "128", "--width", "256", "--threads", "1",
                 "--repeats", "1")
     assert done.returncode == 0, done.stderr
     records = _lines(done.stdout)
-    kinds = {(r["layer"], tuple(r["kernel"]), r["out_channels"] == 1) for r in records}
-    assert {("Conv3d", (1, 1, 1), False), ("Conv3d", (3, 3, 3), True), ("ConvTranspose3d", (3, 3, 3), False)} <= kinds
+    assert len(records) == 6 and {r["layer"] for r in records} == {"ConvTranspose3d"}  # three hourglasses, two each
     assert all(r["ours_ms"] > 0 and r["before_ms"] > 0 and len(r["shape"]) == 5 for r in records)
 
 

@@ -26,49 +26,21 @@ def _fast_cpu_path(x: torch.Tensor) -> bool:
 
 
 class Conv3d(nn.Conv3d):
-    """``nn.Conv3d`` that always takes oneDNN on the CPU, or a matrix product where that is faster.
+    """``nn.Conv3d`` that always takes oneDNN on the CPU.
 
     PyTorch's dispatcher sends 3D convolutions whose N*C*D*H is small (wide, flat volumes such as
-    ours) to its slow reference kernel, about 5x slower here; the arithmetic is the same. Two
-    shapes take another way in inference, timed per call shape on ``official``'s 384x1280 volumes
-    by ``benchmarks/bench_conv3d_paths.py`` on an AVX2 CPU (training keeps the published network's
-    numerics, which its fixture checks):
-
-    - a 1x1x1 kernel on a contiguous volume is one batched matrix product, ``W @ x`` over the
-      voxels: 49 against 128 ms at (1, 16, 12, 192, 640) and 40 against 92 ms at (1, 32, 16, 96,
-      320), where ``F.conv3d`` takes oneDNN and reorders the volume twice (the small volumes of
-      ``official`` and ``lite``: within 2 ms either way);
-    - a single-output-channel head (the cost heads) reads a contiguous volume more slowly than a
-      channels-last one, so it gets the volume channels-last: 126 against 167 ms at (1, 16, 12,
-      192, 640), copy included.
+    ours) to its slow reference kernel, about 5x slower here; the arithmetic is the same. In
+    training, a 1x1x1 kernel on a contiguous volume keeps PyTorch's own path (the published
+    network's numerics, which its fixture checks). In inference every volume reaches these layers
+    channels-last, oneDNN's own layout (the cost volumes are built so, and the transposed
+    convolutions hand theirs on so).
     """
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        pointwise = self.kernel_size == (1, 1, 1) and x.is_contiguous()
-        plain = self.stride == (1, 1, 1) and self.padding == (0, 0, 0) and self.groups == 1
-        inference = not self.training  # training keeps the published numerics
-        if not _fast_cpu_path(x) or self.padding_mode != "zeros" or (pointwise and not (inference and plain)):
+        published = self.training and self.kernel_size == (1, 1, 1) and x.is_contiguous()
+        if not _fast_cpu_path(x) or self.padding_mode != "zeros" or published:
             return super().forward(x)
-        if pointwise:
-            return pointwise_conv3d(x, self.weight, self.bias)
-        if inference and self.out_channels == 1 and x.is_contiguous():
-            x = x.contiguous(memory_format=torch.channels_last_3d)
         return torch.mkldnn_convolution(x, self.weight, self.bias, self.padding, self.stride, self.dilation, self.groups)
-
-
-def pointwise_conv3d(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | None) -> torch.Tensor:
-    """A 1x1x1 convolution of a contiguous ``x`` ``(B, C, D, H, W)`` with ``weight``
-    ``(C_out, C, 1, 1, 1)`` as one batched matrix product over the voxels; contiguous output.
-
-    >>> x, w = torch.randn(2, 3, 2, 4, 5), torch.randn(4, 3, 1, 1, 1)
-    >>> torch.allclose(pointwise_conv3d(x, w, None), F.conv3d(x, w), atol=1e-5)
-    True
-    """
-    b, c = x.shape[:2]
-    matrix = weight.view(weight.shape[0], c).expand(b, -1, -1)
-    flat = x.view(b, c, -1)
-    out = torch.bmm(matrix, flat) if bias is None else torch.baddbmm(bias.view(1, -1, 1), matrix, flat)
-    return out.view(b, -1, *x.shape[2:])
 
 
 # Per output parity of a stride-2, kernel-3, padding-1 transposed convolution: which kernel taps
