@@ -12,7 +12,6 @@ autograd keeps). Prints one JSON line per shape.
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 import time
@@ -26,7 +25,7 @@ for path in (ROOT, ROOT / "benchmarks"):
     if str(path) not in sys.path:
         sys.path.insert(0, str(path))
 
-from bench_model import _frame, _load  # noqa: E402
+from bench_model import _frame, _load, per_call_options  # noqa: E402
 from sdgdepth_cli.model.layers import ConvTranspose3d  # noqa: E402
 
 
@@ -57,14 +56,7 @@ def best_ms(call: Callable[[], object], repeats: int) -> float:
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--preset", default="official", choices=("official", "lite", "guided"))
-    parser.add_argument("--threads", type=int, default=2)
-    parser.add_argument("--height", type=int, default=384)
-    parser.add_argument("--width", type=int, default=1280)
-    parser.add_argument("--repeats", type=int, default=5)
-    options = parser.parse_args(argv)
-    torch.set_num_threads(options.threads)
+    options = per_call_options(__doc__, argv)
     for shape, layer in transposed_shapes(options.preset, options.height, options.width):
         x = torch.randn(shape)  # contiguous, as the parity path received them
         with torch.no_grad():

@@ -166,6 +166,22 @@ def _load(preset: str, inference_only: bool):
     return model
 
 
+def per_call_options(description: str, argv: list[str] | None) -> Namespace:
+    """Options of the per-call benchmarks (one ``predict`` of a preset, then its calls timed one by
+    one): ``--preset``, ``--threads`` (applied here), the frame's ``--height`` and ``--width``, ``--repeats``."""
+    import torch
+
+    parser = argparse.ArgumentParser(description=description, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--preset", default="official", choices=("official", "lite", "guided"))
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--height", type=int, default=384)
+    parser.add_argument("--width", type=int, default=1280)
+    parser.add_argument("--repeats", type=int, default=5)
+    options = parser.parse_args(argv)
+    torch.set_num_threads(options.threads)
+    return options
+
+
 def _fixture_deviation(model, precision: str) -> dict[str, float]:
     """Depth deviation of ``precision`` from fp32 on the fixture's first case."""
     import numpy as np

@@ -14,7 +14,6 @@ path hides the page faults of mapping fresh 40 MB blocks).
 
 from __future__ import annotations
 
-import argparse
 import json
 import statistics
 import sys
@@ -29,7 +28,7 @@ for path in (ROOT, ROOT / "benchmarks"):
     if str(path) not in sys.path:
         sys.path.insert(0, str(path))
 
-from bench_model import _frame, _load  # noqa: E402
+from bench_model import _frame, _load, per_call_options  # noqa: E402
 from sdgdepth_cli.model import cost_volume, network  # noqa: E402
 
 
@@ -71,14 +70,7 @@ def differentiable(build: Callable[[], torch.Tensor]) -> Callable[[], torch.Tens
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--preset", default="official", choices=("official", "lite", "guided"))
-    parser.add_argument("--threads", type=int, default=2)
-    parser.add_argument("--height", type=int, default=384)
-    parser.add_argument("--width", type=int, default=1280)
-    parser.add_argument("--repeats", type=int, default=5)
-    options = parser.parse_args(argv)
-    torch.set_num_threads(options.threads)
+    options = per_call_options(__doc__, argv)
     for args, kwargs in recorded_calls(options.preset, options.height, options.width):
         build = lambda: cost_volume.sampled_volume(*args, **kwargs)  # noqa: E731
         with torch.no_grad():

@@ -219,8 +219,8 @@ def run_inference(
     ``memory_limit_mib`` (default: what the system has available) is refused before the first
     frame with :class:`~sdgdepth_cli.errors.InputError`. Hints beyond the network's disparity
     range are said once, through ``on_warning`` and ``summary.warnings``, and so is a reduced
-``precision`` asked for on a CPU without kernels for it. Raises ValueError for a
-    bad ``batch_size`` or ``precision``.
+    ``precision`` asked for on a CPU without kernels for it. Raises ValueError for a bad
+    ``batch_size`` or ``precision``.
     """
     mine = shard.select(entries)
     summary = RunSummary(frames=len(mine), device=str(model.device), preset=getattr(model, "preset", None),
