@@ -49,29 +49,29 @@ _PARITY_TAPS = ((1,), (2, 0))
 
 
 class ConvTranspose3d(nn.ConvTranspose3d):
-    """``nn.ConvTranspose3d`` (kernel 3, stride 2, padding 1, output padding 1) on oneDNN, instead
-    of PyTorch's slow reference kernel for transposed 3D convolution on the CPU. Same sums, in
-    another order.
+    """``nn.ConvTranspose3d`` on oneDNN, instead of PyTorch's slow reference kernel for transposed 3D
+    convolution on the CPU. Same sums, in another order.
 
     Without autograd (inference) it is oneDNN's own transposed convolution on a channels-last
     volume, with a channels-last result (the next oneDNN convolution's own layout; converting it back
     to contiguous would cost the gain). On ``official``'s 384x1280 volumes (AVX2 CPU, 2 threads,
     ``benchmarks/bench_conv3d_paths.py``): 77 against 128 ms at (1, 32, 6, 96, 320) and 69 against
     103 ms at (1, 64, 8, 48, 160), and a whole frame 8.9 against 9.8 s. That operator has no
-    gradient, so with autograd the layer runs as eight ordinary oneDNN convolutions, one per output
-    parity.
+    gradient, so with autograd the layer (kernel 3, stride 2, padding 1, output padding 1, the
+    network's; others take PyTorch's kernel) runs as eight ordinary oneDNN convolutions, one per
+    output parity.
     """
 
     def forward(self, x: torch.Tensor, output_size: list[int] | None = None) -> torch.Tensor:
-        if (not _fast_cpu_path(x) or output_size is not None or self.kernel_size != (3, 3, 3)
-                or self.stride != (2, 2, 2) or self.padding != (1, 1, 1) or self.output_padding != (1, 1, 1)
-                or self.groups != 1 or self.dilation != (1, 1, 1)):
+        if not _fast_cpu_path(x) or output_size is not None:
             return super().forward(x)
-        if not torch.is_grad_enabled():
+        if not torch.is_grad_enabled():  # any kernel, stride and grouping
             return torch.ops.mkldnn._convolution_transpose_pointwise(
                 x.contiguous(memory_format=torch.channels_last_3d), self.weight, self.bias, list(self.padding),
                 list(self.output_padding), list(self.stride), list(self.dilation), self.groups, "none", [], "")
-        return self._by_parity(x)
+        parity_shaped = (self.kernel_size == (3, 3, 3) and self.stride == (2, 2, 2) and self.padding == (1, 1, 1)
+                         and self.output_padding == (1, 1, 1) and self.groups == 1 and self.dilation == (1, 1, 1))
+        return self._by_parity(x) if parity_shaped else super().forward(x)
 
     def _by_parity(self, x: torch.Tensor) -> torch.Tensor:
         """The layer as eight convolutions, one per output parity, each written to its own cells."""

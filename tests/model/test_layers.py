@@ -35,7 +35,12 @@ def test_transposed_conv3d_matches_the_reference_kernel(autograd):
     assert got.is_contiguous() == autograd and got.is_contiguous(memory_format=torch.channels_last_3d) != autograd
 
 
-def test_other_configurations_fall_back_to_pytorch():
-    odd = ConvTranspose3d(2, 2, 4, stride=2, padding=1, bias=False)
-    x = torch.randn(1, 2, 3, 3, 3)
+def test_other_configurations_fall_back_to_pytorch_with_autograd_and_take_onednn_without():
+    odd = ConvTranspose3d(4, 6, 4, stride=2, padding=1, groups=2, bias=True)
+    x = torch.randn(1, 4, 3, 3, 3)
     assert torch.equal(odd(x), nn.ConvTranspose3d.forward(odd, x))
+    with torch.no_grad():
+        expected = nn.ConvTranspose3d.forward(odd, x)
+        got = odd(x)
+    assert got.shape == expected.shape and torch.allclose(got, expected, atol=1e-5)
+    assert got.is_contiguous(memory_format=torch.channels_last_3d) and not got.is_contiguous()
