@@ -29,10 +29,16 @@ class PriorConfig:
     """In CIELAB units (L in 0..100). These defaults were chosen on held-out synthetic frames
     (``docs/guided.md``, design measurements): against sigmas 4 px / 12 (radius 9) they cut the depth
     average's MAE by a quarter with scan-line hints and by half with uniform ones."""
+    photometric_scale: float | None = None
+    """The stereo check, in CIELAB units (summed over L, a, b): each hint q weighs pixel p by a
+    further ``exp(-|Lab_left(p) - Lab_right(p - d_q)|_1 / photometric_scale)``, so a hint counts
+    only where its disparity d_q explains the right image. None: no check (left image only)."""
 
     def __post_init__(self) -> None:
         if self.scale < 1 or self.radius < 1 or self.spatial_sigma <= 0 or self.colour_sigma <= 0:
             raise ValueError(f"prior radius and sigmas must be positive, got {self}")
+        if self.photometric_scale is not None and self.photometric_scale <= 0:
+            raise ValueError(f"prior photometric_scale must be positive or None, got {self.photometric_scale}")
 
 
 @dataclass(frozen=True)

@@ -243,7 +243,7 @@ class SDGDepthNet(nn.Module):
         """With a prior: the fused disparity, the prior and the stereo weight; else stereo alone."""
         if self.fusion is None:
             return stereo, None, None
-        priors, support = dense_prior(hint, left, focal_baseline, self.config.prior)
+        priors, support = dense_prior(hint, left, focal_baseline, self.config.prior, right)
         return self.fusion(left, right, priors, stereo, support, focal_baseline)
 
     def _convert(self, left: torch.Tensor, right: torch.Tensor, disparity: torch.Tensor, focal_baseline: torch.Tensor,

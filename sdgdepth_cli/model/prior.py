@@ -3,18 +3,23 @@
 Each pixel p takes the weighted mean of the hints h_q within ``radius`` px, with weights
 ``exp(-|p - q|^2 / 2 s^2) * exp(-|Lab(p) - Lab(q)|^2 / 2 c^2)`` (a spatial Gaussian times a
 CIELAB colour Gaussian of the left image: Kopf et al., "Joint Bilateral Upsampling", SIGGRAPH
-2007). Pixels with no hint in reach are filled from coarser levels of a normalised pyramid
-(push-pull), so the prior is dense wherever the image has a hint at all.
+2007). With a stereo check (``PriorConfig.photometric_scale``) each weight also has a factor
+``exp(-|Lab_left(p) - Lab_right(p - d_q)|_1 / scale)``: the hint counts where its disparity d_q
+explains the right image at p, which tells apart two surfaces of one colour. Pixels with no hint
+in reach are filled from coarser levels of a normalised pyramid (push-pull), so the prior is
+dense wherever the image has a hint at all.
 
 Written in torch rather than taken from OpenCV (whose joint bilateral filter averages a dense
 image and cannot skip empty pixels): the network computes it on its own device, inside a
-batch, and the classical baseline of :mod:`sdgdepth_cli.baselines` is this same function.
+batch, and the classical baselines of :mod:`sdgdepth_cli.baselines` (image-guided without the
+check, stereo-guided with it) are this same function.
 """
 
 from __future__ import annotations
 
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import nullcontext
+from typing import NamedTuple
 
 import torch
 import torch.nn.functional as F
@@ -63,11 +68,47 @@ def push_pull_fill(values: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
     return torch.where(weights > 0, values, up)
 
 
-def joint_bilateral_prior(hint: torch.Tensor, image: torch.Tensor,
-                          config: PriorConfig = PriorConfig()) -> tuple[torch.Tensor, torch.Tensor]:
+class _StereoCheck(NamedTuple):
+    """What the photometric check of each hint's window reads (see ``PriorConfig.photometric_scale``)."""
+
+    right_planes: torch.Tensor
+    """``(3, P')`` Lab of the right image, padded (wider than the left image's planes) and flattened."""
+    starts: torch.Tensor
+    """``(N,)`` flat position in ``right_planes`` of the whole pixel left of each hint's ``q - d_q``."""
+    fractions: torch.Tensor
+    """``(N,)`` how far past that pixel ``q - d_q`` lies (0..1)."""
+    offsets: torch.Tensor
+    """``(K,)`` the window's flat offsets in ``right_planes``."""
+    inverse_scale: float
+
+
+def _stereo_check(right: torch.Tensor, hint_disparity: torch.Tensor, hints: tuple[torch.Tensor, torch.Tensor, torch.Tensor],
+                  window: tuple[torch.Tensor, torch.Tensor], radius: int, scale: float) -> _StereoCheck:
+    """The right image's planes and each hint's shifted window: a hint's disparity d_q is one shift
+    for its whole window, so pixel p of it reads the right image at ``p - d_q`` with one fraction.
+    The planes are padded by the largest disparity on the left, so no read leaves its row."""
+    batch, ys, xs = hints
+    dy, dx = window
+    disparities = hint_disparity.float()[batch, 0, ys, xs]
+    b, _, h, w = right.shape
+    margin = radius + int(disparities.max().ceil()) + 1 if disparities.numel() else radius
+    planes = F.pad(rgb_to_lab(right.float()), (margin, radius + 1, radius, radius), mode="replicate")
+    row_length = w + margin + radius + 1
+    shifted = xs.float() + margin - disparities  # each hint's x - d_q in the padded planes
+    whole = shifted.floor()
+    starts = (batch * (h + 2 * radius) + ys + radius) * row_length + whole.long()
+    return _StereoCheck(planes.permute(1, 0, 2, 3).reshape(3, -1), starts, shifted - whole, dy * row_length + dx,
+                        1.0 / scale)
+
+
+def joint_bilateral_prior(hint: torch.Tensor, image: torch.Tensor, config: PriorConfig = PriorConfig(),
+                          right: torch.Tensor | None = None,
+                          hint_disparity: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
     """Dense prior and its support from sparse ``hint`` ``(B, C, H, W)`` (hints where channel 0
     is > 0; the other channels are further values of the same hints, averaged with the same
-    weights) guided by ``image`` ``(B, 3, H, W)`` RGB 0..255.
+    weights) guided by ``image`` ``(B, 3, H, W)`` RGB 0..255. With ``config.photometric_scale``
+    set, each hint's weights are also checked against the ``right`` image ``(B, 3, H, W)`` at the
+    hint's disparity, ``hint_disparity`` ``(B, 1, H, W)`` [px] (read at the hints).
 
     Returns ``prior`` ``(B, C, H, W)`` (the hints' units; dense unless a frame has no hint at
     all, which stays 0) and ``support`` ``(B, 1, H, W)`` in 0..1: the summed weight of the hints
@@ -102,7 +143,12 @@ def joint_bilateral_prior(hint: torch.Tensor, image: torch.Tensor,
     batch, ys, xs = torch.nonzero(hint[:, 0] > 0, as_tuple=True)
     centres = (batch * hp + ys + r) * wp + xs + r  # each hint's flat position in the padded planes
     values = hint[batch, :, ys, xs]  # (N, C)
-    _add_windows(sums, planes, centres, values, offsets, log_spatial, colour_scale)
+    check = None
+    if config.photometric_scale is not None:
+        if right is None or hint_disparity is None or right.shape != image.shape:
+            raise ValueError("the prior's stereo check needs a right image of the left one's shape and the hints' disparities")
+        check = _stereo_check(right, hint_disparity, (batch, ys, xs), (dy[disc], dx[disc]), r, config.photometric_scale)
+    _add_windows(sums, planes, centres, values, offsets, log_spatial, colour_scale, check)
     spatial_total = float(log_spatial.exp().sum())
     sums = sums.view(c + 1, b, hp, wp)[:, :, r : r + h, r : r + w].permute(1, 0, 2, 3)
     numerator, denominator = sums[:, :c], sums[:, c:]
@@ -114,7 +160,8 @@ def joint_bilateral_prior(hint: torch.Tensor, image: torch.Tensor,
 
 
 def _add_windows(sums: torch.Tensor, planes: torch.Tensor, centres: torch.Tensor, values: torch.Tensor,
-                 offsets: torch.Tensor, log_spatial: torch.Tensor, colour_scale: float) -> None:
+                 offsets: torch.Tensor, log_spatial: torch.Tensor, colour_scale: float,
+                 check: _StereoCheck | None) -> None:
     """Add each hint's window into ``sums`` ``(C + 1, P)`` (weighted values..., weights): hints at
     flat ``centres`` ``(N,)`` of the Lab ``planes`` ``(3, P)`` with ``values`` ``(N, C)``."""
     rows = values.shape[1] + 1
@@ -127,15 +174,28 @@ def _add_windows(sums: torch.Tensor, planes: torch.Tensor, centres: torch.Tensor
             targets = (centre[:, None] + offsets[None]).view(-1)  # (n * K,)
             window_lab = planes.index_select(1, targets).view(3, chunk.numel(), offsets.numel())
             distance = (window_lab - planes[:, centre, None]).square_().sum(dim=0)  # (n, K)
-            weight = flushed_exp(colour_scale * distance + log_spatial)
+            log_weight = colour_scale * distance + log_spatial
+            if check is not None:
+                log_weight -= check.inverse_scale * _photometric_cost(check, chunk, window_lab)
+            weight = flushed_exp(log_weight)
             sources = [(weight * values[chunk, channel, None]).view(-1) for channel in range(rows - 1)]
             sources.append(weight.view(-1))
             add = lambda row: sums[row].index_add_(0, targets, sources[row])  # noqa: E731
             list(pool.map(add, range(rows)) if pool is not None else map(add, range(rows)))
 
 
+def _photometric_cost(check: _StereoCheck, chunk: torch.Tensor, window_lab: torch.Tensor) -> torch.Tensor:
+    """``|Lab_left(p) - Lab_right(p - d_q)|_1`` for each window pixel p of each hint q of ``chunk``,
+    ``(n, K)``; the right image read linearly between the two pixels around ``p - d_q``."""
+    n, k = window_lab.shape[1:]
+    reads = (check.starts[chunk, None] + check.offsets[None]).view(-1)
+    fractions = check.fractions[chunk, None].expand(n, k).reshape(-1)
+    warped = torch.lerp(check.right_planes.index_select(1, reads), check.right_planes.index_select(1, reads + 1), fractions)
+    return (warped.view(3, n, k) - window_lab).abs_().sum(dim=0)
+
+
 def dense_prior(hint_disparity: torch.Tensor, image: torch.Tensor, focal_baseline: torch.Tensor,
-                config: PriorConfig) -> tuple[torch.Tensor, torch.Tensor]:
+                config: PriorConfig, right: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
     """Two dense priors of disparity hints ``(B, 1, H, W)`` [px], as disparities ``(B, 2, H, W)``
     [px], and their support ``(B, 1, H, W)`` (0..1); ``focal_baseline`` ``(B,)`` [px m].
 
@@ -144,6 +204,7 @@ def dense_prior(hint_disparity: torch.Tensor, image: torch.Tensor, focal_baselin
     average leans to the near surface (a pole at 10 m weighs 6x a wall at 60 m), which is right
     on near objects and metres wrong on far ones; a depth average is the other way round. The
     fusion picks per pixel. At 1/``config.scale`` resolution the nearest hint of each block is kept.
+    ``right`` ``(B, 3, H, W)`` is the right image for ``config.photometric_scale``'s stereo check.
     """
     s = config.scale
     fb = focal_baseline.view(-1, 1, 1, 1).to(hint_disparity.dtype)
@@ -151,8 +212,10 @@ def dense_prior(hint_disparity: torch.Tensor, image: torch.Tensor, focal_baselin
     if s > 1:
         hint_disparity = F.max_pool2d(hint_disparity, s) / s  # largest disparity = nearest surface
         image, fb = F.avg_pool2d(image, s), fb / s
+        right = F.avg_pool2d(right, s) if right is not None else None
     as_other = lambda x: torch.where(x > 0, fb / x.clamp(min=1e-6), torch.zeros_like(x))  # noqa: E731
-    averages, support = joint_bilateral_prior(torch.cat((hint_disparity, as_other(hint_disparity)), dim=1), image, config)
+    averages, support = joint_bilateral_prior(torch.cat((hint_disparity, as_other(hint_disparity)), dim=1), image, config,
+                                              right, hint_disparity)
     priors = torch.cat((averages[:, :1], as_other(averages[:, 1:])), dim=1)
     if s > 1:
         priors = F.interpolate(priors * s, size, mode="bilinear", align_corners=False)

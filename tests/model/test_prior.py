@@ -124,3 +124,49 @@ def test_the_rows_added_by_several_threads_equal_one_threads():
     finally:
         torch.set_num_threads(before)
     assert torch.equal(one[0], two[0]) and torch.equal(one[1], two[1])
+
+
+class TestStereoCheck:
+    """``PriorConfig.photometric_scale``: a hint counts where its disparity explains the right image."""
+
+    SHIFT = 4  # the right view is the left one moved by 4 px: every true disparity is 4 (2 at half size)
+
+    def _views(self) -> tuple[torch.Tensor, torch.Tensor]:
+        texture = torch.from_numpy(np.random.default_rng(4).uniform(0, 255, (1, 3, 24, 64)).astype(np.float32))
+        right = torch.roll(texture, -self.SHIFT, dims=-1)  # right(x) = left(x + 4), so left(p) = right(p - 4)
+        return texture, right
+
+    def _hints(self) -> torch.Tensor:
+        """Hints on a grid, every other one with the true disparity 4 px, the others 12 px."""
+        hint = torch.zeros(1, 1, 24, 64)
+        hint[0, 0, 2::4, 16:56:2] = 4.0
+        hint[0, 0, 2::4, 17:56:2] = 12.0
+        return hint
+
+    def test_hints_that_explain_the_right_image_win(self) -> None:
+        left, right = self._views()
+        hint = self._hints()
+        colour_blind = PriorConfig(radius=4, spatial_sigma=2.0, colour_sigma=1e4)  # weights from space alone
+        checked = PriorConfig(radius=4, spatial_sigma=2.0, colour_sigma=1e4, photometric_scale=5.0)
+        plain, _ = joint_bilateral_prior(hint, left, colour_blind)
+        stereo, support = joint_bilateral_prior(hint, left, checked, right, hint)
+        inside = (slice(None), slice(None), slice(4, 20), slice(20, 50))
+        assert float((plain[inside] - 8.0).abs().median()) < 0.5  # both kinds averaged
+        assert float((stereo[inside] - 4.0).abs().median()) < 0.1  # the true disparity
+        assert float(support[inside].max()) < 1.0
+
+    def test_dense_prior_checks_at_its_own_scale(self) -> None:
+        left, right = self._views()
+        config = PriorConfig(scale=2, radius=4, spatial_sigma=1.0, colour_sigma=1e4, photometric_scale=5.0)
+        hint = torch.zeros(1, 1, 24, 64)  # one hint per 2x2 block, the kinds alternating block by block
+        hint[0, 0, 2::4, 16:56:4], hint[0, 0, 2::4, 18:56:4] = 4.0, 12.0
+        priors, _ = dense_prior(hint, left, torch.tensor([100.0]), config, right)
+        assert float((priors[0, 0, 6:18, 24:48] - 4.0).abs().median()) < 0.25
+
+    def test_it_needs_the_right_image(self) -> None:
+        with pytest.raises(ValueError, match="right image"):
+            joint_bilateral_prior(self._hints(), self._views()[0], PriorConfig(photometric_scale=5.0))
+
+    def test_a_scale_must_be_positive(self) -> None:
+        with pytest.raises(ValueError, match="photometric_scale"):
+            PriorConfig(photometric_scale=0.0)
