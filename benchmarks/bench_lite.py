@@ -5,7 +5,9 @@ The ``lite`` preset's target: median <= 1.0 s on 2 cores. Rerun with::
     PYTHONPATH=. python benchmarks/bench_lite.py --preset lite --threads 2 --repeats 5
 
 ``--set field=value`` (repeatable) times a variant of the preset, e.g. ``--set num_groups=8``;
-tuples are written with commas: ``--set encoder_channels=16,24,32,48,64``. ``--weights`` times
+tuples are written with commas: ``--set encoder_channels=16,24,32,48,64``; a field of a nested
+config after a dot: ``--set prior.photometric_scale=None`` (``guided`` without the prior's stereo
+check). ``--weights`` times
 trained weights instead of random ones (``bundled``: the preset's bundled weights); random
 weights can be several times slower (denormal numbers in untrained activations).
 """
@@ -23,6 +25,7 @@ import torch
 
 from sdgdepth_cli.model import DepthModel, SDGDepthNet, bundled_weights, get_preset
 from sdgdepth_cli.model.checkpoints import load_state, read_checkpoint
+from sdgdepth_cli.model.config import ModelConfig
 
 
 def parse_override(text: str) -> tuple[str, object]:
@@ -30,6 +33,23 @@ def parse_override(text: str) -> tuple[str, object]:
     name, _, raw = text.partition("=")
     value = ast.literal_eval(raw if "," not in raw else f"({raw},)")
     return name, value
+
+
+def with_overrides(config: ModelConfig, texts: list[str]) -> ModelConfig:
+    """``config`` with each ``field=value`` of ``texts`` applied; ``prior.field=value`` sets a
+    field of a nested config. ValueError naming an unknown field."""
+    for text in texts:
+        name, value = parse_override(text)
+        outer, _, inner = name.partition(".")
+        if outer not in {f.name for f in fields(config)}:
+            raise ValueError(f"unknown config field: {outer}")
+        if inner:
+            nested = getattr(config, outer)
+            if nested is None or inner not in {f.name for f in fields(nested)}:
+                raise ValueError(f"unknown config field: {name}")
+            value = replace(nested, **{inner: value})
+        config = replace(config, **{outer: value})
+    return config
 
 
 def main() -> None:
@@ -45,12 +65,10 @@ def main() -> None:
 
     torch.set_num_threads(args.threads)
     torch.manual_seed(0)
-    known = {f.name for f in fields(get_preset(args.preset))}
-    overrides = dict(parse_override(o) for o in args.overrides)
-    unknown = set(overrides) - known
-    if unknown:
-        parser.error(f"unknown config fields: {', '.join(sorted(unknown))}")
-    config = replace(get_preset(args.preset), **overrides)
+    try:
+        config = with_overrides(get_preset(args.preset), args.overrides)
+    except ValueError as exc:
+        parser.error(str(exc))
     model = DepthModel(SDGDepthNet(config), args.preset, torch.device("cpu"))
     if args.weights is not None:
         path = bundled_weights(args.preset) if args.weights == "bundled" else args.weights
@@ -70,7 +88,7 @@ def main() -> None:
         model.predict(left, right, hint, 380.0)
         times.append(time.perf_counter() - start)
     print(json.dumps({
-        "preset": args.preset, "weights": args.weights, "overrides": {k: list(v) if isinstance(v, tuple) else v for k, v in overrides.items()},
+        "preset": args.preset, "weights": args.weights, "overrides": dict(parse_override(o) for o in args.overrides),
         "threads": args.threads, "size": [h, w], "parameters": parameters,
         "median_s": round(statistics.median(times), 3), "times_s": [round(t, 3) for t in times],
     }))

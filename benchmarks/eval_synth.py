@@ -18,19 +18,25 @@ import argparse
 import json
 import time
 from collections.abc import Iterator
-from dataclasses import replace
 
 import numpy as np
 import torch
 
-from sdgdepth_cli.baselines import WIDE_PRIOR, image_guided, lidar_linear, lidar_morphological, lidar_nearest, sgbm_depth
+from sdgdepth_cli.baselines import (
+    WIDE_PRIOR,
+    image_guided,
+    lidar_linear,
+    lidar_morphological,
+    lidar_nearest,
+    sgbm_depth,
+)
 from sdgdepth_cli.evaluation.metrics import DepthRange, score_arrays
 from sdgdepth_cli.io.images import read_rgb
 from sdgdepth_cli.io.maps import read_map
 from sdgdepth_cli.manifest import read_manifest
 from sdgdepth_cli.model import DepthModel, SDGDepthNet, load_model
 
-from bench_lite import parse_override
+from bench_lite import with_overrides
 
 RANGES = (DepthRange(0, 20), DepthRange(20, 100))
 KEYS = ("rmse", "mae", "irmse", "imae")
@@ -112,7 +118,7 @@ def main() -> None:
     torch.set_num_threads(args.threads)
     model = load_model(args.weights, preset=args.preset, device="cpu")
     if args.overrides:  # the same weights in another configuration of their network
-        config = replace(model.network.config, **dict(parse_override(o) for o in args.overrides))
+        config = with_overrides(model.network.config, args.overrides)
         network = SDGDepthNet(config)
         network.load_state_dict(model.network.state_dict())
         model = DepthModel(network, model.preset, torch.device("cpu"))

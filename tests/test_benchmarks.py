@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 import torch
 
+from sdgdepth_cli.model import get_preset
 from sdgdepth_cli.model.layers import Conv3d
 from sdgdepth_cli.precision import has_native_kernels
 
@@ -19,6 +20,7 @@ ROOT = Path(__file__).resolve().parents[1]
 BENCH_MODEL = ROOT / "benchmarks" / "bench_model.py"
 BENCH_CONV3D = ROOT / "benchmarks" / "bench_conv3d_paths.py"
 BENCH_GPU = ROOT / "benchmarks" / "bench_gpu.py"
+BENCH_LITE = ROOT / "benchmarks" / "bench_lite.py"
 
 
 def _script(path: Path):
@@ -43,6 +45,20 @@ def test_flop_count_includes_the_direct_onednn_convolutions():
     with torch.no_grad():
         flops = _script(BENCH_MODEL).count_flops(lambda: conv(x))
     assert flops == 2 * (8 * 4 * 6 * 10) * 4 * 27
+
+
+def test_overrides_reach_nested_configs_and_unknown_fields_are_refused():
+    with_overrides = _script(BENCH_LITE).with_overrides
+    guided = get_preset("guided")
+    config = with_overrides(guided, ["prior.photometric_scale=7.5", "num_groups=8", "encoder_channels=8,16,24,32,48"])
+    assert config.prior.photometric_scale == 7.5 and guided.prior.photometric_scale != 7.5
+    assert config.prior.radius == guided.prior.radius and config.num_groups == 8
+    assert config.encoder_channels == (8, 16, 24, 32, 48)
+    for bad in ("prior.no_such_field=1", "no_such_field=1"):
+        with pytest.raises(ValueError, match="unknown config field"):
+            with_overrides(guided, [bad])
+    with pytest.raises(ValueError, match="unknown config field"):
+        with_overrides(get_preset("official"), ["prior.radius=3"])  # official has no prior
 
 
 def test_cpu_info_names_the_model_and_the_flags():
