@@ -5,7 +5,8 @@
         [--set disparity_residual_range=0.2] [--out report.json]
 
 Baselines: LiDAR nearest, linear, morphological (Ku et al.), image-guided (joint bilateral; with
-the default window and with the wider ``WIDE_PRIOR``) and SGBM (stereo only). Without ``--weights`` the bundled default weights are used. ``--hints uniform``
+the default window and with the wider ``WIDE_PRIOR``), stereo-guided (the default window with the
+stereo check: ``guided``'s own prior) and SGBM (stereo only). Without ``--weights`` the bundled default weights are used. ``--hints uniform``
 replaces the prepared LiDAR hints by ground-truth pixels drawn uniformly (``--hint-density`` of
 the image, seeded by the frame's position: the Virtual KITTI 2 protocol); ``--max-depth 100``
 scores dense ground truth inside the network's 100 m range only. Scores with ``sdgdepth
@@ -29,6 +30,7 @@ from sdgdepth_cli.baselines import (
     lidar_morphological,
     lidar_nearest,
     sgbm_depth,
+    stereo_guided,
 )
 from sdgdepth_cli.evaluation.metrics import DepthRange, score_arrays
 from sdgdepth_cli.io.images import read_rgb
@@ -77,7 +79,7 @@ def evaluate(model: DepthModel, manifest: str, baselines: bool = True, hints: st
              hint_density: float = 0.05, max_depth: float | None = None) -> dict:
     """Mean RMSE/MAE [mm], iRMSE/iMAE [1/km] per method, overall and per range; with
     ``max_depth`` [m], ground truth beyond it is not scored (nor sampled as a hint)."""
-    names = ("model", *LIDAR_BASELINES, "image_guided", "image_guided_wide", "sgbm") if baselines else ("model",)
+    names = ("model", *LIDAR_BASELINES, "image_guided", "image_guided_wide", "stereo_guided", "sgbm") if baselines else ("model",)
     preds: dict[str, list] = {name: [] for name in names}
     gts, seconds = [], 0.0
     for entry, left, right, gt, hint_depth, hint_disp in held_out_frames(manifest, hints, hint_density, max_depth):
@@ -91,6 +93,7 @@ def evaluate(model: DepthModel, manifest: str, baselines: bool = True, hints: st
                 preds[name].append(method(hint_depth))
             preds["image_guided"].append(image_guided(hint_depth, left))
             preds["image_guided_wide"].append(image_guided(hint_depth, left, WIDE_PRIOR))
+            preds["stereo_guided"].append(stereo_guided(hint_depth, left, right, entry.focal_baseline))
             preds["sgbm"].append(sgbm_depth(left, right, entry.focal_baseline))
         gts.append(gt)
     report = {"frames": len(gts), "model_seconds_per_frame": round(seconds / max(len(gts), 1), 3), "methods": {}}

@@ -2,9 +2,10 @@
 LiDAR linear interpolation, on held-out frames (no network involved).
 
     PYTHONPATH=. python benchmarks/prior_settings.py --manifest prep/val/manifest.jsonl \\
-        --settings 4:9:12,2:6:4 [--frames 8] [--hints uniform --hint-density 0.05 --max-depth 100]
+        --settings 4:9:12,2:8:4,2:8:4:10 [--frames 8] [--hints uniform --hint-density 0.05 --max-depth 100]
 
-Each setting is ``spatial_sigma:radius:colour_sigma``. For each it scores the hints' depth average
+Each setting is ``spatial_sigma:radius:colour_sigma[:photometric_scale]`` (the last: the stereo
+check against the right image, ``PriorConfig.photometric_scale``). For each it scores the hints' depth average
 and their disparity average, the two candidates the fusion starts from (``dense_prior``; the depth
 average is the ``image_guided`` baseline), with
 ``score``'s devkit protocol; prints one JSON line per method, RMSE/MAE in mm overall and by range.
@@ -28,18 +29,21 @@ from eval_synth import RANGES, held_out_frames
 
 
 def parse_setting(text: str) -> PriorConfig:
-    """``"2:6:4"`` -> PriorConfig(spatial_sigma=2, radius=6, colour_sigma=4)."""
-    sigma, radius, colour = text.split(":")
-    return PriorConfig(radius=int(radius), spatial_sigma=float(sigma), colour_sigma=float(colour))
+    """``"2:6:4"`` -> PriorConfig(spatial_sigma=2, radius=6, colour_sigma=4); ``"2:8:4:10"`` also
+    sets photometric_scale=10."""
+    sigma, radius, colour, *photometric = text.split(":")
+    return PriorConfig(radius=int(radius), spatial_sigma=float(sigma), colour_sigma=float(colour),
+                       photometric_scale=float(photometric[0]) if photometric else None)
 
 
-def both_averages(hint_disparity: np.ndarray, left: np.ndarray, focal_baseline: float,
+def both_averages(hint_disparity: np.ndarray, left: np.ndarray, right: np.ndarray, focal_baseline: float,
                   config: PriorConfig) -> tuple[np.ndarray, np.ndarray]:
     """Depths (H, W) of the network's two priors (``dense_prior``): the hints' disparity average
-    and their depth average (the latter is ``image_guided``)."""
-    image = torch.from_numpy(left.astype(np.float32)).permute(2, 0, 1)[None]
+    and their depth average (the latter is ``image_guided``, or ``stereo_guided`` with the check)."""
+    image = lambda rgb: torch.from_numpy(rgb.astype(np.float32)).permute(2, 0, 1)[None]  # noqa: E731
     with torch.no_grad():
-        priors, _ = dense_prior(torch.from_numpy(hint_disparity)[None, None], image, torch.tensor([focal_baseline]), config)
+        priors, _ = dense_prior(torch.from_numpy(hint_disparity)[None, None], image(left), torch.tensor([focal_baseline]),
+                                config, image(right))
     depths = [np.where(p > 0, focal_baseline / np.maximum(p, 1e-6), 0).astype(np.float32) for p in priors[0].numpy()]
     return depths[0], depths[1]
 
@@ -47,7 +51,8 @@ def both_averages(hint_disparity: np.ndarray, left: np.ndarray, focal_baseline: 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--manifest", required=True)
-    parser.add_argument("--settings", default="4:9:12,2:6:4", help="comma-separated spatial_sigma:radius:colour_sigma")
+    parser.add_argument("--settings", default="4:9:12,2:8:4,2:8:4:10",
+                        help="comma-separated spatial_sigma:radius:colour_sigma[:photometric_scale]")
     parser.add_argument("--frames", type=int, default=None, help="only the first N frames")
     parser.add_argument("--hints", choices=("prepared", "uniform"), default="prepared")
     parser.add_argument("--hint-density", type=float, default=0.05)
@@ -59,10 +64,10 @@ def main() -> None:
     preds: dict[str, list] = {"lidar_linear": []}
     gts = []
     frames = held_out_frames(args.manifest, args.hints, args.hint_density, args.max_depth)
-    for entry, left, _, gt, hint_depth, hint_disparity in islice(frames, args.frames):
+    for entry, left, right, gt, hint_depth, hint_disparity in islice(frames, args.frames):
         preds["lidar_linear"].append(lidar_linear(hint_depth))
         for text, config in settings.items():
-            by_disparity, by_depth = both_averages(hint_disparity, left, entry.focal_baseline, config)
+            by_disparity, by_depth = both_averages(hint_disparity, left, right, entry.focal_baseline, config)
             preds.setdefault(f"depth_average {text}", []).append(by_depth)
             preds.setdefault(f"disparity_average {text}", []).append(by_disparity)
         gts.append(gt)

@@ -7,7 +7,9 @@
   Processing: Fast Depth Completion on the CPU" (CRV 2018): dilations and closings of the
   inverted depth with OpenCV (LiDAR only).
 - :func:`image_guided`: joint bilateral interpolation of the hints guided by the left image
-  (:mod:`sdgdepth_cli.model.prior`, the same prior the ``guided`` preset starts from).
+  (:mod:`sdgdepth_cli.model.prior` with the ``guided`` preset's window, without its stereo check).
+- :func:`stereo_guided`: the same, each hint also checked against the right image at its
+  disparity: the ``guided`` preset's own prior, the network without its learned parts.
 - :func:`sgbm_depth`: OpenCV's semi-global block matching on the stereo pair (no LiDAR).
 
 All take and return depth maps in metres, float32 ``(H, W)``, 0 = no value.
@@ -25,12 +27,15 @@ import cv2
 import numpy as np
 import torch
 
+from sdgdepth_cli.model.config import GUIDED
 from sdgdepth_cli.model.prior import PriorConfig, joint_bilateral_prior
 
 _CHUNK_PIXELS = 1 << 20  # bounding-box pixels tested at once by lidar_linear
 WIDE_PRIOR = PriorConfig(radius=9, spatial_sigma=4.0, colour_sigma=12.0)
 """A wider joint bilateral window (sigma 4 px, radius 9, colour sigma 12): smoother, and on
 synthetic frames a quarter to a half worse in MAE than the default; kept for comparison."""
+STEREO_CHECKED_PRIOR = GUIDED.prior
+"""The ``guided`` preset's prior: the default window with the stereo check."""
 SGBM_MAX_DISPARITY = 192  # px; KITTI's usual search range (depth >= 2 m at 1242 px width)
 
 
@@ -152,15 +157,32 @@ def lidar_morphological(hint_depth: np.ndarray) -> np.ndarray:
 def image_guided(hint_depth: np.ndarray, left: np.ndarray, config: PriorConfig = PriorConfig()) -> np.ndarray:
     """Dense depth (H, W) float32 by joint bilateral interpolation of the hints, weighted by a
     spatial Gaussian times a CIELAB colour Gaussian of the uint8 RGB ``left`` image (by default
-    the ``guided`` preset's: sigma 2 px, radius 6, colour sigma 4; :data:`WIDE_PRIOR` is a wider
-    window); pixels with no hint in reach are filled from coarser levels."""
+    the ``guided`` preset's window: sigma 2 px, radius 8, colour sigma 4; :data:`WIDE_PRIOR` is a
+    wider one); pixels with no hint in reach are filled from coarser levels."""
+    return _joint_bilateral_depth(hint_depth, left, config)
+
+
+def stereo_guided(hint_depth: np.ndarray, left: np.ndarray, right: np.ndarray, focal_baseline: float,
+                  config: PriorConfig = STEREO_CHECKED_PRIOR) -> np.ndarray:
+    """:func:`image_guided` with each hint's weights also checked against the uint8 RGB ``right``
+    image at the hint's disparity (``focal_baseline`` [px m] / depth): a hint counts where it
+    explains what the right camera sees, so hints from a surface the pixel does not show (across
+    a depth edge of one colour, or seen through a foreground edge) lose their weight."""
+    return _joint_bilateral_depth(hint_depth, left, config, right, focal_baseline)
+
+
+def _joint_bilateral_depth(hint_depth: np.ndarray, left: np.ndarray, config: PriorConfig,
+                           right: np.ndarray | None = None, focal_baseline: float = 0.0) -> np.ndarray:
+    """The depth average of :func:`~sdgdepth_cli.model.prior.joint_bilateral_prior`, numpy in and out."""
     hints = np.asarray(hint_depth, np.float32)
     if not (hints > 0).any():
         raise ValueError("no LiDAR hint to interpolate from")
     as_batch = lambda x: torch.from_numpy(np.ascontiguousarray(x, np.float32))  # noqa: E731
-    image = as_batch(left).permute(2, 0, 1)[None]
+    image = lambda rgb: as_batch(rgb).permute(2, 0, 1)[None]  # noqa: E731
+    depth = as_batch(hints)[None, None]
+    disparity = torch.where(depth > 0, focal_baseline / depth.clamp(min=1e-6), torch.zeros_like(depth))
     with torch.no_grad():
-        prior, _ = joint_bilateral_prior(as_batch(hints)[None, None], image, config)
+        prior, _ = joint_bilateral_prior(depth, image(left), config, None if right is None else image(right), disparity)
     return prior[0, 0].numpy()
 
 
@@ -194,6 +216,7 @@ METHODS: dict[str, DepthMethod] = {
     "lidar-linear": lambda hints, left, right, fb: lidar_linear(hints),
     "lidar-morphological": lambda hints, left, right, fb: lidar_morphological(hints),
     "image-guided": lambda hints, left, right, fb: image_guided(hints, left),
+    "stereo-guided": stereo_guided,
     "sgbm": lambda hints, left, right, fb: sgbm_depth(left, right, fb),
 }
 """The classical methods by the name ``infer --method`` takes."""

@@ -1,4 +1,4 @@
-"""Baselines: nearest, linear, morphological and image-guided hint interpolation, SGBM stereo."""
+"""Baselines: nearest, linear, morphological, image-guided and stereo-guided hint interpolation, SGBM stereo."""
 
 from __future__ import annotations
 
@@ -7,7 +7,17 @@ import pytest
 
 import torch
 
-from sdgdepth_cli.baselines import WIDE_PRIOR, image_guided, lidar_linear, lidar_morphological, lidar_nearest, sgbm_depth
+from dataclasses import replace
+
+from sdgdepth_cli.baselines import (
+    WIDE_PRIOR,
+    image_guided,
+    lidar_linear,
+    lidar_morphological,
+    lidar_nearest,
+    sgbm_depth,
+    stereo_guided,
+)
 from sdgdepth_cli.model import DEFAULT_PRESET, get_preset
 from sdgdepth_cli.model.prior import joint_bilateral_prior
 from sdgdepth_cli.synth.frame import render_frame
@@ -83,6 +93,41 @@ class TestMorphological:
             lidar_morphological(np.zeros((8, 8), np.float32))
 
 
+class TestStereoGuided:
+    def test_is_the_default_presets_whole_prior(self) -> None:
+        rng = np.random.default_rng(5)
+        left, right = rng.integers(0, 256, (2, 24, 40, 3), dtype=np.uint8)
+        hints = np.where(rng.random((24, 40)) < 0.1, rng.uniform(5, 50, (24, 40)), 0).astype(np.float32)
+        as_image = lambda rgb: torch.from_numpy(rgb.astype(np.float32)).permute(2, 0, 1)[None]  # noqa: E731
+        depth = torch.from_numpy(hints)[None, None]
+        disparity = torch.where(depth > 0, 400.0 / depth.clamp(min=1e-6), torch.zeros_like(depth))
+        prior, _ = joint_bilateral_prior(depth, as_image(left), get_preset(DEFAULT_PRESET).prior, as_image(right), disparity)
+        np.testing.assert_allclose(stereo_guided(hints, left, right, 400.0), prior[0, 0].numpy(), rtol=1e-6)
+        assert not np.allclose(stereo_guided(hints, left, right, 400.0), image_guided(hints, left), rtol=1e-3)
+
+    def test_keeps_the_hints_that_the_right_image_confirms(self) -> None:
+        """Both surfaces of a depth edge share one texture's statistics: the left image cannot tell
+        them apart, the right image at each hint's disparity can."""
+        rng = np.random.default_rng(0)
+        height, width, focal_baseline = 40, 120, 400.0
+        grey = lambda: np.clip(128 + rng.normal(0, 30, (height, width, 1)), 0, 255).repeat(3, 2).astype(np.uint8)  # noqa: E731
+        left, right = grey(), grey()
+        disparity = np.where(np.arange(width) < 60, 20.0, 4.0)  # a near left half (20 m), a far right half (100 m)
+        for x in np.argsort(disparity, kind="stable"):  # far columns first: the near surface occludes them
+            if x - disparity[x] >= 0:
+                right[:, int(x - disparity[x])] = left[:, x]
+        depth = np.broadcast_to(focal_baseline / disparity, (height, width))
+        hints = np.zeros((height, width), np.float32)
+        hints[::3, ::3] = depth[::3, ::3]
+        edge_error = lambda dense: float(np.abs(dense - depth)[:, 40:80].mean())  # noqa: E731
+        checked = edge_error(stereo_guided(hints, left, right, focal_baseline))
+        assert checked < 0.75 * edge_error(image_guided(hints, left))
+
+    def test_needs_a_hint(self) -> None:
+        with pytest.raises(ValueError, match="no LiDAR hint"):
+            stereo_guided(np.zeros((8, 8), np.float32), np.zeros((8, 8, 3), np.uint8), np.zeros((8, 8, 3), np.uint8), 400.0)
+
+
 class TestImageGuided:
     def test_depth_follows_the_image_across_an_edge(self) -> None:
         left = np.zeros((30, 60, 3), np.uint8)
@@ -97,12 +142,13 @@ class TestImageGuided:
         # Linear interpolation blurs the same edge.
         assert abs(float(lidar_linear(hints)[15, 29]) - 8.0) > 1
 
-    def test_is_the_default_presets_prior(self) -> None:
+    def test_is_the_default_presets_prior_without_its_stereo_check(self) -> None:
         rng = np.random.default_rng(3)
         left = rng.integers(0, 256, (24, 40, 3), dtype=np.uint8)
         hints = np.where(rng.random((24, 40)) < 0.1, rng.uniform(5, 50, (24, 40)), 0).astype(np.float32)
         image = torch.from_numpy(left.astype(np.float32)).permute(2, 0, 1)[None]
-        prior, _ = joint_bilateral_prior(torch.from_numpy(hints)[None, None], image, get_preset(DEFAULT_PRESET).prior)
+        window = replace(get_preset(DEFAULT_PRESET).prior, photometric_scale=None)
+        prior, _ = joint_bilateral_prior(torch.from_numpy(hints)[None, None], image, window)
         np.testing.assert_allclose(image_guided(hints, left), prior[0, 0].numpy(), rtol=1e-6)
         assert not np.allclose(image_guided(hints, left, WIDE_PRIOR), prior[0, 0].numpy(), rtol=1e-3)
 

@@ -34,10 +34,11 @@ def _run(script: str, *args: str) -> str:
 
 def test_prior_settings_scores_each_setting_against_linear(sample_manifest: Path) -> None:
     lines = [json.loads(line) for line in _run("prior_settings.py", "--manifest", str(sample_manifest), "--frames", "1",
-                                               "--settings", "4:9:12,2:6:4").splitlines()]
+                                               "--settings", "4:9:12,2:6:4,2:6:4:10").splitlines()]
     methods = [line["method"] for line in lines]
     assert methods == ["lidar_linear", "depth_average 4:9:12", "disparity_average 4:9:12",
-                       "depth_average 2:6:4", "disparity_average 2:6:4"]
+                       "depth_average 2:6:4", "disparity_average 2:6:4",
+                       "depth_average 2:6:4:10", "disparity_average 2:6:4:10"]
     assert all(line["frames"] == 1 and 0 < line["all"]["mae"] <= line["all"]["rmse"] for line in lines)
     assert len({line["all"]["rmse"] for line in lines}) == len(lines)  # the settings change the result
 

@@ -138,7 +138,8 @@ def _format_summary(summary: RunSummary) -> str:
 @click.option("--method", type=click.Choice(METHOD_CHOICES), default="network", show_default=True,
               help="network: SDG-Depth. Or a classical method to compare with, on the same frames and "
                    "outputs: LiDAR nearest / linear / morphological (Ku et al.) interpolation, image-guided "
-                   "(joint bilateral) interpolation, or SGBM stereo (no LiDAR).")
+                   "(joint bilateral) interpolation, stereo-guided (the same with each hint checked against the "
+                   "right image: the default network's own prior), or SGBM stereo (no LiDAR).")
 @click.option("--batch-size", type=click.IntRange(min=1), default=1, show_default=True,
               help="Frames per forward pass (frames of equal size are batched together).")
 @device_option()

@@ -18,7 +18,8 @@ from sdgdepth_cli.precision import PRECISIONS
 F = TypeVar("F", bound=Callable[..., Any])
 
 PRESET_CHOICES = ("official", "lite", "guided")
-METHOD_CHOICES = ("network", "lidar-nearest", "lidar-linear", "lidar-morphological", "image-guided", "sgbm")
+METHOD_CHOICES = ("network", "lidar-nearest", "lidar-linear", "lidar-morphological", "image-guided", "stereo-guided",
+                  "sgbm")
 """``infer --method``: the network, or a classical method of :data:`sdgdepth_cli.baselines.METHODS`."""
 LAYOUT_CHOICES = ("auto", "kitti-completion", "ms2", "kitti-raw", "vkitti2", "generic")
 _DEVICE = re.compile(r"^(auto|cpu|cuda|cuda:\d+)$")

@@ -171,10 +171,11 @@ LITE = ModelConfig(
 (README: measured times). ``samples + 2`` must be a multiple of 4 (the hourglasses halve the
 disparity axis twice); gwc channels must divide by ``num_groups`` (by half of it at 1/2)."""
 
-GUIDED = replace(LITE, prior=PriorConfig(), disparity_residual_range=0.05, aux_heads_full_volume=False,
+GUIDED = replace(LITE, prior=PriorConfig(photometric_scale=10.0), disparity_residual_range=0.05, aux_heads_full_volume=False,
                  max_depth=250.0)
 """``lite`` plus a dense joint bilateral prior from the hints (full resolution, radius 8, spatial
-sigma 2 px, CIELAB sigma 4) and a learned per-pixel fusion of prior and stereo before DDC,
+sigma 2 px, CIELAB sigma 4, each hint checked against the right image at its disparity with a
+scale of 10 CIELAB units) and a learned per-pixel fusion of prior and stereo before DDC,
 initialised to return the prior; trained with the cheaper coarse auxiliary heads. Its DDC residual
 is bounded by 0.05 px, not 0.2: the fused disparity is already hint-accurate, and 0.2 px is 2.6 %
 of the depth at 50 m with KITTI's rig (``docs/guided.md``). Depth reaches 250 m, not 100 m: the

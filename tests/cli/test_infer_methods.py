@@ -9,7 +9,14 @@ import numpy as np
 import pytest
 import torch
 
-from sdgdepth_cli.baselines import METHODS, BaselinePredictor, image_guided, lidar_linear, lidar_morphological
+from sdgdepth_cli.baselines import (
+    METHODS,
+    BaselinePredictor,
+    image_guided,
+    lidar_linear,
+    lidar_morphological,
+    stereo_guided,
+)
 from sdgdepth_cli.io.images import read_rgb
 from sdgdepth_cli.io.maps import read_map
 from sdgdepth_cli.manifest import read_manifest
@@ -19,6 +26,8 @@ SAMPLE = Path(__file__).resolve().parents[2] / "sample_data" / "kitti"
 
 
 @pytest.mark.parametrize("method, function", [("image-guided", lambda h, e: image_guided(h, read_rgb(e.left))),
+                                              ("stereo-guided", lambda h, e: stereo_guided(h, read_rgb(e.left),
+                                                                                          read_rgb(e.right), e.focal_baseline)),
                                               ("lidar-morphological", lambda h, e: lidar_morphological(h))])
 def test_infer_writes_the_baselines_depth(tmp_path: Path, method: str, function) -> None:
     out = tmp_path / method
