@@ -2,14 +2,16 @@
 
     PYTHONPATH=. python benchmarks/eval_synth.py --manifest prepared/val/manifest.jsonl \\
         [--weights run/model.pt] [--preset guided] [--hints uniform --hint-density 0.05] [--max-depth 100] \\
-        [--set disparity_residual_range=0.2] [--out report.json]
+        [--set disparity_residual_range=0.2] [--sensor-nuisances 0] [--out report.json]
 
 Baselines: LiDAR nearest, linear, morphological (Ku et al.), image-guided (joint bilateral; with
 the default window and with the wider ``WIDE_PRIOR``), stereo-guided (the default window with the
 stereo check: ``guided``'s own prior) and SGBM (stereo only). Without ``--weights`` the bundled default weights are used. ``--hints uniform``
 replaces the prepared LiDAR hints by ground-truth pixels drawn uniformly (``--hint-density`` of
 the image, seeded by the frame's position: the Virtual KITTI 2 protocol); ``--max-depth 100``
-scores dense ground truth inside the network's 100 m range only. Scores with ``sdgdepth
+scores dense ground truth inside the network's 100 m range only; ``--sensor-nuisances SEED`` shows
+every method the views through training's simulated camera (noise, blur, exposure and colour
+differences between the views, JPEG, vignetting, vertical mis-rectification). Scores with ``sdgdepth
 score``'s devkit protocol (holes filled, every ground-truth pixel), mean over frames, RMSE/MAE in mm.
 """
 
@@ -37,6 +39,8 @@ from sdgdepth_cli.io.images import read_rgb
 from sdgdepth_cli.io.maps import read_map
 from sdgdepth_cli.manifest import read_manifest
 from sdgdepth_cli.model import DepthModel, SDGDepthNet, load_model
+from sdgdepth_cli.training.augment import Frame
+from sdgdepth_cli.training.sensor import SensorConfig, sensor_nuisances
 
 from bench_lite import with_overrides
 
@@ -58,12 +62,25 @@ def uniform_hint_depth(gt_depth: np.ndarray, density: float, seed: int) -> np.nd
     return hints.reshape(gt_depth.shape)
 
 
+def through_the_camera(left: np.ndarray, right: np.ndarray, seed: int, index: int) -> tuple[np.ndarray, np.ndarray]:
+    """The two views of frame ``index`` through training's simulated sensor (``training.sensor``:
+    exposure, gamma, white balance and view differences, vignetting, blur, noise, JPEG, vertical
+    mis-rectification), drawn from ``seed``; the hints are not touched."""
+    empty = np.zeros(left.shape[:2], np.float32)
+    frame = sensor_nuisances(Frame(left, right, empty, empty), np.random.default_rng([seed, index]),
+                             SensorConfig(uniform_hint_prob=0.0))
+    return frame.left, frame.right
+
+
 def held_out_frames(manifest: str, hints: str = "prepared", hint_density: float = 0.05,
-                    max_depth: float | None = None) -> Iterator[tuple]:
+                    max_depth: float | None = None, nuisance_seed: int | None = None) -> Iterator[tuple]:
     """Per frame ``(entry, left, right, gt_depth, hint_depth, hint_disparity)``, the ground truth
-    beyond ``max_depth`` [m] removed and, with ``hints="uniform"``, hints drawn from it."""
+    beyond ``max_depth`` [m] removed and, with ``hints="uniform"``, hints drawn from it; with
+    ``nuisance_seed``, the views :func:`through_the_camera`."""
     for index, entry in enumerate(read_manifest(manifest)):
         left, right = read_rgb(entry.left), read_rgb(entry.right)
+        if nuisance_seed is not None:
+            left, right = through_the_camera(left, right, nuisance_seed, index)
         gt = read_map(entry.gt_depth, "depth")
         if max_depth is not None:
             gt = np.where(gt <= max_depth, gt, 0).astype(np.float32)
@@ -76,13 +93,13 @@ def held_out_frames(manifest: str, hints: str = "prepared", hint_density: float 
 
 
 def evaluate(model: DepthModel, manifest: str, baselines: bool = True, hints: str = "prepared",
-             hint_density: float = 0.05, max_depth: float | None = None) -> dict:
+             hint_density: float = 0.05, max_depth: float | None = None, nuisance_seed: int | None = None) -> dict:
     """Mean RMSE/MAE [mm], iRMSE/iMAE [1/km] per method, overall and per range; with
     ``max_depth`` [m], ground truth beyond it is not scored (nor sampled as a hint)."""
     names = ("model", *LIDAR_BASELINES, "image_guided", "image_guided_wide", "stereo_guided", "sgbm") if baselines else ("model",)
     preds: dict[str, list] = {name: [] for name in names}
     gts, seconds = [], 0.0
-    for entry, left, right, gt, hint_depth, hint_disp in held_out_frames(manifest, hints, hint_density, max_depth):
+    for entry, left, right, gt, hint_depth, hint_disp in held_out_frames(manifest, hints, hint_density, max_depth, nuisance_seed):
         as_tensor = lambda x: torch.from_numpy(x).permute(2, 0, 1)[None].float()  # noqa: E731
         start = time.perf_counter()
         out = model.predict(as_tensor(left), as_tensor(right), torch.from_numpy(hint_disp)[None, None], entry.focal_baseline)
@@ -115,6 +132,8 @@ def main() -> None:
                         help="score only ground truth up to this depth [m] (the network's range is 100 m)")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="FIELD=VALUE",
                         help="run the weights in a variant of their preset, e.g. --set disparity_residual_range=0.2")
+    parser.add_argument("--sensor-nuisances", dest="nuisance_seed", type=int, default=None, metavar="SEED",
+                        help="every method sees the views through training's simulated camera, drawn from SEED")
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--out", default=None)
     args = parser.parse_args()
@@ -125,7 +144,8 @@ def main() -> None:
         network = SDGDepthNet(config)
         network.load_state_dict(model.network.state_dict())
         model = DepthModel(network, model.preset, torch.device("cpu"))
-    report = evaluate(model, args.manifest, not args.no_baselines, args.hints, args.hint_density, args.max_depth)
+    report = evaluate(model, args.manifest, not args.no_baselines, args.hints, args.hint_density, args.max_depth,
+                      args.nuisance_seed)
     text = json.dumps(report, indent=2)
     if args.out:
         with open(args.out, "w", encoding="utf-8") as f:

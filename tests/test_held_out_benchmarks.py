@@ -50,7 +50,9 @@ def test_eval_synth_runs_a_variant_of_the_bundled_network(sample_manifest: Path)
         assert report["frames"] == 3 and set(report["methods"]) == {"model"}
         return report["methods"]["model"]["all"]["rmse"]
 
-    assert model_rmse() < model_rmse("--set", "max_depth=40.0")  # depth clamped at 40 m: worse
+    clean = model_rmse()
+    assert clean < model_rmse("--set", "max_depth=40.0")  # depth clamped at 40 m: worse
+    assert model_rmse("--sensor-nuisances", "0") != clean  # the views went through the simulated camera
 
 
 @pytest.mark.slow
