@@ -28,12 +28,12 @@ class MemoryModel:
 # Measured with ``benchmarks/bench_scaling.py --threads 1 --fit`` (torch 2.13, CPU, fp32): one
 # ``predict`` per size in a fresh process, peak from ``runner.peak_rss_mib`` (VmHWM), a least-squares line through
 # the peaks against the padded megapixels. ``guided`` (bundled weights): 256x512, 384x1280,
-# 768x1280, 1152x1920, peaks 349, 466, 657, 1095 MiB. ``official`` (stand-in weights, the same
+# 768x1280, 1152x1920, peaks 387, 505, 641, 1077 MiB (with the prior's stereo check). ``official`` (stand-in weights, the same
 # tensors as the authors'): the same sizes, peaks 853, 1384, 1933, 3497 MiB. Both lines lie
 # within 4 % of every measured peak. Refit whenever the inference path changes what it holds.
 MEMORY_MODELS: dict[str, MemoryModel] = {
     "official": MemoryModel(base_mib=717.0, per_megapixel_mib=1257.0),
-    "guided": MemoryModel(base_mib=298.0, per_megapixel_mib=360.0),
+    "guided": MemoryModel(base_mib=337.0, per_megapixel_mib=331.0),
 }
 
 
@@ -63,7 +63,7 @@ def largest_fitting_scale(preset: str | None, height: int, width: int, batch_siz
     >>> largest_fitting_scale("guided", 1200, 1920, 1, limit_mib=2048.0)
     1.0
     >>> largest_fitting_scale("guided", 1200, 1920, 1, limit_mib=1024.0)
-    0.86
+    0.93
     """
     steps = round(upper / SCALE_STEP)
     for step in range(steps, 0, -1):
