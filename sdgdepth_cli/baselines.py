@@ -173,16 +173,20 @@ def stereo_guided(hint_depth: np.ndarray, left: np.ndarray, right: np.ndarray, f
 
 def _joint_bilateral_depth(hint_depth: np.ndarray, left: np.ndarray, config: PriorConfig,
                            right: np.ndarray | None = None, focal_baseline: float = 0.0) -> np.ndarray:
-    """The depth average of :func:`~sdgdepth_cli.model.prior.joint_bilateral_prior`, numpy in and out."""
+    """The depth average of :func:`~sdgdepth_cli.model.prior.joint_bilateral_prior`, numpy in and out;
+    with ``right`` (and the rig's ``focal_baseline``) the stereo check of ``config`` reads it."""
     hints = np.asarray(hint_depth, np.float32)
     if not (hints > 0).any():
         raise ValueError("no LiDAR hint to interpolate from")
     as_batch = lambda x: torch.from_numpy(np.ascontiguousarray(x, np.float32))  # noqa: E731
     image = lambda rgb: as_batch(rgb).permute(2, 0, 1)[None]  # noqa: E731
     depth = as_batch(hints)[None, None]
-    disparity = torch.where(depth > 0, focal_baseline / depth.clamp(min=1e-6), torch.zeros_like(depth))
+    right_image = disparity = None
+    if right is not None:  # the stereo check reads each hint's disparity
+        right_image = image(right)
+        disparity = torch.where(depth > 0, focal_baseline / depth.clamp(min=1e-6), torch.zeros_like(depth))
     with torch.no_grad():
-        prior, _ = joint_bilateral_prior(depth, image(left), config, None if right is None else image(right), disparity)
+        prior, _ = joint_bilateral_prior(depth, image(left), config, right_image, disparity)
     return prior[0, 0].numpy()
 
 
