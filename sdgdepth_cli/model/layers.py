@@ -16,8 +16,17 @@ CPU) and hand contiguous maps to the rest of the network."""
 
 def inference_layout(x: torch.Tensor, training: bool, memory_format: torch.memory_format) -> torch.Tensor:
     """``x`` in ``memory_format`` for inference; unchanged in training, where the default layout's
-    batch-norm statistics reproduce the published network's training numerics (its fixture)."""
-    return x if training else x.contiguous(memory_format=memory_format)
+    batch-norm statistics reproduce the published network's training numerics (its fixture).
+
+    A one-channel map fits both layouts' strides, and oneDNN then writes contiguous outputs (the
+    hint pyramid ran its whole encoder-decoder so, about a third slower): it gets channels-last
+    strides explicitly.
+    """
+    if training:
+        return x
+    if x.shape[1] == 1:
+        return torch.empty_like(x, memory_format=memory_format).copy_(x)
+    return x.contiguous(memory_format=memory_format)
 
 
 def _fast_cpu_path(x: torch.Tensor) -> bool:

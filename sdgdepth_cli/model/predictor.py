@@ -11,6 +11,7 @@ import torch.nn.functional as F
 
 from sdgdepth_cli.model.config import ModelConfig
 from sdgdepth_cli.model.folding import fold_batch_norm, weights_signature
+from sdgdepth_cli.model.subpixel import fuse_nearest_upsampling
 from sdgdepth_cli.model.network import SDGDepthNet
 from sdgdepth_cli.model.shapes import check_stereo_inputs
 from sdgdepth_cli.precision import check_precision, precision_scope
@@ -41,11 +42,18 @@ def symmetric_padding(height: int, width: int, multiple: int) -> tuple[int, int,
     return pad_w // 2, pad_w - pad_w // 2, pad_h // 2, pad_h - pad_h // 2
 
 
+def inference_copy(network: SDGDepthNet) -> SDGDepthNet:
+    """The eval copy ``predict`` runs: batch norms folded into their convolutions, and each nearest
+    2x upsampling merged with the 3x3 convolution after it into one transposed convolution
+    (:mod:`~sdgdepth_cli.model.subpixel`). ``network`` is left as it was."""
+    return fuse_nearest_upsampling(fold_batch_norm(network))
+
+
 class DepthModel:
     """Inference wrapper: ``predict(left, right, hint_disparity, focal_baseline) -> dict``.
 
-    ``network`` stays the trainable network (batch norms, ``state_dict()``); ``predict`` runs a copy
-    with the batch norms folded into the convolutions, made here and redone whenever a weight of
+    ``network`` stays the trainable network (batch norms, ``state_dict()``); ``predict`` runs its
+    :func:`inference_copy`, made here and redone whenever a weight of
     ``network`` changes. With ``inference_only`` only the folded copy is kept: one copy of the
     weights less in memory (144 MB for ``official``), and no ``network`` to change or save.
     """
@@ -55,7 +63,7 @@ class DepthModel:
         self.preset = preset
         self.device = device
         self.config: ModelConfig = network.config
-        self._folded = fold_batch_norm(network)
+        self._folded = inference_copy(network)
         self._trainable = None if inference_only else network
         self._signature = None if inference_only else weights_signature(network)
 
@@ -68,11 +76,11 @@ class DepthModel:
 
     @property
     def inference_network(self) -> SDGDepthNet:
-        """The batch-norm-folded eval copy of ``network``, refolded if its weights changed."""
+        """The :func:`inference_copy` of ``network``, made again if its weights changed."""
         if self._trainable is not None:
             signature = weights_signature(self._trainable)
             if signature != self._signature:
-                self._folded, self._signature = fold_batch_norm(self._trainable), signature
+                self._folded, self._signature = inference_copy(self._trainable), signature
         return self._folded
 
     @torch.no_grad()

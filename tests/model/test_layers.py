@@ -6,7 +6,7 @@ import pytest
 import torch
 from torch import nn
 
-from sdgdepth_cli.model.layers import Conv3d, ConvTranspose3d
+from sdgdepth_cli.model.layers import Conv3d, ConvTranspose3d, inference_layout
 
 
 def test_conv3d_matches_the_reference_kernel():
@@ -44,3 +44,16 @@ def test_other_configurations_fall_back_to_pytorch_with_autograd_and_take_onednn
         got = odd(x)
     assert got.shape == expected.shape and torch.allclose(got, expected, atol=1e-5)
     assert got.is_contiguous(memory_format=torch.channels_last_3d) and not got.is_contiguous()
+
+
+@pytest.mark.parametrize("shape, layout", [((1, 1, 8, 12), torch.channels_last), ((2, 1, 3, 8, 12), torch.channels_last_3d)])
+def test_a_one_channel_map_gets_channels_last_strides_that_a_convolution_hands_on(shape, layout):
+    x = torch.randn(shape)
+    assert x.is_contiguous(memory_format=layout)  # ambiguous: both layouts claim it
+    laid_out = inference_layout(x, training=False, memory_format=layout)
+    assert torch.equal(laid_out, x) and laid_out.stride(1) == 1
+    conv = (nn.Conv2d if x.ndim == 4 else nn.Conv3d)(1, 4, 3, 1, 1)
+    with torch.no_grad():
+        out = conv(laid_out)
+    assert out.is_contiguous(memory_format=layout) and not out.is_contiguous()
+    assert inference_layout(x, training=True, memory_format=layout) is x
