@@ -57,3 +57,16 @@ def test_a_one_channel_map_gets_channels_last_strides_that_a_convolution_hands_o
         out = conv(laid_out)
     assert out.is_contiguous(memory_format=layout) and not out.is_contiguous()
     assert inference_layout(x, training=True, memory_format=layout) is x
+
+
+@pytest.mark.parametrize("kernel, padding, bias", [(3, 1, False), (3, 0, True), ((1, 3, 3), (0, 1, 1), False), (5, 2, True)])
+def test_a_one_channel_convolution_by_depth_planes_matches_the_reference_kernel(kernel, padding, bias):
+    torch.manual_seed(2)
+    layer = Conv3d(6, 1, kernel, 1, padding, bias=bias)
+    x = torch.randn(2, 6, 7, 5, 9).contiguous(memory_format=torch.channels_last_3d)
+    with torch.no_grad():
+        assert layer._by_depth_planes(x)
+        got = layer(x)
+        expected = nn.functional.conv3d(x.contiguous(), layer.weight, layer.bias, 1, padding)
+    assert got.shape == expected.shape
+    torch.testing.assert_close(got, expected, rtol=1e-5, atol=1e-5)
