@@ -10,7 +10,10 @@ on one more call, after the peak is taken) and the GFLOP/s achieved, and for red
 fp32 on the reference fixture. Variants timed side by side in the same process, alternating call by
 call: ``--unfolded`` (the network with its batch norms, as trained) and ``--reference DIR`` (a
 CPU-runnable copy of the authors' repository, never part of this one; its fp32 forward pass, with
-the same weights and inputs). Peak RSS is taken before any variant is loaded.
+the same weights and inputs). Peak RSS is taken before any variant is loaded. The CPU line also
+says whether PyTorch's allocator uses transparent huge pages (``huge_pages``: on unless
+``THP_MEM_ALLOC_ENABLE=0``, see ``sdgdepth_cli/__init__.py``); the reference, in the same process,
+shares that setting, and it gains more from it than this network does.
 
     python benchmarks/bench_model.py --threads 2 --runs 3 [--preset official] [--reference DIR] [--processes 5]
 """
@@ -319,7 +322,8 @@ def main(argv: list[str] | None = None) -> None:
     if options.reference:
         import_reference(Path(options.reference))  # fail in one line before anything is timed
     precisions = tuple(options.precisions.split(","))
-    print(json.dumps({**cpu_info(), "load_average": os.getloadavg()[0]}))
+    print(json.dumps({**cpu_info(), "huge_pages": os.environ.get("THP_MEM_ALLOC_ENABLE") == "1",
+                      "load_average": os.getloadavg()[0]}))
     probe = matmul_probe(options.threads, options.probe_size, bf16="bf16" in precisions)
     print(json.dumps({"threads": options.threads, **probe}))
     forwarded = argv if argv is not None else sys.argv[1:]

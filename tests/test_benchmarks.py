@@ -87,6 +87,7 @@ def test_bench_model_reports_the_machine_and_the_network(tmp_path):
     assert done.returncode == 0, done.stderr
     cpu, probe, fp32, _ = _lines(done.stdout)
     assert {"cpu", "AVX-512 F", "AVX512_BF16", "AMX"} <= set(cpu)
+    assert cpu["huge_pages"] is (os.environ.get("THP_MEM_ALLOC_ENABLE", "1") == "1")
     assert probe["mm_fp32_gflops"] > 0 and "mm_bf16_gflops" not in probe  # probed only when bf16 is measured
     assert fp32["precision"] == "fp32" and fp32["size"] == [128, 256]
     assert fp32["gflop"] > 0 and fp32["achieved_gflops"] > 0 and 0 < fp32["peak_rss_gb"] < 4
