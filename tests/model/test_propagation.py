@@ -88,3 +88,15 @@ def test_dp_names_a_bad_shape():
         dp.propagate(torch.ones(1, 3, 4, 4), torch.zeros(1, 1, 8, 6))
     with pytest.raises(ShapeError, match="left must be"):
         dp(torch.ones(1, 4, 4, 4), torch.zeros(1, 1, 8, 8), torch.zeros(1, 1, 8, 8))
+
+
+def test_each_frame_of_a_batch_is_propagated_as_if_alone():
+    torch.manual_seed(4)
+    dp = _dp(learned=True, radius=2)
+    features = torch.randn(3, get_preset("lite").unet_channels, 6, 9)
+    hint = torch.rand(3, 1, 6, 9) * (torch.rand(3, 1, 6, 9) < 0.3)
+    with torch.no_grad():
+        batched = dp.propagate(features, hint)
+        alone = [dp.propagate(features[i : i + 1], hint[i : i + 1]) for i in range(3)]
+    for got, expected in zip(batched, (torch.cat(maps) for maps in zip(*alone))):
+        torch.testing.assert_close(got, expected, rtol=1e-5, atol=1e-6)
