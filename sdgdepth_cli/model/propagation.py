@@ -16,7 +16,7 @@ from torch import nn
 
 from sdgdepth_cli.model.config import ModelConfig
 from sdgdepth_cli.model.context import GuidedContextNet
-from sdgdepth_cli.model.layers import ConvBnAct
+from sdgdepth_cli.model.layers import FEATURE_LAYOUT, ConvBnAct, inference_layout
 from sdgdepth_cli.model.shapes import check_shape
 
 
@@ -65,7 +65,9 @@ class DeformablePropagation(nn.Module):
         side = 2 * self.radius + 1
         offsets = window_offsets(self.radius, features.device).float().view(1, -1, 1, 1, 2)
         if self.offset_head is not None:
-            learned = self.offset_range * (torch.sigmoid(self.offset_head(features).float()) - 0.5) * 2.0
+            # in oneDNN's layout: its larger convolution 44 against 77 ms on official's 96x320 features
+            laid_out = inference_layout(features, self.training, FEATURE_LAYOUT)
+            learned = self.offset_range * (torch.sigmoid(self.offset_head(laid_out).float()) - 0.5) * 2.0
             centre = offsets.shape[1] // 2
             learned[:, 2 * centre : 2 * centre + 2] = 0  # the centre tap stays on the pixel itself
             offsets = offsets + learned.view(b, -1, 2, h, w).permute(0, 1, 3, 4, 2)
@@ -101,21 +103,8 @@ class DeformablePropagation(nn.Module):
         grid = _normalised_grid(positions, h, w)
         grid = grid.expand(b, *grid.shape[1:])
         taps = grid.shape[1]
-        # Each tap's dot product with the centre feature, summed over channels as whole maps
-        # (B, n, h*w): 3.7 ms per window row of taps on official's 96x320 features, against 18 ms
-        # for the per-pixel batched products (B*h*w, 1, C) @ (B*h*w, C, n) the published network
-        # takes (AVX2 CPU, 2 threads; parity unchanged). One row of taps at a time bounds memory.
-        centre = features.view(b, c, 1, h * w)
-        logits = []
-        for rows in grid.split(2 * self.radius + 1, dim=1):
-            n = rows.shape[1]
-            sampled = F.grid_sample(features, rows.reshape(b, n * h, w, 2), mode="bilinear",
-                                    padding_mode="border", align_corners=True)
-            sampled = sampled.view(b, c, n, h * w)
-            # in place where autograd does not need the samples: saves a 35 MB block per row (official)
-            products = sampled * centre if sampled.requires_grad else sampled.mul_(centre)
-            logits.append(products.sum(dim=1))
-        weights = torch.softmax(torch.cat(logits, dim=1) / math.sqrt(c), dim=1)  # (B, T, h*w)
+        logits = self._tap_logits(features, grid)
+        weights = torch.softmax(logits / math.sqrt(c), dim=1)  # (B, T, h*w)
         # The published network samples hints with grid_sample's default corner convention
         # (align_corners=False) on a grid normalised for aligned corners; kept for parity.
         tap_hints = F.grid_sample(low_hint, grid.reshape(b, taps * h, w, 2), mode="nearest", padding_mode="border",
@@ -125,3 +114,37 @@ class DeformablePropagation(nn.Module):
         propagated = F.interpolate(propagated, scale_factor=self.scale, mode="nearest") * self.scale
         confidence = F.interpolate(confidence, scale_factor=self.scale, mode="nearest")
         return propagated, confidence
+
+    def _tap_logits(self, features: torch.Tensor, grid: torch.Tensor) -> torch.Tensor:
+        """Each tap's correlation with its own pixel's feature, ``(B, T, h*w)``, for taps at ``grid``
+        (``(B, T, h, w, 2)``, grid_sample's [-1, 1] range, corners aligned).
+
+        The published network samples C feature channels bilinearly at every tap (81 for
+        ``official``) and dots them with the centre. A bilinear sample is linear in the features,
+        so the same logit is the bilinear interpolation of the centre's dot products with the four
+        whole pixels around the tap. Those products are computed once per whole displacement the
+        taps can reach: ``(2R + 1)^2`` maps with ``R = radius + ceil(offset_range) + 1`` (169 for
+        ``official``). grid_sample's mapping back to pixels and its border clamp are kept, and
+        replicate padding gives the clamped pixels their values. Equal up to rounding (1e-5 on
+        logits of 60 in a one-off check); on ``official``'s 96x320 features :meth:`propagate`
+        takes 0.18-0.21 against 0.53-0.57 s (AVX2 CPU, 2 threads).
+        """
+        b, _, h, w = features.shape
+        taps = grid.shape[1]
+        reach = self.radius + math.ceil(self.offset_range) + 1
+        side = 2 * reach + 1
+        padded = F.pad(features, (reach,) * 4, mode="replicate")
+        products = torch.stack([(features * padded[:, :, i : i + h, j : j + w]).sum(dim=1)
+                                for i in range(side) for j in range(side)], dim=1).view(b, side * side, h * w)
+        x = ((grid[..., 0] + 1) / 2 * (w - 1)).clamp(0, w - 1)
+        y = ((grid[..., 1] + 1) / 2 * (h - 1)).clamp(0, h - 1)
+        left, top = x.floor(), y.floor()
+        columns = torch.arange(w, device=x.device, dtype=x.dtype)
+        rows = torch.arange(h, device=x.device, dtype=x.dtype).view(h, 1)
+        corner = ((top - rows + reach) * side + (left - columns + reach)).long().view(b, taps, h * w)
+        corner = corner.clamp(0, side * side - side - 2)  # inside already, unless an offset was NaN
+        at = lambda shift: torch.gather(products[:, shift:], 1, corner)  # noqa: E731  (a neighbouring pixel)
+        across = (x - left).view(b, taps, h * w)
+        upper = torch.lerp(at(0), at(1), across)
+        lower = torch.lerp(at(side), at(side + 1), across)
+        return torch.lerp(upper, lower, (y - top).view(b, taps, h * w))
