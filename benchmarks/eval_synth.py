@@ -25,15 +25,7 @@ from collections.abc import Iterator
 import numpy as np
 import torch
 
-from sdgdepth_cli.baselines import (
-    WIDE_PRIOR,
-    image_guided,
-    lidar_linear,
-    lidar_morphological,
-    lidar_nearest,
-    sgbm_depth,
-    stereo_guided,
-)
+from sdgdepth_cli.baselines import METHODS, WIDE_PRIOR, DepthMethod, image_guided
 from sdgdepth_cli.evaluation.metrics import DepthRange, score_arrays
 from sdgdepth_cli.io.images import read_rgb
 from sdgdepth_cli.io.maps import read_map
@@ -48,8 +40,12 @@ RANGES = (DepthRange(0, 20), DepthRange(20, 100))
 KEYS = ("rmse", "mae", "irmse", "imae")
 
 
-LIDAR_BASELINES = {"lidar_nearest": lidar_nearest, "lidar_linear": lidar_linear,
-                   "lidar_morphological": lidar_morphological}
+def baseline_methods() -> dict[str, DepthMethod]:
+    """Every classical method of ``infer --method`` under the report's names (``lidar_nearest``, ...),
+    and image-guided interpolation with the wide window besides."""
+    methods = {name.replace("-", "_"): method for name, method in METHODS.items()}
+    methods["image_guided_wide"] = lambda hints, left, right, fb: image_guided(hints, left, WIDE_PRIOR)
+    return methods
 
 
 def uniform_hint_depth(gt_depth: np.ndarray, density: float, seed: int) -> np.ndarray:
@@ -96,8 +92,8 @@ def evaluate(model: DepthModel, manifest: str, baselines: bool = True, hints: st
              hint_density: float = 0.05, max_depth: float | None = None, nuisance_seed: int | None = None) -> dict:
     """Mean RMSE/MAE [mm], iRMSE/iMAE [1/km] per method, overall and per range; with
     ``max_depth`` [m], ground truth beyond it is not scored (nor sampled as a hint)."""
-    names = ("model", *LIDAR_BASELINES, "image_guided", "image_guided_wide", "stereo_guided", "sgbm") if baselines else ("model",)
-    preds: dict[str, list] = {name: [] for name in names}
+    methods = baseline_methods() if baselines else {}
+    preds: dict[str, list] = {name: [] for name in ("model", *methods)}
     gts, seconds = [], 0.0
     for entry, left, right, gt, hint_depth, hint_disp in held_out_frames(manifest, hints, hint_density, max_depth, nuisance_seed):
         as_tensor = lambda x: torch.from_numpy(x).permute(2, 0, 1)[None].float()  # noqa: E731
@@ -105,13 +101,8 @@ def evaluate(model: DepthModel, manifest: str, baselines: bool = True, hints: st
         out = model.predict(as_tensor(left), as_tensor(right), torch.from_numpy(hint_disp)[None, None], entry.focal_baseline)
         seconds += time.perf_counter() - start
         preds["model"].append(out["depth"][0].numpy())
-        if baselines:
-            for name, method in LIDAR_BASELINES.items():
-                preds[name].append(method(hint_depth))
-            preds["image_guided"].append(image_guided(hint_depth, left))
-            preds["image_guided_wide"].append(image_guided(hint_depth, left, WIDE_PRIOR))
-            preds["stereo_guided"].append(stereo_guided(hint_depth, left, right, entry.focal_baseline))
-            preds["sgbm"].append(sgbm_depth(left, right, entry.focal_baseline))
+        for name, method in methods.items():
+            preds[name].append(method(hint_depth, left, right, entry.focal_baseline))
         gts.append(gt)
     report = {"frames": len(gts), "model_seconds_per_frame": round(seconds / max(len(gts), 1), 3), "methods": {}}
     for name, maps in preds.items():

@@ -9,9 +9,11 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 
+from sdgdepth_cli.baselines import METHODS
 from sdgdepth_cli.model import get_preset
 from sdgdepth_cli.model.layers import Conv3d
 from sdgdepth_cli.precision import has_native_kernels
@@ -155,3 +157,16 @@ def test_bench_volumes_builds_each_sampled_volume_both_ways_and_they_agree():
     assert len(records) == 2  # the 1/4 and 1/2 refinement stages
     assert all(r["identical"] and r["inference_ms"] > 0 and r["differentiable_ms"] > 0 for r in records)
     assert [r["features"][-1] for r in records] == [64, 128]
+
+
+def test_eval_synth_scores_every_classical_method_of_infer_and_the_wide_window(monkeypatch):
+    monkeypatch.syspath_prepend(str(ROOT / "benchmarks"))  # eval_synth imports its sibling bench_lite
+    methods = _script(ROOT / "benchmarks" / "eval_synth.py").baseline_methods()
+    assert set(methods) == {name.replace("-", "_") for name in METHODS} | {"image_guided_wide"}
+    rng = np.random.default_rng(0)
+    hints = np.zeros((48, 256), np.float32)
+    hints[::4, ::4] = rng.uniform(5, 30, hints[::4, ::4].shape)
+    left, right = (rng.integers(0, 255, (48, 256, 3), dtype=np.uint8) for _ in range(2))
+    depths = {name: method(hints, left, right, 100.0) for name, method in methods.items()}
+    assert all(depth.shape == hints.shape for depth in depths.values())
+    assert not np.array_equal(depths["image_guided_wide"], depths["image_guided"])
