@@ -160,6 +160,13 @@ class ConvBnAct(nn.Module):
         return torch.relu(x) if self.relu else x
 
 
+def is_same_3x3(conv: nn.Module) -> bool:
+    """A plain 3x3 ``nn.Conv2d`` that keeps the size: stride, dilation and groups 1, zero padding 1."""
+    return isinstance(conv, nn.Conv2d) and (
+        conv.kernel_size, conv.stride, conv.padding, conv.dilation, conv.groups, conv.padding_mode
+    ) == ((3, 3), (1, 1), (1, 1), (1, 1), 1, "zeros")
+
+
 def conv_bilinear_downsampled(conv: nn.Conv2d, x: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
     """``F.interpolate(conv(x), size, mode="bilinear", align_corners=False)``, evaluated at ``size`` only.
 
@@ -173,9 +180,7 @@ def conv_bilinear_downsampled(conv: nn.Conv2d, x: torch.Tensor, size: tuple[int,
     if (h, w) == tuple(size):
         return conv(x)
     s = h // size[0]
-    same_3x3 = (conv.kernel_size, conv.stride, conv.padding, conv.dilation, conv.groups, conv.padding_mode) == (
-        (3, 3), (1, 1), (1, 1), (1, 1), 1, "zeros")
-    if not same_3x3 or s < 2 or (h, w) != (s * size[0], s * size[1]):
+    if not is_same_3x3(conv) or s < 2 or (h, w) != (s * size[0], s * size[1]):
         return F.interpolate(conv(x), size, mode="bilinear", align_corners=False)
     # Output i reads conv(x) at row s*i + (s - 1) / 2 (odd s), or the two rows around it (even s);
     # the first row of x it needs is that minus the kernel's padding of 1.

@@ -6,14 +6,19 @@ summed beforehand. Along one axis, output ``2m`` reads ``x[m-1]`` with tap 0 and
 1 + 2; output ``2m+1`` reads ``x[m]`` with taps 0 + 1 and ``x[m+1]`` with tap 2. That is exactly a
 stride-2 transposed convolution with a 4-tap kernel ``(w2, w1 + w2, w0 + w1, w0)`` and padding 1,
 and it does 16 instead of 36 products per input pixel and output channel, without materialising
-the upsampled map. The feature pyramids' decoders (``official``: 129 of a frame's 1191 GFLOP) run
-this way in inference; the trainable network and its checkpoints keep the published layers.
+the upsampled map. The feature pyramids' decoders run this way in inference (``official``: 1075.8
+GFLOP per 384x1280 frame against 1147.7, as ``benchmarks/bench_model.py`` counts them); the
+trainable network and its checkpoints keep the published layers.
 """
 
 from __future__ import annotations
 
+import itertools
+
 import torch
 from torch import nn
+
+from sdgdepth_cli.model.layers import is_same_3x3
 
 # Row t of the 4-tap transposed kernel sums these taps of the 3-tap kernel (see the module's docstring).
 _TAP_SUMS = torch.tensor([[0, 0, 1], [0, 1, 1], [1, 1, 0], [1, 0, 0]], dtype=torch.float64)
@@ -24,19 +29,13 @@ def _is_nearest_doubling(module: nn.Module) -> bool:
             and module.scale_factor in (2, 2.0, (2, 2), (2.0, 2.0)))
 
 
-def _is_same_3x3(module: nn.Module) -> bool:
-    return isinstance(module, nn.Conv2d) and (
-        module.kernel_size, module.stride, module.padding, module.dilation, module.groups, module.padding_mode
-    ) == ((3, 3), (1, 1), (1, 1), (1, 1), 1, "zeros")
-
-
 def upsampled_conv_as_transposed(conv: nn.Conv2d) -> nn.ConvTranspose2d:
     """The transposed convolution equal to ``conv(nearest_upsample_2x(x))`` for a 3x3 "same" ``conv``.
 
     The kernel is summed in float64; the sums of products then differ from the two layers' only
     in rounding.
     """
-    if not _is_same_3x3(conv):
+    if not is_same_3x3(conv):
         raise ValueError(f"only a 3x3, stride-1, padding-1 convolution can absorb the upsampling, got {conv}")
     weight = torch.einsum("ai,bj,oyij->oyab", _TAP_SUMS, _TAP_SUMS, conv.weight.detach().double())
     layer = nn.ConvTranspose2d(conv.in_channels, conv.out_channels, 4, stride=2, padding=1,
@@ -64,11 +63,12 @@ def fuse_nearest_upsampling(network: nn.Module) -> nn.Module:
     for module in list(network.modules()):
         if not isinstance(module, nn.Sequential):
             continue
-        names = list(module._modules)
-        for up_name, next_name in zip(names, names[1:]):
+        for up_name, next_name in itertools.pairwise(list(module._modules)):
+            if not _is_nearest_doubling(module._modules[up_name]):
+                continue
             owner, conv_name = _first_layer(module, next_name)
             conv = owner._modules[conv_name]
-            if _is_nearest_doubling(module._modules[up_name]) and _is_same_3x3(conv):
+            if is_same_3x3(conv):
                 setattr(owner, conv_name, upsampled_conv_as_transposed(conv))
                 setattr(module, up_name, nn.Identity())
     return network
