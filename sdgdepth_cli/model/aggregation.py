@@ -10,10 +10,17 @@ from torch import nn
 from sdgdepth_cli.model.layers import Conv3d, conv_bn, conv_bn_relu, deconv_bn
 
 
-def add_relu(x: torch.Tensor, shortcut: torch.Tensor) -> torch.Tensor:
-    """``relu(x + shortcut)`` written into ``x``, a fresh layer output that nothing else reads (batch
-    norm's backward does not need its output), so that no third volume is allocated."""
-    return torch.relu_(x.add_(shortcut))
+def add_shortcut_relu(x: torch.Tensor, shortcut: nn.Sequential, source: torch.Tensor) -> torch.Tensor:
+    """``relu(x + shortcut(source))`` written into ``x``, a fresh layer output that nothing else reads
+    (batch norm's backward does not need its output), so that no third volume is allocated.
+
+    ``shortcut`` is a :func:`conv_bn`; once its batch norm is folded (inference) the convolution adds
+    itself into ``x`` in one pass (:meth:`Conv3d.add_into`).
+    """
+    conv, norm = shortcut
+    if isinstance(norm, nn.Identity):
+        return conv.add_into(x, source, relu=True)
+    return torch.relu_(x.add_(shortcut(source)))
 
 
 class ResidualStem3d(nn.Module):
@@ -46,8 +53,8 @@ class Hourglass(nn.Module):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         conv2 = self.conv2(self.conv1(x))
         conv4 = self.conv4(self.conv3(conv2))
-        conv5 = add_relu(self.conv5(conv4), self.redir2(conv2))
-        return add_relu(self.conv6(conv5), self.redir1(x))
+        conv5 = add_shortcut_relu(self.conv5(conv4), self.redir2, conv2)
+        return add_shortcut_relu(self.conv6(conv5), self.redir1, x)
 
 
 class FusionHourglass(nn.Module):
@@ -69,8 +76,8 @@ class FusionHourglass(nn.Module):
     def forward(self, x: torch.Tensor, mid: torch.Tensor, low: torch.Tensor) -> torch.Tensor:
         conv2 = self.conv2(self.combine1(torch.cat((self.conv1(x), mid), dim=1)))
         conv4 = self.conv4(self.combine2(torch.cat((self.conv3(conv2), low), dim=1)))
-        conv8 = add_relu(self.conv8(conv4), self.redir2(conv2))
-        return add_relu(self.conv9(conv8), self.redir1(x))
+        conv8 = add_shortcut_relu(self.conv8(conv4), self.redir2, conv2)
+        return add_shortcut_relu(self.conv9(conv8), self.redir1, x)
 
 
 def cost_head(ch: int) -> nn.Sequential:

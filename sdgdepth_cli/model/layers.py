@@ -77,6 +77,25 @@ class Conv3d(nn.Conv3d):
             out += self.bias
         return out.unsqueeze(1)
 
+    def add_into(self, into: torch.Tensor, x: torch.Tensor, relu: bool) -> torch.Tensor:
+        """``into + self(x)``, then ReLU if ``relu``, written into ``into`` (a fresh layer output that
+        nothing else reads).
+
+        Without autograd on the CPU fast path this is one oneDNN call that adds the convolution into
+        ``into`` and applies the ReLU on its way out, instead of writing the convolution's output and
+        reading it back twice. For the hourglasses' 1x1x1 shortcuts (AVX2 CPU, 2 threads): 8 against
+        55 ms at (1, 16, 12, 192, 640), 8 against 38 ms at (1, 32, 16, 96, 320).
+        """
+        fused = (not torch.is_grad_enabled() and _fast_cpu_path(x) and self.padding_mode == "zeros"
+                 and into.dtype == x.dtype and into.is_contiguous(memory_format=torch.channels_last_3d)
+                 and x.is_contiguous(memory_format=torch.channels_last_3d))
+        if not fused:
+            out = into.add_(self(x))
+            return torch.relu_(out) if relu else out
+        return torch.ops.mkldnn._convolution_pointwise_.binary(
+            into, x, self.weight, self.bias, list(self.padding), list(self.stride), list(self.dilation), self.groups,
+            "add", None, "relu" if relu else None, [], None)
+
 
 # Per output parity of a stride-2, kernel-3, padding-1 transposed convolution: which kernel taps
 # reach it, in input order (even outputs: tap 1 at the same input; odd: tap 2 here, tap 0 at the next).

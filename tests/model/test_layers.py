@@ -70,3 +70,28 @@ def test_a_one_channel_convolution_by_depth_planes_matches_the_reference_kernel(
         expected = nn.functional.conv3d(x.contiguous(), layer.weight, layer.bias, 1, padding)
     assert got.shape == expected.shape
     torch.testing.assert_close(got, expected, rtol=1e-5, atol=1e-5)
+
+
+@pytest.mark.parametrize("kernel, padding", [(1, 0), (3, 1)])
+@pytest.mark.parametrize("relu", [True, False])
+def test_a_convolution_added_into_a_volume_in_one_call_matches_adding_its_output(kernel, padding, relu):
+    torch.manual_seed(0)
+    conv = Conv3d(8, 8, kernel, 1, padding, bias=True).eval()
+    x = torch.randn(1, 8, 5, 6, 7).contiguous(memory_format=torch.channels_last_3d)
+    into = torch.randn(1, 8, 5, 6, 7).contiguous(memory_format=torch.channels_last_3d)
+    expected = into + nn.functional.conv3d(x, conv.weight, conv.bias, padding=padding)
+    expected = torch.relu(expected) if relu else expected
+    with torch.no_grad():
+        target = into.clone()
+        out = conv.add_into(target, x, relu)
+    assert out.data_ptr() == target.data_ptr()  # written in place
+    torch.testing.assert_close(out, expected, rtol=1e-5, atol=1e-5)
+    assert (out < 0).any() != relu
+
+
+def test_a_convolution_added_into_a_volume_keeps_autograd():
+    conv = Conv3d(4, 4, 1, 1, 0, bias=True)
+    x = torch.randn(1, 4, 3, 4, 5, requires_grad=True)
+    out = conv.add_into(torch.zeros(1, 4, 3, 4, 5), x, relu=True)
+    out.sum().backward()
+    assert x.grad is not None and conv.weight.grad is not None
