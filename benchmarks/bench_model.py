@@ -90,14 +90,25 @@ def _seconds(call: Callable[[], object]) -> float:
 
 def count_flops(call: Callable[[], object]) -> int:
     """FLOPs (2 x multiply-accumulates) of ``call()``, counting the direct oneDNN convolutions of
-    :mod:`sdgdepth_cli.model.layers`, which ``FlopCounterMode`` does not know by itself."""
+    :mod:`sdgdepth_cli.model.layers` (plain, transposed, and those that add themselves into a
+    tensor), which ``FlopCounterMode`` does not know by itself."""
     import torch
     from torch.utils.flop_counter import FlopCounterMode, conv_flop_count
 
-    def mkldnn_conv(x_shape, w_shape, *args, out_shape, **kwargs) -> int:
+    def direct(x_shape, w_shape, *args, out_shape, **kwargs) -> int:
         return conv_flop_count(x_shape, w_shape, out_shape, transposed=False)
 
-    counter = FlopCounterMode(display=False, custom_mapping={torch.ops.aten.mkldnn_convolution: mkldnn_conv})
+    def transposed(x_shape, w_shape, *args, out_shape, **kwargs) -> int:
+        return conv_flop_count(x_shape, w_shape, out_shape, transposed=True)
+
+    def added_into(into_shape, x_shape, w_shape, *args, out_shape, **kwargs) -> int:
+        return conv_flop_count(x_shape, w_shape, out_shape, transposed=False)
+
+    counter = FlopCounterMode(display=False, custom_mapping={
+        torch.ops.aten.mkldnn_convolution: direct,
+        torch.ops.mkldnn._convolution_transpose_pointwise: transposed,
+        torch.ops.mkldnn._convolution_pointwise_: added_into,
+    })
     with counter:
         call()
     return counter.get_total_flops()

@@ -15,7 +15,7 @@ import torch
 
 from sdgdepth_cli.baselines import METHODS
 from sdgdepth_cli.model import get_preset
-from sdgdepth_cli.model.layers import Conv3d
+from sdgdepth_cli.model.layers import Conv3d, ConvTranspose3d
 from sdgdepth_cli.precision import has_native_kernels
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -47,6 +47,16 @@ def test_flop_count_includes_the_direct_onednn_convolutions():
     with torch.no_grad():
         flops = _script(BENCH_MODEL).count_flops(lambda: conv(x))
     assert flops == 2 * (8 * 4 * 6 * 10) * 4 * 27
+
+
+def test_flop_count_includes_onednn_transposed_convolutions_and_those_added_into_a_volume():
+    count_flops = _script(BENCH_MODEL).count_flops
+    x = torch.randn(1, 4, 3, 5, 6).contiguous(memory_format=torch.channels_last_3d)
+    deconv = ConvTranspose3d(4, 8, 3, stride=2, padding=1, output_padding=1, bias=False).eval()
+    shortcut = Conv3d(4, 4, 1, 1, 0, bias=True).eval()
+    with torch.no_grad():
+        assert count_flops(lambda: deconv(x)) == 2 * (4 * 8 * 27) * (3 * 5 * 6)  # every input cell meets the whole kernel
+        assert count_flops(lambda: shortcut.add_into(x.clone(), x, relu=True)) == 2 * (4 * 4) * (3 * 5 * 6)
 
 
 def test_overrides_reach_nested_configs_and_unknown_fields_are_refused():
