@@ -2,11 +2,14 @@
 prepared frames (the accuracy half of ``infer --precision auto``'s decision).
 
     PYTHONPATH=. python benchmarks/precision_drift.py --manifest runs/sample/prepared/manifest.jsonl \\
-        [--weights run/model.pt] [--precisions bf16] [--threads 2]
+        [--weights run/model.pt] [--precisions bf16] [--scale 0.34] [--no-timing] [--threads 2]
 
-Without ``--weights`` the bundled default weights are used. Per precision: the mean over frames of
-``depth_drift`` (mean relative depth difference from fp32, what ``auto`` compares with 1 %), the
-largest per-frame drift, and the median warm seconds per frame of each precision, side by side.
+Without ``--weights`` the bundled default weights are used. Frames are resized by ``--scale`` the
+way ``infer --scale`` resizes them. Per precision: the mean over frames of ``depth_drift`` (mean
+relative depth difference from fp32, what ``auto`` compares with 1 %), the largest per-frame
+drift, and the median warm seconds per frame of each precision, side by side. ``--no-timing``
+runs each precision once per frame and reports no times: for CPUs without bf16 kernels, where
+one warm-up and one timed call of ``official`` would take an hour per full-size frame.
 """
 
 from __future__ import annotations
@@ -18,8 +21,8 @@ import statistics
 import torch
 
 from sdgdepth_cli.inference.auto_precision import depth_drift, timed_predict
-from sdgdepth_cli.io.images import read_rgb
-from sdgdepth_cli.io.maps import read_map
+from sdgdepth_cli.inference.frames import load_frame
+from sdgdepth_cli.inference.runner import stack_frames
 from sdgdepth_cli.manifest import read_manifest
 from sdgdepth_cli.model import load_model
 
@@ -30,6 +33,9 @@ def main() -> None:
     parser.add_argument("--weights", default=None)
     parser.add_argument("--preset", default=None)
     parser.add_argument("--precisions", default="bf16", help="comma-separated, compared with fp32")
+    parser.add_argument("--scale", type=float, default=1.0, help="resize frames by this factor first (0 < s <= 1)")
+    parser.add_argument("--no-timing", dest="timing", action="store_false",
+                        help="one call per precision and frame, no times")
     parser.add_argument("--threads", type=int, default=2)
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
@@ -37,22 +43,27 @@ def main() -> None:
     others = args.precisions.split(",")
     seconds: dict[str, list[float]] = {p: [] for p in ("fp32", *others)}
     drifts: dict[str, list[float]] = {p: [] for p in others}
+    size = None
     for entry in read_manifest(args.manifest):
-        image = lambda path: torch.from_numpy(read_rgb(path)).permute(2, 0, 1)[None].float()  # noqa: E731
-        hint = torch.from_numpy(read_map(entry.hint_disparity, "disparity"))[None, None]
-        inputs = (image(entry.left), image(entry.right), hint, entry.focal_baseline)
-        wall, reference = timed_predict(model, inputs, "fp32")
-        seconds["fp32"].append(wall)
-        for precision in others:
+        inputs = stack_frames([load_frame(entry)], model.device, args.scale)
+        size = list(inputs[0].shape[-2:])
+
+        def run(precision: str) -> dict[str, torch.Tensor]:
+            if not args.timing:
+                return model.predict(*inputs, precision=precision)
             wall, outputs = timed_predict(model, inputs, precision)
             seconds[precision].append(wall)
-            drifts[precision].append(depth_drift(reference["depth"], outputs["depth"]))
-    print(json.dumps({
-        "preset": model.preset, "frames": len(seconds["fp32"]),
-        "median_s": {p: round(statistics.median(s), 3) for p, s in seconds.items()},
-        "drift_mean": {p: round(statistics.fmean(d), 5) for p, d in drifts.items()},
-        "drift_max": {p: round(max(d), 5) for p, d in drifts.items()},
-    }))
+            return outputs
+
+        reference = run("fp32")
+        for precision in others:
+            drifts[precision].append(depth_drift(reference["depth"], run(precision)["depth"]))
+    report = {"preset": model.preset, "frames": len(drifts[others[0]]), "size": size}
+    if args.timing:
+        report["median_s"] = {p: round(statistics.median(s), 3) for p, s in seconds.items()}
+    report["drift_mean"] = {p: round(statistics.fmean(d), 5) for p, d in drifts.items()}
+    report["drift_max"] = {p: round(max(d), 5) for p, d in drifts.items()}
+    print(json.dumps(report))
 
 
 if __name__ == "__main__":

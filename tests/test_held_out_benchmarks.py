@@ -61,3 +61,14 @@ def test_precision_drift_compares_bf16_with_fp32(sample_manifest: Path) -> None:
     assert report["preset"] == "guided" and report["frames"] == 3
     assert set(report["median_s"]) == {"fp32", "bf16"}
     assert 0 < report["drift_mean"]["bf16"] <= report["drift_max"]["bf16"] < 1
+
+
+@pytest.mark.slow
+def test_precision_drift_resizes_frames_and_can_skip_timing(sample_manifest: Path) -> None:
+    one_frame = sample_manifest.with_name("first.jsonl")  # beside it: the manifest's paths are relative
+    one_frame.write_text(sample_manifest.read_text().splitlines()[0] + "\n")
+    report = json.loads(_run("precision_drift.py", "--manifest", str(one_frame), "--precisions", "bf16",
+                             "--scale", "0.34", "--no-timing"))
+    assert report["frames"] == 1 and report["size"] == [128, 422]  # round(375 * 0.34) x round(1242 * 0.34)
+    assert "median_s" not in report
+    assert 0 < report["drift_mean"]["bf16"] == report["drift_max"]["bf16"] < 1
