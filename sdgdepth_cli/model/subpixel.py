@@ -6,8 +6,8 @@ summed beforehand. Along one axis, output ``2m`` reads ``x[m-1]`` with tap 0 and
 1 + 2; output ``2m+1`` reads ``x[m]`` with taps 0 + 1 and ``x[m+1]`` with tap 2. That is exactly a
 stride-2 transposed convolution with a 4-tap kernel ``(w2, w1 + w2, w0 + w1, w0)`` and padding 1,
 and it does 16 instead of 36 products per input pixel and output channel, without materialising
-the upsampled map. The feature pyramids' decoders run this way in inference (``official``: 1075.8
-GFLOP per 384x1280 frame against 1147.7, as ``benchmarks/bench_model.py`` counts them); the
+the upsampled map. The feature pyramids' decoders run this way in inference (``official``: 1119.1
+GFLOP per 384x1280 frame against 1191.0, as ``benchmarks/bench_model.py`` counts them); the
 trainable network and its checkpoints keep the published layers.
 """
 
