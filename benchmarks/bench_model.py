@@ -39,6 +39,8 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+import sdgdepth_cli  # noqa: E402,F401  (its allocator setting, before the probe and for the children it starts)
+
 CPU_FLAGS = {"avx512f": "AVX-512 F", "avx512_bf16": "AVX512_BF16", "amx_tile": "AMX", "amx_bf16": "AMX-BF16"}
 REFERENCE_MODULE = "core.sdg_depth.net"
 REFERENCE_ARGS = {  # the paper configuration (the repository's scripts/eval.sh and its parser defaults)

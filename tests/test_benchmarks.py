@@ -32,8 +32,8 @@ def _script(path: Path):
     return module
 
 
-def _run(*args: str, timeout: float = 900) -> subprocess.CompletedProcess:
-    env = os.environ | {"OMP_NUM_THREADS": "1"}
+def _run(*args: str, timeout: float = 900, unset: tuple[str, ...] = ()) -> subprocess.CompletedProcess:
+    env = {key: value for key, value in os.environ.items() if key not in unset} | {"OMP_NUM_THREADS": "1"}
     return subprocess.run([sys.executable, *args], cwd=ROOT, capture_output=True, text=True, timeout=timeout, env=env)
 
 
@@ -95,11 +95,12 @@ def test_reference_option_fails_in_one_line(tmp_path):
 @pytest.mark.slow
 def test_bench_model_reports_the_machine_and_the_network(tmp_path):
     done = _run(str(BENCH_MODEL), "--preset", "lite", "--height", "128", "--width", "256", "--runs", "1",
-                "--threads", "1", "--precisions", "fp32", "--probe-size", "256", "--unfolded", "--processes", "2")
+                "--threads", "1", "--precisions", "fp32", "--probe-size", "256", "--unfolded", "--processes", "2",
+                unset=("THP_MEM_ALLOC_ENABLE",))
     assert done.returncode == 0, done.stderr
     cpu, probe, fp32, _ = _lines(done.stdout)
     assert {"cpu", "AVX-512 F", "AVX512_BF16", "AMX"} <= set(cpu)
-    assert cpu["huge_pages"] is (os.environ.get("THP_MEM_ALLOC_ENABLE", "1") == "1")
+    assert cpu["huge_pages"] is True  # the package's default, which the probe and the measured children share
     assert probe["mm_fp32_gflops"] > 0 and "mm_bf16_gflops" not in probe  # probed only when bf16 is measured
     assert fp32["precision"] == "fp32" and fp32["size"] == [128, 256]
     assert fp32["gflop"] > 0 and fp32["achieved_gflops"] > 0 and 0 < fp32["peak_rss_gb"] < 4
