@@ -7,9 +7,10 @@ prepared frames (the accuracy half of ``infer --precision auto``'s decision).
 Without ``--weights`` the bundled default weights are used. Frames are resized by ``--scale`` the
 way ``infer --scale`` resizes them. Per precision: the mean over frames of ``depth_drift`` (mean
 relative depth difference from fp32, what ``auto`` compares with 1 %), the largest per-frame
-drift, and the median warm seconds per frame of each precision, side by side. ``--no-timing``
-runs each precision once per frame and reports no times: for CPUs without bf16 kernels, where
-one warm-up and one timed call of ``official`` would take an hour per full-size frame.
+drift, the sizes the frames ran at, and the median warm seconds per frame of each precision, side
+by side. ``--no-timing`` runs each precision once per frame and reports no times: for CPUs
+without bf16 kernels, where one warm-up and one timed call of ``official`` would take an hour per
+full-size frame.
 """
 
 from __future__ import annotations
@@ -38,15 +39,17 @@ def main() -> None:
                         help="one call per precision and frame, no times")
     parser.add_argument("--threads", type=int, default=2)
     args = parser.parse_args()
+    if not 0 < args.scale <= 1:
+        parser.error(f"--scale must be in (0, 1], got {args.scale}")
     torch.set_num_threads(args.threads)
     model = load_model(args.weights, preset=args.preset, device="cpu")
     others = args.precisions.split(",")
     seconds: dict[str, list[float]] = {p: [] for p in ("fp32", *others)}
     drifts: dict[str, list[float]] = {p: [] for p in others}
-    size = None
+    sizes: set[tuple[int, int]] = set()
     for entry in read_manifest(args.manifest):
         inputs = stack_frames([load_frame(entry)], model.device, args.scale)
-        size = list(inputs[0].shape[-2:])
+        sizes.add(tuple(inputs[0].shape[-2:]))
 
         def run(precision: str) -> dict[str, torch.Tensor]:
             if not args.timing:
@@ -58,7 +61,7 @@ def main() -> None:
         reference = run("fp32")
         for precision in others:
             drifts[precision].append(depth_drift(reference["depth"], run(precision)["depth"]))
-    report = {"preset": model.preset, "frames": len(drifts[others[0]]), "size": size}
+    report = {"preset": model.preset, "frames": len(drifts[others[0]]), "sizes": sorted(sizes)}
     if args.timing:
         report["median_s"] = {p: round(statistics.median(s), 3) for p, s in seconds.items()}
     report["drift_mean"] = {p: round(statistics.fmean(d), 5) for p, d in drifts.items()}

@@ -69,6 +69,13 @@ def test_precision_drift_resizes_frames_and_can_skip_timing(sample_manifest: Pat
     one_frame.write_text(sample_manifest.read_text().splitlines()[0] + "\n")
     report = json.loads(_run("precision_drift.py", "--manifest", str(one_frame), "--precisions", "bf16",
                              "--scale", "0.34", "--no-timing"))
-    assert report["frames"] == 1 and report["size"] == [128, 422]  # round(375 * 0.34) x round(1242 * 0.34)
+    assert report["frames"] == 1 and report["sizes"] == [[128, 422]]  # round(375 * 0.34) x round(1242 * 0.34)
     assert "median_s" not in report
     assert 0 < report["drift_mean"]["bf16"] == report["drift_max"]["bf16"] < 1
+
+
+def test_precision_drift_refuses_a_scale_outside_0_to_1_in_one_line(sample_manifest: Path) -> None:
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    done = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "precision_drift.py"), "--manifest",
+                           str(sample_manifest), "--scale", "1.5"], capture_output=True, text=True, env=env, timeout=120)
+    assert done.returncode == 2 and "--scale must be in (0, 1], got 1.5" in done.stderr.strip().splitlines()[-1]
