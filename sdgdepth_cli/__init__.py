@@ -8,8 +8,9 @@ Importing the package asks PyTorch's CPU allocator for transparent huge pages on
 2 MB and more (``THP_MEM_ALLOC_ENABLE=1``, read at the first such block), unless the environment
 already sets that variable. A forward pass allocates gigabytes of fresh activations, and on Linux
 each new 4 KiB page costs a fault: a fresh 94 MB volume took 43 ms to fill against 7 ms for a
-reused one, and 10-25 ms in huge pages (AVX2 CPU). ``official`` runs a 384x1280 frame about 10 %
-faster so (``benchmarks/README.md``). ``THP_MEM_ALLOC_ENABLE=0`` turns it off.
+reused one, and 10-25 ms in huge pages (AVX2 CPU). ``guided`` ran a 384x1280 frame in 0.556-0.590
+s with them against 0.598-0.601 s without; for ``official`` the machine's drift between runs was
+larger than the effect (``benchmarks/README.md``). ``THP_MEM_ALLOC_ENABLE=0`` turns it off.
 """
 
 import os
