@@ -1,0 +1,267 @@
+"""Real photographs: the default network against every classical method on Middlebury's Aloe pair.
+
+    PYTHONPATH=. python benchmarks/eval_real.py [--work runs/real] [--frames DIR] \\
+        [--weights W] [--knockouts] [--patterns uniform,scan-lines] [--out report.json]
+
+Aloe (Middlebury 2006, 1282x1110) is a real stereo photograph with dense ground-truth disparity;
+Debian's ``opencv-doc`` package ships it. Without ``--frames`` the package is fetched with
+``apt-get download`` into ``WORK/source/`` (once) and unpacked with ``dpkg-deb``; ``--frames DIR``
+takes ``aloeL.jpg``, ``aloeR.jpg`` and ``aloeGT.png`` from a folder instead. Its pixels are for
+evaluation only: nothing is fitted to them, and nothing of them is committed.
+
+Calibration: f = 3740 px and B = 0.160 m (the dataset's full-size figures, the crop offset ignored),
+so ground-truth depth f B / d spans 2.8-13.9 m. LiDAR is simulated from the ground truth in two
+patterns, seeded: ``uniform`` (5 % of the pixels) and ``scan-lines`` (48 gently curved rows with 10 %
+dropout, about 4 % of the pixels). Each pattern becomes a ``generic`` dataset folder
+(``left/ right/ lidar/ gt/ calib.json``), prepared once; every method then runs as a user runs it,
+``sdgdepth infer --scale auto [--method M]`` followed by ``sdgdepth score --json``, and the table
+gives RMSE / MAE [mm], iRMSE / iMAE [1/km] and seconds per frame (infer's own figure).
+``--knockouts`` also scores the network with each learned part switched off at inference (the
+same weights, see ``benchmarks/ablations.py``), saved as checkpoints that ``infer --weights`` reads.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from sdgdepth_cli.baselines import METHODS
+from sdgdepth_cli.io.images import read_image
+from sdgdepth_cli.io.maps import write_map
+from sdgdepth_cli.model import bundled_weights
+from sdgdepth_cli.model.checkpoints import read_checkpoint, network_config, save_checkpoint
+
+from ablations import PRIOR_VARIANTS, VARIANTS, knockout_network, prior_only
+from eval_synth import uniform_hint_depth
+
+ALOE_FILES = ("aloeL.jpg", "aloeR.jpg", "aloeGT.png")
+ALOE_PACKAGE = "opencv-doc"
+ALOE_PACKAGE_FOLDER = "usr/share/doc/opencv-doc/examples/data"
+ALOE_FOCAL_PX = 3740.0
+ALOE_BASELINE_M = 0.160
+FRAME_ID = "aloe"
+PATTERNS = ("uniform", "scan-lines")
+UNIFORM_DENSITY = 0.05
+SCAN_LINES = 48
+SCAN_DROPOUT = 0.10
+HINT_SEED = 0
+METRICS = ("rmse", "mae", "irmse", "imae")
+NETWORK = "network"
+
+
+class BenchmarkError(Exception):
+    """A step that cannot go on; its message is one line naming the file or command."""
+
+
+def fetch_aloe(cache: Path) -> Path:
+    """The folder holding :data:`ALOE_FILES`: ``cache`` itself once they are there, else they are
+    taken from Debian's ``opencv-doc`` package (``apt-get download``, ``dpkg-deb -x``) into it."""
+    if all((cache / name).is_file() for name in ALOE_FILES):
+        return cache
+    cache.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=cache) as scratch:
+        _run_tool(["apt-get", "download", ALOE_PACKAGE], scratch)
+        packages = sorted(Path(scratch).glob(f"{ALOE_PACKAGE}_*.deb"))
+        if not packages:
+            raise BenchmarkError(f"{scratch}: apt-get download left no {ALOE_PACKAGE} package")
+        _run_tool(["dpkg-deb", "-x", str(packages[0]), "unpacked"], scratch)
+        for name in ALOE_FILES:
+            source = Path(scratch) / "unpacked" / ALOE_PACKAGE_FOLDER / name
+            if not source.is_file():
+                raise BenchmarkError(f"{source}: not in the {ALOE_PACKAGE} package")
+            shutil.copyfile(source, cache / f".{name}.part")
+            (cache / f".{name}.part").replace(cache / name)
+    return cache
+
+
+def _run_tool(command: list[str], cwd: str) -> None:
+    """Run a system tool; :class:`BenchmarkError` with its last line of error when it fails."""
+    try:
+        done = subprocess.run(command, cwd=cwd, capture_output=True, text=True)
+    except FileNotFoundError:
+        raise BenchmarkError(f"{command[0]}: not found (pass --frames DIR with {', '.join(ALOE_FILES)})") from None
+    if done.returncode:
+        reason = (done.stderr.strip().splitlines() or ["no message"])[-1]
+        raise BenchmarkError(f"{' '.join(command)}: exit {done.returncode} ({reason})")
+
+
+def ground_truth_depth(gt_png: Path) -> np.ndarray:
+    """Aloe's ground truth as depth [m] ``(H, W)`` float32, 0 where the disparity is unknown."""
+    disparity = read_image(gt_png, what="ground truth").astype(np.float32)
+    if disparity.ndim == 3:
+        disparity = disparity[..., 0]
+    return np.where(disparity > 0, ALOE_FOCAL_PX * ALOE_BASELINE_M / np.maximum(disparity, 1e-6), 0).astype(np.float32)
+
+
+def scan_line_hint_depth(gt_depth: np.ndarray, lines: int = SCAN_LINES, dropout: float = SCAN_DROPOUT,
+                         seed: int = HINT_SEED) -> np.ndarray:
+    """LiDAR-like hints: ``lines`` rows across the image, each bowed like a projected scan line
+    (a parabola through the image centre, up to 3 % of the height) with a slight tilt, one point
+    per column, ``dropout`` of them lost at random, kept where the ground truth is valid."""
+    height, width = gt_depth.shape
+    rng = np.random.default_rng([seed, 2000])
+    spacing = height / lines
+    rows = (np.arange(lines) + 0.5) * spacing + rng.uniform(-0.2, 0.2, lines) * spacing
+    bows = rng.uniform(0.01, 0.03, lines) * height
+    tilts = rng.uniform(-0.005, 0.005, lines) * height
+    u = (np.arange(width) - width / 2) / (width / 2)  # -1..1 across the image
+    ys = np.rint(rows[:, None] + bows[:, None] * (u[None] ** 2 - 1) / 2 + tilts[:, None] * u[None]).astype(int)
+    xs = np.broadcast_to(np.arange(width), ys.shape)
+    keep = (ys >= 0) & (ys < height) & (rng.random(ys.shape) >= dropout)
+    hints = np.zeros_like(gt_depth)
+    hints[ys[keep], xs[keep]] = gt_depth[ys[keep], xs[keep]]
+    return hints
+
+
+def hint_depth(gt_depth: np.ndarray, pattern: str) -> np.ndarray:
+    """The simulated LiDAR of ``pattern`` (one of :data:`PATTERNS`)."""
+    if pattern == "uniform":
+        return uniform_hint_depth(gt_depth, UNIFORM_DENSITY, HINT_SEED)
+    if pattern == "scan-lines":
+        return scan_line_hint_depth(gt_depth)
+    raise BenchmarkError(f"unknown hint pattern {pattern!r} (known: {', '.join(PATTERNS)})")
+
+
+def write_dataset(folder: Path, frames: Path, pattern: str) -> Path:
+    """A ``generic`` dataset folder with the Aloe frame and the hints of ``pattern`` (EXR, exact)."""
+    gt = ground_truth_depth(frames / ALOE_FILES[2])
+    for sub, name in (("left", ALOE_FILES[0]), ("right", ALOE_FILES[1])):
+        (folder / sub).mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(frames / name, folder / sub / f"{FRAME_ID}.jpg")
+    for sub, depth in (("gt", gt), ("lidar", hint_depth(gt, pattern))):
+        (folder / sub).mkdir(parents=True, exist_ok=True)
+        write_map(folder / sub / f"{FRAME_ID}.exr", depth, "depth")
+    calibration = {"fx": ALOE_FOCAL_PX, "baseline": ALOE_BASELINE_M}
+    (folder / "calib.json").write_text(json.dumps(calibration) + "\n", encoding="utf-8")
+    return folder
+
+
+def sdgdepth(*args: str) -> dict:
+    """Run ``sdgdepth ARGS --json`` in a fresh process; its JSON summary."""
+    command = [sys.executable, "-m", "sdgdepth_cli", *args, "--json"]
+    done = subprocess.run(command, capture_output=True, text=True)
+    if done.returncode:
+        reason = (done.stderr.strip().splitlines() or ["no message"])[-1]
+        raise BenchmarkError(f"sdgdepth {' '.join(args)}: exit {done.returncode} ({reason})")
+    return json.loads(done.stdout)
+
+
+def score_method(manifest: Path, out: Path, method: str, weights: Path | None) -> dict[str, float]:
+    """``infer --scale auto`` with ``method`` (or the network with ``weights``) and ``score``: the
+    overall metrics and the seconds per frame."""
+    options = ["--method", method] if method != NETWORK else (["--weights", str(weights)] if weights else [])
+    summary = sdgdepth("infer", str(manifest), "--out", str(out), "--scale", "auto", "--overwrite", *options)
+    scores = sdgdepth("score", str(out), "--manifest", str(manifest))["metrics"]["all"]
+    return {**{key: float(scores[key]) for key in METRICS}, "seconds_per_frame": float(summary["seconds_per_frame"])}
+
+
+def knockout_checkpoints(weights: Path | None, folder: Path) -> dict[str, Path]:
+    """The network of ``weights`` (default: the bundled ones) with each learned part off, saved
+    as checkpoints ``infer --weights`` reads; by the names of ``benchmarks/ablations.py``."""
+    source = weights or bundled_weights("guided")
+    full = read_checkpoint(source)
+    label, config = network_config(full, None, str(source))
+    names = [name for name in VARIANTS if name != "full"] + (list(PRIOR_VARIANTS) if config.prior is not None else [])
+    folder.mkdir(parents=True, exist_ok=True)
+    paths = {}
+    for name in names:
+        model = knockout_network(full, str(source), None, name)
+        if name == "prior_only":
+            model = prior_only(model)
+        paths[name] = folder / f"{name}.pt"
+        save_checkpoint(paths[name], model.network.state_dict(), model.network.config, label)
+    return paths
+
+
+def evaluate(work: Path, frames: Path, patterns: tuple[str, ...], methods: tuple[str, ...], weights: Path | None,
+             knockouts: bool) -> dict[str, dict[str, dict[str, float]]]:
+    """Per pattern, per method (of :data:`NETWORK` and :data:`~sdgdepth_cli.baselines.METHODS`,
+    then the knock-outs), the scores of :func:`score_method`."""
+    variants = knockout_checkpoints(weights, work / "knockouts") if knockouts else {}
+    results: dict[str, dict[str, dict[str, float]]] = {}
+    for pattern in patterns:
+        dataset = write_dataset(work / pattern / "data", frames, pattern)
+        sdgdepth("prepare", str(dataset), "--layout", "generic", "--out", str(work / pattern / "prepared"), "--overwrite")
+        manifest = work / pattern / "prepared" / "manifest.jsonl"
+        rows = results[pattern] = {}
+        for method in methods:
+            rows[method] = score_method(manifest, work / pattern / method, method, weights)
+            print(json.dumps({pattern: {method: rows[method]}}), file=sys.stderr, flush=True)
+        for name, path in variants.items():
+            rows[f"knockout:{name}"] = score_method(manifest, work / pattern / f"knockout_{name}", NETWORK, path)
+            print(json.dumps({pattern: {name: rows[f"knockout:{name}"]}}), file=sys.stderr, flush=True)
+    return results
+
+
+def markdown_table(results: dict[str, dict[str, dict[str, float]]]) -> str:
+    """One row per method and pattern: RMSE / MAE mm, iRMSE / iMAE 1/km, s per frame, and the
+    change of RMSE and MAE against the network (knock-outs) or against the best classical method
+    (the network)."""
+    lines = ["| pattern | method | RMSE | MAE | iRMSE | iMAE | s / frame | vs. |",
+             "|---|---|---|---|---|---|---|---|"]
+    for pattern, rows in results.items():
+        classical = [rows[m] for m in METHODS if m in rows]
+        for method, row in rows.items():
+            versus = ""
+            if method == NETWORK and classical:
+                best_rmse, best_mae = min(r["rmse"] for r in classical), min(r["mae"] for r in classical)
+                versus = f"best classical: RMSE {_change(row['rmse'], best_rmse)}, MAE {_change(row['mae'], best_mae)}"
+            elif method.startswith("knockout:"):
+                net = rows[NETWORK]
+                versus = f"network: RMSE {_change(row['rmse'], net['rmse'])}, MAE {_change(row['mae'], net['mae'])}"
+            lines.append(f"| {pattern} | {method} | {row['rmse']:.0f} | {row['mae']:.0f} | {row['irmse']:.2f} | "
+                         f"{row['imae']:.2f} | {row['seconds_per_frame']:.2f} | {versus} |")
+    return "\n".join(lines)
+
+
+def _change(value: float, reference: float) -> str:
+    """``value`` against ``reference`` as a signed percentage."""
+    return f"{100 * (value / reference - 1):+.1f} %"
+
+
+def _choice(text: str, known: tuple[str, ...], option: str) -> tuple[str, ...]:
+    """The comma-separated names of ``text``, each one of ``known``."""
+    names = tuple(name for name in text.split(",") if name)
+    unknown = sorted(set(names) - set(known))
+    if unknown or not names:
+        raise BenchmarkError(f"{option}: unknown or empty {','.join(unknown)} (known: {', '.join(known)})")
+    return names
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--work", type=Path, default=Path("runs/real"), help="working folder (default runs/real)")
+    parser.add_argument("--frames", type=Path, help=f"folder with {', '.join(ALOE_FILES)} (default: fetch them)")
+    parser.add_argument("--weights", type=Path, help="checkpoint of the network (default: the bundled weights)")
+    parser.add_argument("--patterns", default=",".join(PATTERNS), help="hint patterns, comma separated")
+    parser.add_argument("--methods", default=",".join((NETWORK, *METHODS)),
+                        help="methods, comma separated (default: the network and every classical one)")
+    parser.add_argument("--knockouts", action="store_true", help="also score each learned part switched off")
+    parser.add_argument("--out", type=Path, help="write the results as JSON here")
+    args = parser.parse_args()
+    torch.set_num_threads(1)  # this process only writes files and checkpoints; infer runs in its own
+    try:
+        patterns = _choice(args.patterns, PATTERNS, "--patterns")
+        methods = _choice(args.methods, (NETWORK, *METHODS), "--methods")
+        frames = args.frames or fetch_aloe(args.work / "source")
+        missing = [name for name in ALOE_FILES if not (frames / name).is_file()]
+        if missing:
+            raise BenchmarkError(f"{frames}: missing {', '.join(missing)}")
+        results = evaluate(args.work, frames, patterns, methods, args.weights, args.knockouts)
+    except BenchmarkError as exc:
+        sys.exit(f"eval_real: {exc}")
+    print(markdown_table(results))
+    if args.out:
+        args.out.write_text(json.dumps(results, indent=2) + "\n", encoding="utf-8")
+
+
+if __name__ == "__main__":
+    main()
