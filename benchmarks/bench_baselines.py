@@ -64,7 +64,7 @@ def main() -> None:
     methods = {
         "LiDAR nearest": lambda entry, left, right, hints: lidar_nearest(hints),
         "LiDAR linear": lambda entry, left, right, hints: lidar_linear(hints),
-        "SGBM stereo": lambda entry, left, right, hints: sgbm_depth(left, right, entry.focal_baseline),
+        "SGBM stereo": lambda entry, left, right, hints: sgbm_depth(left, right, entry.focal_baseline, hints),
     }
     predictions = {name: [] for name in methods}
     seconds = {name: 0.0 for name in methods}

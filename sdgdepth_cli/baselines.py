@@ -10,7 +10,8 @@
   (:mod:`sdgdepth_cli.model.prior` with the ``guided`` preset's window, without its stereo check).
 - :func:`stereo_guided`: the same, each hint also checked against the right image at its
   disparity: the ``guided`` preset's own prior, the network without its learned parts.
-- :func:`sgbm_depth`: OpenCV's semi-global block matching on the stereo pair (no LiDAR).
+- :func:`sgbm_depth`: OpenCV's semi-global block matching on the stereo pair (no LiDAR but for
+  its search range, which the hints set), holes filled from the background along each row.
 
 All take and return depth maps in metres, float32 ``(H, W)``, 0 = no value.
 :class:`BaselinePredictor` runs any of them behind the network's ``predict`` interface, which is
@@ -27,6 +28,7 @@ import cv2
 import numpy as np
 import torch
 
+from sdgdepth_cli.evaluation.metrics import fill_holes_like_devkit
 from sdgdepth_cli.model.config import GUIDED
 from sdgdepth_cli.model.prior import PriorConfig, joint_bilateral_prior
 
@@ -36,7 +38,6 @@ WIDE_PRIOR = PriorConfig(radius=9, spatial_sigma=4.0, colour_sigma=12.0)
 synthetic frames a quarter to a half worse in MAE than the default; kept for comparison."""
 STEREO_CHECKED_PRIOR = GUIDED.prior
 """The ``guided`` preset's prior: the default window with the stereo check."""
-SGBM_MAX_DISPARITY = 192  # px; KITTI's usual search range (depth >= 2 m at 1242 px width)
 
 
 def lidar_nearest(hint_depth: np.ndarray) -> np.ndarray:
@@ -190,22 +191,70 @@ def _joint_bilateral_depth(hint_depth: np.ndarray, left: np.ndarray, config: Pri
     return prior[0, 0].numpy()
 
 
-def sgbm_depth(left: np.ndarray, right: np.ndarray, focal_baseline: float,
-               max_disparity: int = SGBM_MAX_DISPARITY, block_size: int = 5) -> np.ndarray:
-    """Depth (H, W) float32 from OpenCV StereoSGBM on uint8 RGB images; 0 where SGBM finds no
-    valid match (occlusions, the left border, failed uniqueness/speckle checks).
+SGBM_RANGE_MARGIN = 0.25
+"""The search range reaches this share beyond the hints' disparities on both sides."""
+_SGBM_STEP = 16  # OpenCV's numDisparities must be a multiple of 16
+
+
+def sgbm_search_range(hint_depth: np.ndarray | None, focal_baseline: float, width: int) -> tuple[int, int]:
+    """``(min_disparity, num_disparities)`` for StereoSGBM on a frame ``width`` px wide: the hints'
+    disparities with :data:`SGBM_RANGE_MARGIN` on both sides, the count a multiple of 16; without
+    hints from 0 to half the width (a point this near is seen by both cameras over half the
+    image at most). Never past the image: StereoSGBM needs ``min + count < width``.
+
+    >>> sgbm_search_range(np.array([[3740 * 0.16 / 211, 3740 * 0.16 / 43]]), 3740 * 0.16, 1282)  # Aloe
+    (32, 240)
+    >>> sgbm_search_range(None, 721.0 * 0.54, 1242)
+    (0, 608)
+    """
+    ceiling = max(_SGBM_STEP, (width // 2) // _SGBM_STEP * _SGBM_STEP)
+    hints = np.asarray(hint_depth if hint_depth is not None else [], np.float32)
+    hints = hints[hints > 0]
+    if hints.size == 0:
+        return 0, ceiling
+    disparities = np.float32(focal_baseline) / hints
+    low = int(np.floor(float(disparities.min()) * (1 - SGBM_RANGE_MARGIN)))
+    high = float(disparities.max()) * (1 + SGBM_RANGE_MARGIN)
+    count = int(np.ceil(max(high - low, 1.0) / _SGBM_STEP)) * _SGBM_STEP
+    count = min(count, ceiling)
+    return max(0, min(low, width - count - 1)), count
+
+
+def sgbm_disparity(left: np.ndarray, right: np.ndarray, min_disparity: int, num_disparities: int,
+                   block_size: int = 5) -> np.ndarray:
+    """OpenCV StereoSGBM disparity [px] ``(H, W)`` float32 of uint8 RGB images searched over
+    ``[min_disparity, min_disparity + num_disparities)``; 0 where it finds no valid match
+    (occlusions, the left border, failed uniqueness, speckle or left-right checks), everywhere on
+    images too small to match (narrower than the search range or than two blocks).
 
     Parameters are OpenCV's commonly used KITTI settings: 3-way SGBM, P1 = 8*3*b^2,
     P2 = 32*3*b^2, uniqueness 10 %, speckle filter 100 px / 2 px, left-right check 1 px.
     """
-    num_disparities = max(16, int(np.ceil(max_disparity / 16)) * 16)
+    height, width = left.shape[:2]
+    if width <= min_disparity + num_disparities or min(height, width) < 2 * block_size:
+        return np.zeros((height, width), np.float32)
     matcher = cv2.StereoSGBM_create(
-        minDisparity=0, numDisparities=num_disparities, blockSize=block_size,
+        minDisparity=min_disparity, numDisparities=num_disparities, blockSize=block_size,
         P1=8 * 3 * block_size**2, P2=32 * 3 * block_size**2, disp12MaxDiff=1,
         uniquenessRatio=10, speckleWindowSize=100, speckleRange=2, mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY,
     )
-    disparity = matcher.compute(cv2.cvtColor(left, cv2.COLOR_RGB2BGR),
-                                cv2.cvtColor(right, cv2.COLOR_RGB2BGR)).astype(np.float32) / 16.0
+    raw = matcher.compute(cv2.cvtColor(left, cv2.COLOR_RGB2BGR), cv2.cvtColor(right, cv2.COLOR_RGB2BGR))
+    # Invalid pixels hold (min_disparity - 1) * 16; valid ones at least min_disparity * 16.
+    disparity = raw.astype(np.float32) / 16.0
+    return np.where((raw >= min_disparity * 16) & (disparity > 0), disparity, 0).astype(np.float32)
+
+
+def sgbm_depth(left: np.ndarray, right: np.ndarray, focal_baseline: float, hint_depth: np.ndarray | None = None,
+               block_size: int = 5, fill: bool = True) -> np.ndarray:
+    """Depth (H, W) float32 from OpenCV StereoSGBM on uint8 RGB images (stereo only: the hints
+    set nothing but the search range, :func:`sgbm_search_range`). With ``fill`` it is dense like
+    the other baselines: each hole takes the smaller disparity (the farther surface: SGBM's holes
+    are mostly occlusions, which the background causes) of its nearest valid neighbours along the
+    row, the devkit's hole filling applied to disparities; else 0 where SGBM finds no valid match."""
+    low, count = sgbm_search_range(hint_depth, focal_baseline, left.shape[1])
+    disparity = sgbm_disparity(left, right, low, count, block_size)
+    if fill:
+        disparity = fill_holes_like_devkit(disparity)
     valid = disparity > 0
     depth = np.zeros(disparity.shape, np.float32)
     depth[valid] = np.float32(focal_baseline) / disparity[valid]
@@ -221,7 +270,7 @@ METHODS: dict[str, DepthMethod] = {
     "lidar-morphological": lambda hints, left, right, fb: lidar_morphological(hints),
     "image-guided": lambda hints, left, right, fb: image_guided(hints, left),
     "stereo-guided": stereo_guided,
-    "sgbm": lambda hints, left, right, fb: sgbm_depth(left, right, fb),
+    "sgbm": lambda hints, left, right, fb: sgbm_depth(left, right, fb, hints),
 }
 """The classical methods by the name ``infer --method`` takes."""
 

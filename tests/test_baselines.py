@@ -16,6 +16,8 @@ from sdgdepth_cli.baselines import (
     lidar_morphological,
     lidar_nearest,
     sgbm_depth,
+    sgbm_disparity,
+    sgbm_search_range,
     stereo_guided,
 )
 from sdgdepth_cli.model import DEFAULT_PRESET, get_preset
@@ -66,11 +68,59 @@ def test_linear_keeps_hints_and_fills_outside_the_hull() -> None:
 def test_sgbm_recovers_depth_of_a_rendered_frame() -> None:
     rig = Rig(width=620, height=188)
     frame = render_frame(1000, 0, rig)
-    depth = sgbm_depth(frame.left, frame.right, rig.fx * rig.baseline, max_disparity=96)
     gt = frame.depth_left
+    depth = sgbm_depth(frame.left, frame.right, rig.fx * rig.baseline, _hints_of(gt, 8), fill=False)
     both = (depth > 0) & (gt > 0) & (gt < 40)
     assert both.mean() > 0.3
     assert np.median(np.abs(depth[both] - gt[both]) / gt[both]) < 0.05
+    dense = sgbm_depth(frame.left, frame.right, rig.fx * rig.baseline, _hints_of(gt, 8))
+    assert (dense > 0).all()
+    np.testing.assert_array_equal(dense[depth > 0], depth[depth > 0])  # filling touches the holes only
+
+
+def test_sgbm_fills_its_holes_with_the_farther_neighbour() -> None:
+    rng = np.random.default_rng(0)
+    background, foreground = (rng.integers(0, 256, (64, 480, 3)).astype(np.uint8) for _ in range(2))
+    x = np.arange(400)
+    in_front_left, in_front_right = (x >= 250) & (x < 290), (x + 60 >= 250) & (x + 60 < 290)
+    # A box at 60 px over a wall at 30 px: the left view sees wall at 220-249 that the box hides from the right one.
+    left = np.where(in_front_left[None, :, None], foreground[:, x], background[:, x])
+    right = np.where(in_front_right[None, :, None], foreground[:, x + 60], background[:, x + 30])
+    fb = 300.0  # wall 10 m, box 5 m
+    hints = np.full((64, 400), 10.0, np.float32)
+    hints[:, 270] = 5.0
+    raw = sgbm_depth(left, right, fb, hints, fill=False)
+    occluded = raw[8:-8, 225:245]
+    assert (occluded == 0).mean() > 0.5
+    filled = sgbm_depth(left, right, fb, hints)[8:-8, 225:245]
+    assert (filled > 0).all() and np.median(np.abs(filled - 10.0)) < 0.2  # the wall's depth, not the box's
+
+
+def test_sgbm_searches_the_hinted_disparities_with_a_margin() -> None:
+    fb = 3740.0 * 0.16
+    low, count = sgbm_search_range(np.array([[fb / 211, 0.0, fb / 43]], np.float32), fb, 1282)
+    assert low <= 43 * 0.75 and low + count >= 211 * 1.25 and count % 16 == 0
+    assert sgbm_search_range(None, fb, 1282) == (0, 640)  # no hints: half the width
+    assert sgbm_search_range(np.array([[fb / 10.0, fb / 1000.0]]), fb, 1282) == (7, 640)  # at most half the width
+    assert sgbm_search_range(np.array([[fb / 211]]), fb, 200) == (103, 96)  # inside the image
+
+
+def test_sgbm_beyond_the_old_fixed_range_finds_the_disparity() -> None:
+    rng = np.random.default_rng(1)
+    texture = rng.integers(0, 256, (80, 820, 3)).astype(np.uint8)
+    left, right = texture[:, :600], texture[:, 220:820]  # 220 px, past the 192 of the old fixed range
+    fb = 220.0 * 5.0
+    depth = sgbm_depth(left, right, fb, np.full((80, 600), 5.0, np.float32), fill=False)
+    matched = depth > 0
+    assert matched[:, 300:].mean() > 0.8
+    np.testing.assert_allclose(np.median(depth[matched]), 5.0, rtol=0.01)
+
+
+@pytest.mark.parametrize("shape", [(1, 1), (7, 7), (1, 256), (128, 1), (9, 40)])
+def test_sgbm_on_images_too_small_to_match_gives_no_value(shape) -> None:
+    image = np.zeros((*shape, 3), np.uint8)
+    assert not sgbm_disparity(image, image, *sgbm_search_range(None, 100.0, shape[1])).any()
+    assert not sgbm_depth(image, image, 100.0, np.full(shape, 2.0, np.float32)).any()
 
 
 class TestMorphological:

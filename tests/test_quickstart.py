@@ -40,7 +40,7 @@ def test_sample_data_runs_end_to_end_with_the_bundled_weights(tmp_path):
     truth = [read_map(e.gt_depth, "depth") for e in entries]
     hints = [read_map(e.hint_depth, "depth") for e in entries]
     baselines = {
-        "sgbm": [sgbm_depth(read_rgb(e.left), read_rgb(e.right), e.focal_baseline) for e in entries],
+        "sgbm": [sgbm_depth(read_rgb(e.left), read_rgb(e.right), e.focal_baseline, h) for h, e in zip(hints, entries)],
         "linear": [lidar_linear(h) for h in hints],
         "image_guided": [image_guided(h, read_rgb(e.left)) for h, e in zip(hints, entries)],
     }
