@@ -110,6 +110,13 @@ class ModelConfig:
     """Initial choice between the two priors [m]: the depth average gains beyond this depth,
     logistically over this width (measured on held-out synthetic scenes: 20 m gave RMSE 2001 mm,
     against 2364 mm for the disparity average alone and 2182 mm for the depth average alone)."""
+    fusion_evidence_radius: int | None = None
+    """The hint-agreement gate of the fusion's stereo weight (:func:`~sdgdepth_cli.model.fusion.hint_agreement`):
+    stereo keeps its weight only where its disparity lies among those of the hints within this
+    many pixels (a square window, full resolution), so that out of distribution the network falls
+    back to its prior rather than to a stereo match no LiDAR point supports. None: no gate."""
+    fusion_evidence_tolerance: float = 1.0
+    """How far [px] stereo may lie outside that range: its weight falls as ``exp(-distance / tolerance)``."""
 
     ablation: Ablation = Ablation()
     """Which of the paper's components the network has (all of them in every preset)."""
@@ -140,6 +147,11 @@ class ModelConfig:
                 problems.append(f"gwc_channels[{level}] = {channels} must divide by {groups} correlation groups")
         if self.max_disparity % 32:
             problems.append(f"max_disparity must be a multiple of 32 (the 1/32 volume), got {self.max_disparity}")
+        if self.fusion_evidence_radius is not None and self.fusion_evidence_radius < 1:
+            problems.append(f"fusion_evidence_radius must be a positive number of pixels or None, "
+                            f"got {self.fusion_evidence_radius}")
+        if not self.fusion_evidence_tolerance > 0:
+            problems.append(f"fusion_evidence_tolerance must be positive, got {self.fusion_evidence_tolerance}")
         if self.size_multiple % 128:
             problems.append(f"size_multiple must be a multiple of 128, got {self.size_multiple}")
         if problems:

@@ -15,6 +15,12 @@ priors (the depth average beyond ``switch_depth``, a logistic of width ``switch_
 small stereo weight (``initial_stereo_logit``): training only learns corrections to a classical
 method, and the hints are the easy path. A frame without a single hint (a LiDAR drop-out) has no
 prior at all: it gets stereo alone.
+
+With an evidence radius, stereo's weight is further multiplied by :func:`hint_agreement`: it
+counts only where its disparity lies among those of the nearby hints (between the nearest and
+the farthest surface the LiDAR saw there). A stereo branch that fails on images unlike its
+training data (real photographs after synthetic training) then cannot pull the depth away from
+every LiDAR point around it: the network falls back to its prior.
 """
 
 from __future__ import annotations
@@ -34,6 +40,35 @@ EXTRA_CHANNELS = CANDIDATES + 1
 """Each candidate / max disparity, and the priors' support, at working resolution."""
 
 
+def hint_range(hint: torch.Tensor, radius: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """Smallest and largest hint ``(B, 1, H, W)`` [px, 0 = none] within ``radius`` px of each pixel
+    (a square window), each ``(B, 1, H, W)``; both 0 where no hint is in reach.
+
+    >>> hint = torch.zeros(1, 1, 1, 6); hint[0, 0, 0, 1], hint[0, 0, 0, 2] = 4.0, 9.0
+    >>> [t.flatten().tolist() for t in hint_range(hint, 1)]
+    [[4.0, 4.0, 4.0, 9.0, 0.0, 0.0], [4.0, 9.0, 9.0, 9.0, 0.0, 0.0]]
+    """
+    window = lambda x: F.max_pool2d(F.max_pool2d(x, (1, 2 * radius + 1), 1, (0, radius)),  # noqa: E731
+                                    (2 * radius + 1, 1), 1, (radius, 0))  # separable: rows, then columns
+    largest = window(hint)
+    smallest = -window(torch.where(hint > 0, -hint, torch.full_like(hint, -torch.finfo(hint.dtype).max)))
+    return torch.where(largest > 0, smallest, torch.zeros_like(smallest)), largest
+
+
+def hint_agreement(stereo: torch.Tensor, hint: torch.Tensor, radius: int, tolerance: float) -> torch.Tensor:
+    """How well ``stereo`` ``(B, 1, H, W)`` [px] agrees with the hints within ``radius`` px: 1 inside
+    the range of their disparities, ``exp(-distance / tolerance)`` outside it, 0 with no hint in reach.
+
+    >>> hint = torch.zeros(1, 1, 1, 4); hint[0, 0, 0, 0], hint[0, 0, 0, 1] = 10.0, 20.0
+    >>> stereo = torch.tensor([15.0, 21.0, 30.0, 15.0]).view(1, 1, 1, 4)
+    >>> [round(v, 3) for v in hint_agreement(stereo, hint, 1, 1.0).flatten().tolist()]
+    [1.0, 0.368, 0.0, 0.0]
+    """
+    low, high = hint_range(hint, radius)
+    outside = (low - stereo).clamp(min=0) + (stereo - high).clamp(min=0)
+    return torch.where(high > 0, torch.exp(-outside / tolerance), torch.zeros_like(stereo))
+
+
 def warp_to_left(right: torch.Tensor, disparity: torch.Tensor) -> torch.Tensor:
     """The right image ``(B, 3, H, W)`` resampled at ``x - disparity`` (the left view's pixel
     that sees the same point); zeros outside the image."""
@@ -41,13 +76,15 @@ def warp_to_left(right: torch.Tensor, disparity: torch.Tensor) -> torch.Tensor:
 
 
 class PriorFusion(nn.Module):
-    """``(left, right (B, 3, H, W) 0..255, priors (B, 2, H, W), stereo, support (B, 1, H, W),
+    """``(left, right (B, 3, H, W) 0..255, priors (B, 2, H, W), stereo, support, hint (B, 1, H, W),
     focal_baseline (B,))`` -> the fused disparity, the fused prior (both px) and the stereo
-    weight, each ``(B, 1, H, W)``."""
+    weight, each ``(B, 1, H, W)``. ``evidence`` = ``(radius, tolerance)`` of the hint-agreement
+    gate (None: none)."""
 
     def __init__(self, max_disparity: int, scale: int, width: int, bottleneck: int, initial_stereo_logit: float,
-                 switch_depth: float, switch_width: float) -> None:
+                 switch_depth: float, switch_width: float, evidence: tuple[int, float] | None = None) -> None:
         super().__init__()
+        self.evidence = evidence
         self.max_disparity = float(max_disparity)
         self.scale = scale
         self.switch_depth = switch_depth
@@ -65,7 +102,8 @@ class PriorFusion(nn.Module):
         return torch.cat((zero, (depth - self.switch_depth) / self.switch_width, zero), dim=1)
 
     def forward(self, left: torch.Tensor, right: torch.Tensor, priors: torch.Tensor, stereo: torch.Tensor,
-                support: torch.Tensor, focal_baseline: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+                support: torch.Tensor, hint: torch.Tensor,
+                focal_baseline: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         candidates = torch.cat((priors, stereo), dim=1)  # (B, 3, H, W)
         near = priors[:, :1]
         errors = [(left - warp_to_left(right, candidates[:, i : i + 1])) / 255.0 for i in range(CANDIDATES)]
@@ -80,7 +118,10 @@ class PriorFusion(nn.Module):
         # A frame without a single hint has no prior (0 everywhere, read as infinitely far): stereo alone.
         no_prior = logits[:, :2].masked_fill(near <= 0, float("-inf"))
         weights = torch.softmax(torch.cat((no_prior, logits[:, 2:]), dim=1), dim=1)
-        fused = (weights * candidates).sum(dim=1, keepdim=True)
         prior_weights = weights[:, :2]
         prior = (prior_weights * priors).sum(dim=1, keepdim=True) / prior_weights.sum(dim=1, keepdim=True).clamp(min=1e-12)
-        return fused, prior, weights[:, 2:]
+        stereo_weight = weights[:, 2:]
+        if self.evidence is not None:
+            agreement = hint_agreement(stereo, hint, *self.evidence)
+            stereo_weight = stereo_weight * torch.where(near > 0, agreement, torch.ones_like(agreement))
+        return torch.lerp(prior, stereo, stereo_weight), prior, stereo_weight

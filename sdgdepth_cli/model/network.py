@@ -170,7 +170,9 @@ class SDGDepthNet(nn.Module):
         if cfg.prior is not None:
             self.fusion = PriorFusion(cfg.max_disparity, cfg.fusion_scale, cfg.unet_channels,
                                       cfg.unet_bottleneck_channels, cfg.fusion_stereo_logit,
-                                      cfg.fusion_switch_depth, cfg.fusion_switch_width)
+                                      cfg.fusion_switch_depth, cfg.fusion_switch_width,
+                                      None if cfg.fusion_evidence_radius is None else
+                                      (cfg.fusion_evidence_radius, cfg.fusion_evidence_tolerance))
         self.conversion = DisparityDepthConversion(cfg) if cfg.ablation.use_conversion else None
 
     def forward(self, left: torch.Tensor, right: torch.Tensor, hint: torch.Tensor,
@@ -244,7 +246,7 @@ class SDGDepthNet(nn.Module):
         if self.fusion is None:
             return stereo, None, None
         priors, support = dense_prior(hint, left, focal_baseline, self.config.prior, right)
-        return self.fusion(left, right, priors, stereo, support, focal_baseline)
+        return self.fusion(left, right, priors, stereo, support, hint, focal_baseline)
 
     def _convert(self, left: torch.Tensor, right: torch.Tensor, disparity: torch.Tensor, focal_baseline: torch.Tensor,
                  stereo_weight: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor]:

@@ -5,7 +5,11 @@ from __future__ import annotations
 import torch
 
 from sdgdepth_cli.model import DepthModel, SDGDepthNet, get_preset
-from sdgdepth_cli.model.fusion import PriorFusion, warp_to_left
+from dataclasses import replace
+
+import pytest
+
+from sdgdepth_cli.model.fusion import PriorFusion, hint_agreement, hint_range, warp_to_left
 
 
 def test_warp_to_left_undoes_a_horizontal_shift() -> None:
@@ -39,7 +43,7 @@ def test_fusion_starts_at_the_priors_switching_with_depth() -> None:
     near[..., 128:] = 8.0  # 50 m on the right half
     priors = torch.cat((near, near * 0.9), dim=1)
     stereo = torch.full_like(near, 30.0)
-    fused, prior, weight = fusion(left, left, priors, stereo, torch.ones_like(near), fb)
+    fused, prior, weight = fusion(left, left, priors, stereo, torch.ones_like(near), near, fb)
     share = torch.softmax(torch.tensor([0.0, -2.0, -5.0]), 0)  # at 10 m: (10 - 20) / 5
     far = torch.softmax(torch.tensor([0.0, 6.0, -5.0]), 0)  # at 50 m the depth average dominates
     assert torch.allclose(weight[..., :128], share[2]) and torch.allclose(weight[..., 128:], far[2])
@@ -91,3 +95,48 @@ def test_guided_network_hands_its_stereo_weight_to_ddc(monkeypatch) -> None:
     with torch.no_grad():
         out = network(torch.rand(1, 3, 128, 256) * 255, torch.rand(1, 3, 128, 256) * 255, hint, torch.tensor([380.0]))
     assert len(seen) == 1 and torch.equal(seen[0], out.stereo_weight)
+
+
+def test_hint_range_spans_the_hints_of_the_square_window() -> None:
+    hint = torch.zeros(1, 1, 9, 9)
+    hint[0, 0, 2, 2], hint[0, 0, 6, 6] = 5.0, 30.0
+    low, high = hint_range(hint, 2)
+    assert low[0, 0, 4, 4] == 5.0 and high[0, 0, 4, 4] == 30.0  # both corners 2 px away
+    assert low[0, 0, 0, 0] == high[0, 0, 0, 0] == 5.0  # only the first in reach
+    assert low[0, 0, 0, 8] == high[0, 0, 0, 8] == 0.0  # none in reach
+    assert low[0, 0, 8, 8] == high[0, 0, 8, 8] == 30.0
+
+
+def test_stereo_outside_the_hints_range_falls_back_to_the_prior() -> None:
+    torch.manual_seed(0)
+    fusion = PriorFusion(192, scale=4, width=4, bottleneck=8, initial_stereo_logit=5.0,  # stereo favoured
+                         switch_depth=20.0, switch_width=5.0, evidence=(4, 1.0)).eval()
+    left = torch.rand(1, 3, 128, 128) * 255
+    hint = torch.zeros(1, 1, 128, 128)
+    hint[..., ::4, ::4] = 20.0
+    hint[..., ::4, 64::4] = 40.0  # a near surface on the right half
+    priors = torch.full((1, 2, 128, 128), 20.0)  # a prior that missed the near surface
+    stereo = torch.full_like(hint, 40.0)  # right on the right half, 20 px off on the left one
+    fused, prior, weight = fusion(left, left, priors, stereo, torch.ones_like(hint), hint, torch.tensor([400.0]))
+    assert float(weight[..., 70:].min()) > 0.98 and torch.allclose(fused[..., 70:], stereo[..., 70:], atol=0.3)
+    assert float(weight[..., :56].max()) < 1e-6 and torch.allclose(fused[..., :56], prior[..., :56])
+    ungated = PriorFusion(192, scale=4, width=4, bottleneck=8, initial_stereo_logit=5.0,
+                          switch_depth=20.0, switch_width=5.0).eval()
+    _, _, weight = ungated(left, left, priors, stereo, torch.ones_like(hint), hint, torch.tensor([400.0]))
+    assert float(weight[..., :56].min()) > 0.98
+
+
+def test_the_gate_leaves_frames_without_hints_to_stereo() -> None:
+    torch.manual_seed(0)
+    config = replace(get_preset("guided"), fusion_evidence_radius=8)
+    model = DepthModel(SDGDepthNet(config), "guided", torch.device("cpu"))
+    left = torch.rand(1, 3, 128, 256) * 255
+    out = model.predict(left, torch.roll(left, -10, dims=-1), torch.zeros(1, 1, 128, 256), 400.0)
+    assert torch.equal(out["stereo_weight"], torch.ones_like(out["stereo_weight"]))
+
+
+@pytest.mark.parametrize("field, value", [("fusion_evidence_radius", 0), ("fusion_evidence_tolerance", 0.0),
+                                          ("fusion_evidence_tolerance", float("nan"))])
+def test_gate_settings_are_checked(field: str, value: float) -> None:
+    with pytest.raises(ValueError, match=field):
+        replace(get_preset("guided"), **{field: value})
