@@ -65,7 +65,8 @@ def main() -> None:
             points = scan(scene, rig, spec, rng)
             lap()
             frame = SynthFrame(0, index, scene, left.image, right.image, left.depth, right.depth,
-                               semidense(left, rig, spec, rng), semidense(right, rig, spec, rng), points)
+                               semidense(left.depth, left.points, rig, spec, rng),
+                               semidense(right.depth, right.points, rig, spec, rng), points)
             lap()
             write_frame(root, "kitti-raw", frame, rig)
             lap()

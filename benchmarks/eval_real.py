@@ -27,7 +27,6 @@ import json
 import shutil
 import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -40,6 +39,7 @@ from sdgdepth_cli.model import bundled_weights
 from sdgdepth_cli.model.checkpoints import read_checkpoint, network_config, save_checkpoint
 
 from ablations import PRIOR_VARIANTS, VARIANTS, knockout_network, prior_only
+from debian_packages import PackageError, unpacked_package
 from eval_synth import uniform_hint_depth
 
 ALOE_FILES = ("aloeL.jpg", "aloeR.jpg", "aloeGT.png")
@@ -63,34 +63,19 @@ class BenchmarkError(Exception):
 
 def fetch_aloe(cache: Path) -> Path:
     """The folder holding :data:`ALOE_FILES`: ``cache`` itself once they are there, else they are
-    taken from Debian's ``opencv-doc`` package (``apt-get download``, ``dpkg-deb -x``) into it."""
+    copied into it from Debian's ``opencv-doc`` package (fetched and unpacked under ``cache``)."""
     if all((cache / name).is_file() for name in ALOE_FILES):
         return cache
-    cache.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=cache) as scratch:
-        _run_tool(["apt-get", "download", ALOE_PACKAGE], scratch)
-        packages = sorted(Path(scratch).glob(f"{ALOE_PACKAGE}_*.deb"))
-        if not packages:
-            raise BenchmarkError(f"{scratch}: apt-get download left no {ALOE_PACKAGE} package")
-        _run_tool(["dpkg-deb", "-x", str(packages[0]), "unpacked"], scratch)
-        for name in ALOE_FILES:
-            source = Path(scratch) / "unpacked" / ALOE_PACKAGE_FOLDER / name
-            if not source.is_file():
-                raise BenchmarkError(f"{source}: not in the {ALOE_PACKAGE} package")
-            shutil.copyfile(source, cache / f".{name}.part")
-            (cache / f".{name}.part").replace(cache / name)
-    return cache
-
-
-def _run_tool(command: list[str], cwd: str) -> None:
-    """Run a system tool; :class:`BenchmarkError` with its last line of error when it fails."""
     try:
-        done = subprocess.run(command, cwd=cwd, capture_output=True, text=True)
-    except FileNotFoundError:
-        raise BenchmarkError(f"{command[0]}: not found (pass --frames DIR with {', '.join(ALOE_FILES)})") from None
-    if done.returncode:
-        reason = (done.stderr.strip().splitlines() or ["no message"])[-1]
-        raise BenchmarkError(f"{' '.join(command)}: exit {done.returncode} ({reason})")
+        data = unpacked_package(ALOE_PACKAGE, cache / "packages") / ALOE_PACKAGE_FOLDER
+    except PackageError as exc:
+        raise BenchmarkError(f"{exc} (pass --frames DIR with {', '.join(ALOE_FILES)})") from None
+    for name in ALOE_FILES:
+        if not (data / name).is_file():
+            raise BenchmarkError(f"{data / name}: not in the {ALOE_PACKAGE} package")
+        shutil.copyfile(data / name, cache / f".{name}.part")
+        (cache / f".{name}.part").replace(cache / name)
+    return cache
 
 
 def ground_truth_depth(gt_png: Path) -> np.ndarray:

@@ -13,8 +13,8 @@ from sdgdepth_cli.cli.exit_codes import EXIT_STATUS_HELP
 from sdgdepth_cli.cli.options import json_option
 
 _LAYOUTS = ("kitti-raw", "kitti-completion", "generic")
-# synth.scene.SCENE_KINDS, literal so that ``sdgdepth --help`` does not import numpy (a test checks).
-SCENE_CHOICES = ("driving", "close-range", "mixed")
+# synth.frame.FRAME_KINDS, literal so that ``sdgdepth --help`` does not import numpy (a test checks).
+SCENE_CHOICES = ("driving", "close-range", "mixed", "flying")
 
 
 def _parse_size(ctx: click.Context, param: click.Parameter, value: str) -> tuple[int, int]:
@@ -43,12 +43,17 @@ def _parse_size(ctx: click.Context, param: click.Parameter, value: str) -> tuple
               help="LiDAR range noise, metres (1 sigma); 0 = exact ranges.")
 @click.option("--scenes", type=click.Choice(SCENE_CHOICES), default="driving", show_default=True,
               help="Scene kind: streets, close-range yards (objects 1.8-8 m away, disparities "
-                   "up to ~210 px), or mixed (each frame's kind drawn from its seed).")
+                   "up to ~210 px), mixed (each frame's kind drawn from its seed), or flying: "
+                   "objects textured with real photographs (--photos) over a photograph, "
+                   "disparities up to 250 px.")
+@click.option("--photos", type=click.Path(file_okay=False, exists=True, path_type=Path), default=None,
+              help="flying scenes: folder of photographs (JPEG, PNG, ...; taken in name order) to "
+                   "texture the objects and backgrounds with.")
 @click.option("--jobs", type=click.IntRange(min=1), default=None,
               help="Worker processes rendering frames in parallel (default: all cores).")
 @json_option("Print a JSON summary on stdout, no progress bar.")
 def synth(out: Path, frames: int, size: tuple[int, int], seed: int, layout: str, split: str,
-          lidar_noise: float, scenes: str, jobs: int | None, as_json: bool) -> None:
+          lidar_noise: float, scenes: str, photos: Path | None, jobs: int | None, as_json: bool) -> None:
     """Render FRAMES synthetic driving or close-range scenes into OUT: left/right images
     ray-cast from their own camera centres, a 64-beam LiDAR scan (Velodyne .bin) with KITTI
     calibration, and exact ground-truth depth. Frames already complete in OUT are skipped, so
@@ -63,13 +68,24 @@ def synth(out: Path, frames: int, size: tuple[int, int], seed: int, layout: str,
         raise click.BadParameter(f"only the kitti-completion layout has splits, not {layout}",
                                  param_hint="'--split'")
     split = split or "train"
+    if (scenes == "flying") != (photos is not None):
+        raise click.BadParameter("flying scenes need --photos, and only they take it", param_hint="'--photos'")
+    photo_files = ()
+    if photos is not None:
+        from sdgdepth_cli.synth.flying import list_photos
+
+        try:
+            photo_files = list_photos(photos)
+        except ValueError as exc:
+            raise click.BadParameter(str(exc), param_hint="'--photos'") from None
     rig = Rig(width=size[1], height=size[0])
     spec = LidarSpec(range_noise_m=lidar_noise)
     output_folder(out)
     with progress_bar("frames", enabled=not as_json) as progress:
         task = progress.add_task("synth", total=frames)
         summary = generate(out, frames, seed, rig, layout, split, spec, jobs=jobs or os.cpu_count() or 1,
-                           on_frame=lambda index, rendered: progress.advance(task), scenes=scenes)
+                           on_frame=lambda index, rendered: progress.advance(task), scenes=scenes,
+                           photos=photo_files)
     if as_json:
         click.echo(json.dumps(summary.to_json()))
         return

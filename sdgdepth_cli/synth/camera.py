@@ -105,9 +105,14 @@ def render_view(scene: Scene, rig: Rig, camera: int, photometry: Photometry,
     colour[hit] = haze(scene, lit, distance)
 
     levels = np.clip(colour * np.float32(scene.exposure * (_GAMMA_LUT.size - 1)), 0, _GAMMA_LUT.size - 1)
-    display = _GAMMA_LUT[levels.astype(np.int32)]
-    display = display * photometry.gain.astype(np.float32) + np.float32(photometry.bias)
-    display += rng.standard_normal(display.shape, dtype=np.float32) * np.float32(photometry.noise)
-    image = np.clip(np.rint(display * 255.0), 0, 255).astype(np.uint8).reshape(h, w, 3)
+    image = to_display(_GAMMA_LUT[levels.astype(np.int32)].reshape(h, w, 3), photometry, rng)
     depth = np.where(hits.t <= MAX_DEPTH_M, hits.t, np.float32(0)).astype(np.float32)
     return View(image=image, depth=depth, hits=hits, points=points)
+
+
+def to_display(display: np.ndarray, photometry: Photometry, rng: np.random.Generator) -> np.ndarray:
+    """Display-referred colour (H, W, 3) in 0..1 through the camera's ``photometry`` (gain, bias,
+    sensor noise) to uint8 RGB."""
+    display = display * photometry.gain.astype(np.float32) + np.float32(photometry.bias)
+    display += rng.standard_normal(display.shape, dtype=np.float32) * np.float32(photometry.noise)
+    return np.clip(np.rint(display * 255.0), 0, 255).astype(np.uint8)

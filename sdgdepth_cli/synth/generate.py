@@ -36,9 +36,9 @@ class SynthSummary:
         return asdict(self)
 
 
-def _render_and_write(job: tuple[Path, int, int, Rig, str, str, LidarSpec | None, str]) -> int:
-    out, seed, index, rig, layout, split, spec, scenes = job
-    write_frame(out, layout, render_frame(seed, index, rig, spec, scenes), rig, split)
+def _render_and_write(job: tuple[Path, int, int, Rig, str, str, LidarSpec | None, str, tuple[Path, ...]]) -> int:
+    out, seed, index, rig, layout, split, spec, scenes, photos = job
+    write_frame(out, layout, render_frame(seed, index, rig, spec, scenes, photos), rig, split)
     return index
 
 
@@ -52,9 +52,10 @@ def _single_threaded() -> None:
 def generate(out: Path, frames: int, seed: int, rig: Rig, layout: str, split: str = "train",
              spec: LidarSpec | None = None, jobs: int = 1,
              on_frame: Callable[[int, bool], None] | None = None,
-             scenes: str = "driving") -> SynthSummary:
-    """Write frames ``0..frames-1`` of ``seed`` with scenes of kind ``scenes``; frames whose
-    files all exist are skipped (whatever kind they were rendered as).
+             scenes: str = "driving", photos: tuple[Path, ...] = ()) -> SynthSummary:
+    """Write frames ``0..frames-1`` of ``seed`` with scenes of kind ``scenes`` (``flying`` ones
+    textured with ``photos``); frames whose files all exist are skipped (whatever kind they were
+    rendered as).
 
     ``jobs`` > 1 renders frames in that many processes (each frame depends only on its seed
     and index, so the output is the same). ``on_frame(index, rendered)`` is called after each
@@ -69,7 +70,7 @@ def generate(out: Path, frames: int, seed: int, rig: Rig, layout: str, split: st
                 on_frame(index, False)
         else:
             pending.append(index)
-    job_list = [(out, seed, index, rig, layout, split, spec, scenes) for index in pending]
+    job_list = [(out, seed, index, rig, layout, split, spec, scenes, photos) for index in pending]
     if jobs > 1 and len(pending) > 1:
         # "spawn", not fork: forking a process whose libraries (OpenMP, OpenCV) already run
         # threads can deadlock the children on locks those threads held.

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from sdgdepth_cli.cli.synth import SCENE_CHOICES
-from sdgdepth_cli.synth.frame import frame_rng, render_frame
+from sdgdepth_cli.synth.frame import FRAME_KINDS, frame_rng, render_frame
 from sdgdepth_cli.synth.rig import KITTI_WIDTH, Rig
 from sdgdepth_cli.synth.scene import (
     CLOSE_OBJECT_RANGE_M,
@@ -90,7 +90,7 @@ def test_mixed_draws_both_kinds_from_the_frame_seed() -> None:
 def test_unknown_kind_is_refused_and_the_cli_offers_every_kind() -> None:
     with pytest.raises(ValueError, match="unknown scene kind"):
         sample_scene(frame_rng(0, 0), kind="indoor")
-    assert SCENE_CHOICES == SCENE_KINDS
+    assert SCENE_CHOICES == FRAME_KINDS
 
 
 def test_a_close_range_frame_has_large_disparities_and_is_deterministic() -> None:
