@@ -182,11 +182,27 @@ def _first_hits(scene: FlyingScene, origin: np.ndarray, directions: np.ndarray
     which = np.full(directions.shape[0], -1, np.int32)
     u = np.zeros_like(best)
     v = np.zeros_like(best)
+    lengths = np.sqrt(np.einsum("ij,ij->i", directions, directions))
     for index, obj in enumerate(scene.objects):
-        t, ou, ov = _intersect(obj, origin, directions)
-        nearer = t < best
-        best[nearer], which[nearer], u[nearer], v[nearer] = t[nearer], index, ou[nearer], ov[nearer]
+        rays = _rays_towards(obj, origin, directions, lengths)
+        t, ou, ov = _intersect(obj, origin, directions[rays])
+        nearer = t < best[rays]
+        hit = rays[nearer]
+        best[hit], which[hit], u[hit], v[hit] = t[nearer], index, ou[nearer], ov[nearer]
     return best, which, u, v
+
+
+def _rays_towards(obj: FlyingObject, origin: np.ndarray, directions: np.ndarray, lengths: np.ndarray) -> np.ndarray:
+    """Indices of the rays that may hit ``obj``: those inside the cone around its bounding
+    sphere (every ray when the origin lies inside that sphere). Intersecting only these is what
+    keeps a frame of small objects cheap."""
+    bound = float(np.linalg.norm(obj.half_sizes)) if obj.kind == _PLANE else float(obj.half_sizes[0])
+    towards = (obj.centre - origin).astype(np.float32)
+    distance = float(np.linalg.norm(towards))
+    if distance <= bound * 1.001:
+        return np.arange(directions.shape[0])
+    cos_limit = np.sqrt(1.0 - (bound / distance) ** 2)
+    return np.flatnonzero(directions @ (towards / distance) >= (cos_limit - 1e-6) * lengths)
 
 
 def _texture(scene: FlyingScene, obj: FlyingObject, samples: int) -> np.ndarray:
