@@ -184,15 +184,17 @@ LITE = ModelConfig(
 disparity axis twice); gwc channels must divide by ``num_groups`` (by half of it at 1/2)."""
 
 GUIDED = replace(LITE, prior=PriorConfig(photometric_scale=10.0), disparity_residual_range=0.05, aux_heads_full_volume=False,
-                 max_depth=250.0)
+                 max_depth=250.0, fusion_evidence_radius=2)
 """``lite`` plus a dense joint bilateral prior from the hints (full resolution, radius 8, spatial
 sigma 2 px, CIELAB sigma 4, each hint checked against the right image at its disparity with a
 scale of 10 CIELAB units) and a learned per-pixel fusion of prior and stereo before DDC,
 initialised to return the prior; trained with the cheaper coarse auxiliary heads. Its DDC residual
 is bounded by 0.05 px, not 0.2: the fused disparity is already hint-accurate, and 0.2 px is 2.6 %
 of the depth at 50 m with KITTI's rig (``docs/guided.md``). Depth reaches 250 m, not 100 m: the
-prior carries LiDAR depths beyond the cost volumes' range (16-bit PNGs hold up to 255.99 m). The
-default preset."""
+prior carries LiDAR depths beyond the cost volumes' range (16-bit PNGs hold up to 255.99 m). Stereo
+keeps its fusion weight only where it agrees with the hints within 2 px (the radius chosen on
+synthetic selection frames; on real photographs the stereo branch trained on synthetic scenes
+fails, and the network then stays with its prior: ``docs/guided.md``). The default preset."""
 
 PRESETS: dict[str, ModelConfig] = {
     "official": ModelConfig(),

@@ -117,12 +117,14 @@ def test_stereo_outside_the_hints_range_falls_back_to_the_prior() -> None:
     hint[..., ::4, 64::4] = 40.0  # a near surface on the right half
     priors = torch.full((1, 2, 128, 128), 20.0)  # a prior that missed the near surface
     stereo = torch.full_like(hint, 40.0)  # right on the right half, 20 px off on the left one
-    fused, prior, weight = fusion(left, left, priors, stereo, torch.ones_like(hint), hint, torch.tensor([400.0]))
+    with torch.no_grad():
+        fused, prior, weight = fusion(left, left, priors, stereo, torch.ones_like(hint), hint, torch.tensor([400.0]))
     assert float(weight[..., 70:].min()) > 0.98 and torch.allclose(fused[..., 70:], stereo[..., 70:], atol=0.3)
     assert float(weight[..., :56].max()) < 1e-6 and torch.allclose(fused[..., :56], prior[..., :56])
     ungated = PriorFusion(192, scale=4, width=4, bottleneck=8, initial_stereo_logit=5.0,
                           switch_depth=20.0, switch_width=5.0).eval()
-    _, _, weight = ungated(left, left, priors, stereo, torch.ones_like(hint), hint, torch.tensor([400.0]))
+    with torch.no_grad():
+        _, _, weight = ungated(left, left, priors, stereo, torch.ones_like(hint), hint, torch.tensor([400.0]))
     assert float(weight[..., :56].min()) > 0.98
 
 
