@@ -97,6 +97,7 @@ from sdgdepth_cli.cli.synth import synth  # noqa: E402
 from sdgdepth_cli.cli.infer import infer  # noqa: E402
 from sdgdepth_cli.cli.convert import convert  # noqa: E402
 from sdgdepth_cli.cli.train import train  # noqa: E402
+from sdgdepth_cli.cli.adapt import adapt  # noqa: E402
 
-for _command in (prepare, score, synth, infer, convert, train):
+for _command in (prepare, score, synth, infer, convert, train, adapt):
     main.add_command(_command)

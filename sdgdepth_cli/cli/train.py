@@ -33,7 +33,7 @@ def _parse_names(_ctx: click.Context, _param: click.Parameter, text: str) -> tup
     return tuple(dict.fromkeys(part.strip() for part in text.split(",") if part.strip()))
 
 
-def _parse_crop(_ctx: click.Context, _param: click.Parameter, text: str) -> tuple[int, int]:
+def parse_crop(_ctx: click.Context, _param: click.Parameter, text: str) -> tuple[int, int]:
     h, sep, w = text.lower().partition("x")
     try:
         crop = (int(h), int(w))
@@ -58,7 +58,7 @@ def ablation_options(command: F) -> F:
     return with_ablation  # type: ignore[return-value]
 
 
-class _ProgressObserver:
+class TrainingProgress:
     """Training progress on the shared progress bar: the running loss and learning rate, and a
     line per epoch with its validation scores."""
 
@@ -104,7 +104,7 @@ class _ProgressObserver:
               help="Adam learning rate.")
 @click.option("--milestones", default="14,17,19,24", show_default=True, callback=_parse_ints,
               help="Epochs after which the learning rate halves.")
-@click.option("--crop", default="256x512", show_default=True, callback=_parse_crop,
+@click.option("--crop", default="256x512", show_default=True, callback=parse_crop,
               help="Random training crop HEIGHTxWIDTH; multiples of 128.")
 @click.option("--resume", is_flag=True, help="Continue the run in --out from its last.pt, exactly.")
 @device_option()
@@ -148,8 +148,8 @@ def train(data: tuple[Path, ...], val: Path | None, out: Path, preset: str, init
         if as_json:
             summary = run_training(options, SilentObserver())
         else:
-            with progress_bar("steps", columns=_ProgressObserver.COLUMNS) as bar:
-                summary = run_training(options, _ProgressObserver(bar))
+            with progress_bar("steps", columns=TrainingProgress.COLUMNS) as bar:
+                summary = run_training(options, TrainingProgress(bar))
     except BaseException:
         if created and out.is_dir() and not any(out.iterdir()):
             out.rmdir()  # bad input leaves no trace

@@ -4,7 +4,9 @@ Each sample is a dict of tensors: ``left``, ``right`` ``(3, H, W)`` float RGB 0.
 ``(1, H, W)`` sparse disparity [px] (0 = none), ``gt_disparity`` ``(1, H, W)`` [px] (0 = none,
 from ``focal_baseline / gt_depth``), ``focal_baseline`` () [px m]. Training samples are augmented
 and cropped; the random draws of sample ``i`` in epoch ``e`` come from the seed ``(seed, e, i)``,
-so a run, and a resumed run, sees exactly the same data.
+so a run, and a resumed run, sees exactly the same data. Samples for self-supervised adaptation
+(:class:`TrainingFrames` with ``hold_out``) have no ``gt_disparity``, never read a ground-truth
+file, and carry ``hidden_hint``, the hints hidden from ``hint``.
 """
 
 from __future__ import annotations
@@ -20,7 +22,12 @@ from sdgdepth_cli.io.images import read_rgb
 from sdgdepth_cli.io.maps import read_map
 from sdgdepth_cli.manifest import ManifestEntry, read_manifest
 from sdgdepth_cli.training.augment import AugmentConfig, Frame, augment
+from sdgdepth_cli.training.self_supervised import hide_hints
 from sdgdepth_cli.training.sensor import SensorConfig, sensor_nuisances
+
+UNCHANGED_VIEWS = AugmentConfig(brightness=0.0, contrast=0.0, saturation=(1.0, 1.0), hue=0.0, asymmetric_prob=0.0,
+                                eraser_prob=0.0, occlusion_prob=0.0)
+"""Crops only: the views keep their pixels, as the photometric loss of adaptation needs."""
 
 
 def disparity_from_depth(depth: np.ndarray, focal_baseline: float) -> np.ndarray:
@@ -31,13 +38,17 @@ def disparity_from_depth(depth: np.ndarray, focal_baseline: float) -> np.ndarray
     return out
 
 
-def load_frame(entry: ManifestEntry) -> Frame:
-    """Read one manifest frame; every map must have the left image's size."""
-    if entry.gt_depth is None:
+def load_frame(entry: ManifestEntry, with_gt: bool = True) -> Frame:
+    """Read one manifest frame; every map must have the left image's size. Without ``with_gt``
+    the ground truth is not read (its map is all 0)."""
+    if with_gt and entry.gt_depth is None:
         raise InputError(entry.id, "frame has no gt_depth in the manifest (training needs ground truth)")
     left, right = read_rgb(entry.left), read_rgb(entry.right)
     hint = read_map(entry.hint_disparity, kind="disparity")
-    gt = disparity_from_depth(read_map(entry.gt_depth, kind="depth"), entry.focal_baseline)
+    if with_gt:
+        gt = disparity_from_depth(read_map(entry.gt_depth, kind="depth"), entry.focal_baseline)
+    else:
+        gt = np.zeros(hint.shape, np.float32)
     for path, array in ((entry.right, right), (entry.hint_disparity, hint), (entry.gt_depth, gt)):
         if array.shape[:2] != left.shape[:2]:
             raise InputError(path, f"size {array.shape[1]}x{array.shape[0]} differs from the left image's "
@@ -54,18 +65,19 @@ def frame_tensors(frame: Frame, focal_baseline: float) -> dict[str, torch.Tensor
             "focal_baseline": torch.tensor(focal_baseline, dtype=torch.float32)}
 
 
-def read_training_manifest(path: str | Path) -> list[ManifestEntry]:
-    """The manifest's frames; an empty manifest or one without ground truth is an input error."""
+def read_training_manifest(path: str | Path, with_gt: bool = True) -> list[ManifestEntry]:
+    """The manifest's frames; an empty manifest, or (``with_gt``) one without ground truth, is an
+    input error. Without ``with_gt`` ground-truth files are neither needed nor looked at."""
     entries = read_manifest(path)
     if not entries:
         raise InputError(path, "manifest lists no frames")
     missing = [e.id for e in entries if e.gt_depth is None]
-    if missing:
+    if with_gt and missing:
         raise InputError(path, f"{len(missing)} frame(s) without gt_depth (first: {missing[0]}); training needs ground truth")
     # Checked up front: a missing file would otherwise stop the run mid-epoch, or at its first validation.
     for entry in entries:
-        for role, file in (("left", entry.left), ("right", entry.right), ("hint_disparity", entry.hint_disparity),
-                           ("gt_depth", entry.gt_depth)):
+        roles = (("left", entry.left), ("right", entry.right), ("hint_disparity", entry.hint_disparity))
+        for role, file in roles + ((("gt_depth", entry.gt_depth),) if with_gt else ()):
             if not Path(file).is_file():
                 raise InputError(file, f"file not found ({role} of frame {entry.id} in {path})")
     return entries
@@ -73,10 +85,13 @@ def read_training_manifest(path: str | Path) -> list[ManifestEntry]:
 
 class TrainingFrames(Dataset):
     """Augmented, cropped samples of a manifest's frames (crop ``(h, w)``, multiples of the network's);
-    with ``sensor`` also the simulated sensor nuisances of :mod:`.sensor` (hint pattern included)."""
+    with ``sensor`` also the simulated sensor nuisances of :mod:`.sensor` (hint pattern included).
+    With ``hold_out`` in (0, 1): samples for self-supervision, without ground truth, that share of
+    the hints hidden from ``hint`` and given as ``hidden_hint``."""
 
     def __init__(self, entries: list[ManifestEntry], crop: tuple[int, int], seed: int = 0,
-                 augment_config: AugmentConfig = AugmentConfig(), sensor: SensorConfig | None = None) -> None:
+                 augment_config: AugmentConfig = AugmentConfig(), sensor: SensorConfig | None = None,
+                 hold_out: float | None = None) -> None:
         small = [e for e in entries if e.height < crop[0] or e.width < crop[1]]
         if small:
             e = small[0]
@@ -87,6 +102,7 @@ class TrainingFrames(Dataset):
         self.epoch = 0
         self.augment_config = augment_config
         self.sensor = sensor
+        self.hold_out = hold_out
 
     def set_epoch(self, epoch: int) -> None:
         """Select the random draws of ``epoch`` (call before iterating)."""
@@ -98,10 +114,16 @@ class TrainingFrames(Dataset):
     def __getitem__(self, index: int) -> dict[str, torch.Tensor]:
         entry = self.entries[index]
         rng = np.random.default_rng([self.seed, self.epoch, index])
-        frame = augment(load_frame(entry), self.crop, rng, self.augment_config)
+        frame = augment(load_frame(entry, with_gt=self.hold_out is None), self.crop, rng, self.augment_config)
         if self.sensor is not None:
             frame = sensor_nuisances(frame, rng, self.sensor)
-        return frame_tensors(frame, entry.focal_baseline)
+        if self.hold_out is None:
+            return frame_tensors(frame, entry.focal_baseline)
+        visible, hidden = hide_hints(frame.hint, self.hold_out, rng)
+        sample = frame_tensors(Frame(frame.left, frame.right, visible, frame.gt_disparity), entry.focal_baseline)
+        del sample["gt_disparity"]
+        sample["hidden_hint"] = torch.from_numpy(hidden)[None]
+        return sample
 
 
 class ValidationFrames(Dataset):

@@ -42,8 +42,10 @@ from sdgdepth_cli.model.config import ModelConfig, config_to_dict
 from sdgdepth_cli.model.network import SDGDepthNet
 from sdgdepth_cli.model.outputs import NetworkOutput
 from sdgdepth_cli.precision import autocast, check_precision, fp32_arithmetic
-from sdgdepth_cli.training.data import TrainingFrames, ValidationFrames, read_training_manifest
+from sdgdepth_cli.training.augment import AugmentConfig
+from sdgdepth_cli.training.data import UNCHANGED_VIEWS, TrainingFrames, ValidationFrames, read_training_manifest
 from sdgdepth_cli.training.losses import LossWeights, sdg_depth_loss
+from sdgdepth_cli.training.self_supervised import SelfSupervisedWeights, self_supervised_loss
 from sdgdepth_cli.training.sensor import SensorConfig
 from sdgdepth_cli.training.validation import validate
 
@@ -88,6 +90,16 @@ class TrainOptions:
     sensor_augmentation: bool = False
     """Also simulate real sensors (:mod:`sdgdepth_cli.training.sensor`): uniform hints beside scan
     lines, exposure/white-balance differences, blur, noise, JPEG, vertical mis-rectification."""
+    self_supervised: SelfSupervisedWeights | None = None
+    """The objective of ``adapt`` (:mod:`~sdgdepth_cli.training.self_supervised`) instead of the
+    paper's: no ground truth is read, the views are only cropped, and the batch norms keep their
+    trained statistics (a few frames of one rig, one crop a step, would otherwise replace them).
+    None: the paper's objective."""
+    max_steps: int | None = None
+    """Stop after this many steps in all (mid-epoch too); None: after ``epochs``."""
+    max_seconds: float | None = None
+    """Stop at the first step that ends past this many seconds of training in all (resumed
+    runs count the time before the interruption); None: no time limit."""
 
 
 class TrainingObserver(Protocol):
@@ -119,6 +131,8 @@ class Position:
     epoch_loss_sums: dict[str, float] = field(default_factory=dict)
     epoch_finite_steps: int = 0
     epoch_seconds: float = 0.0
+    seconds_before_epoch: float = 0.0
+    """Training time of the finished epochs."""
 
     @property
     def epoch_skipped(self) -> int:
@@ -129,7 +143,14 @@ class Position:
         """Close the finished epoch: the next one starts at its first step with empty statistics."""
         self.epoch += 1
         self.step_in_epoch = 0
+        self.seconds_before_epoch += self.epoch_seconds
         self.epoch_loss_sums, self.epoch_finite_steps, self.epoch_seconds = {}, 0, 0.0
+
+    def limit_reached(self, options: TrainOptions) -> bool:
+        """Whether ``options.max_steps`` or ``options.max_seconds`` ends the run here."""
+        steps = options.max_steps is not None and self.global_step >= options.max_steps
+        return steps or (options.max_seconds is not None
+                         and self.seconds_before_epoch + self.epoch_seconds >= options.max_seconds)
 
 
 # -- processes and devices --------------------------------------------------------------------
@@ -301,8 +322,11 @@ def _train(options: TrainOptions, observer: TrainingObserver) -> dict[str, Any]:
     position = run.position
     observer.on_start(options.epochs * steps_per_epoch,
                       min(position.epoch, options.epochs) * steps_per_epoch + position.step_in_epoch)
-    while position.epoch < options.epochs:
+    while position.epoch < options.epochs and not position.limit_reached(options):
         started = _run_epoch(run)
+        if position.limit_reached(options) and position.step_in_epoch < steps_per_epoch:
+            run.save(run.out / LAST_CHECKPOINT)  # stopped inside an epoch: a larger limit resumes from here
+            break
         _end_epoch(run, started)
     if run.group.is_main:
         _check_finite(run.network)
@@ -346,13 +370,17 @@ def _build_run(options: TrainOptions, observer: TrainingObserver) -> _Run:
     last = out / LAST_CHECKPOINT
     if not options.resume and last.exists():
         raise InputError(last, "output folder already holds a run (pass --resume to continue it, or another --out)")
-    frames = TrainingFrames([e for path in options.data for e in read_training_manifest(path)], options.crop, options.seed,
-                            sensor=SensorConfig() if options.sensor_augmentation else None)
+    supervised = options.self_supervised is None
+    entries = [e for path in options.data for e in read_training_manifest(path, with_gt=supervised)]
+    frames = TrainingFrames(entries, options.crop, options.seed,
+                            augment_config=AugmentConfig() if supervised else UNCHANGED_VIEWS,
+                            sensor=SensorConfig() if options.sensor_augmentation else None,
+                            hold_out=None if supervised else options.self_supervised.hold_out)
     val_frames = ValidationFrames(read_training_manifest(options.val)) if options.val else None
     network = _initial_network(options)
     network.to(device)
     learning = _learning_parameters(network, options.train_only)
-    training_mode(network, options.train_only)
+    training_mode(network, options.train_only, options.self_supervised is not None)
     optimizer = torch.optim.Adam(learning, lr=options.lr, betas=(0.9, 0.999))
     scheduler = torch.optim.lr_scheduler.MultiStepLR(optimizer, milestones=list(options.milestones), gamma=options.lr_gamma)
     position = _resume(last, options, network, optimizer, scheduler) if options.resume else Position()
@@ -393,12 +421,13 @@ def _learning_parameters(network: SDGDepthNet, train_only: tuple[str, ...]) -> l
     return [p for p in network.parameters() if p.requires_grad]
 
 
-def training_mode(network: SDGDepthNet, train_only: tuple[str, ...] = ()) -> None:
-    """``network.train()``, with the batch norms of the modules outside ``train_only`` (when given)
-    in eval mode: a frozen module keeps its trained statistics, and its training-only outputs."""
+def training_mode(network: SDGDepthNet, train_only: tuple[str, ...] = (), frozen_statistics: bool = False) -> None:
+    """``network.train()``, with the batch norms of the modules outside ``train_only`` (when given),
+    or of every module (``frozen_statistics``), in eval mode: a frozen module keeps its trained
+    statistics, and its training-only outputs."""
     network.train()
     for name, module in network.named_children():
-        if train_only and name not in train_only:
+        if frozen_statistics or (train_only and name not in train_only):
             for layer in module.modules():
                 if isinstance(layer, nn.modules.batchnorm._BatchNorm):
                     layer.eval()
@@ -430,6 +459,8 @@ def _run_epoch(run: _Run) -> float:
         run.observer.on_step(loss, run.optimizer.param_groups[0]["lr"])
         if options.save_every and position.global_step % options.save_every == 0:
             run.save(run.out / LAST_CHECKPOINT)
+        if _all_true(position.limit_reached(options), run.device, run.group):
+            break
     return started
 
 
@@ -441,7 +472,7 @@ def _train_step(run: _Run, batch: dict[str, torch.Tensor]) -> float | None:
     with autocast(run.device.type, options.precision):
         outputs = run.model(batch["left"], batch["right"], batch["hint"], batch["focal_baseline"])
     outputs = outputs.float()
-    losses = compute_loss(outputs, batch, options.config, options.loss_weights)
+    losses = compute_loss(outputs, batch, options)
     loss = losses["total"]
     ok = _all_true(bool(torch.isfinite(loss)), run.device, run.group)
     ok = ok and optimizer_step(loss, run.network, optimizer, run.scaler, options.clip_norm)
@@ -464,7 +495,7 @@ def _end_epoch(run: _Run, started: float) -> None:
     record: dict[str, Any] = {
         "epoch": position.epoch + 1, "steps": position.global_step, "lr": run.optimizer.param_groups[0]["lr"],
         "loss": sums["total"] / finite_steps if finite_steps else None,
-        **{f"loss_{k}": sums[k] / finite_steps if finite_steps else None for k in ("stereo", "hint", "depth")},
+        **{f"loss_{k}": sums[k] / finite_steps if finite_steps else None for k in _loss_terms(run.options)},
         "skipped": position.epoch_skipped, "seconds": round(time.monotonic() - started, 3),
     }
     with warnings.catch_warnings():
@@ -476,7 +507,7 @@ def _end_epoch(run: _Run, started: float) -> None:
     if run.val_frames is not None:  # on every process, each a share of the frames
         _share_buffers(run.network, group)
         run.val_metrics = validate(run.network, run.val_frames, run.device, group)
-        training_mode(run.network, run.options.train_only)
+        training_mode(run.network, run.options.train_only, run.options.self_supervised is not None)
         record["val"] = run.val_metrics
     if group.is_main:
         run.save(run.out / f"epoch_{position.epoch:03d}.pt")
@@ -487,8 +518,15 @@ def _end_epoch(run: _Run, started: float) -> None:
         dist.barrier()
 
 
-def compute_loss(outputs: NetworkOutput, batch: dict[str, torch.Tensor], config: ModelConfig,
-                 weights: LossWeights) -> dict[str, torch.Tensor]:
-    """The objective for one batch; a seam so tests can inject non-finite losses."""
-    return sdg_depth_loss(outputs, batch["gt_disparity"], batch["focal_baseline"], config.max_disparity, weights,
-                          with_propagation=config.ablation.use_propagation)
+def _loss_terms(options: TrainOptions) -> tuple[str, ...]:
+    """The terms besides ``total`` that :func:`compute_loss` returns for ``options``."""
+    return ("hint", "photometric", "smoothness") if options.self_supervised is not None else ("stereo", "hint", "depth")
+
+
+def compute_loss(outputs: NetworkOutput, batch: dict[str, torch.Tensor], options: TrainOptions) -> dict[str, torch.Tensor]:
+    """The objective for one batch (the paper's, or adaptation's); a seam so tests can inject non-finite losses."""
+    if options.self_supervised is not None:
+        return self_supervised_loss(outputs, batch, options.self_supervised)
+    config = options.config
+    return sdg_depth_loss(outputs, batch["gt_disparity"], batch["focal_baseline"], config.max_disparity,
+                          options.loss_weights, with_propagation=config.ablation.use_propagation)

@@ -54,8 +54,10 @@ def test_training_writes_checkpoints_history_and_weights(manifest, tmp_path):
     for name in ("last.pt", "epoch_001.pt", "epoch_002.pt", "model.pt"):
         assert (out / name).is_file()
     payload = read_training_checkpoint(out / "last.pt")
-    assert payload["position"] == {"epoch": 2, "step_in_epoch": 0, "global_step": 4, "skipped": 0, "epoch_loss_sums": {},
-                                   "epoch_finite_steps": 0, "epoch_seconds": 0.0}
+    position = dict(payload["position"])
+    assert position.pop("seconds_before_epoch") > 0  # the two epochs' training time
+    assert position == {"epoch": 2, "step_in_epoch": 0, "global_step": 4, "skipped": 0, "epoch_loss_sums": {},
+                        "epoch_finite_steps": 0, "epoch_seconds": 0.0}
     assert payload["scheduler"]["last_epoch"] == 2
     model = load_model(out / "model.pt", device="cpu")  # the config is the checkpoint's: no preset of that name
     assert model.preset == TINY_PRESET and model.config == tiny_config()
