@@ -133,3 +133,36 @@ def test_the_real_aloe_pair_is_fetched_with_its_ground_truth(eval_real, tmp_path
     assert gt.shape == (1110, 1282)
     assert cv2.imread(str(frames / "aloeL.jpg")).shape == (1110, 1282, 3)
     assert 2.8 < gt[gt > 0].min() < 2.9 and 13.8 < gt.max() < 14.0
+
+
+EVAL_ADAPT = ROOT / "benchmarks" / "eval_adapt.py"
+
+
+def test_eval_adapt_tabulates_before_and_after_and_needs_photographs_for_a_new_rig(eval_real, tmp_path):
+    spec = importlib.util.spec_from_file_location("eval_adapt", EVAL_ADAPT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)  # its sibling modules are on sys.path (the eval_real fixture)
+    row = {"before": {"rmse": 100.0, "mae": 50.0}, "after": {"rmse": 80.0, "mae": 55.0}, "steps": 12,
+           "hold_out_before": {"mae_mm": 40.0}, "hold_out_after": {"mae_mm": 30.0}}
+    table = module.markdown_table({"aloe uniform": row})
+    assert "| aloe uniform | 100 / 50 | 80 / 55 | -20.0 % / +10.0 % | 12 | 40 / 30 |" in table
+    done = subprocess.run([sys.executable, str(EVAL_ADAPT), "new-rig", "--work", str(tmp_path)],
+                          capture_output=True, text=True, cwd=ROOT)
+    assert done.returncode == 1 and "new-rig needs --photos DIR" in done.stderr
+
+
+@pytest.mark.slow
+def test_eval_adapt_new_rig_runs_through_the_cli(tmp_path):
+    photos = tmp_path / "photos"
+    photos.mkdir()
+    rng = np.random.default_rng(0)
+    for name in ("a.jpg", "b.jpg"):
+        cv2.imwrite(str(photos / name), cv2.resize(rng.integers(0, 256, (30, 40, 3)).astype(np.uint8), (400, 300)))
+    done = subprocess.run([sys.executable, str(EVAL_ADAPT), "new-rig", "--work", str(tmp_path / "work"), "--photos",
+                           str(photos), "--frames", "2", "--held-out", "1", "--minutes", "0.05",
+                           "--out", str(tmp_path / "r.json")], capture_output=True, text=True, cwd=ROOT, timeout=900)
+    assert done.returncode == 0, done.stderr
+    result = json.loads((tmp_path / "r.json").read_text())["new-rig"]
+    assert result["steps"] >= 1 and result["before"]["rmse"] > 0 and result["after"]["rmse"] > 0
+    hints = read_map(next((tmp_path / "work" / "train" / "data" / "lidar").glob("*.exr")), "depth")
+    assert 0.05 < (hints > 0).mean() < 0.09  # 32 scan lines of 640 points on 384 rows, not the rendered scan

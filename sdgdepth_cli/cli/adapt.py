@@ -3,21 +3,14 @@
 from __future__ import annotations
 
 import json
-import math
 import sys
 from pathlib import Path
 
 import click
 
 from sdgdepth_cli.cli.exit_codes import EXIT_STATUS_HELP
-from sdgdepth_cli.cli.options import device_option, json_option, layout_option, preset_option, split_option
+from sdgdepth_cli.cli.options import FiniteFloat, device_option, json_option, layout_option, preset_option, split_option
 from sdgdepth_cli.cli.train import TrainingProgress, parse_crop
-
-
-def _positive_finite(_ctx: click.Context, param: click.Parameter, value: float | None) -> float | None:
-    if value is not None and not (math.isfinite(value) and value > 0):
-        raise click.BadParameter(f"must be a positive number, got {value}", param=param)
-    return value
 
 
 @click.command("adapt", epilog=EXIT_STATUS_HELP)
@@ -29,12 +22,12 @@ def _positive_finite(_ctx: click.Context, param: click.Parameter, value: float |
 @preset_option("Network of --weights when the file records none.")
 @click.option("--steps", type=click.IntRange(min=1), default=None,
               help="Optimiser steps in all (default 200 unless --minutes is given).")
-@click.option("--minutes", type=float, default=None, callback=_positive_finite,
+@click.option("--minutes", type=FiniteFloat(min=0, min_open=True), default=None,
               help="Stop after this much training time (with --steps: whichever comes first).")
 @click.option("--batch-size", type=click.IntRange(min=1), default=1, show_default=True, help="Crops per step.")
 @click.option("--crop", default=None, callback=lambda c, p, v: None if v is None else parse_crop(c, p, v),
               help="Training crop HEIGHTxWIDTH, multiples of 128 (default: up to 256x512 inside every frame).")
-@click.option("--lr", type=float, default=1e-4, show_default=True, callback=_positive_finite, help="Adam learning rate.")
+@click.option("--lr", type=FiniteFloat(min=0, min_open=True), default=1e-4, show_default=True, help="Adam learning rate.")
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
               help="Seeds the crops, the hidden hints and the frame order.")
 @device_option()

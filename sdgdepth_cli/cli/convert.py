@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING
 import click
 
 from sdgdepth_cli.cli.exit_codes import EXIT_STATUS_HELP, SomeFailed
-from sdgdepth_cli.cli.options import json_option, preset_option
+from sdgdepth_cli.cli.options import FiniteFloat, json_option, preset_option
 from sdgdepth_cli.io.plausibility import BASELINE_RANGE_M, FOCAL_RANGE_PX
 
 if TYPE_CHECKING:  # imported lazily at run time, so that `sdgdepth --help` stays fast
@@ -70,8 +70,8 @@ def _geometry_command(direction: str) -> click.Command:
     @_target
     @click.option("--manifest", type=click.Path(exists=True, dir_okay=False, path_type=Path),
                   help="manifest.jsonl of the frames (from sdgdepth prepare).")
-    @click.option("--focal", type=click.FloatRange(*FOCAL_RANGE_PX), help="Focal length in pixels.")
-    @click.option("--baseline", type=click.FloatRange(*BASELINE_RANGE_M), help="Stereo baseline in metres.")
+    @click.option("--focal", type=FiniteFloat(*FOCAL_RANGE_PX), help="Focal length in pixels.")
+    @click.option("--baseline", type=FiniteFloat(*BASELINE_RANGE_M), help="Stereo baseline in metres.")
     @_to
     @_json
     def command(source: Path, target: Path, manifest: Path | None, focal: float | None,

@@ -11,6 +11,7 @@ import click
 from sdgdepth_cli.cli.exit_codes import EXIT_STATUS_HELP, SomeFailed
 from sdgdepth_cli.cli.options import (
     METHOD_CHOICES,
+    FiniteFloat,
     device_option,
     json_option,
     layout_option,
@@ -169,7 +170,7 @@ def _format_summary(summary: RunSummary) -> str:
                    "limit and keeps the hinted disparities inside the network's range.")
 @click.option("--max-width", type=click.IntRange(min=1), default=None, metavar="PX",
               help="Also shrink wider images so the network runs at most PX pixels wide.")
-@click.option("--memory-limit", "memory_limit_gib", type=click.FloatRange(min=0, min_open=True), default=None,
+@click.option("--memory-limit", "memory_limit_gib", type=FiniteFloat(min=0, min_open=True), default=None,
               metavar="GIB", help="CPU: refuse, before the first frame, a run whose estimated peak memory "
                                   "exceeds GIB GiB (default: the memory available now).")
 @json_option("No progress bar; print a JSON summary on stdout.")

@@ -7,6 +7,7 @@ Precisions come from :mod:`sdgdepth_cli.precision`, which imports no torch.
 
 from __future__ import annotations
 
+import math
 import re
 from collections.abc import Callable
 from typing import Any, TypeVar
@@ -23,6 +24,19 @@ METHOD_CHOICES = ("network", "lidar-nearest", "lidar-linear", "lidar-morphologic
 """``infer --method``: the network, or a classical method of :data:`sdgdepth_cli.baselines.METHODS`."""
 LAYOUT_CHOICES = ("auto", "kitti-completion", "ms2", "kitti-raw", "vkitti2", "generic")
 _DEVICE = re.compile(r"^(auto|cpu|cuda|cuda:\d+)$")
+
+
+class FiniteFloat(click.FloatRange):
+    """``click.FloatRange`` that also refuses NaN and infinities (exit 2): NaN passes every range
+    comparison, so ``--focal-baseline nan`` or ``--lr nan`` would otherwise reach the work."""
+
+    name = "finite float"
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
+        number = super().convert(value, param, ctx)
+        if number is not None and not math.isfinite(number):
+            self.fail(f"{value!r} is not a finite number", param, ctx)
+        return number
 
 
 def json_option(help: str = "Print a JSON summary on stdout; no progress bar.") -> Callable[[F], F]:

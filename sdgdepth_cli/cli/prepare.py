@@ -8,7 +8,7 @@ from pathlib import Path
 import click
 
 from sdgdepth_cli.cli.exit_codes import EXIT_STATUS_HELP, SomeFailed
-from sdgdepth_cli.cli.options import json_option, layout_option, split_option
+from sdgdepth_cli.cli.options import FiniteFloat, json_option, layout_option, split_option
 
 # Kept literal so that ``sdgdepth --help`` does not import the dataset code (checked by a test).
 HINT_SAMPLING_CHOICES = ("per-frame", "authors")  # datasets.record.HINT_SAMPLERS, literal for the same reason
@@ -27,7 +27,7 @@ MAX_LISTED_SKIPS = 20
 @click.option("--raw-root", type=click.Path(exists=True, file_okay=False, path_type=Path),
               help="kitti-completion: folder of the KITTI raw date folders (images, calibration) "
                    "when they are not under SOURCE.")
-@click.option("--hint-density", type=click.FloatRange(0, 1, min_open=True), default=0.05, show_default=True,
+@click.option("--hint-density", type=FiniteFloat(0, 1, min_open=True), default=0.05, show_default=True,
               help="vkitti2: fraction of the pixels sampled from ground truth as hints.")
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="vkitti2: seed of the hint sampling.")
 @click.option("--hint-sampling", type=click.Choice(HINT_SAMPLING_CHOICES), default="per-frame", show_default=True,

@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING, Any
 import click
 
 from sdgdepth_cli.cli.exit_codes import EXIT_STATUS_HELP, GateFailed
-from sdgdepth_cli.cli.options import json_option
+from sdgdepth_cli.cli.options import FiniteFloat, json_option
 from sdgdepth_cli.io.plausibility import FOCAL_BASELINE_RANGE
 
 if TYPE_CHECKING:
@@ -57,13 +57,13 @@ def _print_table(summary: dict) -> None:
 @click.option("--manifest", "manifest", type=click.Path(path_type=Path),
               help="Manifest (manifest.jsonl) giving gt_depth and calibration per frame; predictions are "
                    "looked up as PRED/<id>.png|.exr|.npy. A GT argument ending in .jsonl is read the same way.")
-@click.option("--min-depth", type=click.FloatRange(min=0), default=None, metavar="M",
+@click.option("--min-depth", type=FiniteFloat(min=0), default=None, metavar="M",
               help="Ignore ground-truth pixels nearer than M metres (default: none, as the devkit).")
-@click.option("--max-depth", type=click.FloatRange(min=0, min_open=True), default=None, metavar="M",
+@click.option("--max-depth", type=FiniteFloat(min=0, min_open=True), default=None, metavar="M",
               help="Ignore ground-truth pixels farther than M metres (default: none, as the devkit).")
 @click.option("--ranges", "ranges", default="0-20,20-100", show_default=True, callback=_parse_ranges,
               help="Ground-truth depth ranges [lo, hi) in metres to score separately; 'none' for none.")
-@click.option("--focal-baseline", type=click.FloatRange(*FOCAL_BASELINE_RANGE), default=None, metavar="PX_M",
+@click.option("--focal-baseline", type=FiniteFloat(*FOCAL_BASELINE_RANGE), default=None, metavar="PX_M",
               help="focal [px] x baseline [m] for all frames of folder input, enabling EPE and D1 "
                    "(a manifest gives it per frame).")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path), default=None,

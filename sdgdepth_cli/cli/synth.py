@@ -10,7 +10,7 @@ from pathlib import Path
 import click
 
 from sdgdepth_cli.cli.exit_codes import EXIT_STATUS_HELP
-from sdgdepth_cli.cli.options import json_option
+from sdgdepth_cli.cli.options import FiniteFloat, json_option
 
 _LAYOUTS = ("kitti-raw", "kitti-completion", "generic")
 # synth.frame.FRAME_KINDS, literal so that ``sdgdepth --help`` does not import numpy (a test checks).
@@ -39,7 +39,7 @@ def _parse_size(ctx: click.Context, param: click.Parameter, value: str) -> tuple
               help="Dataset layout to write (the one `sdgdepth prepare` reads back).")
 @click.option("--split", type=click.Choice(("train", "val")), default=None,
               help="kitti-completion only: the split folder the depth maps go to (default: train).")
-@click.option("--lidar-noise", type=click.FloatRange(min=0.0), default=0.02, show_default=True,
+@click.option("--lidar-noise", type=FiniteFloat(min=0.0), default=0.02, show_default=True,
               help="LiDAR range noise, metres (1 sigma); 0 = exact ranges.")
 @click.option("--scenes", type=click.Choice(SCENE_CHOICES), default="driving", show_default=True,
               help="Scene kind: streets, close-range yards (objects 1.8-8 m away, disparities "

@@ -14,7 +14,7 @@ import click
 
 from sdgdepth_cli.ablation import Ablation
 from sdgdepth_cli.cli.exit_codes import EXIT_STATUS_HELP
-from sdgdepth_cli.cli.options import device_option, json_option, precision_option, preset_option
+from sdgdepth_cli.cli.options import FiniteFloat, device_option, json_option, precision_option, preset_option
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -100,7 +100,7 @@ class TrainingProgress:
 @click.option("--epochs", type=click.IntRange(min=1), default=25, show_default=True)
 @click.option("--batch-size", type=click.IntRange(min=1), default=4, show_default=True,
               help="Frames per step and process.")
-@click.option("--lr", type=click.FloatRange(min=0, min_open=True), default=1e-3, show_default=True,
+@click.option("--lr", type=FiniteFloat(min=0, min_open=True), default=1e-3, show_default=True,
               help="Adam learning rate.")
 @click.option("--milestones", default="14,17,19,24", show_default=True, callback=_parse_ints,
               help="Epochs after which the learning rate halves.")
