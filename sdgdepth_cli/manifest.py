@@ -107,7 +107,7 @@ def _entry(record: object, root: Path, where: str) -> ManifestEntry:
     }
     for name in _PATH_FIELDS:
         value = record.get(name)
-        if value is None:
+        if value is None and name not in _REQUIRED:
             continue
         if not isinstance(value, str) or not value:
             raise InputError(where, f"{name} must be a file path, got {value!r}")

@@ -110,3 +110,13 @@ def test_an_empty_manifest_is_an_error_unless_allowed(tmp_path):
     with pytest.raises(InputError, match="manifest lists no frames"):
         read_manifest(path)
     assert read_manifest(path, allow_empty=True) == []
+
+
+@pytest.mark.parametrize("field", ["left", "right", "hint_depth", "hint_disparity"])
+def test_a_null_file_field_is_refused_naming_the_line(tmp_path, field):
+    path = tmp_path / "manifest.jsonl"
+    path.write_text(_line(tmp_path, **{field: None}) + "\n")
+    with pytest.raises(InputError, match=rf"manifest.jsonl:1: {field} must be a file path, got None"):
+        read_manifest(path)
+    path.write_text(_line(tmp_path, gt_depth=None) + "\n")
+    assert read_manifest(path)[0].gt_depth is None  # the one optional file
