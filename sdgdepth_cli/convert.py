@@ -62,18 +62,28 @@ def plan_conversion(source: Path, target: Path, to: str | None) -> list[tuple[Pa
             raise InputError(target, f"output suffix disagrees with --to {to}")
         if target.suffix.lower() not in WRITABLE_SUFFIXES:
             raise InputError(target, f"cannot write maps as '{target.suffix}' (use .png, .exr or .npy)")
+        if target.resolve() == source.resolve():
+            raise InputError(target, f"is the input file {source} itself; write to another file")
         return [(source, target)]
     if not source.is_dir():
         raise InputError(source, "no such file or folder")
+    if target.resolve().is_relative_to(source.resolve()):
+        raise InputError(target, f"lies inside the input folder {source}: a rerun would convert its own outputs; "
+                                 "write to a folder outside it")
     files = map_files(source)
     if not files:
         raise InputError(source, f"no map files ({', '.join(MAP_SUFFIXES)}) in this folder")
-    pairs = []
+    pairs, inputs_of = [], {}
     for path in files:
         out_suffix = suffix or path.suffix.lower()
         if out_suffix not in WRITABLE_SUFFIXES:
             raise InputError(path, f"cannot write '{out_suffix}' maps; pass --to png, exr or npy")
-        pairs.append((path, target / path.relative_to(source).with_suffix(out_suffix)))
+        output = target / path.relative_to(source).with_suffix(out_suffix)
+        if output in inputs_of:
+            raise InputError(path, f"and {inputs_of[output]} would both be written to {output}; "
+                                   "convert one of them on its own")
+        inputs_of[output] = path
+        pairs.append((path, output))
     return pairs
 
 

@@ -146,3 +146,18 @@ def test_a_full_disk_is_a_failed_file_and_a_rerun_converts_it(tmp_path, tiny_dis
     (tiny_disk / "filler").unlink()
     assert run_cli("convert", "format", tmp_path / "a.exr", tiny_disk / "a.png").exit_code == 0
     assert np.abs(read_map(tiny_disk / "a.png") - values).max() <= 0.5 / 256 + 1e-6
+
+
+def test_aliased_outputs_are_refused_before_anything_is_written(tmp_path, depth):
+    write_map(tmp_path / "d" / "a.png", depth)
+    write_map(tmp_path / "d" / "b.png", depth)
+    for target in (tmp_path / "d" / "sub", tmp_path / "d"):  # inside the input tree, or the tree itself
+        result = run_cli("convert", "format", tmp_path / "d", target, "--to", "exr")
+        assert result.exit_code == 1 and "lies inside the input folder" in result.output, result.output
+    assert sorted(p.name for p in (tmp_path / "d").rglob("*")) == ["a.png", "b.png"]
+    write_map(tmp_path / "d" / "a.npy", depth)  # a.png and a.npy: one output name for two inputs
+    result = run_cli("convert", "format", tmp_path / "d", tmp_path / "out", "--to", "exr")
+    assert result.exit_code == 1 and "would both be written to" in result.output
+    assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
+    result = run_cli("convert", "format", tmp_path / "d" / "a.png", tmp_path / "d" / ".." / "d" / "a.png")
+    assert result.exit_code == 1 and "is the input file" in result.output
