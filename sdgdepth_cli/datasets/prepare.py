@@ -289,7 +289,12 @@ class _Manifest:
 def _prepare_or_reuse(record: FrameRecord, out_dir: Path, overwrite: bool, records: Records, manifest: _Manifest,
                       summary: PrepareSummary) -> None:
     """Reuse the frame's earlier files if they are intact and made from the same inputs, else
-    prepare it; a frame that cannot be prepared is skipped with its reason."""
+    prepare it; a frame that cannot be prepared (its id too) is skipped with its reason."""
+    try:
+        check_frame_id(record.id)
+    except InputError as exc:
+        summary.skipped.append(SkippedFrame(record.id, f"{record.left}: {exc.problem}"))
+        return
     previous = manifest.entries.get(record.id)
     reason, made_from = _reuse_verdict(records, record, previous)
     if reason is None and not overwrite:

@@ -159,7 +159,7 @@ def test_bad_weights_fail_before_any_output(manifest, tmp_path, content):
 def test_unsafe_frame_id_is_rejected(manifest, authors_weights, tmp_path):
     write_manifest(tmp_path / "manifest.jsonl", [dataclasses.replace(read_manifest(manifest)[0], id="../escaped")])
     result = _infer(tmp_path / "manifest.jsonl", tmp_path / "out", authors_weights)
-    assert result.exit_code == 1 and "not a safe relative file name" in result.output
+    assert result.exit_code == 1 and "not a usable file name" in result.output
     assert not (tmp_path / "out").exists()
 
 

@@ -6,6 +6,7 @@ import json
 import subprocess
 import sys
 
+import cv2
 import numpy as np
 
 from sdgdepth_cli.cli.exit_codes import ExitCode
@@ -13,7 +14,7 @@ from sdgdepth_cli.cli.options import LAYOUT_CHOICES
 from sdgdepth_cli.cli.prepare import HINT_SAMPLING_CHOICES
 from sdgdepth_cli.datasets import LAYOUTS
 from sdgdepth_cli.datasets.record import HINT_SAMPLERS
-from sdgdepth_cli.io.maps import read_map
+from sdgdepth_cli.io.maps import read_map, write_map
 from tests.fixtures.cli import run_cli, run_module
 from tests.fixtures.datasets import DATE, write_generic, write_kitti_raw_drive, write_vkitti2
 
@@ -99,3 +100,29 @@ def test_cli_import_stays_light_and_module_entry_point_works():
     assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip() == "False"
     result = run_module("prepare", "--help")
     assert result.returncode == 0 and "--raw-root" in result.stdout
+
+
+def test_frames_with_ordinary_names_are_prepared_and_an_unusable_one_fails_alone(tmp_path):
+    root = tmp_path / "rig"
+    stems = ["good", "a b", "café", "x#1", "it's", "c:d", "e,f", ".hidden"]
+    for sub in ("left", "right", "lidar"):
+        (root / sub).mkdir(parents=True)
+    image = np.random.default_rng(0).integers(0, 256, (64, 128, 3)).astype(np.uint8)
+    hint = np.zeros((64, 128), np.float32)
+    hint[::4, ::4] = 10.0
+    for stem in stems:
+        cv2.imwrite(str(root / "left" / f"{stem}.png"), image)
+        cv2.imwrite(str(root / "right" / f"{stem}.png"), image)
+        write_map(root / "lidar" / f"{stem}.png", hint)
+    (root / "calib.json").write_text(json.dumps({"fx": 100.0, "baseline": 0.5}))
+    result = run_cli("prepare", str(root), "--out", str(tmp_path / "out"), "--json")
+    assert result.exit_code == 3, result.output
+    summary = json.loads(result.stdout)
+    assert summary["written"] == len(stems) - 1
+    manifest = [json.loads(line)["id"] for line in (tmp_path / "out" / "manifest.jsonl").read_text().splitlines()]
+    assert sorted(manifest) == sorted(stems[:-1])
+    assert [s["id"] for s in summary["skipped"]] == [".hidden"] and "starts with a dot" in summary["skipped"][0]["reason"]
+    infer = run_cli("infer", str(tmp_path / "out" / "manifest.jsonl"), "--out", str(tmp_path / "depth"),
+                    "--method", "lidar-nearest", "--json")
+    assert infer.exit_code == 0, infer.output
+    assert sorted(p.stem for p in (tmp_path / "depth").glob("*.png")) == sorted(stems[:-1])

@@ -113,7 +113,7 @@ def test_reserved_and_unsafe_ids_are_rejected(tmp_path):
     spec = OutputSpec(tmp_path)
     with pytest.raises(InputError, match="folder infer uses"):
         spec.paths("preview/0001")
-    with pytest.raises(InputError, match="not a safe relative file name"):
+    with pytest.raises(InputError, match="not a usable file name"):
         spec.paths("../escape")
     assert spec.paths("preview")[("depth", ".png")] == tmp_path / "preview.png"
 

@@ -8,10 +8,16 @@ from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.io.output_paths import check_frame_id, frame_output_path
 
 
-@pytest.mark.parametrize("bad", ["", "/abs", "../up", "a/../b", "a\\b", "a//b", "a/./b", "sp ace"])
-def test_unsafe_ids_are_rejected(bad):
-    with pytest.raises(InputError, match="not a safe relative file name"):
+@pytest.mark.parametrize("bad", ["", "/abs", "../up", "a/../b", "a\\b", "a//b", "a/./b", ".hidden",
+                                 "a/.x.deadbeef.tmp", "tab\tbed", "nul\x00", "x" * 201])
+def test_unusable_ids_are_rejected(bad):
+    with pytest.raises(InputError, match="not a usable file name"):
         check_frame_id(bad)
+
+
+@pytest.mark.parametrize("name", ["sp ace", "café", "x#1", "it's", "c:d", "e,f", "drive/0001", "a+b-c_d.e", "x" * 200])
+def test_ordinary_names_are_frame_ids(name):
+    assert check_frame_id(name) == name
 
 
 def test_output_path_keeps_layout_folders(tmp_path):
