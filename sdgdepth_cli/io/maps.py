@@ -4,7 +4,8 @@ Conventions, everywhere in sdgdepth:
 - In memory a map is a float32 ``(H, W)`` array in metres (depth) or pixels (disparity);
   ``0`` means "no value". Readers turn non-finite and negative values into 0.
 - PNG: uint16, value = round(x * 256), 0 = no value (KITTI's convention). A valid value never
-  rounds down to 0 (it is stored as at least 1) and values above 65535/256 saturate.
+  rounds down to 0 (it is stored as at least 1); :func:`write_map` refuses a map with values above
+  65535/256 (255.99 m or px), which a PNG cannot hold (EXR and NPY can).
 - EXR: one float32 channel, ``Z`` for depth and ``D`` for disparity; 0 or non-finite = no value.
 - NPY: a 2-D float array, the same values as in memory.
 - PFM: read only (the format of synthetic stereo datasets); non-finite = no value.
@@ -29,6 +30,8 @@ from sdgdepth_cli.io.images import read_image, write_image
 MapKind = Literal["depth", "disparity"]
 
 PNG_SCALE = 256.0
+PNG_LARGEST = 65535 / PNG_SCALE
+"""The largest value a 16-bit PNG map holds (255.996 m or px)."""
 EXR_CHANNEL: dict[str, str] = {"depth": "Z", "disparity": "D"}
 MAP_SUFFIXES = (".png", ".exr", ".npy", ".pfm")
 
@@ -121,14 +124,21 @@ def read_map(path: str | Path, kind: MapKind = "depth") -> np.ndarray:
 
 
 def write_map(path: str | Path, values: np.ndarray, kind: MapKind = "depth") -> None:
-    """Write a map atomically in the format given by the suffix (.png, .exr or .npy)."""
+    """Write a map atomically in the format given by the suffix (.png, .exr or .npy);
+    :class:`InputError` naming the file for values a PNG cannot hold (nothing is written)."""
     path = Path(path)
     values = np.asarray(values)
     if values.ndim != 2:
         raise ValueError(f"a map must be 2-D (H, W), got shape {values.shape}")
     suffix = path.suffix.lower()
     if suffix == ".png":
-        write_image(path, encode_png16(values))
+        clean = _clean(values)
+        too_large = np.rint(clean.astype(np.float64) * PNG_SCALE) > 65535
+        if too_large.any():
+            unit = "m" if kind == "depth" else "px"
+            raise InputError(path, f"{int(too_large.sum())} value(s) above {PNG_LARGEST:.3f} {unit} (largest "
+                                   f"{float(clean.max()):.2f}) do not fit a 16-bit PNG; write EXR or NPY instead")
+        write_image(path, encode_png16(clean))
     elif suffix == ".exr":
         write_exr(path, EXR_CHANNEL[kind], _clean(values))
     elif suffix == ".npy":

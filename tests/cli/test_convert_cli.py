@@ -161,3 +161,10 @@ def test_aliased_outputs_are_refused_before_anything_is_written(tmp_path, depth)
     assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
     result = run_cli("convert", "format", tmp_path / "d" / "a.png", tmp_path / "d" / ".." / "d" / "a.png")
     assert result.exit_code == 1 and "is the input file" in result.output
+
+
+def test_a_png_cannot_hold_300_px_so_convert_refuses_that_file(tmp_path):
+    write_map(tmp_path / "disp300.exr", np.full((4, 6), 300.0, np.float32), "disparity")
+    result = run_cli("convert", "format", tmp_path / "disp300.exr", tmp_path / "disp300.png", "--kind", "disparity")
+    assert result.exit_code == 3 and "do not fit a 16-bit PNG" in result.output
+    assert not (tmp_path / "disp300.png").exists()

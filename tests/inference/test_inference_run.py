@@ -157,3 +157,24 @@ def test_a_frame_that_cannot_be_written_fails_alone(tmp_path):
     summary = _run(entries, tmp_path / "out", batch_size=3)
     assert (summary.written, summary.failed) == (2, 1)
     assert summary.failures[0].id == "blocked/0000" and "writing outputs failed" in summary.failures[0].reason
+
+
+class _FarStandIn(StandInModel):
+    """The stand-in with one frame's depth beyond what a 16-bit PNG holds."""
+
+    def predict(self, left, right, hint_disparity, focal_baseline, precision="fp32"):
+        out = super().predict(left, right, hint_disparity, focal_baseline, precision)
+        if left.shape[-1] == 48:  # the 32x48 frames
+            out["depth"] = out["depth"] * 0 + 300.0
+        return out
+
+
+def test_depth_a_png_cannot_hold_fails_that_frame_alone_and_exr_keeps_it(entries, tmp_path):
+    spec = OutputSpec(tmp_path / "png", ("png",), frozenset())
+    summary = run_inference(_FarStandIn(), entries, spec)
+    far = [e.id for e in entries if e.width == 48]
+    assert summary.failed == len(far) and summary.written == len(entries) - len(far)
+    assert all("do not fit a 16-bit PNG" in failure.reason for failure in summary.failures)
+    assert not any((tmp_path / "png" / f"{frame_id}.png").exists() for frame_id in far)
+    summary = run_inference(_FarStandIn(), entries, OutputSpec(tmp_path / "exr", ("exr",), frozenset()))
+    assert summary.failed == 0 and read_map(tmp_path / "exr" / f"{far[0]}.exr", "depth").max() == 300.0

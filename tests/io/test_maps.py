@@ -88,3 +88,15 @@ def test_failed_write_leaves_no_file(tmp_path):
     with pytest.raises(ValueError):
         write_map(tmp_path / "d.tif", np.zeros((2, 2)))
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("kind, unit", [("depth", "m"), ("disparity", "px")])
+def test_values_a_png_cannot_hold_are_refused_and_nothing_is_written(tmp_path, kind, unit):
+    values = np.array([[1.0, 300.0, 0.0, 400.0]], np.float32)
+    with pytest.raises(InputError, match=rf"2 value\(s\) above 255.996 {unit} \(largest 400.00\) do not fit a 16-bit PNG"):
+        write_map(tmp_path / "m.png", values, kind)
+    assert not list(tmp_path.iterdir())
+    write_map(tmp_path / "m.exr", values, kind)  # EXR holds them
+    np.testing.assert_array_equal(read_map(tmp_path / "m.exr", kind), values)
+    write_map(tmp_path / "edge.png", np.array([[65535 / 256]], np.float32), kind)  # the largest a PNG holds
+    assert read_map(tmp_path / "edge.png", kind)[0, 0] == pytest.approx(65535 / 256)
