@@ -65,23 +65,26 @@ def read_png16(path: str | Path) -> np.ndarray:
 
 
 def read_exr(path: str | Path, kind: MapKind) -> np.ndarray:
-    """Read the ``Z`` (depth) or ``D`` (disparity) channel of an EXR; a lone channel is accepted."""
+    """Read the ``Z`` (depth) or ``D`` (disparity) channel of an EXR, in float pixels. Another
+    channel is never read as the map: a disparity EXR is not depth (nor the other way round), and
+    an ``R`` or ``Y`` channel says nothing of its unit."""
+    wanted = EXR_CHANNEL[kind]
     try:
         with OpenEXR.File(str(path)) as exr:
             channels = exr.channels()
-            wanted = EXR_CHANNEL[kind]
-            if wanted in channels:
-                pixels = channels[wanted].pixels
-            elif len(channels) == 1:
-                pixels = next(iter(channels.values())).pixels
-            else:
-                raise InputError(path, f"no '{wanted}' channel; channels are {sorted(channels)}")
+            if wanted not in channels:
+                other = {channel: name for name, channel in EXR_CHANNEL.items()}
+                found = [f"'{name}' ({other[name]})" if name in other else f"'{name}'" for name in sorted(channels)]
+                raise InputError(path, f"no '{wanted}' channel for a {kind} map; channels are {', '.join(found)}")
+            pixels = channels[wanted].pixels
     except InputError:
         raise
     except Exception as exc:  # OpenEXR raises bare RuntimeError/OSError subclasses
         raise InputError(path, f"cannot read this EXR ({exc})") from None
     if pixels.ndim != 2:
         raise InputError(path, f"expected a single-channel EXR, got shape {pixels.shape}")
+    if not np.issubdtype(pixels.dtype, np.floating):
+        raise InputError(path, f"channel '{wanted}' holds {pixels.dtype} pixels; a {kind} map needs float ones")
     return _clean(pixels)
 
 

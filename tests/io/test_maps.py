@@ -100,3 +100,25 @@ def test_values_a_png_cannot_hold_are_refused_and_nothing_is_written(tmp_path, k
     np.testing.assert_array_equal(read_map(tmp_path / "m.exr", kind), values)
     write_map(tmp_path / "edge.png", np.array([[65535 / 256]], np.float32), kind)  # the largest a PNG holds
     assert read_map(tmp_path / "edge.png", kind)[0, 0] == pytest.approx(65535 / 256)
+
+
+def _exr(path, channels):
+    import OpenEXR
+
+    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
+    with OpenEXR.File(header, channels) as exr:
+        exr.write(str(path))
+
+
+def test_an_exr_is_read_only_from_the_channel_of_its_kind(tmp_path):
+    values = np.full((4, 6), 7.0, np.float32)
+    write_map(tmp_path / "disp.exr", values, "disparity")
+    with pytest.raises(InputError, match=r"disp.exr: no 'Z' channel for a depth map; channels are 'D' \(disparity\)"):
+        read_map(tmp_path / "disp.exr", "depth")
+    np.testing.assert_array_equal(read_map(tmp_path / "disp.exr", "disparity"), values)
+    _exr(tmp_path / "r.exr", {"R": values})
+    with pytest.raises(InputError, match="no 'Z' channel for a depth map; channels are 'R'"):
+        read_map(tmp_path / "r.exr", "depth")
+    _exr(tmp_path / "int.exr", {"Z": np.full((4, 6), 7, np.uint32)})
+    with pytest.raises(InputError, match="channel 'Z' holds uint32 pixels; a depth map needs float ones"):
+        read_map(tmp_path / "int.exr", "depth")
