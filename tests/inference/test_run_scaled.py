@@ -59,7 +59,7 @@ def test_a_half_scale_run_keeps_metric_depth_and_full_size_disparity_at_odd_size
     assert model.seen[0][1] == pytest.approx(FOCAL_PX * BASELINE_M * 32 / 63)  # focal follows the width
     for entry in entries:
         depth = read_map(tmp_path / "out" / f"{entry.id}.exr")
-        disparity = read_map(tmp_path / "out" / "disparity" / f"{entry.id}.exr")
+        disparity = read_map(tmp_path / "out" / "disparity" / f"{entry.id}.exr", "disparity")
         assert depth.shape == disparity.shape == (entry.height, entry.width)
         np.testing.assert_allclose(depth, FOCAL_PX * BASELINE_M / 20.0, rtol=1e-5)  # same metres as at scale 1
         np.testing.assert_allclose(disparity, 20.0, rtol=1e-5)  # px of the input, not of the network's size
@@ -101,7 +101,7 @@ def test_auto_picks_the_largest_scale_that_brings_the_hints_inside(tmp_path):
     model = HintModel()
     summary = run(entries, tmp_path / "out", model, scale=ScaleRequest(None))
     assert summary.warnings == [] and model.seen[0][0] == (30, 46)  # 0.76 x (40, 60), rounded
-    np.testing.assert_allclose(read_map(tmp_path / "out" / "disparity" / f"{entries[0].id}.exr"), 250.0, rtol=1e-5)
+    np.testing.assert_allclose(read_map(tmp_path / "out" / "disparity" / f"{entries[0].id}.exr", "disparity"), 250.0, rtol=1e-5)
 
 
 def test_a_batch_that_would_not_fit_is_refused_before_any_frame_with_a_scale_that_does(tmp_path):
