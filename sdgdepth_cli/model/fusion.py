@@ -115,13 +115,12 @@ class PriorFusion(nn.Module):
         learned = self.weight_head(self.context(image_code, guide_code, (extra,)))
         learned = F.interpolate(learned, priors.shape[-2:], mode="bilinear", align_corners=False)
         logits = learned + self.initial_logits(near, focal_baseline)
-        # A frame without a single hint has no prior (0 everywhere, read as infinitely far): stereo alone.
-        no_prior = logits[:, :2].masked_fill(near <= 0, float("-inf"))
-        weights = torch.softmax(torch.cat((no_prior, logits[:, 2:]), dim=1), dim=1)
-        prior_weights = weights[:, :2]
-        prior = (prior_weights * priors).sum(dim=1, keepdim=True) / prior_weights.sum(dim=1, keepdim=True).clamp(min=1e-12)
-        stereo_weight = weights[:, 2:]
+        # The priors' blend from their own two logits: renormalising the three-way weights instead
+        # divides two underflowed numbers wherever stereo takes nearly all the weight.
+        prior = (torch.softmax(logits[:, :2], dim=1) * priors).sum(dim=1, keepdim=True)
+        stereo_weight = torch.softmax(logits, dim=1)[:, 2:]
         if self.evidence is not None:
-            agreement = hint_agreement(stereo, hint, *self.evidence)
-            stereo_weight = stereo_weight * torch.where(near > 0, agreement, torch.ones_like(agreement))
+            stereo_weight = stereo_weight * hint_agreement(stereo, hint, *self.evidence)
+        # A frame without a single hint has no prior (0 everywhere, read as infinitely far): stereo alone.
+        stereo_weight = torch.where(near > 0, stereo_weight, torch.ones_like(stereo_weight))
         return torch.lerp(prior, stereo, stereo_weight), prior, stereo_weight

@@ -142,3 +142,18 @@ def test_the_gate_leaves_frames_without_hints_to_stereo() -> None:
 def test_gate_settings_are_checked(field: str, value: float) -> None:
     with pytest.raises(ValueError, match=field):
         replace(get_preset("guided"), **{field: value})
+
+
+def test_the_prior_stays_a_blend_of_the_priors_where_stereo_takes_all_the_weight() -> None:
+    torch.manual_seed(0)
+    fusion = PriorFusion(192, scale=4, width=4, bottleneck=8, initial_stereo_logit=200.0,  # the priors' weights underflow
+                         switch_depth=20.0, switch_width=5.0, evidence=(2, 1.0)).eval()
+    left = torch.rand(1, 3, 128, 128) * 255
+    hint = torch.zeros(1, 1, 128, 128)
+    hint[..., ::16, ::16] = 20.0
+    priors = torch.cat((torch.full_like(hint, 20.0), torch.full_like(hint, 18.0)), dim=1)
+    stereo = torch.full_like(hint, 60.0)  # far from every hint: the gate gives it no weight
+    with torch.no_grad():
+        fused, prior, weight = fusion(left, left, priors, stereo, torch.ones_like(hint), hint, torch.tensor([400.0]))
+    assert float(prior.min()) >= 18.0 and float(prior.max()) <= 20.0
+    assert float(weight.max()) < 1e-6 and float(fused.min()) >= 18.0 and float(fused.max()) <= 20.0
