@@ -228,7 +228,15 @@ def write_training_checkpoint(path: Path, network: nn.Module, optimizer: torch.o
         "seed": options.seed,
         "sensor_augmentation": options.sensor_augmentation,
         "train_only": list(options.train_only),
+        **_recorded_settings(options),
     })
+
+
+def _recorded_settings(options: TrainOptions) -> dict[str, Any]:
+    """What else a resumed run must share with the run it continues (checked by ``_check_resumable``;
+    checkpoints written before these were recorded are not checked for them)."""
+    return {"lr": options.lr, "batch_size": options.batch_size, "crop": list(options.crop),
+            "self_supervised": asdict(options.self_supervised) if options.self_supervised is not None else None}
 
 
 def read_training_checkpoint(path: Path) -> dict[str, Any]:
@@ -256,7 +264,9 @@ def _check_resumable(payload: dict[str, Any], options: TrainOptions, path: Path)
                                   ("seed", payload.get("seed"), options.seed),
                                   ("sensor augmentation", payload.get("sensor_augmentation", False),
                                    options.sensor_augmentation),
-                                  ("modules that learn", payload.get("train_only", []), list(options.train_only))):
+                                  ("modules that learn", payload.get("train_only", []), list(options.train_only)),
+                                  *((key.replace("_", " "), payload[key], value)
+                                    for key, value in _recorded_settings(options).items() if key in payload)):
         if before != wanted:
             raise InputError(path, f"checkpoint was trained with {label} {before!r}, this run asks for {wanted!r}")
 

@@ -145,3 +145,9 @@ def test_the_command_line_refuses_bad_numbers_and_reports_in_json(manifest, tmp_
     assert result.exit_code == 0, result.output
     report = json.loads(result.stdout)
     assert report["steps"] == 2 and set(report["hold_out_after"]) >= {"mae_mm", "rmse_mm", "relative"}
+
+
+def test_a_rerun_with_other_settings_is_refused_not_resumed(manifest, tmp_path, tiny_weights) -> None:
+    adapt(_options(manifest, tmp_path / "out", tiny_weights, steps=2))
+    with pytest.raises(InputError, match="checkpoint was trained with lr 0.0001, this run asks for 0.001"):
+        adapt(_options(manifest, tmp_path / "out", tiny_weights, steps=2, lr=1e-3))
