@@ -24,8 +24,8 @@ from pathlib import Path
 
 from sdgdepth_cli.io.maps import read_map, write_map
 
-from eval_real import (ALOE_FILES, PATTERNS, BenchmarkError, fetch_aloe, scan_line_hint_depth, sdgdepth,
-                       write_dataset)
+from eval_real import (ALOE_FILES, PATTERNS, BenchmarkError, fetch_aloe, print_and_save, scan_line_hint_depth,
+                       sdgdepth, write_dataset)
 
 NEW_RIG_SIZE = "384x640"
 NEW_RIG_LINES = 32
@@ -122,9 +122,7 @@ def main() -> None:
             results = new_rig(args.work, args.photos, args.minutes or 20.0, args.frames, args.held_out)
     except BenchmarkError as exc:
         sys.exit(f"eval_adapt: {exc}")
-    print(markdown_table(results))
-    if args.out:
-        args.out.write_text(json.dumps(results, indent=2) + "\n", encoding="utf-8")
+    print_and_save(markdown_table(results), results, args.out)
 
 
 if __name__ == "__main__":

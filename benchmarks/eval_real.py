@@ -212,6 +212,13 @@ def _change(value: float, reference: float) -> str:
     return f"{100 * (value / reference - 1):+.1f} %"
 
 
+def print_and_save(table: str, results: dict, out: Path | None) -> None:
+    """Print ``table`` and, with ``out``, write ``results`` there as JSON (both benchmarks' last step)."""
+    print(table)
+    if out:
+        out.write_text(json.dumps(results, indent=2) + "\n", encoding="utf-8")
+
+
 def _choice(text: str, known: tuple[str, ...], option: str) -> tuple[str, ...]:
     """The comma-separated names of ``text``, each one of ``known``."""
     names = tuple(name for name in text.split(",") if name)
@@ -243,9 +250,7 @@ def main() -> None:
         results = evaluate(args.work, frames, patterns, methods, args.weights, args.knockouts)
     except BenchmarkError as exc:
         sys.exit(f"eval_real: {exc}")
-    print(markdown_table(results))
-    if args.out:
-        args.out.write_text(json.dumps(results, indent=2) + "\n", encoding="utf-8")
+    print_and_save(markdown_table(results), results, args.out)
 
 
 if __name__ == "__main__":

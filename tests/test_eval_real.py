@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import subprocess
 import sys
@@ -15,6 +14,7 @@ import pytest
 from sdgdepth_cli.baselines import METHODS
 from sdgdepth_cli.io.maps import read_map
 from tests.fixtures.frames import ramp_frame
+from tests.fixtures.scripts import benchmark_script
 
 ROOT = Path(__file__).resolve().parents[1]
 EVAL_REAL = ROOT / "benchmarks" / "eval_real.py"
@@ -22,14 +22,8 @@ EVAL_REAL = ROOT / "benchmarks" / "eval_real.py"
 
 @pytest.fixture(scope="module")
 def eval_real():
-    sys.path.insert(0, str(EVAL_REAL.parent))  # its sibling modules, as when run as a script
-    try:
-        spec = importlib.util.spec_from_file_location("eval_real", EVAL_REAL)
-        module = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(module)
+    with benchmark_script("eval_real") as module:
         yield module
-    finally:
-        sys.path.remove(str(EVAL_REAL.parent))
 
 
 def _stand_in_aloe(folder: Path, height: int = 96, width: int = 160) -> Path:
@@ -139,16 +133,17 @@ EVAL_ADAPT = ROOT / "benchmarks" / "eval_adapt.py"
 
 
 def test_eval_adapt_tabulates_before_and_after_and_needs_photographs_for_a_new_rig(eval_real, tmp_path):
-    spec = importlib.util.spec_from_file_location("eval_adapt", EVAL_ADAPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)  # its sibling modules are on sys.path (the eval_real fixture)
-    row = {"before": {"rmse": 100.0, "mae": 50.0}, "after": {"rmse": 80.0, "mae": 55.0}, "steps": 12,
-           "hold_out_before": {"mae_mm": 40.0}, "hold_out_after": {"mae_mm": 30.0}}
-    table = module.markdown_table({"aloe uniform": row})
+    with benchmark_script("eval_adapt") as module:
+        table = module.markdown_table({"aloe uniform": _adapt_row()})
     assert "| aloe uniform | 100 / 50 | 80 / 55 | -20.0 % / +10.0 % | 12 | 40 / 30 |" in table
     done = subprocess.run([sys.executable, str(EVAL_ADAPT), "new-rig", "--work", str(tmp_path)],
                           capture_output=True, text=True, cwd=ROOT)
     assert done.returncode == 1 and "new-rig needs --photos DIR" in done.stderr
+
+
+def _adapt_row() -> dict:
+    return {"before": {"rmse": 100.0, "mae": 50.0}, "after": {"rmse": 80.0, "mae": 55.0}, "steps": 12,
+           "hold_out_before": {"mae_mm": 40.0}, "hold_out_after": {"mae_mm": 30.0}}
 
 
 @pytest.mark.slow
