@@ -3,13 +3,17 @@
 Pairing (:func:`pair_folders`, :func:`pair_manifest`) yields :class:`FramePair` records;
 :func:`score_pairs` reads and scores them in worker processes with :mod:`sdgdepth_cli.evaluation.metrics`
 and returns a :class:`ScoreRun`. Nothing here knows about the command line.
+
+The predictions of a folder ``infer`` wrote are the depth maps its records vouch for
+(:func:`prediction_maps`), so nothing else in it is scored: not ``prepared/``, not the extras,
+not a map some other run left there; and a folder whose records come from runs with different
+settings is refused rather than scored as one.
 """
 
 from __future__ import annotations
 
 import os
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
 
@@ -19,7 +23,9 @@ from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.evaluation.metrics import ALL_PIXELS, DepthRange, FrameScore, Protocol, ScoreResult, frame_metrics, summarise
 from sdgdepth_cli.io.maps import read_map
 from sdgdepth_cli.io.output_paths import frame_output_path
+from sdgdepth_cli.io.provenance import INFER_RECORDS, Records, differences
 from sdgdepth_cli.manifest import read_manifest
+from sdgdepth_cli.workers import process_pool
 
 PRED_SUFFIXES = (".png", ".exr", ".npy")
 
@@ -95,6 +101,54 @@ def index_maps(folder: Path, suffixes: Sequence[str] = PRED_SUFFIXES) -> dict[st
     return {key: one_map_per_frame(paths) for key, paths in found.items()}
 
 
+def vouched_maps(folder: Path) -> dict[str, Path] | None:
+    """The depth maps the ``infer`` records of ``folder`` vouch for, by frame id (the EXR of a
+    PNG + EXR pair); None when ``folder`` is no ``infer`` output folder (it has no records).
+
+    A recorded map that is gone is no prediction; one whose size changed since it was written,
+    records that cannot be read, or records of runs with other settings (method, weights,
+    formats, ...) raise :class:`InputError`, since the folder's maps are not one run's.
+    """
+    records = Records(folder, INFER_RECORDS)
+    if not records.folder.is_dir():
+        return None
+    maps: dict[str, Path] = {}
+    first: tuple[str, object] | None = None
+    for frame_id in records.ids():
+        try:
+            record = records.read(frame_id)
+        except ValueError as exc:
+            raise InputError(None, f"{exc}; rerun infer into {folder}") from None
+        if record is None:  # removed since it was listed
+            continue
+        if first is None:
+            first = (frame_id, record.settings)
+        elif record.settings != first[1]:
+            raise InputError(folder, _mixed_runs(first, (frame_id, record.settings)))
+        present = [p for p in _maps_of(folder, frame_id) if p in record.files]
+        for path in present:
+            if path.stat().st_size != record.files[path]:
+                raise InputError(path, "changed since infer wrote it; rerun infer, or score a copy of the "
+                                       "maps outside this folder")
+        if present:
+            maps[frame_id] = one_map_per_frame(present)
+    return maps
+
+
+def _mixed_runs(first: tuple[str, object], other: tuple[str, object]) -> str:
+    """The message for a folder that holds the maps of two infer runs."""
+    settings = [s if isinstance(s, dict) else {} for _, s in (first, other)]
+    return (f"holds the maps of different infer runs ({differences(*settings)}: frames {first[0]!r} and "
+            f"{other[0]!r}); rerun infer into it with --overwrite, or into another folder, and score that")
+
+
+def prediction_maps(folder: Path) -> dict[str, Path]:
+    """The predictions in ``folder`` by frame key: those its ``infer`` records vouch for
+    (:func:`vouched_maps`), else every map file in it (:func:`index_maps`)."""
+    vouched = vouched_maps(folder) if folder.is_dir() else None
+    return index_maps(folder) if vouched is None else vouched
+
+
 def pair_folders(pred_dir: Path, gt_dir: Path, focal_baseline: float | None = None) -> tuple[list[FramePair], int]:
     """Pair every ground-truth map in ``gt_dir`` with the prediction of the same key in ``pred_dir``.
 
@@ -104,14 +158,15 @@ def pair_folders(pred_dir: Path, gt_dir: Path, focal_baseline: float | None = No
     gts = index_maps(gt_dir)
     if not gts:
         raise InputError(gt_dir, f"no ground-truth maps ({', '.join(PRED_SUFFIXES)}) in this folder")
-    preds = index_maps(pred_dir)
+    preds = prediction_maps(pred_dir)
     pairs = [FramePair(key, gt, preds.get(key), focal_baseline) for key, gt in sorted(gts.items())]
     check_distinct(pairs)
     return pairs, len(set(preds) - set(gts))
 
 
 def pair_manifest(pred_dir: Path, manifest: Path) -> tuple[list[FramePair], int]:
-    """Pair each manifest entry that has ``gt_depth`` with ``<pred_dir>/<id>.{png,exr,npy}``.
+    """Pair each manifest entry that has ``gt_depth`` with ``<pred_dir>/<id>.{png,exr,npy}`` (in
+    a folder ``infer`` wrote: the map its records vouch for, :func:`vouched_maps`).
 
     Calibration comes from the entry (enables EPE/D1). Returns the pairs and the number of
     entries without ``gt_depth`` (not scored).
@@ -119,20 +174,30 @@ def pair_manifest(pred_dir: Path, manifest: Path) -> tuple[list[FramePair], int]
     if not pred_dir.is_dir():
         raise InputError(pred_dir, "not a folder")
     entries = read_manifest(manifest)
+    vouched = vouched_maps(pred_dir)
     pairs: list[FramePair] = []
     without_gt = 0
     for entry in entries:
         if entry.gt_depth is None:
             without_gt += 1
             continue
-        candidates = [frame_output_path(pred_dir, entry.id, s) for s in PRED_SUFFIXES]
-        present = [c for c in candidates if c.is_file()]
-        pred = one_map_per_frame(present) if present else None
+        pred = vouched.get(entry.id) if vouched is not None else _map_of(pred_dir, entry.id)
         pairs.append(FramePair(entry.id, entry.gt_depth, pred, entry.focal_baseline))
     if not pairs:
         raise InputError(manifest, "no entry has gt_depth, nothing to score")
     check_distinct(pairs)
     return pairs, without_gt
+
+
+def _maps_of(folder: Path, frame_id: str) -> list[Path]:
+    """The files ``<folder>/<id>.{png,exr,npy}`` of one frame that exist."""
+    return [c for c in (frame_output_path(folder, frame_id, s) for s in PRED_SUFFIXES) if c.is_file()]
+
+
+def _map_of(folder: Path, frame_id: str) -> Path | None:
+    """The map of one frame in ``folder`` (see :func:`one_map_per_frame`), or None."""
+    present = _maps_of(folder, frame_id)
+    return one_map_per_frame(present) if present else None
 
 
 def check_distinct(pairs: Sequence[FramePair]) -> None:
@@ -215,12 +280,9 @@ def score_pairs(
         for task in tasks:
             collect(_worker(task))
         return results
-    pool = ProcessPoolExecutor(max_workers=jobs)
-    try:
-        for outcome in pool.map(_worker, tasks, chunksize=max(1, min(16, len(tasks) // (4 * jobs)))):
+    with process_pool(jobs) as pool:  # after a bad frame, the rest is not scored
+        for outcome in pool.imap(_worker, tasks, chunksize=max(1, min(16, len(tasks) // (4 * jobs)))):
             collect(outcome)
-    finally:
-        pool.shutdown(cancel_futures=True)  # after a bad frame, do not score the rest
     return results
 
 

@@ -2,10 +2,8 @@
 
 from __future__ import annotations
 
-import multiprocessing
 import time
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -13,6 +11,7 @@ from sdgdepth_cli.synth.frame import render_frame
 from sdgdepth_cli.synth.lidar import LidarSpec
 from sdgdepth_cli.synth.rig import Rig
 from sdgdepth_cli.synth.writers import frame_outputs, write_calibration, write_frame
+from sdgdepth_cli.workers import process_pool
 
 
 @dataclass(frozen=True)
@@ -74,12 +73,8 @@ def generate(out: Path, frames: int, seed: int, rig: Rig, layout: str, split: st
     if jobs > 1 and len(pending) > 1:
         # "spawn", not fork: forking a process whose libraries (OpenMP, OpenCV) already run
         # threads can deadlock the children on locks those threads held.
-        context = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=min(jobs, len(pending)), mp_context=context,
-                                 initializer=_single_threaded) as pool:
-            futures = [pool.submit(_render_and_write, job) for job in job_list]
-            for future in as_completed(futures):
-                index = future.result()
+        with process_pool(min(jobs, len(pending)), _single_threaded, "spawn") as pool:
+            for index in pool.imap_unordered(_render_and_write, job_list):
                 if on_frame is not None:
                     on_frame(index, True)
     else:

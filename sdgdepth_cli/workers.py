@@ -1,0 +1,34 @@
+"""Worker process pools that end with their command: at once on Ctrl-C, SIGTERM or an error.
+
+``concurrent.futures.ProcessPoolExecutor`` leaving a ``with`` block waits for every task already
+queued (``synth -n 100 --jobs 2`` took 11 s to stop), and its workers print a traceback of
+their own on Ctrl-C. :func:`process_pool` uses ``multiprocessing.Pool``, whose exit terminates the
+workers, and starts them with SIGINT ignored, so the command alone reacts to an interrupt.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import multiprocessing.pool
+import signal
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from typing import Literal
+
+
+def _start_worker(initializer: Callable[[], None] | None) -> None:
+    """In each worker: leave Ctrl-C to the command (it terminates the pool), then ``initializer``."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if initializer is not None:
+        initializer()
+
+
+@contextmanager
+def process_pool(processes: int, initializer: Callable[[], None] | None = None,
+                 start_method: Literal["spawn", "fork", "forkserver"] | None = None
+                 ) -> Iterator[multiprocessing.pool.Pool]:
+    """A pool of ``processes`` workers; leaving the block, normally or by an exception, terminates
+    them (queued tasks are dropped, running ones killed). Consume its results inside the block."""
+    context = multiprocessing.get_context(start_method)
+    with context.Pool(processes, initializer=_start_worker, initargs=(initializer,)) as pool:
+        yield pool
