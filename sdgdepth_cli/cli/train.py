@@ -33,7 +33,13 @@ def _parse_names(_ctx: click.Context, _param: click.Parameter, text: str) -> tup
     return tuple(dict.fromkeys(part.strip() for part in text.split(",") if part.strip()))
 
 
+CROP_MULTIPLE = 128
+"""What a training crop's sides must be multiples of: the padding multiple of the network
+(``ModelConfig.size_multiple``, itself a multiple of 128), known here without importing torch."""
+
+
 def parse_crop(_ctx: click.Context, _param: click.Parameter, text: str) -> tuple[int, int]:
+    """``HEIGHTxWIDTH`` as ``(height, width)``, both positive multiples of :data:`CROP_MULTIPLE`."""
     h, sep, w = text.lower().partition("x")
     try:
         crop = (int(h), int(w))
@@ -41,6 +47,9 @@ def parse_crop(_ctx: click.Context, _param: click.Parameter, text: str) -> tuple
         crop = (0, 0)
     if not sep or min(crop) <= 0:
         raise click.BadParameter(f"expected HEIGHTxWIDTH in pixels, e.g. 256x512, got {text!r}")
+    if crop[0] % CROP_MULTIPLE or crop[1] % CROP_MULTIPLE:
+        raise click.BadParameter(f"height {crop[0]} and width {crop[1]} must both be multiples of "
+                                 f"{CROP_MULTIPLE}, e.g. 256x512")
     return crop
 
 

@@ -100,8 +100,8 @@ def default_crop(entries: list[ManifestEntry], multiple: int) -> tuple[int, int]
     width = min(512, min(e.width for e in entries) // multiple * multiple)
     if height == 0 or width == 0:
         small = min(entries, key=lambda e: min(e.height, e.width))
-        raise InputError(small.left, f"frame {small.id} ({small.width}x{small.height}) is smaller than the network's "
-                                     f"{multiple}x{multiple} training crop")
+        raise InputError(small.left, f"frame {small.id} is {small.height}x{small.width} (height x width), smaller "
+                                     f"than the network's smallest training crop {multiple}x{multiple}")
     return height, width
 
 

@@ -95,7 +95,8 @@ class TrainingFrames(Dataset):
         small = [e for e in entries if e.height < crop[0] or e.width < crop[1]]
         if small:
             e = small[0]
-            raise InputError(e.left, f"frame {e.id} ({e.width}x{e.height}) is smaller than the crop {crop[1]}x{crop[0]}")
+            raise InputError(e.left, f"frame {e.id} is {e.height}x{e.width} (height x width), smaller than "
+                                     f"the crop {crop[0]}x{crop[1]}")
         self.entries = entries
         self.crop = crop
         self.seed = seed

@@ -52,6 +52,8 @@ from sdgdepth_cli.training.validation import validate
 LAST_CHECKPOINT = "last.pt"
 FINAL_WEIGHTS = "model.pt"
 HISTORY = "history.jsonl"
+DEFAULT_BATCH_SIZE = 4
+"""The default frames per step and process; batches may repeat frames up to this size."""
 
 
 @dataclass(frozen=True)
@@ -70,7 +72,7 @@ class TrainOptions:
     val: Path | None = None
     init: Path | None = None
     epochs: int = 25
-    batch_size: int = 4
+    batch_size: int = DEFAULT_BATCH_SIZE
     lr: float = 1e-3
     milestones: tuple[int, ...] = (14, 17, 19, 24)
     lr_gamma: float = 0.5
@@ -290,7 +292,8 @@ def check_options(options: TrainOptions) -> None:
     """Reject settings the network or the run cannot use, before any work is done."""
     m = options.config.size_multiple
     if options.crop[0] % m or options.crop[1] % m:
-        raise InputError(None, f"crop {options.crop[0]}x{options.crop[1]} must be a multiple of {m} in both sides")
+        raise InputError(None, f"crop {options.crop[0]}x{options.crop[1]} (height x width) must be a multiple of {m} "
+                               "in both sides")
     if options.epochs < 1 or options.batch_size < 1:
         raise InputError(None, "epochs and batch size must be at least 1")
     try:
@@ -299,6 +302,18 @@ def check_options(options: TrainOptions) -> None:
         raise InputError(None, str(exc)) from None
     if list(options.milestones) != sorted(options.milestones) or any(m < 1 for m in options.milestones):
         raise InputError(None, f"milestones must be increasing epoch numbers, got {list(options.milestones)}")
+
+
+def _check_batch_fits(batch_size: int, processes: int, frames: int) -> None:
+    """Refuse a step far larger than the data. Batches are filled by repeating frames (each copy
+    cropped and augmented anew), which is fine up to :data:`DEFAULT_BATCH_SIZE`, so the defaults
+    train on any number of frames; beyond both that and the frame count a larger batch only grows
+    memory (one copy of a frame per batch slot) and is refused."""
+    allowed = max(DEFAULT_BATCH_SIZE, frames // processes)
+    if batch_size > allowed:
+        across = f" per process ({processes} processes)" if processes > 1 else ""
+        raise InputError(None, f"batch size {batch_size}{across} is larger than the {frames} training "
+                               f"frame{'s' if frames != 1 else ''}: use at most --batch-size {allowed}")
 
 
 def optimizer_step(loss: torch.Tensor, network: nn.Module, optimizer: torch.optim.Optimizer,
@@ -386,6 +401,7 @@ def _build_run(options: TrainOptions, observer: TrainingObserver) -> _Run:
                             augment_config=AugmentConfig() if supervised else UNCHANGED_VIEWS,
                             sensor=SensorConfig() if options.sensor_augmentation else None,
                             hold_out=None if supervised else options.self_supervised.hold_out)
+    _check_batch_fits(options.batch_size, group.world_size, len(frames))
     val_frames = ValidationFrames(read_training_manifest(options.val)) if options.val else None
     network = _initial_network(options)
     network.to(device)

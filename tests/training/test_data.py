@@ -53,8 +53,10 @@ def test_empty_manifest_is_refused(tmp_path):
 
 
 def test_frames_smaller_than_the_crop_are_refused(manifest):
-    with pytest.raises(InputError, match="smaller than the crop 512x256"):
-        TrainingFrames(read_training_manifest(manifest), (256, 512))
+    entries = read_training_manifest(manifest)
+    with pytest.raises(InputError, match=rf"is {entries[0].height}x{entries[0].width} \(height x width\), "
+                                         r"smaller than the crop 256x512"):
+        TrainingFrames(entries, (256, 512))
 
 
 def test_map_of_another_size_names_the_file(manifest):

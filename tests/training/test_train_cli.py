@@ -33,11 +33,15 @@ def test_bad_input_is_one_line(manifest, tmp_path):
     assert missing.exit_code != 0 and "nope.jsonl: manifest not found" in missing.output
     assert "Traceback" not in missing.output
     crop = run_cli("train", "--data", str(manifest), "--out", str(tmp_path / "o"), "--crop", "100x256")
-    assert crop.exit_code != 0 and "multiple of 128" in crop.output
+    assert crop.exit_code == 2 and "height 100 and width 256 must both be multiples of 128" in crop.output
     bad = run_cli("train", "--data", str(manifest), "--out", str(tmp_path / "o"), "--milestones", "5,3")
     assert bad.exit_code == 2 and "increasing" in bad.output
     shape = run_cli("train", "--data", str(manifest), "--out", str(tmp_path / "o"), "--crop", "big")
     assert shape.exit_code == 2 and "HEIGHTxWIDTH" in shape.output
+    huge = run_cli("train", "--data", str(manifest), "--out", str(tmp_path / "huge"), "--batch-size", "100000",
+                   "--crop", "128x256", "--device", "cpu")
+    assert huge.exit_code == 1 and "batch size 100000 is larger than the 2 training frames: use at most --batch-size 4" in huge.output
+    assert len(huge.output.strip().splitlines()) == 1 and not (tmp_path / "huge").exists()
 
 
 def test_train_only_names_modules_and_refuses_unknown_ones_in_one_line(monkeypatch, manifest, tmp_path):
