@@ -25,30 +25,42 @@ Direction = Literal["disparity-to-depth", "depth-to-disparity"]
 
 @dataclass
 class ConvertResult:
-    """Files written and files that failed (path, one-line reason)."""
+    """Files written, files that failed (path, one-line reason), and hidden input files left
+    unconverted (see :func:`map_files`)."""
 
     written: list[Path] = field(default_factory=list)
     failures: list[tuple[Path, str]] = field(default_factory=list)
+    hidden: list[Path] = field(default_factory=list)
 
 
-def map_files(root: Path) -> list[Path]:
-    """Map files under ``root`` (any of :data:`MAP_SUFFIXES`), sorted. Hidden files (such as
-    the temporaries of an interrupted write) are ignored, and so are the top-level folders
-    ``infer`` keeps its other outputs in (``disparity/``, ``hint/``, ``confidence/``,
-    ``preview/``, ``prepared/``): converting an ``infer`` output folder converts its depth
-    maps; give ``DIR/disparity`` itself (``--kind disparity``) to convert those."""
-    def wanted(path: Path) -> bool:
+@dataclass(frozen=True)
+class ConversionPlan:
+    """The (input, output) pairs to convert, and the hidden map files that will not be."""
+
+    pairs: list[tuple[Path, Path]]
+    hidden: list[Path] = field(default_factory=list)
+
+
+def map_files(root: Path) -> tuple[list[Path], list[Path]]:
+    """Map files under ``root`` (any of :data:`MAP_SUFFIXES`), sorted, and apart from them the
+    hidden ones (a part of the path starts with a dot, as the temporaries of an interrupted write
+    do), which are not converted but reported. The top-level folders ``infer`` keeps its other
+    outputs in (``disparity/``, ``hint/``, ``confidence/``, ``preview/``, ``prepared/``) are
+    left out: converting an ``infer`` output folder converts its depth maps; give
+    ``DIR/disparity`` itself (``--kind disparity``) to convert those."""
+    visible, hidden = [], []
+    for path in sorted(root.rglob("*")):
         parts = path.relative_to(root).parts
-        return (path.is_file() and path.suffix.lower() in MAP_SUFFIXES
-                and not any(part.startswith(".") for part in parts)
-                and not (len(parts) > 1 and parts[0] in RESERVED_FOLDERS))
+        if (not path.is_file() or path.suffix.lower() not in MAP_SUFFIXES
+                or (len(parts) > 1 and parts[0] in RESERVED_FOLDERS)):
+            continue
+        (hidden if any(part.startswith(".") for part in parts) else visible).append(path)
+    return visible, hidden
 
-    return sorted(p for p in root.rglob("*") if wanted(p))
 
-
-def plan_conversion(source: Path, target: Path, to: str | None) -> list[tuple[Path, Path]]:
-    """(input, output) pairs. A file goes to ``target`` (its suffix picks the format) or, if
-    ``target`` is a folder, into it; a folder's maps go to the same relative paths under
+def plan_conversion(source: Path, target: Path, to: str | None) -> ConversionPlan:
+    """The (input, output) pairs. A file goes to ``target`` (its suffix picks the format) or,
+    if ``target`` is a folder, into it; a folder's maps go to the same relative paths under
     ``target`` with the ``to`` suffix (default: unchanged). Raises InputError when a pair
     cannot be formed."""
     suffix = None if to is None else "." + to.lstrip(".").lower()
@@ -64,15 +76,16 @@ def plan_conversion(source: Path, target: Path, to: str | None) -> list[tuple[Pa
             raise InputError(target, f"cannot write maps as '{target.suffix}' (use .png, .exr or .npy)")
         if target.resolve() == source.resolve():
             raise InputError(target, f"is the input file {source} itself; write to another file")
-        return [(source, target)]
+        return ConversionPlan([(source, target)])
     if not source.is_dir():
         raise InputError(source, "no such file or folder")
     if target.resolve().is_relative_to(source.resolve()):
         raise InputError(target, f"lies inside the input folder {source}: a rerun would convert its own outputs; "
                                  "write to a folder outside it")
-    files = map_files(source)
+    files, hidden = map_files(source)
     if not files:
-        raise InputError(source, f"no map files ({', '.join(MAP_SUFFIXES)}) in this folder")
+        found = f" (only {len(hidden)} hidden ones, whose names start with a dot)" if hidden else ""
+        raise InputError(source, f"no map files ({', '.join(MAP_SUFFIXES)}) in this folder{found}")
     pairs, inputs_of = [], {}
     for path in files:
         out_suffix = suffix or path.suffix.lower()
@@ -84,13 +97,13 @@ def plan_conversion(source: Path, target: Path, to: str | None) -> list[tuple[Pa
                                    "convert one of them on its own")
         inputs_of[output] = path
         pairs.append((path, output))
-    return pairs
+    return ConversionPlan(pairs, hidden)
 
 
-def _convert(pairs: Sequence[tuple[Path, Path]], read_kind: MapKind, write_kind: MapKind,
+def _convert(plan: ConversionPlan, read_kind: MapKind, write_kind: MapKind,
              transform: Callable[[Path, np.ndarray], np.ndarray] | None = None) -> ConvertResult:
-    result = ConvertResult()
-    for source, target in pairs:
+    result = ConvertResult(hidden=list(plan.hidden))
+    for source, target in plan.pairs:
         if source.resolve() == target.resolve():
             result.failures.append((source, "input and output are the same file"))
             continue
@@ -104,9 +117,9 @@ def _convert(pairs: Sequence[tuple[Path, Path]], read_kind: MapKind, write_kind:
     return result
 
 
-def convert_format(pairs: Sequence[tuple[Path, Path]], kind: MapKind) -> ConvertResult:
+def convert_format(plan: ConversionPlan, kind: MapKind) -> ConvertResult:
     """Re-encode maps of ``kind`` (values unchanged up to each format's precision)."""
-    return _convert(pairs, kind, kind)
+    return _convert(plan, kind, kind)
 
 
 class Calibration:
@@ -139,15 +152,14 @@ class Calibration:
                                "or give --focal and --baseline")
 
 
-def convert_geometry(pairs: Sequence[tuple[Path, Path]], direction: Direction,
-                     calibration: Calibration) -> ConvertResult:
+def convert_geometry(plan: ConversionPlan, direction: Direction, calibration: Calibration) -> ConvertResult:
     """Disparity maps (px) to depth maps (m) or back, with ``depth = focal x baseline / disparity``."""
     from sdgdepth_cli.geometry import depth_to_disparity, disparity_to_depth
 
     if direction == "disparity-to-depth":
-        return _convert(pairs, "disparity", "depth",
+        return _convert(plan, "disparity", "depth",
                         lambda path, values: disparity_to_depth(values, calibration(path)))
-    return _convert(pairs, "depth", "disparity",
+    return _convert(plan, "depth", "disparity",
                     lambda path, values: depth_to_disparity(values, calibration(path)))
 
 

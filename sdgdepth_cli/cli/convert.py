@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, TypeVar
 
 import click
 
@@ -13,9 +14,10 @@ from sdgdepth_cli.cli.options import FiniteFloat, json_option, preset_option
 from sdgdepth_cli.io.plausibility import BASELINE_RANGE_M, FOCAL_RANGE_PX
 
 if TYPE_CHECKING:  # imported lazily at run time, so that `sdgdepth --help` stays fast
-    from sdgdepth_cli.convert import ConvertResult
+    from sdgdepth_cli.convert import ConversionPlan, ConvertResult
 
 MAP_FORMATS = ["png", "exr", "npy"]
+FC = TypeVar("FC", bound=Callable[..., object])
 
 
 @click.group(epilog=EXIT_STATUS_HELP)
@@ -28,34 +30,48 @@ def convert() -> None:
 
 
 def _report(result: ConvertResult, as_json: bool) -> None:
-    """Failures on stderr, the count (or JSON) on stdout; :class:`SomeFailed` when some files failed."""
+    """Failures and hidden files left unconverted on stderr, the counts (or JSON) on stdout;
+    :class:`SomeFailed` when some files failed."""
     for path, reason in result.failures:
         click.echo(f"{path}: {reason}", err=True)
+    for path in result.hidden:
+        click.echo(f"{path}: not converted: its name or a folder's starts with a dot (hidden); "
+                   "rename it to convert it", err=True)
     if as_json:
         click.echo(json.dumps({"written": len(result.written), "failed": len(result.failures),
-                               "failures": [{"path": str(p), "reason": r} for p, r in result.failures]}))
+                               "hidden": len(result.hidden),
+                               "failures": [{"path": str(p), "reason": r} for p, r in result.failures],
+                               "hidden_files": [str(p) for p in result.hidden]}))
     else:
-        click.echo(f"{len(result.written)} written, {len(result.failures)} failed")
+        hidden = f", {len(result.hidden)} hidden not converted" if result.hidden else ""
+        click.echo(f"{len(result.written)} written, {len(result.failures)} failed{hidden}")
     if result.failures:
         raise SomeFailed(len(result.failures))
 
 
-def _plan(source: Path, target: Path, to: str | None) -> list[tuple[Path, Path]]:
-    """The (input, output) pairs; a target folder is made ready first (writable, no stale temporaries)."""
+def _plan(source: Path, target: Path, to: str | None) -> ConversionPlan:
+    """The conversion plan; a target folder is made ready first (writable, no stale
+    temporaries), and so is a single file's folder (a file in its way is fatal, not a failed file)."""
     from sdgdepth_cli.convert import plan_conversion
     from sdgdepth_cli.io.atomic import output_folder
 
-    pairs = plan_conversion(source, target, to)
+    plan = plan_conversion(source, target, to)
     if source.is_dir():
         output_folder(target)
-    return pairs
+    else:
+        output_folder(plan.pairs[0][1].parent, clean_temporaries=False)  # the user's folder: leave its files alone
+    return plan
 
 
 _source = click.argument("source", type=click.Path(exists=True, path_type=Path))
 _target = click.argument("target", type=click.Path(path_type=Path))
-_to = click.option("--to", type=click.Choice(MAP_FORMATS), default=None,
-                   help="Output format for folders (default: the input's); a file's output suffix decides.")
+
 _json = json_option("Print a JSON summary on stdout.")
+
+
+def _to(help_text: str) -> Callable[[FC], FC]:
+    """The ``--to FORMAT`` option, with the help its command needs."""
+    return click.option("--to", type=click.Choice(MAP_FORMATS), default=None, help=help_text)
 
 
 def _geometry_command(direction: str) -> click.Command:
@@ -72,7 +88,7 @@ def _geometry_command(direction: str) -> click.Command:
                   help="manifest.jsonl of the frames (from sdgdepth prepare).")
     @click.option("--focal", type=FiniteFloat(*FOCAL_RANGE_PX), help="Focal length in pixels.")
     @click.option("--baseline", type=FiniteFloat(*BASELINE_RANGE_M), help="Stereo baseline in metres.")
-    @_to
+    @_to("Output format for folders (default: each input's); a file's TARGET suffix decides.")
     @_json
     def command(source: Path, target: Path, manifest: Path | None, focal: float | None,
                 baseline: float | None, to: str | None, as_json: bool) -> None:
@@ -95,7 +111,7 @@ def _geometry_command(direction: str) -> click.Command:
 @_target
 @click.option("--kind", type=click.Choice(["depth", "disparity"]), default="depth", show_default=True,
               help="What the maps hold (picks the EXR channel: Z for depth, D for disparity).")
-@_to
+@_to("Output format; needed for a folder (no default), for a file TARGET's suffix decides.")
 @_json
 def format_(source: Path, target: Path, kind: str, to: str | None, as_json: bool) -> None:
     """Re-encode depth or disparity maps: 16-bit PNG (x256) <-> float32 EXR <-> NPY.

@@ -21,6 +21,7 @@ from sdgdepth_cli.datasets.record import (
 )
 from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.io.calibration import StereoCalibration, read_calib_json
+from sdgdepth_cli.io.files import check_regular_file
 from sdgdepth_cli.io.lidar import POINT_SUFFIXES
 from sdgdepth_cli.io.maps import MAP_SUFFIXES
 
@@ -35,9 +36,12 @@ def detect(root: Path) -> bool:
 
 
 def _by_stem(folder: Path, suffixes: tuple[str, ...]) -> dict[str, list[Path]]:
+    """Every entry of ``folder`` with one of ``suffixes`` but folders, by stem. FIFOs, devices and
+    dangling links are listed too: their frame then fails naming them (see :func:`_one`) instead
+    of vanishing, or losing its ground truth, without a word."""
     found: dict[str, list[Path]] = {}
     for path in sorted(folder.glob("*")):
-        if path.is_file() and path.suffix.lower() in suffixes:
+        if not path.is_dir() and path.suffix.lower() in suffixes:
             found.setdefault(path.stem, []).append(path)
     return found
 
@@ -61,6 +65,10 @@ def _one(paths: list[Path] | None, expected: Path, what: str) -> tuple[Path | No
         return None, f"{expected}.*: no {what} with this stem"
     if len(paths) > 1:
         return None, f"{paths[0]}: several {what} files share this stem ({', '.join(p.name for p in paths)})"
+    try:
+        check_regular_file(paths[0], what)
+    except InputError as exc:
+        return None, str(exc)
     return paths[0], None
 
 

@@ -117,9 +117,9 @@ def remove_stale_temporaries(folder: str | os.PathLike[str]) -> int:
     return removed
 
 
-def output_folder(folder: str | os.PathLike[str]) -> Path:
+def output_folder(folder: str | os.PathLike[str], clean_temporaries: bool = True) -> Path:
     """Make ``folder`` ready before any long work: create it, prove a file can be written there,
-    and remove the temporaries killed runs left in it.
+    and (``clean_temporaries``) remove the temporaries killed runs left in it.
 
     Raises :class:`InputError` naming the folder and the reason (permissions, a read-only file
     system, a file in the way).
@@ -132,5 +132,6 @@ def output_folder(folder: str | os.PathLike[str]) -> Path:
         probe.unlink()
     except OSError as exc:
         raise InputError(folder, f"cannot write here ({exc.strerror or exc})") from None
-    remove_stale_temporaries(folder)
+    if clean_temporaries:
+        remove_stale_temporaries(folder)
     return folder

@@ -16,8 +16,15 @@ def check_regular_file(path: str | Path, what: str = "file") -> Path:
     except OSError:
         raise InputError(path, "file not found") from None
     if not stat.S_ISREG(mode):
-        raise InputError(path, f"not a regular file (a folder, FIFO or device); expected a {what}")
+        raise InputError(path, f"not a regular file but {_kind_of(mode)}; expected a {what}")
     return Path(path)
+
+
+def _kind_of(mode: int) -> str:
+    """What a file that is not regular is, for messages: ``"a FIFO"``, ``"a folder"``, ..."""
+    kinds = ((stat.S_ISDIR, "a folder"), (stat.S_ISFIFO, "a FIFO"), (stat.S_ISSOCK, "a socket"),
+             (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"))
+    return next((name for test, name in kinds if test(mode)), "a special file")
 
 
 def read_bytes(path: str | Path, what: str = "file") -> bytes:

@@ -168,3 +168,40 @@ def test_a_png_cannot_hold_300_px_so_convert_refuses_that_file(tmp_path):
     result = run_cli("convert", "format", tmp_path / "disp300.exr", tmp_path / "disp300.png", "--kind", "disparity")
     assert result.exit_code == 3 and "do not fit a 16-bit PNG" in result.output
     assert not (tmp_path / "disp300.png").exists()
+
+
+@pytest.mark.parametrize("command", ["format", "depth-to-disparity"])
+def test_a_file_in_the_way_of_the_output_folder_is_fatal_not_a_failed_file(tmp_path, depth, command):
+    write_map(tmp_path / "a.png", depth, "depth")
+    (tmp_path / "f").write_text("a regular file where the output folder should be\n")
+    extra = ["--focal", "400", "--baseline", "0.3"] if command != "format" else []
+    result = run_cli("convert", command, tmp_path / "a.png", tmp_path / "f" / "sub" / "b.exr", *extra)
+    assert result.exit_code == 1, result.output
+    assert result.stderr.strip() == f"Error: {tmp_path / 'f' / 'sub'}: cannot write here (Not a directory)"
+
+
+def test_hidden_map_files_are_not_converted_but_reported(tmp_path, depth):
+    source = tmp_path / "in"
+    for name in ("a.png", ".b.png", ".x.deadbeef.tmp.png", ".cache/c.png"):
+        write_map(source / name, depth, "depth")
+    result = run_cli("convert", "format", source, tmp_path / "out", "--to", "exr", "--json")
+    assert result.exit_code == 0, result.output
+    summary = json.loads(result.stdout)
+    assert (summary["written"], summary["failed"], summary["hidden"]) == (1, 0, 3)
+    assert sorted(p.name for p in (tmp_path / "out").rglob("*.exr")) == ["a.exr"]
+    for name in (".b.png", ".x.deadbeef.tmp.png", ".cache/c.png"):
+        assert f"{source / name}: not converted: its name or a folder's starts with a dot" in result.stderr
+    plain = run_cli("convert", "format", source, tmp_path / "out2", "--to", "npy")
+    assert plain.stdout.strip() == "1 written, 0 failed, 3 hidden not converted"
+
+
+def test_a_folder_of_only_hidden_maps_says_so(tmp_path, depth):
+    write_map(tmp_path / "in" / ".b.png", depth, "depth")
+    result = run_cli("convert", "format", tmp_path / "in", tmp_path / "out", "--to", "exr")
+    assert result.exit_code == 1
+    assert "no map files" in result.stderr and "only 1 hidden ones, whose names start with a dot" in result.stderr
+
+
+def test_format_help_does_not_promise_a_default_output_format():
+    text = " ".join(run_cli("convert", "format", "--help").stdout.split())
+    assert "needed for a folder (no default)" in text and "default: each input's" not in text
