@@ -308,6 +308,7 @@ def _prepare_or_reuse(record: FrameRecord, out_dir: Path, overwrite: bool, recor
         records.record(entry.id, made_from, _written(entry, out_dir))
     except (InputError, OSError) as exc:  # OSError: a full disk, permissions
         summary.skipped.append(SkippedFrame(record.id, _one_line(exc)))
+        summary.redone.pop(record.id, None)  # counted as skipped only, so the counts add up
         manifest.drop(record.id)
     else:
         manifest.put(entry)

@@ -11,7 +11,7 @@ import os
 import resource
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any, Protocol
 
 import numpy as np
@@ -20,10 +20,11 @@ import torch
 from sdgdepth_cli.inference.auto_precision import CANDIDATES, choose_precision
 from sdgdepth_cli.inference.frames import BatchLoader, Frame, FrameFailure, plan_batches
 from sdgdepth_cli.inference.memory import available_mib
-from sdgdepth_cli.inference.outputs import OutputSpec, OutputWriter, frame_made_from
+from sdgdepth_cli.inference.outputs import OutputSpec, OutputWriter, check_other_runs, frame_made_from
 from sdgdepth_cli.inference.plan import ScalePlan, ScaleRequest, check_memory, plan_scales
 from sdgdepth_cli.inference.scaling import resample_hint, resize_image, restore_maps, scaled_size
 from sdgdepth_cli.io.provenance import NOT_DONE
+from sdgdepth_cli.launch import LaunchContext
 from sdgdepth_cli.manifest import ManifestEntry
 from sdgdepth_cli.precision import AUTO, check_precision, has_native_kernels
 
@@ -64,6 +65,10 @@ class Shard:
     def within(self, inner: Shard) -> Shard:
         """The shard of the whole set that is shard ``inner`` of this shard's frames."""
         return Shard(self.index + self.count * inner.index, self.count * inner.count)
+
+    def of_process(self, launch: LaunchContext) -> Shard:
+        """The part of this shard that process ``launch`` of a ``torchrun`` takes (alone: all of it)."""
+        return self.within(Shard(launch.rank, launch.world_size)) if launch.world_size > 1 else self
 
     def select(self, entries: Sequence[ManifestEntry]) -> list[ManifestEntry]:
         """This shard's entries, in manifest order."""
@@ -207,7 +212,8 @@ def run_inference(
     Frames whose files all exist, made from the same inputs, ``made_with`` (what else the outputs
     depend on, e.g. the weights' :func:`~sdgdepth_cli.io.provenance.stamp`), preset and precision,
     are skipped unless ``overwrite``; frames whose outputs exist but were made otherwise are
-    redone and listed in ``summary.redone``. ``precision`` ``auto`` keeps the precision that this
+    redone and listed in ``summary.redone``; no map of another run stays beside this run's (see
+    :mod:`~sdgdepth_cli.inference.outputs`). ``precision`` ``auto`` keeps the precision that this
     shard's finished frames were made with, else measures fp32 and bf16 on the first batch
     (:mod:`~sdgdepth_cli.inference.auto_precision`); the records hold the precision used. A frame that fails to load,
     predict or write, or whose network output is not finite, is recorded in the summary and the run goes on. ``on_start`` receives the
@@ -226,6 +232,7 @@ def run_inference(
     summary = RunSummary(frames=len(mine), device=str(model.device), preset=getattr(model, "preset", None),
                          batch_size=batch_size, shard=str(shard), out_dir=str(spec.out_dir))
     made_with = {**(made_with or {}), "preset": summary.preset}
+    spec = replace(spec, made_with={**made_with, "precision": precision, "scale": asdict(scale)})
     chosen = _start_precision(precision, overwrite, spec, mine, made_with, summary)
     memory_limit_mib = _memory_limit(model.device, memory_limit_mib)
     plan = plan_scales(scale, [(e.height, e.width) for e in mine], summary.preset, batch_size, memory_limit_mib,
@@ -233,6 +240,7 @@ def run_inference(
     summary.scales = {f"{h}x{w}": s for (h, w), s in sorted(plan.by_size.items())}
     todo, made_from = _frames_to_do(mine, spec, made_with, plan, overwrite, summary)
     check_memory(plan, [(e.height, e.width) for e in todo], summary.preset, batch_size, memory_limit_mib)
+    _claim_folder(spec, entries, sorted(set(made_from) - {e.id for e in todo}), made_from, overwrite, summary, on_warning)
     batches = plan_batches(todo, batch_size)
     if todo and chosen is not None and not has_native_kernels(model.device.type, chosen):
         _warn(summary, on_warning, f"{chosen} has no native kernels on this CPU (oneDNN's need AVX-512): it runs "
@@ -241,6 +249,18 @@ def run_inference(
         on_start(len(todo))
     _Pass(model, spec, plan, summary, made_from, chosen, on_frame, on_warning).run(batches, workers, batch_size)
     return summary
+
+
+def _claim_folder(spec: OutputSpec, entries: Sequence[ManifestEntry], done: Sequence[str],
+                  made_from: Mapping[str, Mapping[str, Any]], overwrite: bool, summary: RunSummary,
+                  on_warning: Callable[[str], None] | None) -> None:
+    """Leave no maps of another run in the folder: refuse (or, ``overwrite``, remove) the frames
+    of other runs that ``entries`` do not cover, and make the frames ``done`` already this run's."""
+    removed = check_other_runs(spec, entries, overwrite)
+    if removed:
+        _warn(summary, on_warning, f"removed the maps of {len(removed)} frame(s) of another run (--overwrite)")
+    for frame_id in done:
+        spec.keep(frame_id, made_from[frame_id])
 
 
 def _warn(summary: RunSummary, on_warning: Callable[[str], None] | None, line: str) -> None:
@@ -329,9 +349,10 @@ class _Pass:
         """Count a finished frame (written, or failed) and tell ``on_frame``."""
         if failure is None:
             self.summary.written += 1
-        else:
+        else:  # a frame that was to be redone and failed counts as failed only, so the counts add up
             self.summary.failed += 1
             self.summary.failures.append(failure)
+            self.summary.redone.pop(frame_id, None)
         if self.on_frame is not None:
             self.on_frame(frame_id, failure)
 

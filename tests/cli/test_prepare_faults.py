@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import json
+import os
 import shutil
 
+import numpy as np
 
 from sdgdepth_cli.io.maps import read_map
 from sdgdepth_cli.manifest import read_manifest
@@ -27,6 +29,20 @@ def test_other_inputs_with_the_same_ids_are_redone_not_reused(tmp_path):
     assert all(str(tmp_path / "b") in str(e.left) for e in read_manifest(tmp_path / "out" / "manifest.jsonl"))
     again = json.loads(run_cli("prepare", tmp_path / "b", "--out", tmp_path / "out", "--json").stdout)
     assert (again["written"], again["reused"], again["redone"]) == (0, 2, [])
+
+
+def test_counts_add_up_when_a_frame_to_redo_fails(tmp_path):
+    write_generic(tmp_path / "a", kinds=("png", "bin", "npy"))
+    assert run_cli("prepare", tmp_path / "a", "--out", tmp_path / "out").exit_code == 0
+    (tmp_path / "a" / "left" / "frame_bin.png").write_bytes(b"no longer an image")
+    (tmp_path / "a" / "lidar" / "frame_npy.npy").unlink()
+    np.save(tmp_path / "a" / "lidar" / "frame_npy.npy", np.zeros((5, 3)))  # other inputs: redone
+    result = run_cli("prepare", tmp_path / "a", "--out", tmp_path / "out", "--json")
+    assert result.exit_code == 3, result.output
+    summary = json.loads(result.stdout)
+    assert (summary["written"], summary["reused"], len(summary["skipped"])) == (1, 1, 1)
+    assert [r["id"] for r in summary["redone"]] == ["frame_npy"]
+    assert summary["written"] + summary["reused"] + len(summary["skipped"]) == summary["frames"]
 
 
 def test_changed_calibration_redoes_the_frames(tmp_path):
@@ -77,3 +93,21 @@ def test_an_output_that_would_overwrite_an_input_is_refused(tmp_path):
     result = run_cli("prepare", tmp_path / "a", "--out", tmp_path / "a", "--json")
     assert result.exit_code == 3, result.output
     assert "would overwrite one of its inputs" in json.loads(result.stdout)["skipped"][0]["reason"]
+
+
+def test_a_fifo_in_a_generic_dataset_fails_its_frame_naming_it(tmp_path):
+    """A FIFO as a left image or as ground truth used to vanish from the listing: the frame was
+    dropped, or kept without its ground truth, without a word."""
+    write_generic(tmp_path / "a", kinds=("png", "bin", "npy"))
+    left_fifo = tmp_path / "a" / "left" / "frame_png.png"
+    gt_fifo = tmp_path / "a" / "gt" / "frame_bin.png"
+    for fifo in (left_fifo, gt_fifo):
+        fifo.unlink()
+        os.mkfifo(fifo)
+    result = run_cli("prepare", tmp_path / "a", "--out", tmp_path / "out", "--json")
+    assert result.exit_code == 3, result.output
+    summary = json.loads(result.stdout)
+    reasons = {s["id"]: s["reason"] for s in summary["skipped"]}
+    assert reasons == {"frame_png": f"{left_fifo}: not a regular file but a FIFO; expected a left image",
+                       "frame_bin": f"{gt_fifo}: not a regular file but a FIFO; expected a ground truth"}
+    assert [e.id for e in read_manifest(tmp_path / "out" / "manifest.jsonl")] == ["frame_npy"]

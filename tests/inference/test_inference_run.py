@@ -178,3 +178,17 @@ def test_depth_a_png_cannot_hold_fails_that_frame_alone_and_exr_keeps_it(entries
     assert not any((tmp_path / "png" / f"{frame_id}.png").exists() for frame_id in far)
     summary = run_inference(_FarStandIn(), entries, OutputSpec(tmp_path / "exr", ("exr",), frozenset()))
     assert summary.failed == 0 and read_map(tmp_path / "exr" / f"{far[0]}.exr", "depth").max() == 300.0
+
+
+def test_counts_add_up_when_a_frame_to_redo_fails(entries, tmp_path):
+    import cv2
+
+    out = tmp_path / "out"
+    _run(entries, out)
+    image = cv2.imread(str(entries[0].left), cv2.IMREAD_UNCHANGED)
+    cv2.imwrite(str(entries[0].left), 255 - image)  # new inputs: redone
+    entries[1].left.write_bytes(b"not an image any more")  # new inputs, and unreadable: failed
+    summary = _run(entries, out)
+    assert (summary.written, summary.skipped, summary.failed) == (1, 3, 1)
+    assert list(summary.redone) == [entries[0].id]
+    assert summary.written + summary.skipped + summary.failed == summary.frames
