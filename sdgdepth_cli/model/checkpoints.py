@@ -16,6 +16,9 @@ their ``ablation`` entry (``{switch: False}``) switches off.
 from __future__ import annotations
 
 import pickle
+import re
+import warnings
+import zipfile
 from collections.abc import Mapping
 from functools import lru_cache
 from pathlib import Path
@@ -159,13 +162,29 @@ def recorded_config(obj: Mapping[str, Any], source: str) -> ModelConfig | None:
         raise InputError(source, f"checkpoint config is not usable ({exc})") from None
 
 
+PRESET_LABEL = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+-]{0,63}")
+"""What a recorded preset label may be: it is printed and written into records as it is."""
+
+
+def recorded_preset(obj: Mapping[str, Any], source: str) -> str | None:
+    """The preset label an object of our format records, checked to be a short plain name;
+    :class:`InputError` for anything else (it would be printed unchecked)."""
+    label = obj.get("preset")
+    if label is None or (isinstance(label, str) and PRESET_LABEL.fullmatch(label)):
+        return label
+    shown = repr(label)
+    shown = shown if len(shown) <= 40 else shown[:37] + "..."
+    raise InputError(source, f"checkpoint records an unusable preset label {shown} "
+                             "(expected a short name of letters, digits, '_', '.', '+', '-')")
+
+
 def parse_checkpoint(obj: Any, source: str) -> Checkpoint:
     """Our state dict, recorded preset and config from any supported checkpoint object."""
     preset = config = None
     if isinstance(obj, Mapping) and obj.get("format") == FORMAT_NAME:
         if obj.get("version") not in READABLE_VERSIONS:
             raise InputError(source, f"unsupported sdgdepth checkpoint version {obj.get('version')!r}")
-        state, preset, config = obj.get("model"), obj.get("preset"), recorded_config(obj, source)
+        state, preset, config = obj.get("model"), recorded_preset(obj, source), recorded_config(obj, source)
     elif isinstance(obj, Mapping) and isinstance(obj.get("model"), Mapping):
         state = obj["model"]  # the authors' {'model': ..., 'optimizer': ..., 'step': ...}
     elif isinstance(obj, Mapping) and isinstance(obj.get("state_dict"), Mapping):
@@ -200,16 +219,52 @@ def read_checkpoint(path: str | Path) -> Checkpoint:
     path = Path(path)
     if not path.is_file():
         raise InputError(path, "weights file not found")
+    problem = _container_problem(path)
+    if problem is not None:
+        raise InputError(path, f"cannot load weights: {problem}")
     try:
-        obj = torch.load(path, map_location="cpu", weights_only=True)
+        with warnings.catch_warnings():
+            # A legacy pickle of protocol 3+ makes torch warn that its safe unpickler "might not
+            # support" it; it either loads or is refused below, so the warning says nothing more.
+            warnings.filterwarnings("ignore", "Detected pickle protocol", UserWarning)
+            obj = torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError:
         # torch's message suggests weights_only=False, which would run code from the file: never.
         raise InputError(path, "cannot load weights (not a PyTorch checkpoint, or one holding "
                                "objects other than tensors, which are refused)") from None
-    except Exception as exc:  # torch raises many types for corrupt files
-        reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise InputError(path, f"cannot load weights ({reason[:200]})") from None
+    except Exception as exc:  # torch raises many types for damaged files, with messages about its own code
+        reason = str(exc).strip().splitlines()[0].split(" (Could this error")[0] if str(exc).strip() else ""
+        raise InputError(path, "cannot load weights: a damaged or foreign checkpoint"
+                               + (f" ({reason[:160]})" if reason else "")) from None
     return parse_checkpoint(obj, str(path))
+
+
+TORCH_ZIP_RECORDS = ("data.pkl", "version")
+"""Records every archive ``torch.save`` writes holds (under one top folder)."""
+ZIP_LOCAL_HEADER = b"PK\x03\x04"
+PICKLE_PROTOCOL_2_PLUS = 0x80
+"""The first byte of a pickle of protocol 2 or later, as files saved by ``torch.save`` before
+its zip format (PyTorch 1.6) begin."""
+
+
+def _container_problem(path: Path) -> str | None:
+    """Why ``path`` cannot be a checkpoint at all (empty; neither the zip archive ``torch.save``
+    writes nor a legacy pickle), or None. Checked first because ``torch.load`` reports such
+    files as ``KeyError: 101`` or a bare ``EOFError``."""
+    with open(path, "rb") as handle:
+        start = handle.read(len(ZIP_LOCAL_HEADER))
+    if not start:
+        return "the file is empty"
+    if zipfile.is_zipfile(path):
+        with zipfile.ZipFile(path) as archive:
+            records = {name.rpartition("/")[2] for name in archive.namelist()}
+        missing = [record for record in TORCH_ZIP_RECORDS if record not in records]
+        return f"a zip archive, but not one torch.save wrote (no {missing[0]} in it)" if missing else None
+    if start == ZIP_LOCAL_HEADER:
+        return "a zip archive cut short or damaged (its central directory is missing): copy the file again"
+    if start[0] != PICKLE_PROTOCOL_2_PLUS:
+        return "not a PyTorch checkpoint (neither the zip archive torch.save writes nor a pickle)"
+    return None
 
 
 def save_checkpoint(path: str | Path, state: Mapping[str, torch.Tensor], config: ModelConfig, preset: str,

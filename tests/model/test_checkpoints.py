@@ -138,3 +138,53 @@ def test_pickled_code_is_refused(tmp_path):
         pickle.dump({"model": _Payload()}, handle)
     with pytest.raises(InputError, match="evil.pth: cannot load weights"):
         read_checkpoint(tmp_path / "evil.pth")
+
+
+def _zip_without(tmp_path, record: str):
+    import zipfile
+
+    torch.save({"a": torch.zeros(2)}, tmp_path / "ok.pth")
+    with zipfile.ZipFile(tmp_path / "ok.pth") as source, zipfile.ZipFile(tmp_path / "foreign.pth", "w") as target:
+        for name in source.namelist():
+            if not name.endswith("/" + record):
+                target.writestr(name, source.read(name))
+    return tmp_path / "foreign.pth"
+
+
+@pytest.mark.parametrize("case, expected", [
+    ("empty", "cannot load weights: the file is empty"),
+    ("text", "cannot load weights: not a PyTorch checkpoint (neither the zip archive torch.save writes nor a pickle)"),
+    ("cut", "cannot load weights: a zip archive cut short or damaged (its central directory is missing)"),
+    ("no version", "cannot load weights: a zip archive, but not one torch.save wrote (no version in it)"),
+])
+def test_files_that_are_no_checkpoint_say_what_they_are(tmp_path, case, expected):
+    path = tmp_path / "w.pth"
+    if case == "empty":
+        path.write_bytes(b"")
+    elif case == "text":
+        path.write_text("{'model': 'a text file'}\n")
+    elif case == "cut":
+        torch.save({"a": torch.zeros(1000)}, path)
+        path.write_bytes(path.read_bytes()[:2000])
+    else:
+        path = _zip_without(tmp_path, "version")
+    with pytest.raises(InputError) as err:
+        read_checkpoint(path)
+    assert str(err.value).startswith(f"{path}: {expected}")
+
+
+@pytest.mark.parametrize("label", ["\x1b[31mred\nsecond line", "x" * 65, 7, ["official"]])
+def test_a_recorded_preset_label_must_be_a_short_plain_name(tmp_path, label):
+    torch.save({"format": "sdgdepth", "version": 2, "preset": label, "config": {}, "model": {"a": torch.zeros(1)}},
+               tmp_path / "w.pt")
+    with pytest.raises(InputError, match="checkpoint records an unusable preset label") as err:
+        read_checkpoint(tmp_path / "w.pt")
+    assert "\n" not in str(err.value) and "\x1b" not in str(err.value)
+
+
+def test_a_pickle_torch_cannot_load_safely_is_refused_without_torch_chatter(tmp_path, recwarn):
+    torch.save({"model": {"a": torch.zeros(1)}}, tmp_path / "old.pth", pickle_protocol=4,
+               _use_new_zipfile_serialization=False)
+    with pytest.raises(InputError, match="old.pth: cannot load weights"):
+        read_checkpoint(tmp_path / "old.pth")
+    assert [str(w.message) for w in recwarn] == []
