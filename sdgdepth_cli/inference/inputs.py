@@ -53,13 +53,17 @@ def prepare_into(source: Path, out_dir: Path, layout: str = "auto", splits: Sequ
                  progress: Callable[[int, int, str], None] | None = None) -> PreparedInput:
     """Prepare the dataset folder ``source`` into ``out_dir/prepared`` (resuming an earlier
     preparation there) and return this dataset's frames. Raises :class:`InputError` when
-    ``source`` is no dataset ``prepare`` understands."""
+    ``source`` is no dataset ``prepare`` understands or none of its frames can be prepared."""
     from sdgdepth_cli.datasets.options import LayoutOptions
     from sdgdepth_cli.datasets.prepare import prepare_dataset
 
     summary = prepare_dataset(source, out_dir / PREPARED_FOLDER, layout,
                               LayoutOptions(tuple(splits), raw_root), progress=progress)
     wanted = set(summary.written) | set(summary.reused)
+    if not wanted and summary.skipped:
+        first = summary.skipped[0]
+        raise InputError(source, f"none of its {summary.frames} frame(s) could be prepared; "
+                                 f"the first, {first.id}: {first.reason}")
     entries = [entry for entry in read_manifest(summary.manifest) if entry.id in wanted]
     skipped = [FrameFailure(s.id, f"not prepared: {s.reason}") for s in summary.skipped]
     return PreparedInput(entries, skipped, summary.layout)

@@ -220,6 +220,18 @@ def test_a_folder_that_is_no_dataset_fails_before_loading_weights(tmp_path):
     assert not (tmp_path / "out").exists()
 
 
+def test_a_dataset_none_of_whose_frames_can_be_prepared_says_why(tmp_path):
+    from tests.fixtures.datasets import write_generic
+
+    write_generic(tmp_path / "d", kinds=("png", "bin"))
+    for left in (tmp_path / "d" / "left").iterdir():
+        left.write_bytes(b"not an image")
+    result = run_cli("infer", str(tmp_path / "d"), "--out", str(tmp_path / "out"), "--method", "lidar-linear")
+    assert result.exit_code == 1
+    assert result.stderr.strip().startswith(f"Error: {tmp_path / 'd'}: none of its 2 frame(s) could be prepared; "
+                                            f"the first, frame_bin: {tmp_path / 'd' / 'left' / 'frame_bin.png'}: ")
+
+
 def test_under_torchrun_each_process_takes_its_shard(manifest, authors_weights, full_run):
     """RANK/WORLD_SIZE select the process's share; with --shard it is a shard of the shard."""
     out, _ = full_run
