@@ -1,10 +1,12 @@
 """Image files through OpenCV, decoded from and encoded to bytes in memory.
 
 Reading goes through :func:`read_image`: only regular files are opened (a FIFO or a device
-would block), and PNG and JPEG data are checked to be complete before decoding, since libjpeg
-decodes a truncated JPEG with a grey lower half and only a warning on stderr. Writing encodes
-in memory with ``cv2.imencode`` and writes the bytes through :mod:`sdgdepth_cli.io.atomic`,
-because ``cv2.imwrite`` does not report every write error.
+would block); PNG and JPEG data are checked to be complete before decoding, since libjpeg
+decodes a truncated JPEG with a grey lower half and only a warning on stderr; the size the
+header declares is checked against :mod:`sdgdepth_cli.io.image_size`'s limit before any pixel is
+decoded; and decoding is strict (:mod:`sdgdepth_cli.io.strict_decode`): any decoder warning fails
+the file. Writing encodes in memory with ``cv2.imencode`` and writes the bytes through
+:mod:`sdgdepth_cli.io.atomic`, because ``cv2.imwrite`` does not report every write error.
 """
 
 from __future__ import annotations
@@ -18,9 +20,10 @@ import numpy as np
 from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.io.atomic import write_bytes_atomic
 from sdgdepth_cli.io.files import read_bytes
+from sdgdepth_cli.io.image_size import JPEG_SOI, PNG_SIGNATURE, check_size, header_size
+from sdgdepth_cli.io.strict_decode import decode_strictly
 
-PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
-JPEG_SOI, JPEG_SOS, JPEG_EOI = b"\xff\xd8", b"\xff\xda", b"\xff\xd9"
+JPEG_SOS, JPEG_EOI = b"\xff\xda", b"\xff\xd9"
 
 
 def png_problem(data: bytes) -> str | None:
@@ -60,15 +63,18 @@ def container_problem(data: bytes) -> str | None:
 
 def read_image(path: str | Path, flags: int = cv2.IMREAD_UNCHANGED, what: str = "image") -> np.ndarray:
     """Decode the image file ``path`` with OpenCV ``flags``; :class:`InputError` naming the file
-    for anything that is not a complete, decodable image."""
+    for anything that is not a complete image within the size limit that decodes without a
+    decoder warning."""
     data = read_bytes(path, what)
+    if not data:
+        raise InputError(path, f"cannot decode this {what} (the file is empty)")
     problem = container_problem(data)
     if problem is not None:
         raise InputError(path, problem)
-    image = cv2.imdecode(np.frombuffer(data, np.uint8), flags) if data else None
-    if image is None:
-        raise InputError(path, f"cannot decode this {what}")
-    return image
+    size = header_size(data)
+    if size is not None:
+        check_size(path, *size, what)
+    return decode_strictly(path, data, flags, what)
 
 
 def encode_image(path: str | Path, image: np.ndarray) -> bytes:

@@ -9,6 +9,10 @@ Conventions, everywhere in sdgdepth:
 - EXR: one float32 channel, ``Z`` for depth and ``D`` for disparity; 0 or non-finite = no value.
 - NPY: a 2-D float array, the same values as in memory.
 - PFM: read only (the format of synthetic stereo datasets); non-finite = no value.
+
+Every reader checks the size a file's header declares against
+:func:`sdgdepth_cli.io.image_size.check_size` before it reads a value: a small file can declare
+gigabytes of pixels.
 """
 
 from __future__ import annotations
@@ -25,6 +29,7 @@ import OpenEXR
 from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.io.atomic import atomic_path, write_bytes_atomic
 from sdgdepth_cli.io.files import check_regular_file
+from sdgdepth_cli.io.image_size import check_size
 from sdgdepth_cli.io.images import read_image, write_image
 
 MapKind = Literal["depth", "disparity"]
@@ -34,6 +39,7 @@ PNG_LARGEST = 65535 / PNG_SCALE
 """The largest value a 16-bit PNG map holds (255.996 m or px)."""
 EXR_CHANNEL: dict[str, str] = {"depth": "Z", "disparity": "D"}
 MAP_SUFFIXES = (".png", ".exr", ".npy", ".pfm")
+NPY_HEADER_READERS = {(1, 0): np.lib.format.read_array_header_1_0, (2, 0): np.lib.format.read_array_header_2_0}
 
 
 def _clean(values: np.ndarray) -> np.ndarray:
@@ -67,9 +73,12 @@ def read_png16(path: str | Path) -> np.ndarray:
 def read_exr(path: str | Path, kind: MapKind) -> np.ndarray:
     """Read the ``Z`` (depth) or ``D`` (disparity) channel of an EXR, in float pixels. Another
     channel is never read as the map: a disparity EXR is not depth (nor the other way round), and
-    an ``R`` or ``Y`` channel says nothing of its unit."""
+    an ``R`` or ``Y`` channel says nothing of its unit. The header's data window is checked first."""
     wanted = EXR_CHANNEL[kind]
     try:
+        with OpenEXR.File(str(path), header_only=True) as exr:
+            (x_min, y_min), (x_max, y_max) = exr.header()["dataWindow"]
+        check_size(path, int(x_max) - int(x_min) + 1, int(y_max) - int(y_min) + 1, "map")
         with OpenEXR.File(str(path)) as exr:
             channels = exr.channels()
             if wanted not in channels:
@@ -89,13 +98,22 @@ def read_exr(path: str | Path, kind: MapKind) -> np.ndarray:
 
 
 def read_npy(path: str | Path) -> np.ndarray:
-    """Read a 2-D ``.npy`` map (no pickles)."""
+    """Read a 2-D ``.npy`` map (no pickles); its header's shape and type are checked first."""
     try:
-        values = np.load(str(path), allow_pickle=False)
+        with open(path, "rb") as file:
+            version = np.lib.format.read_magic(file)
+            if version not in NPY_HEADER_READERS:
+                raise InputError(path, f"unsupported .npy format version {version[0]}.{version[1]}")
+            shape, _, dtype = NPY_HEADER_READERS[version](file)
+            if len(shape) != 2 or not np.issubdtype(dtype, np.number):
+                raise InputError(path, f"expected a 2-D numeric array, got {dtype} {shape}")
+            check_size(path, shape[1], shape[0], "map")
+            file.seek(0)
+            values = np.load(file, allow_pickle=False)
+    except InputError:
+        raise
     except Exception as exc:
         raise InputError(path, f"cannot read this .npy ({exc})") from None
-    if values.ndim != 2 or not np.issubdtype(values.dtype, np.number):
-        raise InputError(path, f"expected a 2-D numeric array, got {values.dtype} {values.shape}")
     return _clean(values)
 
 
