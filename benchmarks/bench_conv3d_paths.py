@@ -27,6 +27,7 @@ for path in (ROOT, ROOT / "benchmarks"):
 
 from bench_model import _frame, _load, per_call_options  # noqa: E402
 from sdgdepth_cli.model.layers import ConvTranspose3d  # noqa: E402
+from sdgdepth_cli.heap import prefer_huge_pages  # noqa: E402
 
 
 def transposed_shapes(preset: str, height: int, width: int) -> list[tuple[tuple[int, ...], ConvTranspose3d]]:
@@ -56,6 +57,7 @@ def best_ms(call: Callable[[], object], repeats: int) -> float:
 
 
 def main(argv: list[str] | None = None) -> None:
+    prefer_huge_pages()  # the allocator setting of the sdgdepth command, before any tensor
     options = per_call_options(__doc__, argv)
     for shape, layer in transposed_shapes(options.preset, options.height, options.width):
         x = torch.randn(shape)  # contiguous, as the parity path received them

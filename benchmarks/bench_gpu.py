@@ -41,6 +41,7 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from sdgdepth_cli.model import DepthModel, load_model  # noqa: E402
+from sdgdepth_cli.heap import prefer_huge_pages  # noqa: E402
 from sdgdepth_cli.precision import has_native_kernels  # noqa: E402
 from tests.model.reference_weights import REFERENCE_DIR, authors_state_dict  # noqa: E402
 
@@ -220,6 +221,7 @@ def check_train(results: Results, manifest: Path, work: Path, device: str, prese
 
 
 def main(argv: list[str] | None = None) -> int:
+    prefer_huge_pages()  # the allocator setting of the sdgdepth command, before any tensor
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", type=Path, required=True, help="JSON lines file to write")
     parser.add_argument("--device", default="cuda", help="cuda, cuda:N or cpu (cpu: to test this script)")

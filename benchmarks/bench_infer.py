@@ -28,6 +28,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from sdgdepth_cli.inference import OutputSpec, run_inference  # noqa: E402
+from sdgdepth_cli.heap import prefer_huge_pages  # noqa: E402
 from sdgdepth_cli.inference.runner import peak_rss_mib  # noqa: E402
 from sdgdepth_cli.io.images import read_rgb  # noqa: E402
 from sdgdepth_cli.io.maps import read_map, write_map  # noqa: E402
@@ -59,6 +60,7 @@ def predict_loop(model, entries, out_dir: Path) -> tuple[float, float]:
 
 
 def main() -> None:
+    prefer_huge_pages()  # the allocator setting of the sdgdepth command, before any tensor
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--frames", type=int, default=20)
     parser.add_argument("--height", type=int, default=375)

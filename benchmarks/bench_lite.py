@@ -24,6 +24,7 @@ from dataclasses import fields, replace
 import torch
 
 from sdgdepth_cli.model import DepthModel, SDGDepthNet, bundled_weights, get_preset
+from sdgdepth_cli.heap import prefer_huge_pages
 from sdgdepth_cli.model.checkpoints import load_state, read_checkpoint
 from sdgdepth_cli.model.config import ModelConfig
 
@@ -53,6 +54,7 @@ def with_overrides(config: ModelConfig, texts: list[str]) -> ModelConfig:
 
 
 def main() -> None:
+    prefer_huge_pages()  # the allocator setting of the sdgdepth command, before any tensor
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--preset", default="lite")
     parser.add_argument("--threads", type=int, default=2)

@@ -12,7 +12,7 @@ call: ``--unfolded`` (the network with its batch norms, as trained) and ``--refe
 CPU-runnable copy of the authors' repository, never part of this one; its fp32 forward pass, with
 the same weights and inputs). Peak RSS is taken before any variant is loaded. The CPU line also
 says whether PyTorch's allocator uses transparent huge pages (``huge_pages``: on unless
-``THP_MEM_ALLOC_ENABLE=0``, see ``sdgdepth_cli/__init__.py``); the reference, in the same process,
+``THP_MEM_ALLOC_ENABLE=0``, see ``sdgdepth_cli/heap.py``); the reference, in the same process,
 shares that setting, and it gains more from it than this network does.
 
     python benchmarks/bench_model.py --threads 2 --runs 3 [--preset official] [--reference DIR] [--processes 5]
@@ -39,7 +39,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-import sdgdepth_cli  # noqa: E402,F401  (its allocator setting, before the probe and for the children it starts)
+from sdgdepth_cli.heap import prefer_huge_pages  # noqa: E402
 
 CPU_FLAGS = {"avx512f": "AVX-512 F", "avx512_bf16": "AVX512_BF16", "amx_tile": "AMX", "amx_bf16": "AMX-BF16"}
 REFERENCE_MODULE = "core.sdg_depth.net"
@@ -308,6 +308,7 @@ def merge_processes(results: list[dict[str, object]]) -> dict[str, object]:
 
 
 def main(argv: list[str] | None = None) -> None:
+    prefer_huge_pages()  # the allocator setting of the sdgdepth command, before any tensor
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--preset", default="official", choices=("official", "lite", "guided"),
                         help="official: the fixture's stand-in weights; lite, guided: the bundled weights")

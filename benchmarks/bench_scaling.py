@@ -29,6 +29,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+from sdgdepth_cli.heap import prefer_huge_pages  # noqa: E402
 
 DEFAULT_SIZES = "256x512,384x1280,768x1280,1152x1920"
 PRESETS = ("official", "guided")
@@ -116,6 +117,7 @@ def quality(frames: int, size: str, threads: int) -> dict[str, dict]:
 
 
 def main() -> None:
+    prefer_huge_pages()  # the allocator setting of the sdgdepth command, before any tensor
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--sizes", default=DEFAULT_SIZES, help="comma-separated HEIGHTxWIDTH list")
     parser.add_argument("--presets", default=",".join(PRESETS))

@@ -30,6 +30,7 @@ for path in (ROOT, ROOT / "benchmarks"):
 
 from bench_model import _frame, _load, per_call_options  # noqa: E402
 from sdgdepth_cli.model import cost_volume, network  # noqa: E402
+from sdgdepth_cli.heap import prefer_huge_pages  # noqa: E402
 
 
 def recorded_calls(preset: str, height: int, width: int) -> list[tuple[tuple, dict]]:
@@ -70,6 +71,7 @@ def differentiable(build: Callable[[], torch.Tensor]) -> Callable[[], torch.Tens
 
 
 def main(argv: list[str] | None = None) -> None:
+    prefer_huge_pages()  # the allocator setting of the sdgdepth command, before any tensor
     options = per_call_options(__doc__, argv)
     for args, kwargs in recorded_calls(options.preset, options.height, options.width):
         build = lambda: cost_volume.sampled_volume(*args, **kwargs)  # noqa: E731

@@ -1,4 +1,11 @@
-"""Handing the C heap's free memory back to the operating system after a large load.
+"""The process's heap: transparent huge pages for PyTorch's CPU allocator, and handing the C
+heap's free memory back to the operating system after a large load.
+
+A forward pass allocates gigabytes of fresh activations, and on Linux each new 4 KiB page costs a
+fault; PyTorch asks for huge pages on its blocks of 2 MB and more when ``THP_MEM_ALLOC_ENABLE=1``
+(read at its first such block). :func:`prefer_huge_pages` sets that default for the ``sdgdepth``
+command and the benchmarks; the library never sets it on import (``benchmarks/README.md`` has the
+measurements).
 
 glibc keeps freed blocks below its (self-raising, up to 32 MB) mmap threshold inside the heap.
 Loading a checkpoint frees two copies of the weights (the file's tensors and, for an inference-only
@@ -11,7 +18,18 @@ from __future__ import annotations
 
 import ctypes
 import functools
+import os
 from collections.abc import Callable
+
+
+HUGE_PAGES_VARIABLE = "THP_MEM_ALLOC_ENABLE"
+
+
+def prefer_huge_pages() -> None:
+    """Ask PyTorch's CPU allocator for transparent huge pages, unless the environment already says
+    (``THP_MEM_ALLOC_ENABLE=0`` turns them off). Call it before the first tensor is allocated; it
+    changes the process environment, so entry points call it, never a library module."""
+    os.environ.setdefault(HUGE_PAGES_VARIABLE, "1")
 
 
 @functools.cache

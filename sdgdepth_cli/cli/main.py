@@ -27,6 +27,7 @@ import click
 from sdgdepth_cli import __version__
 from sdgdepth_cli.cli.exit_codes import EXIT_STATUS_HELP, ExitCode, GateFailed, SomeFailed
 from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.heap import prefer_huge_pages
 
 INTERRUPTED_MESSAGE = "interrupted: finished files are kept; rerun the same command to resume (train: with --resume)"
 
@@ -66,6 +67,7 @@ class Boundary(click.Group):
 
     def invoke(self, ctx: click.Context) -> Any:
         _quiet_opencv()
+        prefer_huge_pages()  # before torch allocates: the command's process, not the library's importers
         in_main_thread = threading.current_thread() is threading.main_thread()  # where signals are handled
         previous = signal.signal(signal.SIGTERM, _interrupt) if in_main_thread else None
         try:
