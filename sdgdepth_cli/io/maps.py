@@ -19,8 +19,9 @@ from __future__ import annotations
 
 import errno
 import io
+import re
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 import cv2
 import numpy as np
@@ -31,6 +32,7 @@ from sdgdepth_cli.io.atomic import atomic_path, write_bytes_atomic
 from sdgdepth_cli.io.files import check_regular_file
 from sdgdepth_cli.io.image_size import check_size
 from sdgdepth_cli.io.images import read_image, write_image
+from sdgdepth_cli.io.strict_decode import native_output_captured, write_fd
 
 MapKind = Literal["depth", "disparity"]
 
@@ -70,6 +72,39 @@ def read_png16(path: str | Path) -> np.ndarray:
     return decode_png16(codes)
 
 
+EXR_LIBRARY_LINE = re.compile(rb"(Warning|Error): |.*\(EXR_ERR_\w+\) ")
+"""How OpenEXR starts what it prints about a file it cannot read: its Python binding on stdout
+("Warning: Exception raised reading pixel data ..."), its core library on stderr ("<file>:
+(EXR_ERR_BAD_CHUNK_LEADER) ...")."""
+
+
+def _exr_channels(path: str | Path) -> dict[str, Any]:
+    """Every channel of the EXR ``path``, pixels read. OpenEXR prints its reading problems on the
+    process's stdout and stderr, where they would corrupt ``--json`` output and say nothing of
+    which file, so both are captured meanwhile: such a line fails the file with its words, and
+    anything else printed is given back."""
+    with native_output_captured(1) as out, native_output_captured(2) as err:
+        try:
+            with OpenEXR.File(str(path)) as exr:
+                channels, raised = dict(exr.channels()), None
+        except Exception as exc:  # OpenEXR raises bare RuntimeError/OSError subclasses
+            channels, raised = {}, exc
+        printed = {}
+        for fd, capture in ((1, out), (2, err)):
+            capture.seek(0)
+            printed[fd] = capture.read().splitlines(keepends=True)
+    said = []
+    for fd, lines in printed.items():
+        said += [line.decode("utf-8", "replace").strip() for line in lines if EXR_LIBRARY_LINE.match(line)]
+        write_fd(fd, b"".join(line for line in lines if not EXR_LIBRARY_LINE.match(line)))
+    if said:
+        reason = re.sub(r"^.*\((EXR_ERR_\w+)\) ", "", said[0]).split(" - ")[-1]
+        raise InputError(path, f"cannot read this EXR ({reason})")
+    if raised is not None:
+        raise raised
+    return channels
+
+
 def read_exr(path: str | Path, kind: MapKind) -> np.ndarray:
     """Read the ``Z`` (depth) or ``D`` (disparity) channel of an EXR, in float pixels. Another
     channel is never read as the map: a disparity EXR is not depth (nor the other way round), and
@@ -79,17 +114,16 @@ def read_exr(path: str | Path, kind: MapKind) -> np.ndarray:
         with OpenEXR.File(str(path), header_only=True) as exr:
             (x_min, y_min), (x_max, y_max) = exr.header()["dataWindow"]
         check_size(path, int(x_max) - int(x_min) + 1, int(y_max) - int(y_min) + 1, "map")
-        with OpenEXR.File(str(path)) as exr:
-            channels = exr.channels()
-            if wanted not in channels:
-                other = {channel: name for name, channel in EXR_CHANNEL.items()}
-                found = [f"'{name}' ({other[name]})" if name in other else f"'{name}'" for name in sorted(channels)]
-                raise InputError(path, f"no '{wanted}' channel for a {kind} map; channels are {', '.join(found)}")
-            pixels = channels[wanted].pixels
+        channels = _exr_channels(path)
     except InputError:
         raise
     except Exception as exc:  # OpenEXR raises bare RuntimeError/OSError subclasses
         raise InputError(path, f"cannot read this EXR ({exc})") from None
+    if wanted not in channels:
+        other = {channel: name for name, channel in EXR_CHANNEL.items()}
+        found = [f"'{name}' ({other[name]})" if name in other else f"'{name}'" for name in sorted(channels)]
+        raise InputError(path, f"no '{wanted}' channel for a {kind} map; channels are {', '.join(found)}")
+    pixels = channels[wanted].pixels
     if pixels.ndim != 2:
         raise InputError(path, f"expected a single-channel EXR, got shape {pixels.shape}")
     if not np.issubdtype(pixels.dtype, np.floating):

@@ -13,11 +13,14 @@ every other captured byte (another thread's output meanwhile) is written back to
 
 from __future__ import annotations
 
+import ctypes
+import functools
 import os
 import re
+import sys
 import tempfile
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import IO
@@ -43,20 +46,42 @@ OPENCV_NOISE = re.compile(r"^\[[^\]]*\] (global )?\S+:\d+ |OpenCV\([^)]*\) \S+: 
 """Parts of OpenCV's log and exception lines that say where in OpenCV, not what in the file."""
 MAX_MESSAGES = 3
 
-_CAPTURE_LOCK = threading.Lock()
+_CAPTURE_LOCKS = {1: threading.Lock(), 2: threading.Lock()}
 
 
 @contextmanager
-def _native_stderr_captured() -> Iterator[IO[bytes]]:
-    """File descriptor 2 pointed at a fresh temporary file (yielded) for the block, then back."""
-    with tempfile.TemporaryFile() as capture:
-        saved = os.dup(2)
-        os.dup2(capture.fileno(), 2)
+def native_output_captured(fd: int = 2) -> Iterator[IO[bytes]]:
+    """File descriptor ``fd`` (2: stderr, 1: stdout) pointed at a fresh temporary file (yielded)
+    for the block, then back; one block at a time per descriptor, since it is process-wide."""
+    with _CAPTURE_LOCKS[fd], tempfile.TemporaryFile() as capture:
+        _flush_buffers()  # what was printed before the block stays out of it
+        saved = os.dup(fd)
+        os.dup2(capture.fileno(), fd)
         try:
             yield capture
         finally:
-            os.dup2(saved, 2)
+            _flush_buffers()  # C and C++ libraries' buffered lines (OpenEXR's std::cout) land here
+            os.dup2(saved, fd)
             os.close(saved)
+
+
+def _flush_buffers() -> None:
+    """Flush Python's and the C library's buffered stdout and stderr to their descriptors."""
+    for stream in (sys.stdout, sys.stderr):
+        if stream is not None:
+            stream.flush()
+    fflush = _c_fflush()
+    if fflush is not None:
+        fflush(None)
+
+
+@functools.cache
+def _c_fflush() -> Callable[[None], int] | None:
+    """The C library's ``fflush`` (``fflush(NULL)`` flushes every stream), None where there is none."""
+    try:
+        return getattr(ctypes.CDLL(None), "fflush", None)
+    except (OSError, TypeError):  # no handle for the process itself (Windows)
+        return None
 
 
 def split_decoder_lines(captured: bytes) -> tuple[list[str], bytes]:
@@ -78,17 +103,17 @@ def split_decoder_lines(captured: bytes) -> tuple[list[str], bytes]:
     return messages, b"".join(others)
 
 
-def _write_stderr(data: bytes) -> None:
-    """Write ``data`` whole to file descriptor 2."""
+def write_fd(fd: int, data: bytes) -> None:
+    """Write ``data`` whole to file descriptor ``fd`` (output captured meanwhile, given back)."""
     while data:
-        data = data[os.write(2, data):]
+        data = data[os.write(fd, data):]
 
 
 def decode_strictly(path: str | Path, data: bytes, flags: int = cv2.IMREAD_UNCHANGED,
                     what: str = "image") -> np.ndarray:
     """``cv2.imdecode(data, flags)``; :class:`InputError` naming ``path``, with the decoder's own
     message, when the decoder fails, warns, or logs an error."""
-    with _CAPTURE_LOCK, _native_stderr_captured() as capture:
+    with native_output_captured(2) as capture:
         try:
             image = cv2.imdecode(np.frombuffer(data, np.uint8), flags)
             raised: list[str] = []
@@ -96,7 +121,7 @@ def decode_strictly(path: str | Path, data: bytes, flags: int = cv2.IMREAD_UNCHA
             image, raised = None, [OPENCV_NOISE.sub("", " ".join(str(exc).split()))]
         capture.seek(0)
         messages, others = split_decoder_lines(capture.read())
-    _write_stderr(others)
+    write_fd(2, others)
     reported = _summary(messages + raised)
     if image is None:
         raise InputError(path, f"cannot decode this {what}" + (f" ({reported})" if reported else ""))

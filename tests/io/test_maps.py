@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import json
+
 import cv2
 import numpy as np
 import pytest
 
 from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.io.maps import decode_png16, encode_png16, read_map, write_map
+from tests.fixtures.cli import run_module
 
 
 @pytest.fixture()
@@ -122,3 +125,17 @@ def test_an_exr_is_read_only_from_the_channel_of_its_kind(tmp_path):
     _exr(tmp_path / "int.exr", {"Z": np.full((4, 6), 7, np.uint32)})
     with pytest.raises(InputError, match="channel 'Z' holds uint32 pixels; a depth map needs float ones"):
         read_map(tmp_path / "int.exr", "depth")
+
+
+@pytest.mark.parametrize("keep", [0.5, 0.06])
+def test_a_cut_exr_fails_naming_openexr_s_reason_and_prints_nothing_else(tmp_path, keep):
+    """In a child process, as a user runs it: OpenEXR's own lines would corrupt ``--json``."""
+    depth = np.random.default_rng(0).uniform(1, 50, (40, 60)).astype(np.float32)  # several scanline chunks
+    write_map(tmp_path / "d.exr", depth, "depth")
+    data = (tmp_path / "d.exr").read_bytes()
+    (tmp_path / "cut.exr").write_bytes(data[: int(len(data) * keep)])
+    done = run_module("convert", "format", tmp_path / "cut.exr", tmp_path / "out.npy", "--json")
+    assert done.returncode == 3
+    summary = json.loads(done.stdout)  # nothing but the summary on stdout
+    assert summary["failures"][0]["reason"].startswith("cannot read this EXR (")
+    assert done.stderr == f"{tmp_path / 'cut.exr'}: {summary['failures'][0]['reason']}\n"
