@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sdgdepth_cli.consistency import Finding, check_frame
 from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.io.images import read_rgb
 from sdgdepth_cli.io.maps import read_map
@@ -22,12 +23,14 @@ from sdgdepth_cli.manifest import ManifestEntry
 
 @dataclass(frozen=True)
 class Frame:
-    """One decoded frame: images uint8 RGB ``(H, W, 3)``, hint disparity float32 ``(H, W)`` px."""
+    """One decoded frame: images uint8 RGB ``(H, W, 3)``, hint disparity float32 ``(H, W)`` px,
+    and what :func:`~sdgdepth_cli.consistency.check_frame` found wrong with them (when asked)."""
 
     entry: ManifestEntry
     left: np.ndarray
     right: np.ndarray
     hint_disparity: np.ndarray
+    findings: tuple[Finding, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -46,8 +49,9 @@ class LoadedBatch:
     failures: list[FrameFailure]
 
 
-def load_frame(entry: ManifestEntry) -> Frame:
-    """Decode left, right and hint of ``entry`` and check their sizes against the manifest.
+def load_frame(entry: ManifestEntry, check_inputs: bool = False) -> Frame:
+    """Decode left, right and hint of ``entry`` and check their sizes against the manifest;
+    ``check_inputs`` also checks that they agree with each other (``Frame.findings``).
 
     Raises :class:`InputError` naming the offending file for an unreadable image or hint, a
     size mismatch, or an unusable calibration.
@@ -63,7 +67,8 @@ def load_frame(entry: ManifestEntry) -> Frame:
         if tuple(shape) != expected:
             raise InputError(path, f"size {shape[1]}x{shape[0]} differs from the manifest's "
                                    f"{entry.width}x{entry.height} (width x height)")
-    return Frame(entry=entry, left=left, right=right, hint_disparity=hint)
+    findings = tuple(check_frame(left, right, hint)) if check_inputs else ()
+    return Frame(entry=entry, left=left, right=right, hint_disparity=hint, findings=findings)
 
 
 def plan_batches(entries: Sequence[ManifestEntry], batch_size: int) -> list[list[ManifestEntry]]:
@@ -85,12 +90,14 @@ def _failure(entry: ManifestEntry, exc: Exception) -> FrameFailure:
 
 
 class BatchLoader:
-    """Iterate planned batches, decoding frames in ``workers`` threads up to ``prefetch`` batches
-    ahead of the consumer. A frame that fails to load is reported in its batch's ``failures``;
-    it never stops the iteration. Use as a context manager so pending work is cancelled."""
+    """Iterate planned batches, decoding (and with ``check_inputs`` checking) frames in
+    ``workers`` threads up to ``prefetch`` batches ahead of the consumer. A frame that fails to
+    load is reported in its batch's ``failures``; it never stops the iteration. Use as a context
+    manager so pending work is cancelled."""
 
     def __init__(self, batches: Sequence[Sequence[ManifestEntry]], workers: int = 2,
-                 prefetch: int = 2) -> None:
+                 prefetch: int = 2, check_inputs: bool = False) -> None:
+        self._check_inputs = check_inputs
         self._batches = list(batches)
         self._prefetch = max(1, prefetch)
         self._pool = ThreadPoolExecutor(max_workers=max(1, workers),
@@ -113,7 +120,7 @@ class BatchLoader:
         def submit_next() -> None:
             batch = next(upcoming, None)
             if batch is not None:
-                pending.append([(entry, self._pool.submit(load_frame, entry)) for entry in batch])
+                pending.append([(entry, self._pool.submit(load_frame, entry, self._check_inputs)) for entry in batch])
 
         for _ in range(self._prefetch):
             submit_next()

@@ -17,6 +17,7 @@ from typing import Any, Protocol
 import numpy as np
 import torch
 
+from sdgdepth_cli.consistency import Finding
 from sdgdepth_cli.inference.auto_precision import CANDIDATES, choose_precision
 from sdgdepth_cli.inference.frames import BatchLoader, Frame, FrameFailure, plan_batches
 from sdgdepth_cli.inference.memory import available_mib
@@ -99,6 +100,7 @@ class RunSummary:
     scales: dict[str, float] = field(default_factory=dict)  # "HxW" input size -> scale it runs at (auto: at most)
     beyond_range: int = 0         # frames run with hinted disparities beyond the network's range
     warnings: list[str] = field(default_factory=list)  # said once per run
+    frame_warnings: list[tuple[str, Finding]] = field(default_factory=list)  # (id, what its inputs disagree on)
 
     @property
     def seconds_per_frame(self) -> float | None:
@@ -112,6 +114,7 @@ class RunSummary:
     def to_json(self) -> dict[str, object]:
         record = asdict(self)
         record["failures"] = [asdict(f) for f in self.failures]
+        record["frame_warnings"] = [{"id": frame_id, **asdict(finding)} for frame_id, finding in self.frame_warnings]
         record["seconds_per_frame"] = self.seconds_per_frame
         record["frames_per_s"] = self.frames_per_s
         record["network_seconds_per_frame"] = self.network_s / self.written if self.written else None
@@ -205,7 +208,7 @@ def run_inference(
     made_with: Mapping[str, Any] | None = None, workers: int = 2, scale: ScaleRequest = ScaleRequest(),
     memory_limit_mib: float | None = None, on_start: Callable[[int], None] | None = None,
     on_frame: Callable[[str, FrameFailure | None], None] | None = None,
-    on_warning: Callable[[str], None] | None = None,
+    on_warning: Callable[[str], None] | None = None, strict: bool = False,
 ) -> RunSummary:
     """Run the network over ``shard`` of ``entries`` and write ``spec``'s files for each frame.
 
@@ -225,8 +228,10 @@ def run_inference(
     ``memory_limit_mib`` (default: what the system has available) is refused before the first
     frame with :class:`~sdgdepth_cli.errors.InputError`. Hints beyond the network's disparity
     range are said once, through ``on_warning`` and ``summary.warnings``, and so is a reduced
-    ``precision`` asked for on a CPU without kernels for it. Raises ValueError for a bad
-    ``batch_size`` or ``precision``.
+    ``precision`` asked for on a CPU without kernels for it. Each frame's inputs are checked to
+    agree (:mod:`~sdgdepth_cli.consistency`); what disagrees is said through ``on_warning`` and
+    listed in ``summary.frame_warnings``, or with ``strict`` fails the frame. Raises ValueError
+    for a bad ``batch_size`` or ``precision``.
     """
     mine = shard.select(entries)
     summary = RunSummary(frames=len(mine), device=str(model.device), preset=getattr(model, "preset", None),
@@ -247,7 +252,7 @@ def run_inference(
                                    f"about 100x slower than fp32; --precision fp32 or auto avoids that")
     if on_start is not None:
         on_start(len(todo))
-    _Pass(model, spec, plan, summary, made_from, chosen, on_frame, on_warning).run(batches, workers, batch_size)
+    _Pass(model, spec, plan, summary, made_from, chosen, on_frame, on_warning, strict).run(batches, workers, batch_size)
     return summary
 
 
@@ -322,6 +327,8 @@ class _Pass:
     """The precision; None until ``auto`` decides on the first batch."""
     on_frame: Callable[[str, FrameFailure | None], None] | None
     on_warning: Callable[[str], None] | None
+    strict: bool = False
+    """Fail the frames whose inputs disagree, instead of warning."""
 
     def run(self, batches: list[list[ManifestEntry]], workers: int, batch_size: int) -> None:
         """Load, predict and write every batch; the run's times and peak memory into the summary."""
@@ -331,11 +338,11 @@ class _Pass:
         start = time.perf_counter()
         writer = OutputWriter(self.spec, self.frame_done, workers=workers, max_pending=2 * batch_size + 2)
         try:
-            with BatchLoader(batches, workers=workers, prefetch=2) as loader:
+            with BatchLoader(batches, workers=workers, prefetch=2, check_inputs=True) as loader:
                 for loaded in loader:
                     for failure in loaded.failures:
                         self.frame_done(failure.id, failure)
-                    for frame_scale, frames in self.by_scale(loaded.frames).items():
+                    for frame_scale, frames in self.by_scale(self.screened(loaded.frames)).items():
                         self.predict_and_write(frames, frame_scale, writer)
             writer.finish()
         finally:
@@ -355,6 +362,23 @@ class _Pass:
             self.summary.redone.pop(frame_id, None)
         if self.on_frame is not None:
             self.on_frame(frame_id, failure)
+
+    def screened(self, frames: list[Frame]) -> list[Frame]:
+        """``frames`` less those whose inputs disagree when ``strict`` (failed); every finding
+        is said and listed in the summary."""
+        kept = []
+        for frame in frames:
+            frame_id = frame.entry.id
+            for finding in frame.findings:
+                self.summary.frame_warnings.append((frame_id, finding))
+                if self.on_warning is not None and not self.strict:
+                    self.on_warning(f"frame {frame_id}: inputs disagree: {finding.message}")
+            if self.strict and frame.findings:
+                reason = "; ".join(finding.message for finding in frame.findings)
+                self.frame_done(frame_id, FrameFailure(frame_id, f"inputs disagree (--strict): {reason}"))
+            else:
+                kept.append(frame)
+        return kept
 
     def by_scale(self, frames: list[Frame]) -> dict[float, list[Frame]]:
         """The frames of a batch by the scale each runs at; says the first range problem of the run."""
