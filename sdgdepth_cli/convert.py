@@ -15,6 +15,7 @@ from typing import Literal
 import numpy as np
 
 from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.io.files import check_regular_file
 from sdgdepth_cli.io.maps import MAP_SUFFIXES, MapKind, read_map, write_map
 from sdgdepth_cli.io.output_paths import RESERVED_FOLDERS
 from sdgdepth_cli.manifest import ManifestEntry
@@ -78,6 +79,8 @@ def plan_conversion(source: Path, target: Path, to: str | None) -> ConversionPla
             raise InputError(target, f"is the input file {source} itself; write to another file")
         return ConversionPlan([(source, target)])
     if not source.is_dir():
+        if source.exists():
+            check_regular_file(source, "map file")  # a FIFO or a device: named as such
         raise InputError(source, "no such file or folder")
     if target.resolve().is_relative_to(source.resolve()):
         raise InputError(target, f"lies inside the input folder {source}: a rerun would convert its own outputs; "

@@ -91,7 +91,7 @@ def list_frames(root: Path, options: LayoutOptions) -> list[FrameRecord]:
         left, left_problem = _one(lefts[stem], root / "left" / stem, "left image")
         right, right_problem = _one(rights.get(stem), root / "right" / stem, "right image")
         hint, hint_problem = _one(hints.get(stem), root / "lidar" / stem, "LiDAR")
-        gt, gt_problem = _one(gts.get(stem), root / "gt" / stem, "ground truth") if stem in gts else (None, None)
+        gt, gt_problem = _one(gts.get(stem), root / "gt" / stem, "ground-truth map") if stem in gts else (None, None)
         problem = left_problem or right_problem or hint_problem or gt_problem
         placeholder = left or lefts[stem][0]
         frames.append(

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.io.files import check_regular_file
 from sdgdepth_cli.inference.frames import FrameFailure
 from sdgdepth_cli.manifest import MANIFEST_NAME, ManifestEntry, read_manifest
 
@@ -22,6 +23,8 @@ def find_manifest(source: Path) -> Path | None:
     if source.is_dir():
         candidate = source / MANIFEST_NAME
         return candidate if candidate.is_file() else None
+    if source.exists():
+        check_regular_file(source, "manifest")  # a FIFO or a device: named as such
     raise InputError(source, "no such file or folder")
 
 

@@ -16,7 +16,8 @@ def check_regular_file(path: str | Path, what: str = "file") -> Path:
     except OSError:
         raise InputError(path, "file not found") from None
     if not stat.S_ISREG(mode):
-        raise InputError(path, f"not a regular file but {_kind_of(mode)}; expected a {what}")
+        article = "an" if what[:1].lower() in "aeiou" else "a"
+        raise InputError(path, f"not a regular file but {_kind_of(mode)}; expected {article} {what}")
     return Path(path)
 
 

@@ -29,6 +29,7 @@ from torch import nn
 
 from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.io.atomic import atomic_path
+from sdgdepth_cli.io.files import check_regular_file
 from sdgdepth_cli.model.config import PRESETS, ModelConfig, config_from_dict, config_to_dict, get_preset, switched_off
 
 FORMAT_NAME = "sdgdepth"
@@ -217,8 +218,9 @@ def network_config(checkpoint: Checkpoint, preset: str | None, source: str) -> t
 def read_checkpoint(path: str | Path) -> Checkpoint:
     """Load a checkpoint file safely (``weights_only=True``): our state dict, its preset and config."""
     path = Path(path)
-    if not path.is_file():
+    if not path.exists():
         raise InputError(path, "weights file not found")
+    check_regular_file(path, "weights file")  # a FIFO would block, a folder is no checkpoint
     problem = _container_problem(path)
     if problem is not None:
         raise InputError(path, f"cannot load weights: {problem}")

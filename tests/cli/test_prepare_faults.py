@@ -109,5 +109,5 @@ def test_a_fifo_in_a_generic_dataset_fails_its_frame_naming_it(tmp_path):
     summary = json.loads(result.stdout)
     reasons = {s["id"]: s["reason"] for s in summary["skipped"]}
     assert reasons == {"frame_png": f"{left_fifo}: not a regular file but a FIFO; expected a left image",
-                       "frame_bin": f"{gt_fifo}: not a regular file but a FIFO; expected a ground truth"}
+                       "frame_bin": f"{gt_fifo}: not a regular file but a FIFO; expected a ground-truth map"}
     assert [e.id for e in read_manifest(tmp_path / "out" / "manifest.jsonl")] == ["frame_npy"]
