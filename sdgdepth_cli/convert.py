@@ -43,17 +43,17 @@ class ConversionPlan:
 
 
 def map_files(root: Path) -> tuple[list[Path], list[Path]]:
-    """Map files under ``root`` (any of :data:`MAP_SUFFIXES`), sorted, and apart from them the
-    hidden ones (a part of the path starts with a dot, as the temporaries of an interrupted write
-    do), which are not converted but reported. The top-level folders ``infer`` keeps its other
+    """Map files under ``root`` (any of :data:`MAP_SUFFIXES`, whatever the kind of file: a FIFO
+    or a folder so named fails naming itself), sorted, and apart from them the hidden ones (a
+    part of the path starts with a dot, as the temporaries of an interrupted write do), which are
+    not converted but reported. The top-level folders ``infer`` keeps its other
     outputs in (``disparity/``, ``hint/``, ``confidence/``, ``preview/``, ``prepared/``) are
     left out: converting an ``infer`` output folder converts its depth maps; give
     ``DIR/disparity`` itself (``--kind disparity``) to convert those."""
     visible, hidden = [], []
     for path in sorted(root.rglob("*")):
         parts = path.relative_to(root).parts
-        if (not path.is_file() or path.suffix.lower() not in MAP_SUFFIXES
-                or (len(parts) > 1 and parts[0] in RESERVED_FOLDERS)):
+        if path.suffix.lower() not in MAP_SUFFIXES or (len(parts) > 1 and parts[0] in RESERVED_FOLDERS):
             continue
         (hidden if any(part.startswith(".") for part in parts) else visible).append(path)
     return visible, hidden

@@ -36,12 +36,12 @@ def detect(root: Path) -> bool:
 
 
 def _by_stem(folder: Path, suffixes: tuple[str, ...]) -> dict[str, list[Path]]:
-    """Every entry of ``folder`` with one of ``suffixes`` but folders, by stem. FIFOs, devices and
-    dangling links are listed too: their frame then fails naming them (see :func:`_one`) instead
-    of vanishing, or losing its ground truth, without a word."""
+    """Every entry of ``folder`` whose name ends with one of ``suffixes``, by stem. Folders, FIFOs,
+    devices and dangling links so named are listed too: their frame then fails naming them (see
+    :func:`_one`) instead of vanishing, or losing its ground truth, without a word."""
     found: dict[str, list[Path]] = {}
     for path in sorted(folder.glob("*")):
-        if not path.is_dir() and path.suffix.lower() in suffixes:
+        if path.suffix.lower() in suffixes:
             found.setdefault(path.stem, []).append(path)
     return found
 

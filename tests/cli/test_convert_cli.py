@@ -205,3 +205,19 @@ def test_a_folder_of_only_hidden_maps_says_so(tmp_path, depth):
 def test_format_help_does_not_promise_a_default_output_format():
     text = " ".join(run_cli("convert", "format", "--help").stdout.split())
     assert "needed for a folder (no default)" in text and "default: each input's" not in text
+
+
+def test_a_fifo_or_folder_named_like_a_map_is_a_failed_file_not_skipped(tmp_path, depth):
+    import os
+
+    source = tmp_path / "in"
+    write_map(source / "a.exr", depth, "depth")
+    os.mkfifo(source / "pipe.exr")
+    (source / "dir.exr").mkdir()
+    result = run_cli("convert", "format", source, tmp_path / "out", "--to", "npy", "--json")
+    assert result.exit_code == 3, result.output
+    summary = json.loads(result.stdout)
+    assert (summary["written"], summary["failed"]) == (1, 2)
+    reasons = {f["path"]: f["reason"] for f in summary["failures"]}
+    assert reasons == {str(source / "dir.exr"): "not a regular file but a folder; expected a file",
+                       str(source / "pipe.exr"): "not a regular file but a FIFO; expected a file"}

@@ -7,6 +7,7 @@ import os
 import shutil
 
 import numpy as np
+import pytest
 
 from sdgdepth_cli.io.maps import read_map
 from sdgdepth_cli.manifest import read_manifest
@@ -95,19 +96,20 @@ def test_an_output_that_would_overwrite_an_input_is_refused(tmp_path):
     assert "would overwrite one of its inputs" in json.loads(result.stdout)["skipped"][0]["reason"]
 
 
-def test_a_fifo_in_a_generic_dataset_fails_its_frame_naming_it(tmp_path):
-    """A FIFO as a left image or as ground truth used to vanish from the listing: the frame was
-    dropped, or kept without its ground truth, without a word."""
+@pytest.mark.parametrize("kind", ["FIFO", "folder"])
+def test_a_fifo_or_folder_in_a_generic_dataset_fails_its_frame_naming_it(tmp_path, kind):
+    """A FIFO or a folder named as a left image or as ground truth used to vanish from the
+    listing: the frame was dropped, or kept without its ground truth, without a word."""
     write_generic(tmp_path / "a", kinds=("png", "bin", "npy"))
-    left_fifo = tmp_path / "a" / "left" / "frame_png.png"
-    gt_fifo = tmp_path / "a" / "gt" / "frame_bin.png"
-    for fifo in (left_fifo, gt_fifo):
-        fifo.unlink()
-        os.mkfifo(fifo)
+    left_odd = tmp_path / "a" / "left" / "frame_png.png"
+    gt_odd = tmp_path / "a" / "gt" / "frame_bin.png"
+    for odd in (left_odd, gt_odd):
+        odd.unlink()
+        os.mkfifo(odd) if kind == "FIFO" else odd.mkdir()
     result = run_cli("prepare", tmp_path / "a", "--out", tmp_path / "out", "--json")
     assert result.exit_code == 3, result.output
     summary = json.loads(result.stdout)
     reasons = {s["id"]: s["reason"] for s in summary["skipped"]}
-    assert reasons == {"frame_png": f"{left_fifo}: not a regular file but a FIFO; expected a left image",
-                       "frame_bin": f"{gt_fifo}: not a regular file but a FIFO; expected a ground-truth map"}
+    assert reasons == {"frame_png": f"{left_odd}: not a regular file but a {kind}; expected a left image",
+                       "frame_bin": f"{gt_odd}: not a regular file but a {kind}; expected a ground-truth map"}
     assert [e.id for e in read_manifest(tmp_path / "out" / "manifest.jsonl")] == ["frame_npy"]
