@@ -25,13 +25,11 @@ class MemoryModel:
     per_megapixel_mib: float
 
 
-# Measured with ``benchmarks/bench_scaling.py --threads 1 --fit`` (torch 2.13, CPU, fp32, huge pages
-# on as ``sdgdepth_cli`` sets them): one ``predict`` per size in a fresh process, peak from
+# Fitted with ``benchmarks/bench_scaling.py --threads 1 --fit`` (CPU, fp32, huge pages on as the
+# ``sdgdepth`` command sets them): one ``predict`` per size in a fresh process, peak from
 # ``runner.peak_rss_mib`` (VmHWM), a least-squares line through the peaks against the padded
-# megapixels. ``guided`` (bundled weights): 256x512, 384x1280, 768x1280, 1152x1920, peaks 391, 485,
-# 645, 1030 MiB. ``official`` (stand-in weights, the same tensors as the authors'): the same sizes,
-# peaks 922, 1364, 1929, 3360 MiB. The lines lie within 1.1 % (``official``) and 2.1 % (``guided``)
-# of every measured peak. Refit whenever the inference path changes what it holds.
+# megapixels; the measured peaks and the fit's error are in ``benchmarks/README.md``. Refit
+# whenever the inference path changes what it holds.
 MEMORY_MODELS: dict[str, MemoryModel] = {
     "official": MemoryModel(base_mib=779.0, per_megapixel_mib=1168.0),
     "guided": MemoryModel(base_mib=342.0, per_megapixel_mib=310.0),

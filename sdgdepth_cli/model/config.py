@@ -108,8 +108,8 @@ class ModelConfig:
     fusion_switch_depth: float = 20.0
     fusion_switch_width: float = 5.0
     """Initial choice between the two priors [m]: the depth average gains beyond this depth,
-    logistically over this width (measured on held-out synthetic scenes: 20 m gave RMSE 2001 mm,
-    against 2364 mm for the disparity average alone and 2182 mm for the depth average alone)."""
+    logistically over this width (chosen on held-out synthetic scenes, where it beat either
+    average alone: ``docs/guided.md``)."""
     fusion_evidence_radius: int | None = None
     """The hint-agreement gate of the fusion's stereo weight (:func:`~sdgdepth_cli.model.fusion.hint_agreement`):
     stereo keeps its weight only where its disparity lies among those of the hints within this

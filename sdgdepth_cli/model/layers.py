@@ -38,7 +38,7 @@ class Conv3d(nn.Conv3d):
     """``nn.Conv3d`` that always takes oneDNN on the CPU.
 
     PyTorch's dispatcher sends 3D convolutions whose N*C*D*H is small (wide, flat volumes such as
-    ours) to its slow reference kernel, about 5x slower here; the arithmetic is the same. In
+    ours) to its slow reference kernel, several times slower; the arithmetic is the same. In
     training, a 1x1x1 kernel on a contiguous volume keeps PyTorch's own path (the published
     network's numerics, which its fixture checks). In inference every volume reaches these layers
     channels-last, oneDNN's own layout (the cost volumes are built so, and the transposed
@@ -61,8 +61,8 @@ class Conv3d(nn.Conv3d):
 
     def _one_channel_by_planes(self, x: torch.Tensor) -> torch.Tensor:
         """The layer as one 2D convolution over every depth plane at once, one output plane per depth
-        tap, then those planes summed at their depth offsets: the same products, 2.4-2.8x faster on
-        the cost heads (a channels-last volume is a batch of channels-last planes, so no copy)."""
+        tap, then those planes summed at their depth offsets: the same products, faster on the cost
+        heads (a channels-last volume is a batch of channels-last planes, so no copy)."""
         n, c, d, h, w = x.shape
         taps, pad = self.kernel_size[0], self.padding[0]
         planes = x.permute(0, 2, 1, 3, 4).reshape(n * d, c, h, w)
@@ -83,8 +83,8 @@ class Conv3d(nn.Conv3d):
 
         Without autograd on the CPU fast path this is one oneDNN call that adds the convolution into
         ``into`` and applies the ReLU on its way out, instead of writing the convolution's output and
-        reading it back twice. For the hourglasses' 1x1x1 shortcuts (AVX2 CPU, 2 threads): 8 against
-        55 ms at (1, 16, 12, 192, 640), 8 against 38 ms at (1, 32, 16, 96, 320).
+        reading it back twice, which the hourglasses' 1x1x1 shortcuts pay for several times over
+        (``benchmarks/README.md``).
         """
         fused = (not torch.is_grad_enabled() and _fast_cpu_path(x) and self.padding_mode == "zeros"
                  and into.dtype == x.dtype and into.is_contiguous(memory_format=torch.channels_last_3d)
@@ -108,9 +108,7 @@ class ConvTranspose3d(nn.ConvTranspose3d):
 
     Without autograd (inference) it is oneDNN's own transposed convolution on a channels-last
     volume, with a channels-last result (the next oneDNN convolution's own layout; converting it back
-    to contiguous would cost the gain). On ``official``'s 384x1280 volumes (AVX2 CPU, 2 threads,
-    ``benchmarks/bench_conv3d_paths.py``): 77 against 128 ms at (1, 32, 6, 96, 320) and 69 against
-    103 ms at (1, 64, 8, 48, 160), and a whole frame 8.9 against 9.8 s. That operator has no
+    to contiguous would cost the gain; ``benchmarks/bench_conv3d_paths.py`` times both). That operator has no
     gradient, so with autograd the layer (kernel 3, stride 2, padding 1, output padding 1, the
     network's; others take PyTorch's kernel) runs as eight ordinary oneDNN convolutions, one per
     output parity.

@@ -11,8 +11,8 @@ EXP_FLOOR = -87.0
 def flushed_exp(x: torch.Tensor) -> torch.Tensor:
     """``exp(x)``, with the results that float32 cannot hold as normal numbers (``x <= -87``) set to 0.
 
-    torch's vectorised CPU ``exp`` leaves its fast path for arguments below about -87: 15-60x slower
-    per element on AVX-512 Xeons, measured on 3 M-element tensors (denormal flushing does not help).
+    torch's vectorised CPU ``exp`` leaves its fast path for arguments below about -87, many times
+    slower per element on AVX-512 CPUs (denormal flushing does not help).
     Gaussian weights of far-off disparities and colours land there in most cells, and subnormal
     results would slow every product after them. Values are ``exp``'s wherever it is normal.
 
