@@ -27,6 +27,8 @@ import numpy as np
 
 MATCH_WIDTH = 320
 """The images are matched at this width at most: 15-35 ms a frame, and the verdicts of full size."""
+MIN_MATCH_SIZE = (16, 64)
+"""The smallest (height, width) matched: the matcher's block and its least search (32 px) fit."""
 MIN_SAMPLES = 50
 """Hint pixels with a stereo match needed to judge the hint scale."""
 SCALE_TOLERANCE = 1.5
@@ -38,6 +40,8 @@ and at least this share of the pixels."""
 MAX_VERTICAL_OFFSET_PX = 1.5
 """The median vertical offset of matched features above which a pair is not rectified."""
 MIN_FEATURE_MATCHES = 30
+MIN_FEATURE_IMAGE = 64
+"""ORB finds no feature within 31 px (its patch) of a border: smaller images are not checked."""
 KNOWN_SCALES = (
     (1e-3, "LiDAR depth in millimetres where metres are expected"),
     (1e-2, "LiDAR depth in centimetres where metres are expected"),
@@ -83,10 +87,11 @@ def _disparity(left: np.ndarray, right: np.ndarray) -> np.ndarray:
 def stereo_disparity(left: np.ndarray, right: np.ndarray) -> tuple[np.ndarray, float, float]:
     """The matcher's disparity at the images' own size (px, NaN = none), and the share of pixels
     with a consistent match as given and with the views exchanged."""
-    scale = min(1.0, MATCH_WIDTH / left.shape[1])
+    height, width = left.shape[:2]
+    scale = min(1.0, MATCH_WIDTH / width)
+    if height * scale < MIN_MATCH_SIZE[0] or width * scale < MIN_MATCH_SIZE[1]:
+        return np.full((height, width), np.nan, np.float32), 0.0, 0.0
     grey_left, grey_right = _grey(left, scale), _grey(right, scale)
-    if min(grey_left.shape) < 16:
-        return np.full(left.shape[:2], np.nan, np.float32), 0.0, 0.0
     as_given = _disparity(grey_left, grey_right)
     exchanged = _disparity(grey_right, grey_left)  # swapped views match only this way round
     full = cv2.resize(as_given, (left.shape[1], left.shape[0]), interpolation=cv2.INTER_NEAREST) / scale
@@ -124,7 +129,9 @@ def view_order(valid_as_given: float, valid_exchanged: float) -> Finding | None:
 
 def vertical_offset(left: np.ndarray, right: np.ndarray) -> float | None:
     """Median vertical offset (px) of ORB features matched between the views (cross-checked),
-    None with fewer than MIN_FEATURE_MATCHES matches."""
+    None with fewer than MIN_FEATURE_MATCHES matches or an image smaller than MIN_FEATURE_IMAGE."""
+    if min(left.shape[:2]) < MIN_FEATURE_IMAGE:
+        return None
     orb = cv2.ORB_create(nfeatures=1000)
     points_left, features_left = orb.detectAndCompute(_grey(left, 1.0), None)
     points_right, features_right = orb.detectAndCompute(_grey(right, 1.0), None)

@@ -68,3 +68,11 @@ def test_a_frame_too_plain_to_match_gives_no_finding():
     hints[::10, ::10] = 40.0
     assert check_frame(plain, plain, hints) == []
     assert check_frame(plain, plain, hints * 1e-3) == []
+
+
+@pytest.mark.parametrize("shape", [(1, 1), (1, 256), (128, 1), (16, 16), (24, 16), (15, 64), (16, 63)])
+def test_frames_too_small_to_match_give_no_finding_and_no_error(shape):
+    rng = np.random.default_rng(0)
+    left = rng.integers(0, 255, (*shape, 3), dtype=np.uint8)
+    hints = np.where(rng.random(shape) < 0.5, 10.0, 0.0).astype(np.float32)
+    assert check_frame(left, np.roll(left, 2, axis=1), hints) == []
