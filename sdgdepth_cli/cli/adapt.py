@@ -10,7 +10,7 @@ import click
 
 from sdgdepth_cli.cli.exit_codes import EXIT_STATUS_HELP
 from sdgdepth_cli.cli.options import FiniteFloat, device_option, json_option, layout_option, preset_option, split_option
-from sdgdepth_cli.cli.train import TrainingProgress, parse_crop
+from sdgdepth_cli.cli.train import TrainingProgress, out_lock, parse_crop
 
 
 @click.command("adapt", epilog=EXIT_STATUS_HELP)
@@ -59,21 +59,25 @@ def adapt(source: Path, out: Path, weights: Path | None, preset: str | None, ste
 
     if steps is None and minutes is None:
         steps = 200
-    output_folder(out)
-    manifest = find_manifest(source)
-    if manifest is None:
-        prepared = prepare_into(source, out, layout, splits)
-        manifest = out / "prepared" / "manifest.jsonl"
-        if not prepared.entries:
-            raise click.ClickException(f"{source}: no frame could be prepared")
-    options = AdaptOptions(manifest=manifest, out=out, weights=weights, preset=preset, steps=steps, minutes=minutes,
-                           batch_size=batch_size, crop=crop, lr=lr, seed=seed, device=device, workers=workers)
+    with out_lock(out):
+        output_folder(out)
+        manifest = find_manifest(source)
+        if manifest is None:
+            prepared = prepare_into(source, out, layout, splits)
+            manifest = out / "prepared" / "manifest.jsonl"
+            if not prepared.entries:
+                raise click.ClickException(f"{source}: no frame could be prepared")
+        options = AdaptOptions(manifest=manifest, out=out, weights=weights, preset=preset, steps=steps,
+                               minutes=minutes, batch_size=batch_size, crop=crop, lr=lr, seed=seed, device=device,
+                               workers=workers)
+        if as_json:
+            report = run_adaptation(options, SilentObserver())
+        else:
+            with progress_bar("steps", columns=TrainingProgress.COLUMNS) as bar:
+                report = run_adaptation(options, TrainingProgress(bar))
     if as_json:
-        report = run_adaptation(options, SilentObserver())
         click.echo(json.dumps(report))
         return
-    with progress_bar("steps", columns=TrainingProgress.COLUMNS) as bar:
-        report = run_adaptation(options, TrainingProgress(bar))
     before, after = report["hold_out_before"], report["hold_out_after"]
     click.echo(f"adapted {report['steps']} steps on {report['frames']} frame(s); hold-out hint MAE "
                f"{before['mae_mm']:.0f} -> {after['mae_mm']:.0f} mm, RMSE {before['rmse_mm']:.0f} -> "

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable
+from contextlib import AbstractContextManager, nullcontext
 from pathlib import Path
 from typing import TYPE_CHECKING, TypeVar
 
@@ -63,6 +64,14 @@ def _plan(source: Path, target: Path, to: str | None) -> ConversionPlan:
     return plan
 
 
+def _locked(source: Path, target: Path) -> AbstractContextManager[object]:
+    """While converting a folder, the target folder's lock, so that a second conversion into it
+    fails at once; a single file's conversion writes one file atomically and locks nothing."""
+    from sdgdepth_cli.io.folder_lock import folder_lock
+
+    return folder_lock(target) if source.is_dir() else nullcontext()
+
+
 _source = click.argument("source", type=click.Path(exists=True, path_type=Path))
 _target = click.argument("target", type=click.Path(path_type=Path))
 
@@ -101,7 +110,8 @@ def _geometry_command(direction: str) -> click.Command:
             calibration = Calibration(entries=read_manifest(manifest), root=source if source.is_dir() else None)
         else:
             calibration = Calibration(focal_baseline=focal * baseline)
-        _report(convert_geometry(_plan(source, target, to), direction, calibration), as_json)
+        with _locked(source, target):
+            _report(convert_geometry(_plan(source, target, to), direction, calibration), as_json)
 
     return command
 
@@ -123,7 +133,8 @@ def format_(source: Path, target: Path, kind: str, to: str | None, as_json: bool
 
     if source.is_dir() and to is None:
         raise click.UsageError("converting a folder needs --to png, exr or npy")
-    _report(convert_format(_plan(source, target, to), kind), as_json)
+    with _locked(source, target):
+        _report(convert_format(_plan(source, target, to), kind), as_json)
 
 
 @click.command("checkpoint", epilog=EXIT_STATUS_HELP)

@@ -64,7 +64,7 @@ def _parse_shard(text: str | None) -> Shard:
         raise click.BadParameter(str(exc), param_hint="--shard") from None
 
 
-def _launch_context() -> LaunchContext:
+def launch_context() -> LaunchContext:
     """This process's place under torchrun (alone: process 0 of 1)."""
     from sdgdepth_cli.launch import LaunchContext
 
@@ -157,7 +157,8 @@ def _format_summary(summary: RunSummary) -> str:
                    "(in DIR/<name>/<id>.*).")
 @click.option("--shard", default=None, metavar="K/N",
               help="Process frames K, K+N, K+2N, ... (0-based), e.g. $SLURM_ARRAY_TASK_ID/8.")
-@click.option("--overwrite", is_flag=True, help="Recompute frames whose outputs already exist.")
+@click.option("--overwrite", is_flag=True, help="Recompute frames whose outputs already exist, and remove the "
+                                               "maps of frames of another run from --out.")
 @layout_option("Dataset folder INPUT: its layout (as `sdgdepth prepare --layout`).")
 @split_option("Dataset folder INPUT: part(s) to take, as `sdgdepth prepare --split`.")
 @click.option("--raw-root", type=click.Path(exists=True, file_okay=False, path_type=Path),
@@ -186,7 +187,10 @@ def infer(input_path: Path, out_dir: Path, weights: Path | None, preset: str | N
     and counted. A frame that fails (unreadable input, non-finite network output, a full disk)
     is reported and the run goes on. Under torchrun each process takes its own shard and GPU;
     for sharded runs over a dataset folder, run `sdgdepth prepare` once first and give its
-    manifest.
+    manifest. The folder keeps one run's maps: those of an earlier run with other settings
+    (method, weights, formats, ...) are replaced, and frames of another run this one does not
+    cover are refused (--overwrite removes them). A second run into a folder being written (other
+    than another shard) fails at once.
 
     \b
         sdgdepth infer prepared/manifest.jsonl --out depth/ --weights model_kitti.pth
@@ -195,6 +199,7 @@ def infer(input_path: Path, out_dir: Path, weights: Path | None, preset: str | N
     from sdgdepth_cli.cli.progress import DeferredProgress
     from sdgdepth_cli.inference.job import InferRequest, infer_job
     from sdgdepth_cli.inference.plan import ScaleRequest
+    from sdgdepth_cli.io.folder_lock import folder_lock
 
     request = InferRequest(
         input_path=input_path, out_dir=out_dir, weights=weights, preset=preset, method=method, batch_size=batch_size,
@@ -202,8 +207,10 @@ def infer(input_path: Path, out_dir: Path, weights: Path | None, preset: str | N
         shard=_parse_shard(shard), overwrite=overwrite, layout=layout, splits=splits, raw_root=raw_root,
         workers=workers, scale=ScaleRequest(scale, max_width),
         memory_limit_mib=None if memory_limit_gib is None else memory_limit_gib * 1024)
-    launch = _launch_context()
-    with DeferredProgress("frames", enabled=not as_json and launch.local_rank == 0) as display:
+    launch = launch_context()
+    mine = request.shard.of_process(launch)
+    with (folder_lock(out_dir, None if mine.count == 1 else f"shard {mine}"),
+          DeferredProgress("frames", enabled=not as_json and launch.local_rank == 0) as display):
         summary = infer_job(request, launch, _ProgressReport(display))
     click.echo(json.dumps(summary.to_json()) if as_json else _format_summary(summary))
     if summary.failed:

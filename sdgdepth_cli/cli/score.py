@@ -103,7 +103,10 @@ def score(
     PRED and GT are folders of depth maps (16-bit PNG as KITTI, EXR or NPY, in metres) matched
     by file name without suffix (relative path in nested folders). Holes (0) in predictions are
     filled as the devkit does. A folder `sdgdepth infer --format both` wrote (<id>.png and
-    <id>.exr) is scored from its EXR maps.
+    <id>.exr) is scored from its EXR maps. In a folder `sdgdepth infer` wrote, only the depth
+    maps its records (PRED/.sdgdepth/infer) vouch for are predictions: not prepared/, not the
+    extras, not files another program left there; a folder holding the maps of runs with other
+    settings (method, weights, formats, ...) is refused.
 
     \b
     Examples:

@@ -60,6 +60,7 @@ def synth(out: Path, frames: int, size: tuple[int, int], seed: int, layout: str,
     a rerun resumes."""
     from sdgdepth_cli.cli.progress import progress_bar
     from sdgdepth_cli.io.atomic import output_folder
+    from sdgdepth_cli.io.folder_lock import folder_lock
     from sdgdepth_cli.synth.generate import generate
     from sdgdepth_cli.synth.lidar import LidarSpec
     from sdgdepth_cli.synth.rig import Rig
@@ -80,8 +81,8 @@ def synth(out: Path, frames: int, size: tuple[int, int], seed: int, layout: str,
             raise click.BadParameter(str(exc), param_hint="'--photos'") from None
     rig = Rig(width=size[1], height=size[0])
     spec = LidarSpec(range_noise_m=lidar_noise)
-    output_folder(out)
-    with progress_bar("frames", enabled=not as_json) as progress:
+    with folder_lock(out), progress_bar("frames", enabled=not as_json) as progress:
+        output_folder(out)
         task = progress.add_task("synth", total=frames)
         summary = generate(out, frames, seed, rig, layout, split, spec, jobs=jobs or os.cpu_count() or 1,
                            on_frame=lambda index, rendered: progress.advance(task), scenes=scenes,

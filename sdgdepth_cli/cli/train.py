@@ -6,6 +6,7 @@ import functools
 import json
 import sys
 from collections.abc import Callable
+from contextlib import AbstractContextManager
 from dataclasses import fields, replace
 from pathlib import Path
 from typing import Any, TypeVar
@@ -51,6 +52,16 @@ def parse_crop(_ctx: click.Context, _param: click.Parameter, text: str) -> tuple
         raise click.BadParameter(f"height {crop[0]} and width {crop[1]} must both be multiples of "
                                  f"{CROP_MULTIPLE}, e.g. 256x512")
     return crop
+
+
+def out_lock(out: Path) -> AbstractContextManager[Path]:
+    """The lock of a training run's ``--out`` (:mod:`~sdgdepth_cli.io.folder_lock`), so that a second
+    run into it fails at once; under torchrun each process of the run holds its own part of it."""
+    from sdgdepth_cli.cli.infer import launch_context
+    from sdgdepth_cli.io.folder_lock import folder_lock
+
+    launch = launch_context()
+    return folder_lock(out, None if launch.world_size == 1 else f"process {launch.rank} of {launch.world_size}")
 
 
 def ablation_options(command: F) -> F:
@@ -151,18 +162,13 @@ def train(data: tuple[Path, ...], val: Path | None, out: Path, preset: str, init
                            batch_size=batch_size, lr=lr, milestones=milestones, crop=crop, resume=resume, device=device,
                            precision=precision, seed=seed, workers=workers, save_every=save_every,
                            train_only=train_only, sensor_augmentation=sensor_augmentation)
-    created = not out.exists()
-    output_folder(out)  # an unwritable --out fails now, not after the first epoch
-    try:
+    with out_lock(out):  # an --out it created and left empty goes when training fails: bad input leaves no trace
+        output_folder(out)  # an unwritable --out fails now, not after the first epoch
         if as_json:
             summary = run_training(options, SilentObserver())
         else:
             with progress_bar("steps", columns=TrainingProgress.COLUMNS) as bar:
                 summary = run_training(options, TrainingProgress(bar))
-    except BaseException:
-        if created and out.is_dir() and not any(out.iterdir()):
-            out.rmdir()  # bad input leaves no trace
-        raise
     if as_json:
         click.echo(json.dumps(summary))
     else:

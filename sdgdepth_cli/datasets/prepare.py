@@ -36,6 +36,7 @@ from sdgdepth_cli.datasets.record import FrameRecord, check_shape
 from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.geometry import depth_to_disparity
 from sdgdepth_cli.io.atomic import output_folder
+from sdgdepth_cli.io.folder_lock import folder_lock
 from sdgdepth_cli.io.images import read_rgb, write_rgb
 from sdgdepth_cli.io.maps import PNG_SCALE, write_map
 from sdgdepth_cli.io.output_paths import check_frame_id, frame_output_path
@@ -230,28 +231,30 @@ def prepare_dataset(
 
     ``limit`` takes the first N frames in id order (per layout). ``progress(done, total, id)``
     is called once before the first frame (``done = 0``) and after each frame.
-    Raises :class:`InputError` when the folder is not a dataset, ``out_dir`` is not writable or
-    the existing manifest is broken; temporaries that killed runs left in ``out_dir`` are removed.
+    Raises :class:`InputError` when the folder is not a dataset, ``out_dir`` is not writable,
+    another run is writing it (:func:`~sdgdepth_cli.io.folder_lock.folder_lock`) or the existing
+    manifest is broken; temporaries that killed runs left in ``out_dir`` are removed.
     """
     out_dir = Path(out_dir)
-    opened = open_layout(source, layout, options)
-    output_folder(out_dir)
-    frames = opened.frames[:limit] if limit is not None else opened.frames
-    manifest = _Manifest(out_dir / MANIFEST_NAME)
-    summary = PrepareSummary(opened.name, opened.detected, manifest.path, frames=len(frames))
-    check_unique_ids(frames)
-    records = Records(out_dir, "prepare")
-    if progress:
-        progress(0, len(frames), "")
-    try:
-        for done, record in enumerate(frames, start=1):
-            _prepare_or_reuse(record, out_dir, overwrite, records, manifest, summary)
-            manifest.flush_if_due()
-            if progress:
-                progress(done, len(frames), record.id)
-    finally:
-        manifest.close()
-    return summary
+    with folder_lock(out_dir):  # two runs would each write the manifest without the other's frames
+        opened = open_layout(source, layout, options)
+        output_folder(out_dir)
+        frames = opened.frames[:limit] if limit is not None else opened.frames
+        manifest = _Manifest(out_dir / MANIFEST_NAME)
+        summary = PrepareSummary(opened.name, opened.detected, manifest.path, frames=len(frames))
+        check_unique_ids(frames)
+        records = Records(out_dir, "prepare")
+        if progress:
+            progress(0, len(frames), "")
+        try:
+            for done, record in enumerate(frames, start=1):
+                _prepare_or_reuse(record, out_dir, overwrite, records, manifest, summary)
+                manifest.flush_if_due()
+                if progress:
+                    progress(done, len(frames), record.id)
+        finally:
+            manifest.close()
+        return summary
 
 
 class _Manifest:

@@ -103,7 +103,7 @@ def index_maps(folder: Path, suffixes: Sequence[str] = PRED_SUFFIXES) -> dict[st
 
 def vouched_maps(folder: Path) -> dict[str, Path] | None:
     """The depth maps the ``infer`` records of ``folder`` vouch for, by frame id (the EXR of a
-    PNG + EXR pair); None when ``folder`` is no ``infer`` output folder (it has no records).
+    PNG + EXR pair); None when ``folder`` is no ``infer`` output folder (no ``.sdgdepth/infer``).
 
     A recorded map that is gone is no prediction; one whose size changed since it was written,
     records that cannot be read, or records of runs with other settings (method, weights,
@@ -145,7 +145,7 @@ def _mixed_runs(first: tuple[str, object], other: tuple[str, object]) -> str:
 def prediction_maps(folder: Path) -> dict[str, Path]:
     """The predictions in ``folder`` by frame key: those its ``infer`` records vouch for
     (:func:`vouched_maps`), else every map file in it (:func:`index_maps`)."""
-    vouched = vouched_maps(folder) if folder.is_dir() else None
+    vouched = vouched_maps(folder)
     return index_maps(folder) if vouched is None else vouched
 
 

@@ -15,6 +15,13 @@ Every file is written through :mod:`sdgdepth_cli.io.atomic`, so a file under its
 complete; a frame counts as done when all its requested files exist and its record
 (``DIR/.sdgdepth/infer/<id>.json``, :mod:`sdgdepth_cli.io.provenance`) says they were made from
 the same input files, calibration, weights, preset, precision and scale.
+
+The record also keeps the run's settings (:attr:`OutputSpec.settings`: method, weights, preset,
+precision and scale as asked for, formats, extras), so the folder holds one run's maps only: a
+frame redone, or kept under other settings, loses the files of the earlier run that this one does
+not write (``--format exr`` then ``--format png`` leaves no EXR behind), and frames of another run
+that this one does not cover are refused, or removed under ``--overwrite``
+(:func:`check_other_runs`). ``score`` scores what the records vouch for, one run at a time.
 """
 
 from __future__ import annotations
@@ -22,7 +29,7 @@ from __future__ import annotations
 from collections import deque
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -34,7 +41,7 @@ from sdgdepth_cli.inference.preview import depth_preview
 from sdgdepth_cli.io.images import write_image, write_rgb
 from sdgdepth_cli.io.maps import write_exr, write_map
 from sdgdepth_cli.io.output_paths import EXTRAS, RESERVED_FOLDERS, frame_output_path
-from sdgdepth_cli.io.provenance import Records, stamp
+from sdgdepth_cli.io.provenance import INFER_RECORDS, Records, as_recorded, differences, stamp
 from sdgdepth_cli.manifest import ManifestEntry
 
 FORMATS = ("png", "exr")
@@ -47,11 +54,14 @@ NETWORK_OUTPUT = {"depth": "depth", "disparity": "refined_disparity", "hint": "h
 
 @dataclass(frozen=True)
 class OutputSpec:
-    """The files requested per frame: depth in ``formats``, plus the ``extras``."""
+    """The files requested per frame: depth in ``formats``, plus the ``extras``; and what else the
+    run that writes them was asked for (``made_with``), which with them makes its settings."""
 
     out_dir: Path
     formats: tuple[str, ...] = ("png",)
     extras: frozenset[str] = frozenset()
+    made_with: Mapping[str, Any] = field(default_factory=dict)
+    """The method, weights, preset, precision and scale the run was asked for (JSON-ready)."""
 
     def __post_init__(self) -> None:
         if not self.formats or set(self.formats) - set(FORMATS):
@@ -85,14 +95,30 @@ class OutputSpec:
         return paths
 
     @property
+    def settings(self) -> dict[str, Any]:
+        """The run's settings as its records keep them: what tells its maps from another run's."""
+        return as_recorded({**self.made_with, "formats": list(self.formats), "extras": sorted(self.extras)})
+
+    @property
     def records(self) -> Records:
         """What each frame's files were made from (see :mod:`sdgdepth_cli.io.provenance`)."""
-        return Records(self.out_dir, "infer")
+        return Records(self.out_dir, INFER_RECORDS)
 
     def verdict(self, frame_id: str, made_from: Mapping[str, Any]) -> str | None:
         """None when every requested file of ``frame_id`` exists and was made from ``made_from``;
         else why the frame must be (re)done."""
         return self.records.verdict(frame_id, made_from, self.paths(frame_id).values())
+
+    def keep(self, frame_id: str, made_from: Mapping[str, Any]) -> None:
+        """Make a done frame (:meth:`verdict` None) this run's: when its record holds other settings
+        (fewer formats, another precision asked for that gave the same maps), remove the files this
+        run does not ask for and record the rest under this run's settings."""
+        record = self.records.read(frame_id)
+        if record is not None and record.settings == self.settings:
+            return
+        paths = self.paths(frame_id).values()
+        self.records.discard(frame_id, keep=paths)
+        self.records.record(frame_id, made_from, paths, self.settings)
 
 
 def frame_made_from(entry: ManifestEntry, made_with: Mapping[str, Any]) -> dict[str, Any]:
@@ -119,6 +145,33 @@ def check_outputs(spec: OutputSpec, entries: Sequence[ManifestEntry]) -> None:
                                        f"{inputs[path.resolve()]!r}; choose another --out")
 
 
+def check_other_runs(spec: OutputSpec, entries: Sequence[ManifestEntry], overwrite: bool) -> list[str]:
+    """Frames the folder holds maps of that no entry of this run is, made with other settings:
+    with ``overwrite`` their files and records are removed and their ids returned; otherwise
+    :class:`InputError` naming the folder (their maps would stay beside this run's)."""
+    records = spec.records
+    ours = {entry.id for entry in entries}
+    others: dict[str, dict[str, Any]] = {}
+    for frame_id in records.ids():
+        if frame_id in ours:
+            continue
+        try:
+            record = records.read(frame_id)
+        except ValueError:
+            record = None
+        settings = record.settings if record is not None and isinstance(record.settings, dict) else {}
+        if settings != spec.settings:
+            others[frame_id] = settings
+    if others and not overwrite:
+        first, settings = next(iter(others.items()))
+        raise InputError(spec.out_dir, f"holds the maps of {len(others)} other frame(s) of another infer run "
+                                       f"({differences(settings, spec.settings)}; e.g. {first!r}); --overwrite "
+                                       f"removes them, or choose another --out")
+    for frame_id in others:
+        records.discard(frame_id)
+    return list(others)
+
+
 def write_confidence(path: Path, confidence: np.ndarray) -> None:
     """Write a 0..1 confidence map atomically: PNG uint16 x 65535, or EXR float32 channel ``Y``."""
     values = np.clip(np.nan_to_num(np.asarray(confidence, np.float32)), 0.0, 1.0)
@@ -133,13 +186,14 @@ def write_frame_outputs(spec: OutputSpec, frame: Frame, maps: dict[str, np.ndarr
     """Write the requested files of one frame; ``maps`` holds float32 ``(H, W)`` network outputs
     by name (``depth`` m, ``disparity`` and ``hint`` px, ``confidence`` 0..1). The depth files
     are written last, so a frame whose depth exists has all its extras too; then the frame's
-    record vouches for them as made from ``made_from``."""
+    record vouches for them as made from ``made_from`` by this run. The files of an earlier run
+    of the frame that this one does not rewrite are removed first."""
     expected = (frame.entry.height, frame.entry.width)
     for name, values in maps.items():
         if values.shape != expected:
             raise RuntimeError(f"network output {name} has shape {values.shape}, expected {expected}")
     paths = spec.paths(frame.entry.id)
-    spec.records.forget(frame.entry.id)
+    spec.records.discard(frame.entry.id, keep=paths.values())
     for (name, suffix), path in sorted(paths.items(), key=lambda kv: kv[0][0] == "depth"):
         if name == "preview":
             write_rgb(path, depth_preview(frame.left, maps["depth"]))
@@ -147,7 +201,7 @@ def write_frame_outputs(spec: OutputSpec, frame: Frame, maps: dict[str, np.ndarr
             write_confidence(path, maps["confidence"])
         else:
             write_map(path, maps[NETWORK_OUTPUT[name]], "depth" if name == "depth" else "disparity")
-    spec.records.record(frame.entry.id, made_from, paths.values())
+    spec.records.record(frame.entry.id, made_from, paths.values(), spec.settings)
 
 
 class OutputWriter:

@@ -120,11 +120,11 @@ def test_batch_size_one_and_shards_give_the_same_depth(manifest, authors_weights
 
 def test_rerun_skips_finished_frames(manifest, authors_weights, full_run):
     out, _ = full_run
-    stamps = {p: p.stat().st_mtime_ns for p in out.rglob("*.*")}
+    stamps = {p: p.stat().st_mtime_ns for p in out.rglob("*.*") if p.is_file()}  # not folders: the lock comes and goes
     result = _infer(manifest, out, authors_weights, "--batch-size", 3, "--format", "both",
                     "--save", "disparity,confidence,hint,preview")
     assert result.exit_code == 0 and _summary(result)["skipped"] == FRAMES and _summary(result)["written"] == 0
-    assert {p: p.stat().st_mtime_ns for p in out.rglob("*.*")} == stamps
+    assert {p: p.stat().st_mtime_ns for p in out.rglob("*.*") if p.is_file()} == stamps
 
 
 def test_a_corrupt_image_fails_alone_with_its_id(manifest, authors_weights, tmp_path):
