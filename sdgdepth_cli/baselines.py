@@ -23,6 +23,7 @@ beyond the project's dependencies; only the per-pixel barycentric interpolation 
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
@@ -62,26 +63,27 @@ def lidar_linear(hint_depth: np.ndarray) -> np.ndarray:
     """Dense depth (H, W) float32 by linear interpolation inside Delaunay triangles of the hints.
 
     Each pixel inside a triangle gets the barycentric blend of its three corner depths; pixels
-    outside every triangle (beyond the convex hull of the hints) get the nearest hint.
+    outside every triangle (beyond the convex hull of the hints) get the nearest hint. Hints that
+    span no triangle (fewer than three, or all on one line, as on every frame 1 px high or wide)
+    have a hull without area, so the whole frame is outside it and takes the nearest hint: the
+    same rule, rather than failing a frame for where its scan lines happened to fall.
     """
     hints = np.asarray(hint_depth, np.float32)
     height, width = hints.shape
+    out = lidar_nearest(hints)
     rows, cols = np.nonzero(hints > 0)
-    if rows.size < 3:
-        return lidar_nearest(hints)
     # A bounding rectangle far larger than the image pushes Subdiv2D's virtual outer vertices
     # away, so that the hull edges of the hints are Delaunay edges (no gaps along the border).
     span = 50 * max(width, height)
     subdiv = cv2.Subdiv2D((-span, -span, 2 * span + width, 2 * span + height))
     subdiv.insert(np.stack([cols, rows], axis=1).astype(np.float32))
-    tri = subdiv.getTriangleList().reshape(-1, 3, 2)
+    tri = np.asarray(subdiv.getTriangleList(), np.float32).reshape(-1, 3, 2)  # () when no triangle
     inside = np.all((tri[..., 0] >= 0) & (tri[..., 0] < width) & (tri[..., 1] >= 0) & (tri[..., 1] < height),
                     axis=1)
     tri = tri[inside]  # drops triangles touching Subdiv2D's virtual outer vertices
     if tri.shape[0] == 0:
-        return lidar_nearest(hints)
+        return out
     corners = tri.astype(np.int64)
-    out = lidar_nearest(hints)
     values = hints[corners[..., 1], corners[..., 0]]  # (T, 3) corner depths
     # Exact rasterisation, vectorised: every pixel of every triangle's bounding box is tested
     # with barycentric weights, in chunks of triangles to bound memory. (OpenCV's fillConvexPoly
@@ -194,6 +196,8 @@ def _joint_bilateral_depth(hint_depth: np.ndarray, left: np.ndarray, config: Pri
 SGBM_RANGE_MARGIN = 0.25
 """The search range reaches this share beyond the hints' disparities on both sides."""
 _SGBM_STEP = 16  # OpenCV's numDisparities must be a multiple of 16
+SGBM_BLOCK_SIZE = 5
+"""StereoSGBM's block (matched window) side, px."""
 
 
 def sgbm_search_range(hint_depth: np.ndarray | None, focal_baseline: float, width: int) -> tuple[int, int]:
@@ -220,8 +224,19 @@ def sgbm_search_range(hint_depth: np.ndarray | None, focal_baseline: float, widt
     return max(0, min(low, width - count - 1)), count
 
 
+def sgbm_min_size(block_size: int = SGBM_BLOCK_SIZE) -> tuple[int, int]:
+    """Smallest frame ``(height, width)`` px that :func:`sgbm_depth` matches on: two blocks high,
+    as :func:`sgbm_disparity` needs, and wide enough for :func:`sgbm_search_range`'s smallest
+    search, 16 disparities (OpenCV's step), to lie within half the width.
+
+    >>> sgbm_min_size()
+    (10, 32)
+    """
+    return 2 * block_size, max(2 * block_size, 2 * _SGBM_STEP)
+
+
 def sgbm_disparity(left: np.ndarray, right: np.ndarray, min_disparity: int, num_disparities: int,
-                   block_size: int = 5) -> np.ndarray:
+                   block_size: int = SGBM_BLOCK_SIZE) -> np.ndarray:
     """OpenCV StereoSGBM disparity [px] ``(H, W)`` float32 of uint8 RGB images searched over
     ``[min_disparity, min_disparity + num_disparities)``; 0 where it finds no valid match
     (occlusions, the left border, failed uniqueness, speckle or left-right checks), everywhere on
@@ -245,15 +260,20 @@ def sgbm_disparity(left: np.ndarray, right: np.ndarray, min_disparity: int, num_
 
 
 def sgbm_depth(left: np.ndarray, right: np.ndarray, focal_baseline: float, hint_depth: np.ndarray | None = None,
-               block_size: int = 5, fill: bool = True) -> np.ndarray:
+               block_size: int = SGBM_BLOCK_SIZE, fill: bool = True) -> np.ndarray:
     """Depth (H, W) float32 from OpenCV StereoSGBM on uint8 RGB images (stereo only: the hints
     set nothing but the search range, :func:`sgbm_search_range`). With ``fill`` it is dense like
     the other baselines: each hole takes the smaller disparity (the farther surface: SGBM's holes
     are mostly occlusions, which the background causes) of its nearest valid neighbours along the
-    row, the devkit's hole filling applied to disparities; else 0 where SGBM finds no valid match."""
+    row, the devkit's hole filling applied to disparities; else 0 where SGBM finds no valid match.
+    Raises ValueError with ``fill`` where SGBM matches no pixel at all (nothing to fill from, as
+    the other baselines without a hint), rather than return a map without a value."""
     low, count = sgbm_search_range(hint_depth, focal_baseline, left.shape[1])
     disparity = sgbm_disparity(left, right, low, count, block_size)
     if fill:
+        if not disparity.any():
+            raise ValueError("SGBM matched no pixel (a textureless pair, or one too narrow for the hinted "
+                             "disparities): no depth to fill the frame from")
         disparity = fill_holes_like_devkit(disparity)
     valid = disparity > 0
     depth = np.zeros(disparity.shape, np.float32)
@@ -264,15 +284,47 @@ def sgbm_depth(left: np.ndarray, right: np.ndarray, focal_baseline: float, hint_
 DepthMethod = Callable[[np.ndarray, np.ndarray, np.ndarray, float], np.ndarray]
 """``(hint_depth (H, W) m, left, right (H, W, 3) uint8 RGB, focal_baseline px m) -> depth (H, W) m``."""
 
-METHODS: dict[str, DepthMethod] = {
-    "lidar-nearest": lambda hints, left, right, fb: lidar_nearest(hints),
-    "lidar-linear": lambda hints, left, right, fb: lidar_linear(hints),
-    "lidar-morphological": lambda hints, left, right, fb: lidar_morphological(hints),
-    "image-guided": lambda hints, left, right, fb: image_guided(hints, left),
-    "stereo-guided": stereo_guided,
-    "sgbm": lambda hints, left, right, fb: sgbm_depth(left, right, fb, hints),
+
+@dataclass(frozen=True)
+class Method:
+    """A classical method as ``infer --method`` runs it (a :data:`DepthMethod`): its function,
+    and the smallest frame ``min_size`` (height, width) px its maths works on, ``why`` that size."""
+
+    depth: DepthMethod
+    min_size: tuple[int, int]
+    why: str
+
+    def __call__(self, hint_depth: np.ndarray, left: np.ndarray, right: np.ndarray,
+                 focal_baseline: float) -> np.ndarray:
+        return self.depth(hint_depth, left, right, focal_baseline)
+
+    def check_size(self, height: int, width: int) -> None:
+        """Raise ValueError, in one line, for a frame smaller than ``min_size`` in either side."""
+        min_height, min_width = self.min_size
+        if height < min_height or width < min_width:
+            raise ValueError(f"frame is {height}x{width} px (HxW), below the {min_height}x{min_width} minimum: "
+                             f"{self.why}")
+
+
+_ANY_SIZE = (1, 1)
+_PUSH_PULL = "its hole filling (push-pull) averages 2x2 blocks; without them pixels no hint reaches stay empty"
+
+METHODS: dict[str, Method] = {
+    "lidar-nearest": Method(lambda hints, left, right, fb: lidar_nearest(hints), _ANY_SIZE,
+                            "any frame: each pixel copies the nearest hint"),
+    "lidar-linear": Method(lambda hints, left, right, fb: lidar_linear(hints), _ANY_SIZE,
+                           "any frame: where the hints span no triangle (as on 1 px high or wide frames) "
+                           "the nearest hint fills"),
+    "lidar-morphological": Method(lambda hints, left, right, fb: lidar_morphological(hints), _ANY_SIZE,
+                                  "any frame: OpenCV extends its kernels past the borders"),
+    "image-guided": Method(lambda hints, left, right, fb: image_guided(hints, left), (2, 2), _PUSH_PULL),
+    "stereo-guided": Method(stereo_guided, (2, 2), _PUSH_PULL),
+    "sgbm": Method(lambda hints, left, right, fb: sgbm_depth(left, right, fb, hints), sgbm_min_size(),
+                   f"SGBM needs two {SGBM_BLOCK_SIZE} px blocks in height, and its smallest search "
+                   f"({_SGBM_STEP} disparities) within half the width"),
 }
-"""The classical methods by the name ``infer --method`` takes."""
+"""The classical methods by the name ``infer --method`` takes; :class:`BaselinePredictor` refuses
+frames below a method's ``min_size``."""
 
 
 class BaselinePredictor:
@@ -280,6 +332,8 @@ class BaselinePredictor:
 
     Returns ``depth`` [m], ``refined_disparity`` (focal_baseline / depth, px), ``hint`` (the input
     disparity hints) and ``confidence`` (1 where the method gave a depth), each ``(B, H, W)``.
+    Raises ValueError (which the run records as the batch's frames failing, ``<method> failed:
+    ...``) for frames below the method's ``min_size`` and where the method has nothing to work from.
     """
 
     device = torch.device("cpu")
@@ -287,11 +341,12 @@ class BaselinePredictor:
     def __init__(self, name: str) -> None:
         if name not in METHODS:
             raise ValueError(f"unknown method {name!r} (known: {', '.join(METHODS)})")
-        self.preset = name
+        self.preset = self.method = name
         self._method = METHODS[name]
 
     def predict(self, left: torch.Tensor, right: torch.Tensor, hint_disparity: torch.Tensor,
                 focal_baseline: torch.Tensor | float, precision: str = "fp32") -> dict[str, torch.Tensor]:
+        self._method.check_size(*left.shape[-2:])
         fb = torch.as_tensor(focal_baseline, dtype=torch.float32).expand(left.shape[0])
         depths = []
         for i in range(left.shape[0]):

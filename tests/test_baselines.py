@@ -65,6 +65,16 @@ def test_linear_keeps_hints_and_fills_outside_the_hull() -> None:
     assert 10.0 < out[8, 10] < 30.0
 
 
+@pytest.mark.parametrize("shape", [(1, 1), (1, 256), (128, 1), (2, 256), (20, 30)])
+def test_linear_fills_hints_on_one_line_from_the_nearest_hint(shape) -> None:
+    """Hints spanning no triangle (all on one row or column, as on every 1 px high or wide
+    frame) have a hull without area: the whole frame takes the nearest hint."""
+    hints = np.zeros(shape, np.float32)
+    line = hints[shape[0] // 2] if shape[1] > 1 else hints[:, 0]
+    line[::3] = np.linspace(5.0, 50.0, line[::3].size)
+    np.testing.assert_array_equal(lidar_linear(hints), lidar_nearest(hints))
+
+
 def test_sgbm_recovers_depth_of_a_rendered_frame() -> None:
     rig = Rig(width=620, height=188)
     frame = render_frame(1000, 0, rig)
@@ -116,11 +126,15 @@ def test_sgbm_beyond_the_old_fixed_range_finds_the_disparity() -> None:
     np.testing.assert_allclose(np.median(depth[matched]), 5.0, rtol=0.01)
 
 
-@pytest.mark.parametrize("shape", [(1, 1), (7, 7), (1, 256), (128, 1), (9, 40)])
-def test_sgbm_on_images_too_small_to_match_gives_no_value(shape) -> None:
+@pytest.mark.parametrize("shape", [(1, 1), (7, 7), (1, 256), (128, 1), (9, 40), (64, 96)])
+def test_sgbm_where_nothing_matches_gives_no_value_and_refuses_to_fill(shape) -> None:
+    """Too small to match (all but the last), or textureless: no disparity, and no dense map
+    made up from nothing."""
     image = np.zeros((*shape, 3), np.uint8)
     assert not sgbm_disparity(image, image, *sgbm_search_range(None, 100.0, shape[1])).any()
-    assert not sgbm_depth(image, image, 100.0, np.full(shape, 2.0, np.float32)).any()
+    assert not sgbm_depth(image, image, 100.0, np.full(shape, 2.0, np.float32), fill=False).any()
+    with pytest.raises(ValueError, match="SGBM matched no pixel"):
+        sgbm_depth(image, image, 100.0, np.full(shape, 2.0, np.float32))
 
 
 class TestMorphological:

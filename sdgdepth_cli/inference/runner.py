@@ -399,8 +399,9 @@ class _Pass:
         try:
             maps = self.predict(frames, scale)
         except (RuntimeError, ValueError) as exc:  # e.g. out of memory on a huge frame
+            method = getattr(self.model, "method", "network")  # a classical method's predictor names it
             for frame in frames:
-                self.frame_done(frame.entry.id, FrameFailure(frame.entry.id, f"network failed: {exc}"))
+                self.frame_done(frame.entry.id, FrameFailure(frame.entry.id, f"{method} failed: {exc}"))
             return
         finally:
             self.summary.network_s += time.perf_counter() - tick

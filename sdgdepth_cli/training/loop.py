@@ -296,6 +296,13 @@ def check_options(options: TrainOptions) -> None:
                                "in both sides")
     if options.epochs < 1 or options.batch_size < 1:
         raise InputError(None, "epochs and batch size must be at least 1")
+    # The deepest maps (the context nets' bottlenecks) are 1/m of the crop, m bounding every
+    # reduction; a learning batch norm needs two values per channel there. Adapt's are frozen.
+    if options.self_supervised is None and options.batch_size * (options.crop[0] // m) * (options.crop[1] // m) < 2:
+        raise InputError(None, f"crop {options.crop[0]}x{options.crop[1]} (height x width) at batch size "
+                               f"{options.batch_size} leaves the network's deepest maps (1/{m} of the crop) one value "
+                               f"per channel, too few for batch norm to train on: use --crop {m}x{2 * m} (or "
+                               f"{2 * m}x{m}) or larger, or --batch-size 2")
     try:
         check_precision(options.precision)
     except ValueError as exc:

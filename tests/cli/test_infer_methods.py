@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -15,12 +16,15 @@ from sdgdepth_cli.baselines import (
     image_guided,
     lidar_linear,
     lidar_morphological,
+    lidar_nearest,
     stereo_guided,
 )
+from sdgdepth_cli.cli.exit_codes import ExitCode
 from sdgdepth_cli.io.images import read_rgb
 from sdgdepth_cli.io.maps import read_map
 from sdgdepth_cli.manifest import read_manifest
 from tests.fixtures.cli import run_cli
+from tests.fixtures.frames import ramp_frame, write_frames, write_ramp_frames
 
 SAMPLE = Path(__file__).resolve().parents[2] / "sample_data" / "kitti"
 
@@ -77,3 +81,59 @@ def test_a_rerun_with_another_method_redoes_the_frames(tmp_path: Path) -> None:
     entry = read_manifest(out / "prepared" / "manifest.jsonl")[0]
     written = read_map(next(out.glob(f"**/{Path(entry.id).name}.png")), "depth")
     np.testing.assert_allclose(written, lidar_linear(read_map(entry.hint_depth, "depth")), rtol=2e-3, atol=1 / 256)
+
+
+def _frame_tensors(height: int, width: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Left, right ``(1, 3, H, W)`` of a :func:`ramp_frame` and its true disparity as a hint at
+    every pixel ``(1, 1, H, W)``."""
+    frame = ramp_frame(height, width, seed=5)
+    image = lambda rgb: torch.from_numpy(rgb.astype(np.float32)).permute(2, 0, 1)[None]  # noqa: E731
+    disparity = np.linspace(4.0, 12.0, height, dtype=np.float32)[:, None].repeat(width, 1)
+    return image(frame.left), image(frame.right), torch.from_numpy(disparity)[None, None]
+
+
+@pytest.mark.parametrize("name", list(METHODS))
+def test_every_method_runs_from_its_minimum_size_and_refuses_smaller_frames(name: str) -> None:
+    min_height, min_width = METHODS[name].min_size
+    predictor = BaselinePredictor(name)
+    depth = predictor.predict(*_frame_tensors(min_height, min_width), 100.0)["depth"]
+    assert depth.shape == (1, min_height, min_width) and bool((depth > 0).all())
+    for height, width in ((min_height - 1, min_width), (min_height, min_width - 1)):
+        if height and width:
+            with pytest.raises(ValueError, match=f"frame is {height}x{width} px .* below the "
+                                                 f"{min_height}x{min_width} minimum: "):
+                predictor.predict(*_frame_tensors(height, width), 100.0)
+
+
+def _write_one_row_hint_frames(root: Path, sizes: list[tuple[int, int]]) -> Path:
+    """:func:`ramp_frame` s whose hints all lie on their middle row; returns the manifest."""
+    frames = []
+    for i, (height, width) in enumerate(sizes):
+        frame = ramp_frame(height, width, seed=i)
+        hint = np.zeros((height, width), np.float32)
+        hint[height // 2, ::4] = np.linspace(4.0, 12.0, height)[height // 2]
+        frames.append((f"{height}x{width}", replace(frame, hint_disparity=hint)))
+    return write_frames(root, frames)
+
+
+def test_linear_fills_each_frame_whose_hints_span_no_triangle_from_the_nearest_hint(tmp_path: Path) -> None:
+    manifest = _write_one_row_hint_frames(tmp_path / "data", [(40, 60), (2, 256)])
+    result = run_cli("infer", manifest, "--out", tmp_path / "out", "--method", "lidar-linear", "--json")
+    assert result.exit_code == 0, result.output
+    assert json.loads(result.stdout)["written"] == 2
+    for entry in read_manifest(manifest):
+        written = read_map(next((tmp_path / "out").glob(f"**/{entry.id}.png")), "depth")
+        np.testing.assert_allclose(written, lidar_nearest(read_map(entry.hint_depth, "depth")), rtol=2e-3)
+
+
+def test_sgbm_fails_each_frame_below_its_minimum_size_naming_both(tmp_path: Path) -> None:
+    manifest = write_ramp_frames(tmp_path / "data", [(7, 7), (2, 256), (16, 24), (64, 96)], prefix="")
+    result = run_cli("infer", manifest, "--out", tmp_path / "out", "--method", "sgbm", "--json")
+    assert result.exit_code == ExitCode.SOME_FAILED, result.output
+    summary = json.loads(result.stdout)
+    assert summary["written"] == 1
+    reasons = {failure["id"]: failure["reason"] for failure in summary["failures"]}
+    assert set(reasons) == {"0000", "0001", "0002"}
+    for frame_id, size in zip(sorted(reasons), ("7x7", "2x256", "16x24")):
+        assert reasons[frame_id].startswith(f"sgbm failed: frame is {size} px (HxW), below the 10x32 minimum: ")
+        assert "\n" not in reasons[frame_id]

@@ -19,6 +19,7 @@ from sdgdepth_cli.ablation import ABLATION_SWITCHES
 from sdgdepth_cli.model.checkpoints import recorded_config
 from sdgdepth_cli.model.config import switched_off
 from sdgdepth_cli.training.loop import Position, TrainOptions, epoch_batches, read_training_checkpoint, train
+from sdgdepth_cli.training.self_supervised import SelfSupervisedWeights
 from tests.fixtures.tiny_preset import TINY_PRESET, tiny_config
 
 
@@ -176,6 +177,19 @@ def test_bad_options_are_input_errors(manifest, tmp_path):
         train(_options(manifest, tmp_path / "run", crop=(100, 128)))
     with pytest.raises(InputError, match="fp16 training needs a CUDA"):
         train(_options(manifest, tmp_path / "run", precision="fp16", device="cpu"))
+
+
+def test_a_crop_whose_deepest_maps_hold_one_value_is_refused_before_training(manifest, tmp_path):
+    """At 128x128 and batch size 1 the context nets' bottlenecks (1/128 of the crop) are 1x1:
+    batch norm cannot train on one value per channel, so the run is refused naming what works."""
+    with pytest.raises(InputError, match=r"crop 128x128 \(height x width\) at batch size 1 .* one value per channel"
+                                         r".*use --crop 128x256 \(or 256x128\) or larger, or --batch-size 2"):
+        train(_options(manifest, tmp_path / "run", crop=(128, 128), batch_size=1))
+    assert not (tmp_path / "run").exists()
+    for crop, batch_size in (((128, 256), 1), ((256, 128), 1), ((128, 128), 2)):
+        loop.check_options(_options(manifest, tmp_path / "run", crop=crop, batch_size=batch_size))
+    # adapt's objective keeps the batch norms' statistics: nothing for them to learn at any crop
+    loop.check_options(_options(manifest, tmp_path / "run", crop=(128, 128), self_supervised=SelfSupervisedWeights()))
 
 
 @pytest.mark.parametrize("switch", ABLATION_SWITCHES)

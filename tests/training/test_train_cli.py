@@ -44,6 +44,14 @@ def test_bad_input_is_one_line(manifest, tmp_path):
     assert len(huge.output.strip().splitlines()) == 1 and not (tmp_path / "huge").exists()
 
 
+def test_a_crop_too_small_for_batch_norm_at_batch_size_1_is_one_line_naming_what_works(manifest, tmp_path):
+    result = run_cli("train", "--data", str(manifest), "--out", str(tmp_path / "o"), "--epochs", "1",
+                     "--crop", "128x128", "--batch-size", "1", "--device", "cpu")
+    assert result.exit_code == 1 and "Traceback" not in result.output
+    assert "use --crop 128x256 (or 256x128) or larger, or --batch-size 2" in result.output
+    assert len(result.output.strip().splitlines()) == 1 and not (tmp_path / "o").exists()
+
+
 def test_train_only_names_modules_and_refuses_unknown_ones_in_one_line(monkeypatch, manifest, tmp_path):
     options = _options_of(monkeypatch, manifest, tmp_path, "--train-only", "fusion, conversion,fusion")
     assert options.train_only == ("fusion", "conversion")
