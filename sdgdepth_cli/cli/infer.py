@@ -108,7 +108,7 @@ class _ProgressReport:
 def _format_summary(summary: RunSummary) -> str:
     """The human-readable summary printed at the end of a run."""
     shard = "" if summary.shard == "0/1" else f" (shard {summary.shard})"
-    redone = f" ({len(summary.redone)} redone: made from other inputs)" if summary.redone else ""
+    redone = f" ({len(summary.redone)} redone)" if summary.redone else ""
     lines = [f"{summary.frames} frames{shard}: {summary.written} written{redone}, "
              f"{summary.skipped} already done, {summary.failed} failed"]
     if summary.written:
@@ -121,6 +121,9 @@ def _format_summary(summary: RunSummary) -> str:
     scaled = f", scale {scales}" if scales else ""
     lines.append(f"device {summary.device}, preset {summary.preset}, {summary.precision_choice or summary.precision}, "
                  f"batch size {summary.batch_size}{scaled}; outputs in {summary.out_dir}")
+    if summary.frame_warnings:
+        frames = len({frame_id for frame_id, _ in summary.frame_warnings})
+        lines.append(f"{frames} frame(s) with inputs that disagree (said above; --strict fails them)")
     if summary.beyond_range:
         lines.append(f"{summary.beyond_range} frame(s) had hinted disparities beyond the network's range")
     return "\n".join(lines)
@@ -174,11 +177,15 @@ def _format_summary(summary: RunSummary) -> str:
 @click.option("--memory-limit", "memory_limit_gib", type=FiniteFloat(min=0, min_open=True), default=None,
               metavar="GIB", help="CPU: refuse, before the first frame, a run whose estimated peak memory "
                                   "exceeds GIB GiB (default: the memory available now).")
+@click.option("--strict", is_flag=True,
+              help="Fail the frames whose inputs disagree (hints against stereo, swapped or unrectified views) "
+                   "instead of warning about them.")
 @json_option("No progress bar; print a JSON summary on stdout.")
 def infer(input_path: Path, out_dir: Path, weights: Path | None, preset: str | None, method: str, batch_size: int,
           device: str, precision: str, output_format: str, save: str, shard: str | None,
           overwrite: bool, layout: str, splits: tuple[str, ...], raw_root: Path | None, workers: int,
-          scale: float | None, max_width: int | None, memory_limit_gib: float | None, as_json: bool) -> None:
+          scale: float | None, max_width: int | None, memory_limit_gib: float | None, strict: bool,
+          as_json: bool) -> None:
     """Predict depth for every frame of INPUT: a manifest.jsonl from `sdgdepth prepare`, a
     prepared folder, or a dataset folder prepare understands (prepared into DIR/prepared).
 
@@ -206,7 +213,7 @@ def infer(input_path: Path, out_dir: Path, weights: Path | None, preset: str | N
         device=device, precision=precision, formats=FORMAT_CHOICES[output_format], extras=_parse_save(save),
         shard=_parse_shard(shard), overwrite=overwrite, layout=layout, splits=splits, raw_root=raw_root,
         workers=workers, scale=ScaleRequest(scale, max_width),
-        memory_limit_mib=None if memory_limit_gib is None else memory_limit_gib * 1024)
+        memory_limit_mib=None if memory_limit_gib is None else memory_limit_gib * 1024, strict=strict)
     launch = launch_context()
     mine = request.shard.of_process(launch)
     with (folder_lock(out_dir, None if mine.count == 1 else f"shard {mine}"),

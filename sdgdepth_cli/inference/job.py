@@ -48,6 +48,7 @@ class InferRequest:
     workers: int = 2
     scale: ScaleRequest = ScaleRequest()
     memory_limit_mib: float | None = None
+    strict: bool = False
 
 
 class InferObserver(Protocol):
@@ -78,7 +79,7 @@ def infer_job(request: InferRequest, launch: LaunchContext, observer: InferObser
     from sdgdepth_cli.devices import resolve_device
 
     device = resolve_device(request.device, launch.local_rank)
-    shard = request.shard.within(Shard(launch.rank, launch.world_size)) if launch.world_size > 1 else request.shard
+    shard = request.shard.of_process(launch)
     spec = OutputSpec(request.out_dir, request.formats, request.extras)
     manifest = find_manifest(request.input_path)
     if manifest is not None:
@@ -142,7 +143,7 @@ def _run(request: InferRequest, model: Predictor, made_with: dict[str, Any], ent
     summary = run_inference(
         model, entries, spec, batch_size=request.batch_size, precision=precision, shard=shard,
         overwrite=request.overwrite, made_with=made_with, workers=request.workers, scale=request.scale,
-        memory_limit_mib=request.memory_limit_mib,
+        memory_limit_mib=request.memory_limit_mib, strict=request.strict,
         on_frame=on_frame, on_start=observer.on_total, on_warning=lambda line: observer.say(f"warning: {line}"))
     for frame_id, reason in list(summary.redone.items())[:MAX_LISTED_REDONE]:
         observer.say(f"frame {frame_id} redone: {reason}")
