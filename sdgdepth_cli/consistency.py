@@ -61,6 +61,16 @@ class Finding:
     message: str
 
 
+@dataclass(frozen=True)
+class CheckPolicy:
+    """Which checks a command makes on each frame's inputs, and what a finding does."""
+
+    images: bool = True
+    """Match the views (:func:`check_frame`); off where a later step checks the same frame."""
+    strict: bool = False
+    """A finding of :func:`check_frame` fails the frame instead of being a warning."""
+
+
 def _grey(image: np.ndarray, scale: float) -> np.ndarray:
     grey = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY) if image.ndim == 3 else image
     if scale == 1:

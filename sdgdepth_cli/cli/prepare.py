@@ -38,6 +38,9 @@ MAX_LISTED_SKIPS = 20
 @click.option("--remove-see-through/--keep-see-through", default=True, show_default=True,
               help="Raw LiDAR scans: drop points hidden from the camera by nearer objects "
                    "(the LiDAR-camera offset lets the LiDAR see behind them).")
+@click.option("--strict", is_flag=True,
+              help="Skip the frames whose inputs disagree (hints against stereo, swapped or unrectified views) "
+                   "instead of warning about them.")
 @json_option("Print the summary as JSON on stdout; no progress bar.")
 def prepare(
     source: Path,
@@ -51,6 +54,7 @@ def prepare(
     limit: int | None,
     overwrite: bool,
     remove_see_through: bool,
+    strict: bool,
     as_json: bool,
 ) -> None:
     """Read a stereo-LiDAR dataset in SOURCE and write sparse hints and a manifest to --out.
@@ -71,6 +75,7 @@ def prepare(
     from rich.console import Console
 
     from sdgdepth_cli.cli.progress import progress_bar
+    from sdgdepth_cli.consistency import CheckPolicy
     from sdgdepth_cli.datasets.options import LayoutOptions
     from sdgdepth_cli.datasets.prepare import prepare_dataset
 
@@ -78,7 +83,8 @@ def prepare(
     with progress_bar("frames", enabled=not as_json) as bar:
         task = bar.add_task("prepare", total=None)
         summary = prepare_dataset(source, out_dir, layout, options, limit, overwrite,
-                                  lambda done, total, _: bar.update(task, completed=done, total=total))
+                                  lambda done, total, _: bar.update(task, completed=done, total=total),
+                                  CheckPolicy(strict=strict))
     if as_json:
         click.echo(json.dumps(summary.to_json()))
     else:
@@ -100,11 +106,16 @@ def _print_summary(console, summary) -> None:
         ("already prepared", str(len(summary.reused))),
         ("redone (made from other inputs)", str(len(summary.redone))),
         ("skipped", str(len(summary.skipped))),
+        ("frames with warnings", str(len({frame_id for frame_id, _ in summary.frame_warnings}))),
         ("hint density (written)", density),
         ("manifest", str(summary.manifest)),
     ):
         table.add_row(name, value)
     console.print(table)
+    if summary.frame_warnings:
+        console.print("warnings (one line each: frame: what):")
+        for frame_id, finding in summary.frame_warnings[:MAX_LISTED_SKIPS]:
+            console.print(f"  {frame_id}: {finding.message}", soft_wrap=True, markup=False, highlight=False)
     for frame_id, reason in list(summary.redone.items())[:MAX_LISTED_SKIPS]:
         console.print(f"  redone {frame_id}: {reason}", soft_wrap=True, markup=False, highlight=False)
     if summary.skipped:

@@ -11,7 +11,9 @@ Output (``out_dir``):
 - ``manifest.jsonl`` (see :mod:`sdgdepth_cli.manifest`), merged with earlier runs' entries.
 
 A hint pixel is kept only where both PNGs can hold it: depth <= 65535/256 m and disparity
-<= 65535/256 px, so the depth and disparity hints always have the same valid pixels.
+<= 65535/256 px, so the depth and disparity hints always have the same valid pixels; the hints
+left out are counted in the frame's warnings, never dropped without a word. Each frame's images
+and hints are checked to agree (:mod:`sdgdepth_cli.consistency`) on the hints as given.
 
 One bad frame (unreadable file, missing calibration, size mismatch, a full disk...) is skipped
 and reported with a one-line reason (and dropped from the manifest if an earlier run had it);
@@ -30,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
+from sdgdepth_cli.consistency import CheckPolicy, Finding, check_frame
 from sdgdepth_cli.datasets import AUTO, open_layout
 from sdgdepth_cli.datasets.options import LayoutOptions
 from sdgdepth_cli.datasets.record import FrameRecord, check_shape
@@ -70,6 +73,7 @@ class PrepareSummary:
     redone: dict[str, str] = field(default_factory=dict)  # id -> why its earlier files were redone
     skipped: list[SkippedFrame] = field(default_factory=list)
     hint_fractions: list[float] = field(default_factory=list)
+    frame_warnings: list[tuple[str, Finding]] = field(default_factory=list)  # (id, what disagrees or was lost)
 
     @property
     def hint_density(self) -> float | None:
@@ -87,7 +91,20 @@ class PrepareSummary:
             "redone": [{"id": k, "reason": v} for k, v in self.redone.items()],
             "skipped": [{"id": s.id, "reason": s.reason} for s in self.skipped],
             "hint_density": self.hint_density,
+            "frame_warnings": [{"id": frame_id, "check": f.check, "message": f.message}
+                               for frame_id, f in self.frame_warnings],
         }
+
+
+@dataclass(frozen=True)
+class PreparedFrame:
+    """What :func:`prepare_frame` made of one frame."""
+
+    entry: ManifestEntry
+    hint_fraction: float
+    """The fraction of the pixels with a hint."""
+    findings: tuple[Finding, ...]
+    """Hints left out, and (when checked) what the frame's images and hints disagree on."""
 
 
 def representable_hint(depth: np.ndarray, focal_baseline: float) -> np.ndarray:
@@ -95,6 +112,25 @@ def representable_hint(depth: np.ndarray, focal_baseline: float) -> np.ndarray:
     low = focal_baseline / PNG_MAX_VALUE
     keep = (depth > 0) & (depth <= PNG_MAX_VALUE) & (depth >= low)
     return np.where(keep, depth, np.float32(0)).astype(np.float32)
+
+
+def left_out_hints(depth: np.ndarray, focal_baseline: float) -> Finding | None:
+    """How many of the hints ``depth`` [m] a KITTI PNG cannot hold (so :func:`representable_hint`
+    leaves them out), and the likely unit mistake when they are most of them; None for none."""
+    given = int(np.count_nonzero(depth > 0))
+    far = int(np.count_nonzero(depth > PNG_MAX_VALUE))
+    near_limit = focal_baseline / PNG_MAX_VALUE
+    near = int(np.count_nonzero((depth > 0) & (depth < near_limit)))
+    if far + near == 0:
+        return None
+    cause = ""
+    if far > given / 2:
+        cause = ": most lie beyond it, likely LiDAR depth in millimetres or centimetres where metres are expected"
+    elif near > given / 2:
+        cause = ": most are nearer, likely a baseline in millimetres or centimetres where metres are expected"
+    return Finding("hint range", f"{far + near} of {given} hints left out: a 16-bit PNG holds depths from "
+                                 f"{near_limit:.3g} m (disparity {PNG_MAX_VALUE:.6g} px) to {PNG_MAX_VALUE:.6g} m "
+                                 f"({far} beyond, {near} nearer){cause}")
 
 
 def _crop(record: FrameRecord, right: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
@@ -117,11 +153,13 @@ def _outputs(out_dir: Path, frame_id: str) -> dict[str, Path]:
     }
 
 
-def prepare_frame(record: FrameRecord, out_dir: Path) -> tuple[ManifestEntry, float]:
-    """Write one frame's outputs; return its manifest entry and the fraction of pixels with a hint.
+def prepare_frame(record: FrameRecord, out_dir: Path, checks: CheckPolicy = CheckPolicy()) -> PreparedFrame:
+    """Write one frame's outputs; return its manifest entry, the fraction of pixels with a hint
+    and what its ``checks`` found (on the hints as the LiDAR gave them, before a PNG clips them).
 
-    Raises :class:`InputError` (one line, naming the file) when the frame cannot be prepared;
-    nothing of this frame is then left under its final names except complete files.
+    Raises :class:`InputError` (one line, naming the file) when the frame cannot be prepared, or
+    when ``checks.strict`` and its images and hints disagree; nothing of this frame is then left
+    under its final names except complete files.
     """
     if record.unavailable:
         raise InputError(None, record.unavailable)
@@ -144,7 +182,13 @@ def prepare_frame(record: FrameRecord, out_dir: Path) -> tuple[ManifestEntry, fl
         right = _crop(record, right, shape)
         right_path = paths["right"]
     check_shape(record.right, right, shape, "right image")
-    hint = representable_hint(record.hint.depth(calibration, shape), calibration.focal_baseline)
+    given = record.hint.depth(calibration, shape)
+    findings = tuple(check_frame(left, right, depth_to_disparity(given, calibration.focal_baseline))
+                     if checks.images else ())
+    if checks.strict and findings:
+        raise InputError(record.left, "inputs disagree (--strict): " + "; ".join(f.message for f in findings))
+    left_out = left_out_hints(given, calibration.focal_baseline)
+    hint = representable_hint(given, calibration.focal_baseline)
     gt_path = None
     if record.gt is not None:
         gt = record.gt.read(shape)
@@ -167,7 +211,8 @@ def prepare_frame(record: FrameRecord, out_dir: Path) -> tuple[ManifestEntry, fl
         width=int(shape[1]),
         gt_depth=gt_path,
     )
-    return entry, float(np.count_nonzero(hint)) / hint.size
+    return PreparedFrame(entry, float(np.count_nonzero(hint)) / hint.size,
+                         findings + ((left_out,) if left_out is not None else ()))
 
 
 def frame_made_from(record: FrameRecord) -> dict[str, object]:
@@ -226,11 +271,14 @@ def prepare_dataset(
     limit: int | None = None,
     overwrite: bool = False,
     progress: ProgressCallback | None = None,
+    checks: CheckPolicy = CheckPolicy(),
 ) -> PrepareSummary:
     """Prepare every frame of ``source`` into ``out_dir`` (see the module docstring).
 
     ``limit`` takes the first N frames in id order (per layout). ``progress(done, total, id)``
-    is called once before the first frame (``done = 0``) and after each frame.
+    is called once before the first frame (``done = 0``) and after each frame. Each frame
+    prepared is checked by ``checks`` (:func:`prepare_frame`); findings go to
+    ``summary.frame_warnings``.
     Raises :class:`InputError` when the folder is not a dataset, ``out_dir`` is not writable,
     another run is writing it (:func:`~sdgdepth_cli.io.folder_lock.folder_lock`) or the existing
     manifest is broken; temporaries that killed runs left in ``out_dir`` are removed.
@@ -248,7 +296,7 @@ def prepare_dataset(
             progress(0, len(frames), "")
         try:
             for done, record in enumerate(frames, start=1):
-                _prepare_or_reuse(record, out_dir, overwrite, records, manifest, summary)
+                _prepare_or_reuse(record, out_dir, overwrite, records, manifest, summary, checks)
                 manifest.flush_if_due()
                 if progress:
                     progress(done, len(frames), record.id)
@@ -290,7 +338,7 @@ class _Manifest:
 
 
 def _prepare_or_reuse(record: FrameRecord, out_dir: Path, overwrite: bool, records: Records, manifest: _Manifest,
-                      summary: PrepareSummary) -> None:
+                      summary: PrepareSummary, checks: CheckPolicy) -> None:
     """Reuse the frame's earlier files if they are intact and made from the same inputs, else
     prepare it; a frame that cannot be prepared (its id too) is skipped with its reason."""
     try:
@@ -307,7 +355,8 @@ def _prepare_or_reuse(record: FrameRecord, out_dir: Path, overwrite: bool, recor
         summary.redone[record.id] = reason
     records.forget(record.id)
     try:
-        entry, fraction = prepare_frame(record, out_dir)
+        prepared = prepare_frame(record, out_dir, checks)
+        entry = prepared.entry
         records.record(entry.id, made_from, _written(entry, out_dir))
     except (InputError, OSError) as exc:  # OSError: a full disk, permissions
         summary.skipped.append(SkippedFrame(record.id, _one_line(exc)))
@@ -316,4 +365,5 @@ def _prepare_or_reuse(record: FrameRecord, out_dir: Path, overwrite: bool, recor
     else:
         manifest.put(entry)
         summary.written.append(entry.id)
-        summary.hint_fractions.append(fraction)
+        summary.hint_fractions.append(prepared.hint_fraction)
+        summary.frame_warnings += [(entry.id, finding) for finding in prepared.findings]

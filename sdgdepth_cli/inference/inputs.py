@@ -30,11 +30,13 @@ def find_manifest(source: Path) -> Path | None:
 
 @dataclass(frozen=True)
 class PreparedInput:
-    """The frames of a dataset prepared on the fly, and those ``prepare`` had to skip."""
+    """The frames of a dataset prepared on the fly, those ``prepare`` had to skip, and its
+    warnings (hints left out) as ``"frame <id>: <message>"`` lines."""
 
     entries: list[ManifestEntry]
     skipped: list[FrameFailure]
     layout: str
+    warnings: list[str]
 
 
 def check_dataset(source: Path, layout: str = "auto", splits: Sequence[str] = (),
@@ -57,11 +59,12 @@ def prepare_into(source: Path, out_dir: Path, layout: str = "auto", splits: Sequ
     """Prepare the dataset folder ``source`` into ``out_dir/prepared`` (resuming an earlier
     preparation there) and return this dataset's frames. Raises :class:`InputError` when
     ``source`` is no dataset ``prepare`` understands or none of its frames can be prepared."""
+    from sdgdepth_cli.consistency import CheckPolicy
     from sdgdepth_cli.datasets.options import LayoutOptions
     from sdgdepth_cli.datasets.prepare import prepare_dataset
 
-    summary = prepare_dataset(source, out_dir / PREPARED_FOLDER, layout,
-                              LayoutOptions(tuple(splits), raw_root), progress=progress)
+    summary = prepare_dataset(source, out_dir / PREPARED_FOLDER, layout, LayoutOptions(tuple(splits), raw_root),
+                              progress=progress, checks=CheckPolicy(images=False))  # infer checks its frames itself
     wanted = set(summary.written) | set(summary.reused)
     if not wanted and summary.skipped:
         first = summary.skipped[0]
@@ -69,4 +72,5 @@ def prepare_into(source: Path, out_dir: Path, layout: str = "auto", splits: Sequ
                                  f"the first, {first.id}: {first.reason}")
     entries = [entry for entry in read_manifest(summary.manifest) if entry.id in wanted]
     skipped = [FrameFailure(s.id, f"not prepared: {s.reason}") for s in summary.skipped]
-    return PreparedInput(entries, skipped, summary.layout)
+    warnings = [f"frame {frame_id}: {finding.message}" for frame_id, finding in summary.frame_warnings]
+    return PreparedInput(entries, skipped, summary.layout, warnings)

@@ -124,6 +124,8 @@ def _prepare(request: InferRequest, spec: OutputSpec, shard: Shard,
     not_prepared = prepared.skipped if shard.index == 0 else []
     for failure in not_prepared:
         observer.say(f"frame {failure.id} failed: {failure.reason}")
+    for line in prepared.warnings if shard.index == 0 else []:
+        observer.say(f"warning: {line}")
     return prepared.entries, not_prepared
 
 

@@ -175,11 +175,11 @@ def test_manifest_is_kept_when_a_run_is_interrupted(tmp_path, monkeypatch):
     real = module.prepare_frame
     calls = []
 
-    def interrupted(record, out_dir):
+    def interrupted(record, out_dir, checks):
         calls.append(record.id)
         if len(calls) == 2:
             raise KeyboardInterrupt
-        return real(record, out_dir)
+        return real(record, out_dir, checks)
 
     monkeypatch.setattr(module, "prepare_frame", interrupted)
     with pytest.raises(KeyboardInterrupt):
@@ -288,7 +288,7 @@ def test_summary_json_shape(tmp_path):
     write_kitti_raw_drive(tmp_path / "raw", 1, frames=1)
     summary = prepare_dataset(tmp_path / "raw", tmp_path / "out")
     record = json.loads(json.dumps(summary.to_json()))
-    assert set(record) == {"layout", "layout_detected", "manifest", "frames", "written", "reused", "redone", "skipped", "hint_density"}
+    assert set(record) == {"layout", "layout_detected", "manifest", "frames", "written", "reused", "redone", "skipped", "hint_density", "frame_warnings"}
 
 
 def test_ground_truth_of_other_size(tmp_path):
