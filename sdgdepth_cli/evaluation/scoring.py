@@ -94,8 +94,8 @@ def index_maps(folder: Path, suffixes: Sequence[str] = PRED_SUFFIXES) -> dict[st
         raise InputError(folder, "not a folder")
     found: dict[str, list[Path]] = {}
     for path in sorted(folder.rglob("*")):
-        if path.suffix.lower() not in suffixes or not path.is_file() or path.name.startswith("."):
-            continue
+        if path.suffix.lower() not in suffixes or path.name.startswith("."):
+            continue  # a FIFO or a folder named like a map stays: reading it fails naming it
         key = PurePosixPath(path.relative_to(folder).as_posix()).with_suffix("").as_posix()
         found.setdefault(key, []).append(path)
     return {key: one_map_per_frame(paths) for key, paths in found.items()}

@@ -206,3 +206,17 @@ def test_unwritable_out_is_exit_1_not_a_gate_failure(folders, tmp_path):
     (tmp_path / "a_file").write_text("")
     result = run_cli("score", pred_dir, gt_dir, "--out", tmp_path / "a_file" / "report")
     assert result.exit_code == 1 and "a_file" in result.stderr
+
+
+def test_a_fifo_among_the_predictions_is_named_not_skipped(tmp_path):
+    import os
+
+    depth = np.full((20, 30), 5.0, np.float32)
+    for name in ("a", "b"):
+        write_map(tmp_path / "pred" / f"{name}.exr", depth, "depth")
+        write_map(tmp_path / "gt" / f"{name}.exr", depth, "depth")
+    os.mkfifo(tmp_path / "pred" / "c.exr")
+    write_map(tmp_path / "gt" / "c.exr", depth, "depth")
+    result = run_cli("score", tmp_path / "pred", tmp_path / "gt", "--json")
+    assert result.exit_code == 1
+    assert result.stderr.strip() == f"Error: {tmp_path / 'pred' / 'c.exr'}: not a regular file but a FIFO; expected a file"
