@@ -96,7 +96,7 @@ def plan_conversion(source: Path, target: Path, to: str | None) -> ConversionPla
             raise InputError(path, f"cannot write '{out_suffix}' maps; pass --to png, exr or npy")
         output = target / path.relative_to(source).with_suffix(out_suffix)
         if output in inputs_of:
-            raise InputError(path, f"and {inputs_of[output]} would both be written to {output}; "
+            raise InputError(output, f"both {inputs_of[output]} and {path} would be written to this file; "
                                    "convert one of them on its own")
         inputs_of[output] = path
         pairs.append((path, output))

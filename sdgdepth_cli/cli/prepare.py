@@ -93,6 +93,11 @@ def prepare(
         raise SomeFailed(len(summary.skipped))
 
 
+def _shown(frame_id: str) -> str:
+    """``frame_id`` as printed: quoted and escaped when it holds a tab or another control character."""
+    return frame_id if frame_id.isprintable() else repr(frame_id)
+
+
 def _print_summary(console, summary) -> None:
     from rich.table import Table
 
@@ -121,7 +126,7 @@ def _print_summary(console, summary) -> None:
     if summary.skipped:
         console.print("skipped frames (one line each: file: why):")
         for frame in summary.skipped[:MAX_LISTED_SKIPS]:
-            console.print(f"  {frame.id}  {frame.reason}", soft_wrap=True, markup=False, highlight=False)
+            console.print(f"  {_shown(frame.id)}  {frame.reason}", soft_wrap=True, markup=False, highlight=False)
         more = len(summary.skipped) - MAX_LISTED_SKIPS
         if more > 0:
             console.print(f"  ... and {more} more (--json lists them all)")

@@ -157,7 +157,7 @@ def test_aliased_outputs_are_refused_before_anything_is_written(tmp_path, depth)
     assert sorted(p.name for p in (tmp_path / "d").rglob("*")) == ["a.png", "b.png"]
     write_map(tmp_path / "d" / "a.npy", depth)  # a.png and a.npy: one output name for two inputs
     result = run_cli("convert", "format", tmp_path / "d", tmp_path / "out", "--to", "exr")
-    assert result.exit_code == 1 and "would both be written to" in result.output
+    assert result.exit_code == 1 and "would be written to this file; convert one of them on its own" in result.output
     assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
     result = run_cli("convert", "format", tmp_path / "d" / "a.png", tmp_path / "d" / ".." / "d" / "a.png")
     assert result.exit_code == 1 and "is the input file" in result.output

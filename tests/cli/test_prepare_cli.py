@@ -126,3 +126,14 @@ def test_frames_with_ordinary_names_are_prepared_and_an_unusable_one_fails_alone
                     "--method", "lidar-nearest", "--json")
     assert infer.exit_code == 0, infer.output
     assert sorted(p.stem for p in (tmp_path / "depth").glob("*.png")) == sorted(stems[:-1])
+
+
+def test_a_skipped_frame_id_with_a_control_character_is_printed_escaped(tmp_path):
+    from tests.fixtures.datasets import write_generic
+
+    write_generic(tmp_path / "rig", kinds=("png",))
+    for folder in ("left", "right", "lidar", "gt"):
+        (tmp_path / "rig" / folder / "frame_png.png").rename(tmp_path / "rig" / folder / "a\tb.png")
+    result = run_cli("prepare", tmp_path / "rig", "--out", tmp_path / "out")
+    assert result.exit_code == 3
+    assert "\t" not in result.stdout and "'a\\tb'" in result.stdout
