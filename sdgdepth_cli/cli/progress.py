@@ -25,15 +25,19 @@ from rich.text import Text
 
 
 class RateColumn(ProgressColumn):
-    """Items per second, e.g. ``0.14 frames/s``."""
+    """Items per second since the task started, e.g. ``0.14 frames/s``: the figure the commands'
+    summaries give (items done / wall time), not rich's estimate over its last few updates, which
+    disagreed with them by 2x when the first items were quick."""
 
     def __init__(self, unit: str) -> None:
         super().__init__()
         self.unit = unit
 
     def render(self, task: Task) -> Text:
-        speed = task.finished_speed or task.speed
-        return Text("" if speed is None else f"{speed:.2f} {self.unit}/s", style="progress.data.speed")
+        elapsed = task.finished_time if task.finished else task.elapsed
+        if not task.completed or not elapsed:
+            return Text("")
+        return Text(f"{task.completed / elapsed:.2f} {self.unit}/s", style="progress.data.speed")
 
 
 class NullProgress:
@@ -63,7 +67,7 @@ def progress_bar(unit: str, enabled: bool = True, columns: Sequence[str] = ()) -
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
                *(TextColumn(text) for text in columns),
                RateColumn(unit), TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn())
-    # Frames can take seconds each: estimate the rate over a long window so it stays steady.
+    # Frames can take seconds each: the ETA's rate is estimated over a long window so it stays steady.
     with Progress(*columns, console=Console(stderr=True), speed_estimate_period=300) as progress:
         yield progress
 
