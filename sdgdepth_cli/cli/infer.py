@@ -177,6 +177,8 @@ def _format_summary(summary: RunSummary) -> str:
 @click.option("--memory-limit", "memory_limit_gib", type=FiniteFloat(min=0, min_open=True), default=None,
               metavar="GIB", help="CPU: refuse, before the first frame, a run whose estimated peak memory "
                                   "exceeds GIB GiB (default: the memory available now).")
+@click.option("--limit", type=click.IntRange(min=1), default=None,
+              help="Take only the first N frames (manifest order; a dataset folder: id order, as prepare --limit).")
 @click.option("--strict", is_flag=True,
               help="Fail the frames whose inputs disagree (hints against stereo, swapped or unrectified views) "
                    "instead of warning about them.")
@@ -184,8 +186,8 @@ def _format_summary(summary: RunSummary) -> str:
 def infer(input_path: Path, out_dir: Path, weights: Path | None, preset: str | None, method: str, batch_size: int,
           device: str, precision: str, output_format: str, save: str, shard: str | None,
           overwrite: bool, layout: str, splits: tuple[str, ...], raw_root: Path | None, workers: int,
-          scale: float | None, max_width: int | None, memory_limit_gib: float | None, strict: bool,
-          as_json: bool) -> None:
+          scale: float | None, max_width: int | None, memory_limit_gib: float | None, limit: int | None,
+          strict: bool, as_json: bool) -> None:
     """Predict depth for every frame of INPUT: a manifest.jsonl from `sdgdepth prepare`, a
     prepared folder, or a dataset folder prepare understands (prepared into DIR/prepared).
 
@@ -213,7 +215,7 @@ def infer(input_path: Path, out_dir: Path, weights: Path | None, preset: str | N
         device=device, precision=precision, formats=FORMAT_CHOICES[output_format], extras=_parse_save(save),
         shard=_parse_shard(shard), overwrite=overwrite, layout=layout, splits=splits, raw_root=raw_root,
         workers=workers, scale=ScaleRequest(scale, max_width),
-        memory_limit_mib=None if memory_limit_gib is None else memory_limit_gib * 1024, strict=strict)
+        memory_limit_mib=None if memory_limit_gib is None else memory_limit_gib * 1024, strict=strict, limit=limit)
     launch = launch_context()
     mine = request.shard.of_process(launch)
     with (folder_lock(out_dir, None if mine.count == 1 else f"shard {mine}"),

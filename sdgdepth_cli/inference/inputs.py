@@ -55,16 +55,16 @@ def check_dataset(source: Path, layout: str = "auto", splits: Sequence[str] = ()
 
 def prepare_into(source: Path, out_dir: Path, layout: str = "auto", splits: Sequence[str] = (),
                  raw_root: Path | None = None,
-                 progress: Callable[[int, int, str], None] | None = None) -> PreparedInput:
-    """Prepare the dataset folder ``source`` into ``out_dir/prepared`` (resuming an earlier
-    preparation there) and return this dataset's frames. Raises :class:`InputError` when
-    ``source`` is no dataset ``prepare`` understands or none of its frames can be prepared."""
+                 progress: Callable[[int, int, str], None] | None = None, limit: int | None = None) -> PreparedInput:
+    """Prepare the dataset folder ``source`` (its first ``limit`` frames) into ``out_dir/prepared``,
+    resuming an earlier preparation there, and return those frames. Raises :class:`InputError`
+    when ``source`` is no dataset ``prepare`` understands or none of its frames can be prepared."""
     from sdgdepth_cli.consistency import CheckPolicy
     from sdgdepth_cli.datasets.options import LayoutOptions
     from sdgdepth_cli.datasets.prepare import prepare_dataset
 
     summary = prepare_dataset(source, out_dir / PREPARED_FOLDER, layout, LayoutOptions(tuple(splits), raw_root),
-                              progress=progress, checks=CheckPolicy(images=False))  # infer checks its frames itself
+                              limit=limit, progress=progress, checks=CheckPolicy(images=False))  # infer checks its frames itself
     wanted = set(summary.written) | set(summary.reused)
     if not wanted and summary.skipped:
         first = summary.skipped[0]

@@ -49,6 +49,8 @@ class InferRequest:
     scale: ScaleRequest = ScaleRequest()
     memory_limit_mib: float | None = None
     strict: bool = False
+    limit: int | None = None
+    """Only the first N frames (manifest order; a dataset folder: prepare's id order)."""
 
 
 class InferObserver(Protocol):
@@ -83,7 +85,7 @@ def infer_job(request: InferRequest, launch: LaunchContext, observer: InferObser
     spec = OutputSpec(request.out_dir, request.formats, request.extras)
     manifest = find_manifest(request.input_path)
     if manifest is not None:
-        entries = read_manifest(manifest)
+        entries = read_manifest(manifest)[:request.limit]
         check_outputs(spec, entries)
     else:
         check_dataset(request.input_path, request.layout, request.splits, request.raw_root)
@@ -119,7 +121,7 @@ def _prepare(request: InferRequest, spec: OutputSpec, shard: Shard,
     not make (reported by the first shard only, so that each is said once)."""
     observer.on_prepare(0, None)
     prepared = prepare_into(request.input_path, request.out_dir, request.layout, request.splits, request.raw_root,
-                            lambda done, total, _: observer.on_prepare(done, total))
+                            lambda done, total, _: observer.on_prepare(done, total), request.limit)
     check_outputs(spec, prepared.entries)
     not_prepared = prepared.skipped if shard.index == 0 else []
     for failure in not_prepared:

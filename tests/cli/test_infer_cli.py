@@ -250,3 +250,18 @@ def test_an_unknown_device_is_a_usage_error_before_any_output(tmp_path):
     assert result.exit_code == 2
     assert "'tpu' is not a device" in result.output
     assert not (tmp_path / "out").exists()
+
+
+def test_limit_takes_the_first_frames_of_a_manifest_or_a_dataset(tmp_path):
+    from tests.fixtures.datasets import write_generic
+
+    manifest = write_ramp_frames(tmp_path / "data", [(32, 48)] * 3)
+    result = run_cli("infer", manifest, "--out", tmp_path / "out", "--method", "lidar-nearest", "--limit", "2", "--json")
+    assert result.exit_code == 0 and json.loads(result.stdout)["written"] == 2
+    ids = [e.id for e in read_manifest(manifest)]
+    assert [(tmp_path / "out" / f"{i}.png").exists() for i in ids] == [True, True, False]
+    write_generic(tmp_path / "rig", kinds=("png", "bin", "npy"))
+    result = run_cli("infer", tmp_path / "rig", "--out", tmp_path / "rig_out", "--method", "lidar-nearest", "--limit", "1",
+                     "--json")
+    assert result.exit_code == 0 and json.loads(result.stdout)["frames"] == 1
+    assert len(read_manifest(tmp_path / "rig_out" / "prepared" / "manifest.jsonl")) == 1
