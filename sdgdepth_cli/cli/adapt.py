@@ -9,7 +9,15 @@ from pathlib import Path
 import click
 
 from sdgdepth_cli.cli.exit_codes import EXIT_STATUS_HELP
-from sdgdepth_cli.cli.options import FiniteFloat, device_option, json_option, layout_option, preset_option, split_option
+from sdgdepth_cli.cli.options import (
+    FiniteFloat,
+    device_option,
+    json_option,
+    layout_option,
+    preset_option,
+    split_option,
+    threads_option,
+)
 from sdgdepth_cli.cli.train import TrainingProgress, out_lock, parse_crop
 
 
@@ -34,6 +42,7 @@ from sdgdepth_cli.cli.train import TrainingProgress, out_lock, parse_crop
 @click.option("--workers", type=click.IntRange(min=0), default=0, show_default=True, help="Data-loading worker processes.")
 @layout_option("Dataset folder INPUT: its layout (as `sdgdepth prepare --layout`).")
 @split_option("Dataset folder INPUT: part(s) to take, as `sdgdepth prepare --split`.")
+@threads_option()
 @json_option("No progress bar; print the report as JSON on stdout.")
 def adapt(source: Path, out: Path, weights: Path | None, preset: str | None, steps: int | None, minutes: float | None,
           batch_size: int, crop: tuple[int, int] | None, lr: float, seed: int, device: str, workers: int, layout: str,

@@ -18,6 +18,7 @@ from sdgdepth_cli.cli.options import (
     precision_option,
     preset_option,
     split_option,
+    threads_option,
 )
 from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.precision import AUTO, PRECISIONS
@@ -119,7 +120,8 @@ def _format_summary(summary: RunSummary) -> str:
                      f"network {summary.network_s / summary.written:.3f} s/frame, {memory}")
     scales = ", ".join(f"{s:g} ({size})" for size, s in summary.scales.items() if s != 1)
     scaled = f", scale {scales}" if scales else ""
-    lines.append(f"device {summary.device}, preset {summary.preset}, {summary.precision_choice or summary.precision}, "
+    threads = f"{summary.threads} CPU thread{'s' if summary.threads != 1 else ''}"
+    lines.append(f"device {summary.device} ({threads}), preset {summary.preset}, {summary.precision_choice or summary.precision}, "
                  f"batch size {summary.batch_size}{scaled}; outputs in {summary.out_dir}")
     if summary.frame_warnings:
         frames = len({frame_id for frame_id, _ in summary.frame_warnings})
@@ -182,6 +184,7 @@ def _format_summary(summary: RunSummary) -> str:
 @click.option("--strict", is_flag=True,
               help="Fail the frames whose inputs disagree (hints against stereo, swapped or unrectified views) "
                    "instead of warning about them.")
+@threads_option()
 @json_option("No progress bar; print a JSON summary on stdout.")
 def infer(input_path: Path, out_dir: Path, weights: Path | None, preset: str | None, method: str, batch_size: int,
           device: str, precision: str, output_format: str, save: str, shard: str | None,

@@ -67,6 +67,18 @@ def device_option(help: str = "auto, cpu, cuda or cuda:N; auto picks this proces
     return click.option("--device", default="auto", show_default=True, callback=_check_device, help=help)
 
 
+def _use_threads(ctx: click.Context, _param: click.Parameter, value: int | None) -> None:
+    from sdgdepth_cli.threads import use_threads
+
+    ctx.meta["threads"] = use_threads(value)
+
+
+def threads_option() -> Callable[[F], F]:
+    """``--threads N``: the CPU threads of torch and OpenCV, set as soon as the option is parsed."""
+    return click.option("--threads", type=click.IntRange(min=1), default=None, expose_value=False, callback=_use_threads,
+                        metavar="N", help="CPU threads to compute with (default: the cores this process may use).")
+
+
 def precision_option(help: str, choices: tuple[str, ...] = PRECISIONS) -> Callable[[F], F]:
     return click.option("--precision", type=click.Choice(choices), default="fp32", show_default=True, help=help)
 

@@ -8,7 +8,7 @@ from pathlib import Path
 import click
 
 from sdgdepth_cli.cli.exit_codes import EXIT_STATUS_HELP, SomeFailed
-from sdgdepth_cli.cli.options import FiniteFloat, json_option, layout_option, split_option
+from sdgdepth_cli.cli.options import FiniteFloat, json_option, layout_option, split_option, threads_option
 
 # Kept literal so that ``sdgdepth --help`` does not import the dataset code (checked by a test).
 HINT_SAMPLING_CHOICES = ("per-frame", "authors")  # datasets.record.HINT_SAMPLERS, literal for the same reason
@@ -41,6 +41,7 @@ MAX_LISTED_SKIPS = 20
 @click.option("--strict", is_flag=True,
               help="Skip the frames whose inputs disagree (hints against stereo, swapped or unrectified views) "
                    "instead of warning about them.")
+@threads_option()
 @json_option("Print the summary as JSON on stdout; no progress bar.")
 def prepare(
     source: Path,

@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING, Any
 import click
 
 from sdgdepth_cli.cli.exit_codes import EXIT_STATUS_HELP, GateFailed
-from sdgdepth_cli.cli.options import FiniteFloat, json_option
+from sdgdepth_cli.cli.options import FiniteFloat, json_option, threads_option
 from sdgdepth_cli.io.plausibility import FOCAL_BASELINE_RANGE
 
 if TYPE_CHECKING:
@@ -81,6 +81,7 @@ def _print_table(summary: dict) -> None:
 @click.option("--allow-missing", is_flag=True,
               help="Score the frames that have a prediction instead of failing on missing ones.")
 @click.option("--jobs", type=click.IntRange(min=1), default=None, help="Worker processes (default: all cores).")
+@threads_option()
 @json_option("Print the summary as JSON on stdout (no table, no progress).")
 def score(
     pred: Path,

@@ -15,7 +15,14 @@ import click
 
 from sdgdepth_cli.ablation import Ablation
 from sdgdepth_cli.cli.exit_codes import EXIT_STATUS_HELP
-from sdgdepth_cli.cli.options import FiniteFloat, device_option, json_option, precision_option, preset_option
+from sdgdepth_cli.cli.options import (
+    FiniteFloat,
+    device_option,
+    json_option,
+    precision_option,
+    preset_option,
+    threads_option,
+)
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -143,6 +150,7 @@ class TrainingProgress:
 @click.option("--sensor-augmentation", is_flag=True,
               help="Also simulate real sensors: uniformly sampled hints (1-10 %) beside scan lines, exposure, "
                    "gamma and white-balance differences, vignetting, blur, noise, JPEG, vertical mis-rectification.")
+@threads_option()
 @json_option("No progress bar; print a JSON summary on stdout.")
 def train(data: tuple[Path, ...], val: Path | None, out: Path, preset: str, init: Path | None, epochs: int, batch_size: int,
           lr: float, milestones: tuple[int, ...], crop: tuple[int, int], resume: bool, device: str, precision: str,

@@ -100,6 +100,7 @@ class RunSummary:
     scales: dict[str, float] = field(default_factory=dict)  # "HxW" input size -> scale it runs at (auto: at most)
     beyond_range: int = 0         # frames run with hinted disparities beyond the network's range
     warnings: list[str] = field(default_factory=list)  # said once per run
+    threads: int = 1              # CPU threads torch computed with
     frame_warnings: list[tuple[str, Finding]] = field(default_factory=list)  # (id, what its inputs disagree on)
 
     @property
@@ -235,7 +236,8 @@ def run_inference(
     """
     mine = shard.select(entries)
     summary = RunSummary(frames=len(mine), device=str(model.device), preset=getattr(model, "preset", None),
-                         batch_size=batch_size, shard=str(shard), out_dir=str(spec.out_dir))
+                         batch_size=batch_size, shard=str(shard), out_dir=str(spec.out_dir),
+                         threads=torch.get_num_threads())
     made_with = {**(made_with or {}), "preset": summary.preset}
     spec = replace(spec, made_with={**made_with, "precision": precision, "scale": asdict(scale)})
     chosen = _start_precision(precision, overwrite, spec, mine, made_with, summary)
