@@ -8,7 +8,7 @@ from pathlib import Path
 
 import click
 
-from sdgdepth_cli.cli.exit_codes import EXIT_STATUS_HELP
+from sdgdepth_cli.cli.exit_codes import exit_status_help
 from sdgdepth_cli.cli.options import (
     FiniteFloat,
     device_option,
@@ -21,7 +21,7 @@ from sdgdepth_cli.cli.options import (
 from sdgdepth_cli.cli.train import TrainingProgress, out_lock, parse_crop
 
 
-@click.command("adapt", epilog=EXIT_STATUS_HELP)
+@click.command("adapt", epilog=exit_status_help())
 @click.argument("source", metavar="INPUT", type=click.Path(path_type=Path))
 @click.option("--out", required=True, type=click.Path(file_okay=False, path_type=Path),
               help="Folder for model.pt (what infer --weights reads), the checkpoints, history.jsonl and report.md.")

@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING, TypeVar
 
 import click
 
-from sdgdepth_cli.cli.exit_codes import EXIT_STATUS_HELP, SomeFailed
+from sdgdepth_cli.cli.exit_codes import ExitCode, SomeFailed, exit_status_help
 from sdgdepth_cli.cli.options import FiniteFloat, json_option, preset_option
 from sdgdepth_cli.io.plausibility import BASELINE_RANGE_M, FOCAL_RANGE_PX
 
@@ -21,12 +21,17 @@ MAP_FORMATS = ["png", "exr", "npy"]
 FC = TypeVar("FC", bound=Callable[..., object])
 
 
-@click.group(epilog=EXIT_STATUS_HELP)
+@click.group(epilog=exit_status_help(ExitCode.SOME_FAILED))
 def convert() -> None:
     """Convert maps between formats and units, and checkpoints between layouts.
 
     Map conversions take a file or a folder (converted recursively, layout mirrored); a bad
-    file is reported and the others are converted (exit status 3 when some failed).
+    file is reported and the others are converted (exit status 3 when some failed). Examples:
+
+    \b
+        sdgdepth convert format depth/ depth_exr/ --to exr
+        sdgdepth convert depth-to-disparity depth/ disparity/ --manifest prepared/manifest.jsonl
+        sdgdepth convert checkpoint model_kitti.pth weights/kitti.pt
     """
 
 
@@ -87,7 +92,7 @@ def _geometry_command(direction: str) -> click.Command:
     """The `disparity-to-depth` or `depth-to-disparity` subcommand (same options, opposite maps)."""
     kind_in, kind_out = direction.split("-to-")
 
-    @click.command(direction, epilog=EXIT_STATUS_HELP, help=f"Convert {kind_in} maps (file or folder) to {kind_out} maps: "
+    @click.command(direction, epilog=exit_status_help(ExitCode.SOME_FAILED), help=f"Convert {kind_in} maps (file or folder) to {kind_out} maps: "
                                    f"depth [m] = focal [px] x baseline [m] / disparity [px]. "
                                    f"Calibration from --manifest (per frame: a file's path below "
                                    f"SOURCE without suffix is its frame id) or --focal/--baseline.")
@@ -116,7 +121,7 @@ def _geometry_command(direction: str) -> click.Command:
     return command
 
 
-@click.command("format", epilog=EXIT_STATUS_HELP)
+@click.command("format", epilog=exit_status_help(ExitCode.SOME_FAILED))
 @_source
 @_target
 @click.option("--kind", type=click.Choice(["depth", "disparity"]), default="depth", show_default=True,
@@ -137,7 +142,7 @@ def format_(source: Path, target: Path, kind: str, to: str | None, as_json: bool
         _report(convert_format(_plan(source, target, to), kind), as_json)
 
 
-@click.command("checkpoint", epilog=EXIT_STATUS_HELP)
+@click.command("checkpoint", epilog=exit_status_help(ExitCode.SOME_FAILED))
 @click.argument("source", type=click.Path(exists=True, dir_okay=False, path_type=Path))
 @_target
 @preset_option("Network configuration to record; default: the one in SOURCE, else 'official'.")

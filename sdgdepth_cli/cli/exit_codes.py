@@ -21,9 +21,27 @@ class ExitCode(IntEnum):
     INTERRUPTED = 130  # Ctrl-C or SIGTERM; finished files are kept
 
 
-EXIT_STATUS_HELP = ("Exit status: 0 ok; 1 fatal error (bad input, unwritable output); 2 bad command line; "
-                    "3 some frames or files failed, the others were written; 4 a --fail-if condition "
-                    "holds (score); 130 interrupted. Add --debug before the command for a traceback.")
+MEANINGS = {
+    ExitCode.OK: "ok",
+    ExitCode.FATAL: "fatal error (bad input, unwritable output)",
+    ExitCode.USAGE: "bad command line",
+    ExitCode.SOME_FAILED: "some frames or files failed, the others were written",
+    ExitCode.GATE: "a --fail-if condition holds",
+    ExitCode.INTERRUPTED: "interrupted",
+}
+"""What each status means, as the ``--help`` footers say it."""
+
+
+def exit_status_help(*outcomes: ExitCode) -> str:
+    """The ``--help`` footer of a command: the statuses every command has, and its own ``outcomes``
+    (SOME_FAILED, GATE) among them."""
+    codes = sorted({ExitCode.OK, ExitCode.FATAL, ExitCode.USAGE, ExitCode.INTERRUPTED, *outcomes})
+    listed = "; ".join(f"{int(code)} {MEANINGS[code]}" for code in codes)
+    return f"Exit status: {listed}. Add --debug before the command for a traceback."
+
+
+EXIT_STATUS_HELP = exit_status_help(*ExitCode)
+"""The footer of ``sdgdepth --help``: every status of every command."""
 
 
 class SomeFailed(Exception):

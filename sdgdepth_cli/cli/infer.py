@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING, Any
 
 import click
 
-from sdgdepth_cli.cli.exit_codes import EXIT_STATUS_HELP, SomeFailed
+from sdgdepth_cli.cli.exit_codes import ExitCode, SomeFailed, exit_status_help
 from sdgdepth_cli.cli.options import (
     METHOD_CHOICES,
     FiniteFloat,
@@ -131,7 +131,7 @@ def _format_summary(summary: RunSummary) -> str:
     return "\n".join(lines)
 
 
-@click.command(short_help="Depth maps for every frame of a manifest or dataset folder.", epilog=EXIT_STATUS_HELP)
+@click.command(short_help="Depth maps for every frame of a manifest or dataset folder.", epilog=exit_status_help(ExitCode.SOME_FAILED))
 @click.argument("input_path", metavar="INPUT", type=click.Path(exists=True, path_type=Path))
 @click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False, path_type=Path),
               help="Output folder: DIR/<id>.png (depth, metres x 256) and/or DIR/<id>.exr.")

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from sdgdepth_cli.cli.exit_codes import EXIT_STATUS_HELP, SomeFailed
+from sdgdepth_cli.cli.exit_codes import ExitCode, SomeFailed, exit_status_help
 from sdgdepth_cli.cli.options import FiniteFloat, json_option, layout_option, split_option, threads_option
 
 # Kept literal so that ``sdgdepth --help`` does not import the dataset code (checked by a test).
@@ -15,7 +15,7 @@ HINT_SAMPLING_CHOICES = ("per-frame", "authors")  # datasets.record.HINT_SAMPLER
 MAX_LISTED_SKIPS = 20
 
 
-@click.command("prepare", epilog=EXIT_STATUS_HELP)
+@click.command("prepare", epilog=exit_status_help(ExitCode.SOME_FAILED))
 @click.argument("source", type=click.Path(exists=True, file_okay=False, path_type=Path))
 @click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False, path_type=Path),
               help="Output folder: hints/, manifest.jsonl (created; a rerun resumes here).")

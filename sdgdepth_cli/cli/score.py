@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING, Any
 
 import click
 
-from sdgdepth_cli.cli.exit_codes import EXIT_STATUS_HELP, GateFailed
+from sdgdepth_cli.cli.exit_codes import ExitCode, GateFailed, exit_status_help
 from sdgdepth_cli.cli.options import FiniteFloat, json_option, threads_option
 from sdgdepth_cli.io.plausibility import FOCAL_BASELINE_RANGE
 
@@ -51,7 +51,7 @@ def _print_table(summary: dict) -> None:
     Console().print(table)
 
 
-@click.command("score", epilog=EXIT_STATUS_HELP)
+@click.command("score", epilog=exit_status_help(ExitCode.GATE))
 @click.argument("pred", type=click.Path(path_type=Path))
 @click.argument("gt", required=False, type=click.Path(path_type=Path))
 @click.option("--manifest", "manifest", type=click.Path(path_type=Path),

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import click
 
-from sdgdepth_cli.cli.exit_codes import EXIT_STATUS_HELP
+from sdgdepth_cli.cli.exit_codes import exit_status_help
 from sdgdepth_cli.cli.options import FiniteFloat, json_option
 
 _LAYOUTS = ("kitti-raw", "kitti-completion", "generic")
@@ -27,7 +27,7 @@ def _parse_size(ctx: click.Context, param: click.Parameter, value: str) -> tuple
     return height, width
 
 
-@click.command(epilog=EXIT_STATUS_HELP)
+@click.command(epilog=exit_status_help())
 @click.argument("out", type=click.Path(file_okay=False, path_type=Path))
 @click.option("--frames", "-n", type=click.IntRange(min=1), required=True,
               help="Number of frames to write (frames 0..N-1 of the seed).")
@@ -57,7 +57,11 @@ def synth(out: Path, frames: int, size: tuple[int, int], seed: int, layout: str,
     """Render FRAMES synthetic driving or close-range scenes into OUT: left/right images
     ray-cast from their own camera centres, a 64-beam LiDAR scan (Velodyne .bin) with KITTI
     calibration, and exact ground-truth depth. Frames already complete in OUT are skipped, so
-    a rerun resumes."""
+    a rerun resumes. Example (then `sdgdepth prepare scenes --out prepared/scenes`):
+
+    \b
+        sdgdepth synth scenes -n 160 --seed 1 --jobs 2
+    """
     from sdgdepth_cli.cli.progress import progress_bar
     from sdgdepth_cli.io.atomic import output_folder
     from sdgdepth_cli.io.folder_lock import folder_lock

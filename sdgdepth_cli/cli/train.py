@@ -14,7 +14,7 @@ from typing import Any, TypeVar
 import click
 
 from sdgdepth_cli.ablation import Ablation
-from sdgdepth_cli.cli.exit_codes import EXIT_STATUS_HELP
+from sdgdepth_cli.cli.exit_codes import exit_status_help
 from sdgdepth_cli.cli.options import (
     FiniteFloat,
     device_option,
@@ -112,7 +112,7 @@ class TrainingProgress:
         self.progress.print(text)
 
 
-@click.command("train", epilog=EXIT_STATUS_HELP)
+@click.command("train", epilog=exit_status_help())
 @click.option("--data", "data", required=True, multiple=True, type=click.Path(path_type=Path),
               help="Training manifest (manifest.jsonl from prepare or synth); every frame needs gt_depth. "
                    "Repeat to train on the frames of several manifests together.")
@@ -158,7 +158,12 @@ def train(data: tuple[Path, ...], val: Path | None, out: Path, preset: str, init
           as_json: bool) -> None:
     """Train SDG-Depth with the paper's objective and schedule (Adam, MultiStepLR, clipping).
 
-    Run data-parallel with e.g. `torchrun --nproc-per-node 2 -m sdgdepth_cli train ...`.
+    Run data-parallel with e.g. `torchrun --nproc-per-node 2 -m sdgdepth_cli train ...`. Example,
+    then `sdgdepth infer ... --weights runs/lite/model.pt`:
+
+    \b
+        sdgdepth train --data prepared/scenes/manifest.jsonl --out runs/lite --preset lite --epochs 4
+        sdgdepth train --data prepared/scenes/manifest.jsonl --out runs/lite --resume
     """
     from sdgdepth_cli.cli.progress import progress_bar
     from sdgdepth_cli.io.atomic import output_folder

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sdgdepth_cli.cli.exit_codes import EXIT_STATUS_HELP, ExitCode
+from sdgdepth_cli.cli.exit_codes import EXIT_STATUS_HELP, ExitCode, exit_status_help
 from sdgdepth_cli.cli.options import METHOD_CHOICES, PRESET_CHOICES
 from sdgdepth_cli.io.maps import write_map
 from sdgdepth_cli.manifest import read_manifest, write_manifest
@@ -97,12 +97,17 @@ def test_the_same_mistake_gets_the_same_code_everywhere(tmp_path):
         assert run_cli(*command, "--preset", "huge").exit_code == ExitCode.USAGE
 
 
-def test_every_help_documents_the_exit_statuses():
-    commands = [[], ["prepare"], ["infer"], ["score"], ["synth"], ["train"], ["convert"],
-                ["convert", "format"], ["convert", "checkpoint"], ["convert", "disparity-to-depth"]]
-    for command in commands:
+def test_every_help_documents_its_own_exit_statuses():
+    some_failed, gate = exit_status_help(ExitCode.SOME_FAILED), exit_status_help(ExitCode.GATE)
+    footers = {(): EXIT_STATUS_HELP, ("prepare",): some_failed, ("infer",): some_failed, ("score",): gate,
+               ("synth",): exit_status_help(), ("train",): exit_status_help(), ("adapt",): exit_status_help(),
+               ("convert",): some_failed, ("convert", "format"): some_failed, ("convert", "checkpoint"): some_failed,
+               ("convert", "disparity-to-depth"): some_failed}
+    for command, footer in footers.items():
         text = " ".join(run_cli(*command, "--help").output.split())
-        assert " ".join(EXIT_STATUS_HELP.split()) in text, command
+        assert text.endswith(" ".join(footer.split())), command
+    assert "--fail-if" not in exit_status_help(ExitCode.SOME_FAILED) and "3 some frames" not in exit_status_help()
+    assert all(f"{int(code)} " in EXIT_STATUS_HELP for code in ExitCode)
 
 
 def test_shared_choices_follow_the_code():
