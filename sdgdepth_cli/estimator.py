@@ -1,0 +1,125 @@
+"""Depth for one frame at a time, numpy in and numpy out: the API a ROS node or a notebook calls.
+
+:class:`DepthEstimator` takes what a robot has at hand (two uint8 RGB images, LiDAR depth in
+metres projected into the left image, the focal length and the baseline) and returns depth in
+metres, as ``sdgdepth infer --scale auto`` computes it for the same frame: the network (or a
+classical ``method``) run at the largest scale that fits the memory and keeps the hints inside
+the network's disparity range, its maps brought back to the input's size, the frame's inputs
+checked to agree (:mod:`sdgdepth_cli.consistency`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from sdgdepth_cli.consistency import check_frame
+from sdgdepth_cli.inference.memory import available_mib
+from sdgdepth_cli.inference.plan import ScaleRequest, plan_scales
+from sdgdepth_cli.inference.scaling import resample_hint, resize_image, restore_maps, scaled_size
+from sdgdepth_cli.io.plausibility import BASELINE_RANGE_M, FOCAL_RANGE_PX
+
+OUTPUTS = ("depth", "confidence")
+
+
+@dataclass(frozen=True)
+class DepthPrediction:
+    """One frame's result: ``(H, W)`` float32 arrays, and what its inputs disagree on."""
+
+    depth: np.ndarray
+    """Metres; every pixel has a value."""
+    confidence: np.ndarray
+    """0..1, how much the network trusts each pixel (a classical method: 1 where it gave a depth)."""
+    scale: float
+    """The scale the frame ran at (1: its own size)."""
+    warnings: list[str] = field(default_factory=list)
+    """One line per disagreement between the inputs (units, view order, rectification)."""
+
+
+def _check_image(name: str, image: np.ndarray, shape: tuple[int, ...] | None = None) -> None:
+    if not isinstance(image, np.ndarray) or image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3:
+        described = f"{image.dtype} {image.shape}" if isinstance(image, np.ndarray) else type(image).__name__
+        raise ValueError(f"{name} must be a uint8 RGB array (H, W, 3), got {described}")
+    if shape is not None and image.shape != shape:
+        raise ValueError(f"{name} is {image.shape}, the left image {shape}")
+
+
+def _check_number(name: str, value: float, bounds: tuple[float, float], unit: str) -> float:
+    low, high = bounds
+    if not (isinstance(value, (int, float)) and low <= value <= high):  # NaN fails both comparisons
+        raise ValueError(f"{name} must be a number from {low:g} to {high:g} {unit}, got {value!r}")
+    return float(value)
+
+
+class DepthEstimator:
+    """Dense metric depth from one rectified stereo pair and its LiDAR depth, numpy arrays in and out.
+
+    ``weights``: a checkpoint (the authors' ``.pth`` or ours) or None for the bundled default;
+    ``method``: ``network`` or a classical method of ``sdgdepth infer --method``.
+
+    >>> import numpy as np
+    >>> rng = np.random.default_rng(0)
+    >>> left = rng.integers(0, 256, (64, 128, 3), dtype=np.uint8)
+    >>> right = np.roll(left, -8, axis=1)                     # everything 8 px away: 10 m here
+    >>> lidar = np.zeros((64, 128), np.float32); lidar[::8, ::8] = 10.0
+    >>> result = DepthEstimator(device="cpu").predict(left, right, lidar, focal_px=100.0, baseline_m=0.8)
+    >>> result.depth.shape, result.depth.dtype, bool(abs(float(np.median(result.depth)) - 10.0) < 0.5)
+    ((64, 128), dtype('float32'), True)
+    """
+
+    def __init__(self, weights: str | Path | None = None, preset: str | None = None, device: str = "auto",
+                 method: str = "network", precision: str = "fp32") -> None:
+        from sdgdepth_cli.baselines import BaselinePredictor
+        from sdgdepth_cli.model import load_model
+
+        if method == "network":
+            self.model = load_model(weights, preset=preset, device=device, inference_only=True)
+        else:
+            self.model = BaselinePredictor(method)
+        self.precision = precision
+
+    def predict(self, left: np.ndarray, right: np.ndarray, lidar_depth_m: np.ndarray, focal_px: float,
+                baseline_m: float, scale: float | None = None) -> DepthPrediction:
+        """Depth for one frame: ``left``, ``right`` uint8 RGB ``(H, W, 3)``; ``lidar_depth_m``
+        ``(H, W)`` metres in the left camera, 0 (or NaN) where there is no point; ``scale`` in
+        (0, 1], or None for ``infer --scale auto``'s choice. Bad inputs raise ``ValueError``."""
+        _check_image("left", left)
+        _check_image("right", right, left.shape)
+        lidar = np.asarray(lidar_depth_m, dtype=np.float32)
+        if lidar.shape != left.shape[:2]:
+            raise ValueError(f"lidar_depth_m is {lidar.shape}, the images {left.shape[:2]}")
+        focal_baseline = (_check_number("focal_px", focal_px, FOCAL_RANGE_PX, "px")
+                          * _check_number("baseline_m", baseline_m, BASELINE_RANGE_M, "m"))
+        valid = np.isfinite(lidar) & (lidar > 0)
+        hint = np.where(valid, focal_baseline / np.where(valid, lidar, 1), 0).astype(np.float32)
+        warnings = [finding.message for finding in check_frame(left, right, hint)]
+        chosen = self._scale(left.shape[:2], hint, scale)
+        maps = self._predict(left, right, hint, focal_baseline, chosen)
+        return DepthPrediction(maps["depth"], maps["confidence"], chosen, warnings)
+
+    def _scale(self, size: tuple[int, int], hint: np.ndarray, scale: float | None) -> float:
+        """``scale``, or as ``infer --scale auto`` picks it: fits the memory, keeps the hints in range."""
+        request = ScaleRequest(scale)
+        device = self.model.device
+        limit = available_mib() if device.type == "cpu" and request.auto else None
+        max_disparity = getattr(getattr(self.model, "config", None), "max_disparity", None)
+        plan = plan_scales(request, [size], getattr(self.model, "preset", None), 1, limit, max_disparity)
+        return plan.frame_scale(size, hint)[0]
+
+    def _predict(self, left: np.ndarray, right: np.ndarray, hint: np.ndarray, focal_baseline: float,
+                 scale: float) -> dict[str, np.ndarray]:
+        """The :data:`OUTPUTS` maps at the frame's own size, predicted at ``scale``."""
+        height, width = hint.shape
+        size = scaled_size(height, width, scale)
+        device = self.model.device
+
+        def image(array: np.ndarray) -> torch.Tensor:
+            return torch.from_numpy(resize_image(array, size)).permute(2, 0, 1)[None].to(device).float()
+
+        hints = torch.from_numpy(resample_hint(hint, size))[None, None].to(device)
+        out = self.model.predict(image(left), image(right), hints, focal_baseline * size[1] / width,
+                                 precision=self.precision)
+        return restore_maps({name: out[name][0].float().cpu().numpy() for name in OUTPUTS}, (height, width))

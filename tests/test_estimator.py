@@ -1,0 +1,65 @@
+"""The numpy API gives what infer writes for the same frame, checks its inputs, and refuses bad arrays in one line."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sdgdepth_cli.estimator import DepthEstimator
+from sdgdepth_cli.inference.frames import load_frame
+from sdgdepth_cli.io.maps import read_map
+from sdgdepth_cli.manifest import read_manifest
+from tests.fixtures.cli import run_cli
+from tests.fixtures.datasets import analytic_depth, sparse_from
+from tests.fixtures.frames import write_ramp_frames
+from tests.fixtures.scene import stereo_images
+
+
+@pytest.fixture(scope="module")
+def estimator():
+    return DepthEstimator(device="cpu")
+
+
+def _lidar_of(frame):
+    hint = frame.hint_disparity
+    return np.where(hint > 0, frame.entry.focal_baseline / np.where(hint > 0, hint, 1), 0).astype(np.float32)
+
+
+@pytest.mark.parametrize("method", ["network", "lidar-linear"])
+def test_a_frame_gives_what_infer_writes_for_it(tmp_path, method):
+    manifest = write_ramp_frames(tmp_path / "data", [(40, 60)])
+    result = run_cli("infer", manifest, "--out", tmp_path / "out", "--format", "exr", "--scale", "auto",
+                     "--method", method, "--device", "cpu")
+    assert result.exit_code == 0, result.output
+    frame = load_frame(read_manifest(manifest)[0])
+    predicted = DepthEstimator(device="cpu", method=method).predict(
+        frame.left, frame.right, _lidar_of(frame), frame.entry.focal_px, frame.entry.baseline_m)
+    written = read_map(tmp_path / "out" / f"{frame.entry.id}.exr", "depth")
+    np.testing.assert_allclose(predicted.depth, written, rtol=1e-4, atol=1e-4)
+    assert predicted.depth.dtype == np.float32 and predicted.confidence.shape == written.shape
+
+
+def test_inputs_that_disagree_come_back_as_warnings(estimator):
+    depth = analytic_depth()
+    left, right = stereo_images(depth, 721.5 * 0.54)
+    lidar = sparse_from(depth, 10)
+    assert estimator.predict(left, right, lidar, 721.5, 0.54).warnings == []
+    warned = estimator.predict(left, right, lidar * 3.9, 721.5, 0.54)  # a millimetre PNG read as metres x 256
+    assert len(warned.warnings) == 1 and "read as metres x 256" in warned.warnings[0]
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda a: {**a, "left": a["left"].astype(np.float32)}, "left must be a uint8 RGB array (H, W, 3), got float32 (32, 48, 3)"),
+    (lambda a: {**a, "right": a["right"][:, :-1]}, "right is (32, 47, 3), the left image (32, 48, 3)"),
+    (lambda a: {**a, "lidar_depth_m": a["lidar_depth_m"][1:]}, "lidar_depth_m is (31, 48), the images (32, 48)"),
+    (lambda a: {**a, "focal_px": float("nan")}, "focal_px must be a number from 1 to 100000 px, got nan"),
+    (lambda a: {**a, "baseline_m": 540.0}, "baseline_m must be a number from 0.001 to 10 m, got 540.0"),
+])
+def test_bad_arrays_and_numbers_are_refused_in_one_line(estimator, change, message):
+    rng = np.random.default_rng(0)
+    good = {"left": rng.integers(0, 256, (32, 48, 3), dtype=np.uint8),
+            "right": rng.integers(0, 256, (32, 48, 3), dtype=np.uint8),
+            "lidar_depth_m": np.full((32, 48), 5.0, np.float32), "focal_px": 100.0, "baseline_m": 0.5}
+    with pytest.raises(ValueError) as err:
+        estimator.predict(**change(good))
+    assert str(err.value) == message
