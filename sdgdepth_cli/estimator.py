@@ -20,6 +20,7 @@ from sdgdepth_cli.consistency import check_frame
 from sdgdepth_cli.inference.memory import available_mib
 from sdgdepth_cli.inference.plan import ScaleRequest, plan_scales
 from sdgdepth_cli.inference.scaling import resample_hint, resize_image, restore_maps, scaled_size
+from sdgdepth_cli.inference.uncertainty import depth_sigma
 from sdgdepth_cli.io.plausibility import BASELINE_RANGE_M, FOCAL_RANGE_PX
 
 OUTPUTS = ("depth", "confidence")
@@ -31,6 +32,8 @@ class DepthPrediction:
 
     depth: np.ndarray
     """Metres; every pixel has a value."""
+    uncertainty: np.ndarray
+    """The depth's standard deviation, metres (:mod:`~sdgdepth_cli.inference.uncertainty`)."""
     confidence: np.ndarray
     """0..1, how much the network trusts each pixel (a classical method: 1 where it gave a depth)."""
     scale: float
@@ -98,7 +101,8 @@ class DepthEstimator:
         warnings = [finding.message for finding in check_frame(left, right, hint)]
         chosen = self._scale(left.shape[:2], hint, scale)
         maps = self._predict(left, right, hint, focal_baseline, chosen)
-        return DepthPrediction(maps["depth"], maps["confidence"], chosen, warnings)
+        uncertainty = depth_sigma(maps["depth"], hint, focal_baseline)
+        return DepthPrediction(maps["depth"], uncertainty, maps["confidence"], chosen, warnings)
 
     def _scale(self, size: tuple[int, int], hint: np.ndarray, scale: float | None) -> float:
         """``scale``, or as ``infer --scale auto`` picks it: fits the memory, keeps the hints in range."""

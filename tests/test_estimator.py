@@ -7,6 +7,7 @@ import pytest
 
 from sdgdepth_cli.estimator import DepthEstimator
 from sdgdepth_cli.inference.frames import load_frame
+from sdgdepth_cli.inference.uncertainty import depth_sigma
 from sdgdepth_cli.io.maps import read_map
 from sdgdepth_cli.manifest import read_manifest
 from tests.fixtures.cli import run_cli
@@ -37,6 +38,8 @@ def test_a_frame_gives_what_infer_writes_for_it(tmp_path, method):
     written = read_map(tmp_path / "out" / f"{frame.entry.id}.exr", "depth")
     np.testing.assert_allclose(predicted.depth, written, rtol=1e-4, atol=1e-4)
     assert predicted.depth.dtype == np.float32 and predicted.confidence.shape == written.shape
+    np.testing.assert_allclose(predicted.uncertainty, depth_sigma(predicted.depth, frame.hint_disparity,
+                                                                  frame.entry.focal_baseline), rtol=1e-4)
 
 
 def test_inputs_that_disagree_come_back_as_warnings(estimator):

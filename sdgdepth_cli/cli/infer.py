@@ -158,8 +158,8 @@ def _format_summary(summary: RunSummary) -> str:
 @click.option("--format", "output_format", type=click.Choice(list(FORMAT_CHOICES)), default="png",
               show_default=True, help="Depth file format: 16-bit PNG (x256), float32 EXR, or both.")
 @click.option("--save", default="", metavar="LIST",
-              help="Extra outputs, comma separated: disparity, confidence, hint, preview "
-                   "(in DIR/<name>/<id>.*).")
+              help="Extra outputs, comma separated: disparity, confidence, uncertainty (the depth's standard "
+                   "deviation, metres), hint, preview (in DIR/<name>/<id>.*).")
 @click.option("--shard", default=None, metavar="K/N",
               help="Process frames K, K+N, K+2N, ... (0-based), e.g. $SLURM_ARRAY_TASK_ID/8.")
 @click.option("--overwrite", is_flag=True, help="Recompute frames whose outputs already exist, and remove the "

@@ -9,6 +9,8 @@ Layout under the output folder ``DIR`` (``<id>`` may contain ``/``, e.g. ``drive
 - ``DIR/hint/<id>.png|.exr``: the propagated (semi-dense) hint disparity, pixels, same encoding.
 - ``DIR/confidence/<id>.png|.exr``: confidence of the propagated hint, 0..1 (PNG uint16
   x 65535; EXR float32 channel ``Y``).
+- ``DIR/uncertainty/<id>.png|.exr``: the depth's standard deviation, metres, in the depth
+  maps' encoding (:mod:`~sdgdepth_cli.inference.uncertainty`; at most 255 m, read as "or more").
 - ``DIR/preview/<id>.jpg``: the left image beside the colour-mapped depth, for people.
 
 Every file is written through :mod:`sdgdepth_cli.io.atomic`, so a file under its final name is
@@ -38,6 +40,7 @@ import numpy as np
 from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.inference.frames import Frame, FrameFailure
 from sdgdepth_cli.inference.preview import depth_preview
+from sdgdepth_cli.inference.uncertainty import depth_sigma
 from sdgdepth_cli.io.images import write_image, write_rgb
 from sdgdepth_cli.io.maps import write_exr, write_map
 from sdgdepth_cli.io.output_paths import EXTRAS, RESERVED_FOLDERS, frame_output_path
@@ -184,7 +187,8 @@ def write_confidence(path: Path, confidence: np.ndarray) -> None:
 def write_frame_outputs(spec: OutputSpec, frame: Frame, maps: dict[str, np.ndarray],
                         made_from: Mapping[str, Any]) -> None:
     """Write the requested files of one frame; ``maps`` holds float32 ``(H, W)`` network outputs
-    by name (``depth`` m, ``disparity`` and ``hint`` px, ``confidence`` 0..1). The depth files
+    by name (``depth`` m, ``disparity`` and ``hint`` px, ``confidence`` 0..1; the uncertainty is
+    derived from the depth and the frame's hints). The depth files
     are written last, so a frame whose depth exists has all its extras too; then the frame's
     record vouches for them as made from ``made_from`` by this run. The files of an earlier run
     of the frame that this one does not rewrite are removed first."""
@@ -199,6 +203,8 @@ def write_frame_outputs(spec: OutputSpec, frame: Frame, maps: dict[str, np.ndarr
             write_rgb(path, depth_preview(frame.left, maps["depth"]))
         elif name == "confidence":
             write_confidence(path, maps["confidence"])
+        elif name == "uncertainty":
+            write_map(path, depth_sigma(maps["depth"], frame.hint_disparity, frame.entry.focal_baseline), "depth")
         else:
             write_map(path, maps[NETWORK_OUTPUT[name]], "depth" if name == "depth" else "disparity")
     spec.records.record(frame.entry.id, made_from, paths.values(), spec.settings)

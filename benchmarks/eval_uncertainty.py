@@ -1,0 +1,152 @@
+"""How well ``infer --save uncertainty`` tells the pixels to trust: sparsification, AUSE, coverage.
+
+    PYTHONPATH=. python benchmarks/eval_uncertainty.py --synthetic prep/valgen/manifest.jsonl \\
+        [--work runs/uncertainty] [--frames DIR] [--weights W] [--method M] [--out report.json]
+
+Sets: the synthetic held-out frames of ``--synthetic`` (a prepared generic folder with ground
+truth: its LiDAR scan lines, and the same frames with 5 % of the ground-truth pixels as uniform
+hints), and Middlebury's Aloe with both hint patterns (as ``benchmarks/eval_real.py`` builds and
+fetches them; evaluation only). Each set runs through the command line, ``sdgdepth infer --scale
+auto --format exr --save uncertainty``, and is scored on every ground-truth pixel of its frames
+together:
+
+- the sparsification curve (Ilg et al., ECCV 2018): RMSE of the pixels left after removing the
+  fraction f with the largest standard deviation, f = 0, 0.05, ..., 0.95, relative to all pixels;
+  the oracle removes the largest errors instead; AUSE is the mean gap between the two curves;
+- the RMSE drop at f = 0.1;
+- the shares of ground-truth pixels within one and two standard deviations.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from sdgdepth_cli.io.maps import read_map, write_map
+from sdgdepth_cli.manifest import read_manifest
+
+from eval_real import PATTERNS, UNIFORM_DENSITY, BenchmarkError, fetch_aloe, print_and_save, write_dataset
+from eval_synth import uniform_hint_depth
+
+FRACTIONS = np.round(np.arange(0, 1, 0.05), 2)
+
+
+def sdgdepth(*args: str) -> None:
+    """Run ``sdgdepth ARGS`` in a child process; :class:`BenchmarkError` with its last line on failure."""
+    done = subprocess.run([sys.executable, "-m", "sdgdepth_cli", *args], capture_output=True, text=True)
+    if done.returncode != 0:
+        last = (done.stderr.strip().splitlines() or ["no message"])[-1]
+        raise BenchmarkError(f"sdgdepth {' '.join(args[:2])}: {last}")
+
+
+def uniform_dataset(folder: Path, manifest: Path) -> Path:
+    """A generic dataset of ``manifest``'s frames with uniform hints drawn from their ground truth."""
+    entries = read_manifest(manifest)
+    for index, entry in enumerate(entries):
+        stem = entry.id.replace("/", "_")
+        gt = read_map(entry.gt_depth, "depth")
+        for sub, image in (("left", entry.left), ("right", entry.right)):
+            (folder / sub).mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(image, folder / sub / f"{stem}{Path(image).suffix}")
+        write_map(folder / "gt" / f"{stem}.exr", gt, "depth")
+        write_map(folder / "lidar" / f"{stem}.exr", uniform_hint_depth(gt, UNIFORM_DENSITY, index), "depth")
+    calibration = {"fx": entries[0].focal_px, "baseline": entries[0].baseline_m}
+    if any((e.focal_px, e.baseline_m) != (calibration["fx"], calibration["baseline"]) for e in entries):
+        raise BenchmarkError(f"{manifest}: frames of several calibrations (one calib.json is written)")
+    (folder / "calib.json").write_text(json.dumps(calibration) + "\n", encoding="utf-8")
+    return folder
+
+
+def pooled_pixels(manifest: Path, out: Path) -> tuple[np.ndarray, np.ndarray]:
+    """Absolute depth errors and standard deviations [m] at every ground-truth pixel of the set."""
+    errors, sigmas = [], []
+    for entry in read_manifest(manifest):
+        gt = read_map(entry.gt_depth, "depth")
+        depth = read_map(out / f"{entry.id}.exr", "depth")
+        sigma = read_map(out / "uncertainty" / f"{entry.id}.exr", "depth")
+        valid = (gt > 0) & (depth > 0)
+        errors.append(np.abs(depth - gt)[valid])
+        sigmas.append(sigma[valid])
+    return np.concatenate(errors), np.concatenate(sigmas)
+
+
+def sparsification(errors: np.ndarray, order: np.ndarray) -> np.ndarray:
+    """RMSE of the pixels left after removing each of :data:`FRACTIONS` first in ``order``,
+    relative to the RMSE of all."""
+    squared = errors[order] ** 2
+    left = np.cumsum(squared[::-1])[::-1]  # left[i]: sum of the squared errors from position i on
+    counts = len(squared) - np.arange(len(squared))
+    starts = (FRACTIONS * len(squared)).astype(int)
+    return np.sqrt(left[starts] / counts[starts]) / np.sqrt(squared.mean())
+
+
+def uncertainty_quality(errors: np.ndarray, sigmas: np.ndarray) -> dict[str, object]:
+    """The figures of the module docstring for one set."""
+    curve = sparsification(errors, np.argsort(-sigmas, kind="stable"))
+    oracle = sparsification(errors, np.argsort(-errors, kind="stable"))
+    tenth = int(np.flatnonzero(FRACTIONS == 0.1)[0])
+    return {"ause": float(np.mean(curve - oracle)), "rmse_drop_at_10_percent": float(1 - curve[tenth]),
+            "within_1_sigma": float(np.mean(errors <= sigmas)), "within_2_sigma": float(np.mean(errors <= 2 * sigmas)),
+            "pixels": int(len(errors)), "sparsification": [round(float(v), 4) for v in curve],
+            "oracle": [round(float(v), 4) for v in oracle]}
+
+
+def evaluate(sets: dict[str, Path], work: Path, weights: Path | None, method: str) -> dict[str, dict[str, object]]:
+    """Run infer on each prepared set and score its uncertainty."""
+    results = {}
+    for name, manifest in sets.items():
+        out = work / "out" / name
+        extra = ["--weights", str(weights)] if weights else []
+        sdgdepth("infer", str(manifest), "--out", str(out), "--format", "exr", "--save", "uncertainty",
+                 "--scale", "auto", "--method", method, *extra)
+        results[name] = uncertainty_quality(*pooled_pixels(manifest, out))
+        print(json.dumps({name: {k: v for k, v in results[name].items() if k not in ("sparsification", "oracle")}}),
+              flush=True)
+    return results
+
+
+def prepared(dataset: Path, out: Path) -> Path:
+    sdgdepth("prepare", str(dataset), "--out", str(out))
+    return out / "manifest.jsonl"
+
+
+def markdown_table(results: dict[str, dict[str, object]]) -> str:
+    rows = ["| set | RMSE drop, 10 % most uncertain removed | AUSE | within 1 sigma | within 2 sigma | pixels |",
+            "|---|---|---|---|---|---|"]
+    for name, r in results.items():
+        rows.append(f"| {name} | {100 * r['rmse_drop_at_10_percent']:.1f} % | {r['ause']:.3f} | "
+                    f"{100 * r['within_1_sigma']:.1f} % | {100 * r['within_2_sigma']:.1f} % | {r['pixels']} |")
+    return "\n".join(rows)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--synthetic", type=Path, required=True, help="prepared held-out manifest with ground truth")
+    parser.add_argument("--work", type=Path, default=Path("runs/uncertainty"))
+    parser.add_argument("--frames", type=Path, help="folder with Aloe's files (default: fetch them)")
+    parser.add_argument("--weights", type=Path)
+    parser.add_argument("--method", default="network")
+    parser.add_argument("--out", type=Path)
+    options = parser.parse_args()
+    try:
+        sets = {"synthetic, scan lines": options.synthetic,
+                "synthetic, uniform 5 %": prepared(uniform_dataset(options.work / "synthetic_uniform", options.synthetic),
+                                                   options.work / "prepared" / "synthetic_uniform")}
+        frames = options.frames or fetch_aloe(options.work / "source")
+        for pattern in PATTERNS:
+            dataset = write_dataset(options.work / f"aloe_{pattern}", frames, pattern)
+            sets[f"Aloe, {pattern}"] = prepared(dataset, options.work / "prepared" / f"aloe_{pattern}")
+        results = evaluate(sets, options.work, options.weights, options.method)
+    except BenchmarkError as exc:
+        sys.exit(f"error: {exc}")
+    print_and_save(markdown_table(results), results, options.out)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,86 @@
+"""A standard deviation per pixel for any method's depth map: how far from the truth each value may be.
+
+Derived from the map itself and the hints, so it exists for the network (every preset) and for
+the classical methods alike. Depth completion errs where its input says little: at depth edges,
+where an interpolation or a network has to choose between a near and a far surface (on Middlebury's
+Aloe 2 % of the pixels, all within 7 px of an edge, hold 98 % of the squared error of the prior),
+and far from every hint (sky, the top of the image above a LiDAR's field of view). So, in
+disparity pixels,
+
+    sigma_d = sqrt(floor^2 + (edge_gain * edge)^2 + (reach_gain * reach)^2)
+
+with ``edge`` the range (max - min) of the map's disparity over a ``(2 EDGE_WINDOW + 1)^2``
+window and ``reach`` the distance [px] to the nearest hint; in metres, to first order,
+``sigma_z = sigma_d z^2 / (focal x baseline)``, at most :data:`MAX_SIGMA_M` (a 16-bit PNG holds
+it; "this much or more"). The constants are fitted to the depth errors of the bundled network on
+synthetic training scenes (``benchmarks/fit_uncertainty.py``), never on an evaluation frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+EDGE_WINDOW = 4
+"""Half the side of the window whose disparity range measures an edge (9 x 9 px)."""
+MAX_SIGMA_M = 255.0
+"""The largest standard deviation given [m]: a 16-bit PNG's range (255.996 m), read as "or more"."""
+
+
+@dataclass(frozen=True)
+class UncertaintyModel:
+    """The constants of the standard deviation (see the module docstring), in disparity pixels."""
+
+    floor: float
+    edge_gain: float
+    reach_gain: float
+
+
+FITTED = UncertaintyModel(floor=0.00328, edge_gain=0.0503, reach_gain=0.134)
+"""``benchmarks/fit_uncertainty.py`` on 16 synthetic training scenes (seed 5, the bundled weights,
+``infer --scale auto``): a Laplace likelihood fit, then scaled so that 68 % of the errors lie
+within one standard deviation."""
+
+
+def edge_range(disparity: np.ndarray, window: int = EDGE_WINDOW) -> np.ndarray:
+    """``(H, W)`` max - min of ``disparity`` over a ``(2 window + 1)^2`` window (OpenCV's dilation
+    and erosion: a running max and min, the whole map in two passes)."""
+    kernel = np.ones((2 * window + 1, 2 * window + 1), np.uint8)
+    values = np.ascontiguousarray(disparity, dtype=np.float32)
+    return cv2.dilate(values, kernel) - cv2.erode(values, kernel)
+
+
+def hint_reach(hint_disparity: np.ndarray) -> np.ndarray:
+    """``(H, W)`` distance [px] from each pixel to the nearest hint (OpenCV's distance transform);
+    the image's diagonal everywhere when there is no hint."""
+    has_hint = hint_disparity > 0
+    if not has_hint.any():
+        return np.full(hint_disparity.shape, float(np.hypot(*hint_disparity.shape)), np.float32)
+    return cv2.distanceTransform((~has_hint).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+
+
+def disparity_sigma(disparity: np.ndarray, hint_disparity: np.ndarray,
+                    model: UncertaintyModel = FITTED) -> np.ndarray:
+    """``(H, W)`` float32 standard deviation [px] of the disparity map ``disparity``."""
+    edge = edge_range(disparity)
+    reach = hint_reach(hint_disparity)
+    return np.sqrt(model.floor ** 2 + (model.edge_gain * edge) ** 2 + (model.reach_gain * reach) ** 2).astype(np.float32)
+
+
+def depth_sigma(depth: np.ndarray, hint_disparity: np.ndarray, focal_baseline: float,
+                model: UncertaintyModel = FITTED) -> np.ndarray:
+    """``(H, W)`` float32 standard deviation [m] of the depth map ``depth`` [m] (0 = no value, which
+    gets :data:`MAX_SIGMA_M`), from its disparity's (:func:`disparity_sigma`).
+
+    >>> depth = np.full((20, 30), 10.0, np.float32); depth[:, 15:] = 20.0   # an edge at column 15
+    >>> hints = 100.0 / depth                                               # a hint at every pixel
+    >>> sigma = depth_sigma(depth, hints, focal_baseline=100.0)
+    >>> bool(sigma[10, 14] > 5 * sigma[10, 3])                              # larger at the edge
+    True
+    """
+    valid = depth > 0
+    disparity = np.where(valid, focal_baseline / np.where(valid, depth, 1), 0).astype(np.float32)
+    sigma = disparity_sigma(disparity, hint_disparity, model) * depth ** 2 / focal_baseline
+    return np.where(valid, np.minimum(sigma, MAX_SIGMA_M), MAX_SIGMA_M).astype(np.float32)

@@ -1,0 +1,60 @@
+"""The per-pixel standard deviation: large at depth edges and far from hints, in metres, saved by infer."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sdgdepth_cli.inference.uncertainty import FITTED, MAX_SIGMA_M, UncertaintyModel, depth_sigma, edge_range, hint_reach
+from sdgdepth_cli.io.maps import read_map
+from sdgdepth_cli.manifest import read_manifest
+from tests.fixtures.cli import run_cli
+from tests.fixtures.frames import write_ramp_frames
+
+
+def test_edge_range_is_the_local_max_minus_min():
+    disparity = np.zeros((20, 20), np.float32)
+    disparity[:, 10:] = 8.0
+    edge = edge_range(disparity, window=2)
+    assert edge[5, 9] == 8.0 and edge[5, 10] == 8.0 and edge[5, 7] == 0.0 and edge[5, 13] == 0.0
+
+
+def test_hint_reach_is_the_distance_to_the_nearest_hint():
+    hints = np.zeros((9, 9), np.float32)
+    hints[4, 4] = 1.0
+    reach = hint_reach(hints)
+    assert reach[4, 4] == 0 and reach[4, 7] == pytest.approx(3.0) and reach[0, 4] == pytest.approx(4.0)
+    assert (hint_reach(np.zeros((3, 4), np.float32)) == 5.0).all()  # no hint: the diagonal everywhere
+
+
+def test_sigma_grows_at_edges_far_from_hints_and_with_depth_squared():
+    model = UncertaintyModel(floor=0.1, edge_gain=0.5, reach_gain=0.05)
+    depth = np.full((40, 40), 10.0, np.float32)
+    hints = np.zeros((40, 40), np.float32)
+    hints[:20:2, ::2] = 10.0  # hints in the top half only
+    flat = depth_sigma(depth, hints, 100.0, model)
+    assert flat[39, 20] > 5 * flat[10, 20]  # far from every hint
+    np.testing.assert_allclose(depth_sigma(depth * 2, hints / 2, 100.0, model)[10, 20], 4 * flat[10, 20], rtol=1e-5)
+    stepped = depth.copy()
+    stepped[:, 20:] = 20.0
+    assert depth_sigma(stepped, hints, 100.0, model)[10, 19] > 10 * flat[10, 19]
+
+
+def test_sigma_is_capped_and_a_pixel_without_depth_gets_the_cap():
+    depth = np.array([[0.0, 5000.0, 1.0]], np.float32)
+    sigma = depth_sigma(depth, np.zeros_like(depth), 1.0, FITTED)
+    assert sigma[0, 0] == MAX_SIGMA_M and sigma[0, 1] == MAX_SIGMA_M and sigma[0, 2] < MAX_SIGMA_M
+
+
+@pytest.mark.parametrize("fmt", ["exr", "png"])
+def test_infer_saves_the_standard_deviation_of_the_depth_it_writes(tmp_path, fmt):
+    manifest = write_ramp_frames(tmp_path / "data", [(40, 60)])
+    result = run_cli("infer", manifest, "--out", tmp_path / "out", "--format", fmt, "--save", "uncertainty",
+                     "--method", "lidar-linear")
+    assert result.exit_code == 0, result.output
+    entry = read_manifest(manifest)[0]
+    depth = read_map(tmp_path / "out" / f"{entry.id}.{fmt}", "depth")
+    saved = read_map(tmp_path / "out" / "uncertainty" / f"{entry.id}.{fmt}", "depth")
+    hints = read_map(entry.hint_disparity, "disparity")
+    expected = depth_sigma(depth, hints, entry.focal_baseline)
+    np.testing.assert_allclose(saved, expected, rtol=1e-3, atol=1 / 256 if fmt == "png" else 1e-6)
