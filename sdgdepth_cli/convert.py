@@ -59,22 +59,24 @@ def map_files(root: Path) -> tuple[list[Path], list[Path]]:
     return visible, hidden
 
 
-def plan_conversion(source: Path, target: Path, to: str | None) -> ConversionPlan:
+def plan_conversion(source: Path, target: Path, to: str | None,
+                    writable: tuple[str, ...] = WRITABLE_SUFFIXES) -> ConversionPlan:
     """The (input, output) pairs. A file goes to ``target`` (its suffix picks the format) or,
     if ``target`` is a folder, into it; a folder's maps go to the same relative paths under
-    ``target`` with the ``to`` suffix (default: unchanged). Raises InputError when a pair
-    cannot be formed."""
+    ``target`` with the ``to`` suffix (default: unchanged). Outputs must end with one of
+    ``writable``. Raises InputError when a pair cannot be formed."""
+    names = ", ".join(s.lstrip(".") for s in writable)
     suffix = None if to is None else "." + to.lstrip(".").lower()
-    if suffix is not None and suffix not in WRITABLE_SUFFIXES:
-        raise InputError(None, f"cannot write maps as '{suffix}' (use png, exr or npy)")
+    if suffix is not None and suffix not in writable:
+        raise InputError(None, f"cannot write '{suffix}' files here (use {names})")
     if source.is_file():
         if target.is_dir() or not target.suffix:
             out_suffix = suffix or source.suffix.lower()
             target = target / (source.stem + out_suffix)
         elif suffix is not None and target.suffix.lower() != suffix:
             raise InputError(target, f"output suffix disagrees with --to {to}")
-        if target.suffix.lower() not in WRITABLE_SUFFIXES:
-            raise InputError(target, f"cannot write maps as '{target.suffix}' (use .png, .exr or .npy)")
+        if target.suffix.lower() not in writable:
+            raise InputError(target, f"cannot write '{target.suffix}' files here (use {names})")
         if target.resolve() == source.resolve():
             raise InputError(target, f"is the input file {source} itself; write to another file")
         return ConversionPlan([(source, target)])
@@ -92,8 +94,8 @@ def plan_conversion(source: Path, target: Path, to: str | None) -> ConversionPla
     pairs, inputs_of = [], {}
     for path in files:
         out_suffix = suffix or path.suffix.lower()
-        if out_suffix not in WRITABLE_SUFFIXES:
-            raise InputError(path, f"cannot write '{out_suffix}' maps; pass --to png, exr or npy")
+        if out_suffix not in writable:
+            raise InputError(path, f"cannot write '{out_suffix}' files here; pass --to {names.replace(', ', ' or ')}")
         output = target / path.relative_to(source).with_suffix(out_suffix)
         if output in inputs_of:
             raise InputError(output, f"both {inputs_of[output]} and {path} would be written to this file; "
@@ -105,14 +107,24 @@ def plan_conversion(source: Path, target: Path, to: str | None) -> ConversionPla
 
 def _convert(plan: ConversionPlan, read_kind: MapKind, write_kind: MapKind,
              transform: Callable[[Path, np.ndarray], np.ndarray] | None = None) -> ConvertResult:
+    """Each pair's map read as ``read_kind``, transformed, written as ``write_kind``."""
+    def one(source: Path, target: Path) -> None:
+        values = read_map(source, read_kind)
+        write_map(target, values if transform is None else transform(source, values), write_kind)
+
+    return _convert_each(plan, one)
+
+
+def _convert_each(plan: ConversionPlan, one: Callable[[Path, Path], None]) -> ConvertResult:
+    """``one(source, target)`` for every pair of ``plan``; a pair that fails is reported and the
+    others go on."""
     result = ConvertResult(hidden=list(plan.hidden))
     for source, target in plan.pairs:
         if source.resolve() == target.resolve():
             result.failures.append((source, "input and output are the same file"))
             continue
         try:
-            values = read_map(source, read_kind)
-            write_map(target, values if transform is None else transform(source, values), write_kind)
+            one(source, target)
         except (InputError, OSError) as exc:
             result.failures.append((source, exc.problem if isinstance(exc, InputError) else str(exc)))
         else:
@@ -136,23 +148,32 @@ class Calibration:
         if focal_baseline is not None and not focal_baseline > 0:
             raise InputError(None, f"focal x baseline must be positive, got {focal_baseline}")
         self._fixed = focal_baseline
-        self._by_id = {e.id: e.focal_baseline for e in entries or ()}
+        self._entries = list(entries or ())
         self._root = root
 
     def __call__(self, path: Path) -> float:
         if self._fixed is not None:
             return self._fixed
-        if self._root is not None and path.is_relative_to(self._root):
-            frame_id = PurePosixPath(*path.relative_to(self._root).with_suffix("").parts).as_posix()
-            if frame_id in self._by_id:
-                return self._by_id[frame_id]
-        matches = {fb for frame_id, fb in self._by_id.items() if PurePosixPath(frame_id).name == path.stem}
-        if len(matches) == 1:
-            return matches.pop()
-        if len(set(self._by_id.values())) == 1:
-            return next(iter(self._by_id.values()))
+        entry = frame_of(path, self._entries, self._root)
+        if entry is not None:
+            return entry.focal_baseline
+        if len({e.focal_baseline for e in self._entries}) == 1:
+            return self._entries[0].focal_baseline
         raise InputError(path, "no frame of the manifest matches this file; name it <id>.<ext> "
                                "or give --focal and --baseline")
+
+
+def frame_of(path: Path, entries: Sequence[ManifestEntry], root: Path | None) -> ManifestEntry | None:
+    """The manifest entry a map file belongs to: the one whose id is the file's path below
+    ``root`` without suffix (as ``infer`` writes it), else the only one whose id ends with the
+    file's stem; None when neither finds one."""
+    if root is not None and path.is_relative_to(root):
+        frame_id = PurePosixPath(*path.relative_to(root).with_suffix("").parts).as_posix()
+        exact = [e for e in entries if e.id == frame_id]
+        if exact:
+            return exact[0]
+    matches = [e for e in entries if PurePosixPath(e.id).name == path.stem]
+    return matches[0] if len(matches) == 1 else None
 
 
 def convert_geometry(plan: ConversionPlan, direction: Direction, calibration: Calibration) -> ConvertResult:
@@ -230,3 +251,24 @@ def convert_checkpoint(source: Path, target: Path, preset: str | None = None,
     note = None if unused else ("the modules the network never uses (sparse_convolution, ...) are "
                                 "not in this file; the research code loads it with --strict_resume 0")
     return CheckpointConversion(name, len(authors), note)
+
+
+def convert_points(plan: ConversionPlan, entries: Sequence[ManifestEntry], root: Path | None) -> ConvertResult:
+    """Depth maps to coloured point clouds (binary PLY, :mod:`sdgdepth_cli.io.points`): focal
+    length and principal point from each file's manifest entry (:func:`frame_of`), colours from
+    its left image."""
+    from sdgdepth_cli.io.images import read_rgb
+    from sdgdepth_cli.io.points import write_point_cloud
+
+    def one(source: Path, target: Path) -> None:
+        entry = frame_of(source, entries, root)
+        if entry is None:
+            raise InputError(source, "no frame of the manifest matches this file; name it <id>.<ext>")
+        depth = read_map(source, "depth")
+        left = read_rgb(entry.left)
+        if left.shape[:2] != depth.shape:
+            raise InputError(source, f"size {depth.shape[1]}x{depth.shape[0]} differs from frame {entry.id}'s "
+                                     f"left image {left.shape[1]}x{left.shape[0]} (width x height)")
+        write_point_cloud(target, depth, left, entry.focal_px, entry.principal_point)
+
+    return _convert_each(plan, one)

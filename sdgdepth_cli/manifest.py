@@ -14,6 +14,7 @@ file names, so they are restricted to relative POSIX paths without ``..``
 from __future__ import annotations
 
 import json
+import math
 import os
 from dataclasses import dataclass, fields
 from pathlib import Path
@@ -41,6 +42,9 @@ class ManifestEntry:
     height: int
     width: int
     gt_depth: Path | None = None
+    principal_point: tuple[float, float] | None = None
+    """``(cx, cy)`` [px] of the rectified left camera (pixel centres at whole numbers), None where
+    the calibration gives the focal length alone; with ``focal_px`` it maps pixels to rays."""
 
     @property
     def focal_baseline(self) -> float:
@@ -49,7 +53,8 @@ class ManifestEntry:
 
 
 _PATH_FIELDS = ("left", "right", "hint_depth", "hint_disparity", "gt_depth")
-_REQUIRED = tuple(f.name for f in fields(ManifestEntry) if f.name != "gt_depth")
+_OPTIONAL = ("gt_depth", "principal_point")
+_REQUIRED = tuple(f.name for f in fields(ManifestEntry) if f.name not in _OPTIONAL)
 
 
 def _relative(path: Path, root: Path) -> str:
@@ -64,10 +69,12 @@ def entry_to_json(entry: ManifestEntry, root: Path) -> dict[str, object]:
     record: dict[str, object] = {}
     for field in fields(ManifestEntry):
         value = getattr(entry, field.name)
+        if value is None and field.name in _OPTIONAL:
+            continue
         if field.name in _PATH_FIELDS:
-            if value is None:
-                continue
             value = _relative(value, root)
+        elif field.name == "principal_point":
+            value = list(value)
         record[field.name] = value
     return record
 
@@ -83,6 +90,16 @@ def _size(value: object, name: str, where: str) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or value < 1:
         raise InputError(where, f"{name} must be a positive whole number of pixels, got {value!r}")
     return value
+
+
+def _principal_point(value: object, where: str) -> tuple[float, float] | None:
+    """``[cx, cy]`` as two finite numbers of pixels, or None when absent."""
+    if value is None:
+        return None
+    if (not isinstance(value, list) or len(value) != 2
+            or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in value)):
+        raise InputError(where, f"principal_point must be [cx, cy] in pixels, got {value!r}")
+    return float(value[0]), float(value[1])
 
 
 def _entry(record: object, root: Path, where: str) -> ManifestEntry:
@@ -104,6 +121,7 @@ def _entry(record: object, root: Path, where: str) -> ManifestEntry:
         "baseline_m": plausible(record["baseline_m"], "baseline_m", "m", BASELINE_RANGE_M, where),
         "height": _size(record["height"], "height", where),
         "width": _size(record["width"], "width", where),
+        "principal_point": _principal_point(record.get("principal_point"), where),
     }
     for name in _PATH_FIELDS:
         value = record.get(name)

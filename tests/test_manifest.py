@@ -120,3 +120,19 @@ def test_a_null_file_field_is_refused_naming_the_line(tmp_path, field):
         read_manifest(path)
     path.write_text(_line(tmp_path, gt_depth=None) + "\n")
     assert read_manifest(path)[0].gt_depth is None  # the one optional file
+
+
+def test_the_principal_point_is_optional_and_checked(tmp_path):
+    from dataclasses import replace
+
+    entry = replace(_entry(tmp_path), principal_point=(609.5, 172.8))
+    write_manifest(tmp_path / "m.jsonl", [entry, _entry(tmp_path, "drive/0002")])
+    first, second = read_manifest(tmp_path / "m.jsonl")
+    assert first.principal_point == (609.5, 172.8) and second.principal_point is None
+    assert "principal_point" not in json.loads((tmp_path / "m.jsonl").read_text().splitlines()[1])
+    for bad in ([1.0], [1.0, "x"], [1.0, float("nan")], "609,172"):
+        record = json.loads((tmp_path / "m.jsonl").read_text().splitlines()[0])
+        record["principal_point"] = bad
+        (tmp_path / "bad.jsonl").write_text(json.dumps(record) + "\n")
+        with pytest.raises(InputError, match=r"bad.jsonl:1: principal_point must be \[cx, cy\] in pixels"):
+            read_manifest(tmp_path / "bad.jsonl")

@@ -55,13 +55,13 @@ def _report(result: ConvertResult, as_json: bool) -> None:
         raise SomeFailed(len(result.failures))
 
 
-def _plan(source: Path, target: Path, to: str | None) -> ConversionPlan:
+def _plan(source: Path, target: Path, to: str | None, writable: tuple[str, ...] | None = None) -> ConversionPlan:
     """The conversion plan; a target folder is made ready first (writable, no stale
     temporaries), and so is a single file's folder (a file in its way is fatal, not a failed file)."""
     from sdgdepth_cli.convert import plan_conversion
     from sdgdepth_cli.io.atomic import output_folder
 
-    plan = plan_conversion(source, target, to)
+    plan = plan_conversion(source, target, to) if writable is None else plan_conversion(source, target, to, writable)
     if source.is_dir():
         output_folder(target)
     else:
@@ -142,6 +142,29 @@ def format_(source: Path, target: Path, kind: str, to: str | None, as_json: bool
         _report(convert_format(_plan(source, target, to), kind), as_json)
 
 
+@click.command("depth-to-points", epilog=exit_status_help(ExitCode.SOME_FAILED))
+@_source
+@_target
+@click.option("--manifest", required=True, type=click.Path(exists=True, dir_okay=False, path_type=Path),
+              help="manifest.jsonl of the frames: focal length, principal point and the left image of each.")
+@_json
+def depth_to_points(source: Path, target: Path, manifest: Path, as_json: bool) -> None:
+    """Turn depth maps (file or folder) into coloured point clouds, binary PLY (x, y, z in metres
+    in the left camera: x right, y down, z forward; RGB from the left image; no point where the
+    depth has no value). A file's path below SOURCE without suffix is its frame id. Without a
+    principal point in the manifest the image centre is taken, and the file's header says so.
+
+    \b
+        sdgdepth convert depth-to-points depth/ clouds/ --manifest prepared/manifest.jsonl
+    """
+    from sdgdepth_cli.convert import convert_points
+    from sdgdepth_cli.manifest import read_manifest
+
+    entries = read_manifest(manifest)
+    plan = _plan(source, target, "ply" if source.is_dir() else None, (".ply",))
+    _report(convert_points(plan, entries, source if source.is_dir() else None), as_json)
+
+
 @click.command("checkpoint", epilog=exit_status_help(ExitCode.SOME_FAILED))
 @click.argument("source", type=click.Path(exists=True, dir_okay=False, path_type=Path))
 @_target
@@ -162,4 +185,5 @@ def checkpoint(source: Path, target: Path, preset: str | None, to: str) -> None:
 convert.add_command(_geometry_command("disparity-to-depth"))
 convert.add_command(_geometry_command("depth-to-disparity"))
 convert.add_command(format_)
+convert.add_command(depth_to_points)
 convert.add_command(checkpoint)

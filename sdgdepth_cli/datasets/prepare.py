@@ -210,6 +210,7 @@ def prepare_frame(record: FrameRecord, out_dir: Path, checks: CheckPolicy = Chec
         height=int(shape[0]),
         width=int(shape[1]),
         gt_depth=gt_path,
+        principal_point=None if calibration.K is None else (float(calibration.K[0][2]), float(calibration.K[1][2])),
     )
     return PreparedFrame(entry, float(np.count_nonzero(hint)) / hint.size,
                          findings + ((left_out,) if left_out is not None else ()))

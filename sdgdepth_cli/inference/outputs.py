@@ -12,6 +12,8 @@ Layout under the output folder ``DIR`` (``<id>`` may contain ``/``, e.g. ``drive
 - ``DIR/uncertainty/<id>.png|.exr``: the depth's standard deviation, metres, in the depth
   maps' encoding (:mod:`~sdgdepth_cli.inference.uncertainty`; at most 255 m, read as "or more").
 - ``DIR/preview/<id>.jpg``: the left image beside the colour-mapped depth, for people.
+- ``DIR/points/<id>.ply``: the depth as a coloured point cloud of the left camera, binary PLY
+  (:mod:`sdgdepth_cli.io.points`).
 
 Every file is written through :mod:`sdgdepth_cli.io.atomic`, so a file under its final name is
 complete; a frame counts as done when all its requested files exist and its record
@@ -44,11 +46,13 @@ from sdgdepth_cli.inference.uncertainty import depth_sigma
 from sdgdepth_cli.io.images import write_image, write_rgb
 from sdgdepth_cli.io.maps import write_exr, write_map
 from sdgdepth_cli.io.output_paths import EXTRAS, RESERVED_FOLDERS, frame_output_path
+from sdgdepth_cli.io.points import write_point_cloud
 from sdgdepth_cli.io.provenance import INFER_RECORDS, Records, as_recorded, differences, stamp
 from sdgdepth_cli.manifest import ManifestEntry
 
 FORMATS = ("png", "exr")
-PREVIEW_SUFFIX = ".jpg"
+SUFFIX_OF = {"preview": ".jpg", "points": ".ply"}
+"""The extras written in one file format whatever ``--format`` is."""
 CONFIDENCE_PNG_SCALE = 65535.0
 #: Which network output each map comes from (the saved disparity is the final one, after DDC).
 NETWORK_OUTPUT = {"depth": "depth", "disparity": "refined_disparity", "hint": "hint",
@@ -92,7 +96,7 @@ class OutputSpec:
         for extra in EXTRAS:
             if extra not in self.extras:
                 continue
-            suffixes = (PREVIEW_SUFFIX,) if extra == "preview" else tuple(f".{f}" for f in self.formats)
+            suffixes = (SUFFIX_OF[extra],) if extra in SUFFIX_OF else tuple(f".{f}" for f in self.formats)
             for suffix in suffixes:
                 paths[(extra, suffix)] = frame_output_path(self.out_dir / extra, frame_id, suffix)
         return paths
@@ -203,6 +207,8 @@ def write_frame_outputs(spec: OutputSpec, frame: Frame, maps: dict[str, np.ndarr
             write_rgb(path, depth_preview(frame.left, maps["depth"]))
         elif name == "confidence":
             write_confidence(path, maps["confidence"])
+        elif name == "points":
+            write_point_cloud(path, maps["depth"], frame.left, frame.entry.focal_px, frame.entry.principal_point)
         elif name == "uncertainty":
             write_map(path, depth_sigma(maps["depth"], frame.hint_disparity, frame.entry.focal_baseline), "depth")
         else:

@@ -9,7 +9,7 @@ import torch
 import pytest
 
 from sdgdepth_cli.io.maps import read_map, write_map
-from sdgdepth_cli.manifest import ManifestEntry, write_manifest
+from sdgdepth_cli.manifest import ManifestEntry, read_manifest, write_manifest
 from tests.fixtures.cli import run_cli
 
 
@@ -221,3 +221,29 @@ def test_a_fifo_or_folder_named_like_a_map_is_a_failed_file_not_skipped(tmp_path
     reasons = {f["path"]: f["reason"] for f in summary["failures"]}
     assert reasons == {str(source / "dir.exr"): "not a regular file but a folder; expected a file",
                        str(source / "pipe.exr"): "not a regular file but a FIFO; expected a file"}
+
+
+def test_depth_to_points_writes_a_cloud_per_map_from_its_frame(tmp_path):
+    from dataclasses import replace
+
+    from plyfile import PlyData
+
+    from sdgdepth_cli.io.points import depth_to_points
+    from tests.fixtures.frames import write_ramp_frames
+
+    manifest = write_ramp_frames(tmp_path / "data", [(32, 48)] * 2)
+    entries = [replace(e, principal_point=(20.0, 14.0)) for e in read_manifest(manifest)]
+    write_manifest(manifest, entries)
+    depth = np.full((32, 48), 7.0, np.float32)
+    depth[0, 0] = 0  # no value: no point
+    for entry in entries:
+        write_map(tmp_path / "depth" / f"{entry.id}.exr", depth, "depth")
+    write_map(tmp_path / "depth" / "stranger.exr", depth, "depth")
+    result = run_cli("convert", "depth-to-points", tmp_path / "depth", tmp_path / "clouds", "--manifest", manifest, "--json")
+    assert result.exit_code == 3, result.output
+    summary = json.loads(result.stdout)
+    assert summary["written"] == 2 and "no frame of the manifest matches this file" in summary["failures"][0]["reason"]
+    vertex = PlyData.read(str(tmp_path / "clouds" / f"{entries[0].id}.ply"))["vertex"]
+    assert vertex.count == depth.size - 1
+    np.testing.assert_allclose(np.stack([vertex["x"], vertex["y"], vertex["z"]], axis=1),
+                               depth_to_points(depth, entries[0].focal_px, (20.0, 14.0)))
