@@ -1,4 +1,4 @@
-"""The README's first command: infer on the bundled sample_data with the bundled weights, then score."""
+"""The README's commands: infer on the bundled sample_data with the bundled weights, then score; the own-rig example."""
 
 from __future__ import annotations
 
@@ -7,6 +7,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+import pytest
 
 from sdgdepth_cli.baselines import image_guided, lidar_linear, sgbm_depth
 from sdgdepth_cli.evaluation.metrics import score_arrays
@@ -32,7 +33,7 @@ def test_sample_data_runs_end_to_end_with_the_bundled_weights(tmp_path):
     assert scored.exit_code == 0, scored.output
     summary = json.loads(scored.stdout)
     assert summary["frames"] == 3 and summary["frames_missing"] == 0
-    # The bundled guided weights (README "Training"): RMSE below every baseline's on these frames,
+    # The bundled guided weights (docs/guide.md "Training"): RMSE below every baseline's on these frames,
     # and at least 20 % below LiDAR linear interpolation; MAE far below stereo alone.
     overall = summary["metrics"]["all"]
     assert 0 < overall["mae"] < 600 and 0 < overall["rmse"] < 2200
@@ -48,3 +49,21 @@ def test_sample_data_runs_end_to_end_with_the_bundled_weights(tmp_path):
     assert overall["mae"] < scores["sgbm"]["mae"]
     assert all(overall["rmse"] < score["rmse"] for score in scores.values()), scores
     assert overall["rmse"] < 0.8 * scores["linear"]["rmse"]
+
+
+@pytest.mark.slow
+def test_the_own_rig_example_runs_as_written(tmp_path, monkeypatch):
+    """The README's "Your own rig" commands, word for word, in a fresh folder."""
+    import re
+    import shlex
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    section = readme.split("\n## Your own rig\n", 1)[1].split("\n## ", 1)[0]
+    commands = [shlex.split(line) for line in re.findall(r"```bash\n(.*?)```", section, flags=re.DOTALL)[0].splitlines()]
+    assert [c[:2] for c in commands] == [["sdgdepth", "synth"], ["sdgdepth", "infer"], ["sdgdepth", "score"]]
+    monkeypatch.chdir(tmp_path)
+    for command in commands:
+        result = run_cli(*command[1:])
+        assert result.exit_code == 0, (command, result.output)
+    for folder in ("preview", "uncertainty", "points"):
+        assert len(list((tmp_path / "depth" / "my_rig" / folder).iterdir())) == 4

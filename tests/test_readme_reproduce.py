@@ -1,4 +1,4 @@
-"""The README's "Reproduce the paper" commands: one chain per benchmark whose steps feed each other,
+"""The user guide's "Reproduce the paper" commands: one chain per benchmark whose steps feed each other,
 using only subcommands, options and choices that exist."""
 
 from __future__ import annotations
@@ -11,11 +11,11 @@ import click
 
 from sdgdepth_cli.cli.main import main
 
-README = Path(__file__).resolve().parents[1] / "README.md"
+GUIDE = Path(__file__).resolve().parents[1] / "docs" / "guide.md"
 
 
 def _section(title: str) -> str:
-    return README.read_text(encoding="utf-8").split(f"\n## {title}\n", 1)[1].split("\n## ", 1)[0]
+    return GUIDE.read_text(encoding="utf-8").split(f"\n## {title}\n", 1)[1].split("\n## ", 1)[0]
 
 
 def _chains(section: str) -> list[list[list[str]]]:
