@@ -12,7 +12,7 @@ as the witness, cheaply (OpenCV's semi-global matcher on a reduced copy, ORB fea
 - hint scale: the median ratio of the hints' disparities to the matcher's at the same pixels;
   hints from a rig with consistent units agree within tens of percent, unit mistakes give ratios
   of 1/1000, 1/100, 1/3.9 (millimetres read as metres x 256), 100 or 1000, named as such;
-- rectification: the median vertical offset of matched ORB features between the views.
+- rectification: the median vertical shift of matched ORB features between the views.
 
 A finding is a warning for the frame (or its failure with ``--strict``); a frame too plain to
 match (sky, fog, a blank wall) gives no finding rather than a false one.
@@ -138,8 +138,9 @@ def view_order(valid_as_given: float, valid_exchanged: float) -> Finding | None:
 
 
 def vertical_offset(left: np.ndarray, right: np.ndarray) -> float | None:
-    """Median vertical offset (px) of ORB features matched between the views (cross-checked),
-    None with fewer than MIN_FEATURE_MATCHES matches or an image smaller than MIN_FEATURE_IMAGE."""
+    """The vertical offset (px) between the views: the size of the median signed vertical shift of
+    ORB features matched between them (cross-checked); None with fewer than MIN_FEATURE_MATCHES
+    matches or an image smaller than MIN_FEATURE_IMAGE."""
     if min(left.shape[:2]) < MIN_FEATURE_IMAGE:
         return None
     orb = cv2.ORB_create(nfeatures=1000)
@@ -150,8 +151,8 @@ def vertical_offset(left: np.ndarray, right: np.ndarray) -> float | None:
     matches = cv2.BFMatcher(cv2.NORM_HAMMING, crossCheck=True).match(features_left, features_right)
     if len(matches) < MIN_FEATURE_MATCHES:
         return None
-    offsets = [points_left[m.queryIdx].pt[1] - points_right[m.trainIdx].pt[1] for m in matches]
-    return float(np.median(np.abs(offsets)))
+    shifts = [points_left[m.queryIdx].pt[1] - points_right[m.trainIdx].pt[1] for m in matches]
+    return float(abs(np.median(shifts)))  # signed: mismatches scatter both ways, an offset is one-sided
 
 
 def rectification(left: np.ndarray, right: np.ndarray) -> Finding | None:

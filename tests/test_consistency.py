@@ -76,3 +76,20 @@ def test_frames_too_small_to_match_give_no_finding_and_no_error(shape):
     left = rng.integers(0, 255, (*shape, 3), dtype=np.uint8)
     hints = np.where(rng.random(shape) < 0.5, 10.0, 0.0).astype(np.float32)
     assert check_frame(left, np.roll(left, 2, axis=1), hints) == []
+
+
+def test_the_sample_frames_have_no_finding(tmp_path):
+    """The bundled KITTI-like frames are consistent: no check may cry wolf on them (the vertical
+    offset once took mismatched features of close objects for a rectification error)."""
+    from pathlib import Path
+
+    from sdgdepth_cli.datasets.prepare import prepare_dataset
+    from sdgdepth_cli.inference.frames import load_frame
+    from sdgdepth_cli.manifest import read_manifest
+
+    sample = Path(__file__).resolve().parents[1] / "sample_data" / "kitti"
+    summary = prepare_dataset(sample, tmp_path / "prepared", "kitti-completion")
+    assert summary.frame_warnings == []
+    for entry in read_manifest(summary.manifest):
+        frame = load_frame(entry)
+        assert check_frame(frame.left, frame.right, frame.hint_disparity) == []

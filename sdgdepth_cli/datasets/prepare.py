@@ -37,6 +37,7 @@ from sdgdepth_cli.datasets import AUTO, open_layout
 from sdgdepth_cli.datasets.options import LayoutOptions
 from sdgdepth_cli.datasets.record import FrameRecord, check_shape
 from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.io.calibration import StereoCalibration
 from sdgdepth_cli.geometry import depth_to_disparity
 from sdgdepth_cli.io.atomic import output_folder
 from sdgdepth_cli.io.folder_lock import folder_lock
@@ -182,13 +183,7 @@ def prepare_frame(record: FrameRecord, out_dir: Path, checks: CheckPolicy = Chec
         right = _crop(record, right, shape)
         right_path = paths["right"]
     check_shape(record.right, right, shape, "right image")
-    given = record.hint.depth(calibration, shape)
-    findings = tuple(check_frame(left, right, depth_to_disparity(given, calibration.focal_baseline))
-                     if checks.images else ())
-    if checks.strict and findings:
-        raise InputError(record.left, "inputs disagree (--strict): " + "; ".join(f.message for f in findings))
-    left_out = left_out_hints(given, calibration.focal_baseline)
-    hint = representable_hint(given, calibration.focal_baseline)
+    hint, findings = _checked_hint(record, left, right, record.hint.depth(calibration, shape), calibration, checks)
     gt_path = None
     if record.gt is not None:
         gt = record.gt.read(shape)
@@ -212,8 +207,19 @@ def prepare_frame(record: FrameRecord, out_dir: Path, checks: CheckPolicy = Chec
         gt_depth=gt_path,
         principal_point=None if calibration.K is None else (float(calibration.K[0][2]), float(calibration.K[1][2])),
     )
-    return PreparedFrame(entry, float(np.count_nonzero(hint)) / hint.size,
-                         findings + ((left_out,) if left_out is not None else ()))
+    return PreparedFrame(entry, float(np.count_nonzero(hint)) / hint.size, findings)
+
+
+def _checked_hint(record: FrameRecord, left: np.ndarray, right: np.ndarray, given: np.ndarray,
+                  calibration: StereoCalibration, checks: CheckPolicy) -> tuple[np.ndarray, tuple[Finding, ...]]:
+    """The hint depth a PNG can hold, and what ``checks`` found on the hints as ``given`` (the
+    hints left out among it); :class:`InputError` when ``checks.strict`` and the inputs disagree."""
+    findings = tuple(check_frame(left, right, depth_to_disparity(given, calibration.focal_baseline))
+                     if checks.images else ())
+    if checks.strict and findings:
+        raise InputError(record.left, "inputs disagree (--strict): " + "; ".join(f.message for f in findings))
+    left_out = left_out_hints(given, calibration.focal_baseline)
+    return representable_hint(given, calibration.focal_baseline), findings + ((left_out,) if left_out else ())
 
 
 def frame_made_from(record: FrameRecord) -> dict[str, object]:

@@ -30,7 +30,7 @@ def test_json_summary_and_manifest(tmp_path):
     assert abs(summary["hint_density"] - 0.02) < 1e-4
     lines = [json.loads(line) for line in (tmp_path / "out" / "manifest.jsonl").read_text().splitlines()]
     assert set(lines[0]) == {"id", "left", "right", "hint_depth", "hint_disparity", "gt_depth", "focal_px",
-                             "baseline_m", "height", "width"}
+                             "baseline_m", "height", "width", "principal_point"}
     assert lines[0]["hint_depth"] == "hints/Scene02/rain/00000_depth.png"
     assert lines[0]["hint_disparity"] == "hints/Scene02/rain/00000_disparity.png"
     assert lines[0]["gt_depth"] == "gt/Scene02/rain/00000_depth.exr"
