@@ -1,10 +1,11 @@
 """Fit the constants of ``sdgdepth_cli/inference/uncertainty.py`` to a method's errors on training frames.
 
-    PYTHONPATH=. python benchmarks/fit_uncertainty.py --manifest prep/gen5/manifest.jsonl --predictions out/gen5 \\
-        [--samples 200000] [--out fit.json]
+    PYTHONPATH=. python benchmarks/fit_uncertainty.py --set prep/gen5/manifest.jsonl out/gen5 \\
+        [--set MANIFEST PREDICTIONS ...] [--samples 200000] [--out fit.json]
 
-PREDICTIONS holds ``sdgdepth infer --format exr`` depth maps of the manifest's frames (training
-scenes with ground truth, never an evaluation set). The fit maximises the likelihood of the depth
+Each ``--set`` is a prepared manifest of training scenes with ground truth (never an evaluation
+set) and the folder of ``sdgdepth infer --format exr`` depth maps of its frames; the sets weigh
+the same (``--samples`` pixels each). The fit maximises the likelihood of the depth
 errors under a Laplace distribution of standard deviation ``sigma_z`` (heavy-tailed, as completion
 errors are: a Gaussian fit inflates every sigma to cover the few gross errors), over the three
 constants, on a seeded sample of ground-truth pixels; it prints the constants, the share of
@@ -111,12 +112,13 @@ def calibrated(model: UncertaintyModel, data: dict[str, np.ndarray], share: floa
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--manifest", type=Path, required=True)
-    parser.add_argument("--predictions", type=Path, required=True)
-    parser.add_argument("--samples", type=int, default=200_000)
+    parser.add_argument("--set", nargs=2, action="append", required=True, type=Path,
+                        metavar=("MANIFEST", "PREDICTIONS"), help="training frames and their predictions")
+    parser.add_argument("--samples", type=int, default=200_000, help="pixels sampled per set")
     parser.add_argument("--out", type=Path)
     options = parser.parse_args()
-    data = pixel_samples(options.manifest, options.predictions, options.samples)
+    samples = [pixel_samples(manifest, predictions, options.samples) for manifest, predictions in options.set]
+    data = {name: np.concatenate([sample[name] for sample in samples]) for name in samples[0]}
     model = calibrated(fit(data), data)
     result = {"model": asdict(model), **quality(model, data),
               "pixels": int(len(data["error"]))}

@@ -7,7 +7,7 @@ messages through an :class:`InferObserver`.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -18,6 +18,7 @@ from sdgdepth_cli.inference.inputs import check_dataset, find_manifest, prepare_
 from sdgdepth_cli.inference.outputs import OutputSpec, check_outputs
 from sdgdepth_cli.inference.plan import ScaleRequest
 from sdgdepth_cli.inference.runner import Predictor, RunSummary, Shard, run_inference
+from sdgdepth_cli.inference.uncertainty import FITTED
 from sdgdepth_cli.launch import LaunchContext
 from sdgdepth_cli.manifest import ManifestEntry, read_manifest
 from sdgdepth_cli.precision import AUTO
@@ -90,6 +91,8 @@ def infer_job(request: InferRequest, launch: LaunchContext, observer: InferObser
     else:
         check_dataset(request.input_path, request.layout, request.splits, request.raw_root)
     model, made_with = _predictor(request, device)
+    if "uncertainty" in request.extras:  # its maps change with the model's constants, not only the inputs
+        made_with["uncertainty_model"] = asdict(FITTED)
     output_folder(request.out_dir)  # before any frame is run
     not_prepared: list[FrameFailure] = []
     if manifest is None:

@@ -38,10 +38,10 @@ class UncertaintyModel:
     reach_gain: float
 
 
-FITTED = UncertaintyModel(floor=0.00328, edge_gain=0.0503, reach_gain=0.134)
-"""``benchmarks/fit_uncertainty.py`` on 16 synthetic training scenes (seed 5, the bundled weights,
-``infer --scale auto``): a Laplace likelihood fit, then scaled so that 68 % of the errors lie
-within one standard deviation."""
+FITTED = UncertaintyModel(floor=0.00612, edge_gain=0.0621, reach_gain=0.124)
+"""``benchmarks/fit_uncertainty.py`` on 32 synthetic training scenes of seed 5 (16 streets, 16
+close-range yards; the bundled weights, ``infer --scale auto``): a Laplace likelihood fit, then
+scaled so that 68 % of the errors lie within one standard deviation."""
 
 
 def edge_range(disparity: np.ndarray, window: int = EDGE_WINDOW) -> np.ndarray:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -58,3 +60,15 @@ def test_infer_saves_the_standard_deviation_of_the_depth_it_writes(tmp_path, fmt
     hints = read_map(entry.hint_disparity, "disparity")
     expected = depth_sigma(depth, hints, entry.focal_baseline)
     np.testing.assert_allclose(saved, expected, rtol=1e-3, atol=1 / 256 if fmt == "png" else 1e-6)
+
+
+def test_saved_uncertainty_is_redone_when_its_model_changes(tmp_path, monkeypatch):
+    import sdgdepth_cli.inference.job as job
+
+    manifest = write_ramp_frames(tmp_path / "data", [(40, 60)])
+    args = ("infer", manifest, "--out", tmp_path / "out", "--save", "uncertainty", "--method", "lidar-linear", "--json")
+    assert json.loads(run_cli(*args).stdout)["written"] == 1
+    assert json.loads(run_cli(*args).stdout)["skipped"] == 1
+    monkeypatch.setattr(job, "FITTED", UncertaintyModel(floor=1.0, edge_gain=1.0, reach_gain=1.0))
+    again = json.loads(run_cli(*args).stdout)
+    assert again["written"] == 1 and len(again["redone"]) == 1
