@@ -123,6 +123,10 @@ def _format_summary(summary: RunSummary) -> str:
     threads = f"{summary.threads} CPU thread{'s' if summary.threads != 1 else ''}"
     lines.append(f"device {summary.device} ({threads}), preset {summary.preset}, {summary.precision_choice or summary.precision}, "
                  f"batch size {summary.batch_size}{scaled}; outputs in {summary.out_dir}")
+    if summary.masked:
+        shares = list(summary.masked.values())
+        lines.append(f"--max-uncertainty masked {100 * sum(shares) / len(shares):.1f} % of the pixels "
+                     f"(mean over the frames written; at most {100 * max(shares):.1f} %)")
     if summary.frame_warnings:
         frames = len({frame_id for frame_id, _ in summary.frame_warnings})
         lines.append(f"{frames} frame(s) with inputs that disagree (said above; --strict fails them)")
@@ -181,6 +185,9 @@ def _format_summary(summary: RunSummary) -> str:
                                   "exceeds GIB GiB (default: the memory available now).")
 @click.option("--limit", type=click.IntRange(min=1), default=None,
               help="Take only the first N frames (manifest order; a dataset folder: id order, as prepare --limit).")
+@click.option("--max-uncertainty", "max_uncertainty_m", type=FiniteFloat(min=0, min_open=True), default=None,
+              metavar="METRES", help="Give no value (0, in every map) to the pixels whose depth's standard deviation "
+                                     "(--save uncertainty) exceeds METRES; the summary says how much was masked.")
 @click.option("--strict", is_flag=True,
               help="Fail the frames whose inputs disagree (hints against stereo, swapped or unrectified views) "
                    "instead of warning about them.")
@@ -190,7 +197,7 @@ def infer(input_path: Path, out_dir: Path, weights: Path | None, preset: str | N
           device: str, precision: str, output_format: str, save: str, shard: str | None,
           overwrite: bool, layout: str, splits: tuple[str, ...], raw_root: Path | None, workers: int,
           scale: float | None, max_width: int | None, memory_limit_gib: float | None, limit: int | None,
-          strict: bool, as_json: bool) -> None:
+          max_uncertainty_m: float | None, strict: bool, as_json: bool) -> None:
     """Predict depth for every frame of INPUT: a manifest.jsonl from `sdgdepth prepare`, a
     prepared folder, or a dataset folder prepare understands (prepared into DIR/prepared).
 
@@ -218,7 +225,8 @@ def infer(input_path: Path, out_dir: Path, weights: Path | None, preset: str | N
         device=device, precision=precision, formats=FORMAT_CHOICES[output_format], extras=_parse_save(save),
         shard=_parse_shard(shard), overwrite=overwrite, layout=layout, splits=splits, raw_root=raw_root,
         workers=workers, scale=ScaleRequest(scale, max_width),
-        memory_limit_mib=None if memory_limit_gib is None else memory_limit_gib * 1024, strict=strict, limit=limit)
+        memory_limit_mib=None if memory_limit_gib is None else memory_limit_gib * 1024, strict=strict, limit=limit,
+        max_uncertainty_m=max_uncertainty_m)
     launch = launch_context()
     mine = request.shard.of_process(launch)
     with (folder_lock(out_dir, None if mine.count == 1 else f"shard {mine}"),

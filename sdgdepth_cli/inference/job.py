@@ -52,6 +52,8 @@ class InferRequest:
     strict: bool = False
     limit: int | None = None
     """Only the first N frames (manifest order; a dataset folder: prepare's id order)."""
+    max_uncertainty_m: float | None = None
+    """Mask the pixels whose depth's standard deviation exceeds this [m] (no value in every map)."""
 
 
 class InferObserver(Protocol):
@@ -83,7 +85,7 @@ def infer_job(request: InferRequest, launch: LaunchContext, observer: InferObser
 
     device = resolve_device(request.device, launch.local_rank)
     shard = request.shard.of_process(launch)
-    spec = OutputSpec(request.out_dir, request.formats, request.extras)
+    spec = OutputSpec(request.out_dir, request.formats, request.extras, max_uncertainty_m=request.max_uncertainty_m)
     manifest = find_manifest(request.input_path)
     if manifest is not None:
         entries = read_manifest(manifest)[:request.limit]
@@ -91,8 +93,10 @@ def infer_job(request: InferRequest, launch: LaunchContext, observer: InferObser
     else:
         check_dataset(request.input_path, request.layout, request.splits, request.raw_root)
     model, made_with = _predictor(request, device)
-    if "uncertainty" in request.extras:  # its maps change with the model's constants, not only the inputs
+    if "uncertainty" in request.extras or request.max_uncertainty_m is not None:  # the maps change with its constants
         made_with["uncertainty_model"] = asdict(FITTED)
+    if request.max_uncertainty_m is not None:  # and with the threshold: another one redoes the frames
+        made_with["max_uncertainty_m"] = request.max_uncertainty_m
     output_folder(request.out_dir)  # before any frame is run
     not_prepared: list[FrameFailure] = []
     if manifest is None:

@@ -69,6 +69,8 @@ class OutputSpec:
     extras: frozenset[str] = frozenset()
     made_with: Mapping[str, Any] = field(default_factory=dict)
     """The method, weights, preset, precision and scale the run was asked for (JSON-ready)."""
+    max_uncertainty_m: float | None = None
+    """Pixels whose depth's standard deviation exceeds this [m] get no value in every map."""
 
     def __post_init__(self) -> None:
         if not self.formats or set(self.formats) - set(FORMATS):

@@ -24,6 +24,7 @@ from sdgdepth_cli.inference.memory import available_mib
 from sdgdepth_cli.inference.outputs import OutputSpec, OutputWriter, check_other_runs, frame_made_from
 from sdgdepth_cli.inference.plan import ScalePlan, ScaleRequest, check_memory, plan_scales
 from sdgdepth_cli.inference.scaling import resample_hint, resize_image, restore_maps, scaled_size
+from sdgdepth_cli.inference.uncertainty import mask_uncertain
 from sdgdepth_cli.io.provenance import NOT_DONE
 from sdgdepth_cli.launch import LaunchContext
 from sdgdepth_cli.manifest import ManifestEntry
@@ -102,6 +103,7 @@ class RunSummary:
     warnings: list[str] = field(default_factory=list)  # said once per run
     threads: int = 1              # CPU threads torch computed with
     frame_warnings: list[tuple[str, Finding]] = field(default_factory=list)  # (id, what its inputs disagree on)
+    masked: dict[str, float] = field(default_factory=dict)  # id -> share of pixels masked as too uncertain
 
     @property
     def seconds_per_frame(self) -> float | None:
@@ -410,6 +412,9 @@ class _Pass:
         for frame, maps_of_frame in zip(frames, maps):
             problem = non_finite_output(maps_of_frame, self.chosen)
             if problem is None:
+                if self.spec.max_uncertainty_m is not None:
+                    self.summary.masked[frame.entry.id] = mask_uncertain(
+                        maps_of_frame, frame.hint_disparity, frame.entry.focal_baseline, self.spec.max_uncertainty_m)
                 writer.submit(frame, maps_of_frame, self.made_from[frame.entry.id])
             else:
                 self.frame_done(frame.entry.id, FrameFailure(frame.entry.id, problem))

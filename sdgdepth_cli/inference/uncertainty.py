@@ -84,3 +84,15 @@ def depth_sigma(depth: np.ndarray, hint_disparity: np.ndarray, focal_baseline: f
     disparity = np.where(valid, focal_baseline / np.where(valid, depth, 1), 0).astype(np.float32)
     sigma = disparity_sigma(disparity, hint_disparity, model) * depth ** 2 / focal_baseline
     return np.where(valid, np.minimum(sigma, MAX_SIGMA_M), MAX_SIGMA_M).astype(np.float32)
+
+
+def mask_uncertain(maps: dict[str, np.ndarray], hint_disparity: np.ndarray, focal_baseline: float,
+                   max_sigma_m: float, model: UncertaintyModel = FITTED) -> float:
+    """Set every map of ``maps`` (one frame's, ``(H, W)`` each, ``depth`` among them) to 0, "no
+    value", where the depth's standard deviation exceeds ``max_sigma_m``; return the share of
+    pixels so masked. A robot planning on the map then sees holes where the inputs say little,
+    not invented depth."""
+    masked = depth_sigma(maps["depth"], hint_disparity, focal_baseline, model) > max_sigma_m
+    for values in maps.values():
+        values[masked] = 0
+    return float(masked.mean())

@@ -7,7 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from sdgdepth_cli.inference.uncertainty import FITTED, MAX_SIGMA_M, UncertaintyModel, depth_sigma, edge_range, hint_reach
+from sdgdepth_cli.inference.uncertainty import (FITTED, MAX_SIGMA_M, UncertaintyModel, depth_sigma, edge_range, hint_reach,
+                                                mask_uncertain)
 from sdgdepth_cli.io.maps import read_map
 from sdgdepth_cli.manifest import read_manifest
 from tests.fixtures.cli import run_cli
@@ -72,3 +73,36 @@ def test_saved_uncertainty_is_redone_when_its_model_changes(tmp_path, monkeypatc
     monkeypatch.setattr(job, "FITTED", UncertaintyModel(floor=1.0, edge_gain=1.0, reach_gain=1.0))
     again = json.loads(run_cli(*args).stdout)
     assert again["written"] == 1 and len(again["redone"]) == 1
+
+
+def test_mask_uncertain_empties_every_map_where_sigma_is_too_large():
+    depth = np.full((30, 30), 10.0, np.float32)
+    hints = np.zeros((30, 30), np.float32)
+    hints[:10, :10] = 10.0  # hints in one corner: the far corner is unsupported
+    maps = {"depth": depth.copy(), "confidence": np.ones_like(depth)}
+    model = UncertaintyModel(floor=0.01, edge_gain=0.1, reach_gain=0.05)
+    limit = float(depth_sigma(depth, hints, 100.0, model)[20, 20])
+    share = mask_uncertain(maps, hints, 100.0, limit, model)
+    masked = depth_sigma(depth, hints, 100.0, model) > limit
+    assert 0 < share == masked.mean() < 1
+    assert (maps["depth"][masked] == 0).all() and (maps["confidence"][masked] == 0).all()
+    assert (maps["depth"][:10, :10] == 10.0).all()
+
+
+def test_infer_max_uncertainty_masks_and_says_how_much(tmp_path):
+    manifest = write_ramp_frames(tmp_path / "data", [(40, 60)])
+    entry = read_manifest(manifest)[0]
+    args = ["infer", manifest, "--out", tmp_path / "out", "--format", "exr", "--method", "lidar-linear", "--json"]
+    plain = json.loads(run_cli(*args).stdout)
+    depth = read_map(tmp_path / "out" / f"{entry.id}.exr", "depth")
+    sigma = depth_sigma(depth, read_map(entry.hint_disparity, "disparity"), entry.focal_baseline)
+    limit = float(np.median(sigma))
+    masked = json.loads(run_cli(*args, "--max-uncertainty", str(limit)).stdout)
+    assert plain["masked"] == {} and len(masked["redone"]) == 1  # another setting: the frame is redone
+    written = read_map(tmp_path / "out" / f"{entry.id}.exr", "depth")
+    assert masked["masked"][entry.id] == pytest.approx(float((sigma > limit).mean()))
+    assert (written[sigma > limit] == 0).all() and (written[sigma <= limit] > 0).all()
+    stricter = json.loads(run_cli(*args, "--max-uncertainty", str(limit / 2)).stdout)
+    assert len(stricter["redone"]) == 1 and stricter["masked"][entry.id] > masked["masked"][entry.id]
+    text = run_cli(*args[:-1], "--max-uncertainty", str(limit), "--overwrite")
+    assert "--max-uncertainty masked" in text.stdout
