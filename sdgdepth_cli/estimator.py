@@ -20,7 +20,7 @@ from sdgdepth_cli.consistency import check_frame
 from sdgdepth_cli.inference.memory import available_mib
 from sdgdepth_cli.inference.plan import ScaleRequest, plan_scales
 from sdgdepth_cli.inference.scaling import resample_hint, resize_image, restore_maps, scaled_size
-from sdgdepth_cli.inference.uncertainty import depth_sigma
+from sdgdepth_cli.inference.uncertainty import depth_sigma, mask_uncertain
 from sdgdepth_cli.io.plausibility import BASELINE_RANGE_M, FOCAL_RANGE_PX
 
 OUTPUTS = ("depth", "confidence")
@@ -31,7 +31,7 @@ class DepthPrediction:
     """One frame's result: ``(H, W)`` float32 arrays, and what its inputs disagree on."""
 
     depth: np.ndarray
-    """Metres; every pixel has a value."""
+    """Metres; every pixel has a value (but those masked by ``max_uncertainty_m``: 0)."""
     uncertainty: np.ndarray
     """The depth's standard deviation, metres (:mod:`~sdgdepth_cli.inference.uncertainty`)."""
     confidence: np.ndarray
@@ -85,10 +85,12 @@ class DepthEstimator:
         self.precision = precision
 
     def predict(self, left: np.ndarray, right: np.ndarray, lidar_depth_m: np.ndarray, focal_px: float,
-                baseline_m: float, scale: float | None = None) -> DepthPrediction:
+                baseline_m: float, scale: float | None = None, max_uncertainty_m: float | None = None) -> DepthPrediction:
         """Depth for one frame: ``left``, ``right`` uint8 RGB ``(H, W, 3)``; ``lidar_depth_m``
         ``(H, W)`` metres in the left camera, 0 (or NaN) where there is no point; ``scale`` in
-        (0, 1], or None for ``infer --scale auto``'s choice. Bad inputs raise ``ValueError``."""
+        (0, 1], or None for ``infer --scale auto``'s choice; ``max_uncertainty_m``: no value (0)
+        where the depth's standard deviation exceeds it, as ``infer --max-uncertainty``. Bad
+        inputs raise ``ValueError``."""
         _check_image("left", left)
         _check_image("right", right, left.shape)
         lidar = np.asarray(lidar_depth_m, dtype=np.float32)
@@ -101,6 +103,8 @@ class DepthEstimator:
         warnings = [finding.message for finding in check_frame(left, right, hint)]
         chosen = self._scale(left.shape[:2], hint, scale)
         maps = self._predict(left, right, hint, focal_baseline, chosen)
+        if max_uncertainty_m is not None:
+            mask_uncertain(maps, hint, focal_baseline, max_uncertainty_m)
         uncertainty = depth_sigma(maps["depth"], hint, focal_baseline)
         return DepthPrediction(maps["depth"], uncertainty, maps["confidence"], chosen, warnings)
 

@@ -66,3 +66,14 @@ def test_bad_arrays_and_numbers_are_refused_in_one_line(estimator, change, messa
     with pytest.raises(ValueError) as err:
         estimator.predict(**change(good))
     assert str(err.value) == message
+
+
+def test_max_uncertainty_leaves_no_value_where_sigma_is_larger(estimator):
+    depth = analytic_depth()
+    left, right = stereo_images(depth, 721.5 * 0.54)
+    lidar = sparse_from(depth, 10)
+    full = estimator.predict(left, right, lidar, 721.5, 0.54)
+    limit = float(np.median(full.uncertainty))
+    masked = estimator.predict(left, right, lidar, 721.5, 0.54, max_uncertainty_m=limit)
+    assert (masked.depth[full.uncertainty > limit] == 0).all()
+    np.testing.assert_array_equal(masked.depth[full.uncertainty <= limit], full.depth[full.uncertainty <= limit])
