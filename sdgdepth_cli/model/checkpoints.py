@@ -27,6 +27,7 @@ from typing import Any, NamedTuple
 import torch
 from torch import nn
 
+from sdgdepth_cli import __version__
 from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.io.atomic import atomic_path
 from sdgdepth_cli.io.files import check_regular_file
@@ -271,10 +272,11 @@ def _container_problem(path: Path) -> str | None:
 
 def save_checkpoint(path: str | Path, state: Mapping[str, torch.Tensor], config: ModelConfig, preset: str,
                     extra: Mapping[str, Any] | None = None) -> None:
-    """Write our format atomically: the weights, their full ``config`` and the ``preset`` name it
-    was made from; ``extra`` (optimizer state, epoch, ...) is stored beside."""
-    payload = {"format": FORMAT_NAME, "version": FORMAT_VERSION, "preset": preset, "config": config_to_dict(config),
-               "model": dict(state), **(extra or {})}
+    """Write our format atomically: the weights, their full ``config``, the ``preset`` name it
+    was made from and the package version that wrote it; ``extra`` (optimizer state, epoch, ...)
+    is stored beside."""
+    payload = {"format": FORMAT_NAME, "version": FORMAT_VERSION, "written_by": f"sdgdepth {__version__}",
+               "preset": preset, "config": config_to_dict(config), "model": dict(state), **(extra or {})}
     with atomic_path(path) as tmp:
         torch.save(payload, tmp)
 

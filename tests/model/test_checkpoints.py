@@ -188,3 +188,11 @@ def test_a_pickle_torch_cannot_load_safely_is_refused_without_torch_chatter(tmp_
     with pytest.raises(InputError, match="old.pth: cannot load weights"):
         read_checkpoint(tmp_path / "old.pth")
     assert [str(w.message) for w in recwarn] == []
+
+
+def test_our_checkpoints_record_the_package_version_that_wrote_them(tmp_path):
+    from sdgdepth_cli import __version__
+
+    config = get_preset("lite")
+    save_checkpoint(tmp_path / "w.pt", SDGDepthNet(config).state_dict(), config, "lite")
+    assert torch.load(tmp_path / "w.pt", weights_only=True)["written_by"] == f"sdgdepth {__version__}"
