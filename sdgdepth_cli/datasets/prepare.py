@@ -115,10 +115,18 @@ def representable_hint(depth: np.ndarray, focal_baseline: float) -> np.ndarray:
     return np.where(keep, depth, np.float32(0)).astype(np.float32)
 
 
+NO_HINT = Finding("no hint", "the frame has no hint in the image: check T_cam_lidar (inverted, or another "
+                                "camera's?) and K, or the LiDAR file")
+"""A scan that projects no point into the image is a calibration mistake far more often than an empty scan."""
+
+
 def left_out_hints(depth: np.ndarray, focal_baseline: float) -> Finding | None:
     """How many of the hints ``depth`` [m] a KITTI PNG cannot hold (so :func:`representable_hint`
-    leaves them out), and the likely unit mistake when they are most of them; None for none."""
+    leaves them out), and the likely unit mistake when they are most of them; :data:`NO_HINT`
+    when there is no hint at all; None when every hint fits."""
     given = int(np.count_nonzero(depth > 0))
+    if given == 0:
+        return NO_HINT
     far = int(np.count_nonzero(depth > PNG_MAX_VALUE))
     near_limit = focal_baseline / PNG_MAX_VALUE
     near = int(np.count_nonzero((depth > 0) & (depth < near_limit)))

@@ -61,3 +61,14 @@ def test_swapped_views_are_a_warning_and_strict_skips_the_frame(tmp_path, strict
     else:
         assert result.exit_code == 0 and summary["written"] == 1
         assert [w["check"] for w in summary["frame_warnings"]] == ["view order"]
+
+
+def test_an_inverted_lidar_transform_is_named_not_prepared_without_a_word(tmp_path):
+    write_generic(tmp_path / "rig", kinds=("bin",))
+    calibration = json.loads((tmp_path / "rig" / "calib.json").read_text())
+    calibration["T_cam_lidar"] = np.linalg.inv(np.array(calibration["T_cam_lidar"])).tolist()
+    (tmp_path / "rig" / "calib.json").write_text(json.dumps(calibration))
+    result, summary = _prepare(tmp_path / "rig", tmp_path / "out")
+    assert result.exit_code == 0 and summary["hint_density"] == 0
+    assert [(w["id"], w["check"]) for w in summary["frame_warnings"]] == [("frame_bin", "no hint")]
+    assert "check T_cam_lidar (inverted" in summary["frame_warnings"][0]["message"]
