@@ -181,15 +181,15 @@ def _read_table(path: Path, columns: int) -> np.ndarray:
         raise InputError(path, "calibration file not found")
     rows = []
     lines = read_text(path, "calibration file").splitlines()
-    for number, line in enumerate(lines[1:], start=2):
+    for line_number, line in enumerate(lines[1:], start=2):
         if not line.strip():
             continue
         try:
             values = [float(v) for v in line.split()]
         except ValueError:
-            raise InputError(f"{path}:{number}", "non-numeric value") from None
+            raise InputError(f"{path}:{line_number}", "non-numeric value") from None
         if len(values) != columns:
-            raise InputError(f"{path}:{number}", f"expected {columns} columns, got {len(values)}")
+            raise InputError(f"{path}:{line_number}", f"expected {columns} columns, got {len(values)}")
         rows.append(values)
     if not rows:
         raise InputError(path, "no calibration rows")

@@ -44,7 +44,7 @@ def test_a_rig_mistake_is_a_warning_naming_the_frame_and_strict_fails_the_frame(
     summary = json.loads(warned.stdout)
     assert summary["written"] == 1 and len(summary["frame_warnings"]) == 1
     assert summary["frame_warnings"][0]["id"] == "frame_png" and cause in summary["frame_warnings"][0]["message"]
-    assert f"warning: frame frame_png: inputs disagree: " in warned.stderr and cause in warned.stderr
+    assert "warning: frame frame_png: inputs disagree: " in warned.stderr and cause in warned.stderr
 
     strict = run_cli("infer", tmp_path / "rig", "--out", tmp_path / "strict", "--method", "lidar-nearest", "--strict")
     assert strict.exit_code == 3, strict.output

@@ -12,7 +12,6 @@ from sdgdepth_cli.inference import OutputSpec, run_inference
 from sdgdepth_cli.io.maps import read_map
 from sdgdepth_cli.io.provenance import Records
 from sdgdepth_cli.manifest import read_manifest
-from tests.fixtures.disk import fill
 from tests.fixtures.frames import write_ramp_frames
 from tests.fixtures.standin import StandInModel
 

@@ -9,7 +9,7 @@ from dataclasses import replace
 
 import pytest
 
-from sdgdepth_cli.model.fusion import PriorFusion, hint_agreement, hint_range, warp_to_left
+from sdgdepth_cli.model.fusion import PriorFusion, hint_range, warp_to_left
 
 
 def test_warp_to_left_undoes_a_horizontal_shift() -> None:

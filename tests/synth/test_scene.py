@@ -14,7 +14,6 @@ from sdgdepth_cli.synth.rig import KITTI_WIDTH, Rig
 from sdgdepth_cli.synth.scene import (
     CLOSE_OBJECT_RANGE_M,
     CLOSE_WALL_RANGE_M,
-    SCENE_KINDS,
     Scene,
     sample_scene,
 )
