@@ -186,6 +186,8 @@ def _report(run: ScoreRun, summary: dict, gates: list[Gate], out_dir: Path | Non
             click.echo(f"Reports written to {out_dir}")
     if run.missing:
         click.echo(f"warning: {len(run.missing)} frame(s) without prediction not scored", err=True)
+    if run.without_gt:
+        click.echo(f"warning: {run.without_gt} frame(s) of the manifest have no gt_depth and are not scored", err=True)
     if summary["frames_without_gt_pixels"]:
         click.echo(f"warning: {len(summary['frames_without_gt_pixels'])} frame(s) have no ground-truth pixel "
                    "inside the depth limits and are left out of the means", err=True)

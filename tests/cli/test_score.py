@@ -153,6 +153,7 @@ def test_manifest_with_calibration_gives_epe_and_d1_and_mixed_formats(tmp_path):
     assert result.exit_code == 0, result.stderr
     summary = json.loads(result.stdout)
     assert summary["frames"] == 3 and summary["without_gt"] == 1
+    assert "warning: 1 frame(s) of the manifest have no gt_depth and are not scored" in result.stderr
     assert summary["metrics"]["all"]["epe"] > 0 and 0 <= summary["metrics"]["all"]["d1"] <= 100
     # the manifest may also stand in place of GT
     positional = run_cli("score", pred_dir, manifest, "--json")
