@@ -14,14 +14,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import torch
 
 from sdgdepth_cli.consistency import check_frame
-from sdgdepth_cli.inference.memory import available_mib
+from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.geometry import depth_to_disparity
 from sdgdepth_cli.inference.plan import ScaleRequest, plan_scales
-from sdgdepth_cli.inference.scaling import resample_hint, resize_image, restore_maps, scaled_size
-from sdgdepth_cli.inference.uncertainty import depth_sigma, mask_uncertain
-from sdgdepth_cli.io.plausibility import BASELINE_RANGE_M, FOCAL_RANGE_PX
+from sdgdepth_cli.inference.runner import memory_limit, network_inputs
+from sdgdepth_cli.inference.scaling import restore_maps
+from sdgdepth_cli.inference.uncertainty import add_uncertainty
+from sdgdepth_cli.io.plausibility import BASELINE_RANGE_M, FOCAL_RANGE_PX, plausible
 
 OUTPUTS = ("depth", "confidence")
 
@@ -51,10 +52,11 @@ def _check_image(name: str, image: np.ndarray, shape: tuple[int, ...] | None = N
 
 
 def _check_number(name: str, value: float, bounds: tuple[float, float], unit: str) -> float:
-    low, high = bounds
-    if not (isinstance(value, (int, float)) and low <= value <= high):  # NaN fails both comparisons
-        raise ValueError(f"{name} must be a number from {low:g} to {high:g} {unit}, got {value!r}")
-    return float(value)
+    """``value`` if it is a number within ``bounds``, as the manifest checks calibration; else ``ValueError``."""
+    try:
+        return plausible(value, name, unit, bounds, None)
+    except InputError as exc:
+        raise ValueError(exc.problem) from None
 
 
 class DepthEstimator:
@@ -98,21 +100,17 @@ class DepthEstimator:
             raise ValueError(f"lidar_depth_m is {lidar.shape}, the images {left.shape[:2]}")
         focal_baseline = (_check_number("focal_px", focal_px, FOCAL_RANGE_PX, "px")
                           * _check_number("baseline_m", baseline_m, BASELINE_RANGE_M, "m"))
-        valid = np.isfinite(lidar) & (lidar > 0)
-        hint = np.where(valid, focal_baseline / np.where(valid, lidar, 1), 0).astype(np.float32)
+        hint = depth_to_disparity(lidar, focal_baseline)  # NaN, 0: no point
         warnings = [finding.message for finding in check_frame(left, right, hint)]
         chosen = self._scale(left.shape[:2], hint, scale)
         maps = self._predict(left, right, hint, focal_baseline, chosen)
-        if max_uncertainty_m is not None:
-            mask_uncertain(maps, hint, focal_baseline, max_uncertainty_m)
-        uncertainty = depth_sigma(maps["depth"], hint, focal_baseline)
-        return DepthPrediction(maps["depth"], uncertainty, maps["confidence"], chosen, warnings)
+        add_uncertainty(maps, hint, focal_baseline, max_uncertainty_m)
+        return DepthPrediction(maps["depth"], maps["uncertainty"], maps["confidence"], chosen, warnings)
 
     def _scale(self, size: tuple[int, int], hint: np.ndarray, scale: float | None) -> float:
         """``scale``, or as ``infer --scale auto`` picks it: fits the memory, keeps the hints in range."""
         request = ScaleRequest(scale)
-        device = self.model.device
-        limit = available_mib() if device.type == "cpu" and request.auto else None
+        limit = memory_limit(self.model.device) if request.auto else None
         max_disparity = getattr(getattr(self.model, "config", None), "max_disparity", None)
         plan = plan_scales(request, [size], getattr(self.model, "preset", None), 1, limit, max_disparity)
         return plan.frame_scale(size, hint)[0]
@@ -120,14 +118,6 @@ class DepthEstimator:
     def _predict(self, left: np.ndarray, right: np.ndarray, hint: np.ndarray, focal_baseline: float,
                  scale: float) -> dict[str, np.ndarray]:
         """The :data:`OUTPUTS` maps at the frame's own size, predicted at ``scale``."""
-        height, width = hint.shape
-        size = scaled_size(height, width, scale)
-        device = self.model.device
-
-        def image(array: np.ndarray) -> torch.Tensor:
-            return torch.from_numpy(resize_image(array, size)).permute(2, 0, 1)[None].to(device).float()
-
-        hints = torch.from_numpy(resample_hint(hint, size))[None, None].to(device)
-        out = self.model.predict(image(left), image(right), hints, focal_baseline * size[1] / width,
-                                 precision=self.precision)
-        return restore_maps({name: out[name][0].float().cpu().numpy() for name in OUTPUTS}, (height, width))
+        inputs = network_inputs([left], [right], [hint], [focal_baseline], self.model.device, scale)
+        out = self.model.predict(*inputs, precision=self.precision)
+        return restore_maps({name: out[name][0].float().cpu().numpy() for name in OUTPUTS}, hint.shape)

@@ -55,8 +55,8 @@ def test_inputs_that_disagree_come_back_as_warnings(estimator):
     (lambda a: {**a, "left": a["left"].astype(np.float32)}, "left must be a uint8 RGB array (H, W, 3), got float32 (32, 48, 3)"),
     (lambda a: {**a, "right": a["right"][:, :-1]}, "right is (32, 47, 3), the left image (32, 48, 3)"),
     (lambda a: {**a, "lidar_depth_m": a["lidar_depth_m"][1:]}, "lidar_depth_m is (31, 48), the images (32, 48)"),
-    (lambda a: {**a, "focal_px": float("nan")}, "focal_px must be a number from 1 to 100000 px, got nan"),
-    (lambda a: {**a, "baseline_m": 540.0}, "baseline_m must be a number from 0.001 to 10 m, got 540.0"),
+    (lambda a: {**a, "focal_px": float("nan")}, "focal_px must be a finite number, got nan"),
+    (lambda a: {**a, "baseline_m": 540.0}, "baseline_m 540 m is outside the plausible range 0.001 to 10 m"),
 ])
 def test_bad_arrays_and_numbers_are_refused_in_one_line(estimator, change, message):
     rng = np.random.default_rng(0)

@@ -42,7 +42,6 @@ import numpy as np
 from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.inference.frames import Frame, FrameFailure
 from sdgdepth_cli.inference.preview import depth_preview
-from sdgdepth_cli.inference.uncertainty import depth_sigma
 from sdgdepth_cli.io.images import write_image, write_rgb
 from sdgdepth_cli.io.maps import write_exr, write_map
 from sdgdepth_cli.io.output_paths import EXTRAS, RESERVED_FOLDERS, frame_output_path
@@ -77,6 +76,11 @@ class OutputSpec:
             raise ValueError(f"formats must be a non-empty subset of {FORMATS}, got {self.formats}")
         if set(self.extras) - set(EXTRAS):
             raise ValueError(f"extras must be a subset of {EXTRAS}, got {sorted(self.extras)}")
+
+    @property
+    def needs_uncertainty(self) -> bool:
+        """Whether the maps need their standard deviation (saved, or masked by it)."""
+        return "uncertainty" in self.extras or self.max_uncertainty_m is not None
 
     @property
     def network_outputs(self) -> tuple[str, ...]:
@@ -193,8 +197,8 @@ def write_confidence(path: Path, confidence: np.ndarray) -> None:
 def write_frame_outputs(spec: OutputSpec, frame: Frame, maps: dict[str, np.ndarray],
                         made_from: Mapping[str, Any]) -> None:
     """Write the requested files of one frame; ``maps`` holds float32 ``(H, W)`` network outputs
-    by name (``depth`` m, ``disparity`` and ``hint`` px, ``confidence`` 0..1; the uncertainty is
-    derived from the depth and the frame's hints). The depth files
+    by name (``depth`` m, ``disparity`` and ``hint`` px, ``confidence`` 0..1, and ``uncertainty`` m
+    where :attr:`OutputSpec.needs_uncertainty`). The depth files
     are written last, so a frame whose depth exists has all its extras too; then the frame's
     record vouches for them as made from ``made_from`` by this run. The files of an earlier run
     of the frame that this one does not rewrite are removed first."""
@@ -212,7 +216,7 @@ def write_frame_outputs(spec: OutputSpec, frame: Frame, maps: dict[str, np.ndarr
         elif name == "points":
             write_point_cloud(path, maps["depth"], frame.left, frame.entry.focal_px, frame.entry.principal_point)
         elif name == "uncertainty":
-            write_map(path, depth_sigma(maps["depth"], frame.hint_disparity, frame.entry.focal_baseline), "depth")
+            write_map(path, maps["uncertainty"], "depth")
         else:
             write_map(path, maps[NETWORK_OUTPUT[name]], "depth" if name == "depth" else "disparity")
     spec.records.record(frame.entry.id, made_from, paths.values(), spec.settings)

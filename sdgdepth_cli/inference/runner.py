@@ -24,7 +24,7 @@ from sdgdepth_cli.inference.memory import available_mib
 from sdgdepth_cli.inference.outputs import OutputSpec, OutputWriter, check_other_runs, frame_made_from
 from sdgdepth_cli.inference.plan import ScalePlan, ScaleRequest, check_memory, plan_scales
 from sdgdepth_cli.inference.scaling import resample_hint, resize_image, restore_maps, scaled_size
-from sdgdepth_cli.inference.uncertainty import mask_uncertain
+from sdgdepth_cli.inference.uncertainty import add_uncertainty
 from sdgdepth_cli.io.provenance import NOT_DONE
 from sdgdepth_cli.launch import LaunchContext
 from sdgdepth_cli.manifest import ManifestEntry
@@ -144,22 +144,27 @@ def peak_rss_mib() -> float:
 
 
 def stack_frames(frames: Sequence[Frame], device: torch.device, scale: float = 1.0) -> tuple[torch.Tensor, ...]:
-    """Network inputs of equal-size frames resized by ``scale`` (see :mod:`~sdgdepth_cli.inference.scaling`):
-    images ``(B, 3, h, w)`` float 0..255, hint ``(B, 1, h, w)`` px, focal x baseline ``(B,)``, the
-    focal length scaled with the width."""
-    height, width = frames[0].hint_disparity.shape
+    """Network inputs of equal-size frames resized by ``scale`` (see :func:`network_inputs`)."""
+    return network_inputs([f.left for f in frames], [f.right for f in frames], [f.hint_disparity for f in frames],
+                          [f.entry.focal_baseline for f in frames], device, scale)
+
+
+def network_inputs(lefts: Sequence[np.ndarray], rights: Sequence[np.ndarray], hints: Sequence[np.ndarray],
+                   focal_baselines: Sequence[float], device: torch.device, scale: float = 1.0) -> tuple[torch.Tensor, ...]:
+    """Network inputs of equal-size uint8 RGB images ``(H, W, 3)`` and hint disparities ``(H, W)``
+    [px] resized by ``scale`` (see :mod:`~sdgdepth_cli.inference.scaling`): images ``(B, 3, h, w)``
+    float 0..255, hint ``(B, 1, h, w)`` px, focal x baseline ``(B,)``, the focal length scaled with
+    the width."""
+    height, width = hints[0].shape
     size = scaled_size(height, width, scale)
 
-    def images(arrays: list[np.ndarray]) -> torch.Tensor:
+    def images(arrays: Sequence[np.ndarray]) -> torch.Tensor:
         batch = torch.from_numpy(np.stack([resize_image(a, size) for a in arrays])).permute(0, 3, 1, 2)
         return batch.to(device).float()
 
-    left = images([f.left for f in frames])
-    right = images([f.right for f in frames])
-    hint = torch.from_numpy(np.stack([resample_hint(f.hint_disparity, size) for f in frames])[:, None]).to(device)
-    focal_baseline = torch.tensor([f.entry.focal_baseline * size[1] / width for f in frames],
-                                  dtype=torch.float32, device=device)
-    return left, right, hint, focal_baseline
+    hint = torch.from_numpy(np.stack([resample_hint(h, size) for h in hints])[:, None]).to(device)
+    focal_baseline = torch.tensor([fb * size[1] / width for fb in focal_baselines], dtype=torch.float32, device=device)
+    return images(lefts), images(rights), hint, focal_baseline
 
 
 def predict_maps(model: Predictor, frames: Sequence[Frame], scale: float, names: Sequence[str],
@@ -243,7 +248,7 @@ def run_inference(
     made_with = {**(made_with or {}), "preset": summary.preset}
     spec = replace(spec, made_with={**made_with, "precision": precision, "scale": asdict(scale)})
     chosen = _start_precision(precision, overwrite, spec, mine, made_with, summary)
-    memory_limit_mib = _memory_limit(model.device, memory_limit_mib)
+    memory_limit_mib = memory_limit(model.device, memory_limit_mib)
     plan = plan_scales(scale, [(e.height, e.width) for e in mine], summary.preset, batch_size, memory_limit_mib,
                        getattr(getattr(model, "config", None), "max_disparity", None))
     summary.scales = {f"{h}x{w}": s for (h, w), s in sorted(plan.by_size.items())}
@@ -292,7 +297,7 @@ def _start_precision(precision: str, overwrite: bool, spec: OutputSpec, entries:
     return chosen
 
 
-def _memory_limit(device: torch.device, limit_mib: float | None) -> float | None:
+def memory_limit(device: torch.device, limit_mib: float | None = None) -> float | None:
     """The CPU memory a run may use (default: what is available now); None on GPUs, since the
     memory model is of the CPU's resident memory."""
     if device.type != "cpu":
@@ -412,9 +417,11 @@ class _Pass:
         for frame, maps_of_frame in zip(frames, maps):
             problem = non_finite_output(maps_of_frame, self.chosen)
             if problem is None:
-                if self.spec.max_uncertainty_m is not None:
-                    self.summary.masked[frame.entry.id] = mask_uncertain(
-                        maps_of_frame, frame.hint_disparity, frame.entry.focal_baseline, self.spec.max_uncertainty_m)
+                if self.spec.needs_uncertainty:
+                    masked = add_uncertainty(maps_of_frame, frame.hint_disparity, frame.entry.focal_baseline,
+                                             self.spec.max_uncertainty_m)
+                    if masked is not None:
+                        self.summary.masked[frame.entry.id] = masked
                 writer.submit(frame, maps_of_frame, self.made_from[frame.entry.id])
             else:
                 self.frame_done(frame.entry.id, FrameFailure(frame.entry.id, problem))

@@ -23,6 +23,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from sdgdepth_cli.geometry import depth_to_disparity
+
 EDGE_WINDOW = 4
 """Half the side of the window whose disparity range measures an edge (9 x 9 px)."""
 MAX_SIGMA_M = 255.0
@@ -80,19 +82,20 @@ def depth_sigma(depth: np.ndarray, hint_disparity: np.ndarray, focal_baseline: f
     >>> bool(sigma[10, 14] > 5 * sigma[10, 3])                              # larger at the edge
     True
     """
-    valid = depth > 0
-    disparity = np.where(valid, focal_baseline / np.where(valid, depth, 1), 0).astype(np.float32)
-    sigma = disparity_sigma(disparity, hint_disparity, model) * depth ** 2 / focal_baseline
-    return np.where(valid, np.minimum(sigma, MAX_SIGMA_M), MAX_SIGMA_M).astype(np.float32)
+    sigma = disparity_sigma(depth_to_disparity(depth, focal_baseline), hint_disparity, model) * depth ** 2 / focal_baseline
+    return np.where(depth > 0, np.minimum(sigma, MAX_SIGMA_M), MAX_SIGMA_M).astype(np.float32)
 
 
-def mask_uncertain(maps: dict[str, np.ndarray], hint_disparity: np.ndarray, focal_baseline: float,
-                   max_sigma_m: float, model: UncertaintyModel = FITTED) -> float:
-    """Set every map of ``maps`` (one frame's, ``(H, W)`` each, ``depth`` among them) to 0, "no
-    value", where the depth's standard deviation exceeds ``max_sigma_m``; return the share of
-    pixels so masked. A robot planning on the map then sees holes where the inputs say little,
-    not invented depth."""
-    masked = depth_sigma(maps["depth"], hint_disparity, focal_baseline, model) > max_sigma_m
+def add_uncertainty(maps: dict[str, np.ndarray], hint_disparity: np.ndarray, focal_baseline: float,
+                    max_sigma_m: float | None = None, model: UncertaintyModel = FITTED) -> float | None:
+    """Add ``maps["uncertainty"]``, the standard deviation of ``maps["depth"]`` (one frame's maps,
+    ``(H, W)`` each); with ``max_sigma_m``, set every map to 0, "no value", where it is larger and
+    return the share of pixels so masked (None without). A robot planning on the map then sees
+    holes where the inputs say little, not invented depth."""
+    maps["uncertainty"] = depth_sigma(maps["depth"], hint_disparity, focal_baseline, model)
+    if max_sigma_m is None:
+        return None
+    masked = maps["uncertainty"] > max_sigma_m
     for values in maps.values():
         values[masked] = 0
     return float(masked.mean())

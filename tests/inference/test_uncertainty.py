@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from sdgdepth_cli.inference.uncertainty import (FITTED, MAX_SIGMA_M, UncertaintyModel, depth_sigma, edge_range, hint_reach,
-                                                mask_uncertain)
+                                                add_uncertainty)
 from sdgdepth_cli.io.maps import read_map
 from sdgdepth_cli.manifest import read_manifest
 from tests.fixtures.cli import run_cli
@@ -75,17 +75,21 @@ def test_saved_uncertainty_is_redone_when_its_model_changes(tmp_path, monkeypatc
     assert again["written"] == 1 and len(again["redone"]) == 1
 
 
-def test_mask_uncertain_empties_every_map_where_sigma_is_too_large():
+def test_add_uncertainty_adds_sigma_and_empties_every_map_where_it_is_too_large():
     depth = np.full((30, 30), 10.0, np.float32)
     hints = np.zeros((30, 30), np.float32)
     hints[:10, :10] = 10.0  # hints in one corner: the far corner is unsupported
     maps = {"depth": depth.copy(), "confidence": np.ones_like(depth)}
     model = UncertaintyModel(floor=0.01, edge_gain=0.1, reach_gain=0.05)
     limit = float(depth_sigma(depth, hints, 100.0, model)[20, 20])
-    share = mask_uncertain(maps, hints, 100.0, limit, model)
-    masked = depth_sigma(depth, hints, 100.0, model) > limit
+    sigma = depth_sigma(depth, hints, 100.0, model)
+    assert add_uncertainty(dict(maps), hints, 100.0, None, model) is None
+    share = add_uncertainty(maps, hints, 100.0, limit, model)
+    masked = sigma > limit
     assert 0 < share == masked.mean() < 1
     assert (maps["depth"][masked] == 0).all() and (maps["confidence"][masked] == 0).all()
+    assert (maps["uncertainty"][masked] == 0).all()
+    np.testing.assert_array_equal(maps["uncertainty"][~masked], sigma[~masked])
     assert (maps["depth"][:10, :10] == 10.0).all()
 
 
