@@ -60,11 +60,12 @@ def map_files(root: Path) -> tuple[list[Path], list[Path]]:
 
 
 def plan_conversion(source: Path, target: Path, to: str | None,
-                    writable: tuple[str, ...] = WRITABLE_SUFFIXES) -> ConversionPlan:
+                    writable: tuple[str, ...] | None = None) -> ConversionPlan:
     """The (input, output) pairs. A file goes to ``target`` (its suffix picks the format) or,
     if ``target`` is a folder, into it; a folder's maps go to the same relative paths under
     ``target`` with the ``to`` suffix (default: unchanged). Outputs must end with one of
-    ``writable``. Raises InputError when a pair cannot be formed."""
+    ``writable`` (default: :data:`WRITABLE_SUFFIXES`). Raises InputError when a pair cannot be formed."""
+    writable = writable or WRITABLE_SUFFIXES
     names = ", ".join(s.lstrip(".") for s in writable)
     suffix = None if to is None else "." + to.lstrip(".").lower()
     if suffix is not None and suffix not in writable:

@@ -6,19 +6,18 @@ import json
 from collections.abc import Callable
 from contextlib import AbstractContextManager, nullcontext
 from pathlib import Path
-from typing import TYPE_CHECKING, TypeVar
+from typing import TYPE_CHECKING
 
 import click
 
 from sdgdepth_cli.cli.exit_codes import ExitCode, SomeFailed, exit_status_help
-from sdgdepth_cli.cli.options import FiniteFloat, json_option, preset_option
+from sdgdepth_cli.cli.options import F, FiniteFloat, json_option, preset_option
 from sdgdepth_cli.io.plausibility import BASELINE_RANGE_M, FOCAL_RANGE_PX
 
 if TYPE_CHECKING:  # imported lazily at run time, so that `sdgdepth --help` stays fast
     from sdgdepth_cli.convert import ConversionPlan, ConvertResult
 
 MAP_FORMATS = ["png", "exr", "npy"]
-FC = TypeVar("FC", bound=Callable[..., object])
 
 
 @click.group(epilog=exit_status_help(ExitCode.SOME_FAILED))
@@ -61,7 +60,7 @@ def _plan(source: Path, target: Path, to: str | None, writable: tuple[str, ...] 
     from sdgdepth_cli.convert import plan_conversion
     from sdgdepth_cli.io.atomic import output_folder
 
-    plan = plan_conversion(source, target, to) if writable is None else plan_conversion(source, target, to, writable)
+    plan = plan_conversion(source, target, to, writable)
     if source.is_dir():
         output_folder(target)
     else:
@@ -83,7 +82,7 @@ _target = click.argument("target", type=click.Path(path_type=Path))
 _json = json_option("Print a JSON summary on stdout.")
 
 
-def _to(help_text: str) -> Callable[[FC], FC]:
+def _to(help_text: str) -> Callable[[F], F]:
     """The ``--to FORMAT`` option, with the help its command needs."""
     return click.option("--to", type=click.Choice(MAP_FORMATS), default=None, help=help_text)
 
