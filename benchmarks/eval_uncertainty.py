@@ -14,7 +14,10 @@ together:
   fraction f with the largest standard deviation, f = 0, 0.05, ..., 0.95, relative to all pixels;
   the oracle removes the largest errors instead; AUSE is the mean gap between the two curves;
 - the RMSE drop at f = 0.1;
-- the shares of ground-truth pixels within one and two standard deviations.
+- the shares of ground-truth pixels within one and two standard deviations;
+- what ``infer --max-uncertainty M`` would mask, for M in :data:`THRESHOLDS_M`: the share of the
+  pixels without ground truth (the sky of the synthetic scenes; on Aloe, its unknown pixels) and
+  the share of the ground-truth pixels.
 """
 
 from __future__ import annotations
@@ -22,7 +25,6 @@ from __future__ import annotations
 import argparse
 import json
 import shutil
-import subprocess
 import sys
 from pathlib import Path
 
@@ -31,18 +33,11 @@ import numpy as np
 from sdgdepth_cli.io.maps import read_map, write_map
 from sdgdepth_cli.manifest import read_manifest
 
-from eval_real import PATTERNS, UNIFORM_DENSITY, BenchmarkError, fetch_aloe, print_and_save, write_dataset
+from eval_real import PATTERNS, UNIFORM_DENSITY, BenchmarkError, fetch_aloe, print_and_save, sdgdepth, write_dataset
 from eval_synth import uniform_hint_depth
 
 FRACTIONS = np.round(np.arange(0, 1, 0.05), 2)
-
-
-def sdgdepth(*args: str) -> None:
-    """Run ``sdgdepth ARGS`` in a child process; :class:`BenchmarkError` with its last line on failure."""
-    done = subprocess.run([sys.executable, "-m", "sdgdepth_cli", *args], capture_output=True, text=True)
-    if done.returncode != 0:
-        last = (done.stderr.strip().splitlines() or ["no message"])[-1]
-        raise BenchmarkError(f"sdgdepth {' '.join(args[:2])}: {last}")
+THRESHOLDS_M = (2.0, 5.0, 10.0)
 
 
 def uniform_dataset(folder: Path, manifest: Path) -> Path:
@@ -63,9 +58,10 @@ def uniform_dataset(folder: Path, manifest: Path) -> Path:
     return folder
 
 
-def pooled_pixels(manifest: Path, out: Path) -> tuple[np.ndarray, np.ndarray]:
-    """Absolute depth errors and standard deviations [m] at every ground-truth pixel of the set."""
-    errors, sigmas = [], []
+def pooled_pixels(manifest: Path, out: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Absolute depth errors and standard deviations [m] at every ground-truth pixel of the set,
+    and the standard deviations at the pixels without ground truth."""
+    errors, sigmas, unknown = [], [], []
     for entry in read_manifest(manifest):
         gt = read_map(entry.gt_depth, "depth")
         depth = read_map(out / f"{entry.id}.exr", "depth")
@@ -73,7 +69,8 @@ def pooled_pixels(manifest: Path, out: Path) -> tuple[np.ndarray, np.ndarray]:
         valid = (gt > 0) & (depth > 0)
         errors.append(np.abs(depth - gt)[valid])
         sigmas.append(sigma[valid])
-    return np.concatenate(errors), np.concatenate(sigmas)
+        unknown.append(sigma[gt <= 0])
+    return np.concatenate(errors), np.concatenate(sigmas), np.concatenate(unknown)
 
 
 def sparsification(errors: np.ndarray, order: np.ndarray) -> np.ndarray:
@@ -86,15 +83,19 @@ def sparsification(errors: np.ndarray, order: np.ndarray) -> np.ndarray:
     return np.sqrt(left[starts] / counts[starts]) / np.sqrt(squared.mean())
 
 
-def uncertainty_quality(errors: np.ndarray, sigmas: np.ndarray) -> dict[str, object]:
-    """The figures of the module docstring for one set."""
+def uncertainty_quality(errors: np.ndarray, sigmas: np.ndarray,
+                        unknown_sigmas: np.ndarray | None = None) -> dict[str, object]:
+    """The figures of the module docstring for one set (the masking ones with ``unknown_sigmas``)."""
     curve = sparsification(errors, np.argsort(-sigmas, kind="stable"))
     oracle = sparsification(errors, np.argsort(-errors, kind="stable"))
     tenth = int(np.flatnonzero(FRACTIONS == 0.1)[0])
     return {"ause": float(np.mean(curve - oracle)), "rmse_drop_at_10_percent": float(1 - curve[tenth]),
             "within_1_sigma": float(np.mean(errors <= sigmas)), "within_2_sigma": float(np.mean(errors <= 2 * sigmas)),
             "pixels": int(len(errors)), "sparsification": [round(float(v), 4) for v in curve],
-            "oracle": [round(float(v), 4) for v in oracle]}
+            "oracle": [round(float(v), 4) for v in oracle],
+            "masked": {f"{m:g}": {"without_gt": float(np.mean(unknown_sigmas > m)) if len(unknown_sigmas) else None,
+                                  "ground_truth": float(np.mean(sigmas > m))}
+                       for m in THRESHOLDS_M} if unknown_sigmas is not None else {}}
 
 
 def evaluate(sets: dict[str, Path], work: Path, weights: Path | None, method: str) -> dict[str, dict[str, object]]:
@@ -117,12 +118,21 @@ def prepared(dataset: Path, out: Path) -> Path:
 
 
 def markdown_table(results: dict[str, dict[str, object]]) -> str:
-    rows = ["| set | RMSE drop, 10 % most uncertain removed | AUSE | within 1 sigma | within 2 sigma | pixels |",
-            "|---|---|---|---|---|---|"]
+    masks = " | ".join(f"masked at {m:g} m: no GT / GT" for m in THRESHOLDS_M)
+    rows = [f"| set | RMSE drop, 10 % most uncertain removed | AUSE | within 1 sigma | within 2 sigma | {masks} |",
+            "|---|---|---|---|---|" + "---|" * len(THRESHOLDS_M)]
     for name, r in results.items():
+        shares = " | ".join(_shares(r["masked"].get(f"{m:g}")) for m in THRESHOLDS_M)
         rows.append(f"| {name} | {100 * r['rmse_drop_at_10_percent']:.1f} % | {r['ause']:.3f} | "
-                    f"{100 * r['within_1_sigma']:.1f} % | {100 * r['within_2_sigma']:.1f} % | {r['pixels']} |")
+                    f"{100 * r['within_1_sigma']:.1f} % | {100 * r['within_2_sigma']:.1f} % | {shares} |")
     return "\n".join(rows)
+
+
+def _shares(masked: dict[str, float | None] | None) -> str:
+    if not masked:
+        return "-"
+    unknown = "-" if masked["without_gt"] is None else f"{100 * masked['without_gt']:.1f} %"
+    return f"{unknown} / {100 * masked['ground_truth']:.1f} %"
 
 
 def main() -> None:

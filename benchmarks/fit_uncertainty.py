@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from sdgdepth_cli.geometry import depth_to_disparity
 from sdgdepth_cli.inference.uncertainty import MAX_SIGMA_M, UncertaintyModel, edge_range, hint_reach
 from sdgdepth_cli.io.maps import read_map
 from sdgdepth_cli.manifest import read_manifest
@@ -46,7 +47,7 @@ def pixel_samples(manifest: Path, predictions: Path, samples: int, seed: int = 0
         depth = read_map(predictions / f"{entry.id}.exr", "depth")
         hint = read_map(entry.hint_disparity, "disparity")
         fb = entry.focal_baseline
-        disparity = np.where(depth > 0, fb / np.where(depth > 0, depth, 1), 0).astype(np.float32)
+        disparity = depth_to_disparity(depth, fb)
         rows, cols = np.nonzero((gt > 0) & (depth > 0))
         pick = rng.choice(len(rows), min(per_frame, len(rows)), replace=False)
         rows, cols = rows[pick], cols[pick]

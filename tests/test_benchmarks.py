@@ -181,3 +181,14 @@ def test_eval_synth_scores_every_classical_method_of_infer_and_the_wide_window(m
     depths = {name: method(hints, left, right, 100.0) for name, method in methods.items()}
     assert all(depth.shape == hints.shape for depth in depths.values())
     assert not np.array_equal(depths["image_guided_wide"], depths["image_guided"])
+
+
+def test_bench_input_checks_times_both_decoders_and_the_checks():
+    done = _run(str(ROOT / "benchmarks" / "bench_input_checks.py"), "--repeats", "1", timeout=300)
+    assert done.returncode == 0, done.stderr
+    (result,) = _lines(done.stdout)
+    assert result["frames"] == 3 and result["size"] == [375, 1242] and "cpu" in result
+    for codec in ("png", "jpg"):
+        assert result[f"{codec}_plain_ms"] > 0 and result[f"{codec}_strict_ms"] > 0
+        assert result[f"{codec}_strict_over_plain"] == pytest.approx(result[f"{codec}_strict_ms"] / result[f"{codec}_plain_ms"], rel=0.05)
+    assert result["check_frame_ms"] > 0

@@ -27,3 +27,12 @@ def test_a_random_standard_deviation_has_ause_and_no_drop(script):
     random = script.uncertainty_quality(errors, rng.random(10_000))
     assert random["ause"] > 0.2 and abs(random["rmse_drop_at_10_percent"]) < 0.05
     assert random["within_2_sigma"] >= random["within_1_sigma"]
+
+
+def test_the_masking_shares_count_pixels_above_each_threshold(script):
+    errors = np.ones(4)
+    sigmas = np.array([1.0, 3.0, 6.0, 20.0])   # ground-truth pixels
+    unknown = np.array([0.5, 30.0])            # pixels without ground truth
+    masked = script.uncertainty_quality(errors, sigmas, unknown)["masked"]
+    assert masked["2"] == {"without_gt": 0.5, "ground_truth": 0.75}
+    assert masked["10"] == {"without_gt": 0.5, "ground_truth": 0.25}
