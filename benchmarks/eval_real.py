@@ -219,7 +219,7 @@ def print_and_save(table: str, results: dict, out: Path | None) -> None:
         out.write_text(json.dumps(results, indent=2) + "\n", encoding="utf-8")
 
 
-def _choice(text: str, known: tuple[str, ...], option: str) -> tuple[str, ...]:
+def names_from(text: str, known: tuple[str, ...], option: str) -> tuple[str, ...]:
     """The comma-separated names of ``text``, each one of ``known``."""
     names = tuple(name for name in text.split(",") if name)
     unknown = sorted(set(names) - set(known))
@@ -241,8 +241,8 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(1)  # this process only writes files and checkpoints; infer runs in its own
     try:
-        patterns = _choice(args.patterns, PATTERNS, "--patterns")
-        methods = _choice(args.methods, (NETWORK, *METHODS), "--methods")
+        patterns = names_from(args.patterns, PATTERNS, "--patterns")
+        methods = names_from(args.methods, (NETWORK, *METHODS), "--methods")
         frames = args.frames or fetch_aloe(args.work / "source")
         missing = [name for name in ALOE_FILES if not (frames / name).is_file()]
         if missing:
