@@ -17,7 +17,9 @@ together:
 - the shares of ground-truth pixels within one and two standard deviations;
 - what ``infer --max-uncertainty M`` would mask, for M in :data:`THRESHOLDS_M`: the share of the
   pixels without ground truth (the sky of the synthetic scenes; on Aloe, its unknown pixels) and
-  the share of the ground-truth pixels.
+  the share of the ground-truth pixels;
+- what ``infer --mask-unsupported`` masks (a second run): the same two shares, and the RMSE of the
+  ground-truth pixels it keeps and of those it masks (their depth in the first run).
 """
 
 from __future__ import annotations
@@ -98,15 +100,37 @@ def uncertainty_quality(errors: np.ndarray, sigmas: np.ndarray,
                        for m in THRESHOLDS_M} if unknown_sigmas is not None else {}}
 
 
+def mask_quality(manifest: Path, plain: Path, masked: Path) -> dict[str, float]:
+    """What the run in ``masked`` (``--mask-unsupported``) blanked, against the run in ``plain``: the
+    shares of the pixels without and with ground truth, and the RMSE [mm] of the ground-truth pixels
+    kept and of those masked (their depth in ``plain``)."""
+    counts = np.zeros(4)  # pixels without GT, of them masked, pixels with GT, of them masked
+    squared = {"kept": [], "masked": []}
+    for entry in read_manifest(manifest):
+        gt = read_map(entry.gt_depth, "depth")
+        depth = read_map(plain / f"{entry.id}.exr", "depth")
+        blank = read_map(masked / f"{entry.id}.exr", "depth") <= 0
+        counts += [(gt <= 0).sum(), (blank & (gt <= 0)).sum(), (gt > 0).sum(), (blank & (gt > 0)).sum()]
+        squared["kept"].append(((depth - gt) ** 2)[(gt > 0) & ~blank])
+        squared["masked"].append(((depth - gt) ** 2)[(gt > 0) & blank])
+    rmse = {key: float(np.sqrt(np.concatenate(values).mean()) * 1000) if sum(map(len, values)) else None
+            for key, values in squared.items()}
+    return {"without_gt": float(counts[1] / counts[0]) if counts[0] else None,
+            "ground_truth": float(counts[3] / counts[2]), "rmse_kept_mm": rmse["kept"], "rmse_masked_mm": rmse["masked"]}
+
+
 def evaluate(sets: dict[str, Path], work: Path, weights: Path | None, method: str) -> dict[str, dict[str, object]]:
-    """Run infer on each prepared set and score its uncertainty."""
+    """Run infer on each prepared set (plain, and with ``--mask-unsupported``) and score its
+    uncertainty and its mask."""
     results = {}
     for name, manifest in sets.items():
-        out = work / "out" / name
+        out, masked = work / "out" / name, work / "masked" / name
         extra = ["--weights", str(weights)] if weights else []
-        sdgdepth("infer", str(manifest), "--out", str(out), "--format", "exr", "--save", "uncertainty",
-                 "--scale", "auto", "--method", method, *extra)
+        options = ["--format", "exr", "--scale", "auto", "--method", method, *extra]
+        sdgdepth("infer", str(manifest), "--out", str(out), "--save", "uncertainty", *options)
+        sdgdepth("infer", str(manifest), "--out", str(masked), "--mask-unsupported", *options)
         results[name] = uncertainty_quality(*pooled_pixels(manifest, out))
+        results[name]["mask_unsupported"] = mask_quality(manifest, out, masked)
         print(json.dumps({name: {k: v for k, v in results[name].items() if k not in ("sparsification", "oracle")}}),
               flush=True)
     return results
@@ -125,6 +149,13 @@ def markdown_table(results: dict[str, dict[str, object]]) -> str:
         shares = " | ".join(_shares(r["masked"].get(f"{m:g}")) for m in THRESHOLDS_M)
         rows.append(f"| {name} | {100 * r['rmse_drop_at_10_percent']:.1f} % | {r['ause']:.3f} | "
                     f"{100 * r['within_1_sigma']:.1f} % | {100 * r['within_2_sigma']:.1f} % | {shares} |")
+    rows += ["", "| set | --mask-unsupported masks: no GT / GT | RMSE of the GT pixels kept / masked [mm] |",
+             "|---|---|---|"]
+    for name, r in results.items():
+        mask = r.get("mask_unsupported")
+        if mask:
+            masked_rmse = "-" if mask["rmse_masked_mm"] is None else f"{mask['rmse_masked_mm']:.0f}"
+            rows.append(f"| {name} | {_shares(mask)} | {mask['rmse_kept_mm']:.0f} / {masked_rmse} |")
     return "\n".join(rows)
 
 

@@ -18,9 +18,10 @@ import numpy as np
 from sdgdepth_cli.consistency import check_frame
 from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.geometry import depth_to_disparity
-from sdgdepth_cli.inference.plan import ScaleRequest, plan_scales
+from sdgdepth_cli.inference.plan import ScaleRequest, plan_scales, usable_disparity
 from sdgdepth_cli.inference.runner import memory_limit, network_inputs
 from sdgdepth_cli.inference.scaling import restore_maps
+from sdgdepth_cli.inference.support import mask_unsupported as mask_unsupported_pixels
 from sdgdepth_cli.inference.uncertainty import add_uncertainty
 from sdgdepth_cli.io.plausibility import BASELINE_RANGE_M, FOCAL_RANGE_PX, plausible
 
@@ -87,12 +88,14 @@ class DepthEstimator:
         self.precision = precision
 
     def predict(self, left: np.ndarray, right: np.ndarray, lidar_depth_m: np.ndarray, focal_px: float,
-                baseline_m: float, scale: float | None = None, max_uncertainty_m: float | None = None) -> DepthPrediction:
+                baseline_m: float, scale: float | None = None, max_uncertainty_m: float | None = None,
+                mask_unsupported: bool = False) -> DepthPrediction:
         """Depth for one frame: ``left``, ``right`` uint8 RGB ``(H, W, 3)``; ``lidar_depth_m``
         ``(H, W)`` metres in the left camera, 0 (or NaN) where there is no point; ``scale`` in
         (0, 1], or None for ``infer --scale auto``'s choice; ``max_uncertainty_m``: no value (0)
-        where the depth's standard deviation exceeds it, as ``infer --max-uncertainty``. Bad
-        inputs raise ``ValueError``."""
+        where the depth's standard deviation exceeds it, as ``infer --max-uncertainty``;
+        ``mask_unsupported``: no value where neither hints nor stereo support the depth, as ``infer
+        --mask-unsupported``. Bad inputs raise ``ValueError``."""
         _check_image("left", left)
         _check_image("right", right, left.shape)
         lidar = np.asarray(lidar_depth_m, dtype=np.float32)
@@ -105,15 +108,22 @@ class DepthEstimator:
         chosen = self._scale(left.shape[:2], hint, scale)
         maps = self._predict(left, right, hint, focal_baseline, chosen)
         add_uncertainty(maps, hint, focal_baseline, max_uncertainty_m)
+        if mask_unsupported:
+            searched = self._max_disparity()  # at the scale the network ran at; a classical method: None
+            mask_unsupported_pixels(maps, left, right, hint, focal_baseline,
+                                    None if searched is None else usable_disparity(searched) / chosen)
         return DepthPrediction(maps["depth"], maps["uncertainty"], maps["confidence"], chosen, warnings)
 
     def _scale(self, size: tuple[int, int], hint: np.ndarray, scale: float | None) -> float:
         """``scale``, or as ``infer --scale auto`` picks it: fits the memory, keeps the hints in range."""
         request = ScaleRequest(scale)
         limit = memory_limit(self.model.device) if request.auto else None
-        max_disparity = getattr(getattr(self.model, "config", None), "max_disparity", None)
-        plan = plan_scales(request, [size], getattr(self.model, "preset", None), 1, limit, max_disparity)
+        plan = plan_scales(request, [size], getattr(self.model, "preset", None), 1, limit, self._max_disparity())
         return plan.frame_scale(size, hint)[0]
+
+    def _max_disparity(self) -> int | None:
+        """The network's disparity range [px at the scale it runs at]; None for a classical method."""
+        return getattr(getattr(self.model, "config", None), "max_disparity", None)
 
     def _predict(self, left: np.ndarray, right: np.ndarray, hint: np.ndarray, focal_baseline: float,
                  scale: float) -> dict[str, np.ndarray]:

@@ -36,3 +36,20 @@ def test_the_masking_shares_count_pixels_above_each_threshold(script):
     masked = script.uncertainty_quality(errors, sigmas, unknown)["masked"]
     assert masked["2"] == {"without_gt": 0.5, "ground_truth": 0.75}
     assert masked["10"] == {"without_gt": 0.5, "ground_truth": 0.25}
+
+
+def test_the_mask_shares_and_the_rmse_of_what_it_keeps_and_masks(script, tmp_path):
+    from sdgdepth_cli.io.maps import write_map
+    from sdgdepth_cli.manifest import ManifestEntry, write_manifest
+
+    gt = np.array([[0.0, 10.0, 10.0, 10.0]], np.float32)  # one pixel without ground truth
+    plain = np.array([[20.0, 11.0, 10.0, 14.0]], np.float32)
+    masked = np.array([[0.0, 11.0, 10.0, 0.0]], np.float32)  # the sky and the worst pixel masked
+    for folder, depth in (("gt", gt), ("plain", plain), ("masked", masked)):
+        write_map(tmp_path / folder / "f.exr", depth, "depth")
+    entry = ManifestEntry(id="f", left="l.png", right="r.png", hint_depth="h.png", hint_disparity="d.png",
+                          focal_px=100.0, baseline_m=0.5, height=1, width=4, gt_depth=str(tmp_path / "gt" / "f.exr"))
+    write_manifest(tmp_path / "manifest.jsonl", [entry])
+    quality = script.mask_quality(tmp_path / "manifest.jsonl", tmp_path / "plain", tmp_path / "masked")
+    assert quality["without_gt"] == 1.0 and quality["ground_truth"] == pytest.approx(1 / 3)
+    assert quality["rmse_kept_mm"] == pytest.approx(np.sqrt(0.5) * 1000) and quality["rmse_masked_mm"] == pytest.approx(4000)

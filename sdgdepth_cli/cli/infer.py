@@ -125,7 +125,7 @@ def _format_summary(summary: RunSummary) -> str:
                  f"batch size {summary.batch_size}{scaled}; outputs in {summary.out_dir}")
     if summary.masked:
         shares = list(summary.masked.values())
-        lines.append(f"--max-uncertainty masked {100 * sum(shares) / len(shares):.1f} % of the pixels "
+        lines.append(f"masked {100 * sum(shares) / len(shares):.1f} % of the pixels, no value in every map "
                      f"(mean over the frames written; at most {100 * max(shares):.1f} %)")
     if summary.frame_warnings:
         frames = len({frame_id for frame_id, _ in summary.frame_warnings})
@@ -188,6 +188,10 @@ def _format_summary(summary: RunSummary) -> str:
 @click.option("--max-uncertainty", "max_uncertainty_m", type=FiniteFloat(min=0, min_open=True), default=None,
               metavar="METRES", help="Give no value (0, in every map) to the pixels whose depth's standard deviation "
                                      "(--save uncertainty) exceeds METRES; the summary says how much was masked.")
+@click.option("--mask-unsupported", is_flag=True,
+              help="Give no value (0, in every map) to the pixels that neither LiDAR hints of their colour in reach "
+                   "nor a stereo match support (the sky, above the LiDAR's field of view); the summary says how "
+                   "much was masked.")
 @click.option("--strict", is_flag=True,
               help="Fail the frames whose inputs disagree (hints against stereo, swapped or unrectified views) "
                    "instead of warning about them.")
@@ -197,7 +201,7 @@ def infer(input_path: Path, out_dir: Path, weights: Path | None, preset: str | N
           device: str, precision: str, output_format: str, save: str, shard: str | None,
           overwrite: bool, layout: str, splits: tuple[str, ...], raw_root: Path | None, workers: int,
           scale: float | None, max_width: int | None, memory_limit_gib: float | None, limit: int | None,
-          max_uncertainty_m: float | None, strict: bool, as_json: bool) -> None:
+          max_uncertainty_m: float | None, mask_unsupported: bool, strict: bool, as_json: bool) -> None:
     """Predict depth for every frame of INPUT: a manifest.jsonl from `sdgdepth prepare`, a
     prepared folder, or a dataset folder prepare understands (prepared into DIR/prepared).
 
@@ -226,7 +230,7 @@ def infer(input_path: Path, out_dir: Path, weights: Path | None, preset: str | N
         shard=_parse_shard(shard), overwrite=overwrite, layout=layout, splits=splits, raw_root=raw_root,
         workers=workers, scale=ScaleRequest(scale, max_width),
         memory_limit_mib=None if memory_limit_gib is None else memory_limit_gib * 1024, strict=strict, limit=limit,
-        max_uncertainty_m=max_uncertainty_m)
+        max_uncertainty_m=max_uncertainty_m, mask_unsupported=mask_unsupported)
     launch = launch_context()
     mine = request.shard.of_process(launch)
     with (folder_lock(out_dir, None if mine.count == 1 else f"shard {mine}"),

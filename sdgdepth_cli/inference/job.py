@@ -18,6 +18,7 @@ from sdgdepth_cli.inference.inputs import check_dataset, find_manifest, prepare_
 from sdgdepth_cli.inference.outputs import OutputSpec, check_outputs
 from sdgdepth_cli.inference.plan import ScaleRequest
 from sdgdepth_cli.inference.runner import Predictor, RunSummary, Shard, run_inference
+from sdgdepth_cli.inference.support import support_constants
 from sdgdepth_cli.inference.uncertainty import FITTED
 from sdgdepth_cli.launch import LaunchContext
 from sdgdepth_cli.manifest import ManifestEntry, read_manifest
@@ -54,6 +55,8 @@ class InferRequest:
     """Only the first N frames (manifest order; a dataset folder: prepare's id order)."""
     max_uncertainty_m: float | None = None
     """Mask the pixels whose depth's standard deviation exceeds this [m] (no value in every map)."""
+    mask_unsupported: bool = False
+    """Mask the pixels neither hints nor stereo support (no value in every map)."""
 
 
 class InferObserver(Protocol):
@@ -85,7 +88,8 @@ def infer_job(request: InferRequest, launch: LaunchContext, observer: InferObser
 
     device = resolve_device(request.device, launch.local_rank)
     shard = request.shard.of_process(launch)
-    spec = OutputSpec(request.out_dir, request.formats, request.extras, max_uncertainty_m=request.max_uncertainty_m)
+    spec = OutputSpec(request.out_dir, request.formats, request.extras, max_uncertainty_m=request.max_uncertainty_m,
+                      mask_unsupported=request.mask_unsupported)
     manifest = find_manifest(request.input_path)
     if manifest is not None:
         entries = read_manifest(manifest)[:request.limit]
@@ -97,6 +101,8 @@ def infer_job(request: InferRequest, launch: LaunchContext, observer: InferObser
         made_with["uncertainty_model"] = asdict(FITTED)
     if request.max_uncertainty_m is not None:  # and with the threshold: another one redoes the frames
         made_with["max_uncertainty_m"] = request.max_uncertainty_m
+    if request.mask_unsupported:  # the same for the mask and its constants
+        made_with["mask_unsupported"] = support_constants()
     output_folder(request.out_dir)  # before any frame is run
     not_prepared: list[FrameFailure] = []
     if manifest is None:

@@ -70,6 +70,8 @@ class OutputSpec:
     """The method, weights, preset, precision and scale the run was asked for (JSON-ready)."""
     max_uncertainty_m: float | None = None
     """Pixels whose depth's standard deviation exceeds this [m] get no value in every map."""
+    mask_unsupported: bool = False
+    """Pixels neither hints nor stereo support get no value in every map (:mod:`~sdgdepth_cli.inference.support`)."""
 
     def __post_init__(self) -> None:
         if not self.formats or set(self.formats) - set(FORMATS):
@@ -81,6 +83,11 @@ class OutputSpec:
     def needs_uncertainty(self) -> bool:
         """Whether the maps need their standard deviation (saved, or masked by it)."""
         return "uncertainty" in self.extras or self.max_uncertainty_m is not None
+
+    @property
+    def masks(self) -> bool:
+        """Whether pixels are masked (as too uncertain or unsupported)."""
+        return self.max_uncertainty_m is not None or self.mask_unsupported
 
     @property
     def network_outputs(self) -> tuple[str, ...]:

@@ -24,6 +24,7 @@ from sdgdepth_cli.inference.memory import available_mib
 from sdgdepth_cli.inference.outputs import OutputSpec, OutputWriter, check_other_runs, frame_made_from
 from sdgdepth_cli.inference.plan import ScalePlan, ScaleRequest, check_memory, plan_scales
 from sdgdepth_cli.inference.scaling import resample_hint, resize_image, restore_maps, scaled_size
+from sdgdepth_cli.inference.support import mask_unsupported
 from sdgdepth_cli.inference.uncertainty import add_uncertainty
 from sdgdepth_cli.io.provenance import NOT_DONE
 from sdgdepth_cli.launch import LaunchContext
@@ -103,7 +104,7 @@ class RunSummary:
     warnings: list[str] = field(default_factory=list)  # said once per run
     threads: int = 1              # CPU threads torch computed with
     frame_warnings: list[tuple[str, Finding]] = field(default_factory=list)  # (id, what its inputs disagree on)
-    masked: dict[str, float] = field(default_factory=dict)  # id -> share of pixels masked as too uncertain
+    masked: dict[str, float] = field(default_factory=dict)  # id -> share of pixels masked (uncertain, unsupported)
 
     @property
     def seconds_per_frame(self) -> float | None:
@@ -418,10 +419,14 @@ class _Pass:
             problem = non_finite_output(maps_of_frame, self.chosen)
             if problem is None:
                 if self.spec.needs_uncertainty:
-                    masked = add_uncertainty(maps_of_frame, frame.hint_disparity, frame.entry.focal_baseline,
-                                             self.spec.max_uncertainty_m)
-                    if masked is not None:
-                        self.summary.masked[frame.entry.id] = masked
+                    add_uncertainty(maps_of_frame, frame.hint_disparity, frame.entry.focal_baseline,
+                                    self.spec.max_uncertainty_m)
+                if self.spec.mask_unsupported:
+                    usable = self.plan.usable_disparity
+                    mask_unsupported(maps_of_frame, frame.left, frame.right, frame.hint_disparity,
+                                     frame.entry.focal_baseline, None if usable is None else usable / scale)
+                if self.spec.masks:  # the network's depth has a value everywhere: what is 0 now was masked
+                    self.summary.masked[frame.entry.id] = float((maps_of_frame["depth"] <= 0).mean())
                 writer.submit(frame, maps_of_frame, self.made_from[frame.entry.id])
             else:
                 self.frame_done(frame.entry.id, FrameFailure(frame.entry.id, problem))

@@ -96,6 +96,11 @@ def add_uncertainty(maps: dict[str, np.ndarray], hint_disparity: np.ndarray, foc
     if max_sigma_m is None:
         return None
     masked = maps["uncertainty"] > max_sigma_m
+    mask_maps(maps, masked)
+    return float(masked.mean())
+
+
+def mask_maps(maps: dict[str, np.ndarray], masked: np.ndarray) -> None:
+    """Set every map of one frame (``(H, W)`` each) to 0, "no value", where ``masked``."""
     for values in maps.values():
         values[masked] = 0
-    return float(masked.mean())

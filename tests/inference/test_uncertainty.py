@@ -109,4 +109,4 @@ def test_infer_max_uncertainty_masks_and_says_how_much(tmp_path):
     stricter = json.loads(run_cli(*args, "--max-uncertainty", str(limit / 2)).stdout)
     assert len(stricter["redone"]) == 1 and stricter["masked"][entry.id] > masked["masked"][entry.id]
     text = run_cli(*args[:-1], "--max-uncertainty", str(limit), "--overwrite")
-    assert "--max-uncertainty masked" in text.stdout
+    assert "masked " in text.stdout and "of the pixels, no value in every map" in text.stdout
