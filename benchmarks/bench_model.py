@@ -10,12 +10,15 @@ on one more call, after the peak is taken) and the GFLOP/s achieved, and for red
 fp32 on the reference fixture. Variants timed side by side in the same process, alternating call by
 call: ``--unfolded`` (the network with its batch norms, as trained) and ``--reference DIR`` (a
 CPU-runnable copy of the authors' repository, never part of this one; its fp32 forward pass, with
-the same weights and inputs). Peak RSS is taken before any variant is loaded. The CPU line also
+the same weights and inputs), ``--exported FILE`` (an ONNX or TorchScript file of ``sdgdepth export``
+for the frame's size, through onnxruntime or TorchScript, fp32 only). Peak RSS is taken before any variant is loaded. The CPU line also
 says whether PyTorch's allocator uses transparent huge pages (``huge_pages``: on unless
 ``THP_MEM_ALLOC_ENABLE=0``, see ``sdgdepth_cli/heap.py``); the reference, in the same process,
 shares that setting, and it gains more from it than this network does.
 
     python benchmarks/bench_model.py --threads 2 --runs 3 [--preset official] [--reference DIR] [--processes 5]
+    python benchmarks/bench_model.py --preset guided --height 375 --width 1242 --precisions fp32 \
+        --exported guided.onnx --exported guided.pt
 """
 
 from __future__ import annotations
@@ -238,6 +241,12 @@ def measure(options: Namespace) -> dict[str, object]:
 
         reference = load_reference(Path(options.reference), authors_state_dict())
         variants["reference"] = lambda: reference(left, right, hint, torch.tensor([fb]))
+    exported_files = (options.exported or []) if options.child == "fp32" else []  # an exported file runs in fp32
+    for path in exported_files:
+        from sdgdepth_cli.export import ExportedModel
+
+        exported = ExportedModel(Path(path))
+        variants[f"exported_{exported.engine}"] = functools.partial(exported.predict, left, right, hint, fb)
     if len(variants) > 1:  # alternate call by call so that load changes hit every variant alike
         walls, cpus = {k: [] for k in variants}, {k: [] for k in variants}
         for name in variants:
@@ -261,6 +270,9 @@ def measure(options: Namespace) -> dict[str, object]:
     if "reference" in variants:
         result["speedup_vs_reference"] = round(wall["reference"] / wall["ours"], 3)
         result["speedup_vs_reference_cpu"] = round(cpu["reference"] / cpu["ours"], 3)
+    for name in variants:
+        if name.startswith("exported_"):
+            result[f"{name}_vs_ours"] = round(wall[name] / wall["ours"], 3)
     if options.unfolded:
         result["fold_speedup"] = round(wall["unfolded"] / wall["folded"], 3)
         result["fold_speedup_cpu"] = round(cpu["unfolded"] / cpu["folded"], 3)
@@ -322,6 +334,9 @@ def main(argv: list[str] | None = None) -> None:
                         help="measure each precision in this many fresh processes; print medians and each peak")
     parser.add_argument("--unfolded", action="store_true", help="also time the network with its batch norms")
     parser.add_argument("--reference", metavar="DIR", help="a CPU-runnable copy of the authors' repository")
+    parser.add_argument("--exported", metavar="FILE", action="append",
+                        help="a file of `sdgdepth export` for --height x --width, timed beside PyTorch in fp32 "
+                             "(repeat for several)")
     parser.add_argument("--child", help=argparse.SUPPRESS)
     options = parser.parse_args(argv)
     if options.processes < 1:

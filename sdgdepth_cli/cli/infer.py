@@ -150,6 +150,10 @@ def _format_summary(summary: RunSummary) -> str:
                    "outputs: LiDAR nearest / linear / morphological (Ku et al.) interpolation, image-guided "
                    "(joint bilateral) interpolation, stereo-guided (the same with each hint checked against the "
                    "right image: the default network's own prior), or SGBM stereo (no LiDAR).")
+@click.option("--engine", type=click.Choice(("pytorch", "onnxruntime", "torchscript")), default="pytorch",
+              show_default=True, help="Run the network in PyTorch, or a file from `sdgdepth export` given as "
+                                      "--weights through onnxruntime or TorchScript (CPU, fp32, frames of the size "
+                                      "it was exported for).")
 @click.option("--batch-size", type=click.IntRange(min=1), default=1, show_default=True,
               help="Frames per forward pass (frames of equal size are batched together).")
 @device_option()
@@ -197,7 +201,8 @@ def _format_summary(summary: RunSummary) -> str:
                    "instead of warning about them.")
 @threads_option()
 @json_option("No progress bar; print a JSON summary on stdout.")
-def infer(input_path: Path, out_dir: Path, weights: Path | None, preset: str | None, method: str, batch_size: int,
+def infer(input_path: Path, out_dir: Path, weights: Path | None, preset: str | None, method: str, engine: str,
+          batch_size: int,
           device: str, precision: str, output_format: str, save: str, shard: str | None,
           overwrite: bool, layout: str, splits: tuple[str, ...], raw_root: Path | None, workers: int,
           scale: float | None, max_width: int | None, memory_limit_gib: float | None, limit: int | None,
@@ -225,7 +230,8 @@ def infer(input_path: Path, out_dir: Path, weights: Path | None, preset: str | N
     from sdgdepth_cli.io.folder_lock import folder_lock
 
     request = InferRequest(
-        input_path=input_path, out_dir=out_dir, weights=weights, preset=preset, method=method, batch_size=batch_size,
+        input_path=input_path, out_dir=out_dir, weights=weights, preset=preset, method=method, engine=engine,
+        batch_size=batch_size,
         device=device, precision=precision, formats=FORMAT_CHOICES[output_format], extras=_parse_save(save),
         shard=_parse_shard(shard), overwrite=overwrite, layout=layout, splits=splits, raw_root=raw_root,
         workers=workers, scale=ScaleRequest(scale, max_width),

@@ -100,6 +100,7 @@ from sdgdepth_cli.cli.infer import infer  # noqa: E402
 from sdgdepth_cli.cli.convert import convert  # noqa: E402
 from sdgdepth_cli.cli.train import train  # noqa: E402
 from sdgdepth_cli.cli.adapt import adapt  # noqa: E402
+from sdgdepth_cli.cli.export import export  # noqa: E402
 
-for _command in (prepare, score, synth, infer, convert, train, adapt):
+for _command in (prepare, score, synth, infer, convert, train, adapt, export):
     main.add_command(_command)

@@ -86,3 +86,14 @@ def precision_option(help: str, choices: tuple[str, ...] = PRECISIONS) -> Callab
 def preset_option(help: str, default: str | None = None) -> Callable[[F], F]:
     return click.option("--preset", type=click.Choice(PRESET_CHOICES), default=default,
                         show_default=default is not None, help=help)
+
+
+def parse_size(ctx: click.Context, param: click.Parameter, value: str) -> tuple[int, int]:
+    """A ``--size HEIGHTxWIDTH`` callback: ``(height, width)``, each within what the commands handle."""
+    match = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", value)
+    if not match:
+        raise click.BadParameter(f"{value!r} is not HEIGHTxWIDTH, e.g. 375x1242")
+    height, width = int(match.group(1)), int(match.group(2))
+    if not (16 <= height <= 4096 and 16 <= width <= 8192):
+        raise click.BadParameter(f"{height}x{width} is out of range (16..4096 x 16..8192)")
+    return height, width

@@ -4,34 +4,23 @@ from __future__ import annotations
 
 import json
 import os
-import re
 from pathlib import Path
 
 import click
 
 from sdgdepth_cli.cli.exit_codes import exit_status_help
-from sdgdepth_cli.cli.options import FiniteFloat, json_option
+from sdgdepth_cli.cli.options import FiniteFloat, json_option, parse_size
 
 _LAYOUTS = ("kitti-raw", "kitti-completion", "generic")
 # synth.frame.FRAME_KINDS, literal so that ``sdgdepth --help`` does not import numpy (a test checks).
 SCENE_CHOICES = ("driving", "close-range", "mixed", "flying")
 
 
-def _parse_size(ctx: click.Context, param: click.Parameter, value: str) -> tuple[int, int]:
-    match = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", value)
-    if not match:
-        raise click.BadParameter(f"{value!r} is not HEIGHTxWIDTH, e.g. 375x1242")
-    height, width = int(match.group(1)), int(match.group(2))
-    if not (16 <= height <= 4096 and 16 <= width <= 8192):
-        raise click.BadParameter(f"{height}x{width} is out of range (16..4096 x 16..8192)")
-    return height, width
-
-
 @click.command(epilog=exit_status_help())
 @click.argument("out", type=click.Path(file_okay=False, path_type=Path))
 @click.option("--frames", "-n", type=click.IntRange(min=1), required=True,
               help="Number of frames to write (frames 0..N-1 of the seed).")
-@click.option("--size", default="375x1242", show_default=True, callback=_parse_size,
+@click.option("--size", default="375x1242", show_default=True, callback=parse_size,
               help="Image size HEIGHTxWIDTH; intrinsics scale with the width (KITTI's field of view).")
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
               help="Run seed; frame i of seed S is always the same scene. Also names the drive.")

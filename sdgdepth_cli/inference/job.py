@@ -13,6 +13,7 @@ from typing import Any, Protocol
 
 import torch
 
+from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.inference.frames import FrameFailure
 from sdgdepth_cli.inference.inputs import check_dataset, find_manifest, prepare_into
 from sdgdepth_cli.inference.outputs import OutputSpec, check_outputs
@@ -37,6 +38,8 @@ class InferRequest:
     weights: Path | None = None
     preset: str | None = None
     method: str = "network"
+    engine: str = "pytorch"
+    """pytorch, or onnxruntime / torchscript to run an exported file (``sdgdepth export``) given as ``weights``."""
     batch_size: int = 1
     device: str = "auto"
     precision: str = "fp32"
@@ -123,9 +126,28 @@ def _predictor(request: InferRequest, device: torch.device) -> tuple[Predictor, 
 
     if request.method != "network":
         return BaselinePredictor(request.method), {"method": request.method}
+    if request.engine != "pytorch":
+        return _exported(request), {"method": request.method, "engine": request.engine, "weights": stamp(request.weights)}
     model = load_model(request.weights, preset=request.preset, device=device, inference_only=True)
     weights = request.weights if request.weights is not None else bundled_weights(model.preset)
     return model, {"method": request.method, "weights": stamp(weights)}
+
+
+def _exported(request: InferRequest) -> Predictor:
+    """The exported file ``request.weights`` for ``request.engine``; what the engine cannot do is
+    refused in one line (another format, a GPU, a reduced precision)."""
+    from sdgdepth_cli.export import ENGINE_FORMATS, SUFFIXES, ExportedModel
+
+    fmt = ENGINE_FORMATS[request.engine]
+    if request.weights is None or request.weights.suffix != SUFFIXES[fmt]:
+        raise InputError(request.weights, f"--engine {request.engine} runs a {SUFFIXES[fmt]} file from "
+                                          f"`sdgdepth export --format {fmt}`, given as --weights")
+    if request.precision != "fp32" or request.device not in ("auto", "cpu"):
+        raise InputError(request.weights, f"--engine {request.engine} runs on the CPU in fp32 (not --device "
+                                          f"{request.device}, --precision {request.precision})")
+    if request.preset is not None:
+        raise InputError(request.weights, "an exported file records its preset: --preset does not apply")
+    return ExportedModel(request.weights)
 
 
 def _prepare(request: InferRequest, spec: OutputSpec, shard: Shard,

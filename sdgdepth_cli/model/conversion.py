@@ -81,11 +81,11 @@ class DisparityDepthConversion(nn.Module):
         disparity_residual = self._residual(self.disparity_head(torch.cat((x, disparity_code), 1)), cfg.disparity_residual_range)
         if residual_share is not None:
             disparity_residual = disparity_residual * residual_share
-        refined = torch.clamp(disparity + disparity_residual, min=0, max=cfg.max_disparity)
+        refined = torch.clamp(disparity + disparity_residual, min=0.0, max=float(cfg.max_disparity))
         depth = depth_from_disparity(refined, focal_baseline)
         if cfg.apply_depth_residual:
             depth = depth + self._residual(self.depth_head(torch.cat((x, depth_code), 1)), cfg.depth_residual_range)
-        return refined, torch.clamp(depth, min=0, max=cfg.max_depth)
+        return refined, torch.clamp(depth, min=0.0, max=float(cfg.max_depth))
 
     def _residual(self, logits: torch.Tensor, bound: float) -> torch.Tensor:
         """Upsample to full resolution, squash into ``(-bound, bound)``."""

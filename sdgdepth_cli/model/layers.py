@@ -8,6 +8,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from sdgdepth_cli.model.tracing import exporting
+
 
 FEATURE_LAYOUT = torch.channels_last
 """In inference, 2D encoders run channels-last inside (oneDNN's native layout, ~15 % faster on the
@@ -30,8 +32,10 @@ def inference_layout(x: torch.Tensor, training: bool, memory_format: torch.memor
 
 
 def _fast_cpu_path(x: torch.Tensor) -> bool:
-    """oneDNN convolution applies: float32 on the CPU outside autocast (which picks its own kernels)."""
-    return x.device.type == "cpu" and x.dtype == torch.float32 and not torch.is_autocast_enabled("cpu")
+    """oneDNN convolution applies: float32 on the CPU outside autocast (which picks its own kernels)
+    and outside an export (ONNX and TorchScript know PyTorch's convolution, not oneDNN's)."""
+    return (x.device.type == "cpu" and x.dtype == torch.float32 and not torch.is_autocast_enabled("cpu")
+            and not exporting())
 
 
 class Conv3d(nn.Conv3d):
@@ -46,6 +50,11 @@ class Conv3d(nn.Conv3d):
     """
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if exporting() and self.bias is None and self.padding_mode == "zeros":
+            # A zero bias spelled out: the ONNX exporter's own stand-in for a missing one has the
+            # wrong shape until its graph optimiser folds it, which takes minutes.
+            return F.conv3d(x, self.weight, x.new_zeros(self.out_channels), self.stride, self.padding, self.dilation,
+                            self.groups)
         published = self.training and self.kernel_size == (1, 1, 1) and x.is_contiguous()
         if not _fast_cpu_path(x) or self.padding_mode != "zeros" or published:
             return super().forward(x)

@@ -257,7 +257,7 @@ class SDGDepthNet(nn.Module):
             return self.conversion(left, right, disparity, focal_baseline, stereo_weight)
         cfg = self.config
         fb_min = focal_baseline.view(-1, 1, 1, 1).to(disparity.dtype) / cfg.min_depth_ratio
-        return disparity, torch.clamp(depth_from_disparity(disparity, focal_baseline, fb_min), 0, cfg.max_depth)
+        return disparity, torch.clamp(depth_from_disparity(disparity, focal_baseline, fb_min), 0.0, float(cfg.max_depth))
 
     # -- cost volumes -----------------------------------------------------------------------
 

@@ -17,6 +17,7 @@ check, stereo-guided with it) are this same function.
 
 from __future__ import annotations
 
+import math
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import nullcontext
 from typing import NamedTuple
@@ -26,6 +27,7 @@ import torch.nn.functional as F
 
 from sdgdepth_cli.model.config import PriorConfig
 from sdgdepth_cli.model.numerics import flushed_exp
+from sdgdepth_cli.model.tracing import exporting
 
 _SRGB_TO_XYZ = (
     (0.412453, 0.357580, 0.180423),
@@ -58,7 +60,7 @@ def rgb_to_lab(rgb: torch.Tensor) -> torch.Tensor:
 def push_pull_fill(values: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
     """Fill pixels whose ``weights`` are 0 from ever coarser 2x2-averaged levels of
     ``values * weights`` / ``weights``; values ``(B, C, H, W)``, weights ``(B, 1, H, W)``."""
-    if bool((weights > 0).all()) or min(values.shape[-2:]) < 2:
+    if min(values.shape[-2:]) < 2 or (not exporting() and bool((weights > 0).all())):
         return values
     coarse_num = F.avg_pool2d(values * weights, 2, ceil_mode=True)
     coarse_den = F.avg_pool2d(weights, 2, ceil_mode=True)
@@ -123,21 +125,46 @@ def joint_bilateral_prior(hint: torch.Tensor, image: torch.Tensor, config: Prior
     if hint.ndim != 4 or image.shape != (hint.shape[0], 3, *hint.shape[-2:]):
         raise ValueError(f"hint must be (B, C, H, W) and image (B, 3, H, W) of the same size, "
                          f"got {tuple(hint.shape)} and {tuple(image.shape)}")
+    if config.photometric_scale is not None and (right is None or hint_disparity is None or right.shape != image.shape):
+        raise ValueError("the prior's stereo check needs a right image of the left one's shape and the hints' disparities")
+    hint = hint.float()
+    lab = rgb_to_lab(image.float())
+    sums = _gathered_sums if exporting() else _scattered_sums
+    numerator, denominator = sums(hint, lab, config, right, hint_disparity)
+    spatial_total = sum(math.exp(_log_spatial(y, x, config)) for y, x in _window_offsets(config.radius))
+    denominator = torch.where(denominator > _MIN_WEIGHT, denominator, torch.zeros_like(denominator))
+    prior = torch.where(denominator > 0, numerator / denominator.clamp(min=_MIN_WEIGHT), torch.zeros_like(numerator))
+    support = denominator / spatial_total
+    reached = (denominator > 0).float()
+    return push_pull_fill(prior, reached).to(hint.dtype), support.clamp(max=1).to(hint.dtype)
+
+
+def _window_offsets(radius: int) -> list[tuple[int, int]]:
+    """The window's ``(row, column)`` offsets: a disc of ``radius`` (the corners of the square carry
+    weights below exp(-r^2 / 2 s^2)). Python numbers, so that an export holds them as constants."""
+    return [(y, x) for y in range(-radius, radius + 1) for x in range(-radius, radius + 1) if y * y + x * x <= radius**2]
+
+
+def _log_spatial(y: int, x: int, config: PriorConfig) -> float:
+    """The log spatial weight of window offset ``(y, x)``."""
+    return -(y * y + x * x) / (2 * config.spatial_sigma**2)
+
+
+def _scattered_sums(hint: torch.Tensor, lab: torch.Tensor, config: PriorConfig, right: torch.Tensor | None,
+                    hint_disparity: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor]:
+    """The weighted sums of the hints ``(B, C, H, W)`` and the summed weights ``(B, 1, H, W)``, each hint
+    adding its window into them: work proportional to the hints (a few percent of the pixels)."""
     b, c, h, w = hint.shape
     r = config.radius
     hp, wp = h + 2 * r, w + 2 * r
-    hint = hint.float()
-    # Colour planes of the padded image, flat: every hint's window then lies inside them, and
-    # its pixels are the hint's flat position plus a fixed list of offsets (a disc of radius r;
-    # the corners of the square carry weights below exp(-r^2 / 2 s^2)). Work is proportional to
-    # the hints (a few percent of the pixels), not to the pixels.
-    lab = F.pad(rgb_to_lab(image.float()), (r, r, r, r), mode="replicate")
-    planes = lab.permute(1, 0, 2, 3).reshape(3, b * hp * wp)
-    dy, dx = torch.meshgrid(torch.arange(-r, r + 1, device=hint.device), torch.arange(-r, r + 1, device=hint.device),
-                            indexing="ij")
-    disc = dy**2 + dx**2 <= r**2
-    offsets = (dy * wp + dx)[disc]  # (K,) flat offsets of the window's pixels
-    log_spatial = -(dy[disc] ** 2 + dx[disc] ** 2).float() / (2 * config.spatial_sigma**2)
+    window = _window_offsets(r)
+    dy = torch.tensor([y for y, _ in window], device=hint.device)
+    dx = torch.tensor([x for _, x in window], device=hint.device)
+    log_spatial = torch.tensor([_log_spatial(y, x, config) for y, x in window], device=hint.device)
+    # Colour planes of the padded image, flat: every hint's window then lies inside them, and its
+    # pixels are the hint's flat position plus a fixed list of offsets.
+    planes = F.pad(lab, (r, r, r, r), mode="replicate").permute(1, 0, 2, 3).reshape(3, b * hp * wp)
+    offsets = dy * wp + dx  # (K,) flat offsets of the window's pixels
     colour_scale = -1.0 / (2 * config.colour_sigma**2)
     sums = torch.zeros(c + 1, b * hp * wp, dtype=torch.float32, device=hint.device)  # weighted hints..., weights
     batch, ys, xs = torch.nonzero(hint[:, 0] > 0, as_tuple=True)
@@ -145,18 +172,42 @@ def joint_bilateral_prior(hint: torch.Tensor, image: torch.Tensor, config: Prior
     values = hint[batch, :, ys, xs]  # (N, C)
     check = None
     if config.photometric_scale is not None:
-        if right is None or hint_disparity is None or right.shape != image.shape:
-            raise ValueError("the prior's stereo check needs a right image of the left one's shape and the hints' disparities")
-        check = _stereo_check(right, hint_disparity, (batch, ys, xs), (dy[disc], dx[disc]), r, config.photometric_scale)
+        check = _stereo_check(right, hint_disparity, (batch, ys, xs), (dy, dx), r, config.photometric_scale)
     _add_windows(sums, planes, centres, values, offsets, log_spatial, colour_scale, check)
-    spatial_total = float(log_spatial.exp().sum())
     sums = sums.view(c + 1, b, hp, wp)[:, :, r : r + h, r : r + w].permute(1, 0, 2, 3)
-    numerator, denominator = sums[:, :c], sums[:, c:]
-    denominator = torch.where(denominator > _MIN_WEIGHT, denominator, torch.zeros_like(denominator))
-    prior = torch.where(denominator > 0, numerator / denominator.clamp(min=_MIN_WEIGHT), torch.zeros_like(numerator))
-    support = denominator / spatial_total
-    reached = (denominator > 0).float()
-    return push_pull_fill(prior, reached).to(hint.dtype), support.clamp(max=1).to(hint.dtype)
+    return sums[:, :c], sums[:, c:]
+
+
+def _gathered_sums(hint: torch.Tensor, lab: torch.Tensor, config: PriorConfig, right: torch.Tensor | None,
+                   hint_disparity: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor]:
+    """:func:`_scattered_sums` as every pixel gathering from its window: one shifted copy of the maps
+    per offset, no data-dependent shapes (what an exported graph can hold). Work proportional to
+    the pixels times the window, so only for export."""
+    b, c, h, w = hint.shape
+    r = config.radius
+    shifted = lambda x, y0, x0: x[..., r - y0 : r - y0 + h, r - x0 : r - x0 + w]  # noqa: E731  (the map at p - offset)
+    padded_hint = F.pad(hint, (r, r, r, r))
+    padded_lab = F.pad(lab, (r, r, r, r), mode="replicate")
+    if config.photometric_scale is not None:
+        right_lab = rgb_to_lab(right.float())
+        padded_disparity = F.pad(hint_disparity.float(), (r, r, r, r))
+        columns = torch.arange(w, device=hint.device, dtype=torch.float32).view(1, 1, 1, w)
+    numerator = torch.zeros_like(hint)
+    denominator = torch.zeros_like(hint[:, :1])
+    for y0, x0 in _window_offsets(r):
+        source = shifted(padded_hint, y0, x0)  # the hint q = p - offset, whose window holds p
+        log_weight = (lab - shifted(padded_lab, y0, x0)).square().sum(dim=1, keepdim=True) * (
+            -1.0 / (2 * config.colour_sigma**2)) + _log_spatial(y0, x0, config)
+        if config.photometric_scale is not None:
+            reading = columns - shifted(padded_disparity, y0, x0)  # x_p - d_q, read linearly in the right row
+            whole = reading.floor()
+            at = lambda col: right_lab.gather(3, col.clamp(0, w - 1).long().expand(b, 3, h, w))  # noqa: E731
+            warped = torch.lerp(at(whole), at(whole + 1), reading - whole)
+            log_weight = log_weight - (warped - lab).abs().sum(dim=1, keepdim=True) / config.photometric_scale
+        weight = torch.where(source[:, :1] > 0, flushed_exp(log_weight), torch.zeros_like(log_weight))
+        numerator = numerator + weight * source
+        denominator = denominator + weight
+    return numerator, denominator
 
 
 def _add_windows(sums: torch.Tensor, planes: torch.Tensor, centres: torch.Tensor, values: torch.Tensor,

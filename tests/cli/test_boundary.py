@@ -101,7 +101,7 @@ def test_every_help_documents_its_own_exit_statuses():
     some_failed, gate = exit_status_help(ExitCode.SOME_FAILED), exit_status_help(ExitCode.GATE)
     footers = {(): EXIT_STATUS_HELP, ("prepare",): some_failed, ("infer",): some_failed, ("score",): gate,
                ("synth",): exit_status_help(), ("train",): exit_status_help(), ("adapt",): exit_status_help(),
-               ("convert",): some_failed, ("convert", "format"): some_failed, ("convert", "checkpoint"): some_failed,
+               ("export",): exit_status_help(), ("convert",): some_failed, ("convert", "format"): some_failed, ("convert", "checkpoint"): some_failed,
                ("convert", "disparity-to-depth"): some_failed}
     for command, footer in footers.items():
         text = " ".join(run_cli(*command, "--help").output.split())

@@ -12,7 +12,6 @@ from sdgdepth_cli.inference.support import (MIN_REACH_PX, hints_of_the_colour, r
                                             unsupported_pixels)
 from sdgdepth_cli.inference.uncertainty import hint_reach
 from sdgdepth_cli.io.maps import read_map
-from sdgdepth_cli.manifest import read_manifest
 from tests.fixtures.cli import run_cli
 from tests.fixtures.frames import StereoFrame, ramp_frame, write_frames
 
@@ -92,7 +91,6 @@ def test_the_sky_is_unsupported_and_the_hinted_ground_is_not():
 
 def test_infer_mask_unsupported_blanks_every_map_there_and_says_how_much(tmp_path):
     manifest = write_frames(tmp_path / "data", [("0000", sky_frame())])
-    entry = read_manifest(manifest)[0]
     args = ["infer", manifest, "--out", tmp_path / "out", "--format", "exr", "--method", "lidar-linear",
             "--save", "uncertainty,disparity", "--json"]
     plain = json.loads(run_cli(*args).stdout)

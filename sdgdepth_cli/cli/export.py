@@ -1,0 +1,76 @@
+"""``sdgdepth export``: the network as an ONNX or TorchScript file for one frame size, checked against PyTorch."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import click
+
+from sdgdepth_cli.cli.exit_codes import exit_status_help
+from sdgdepth_cli.cli.options import json_option, parse_size, preset_option
+
+EXPORT_FORMATS = ("onnx", "torchscript")  # sdgdepth_cli.export.FORMATS, literal so --help imports no torch
+
+
+def check_frames(manifest: Path, size: tuple[int, int]) -> list[tuple[Any, ...]]:
+    """The frames of ``manifest`` as ``predict`` arguments; a frame of another size than ``size``
+    raises :class:`~sdgdepth_cli.errors.InputError` naming it."""
+    import torch
+
+    from sdgdepth_cli.errors import InputError
+    from sdgdepth_cli.inference.frames import load_frame
+    from sdgdepth_cli.inference.runner import network_inputs
+    from sdgdepth_cli.manifest import read_manifest
+
+    frames = []
+    for entry in read_manifest(manifest):
+        if (entry.height, entry.width) != size:
+            raise InputError(manifest, f"frame {entry.id} is {entry.height}x{entry.width}, the export "
+                                       f"{size[0]}x{size[1]} (--size)")
+        frame = load_frame(entry)
+        frames.append(network_inputs([frame.left], [frame.right], [frame.hint_disparity],
+                                     [entry.focal_baseline], torch.device("cpu"), 1.0))
+    return frames
+
+
+@click.command(epilog=exit_status_help())
+@click.option("--format", "fmt", type=click.Choice(EXPORT_FORMATS), required=True,
+              help="onnx (for onnxruntime, TensorRT; needs the onnx extra) or torchscript (C++, ROS nodes).")
+@click.option("--weights", type=click.Path(dir_okay=False, exists=True, path_type=Path), default=None,
+              help="Checkpoint to export (default: the bundled weights of --preset).")
+@preset_option("Preset of the network (default: the one the checkpoint records, else guided).")
+@click.option("--size", default="375x1242", show_default=True, callback=parse_size,
+              help="Frame size HEIGHTxWIDTH the file takes; the graph pads it to the network's multiple of "
+                   "128 (edge pixels repeated) and crops the maps back.")
+@click.option("--out", "out_path", type=click.Path(dir_okay=False, path_type=Path), required=True,
+              help="File to write (.onnx or .pt).")
+@click.option("--check", "check_manifest", type=click.Path(dir_okay=False, exists=True, path_type=Path), default=None,
+              help="Also compare on the frames of this manifest (from `sdgdepth prepare`; frames of --size).")
+@json_option("Print a JSON summary on stdout.")
+def export(fmt: str, weights: Path | None, preset: str | None, size: tuple[int, int], out_path: Path,
+           check_manifest: Path | None, as_json: bool) -> None:
+    """Export the network for frames of --size as one file, run it once on a random frame (and on
+    the frames of --check) beside PyTorch, and print the largest depth difference. A file that
+    differs from PyTorch by more than 1 mm on more than 0.1 % of the pixels is not kept (exit 1).
+    Run it with `sdgdepth infer --engine onnxruntime|torchscript --weights FILE`.
+
+    \b
+        sdgdepth prepare sample_data/kitti --out prepared
+        sdgdepth export --format onnx --size 375x1242 --out guided.onnx --check prepared/manifest.jsonl
+    """
+    from sdgdepth_cli.export import SUFFIXES, export_checked
+
+    if out_path.suffix != SUFFIXES[fmt]:
+        raise click.BadParameter(f"{fmt} files end in {SUFFIXES[fmt]}, not {out_path.suffix or 'nothing'}",
+                                 param_hint="'--out'")
+    frames = check_frames(check_manifest, size) if check_manifest is not None else []
+    report = export_checked(weights, preset, size, fmt, out_path, frames)
+    if as_json:
+        click.echo(json.dumps(report.to_json()))
+        return
+    checked = f"a random frame and {len(frames)} of {check_manifest}" if frames else "a random frame"
+    click.echo(f"{out_path}: {fmt}, preset {report.preset}, {size[0]}x{size[1]} frames, outputs {', '.join(report.outputs)}")
+    click.echo(f"against PyTorch on {checked}: largest depth difference {report.largest_m:.2e} m, "
+               f"{100 * report.share_within:.3f} % of the pixels within 1 mm")

@@ -1,0 +1,240 @@
+"""Export the network to ONNX or TorchScript for a fixed frame size, and run an exported file.
+
+An exported file holds one frame size: the network pads the frame to its size multiple (edge
+pixels repeated, as ``predict`` does) and crops its maps back, inside the graph, so the file takes
+the frame as it comes. Inputs: ``left``, ``right`` ``(1, 3, H, W)`` float32 RGB 0..255,
+``hint_disparity`` ``(1, 1, H, W)`` px (0 = none), ``focal_baseline`` ``(1,)`` px m; outputs: the maps
+of :meth:`~sdgdepth_cli.model.predictor.DepthModel.predict` that the preset has, ``(1, H, W)`` each,
+named as it names them. One frame per call: the batch is fixed at 1 (a batch holds no more frames
+per second on a CPU). The file records the preset and its config, so ``infer --engine`` plans a run
+as it does for the PyTorch model.
+
+ONNX goes through ``torch.export``; TorchScript through tracing. Both see the layers' export forms
+where PyTorch's fast CPU paths use operators they do not know (the prior's scatter over the hints,
+oneDNN's fused convolutions): :func:`sdgdepth_cli.model.tracing.exporting`.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import logging
+import warnings
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.model.config import ModelConfig, config_from_dict, config_to_dict
+from sdgdepth_cli.model.predictor import PREDICT_FIELDS, DepthModel, symmetric_padding
+
+FORMATS = ("onnx", "torchscript")
+SUFFIXES = {"onnx": ".onnx", "torchscript": ".pt"}
+ENGINE_FORMATS = {"onnxruntime": "onnx", "torchscript": "torchscript"}
+"""``infer --engine`` -> the export format it runs."""
+INPUTS = ("left", "right", "hint_disparity", "focal_baseline")
+WITHIN_M = 1e-3
+MIN_SHARE_WITHIN = 0.999
+"""An export is kept when at least this share of the checked pixels is within :data:`WITHIN_M` of PyTorch's depth."""
+_METADATA = "sdgdepth.json"
+"""The key (ONNX metadata) or extra file (TorchScript) that holds the preset, config, size and outputs."""
+
+
+class FrameNetwork(nn.Module):
+    """The inference network for frames of ``size`` ``(H, W)``: pads, runs, crops, returns the
+    ``outputs`` maps in that order."""
+
+    def __init__(self, model: DepthModel, size: tuple[int, int]) -> None:
+        super().__init__()
+        self.network = model.inference_network
+        self.size = size
+        self.padding = symmetric_padding(*size, model.config.size_multiple)
+        probe = self._maps(*example_inputs(size))
+        self.outputs = tuple(name for name in PREDICT_FIELDS if probe[name] is not None)
+
+    def _maps(self, left: torch.Tensor, right: torch.Tensor, hint_disparity: torch.Tensor,
+              focal_baseline: torch.Tensor) -> dict[str, torch.Tensor | None]:
+        padded = [F.pad(x, self.padding, mode="replicate") for x in (left, right, hint_disparity)]
+        out = self.network(*padded, focal_baseline)
+        top, left_pad = self.padding[2], self.padding[0]
+        h, w = self.size
+        crop = lambda m: None if m is None else m[:, 0, top : top + h, left_pad : left_pad + w]  # noqa: E731
+        return {name: crop(getattr(out, field)) for name, field in PREDICT_FIELDS.items()}
+
+    def forward(self, left: torch.Tensor, right: torch.Tensor, hint_disparity: torch.Tensor,
+                focal_baseline: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        maps = self._maps(left, right, hint_disparity, focal_baseline)
+        return tuple(maps[name] for name in self.outputs)
+
+
+def example_inputs(size: tuple[int, int], seed: int = 0) -> tuple[torch.Tensor, ...]:
+    """A random frame of ``size`` with hints on 5 % of the pixels (what an export is traced and
+    first checked with)."""
+    generator = torch.Generator().manual_seed(seed)
+    h, w = size
+    left = torch.rand(1, 3, h, w, generator=generator) * 255
+    right = torch.roll(left, -4, dims=-1)
+    hints = torch.where(torch.rand(1, 1, h, w, generator=generator) < 0.05, torch.full((1, 1, h, w), 4.0),
+                        torch.zeros(1, 1, h, w))
+    return left, right, hints, torch.tensor([100.0])
+
+
+def metadata(model: DepthModel, network: FrameNetwork, fmt: str) -> dict[str, Any]:
+    """What an exported file records about itself."""
+    return {"format": fmt, "preset": model.preset, "config": config_to_dict(model.config),
+            "size": list(network.size), "outputs": list(network.outputs)}
+
+
+def export(model: DepthModel, size: tuple[int, int], fmt: str, path: Path) -> dict[str, Any]:
+    """Write ``model`` for frames of ``size`` as ``fmt`` (one of :data:`FORMATS`) to ``path``
+    (atomically); returns its :func:`metadata`."""
+    network = FrameNetwork(model, size).eval()
+    record = metadata(model, network, fmt)
+    temporary = path.with_name(f".{path.name}.part")
+    inputs = example_inputs(size)
+    with torch.no_grad(), warnings.catch_warnings(), _quiet_logger("torch.onnx"):
+        warnings.simplefilter("ignore")  # the tracer's and exporter's notes on constants: about shapes we fix
+        if fmt == "onnx":
+            _require_onnx()
+            program = torch.onnx.export(network, inputs, input_names=list(INPUTS), output_names=list(network.outputs),
+                                        dynamo=True, optimize=False, verbose=False)
+            program.model.metadata_props[_METADATA] = json.dumps(record)
+            program.save(str(temporary))
+        elif fmt == "torchscript":
+            traced = torch.jit.trace(network, inputs, check_trace=False)
+            torch.jit.save(traced, str(temporary), _extra_files={_METADATA: json.dumps(record)})
+        else:
+            raise ValueError(f"unknown export format {fmt!r} (known: {', '.join(FORMATS)})")
+    temporary.replace(path)
+    return record
+
+
+def _require_onnx() -> None:
+    """Raise :class:`InputError` naming the extra to install when the ONNX packages are missing."""
+    missing = [name for name in ("onnx", "onnxscript", "onnxruntime") if importlib.util.find_spec(name) is None]
+    if missing:
+        raise InputError(None, f"ONNX needs {', '.join(missing)}: pip install -e \".[onnx]\" (or pip install sdgdepth[onnx])")
+
+
+@contextmanager
+def _quiet_logger(name: str) -> Iterator[None]:
+    """Errors only from logger ``name`` meanwhile (the ONNX exporter lists every optional operator
+    library it does not find, none of which this network uses)."""
+    logger = logging.getLogger(name)
+    level = logger.level
+    logger.setLevel(logging.ERROR)
+    try:
+        yield
+    finally:
+        logger.setLevel(level)
+
+
+class ExportedModel:
+    """An exported file run as :class:`~sdgdepth_cli.model.predictor.DepthModel` is: the same
+    ``predict`` arguments and maps, on the CPU, fp32, for frames of the size it was exported for."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.device = torch.device("cpu")
+        try:
+            record = self._open(path)
+        except InputError:
+            raise
+        except Exception as exc:  # onnxruntime's errors derive from Exception alone; torch's are RuntimeErrors
+            reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            raise InputError(path, f"not a file of `sdgdepth export` ({reason[:200]})") from None
+        self.engine = record["format"]
+        self.preset: str = record["preset"]
+        self.config: ModelConfig = config_from_dict(record["config"])
+        self.size = tuple(record["size"])
+        self.outputs = tuple(record["outputs"])
+
+    def _open(self, path: Path) -> dict[str, Any]:
+        """Load ``path`` with its runtime and return its :func:`metadata`."""
+        if path.suffix == SUFFIXES["onnx"]:
+            _require_onnx()
+            import onnxruntime
+
+            options = onnxruntime.SessionOptions()
+            options.log_severity_level = 3  # errors only: its notes on nodes it cannot fold are not the user's
+            options.intra_op_num_threads = torch.get_num_threads()  # as PyTorch's (infer --threads)
+            session = onnxruntime.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+            self._run = lambda inputs: [torch.from_numpy(m) for m in session.run(None, {
+                name: x.numpy() for name, x in zip(INPUTS, inputs)})]
+            return json.loads(session.get_modelmeta().custom_metadata_map[_METADATA])
+        extra = {_METADATA: ""}
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", DeprecationWarning)  # PyTorch's advice to move to torch.export
+            module = torch.jit.load(str(path), map_location="cpu", _extra_files=extra)
+        self._run = lambda inputs: list(module(*inputs))
+        return json.loads(extra[_METADATA])
+
+    @torch.no_grad()
+    def predict(self, left: torch.Tensor, right: torch.Tensor, hint_disparity: torch.Tensor,
+                focal_baseline: torch.Tensor | float, precision: str = "fp32") -> dict[str, torch.Tensor]:
+        """``DepthModel.predict`` through the exported file, frame by frame; another frame size or a
+        precision other than fp32 raises ``ValueError``."""
+        if precision != "fp32":
+            raise ValueError(f"{self.path}: an exported model runs in fp32, not {precision}")
+        if tuple(left.shape[-2:]) != self.size:
+            raise ValueError(f"{self.path}: exported for {self.size[0]}x{self.size[1]} frames, "
+                             f"not {left.shape[-2]}x{left.shape[-1]} (export again with --size)")
+        fb = torch.as_tensor(focal_baseline, dtype=torch.float32).expand(left.shape[0])
+        per_frame = [self._run([x[i : i + 1].float().cpu() for x in (left, right, hint_disparity)] + [fb[i : i + 1]])
+                     for i in range(left.shape[0])]
+        return {name: torch.cat([maps[k] for maps in per_frame]) for k, name in enumerate(self.outputs)}
+
+
+@dataclass(frozen=True)
+class ExportReport:
+    """What ``sdgdepth export`` wrote and how closely it follows PyTorch."""
+
+    path: str
+    format: str
+    preset: str
+    size: tuple[int, int]
+    outputs: tuple[str, ...]
+    frames_checked: int
+    largest_m: float
+    share_within: float
+    """Of the checked pixels, the share whose depth is within 1 mm of PyTorch's."""
+
+    def to_json(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def export_checked(weights: Path | None, preset: str | None, size: tuple[int, int], fmt: str, path: Path,
+                   frames: list[tuple[torch.Tensor, ...]]) -> ExportReport:
+    """Load the network, :func:`export` it and compare the file with it on a random frame and
+    ``frames``."""
+    from sdgdepth_cli.model import load_model
+
+    model = load_model(weights, preset=preset, device="cpu", inference_only=True)
+    record = export(model, size, fmt, path)
+    checked = [example_inputs(size, seed=1), *frames]
+    largest, share = largest_difference(model, ExportedModel(path), checked)
+    if share < MIN_SHARE_WITHIN:
+        path.unlink()
+        raise InputError(path, f"not written: the export differs from PyTorch by more than {WITHIN_M * 1000:g} mm "
+                               f"on {100 * (1 - share):.2f} % of the pixels (largest {largest:.4f} m)")
+    return ExportReport(str(path), fmt, model.preset, size, tuple(record["outputs"]), len(frames), largest, share)
+
+
+def largest_difference(model: DepthModel, exported: ExportedModel,
+                       frames: list[tuple[torch.Tensor, ...]]) -> tuple[float, float]:
+    """The largest depth difference [m] between ``model`` and ``exported`` over ``frames``
+    (``predict`` arguments), and the share of pixels within :data:`WITHIN_M`."""
+    differences = []
+    for inputs in frames:
+        ours = model.predict(*inputs)["depth"]
+        theirs = exported.predict(*inputs)["depth"]
+        differences.append((ours - theirs).abs().flatten().numpy())
+    values = np.concatenate(differences)
+    return float(values.max()), float(np.mean(values <= WITHIN_M))
