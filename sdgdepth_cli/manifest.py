@@ -21,6 +21,7 @@ from pathlib import Path
 
 from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.io.atomic import write_text_atomic
+from sdgdepth_cli.io.calibration import checked_transform
 from sdgdepth_cli.io.files import read_text
 from sdgdepth_cli.io.output_paths import check_frame_id
 from sdgdepth_cli.io.plausibility import BASELINE_RANGE_M, FOCAL_RANGE_PX, plausible
@@ -45,6 +46,9 @@ class ManifestEntry:
     principal_point: tuple[float, float] | None = None
     """``(cx, cy)`` [px] of the rectified left camera (pixel centres at whole numbers), None where
     the calibration gives the focal length alone; with ``focal_px`` it maps pixels to rays."""
+    T_cam_lidar: tuple[tuple[float, ...], ...] | None = None
+    """The 4x4 transform [m] from the LiDAR to the left camera, where the calibration has it (point
+    clouds in the LiDAR's frame)."""
 
     @property
     def focal_baseline(self) -> float:
@@ -53,7 +57,7 @@ class ManifestEntry:
 
 
 _PATH_FIELDS = ("left", "right", "hint_depth", "hint_disparity", "gt_depth")
-_OPTIONAL = ("gt_depth", "principal_point")
+_OPTIONAL = ("gt_depth", "principal_point", "T_cam_lidar")
 _REQUIRED = tuple(f.name for f in fields(ManifestEntry) if f.name not in _OPTIONAL)
 
 
@@ -75,6 +79,8 @@ def entry_to_json(entry: ManifestEntry, root: Path) -> dict[str, object]:
             value = _relative(value, root)
         elif field.name == "principal_point":
             value = list(value)
+        elif field.name == "T_cam_lidar":
+            value = [list(row) for row in value]
         record[field.name] = value
     return record
 
@@ -102,6 +108,15 @@ def _principal_point(value: object, where: str) -> tuple[float, float] | None:
     return float(value[0]), float(value[1])
 
 
+def _transform(value: object, where: str) -> tuple[tuple[float, ...], ...] | None:
+    """``T_cam_lidar`` as a nested tuple of a valid 4x4 transform, or None when absent."""
+    if value is None:
+        return None
+    if not isinstance(value, list) or any(isinstance(v, bool) for row in value if isinstance(row, list) for v in row):
+        raise InputError(where, f"T_cam_lidar must be a 4x4 list of numbers, got {value!r}")
+    return tuple(tuple(float(v) for v in row) for row in checked_transform(value, where))
+
+
 def _entry(record: object, root: Path, where: str) -> ManifestEntry:
     """The entry of one parsed line; :class:`InputError` naming ``where`` for any bad field."""
     if not isinstance(record, dict):
@@ -122,6 +137,7 @@ def _entry(record: object, root: Path, where: str) -> ManifestEntry:
         "height": _size(record["height"], "height", where),
         "width": _size(record["width"], "width", where),
         "principal_point": _principal_point(record.get("principal_point"), where),
+        "T_cam_lidar": _transform(record.get("T_cam_lidar"), where),
     }
     for name in _PATH_FIELDS:
         value = record.get(name)

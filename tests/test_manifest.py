@@ -136,3 +136,20 @@ def test_the_principal_point_is_optional_and_checked(tmp_path):
         (tmp_path / "bad.jsonl").write_text(json.dumps(record) + "\n")
         with pytest.raises(InputError, match=r"bad.jsonl:1: principal_point must be \[cx, cy\] in pixels"):
             read_manifest(tmp_path / "bad.jsonl")
+
+
+def test_the_lidar_transform_is_optional_and_checked(tmp_path):
+    from dataclasses import replace
+
+    transform = ((0.0, -1.0, 0.0, 0.1), (0.0, 0.0, -1.0, -0.2), (1.0, 0.0, 0.0, -0.3), (0.0, 0.0, 0.0, 1.0))
+    write_manifest(tmp_path / "m.jsonl", [replace(_entry(tmp_path), T_cam_lidar=transform), _entry(tmp_path, "drive/0002")])
+    first, second = read_manifest(tmp_path / "m.jsonl")
+    assert first.T_cam_lidar == transform and second.T_cam_lidar is None
+    assert "T_cam_lidar" not in json.loads((tmp_path / "m.jsonl").read_text().splitlines()[1])
+    for bad in ([[1.0, 0.0], [0.0, 1.0]], [[1, 0, 0, 0]] * 3 + [[1, 0, 0, 0]], [[True] * 4] * 4, "eye(4)",
+                [[float("nan")] * 4] * 4):
+        record = json.loads((tmp_path / "m.jsonl").read_text().splitlines()[0])
+        record["T_cam_lidar"] = bad
+        (tmp_path / "bad.jsonl").write_text(json.dumps(record) + "\n")
+        with pytest.raises(InputError, match=r"bad.jsonl:1: T_cam_lidar must be a"):
+            read_manifest(tmp_path / "bad.jsonl")

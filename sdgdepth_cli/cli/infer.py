@@ -167,7 +167,8 @@ def _format_summary(summary: RunSummary) -> str:
               show_default=True, help="Depth file format: 16-bit PNG (x256), float32 EXR, or both.")
 @click.option("--save", default="", metavar="LIST",
               help="Extra outputs, comma separated: disparity, confidence, uncertainty (the depth's standard "
-                   "deviation, metres), hint, preview, points (a coloured PLY point cloud) (in DIR/<name>/<id>.*).")
+                   "deviation, metres), hint, preview, points (a coloured PLY point cloud of the left camera), "
+                   "lidar-points (the same in the LiDAR's frame, from the calibration's T_cam_lidar) (in DIR/<name>/<id>.*).")
 @click.option("--shard", default=None, metavar="K/N",
               help="Process frames K, K+N, K+2N, ... (0-based), e.g. $SLURM_ARRAY_TASK_ID/8.")
 @click.option("--overwrite", is_flag=True, help="Recompute frames whose outputs already exist, and remove the "

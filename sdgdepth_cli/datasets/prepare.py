@@ -214,6 +214,7 @@ def prepare_frame(record: FrameRecord, out_dir: Path, checks: CheckPolicy = Chec
         width=int(shape[1]),
         gt_depth=gt_path,
         principal_point=None if calibration.K is None else (float(calibration.K[0][2]), float(calibration.K[1][2])),
+        T_cam_lidar=None if calibration.T_cam_lidar is None else tuple(map(tuple, calibration.T_cam_lidar.tolist())),
     )
     return PreparedFrame(entry, float(np.count_nonzero(hint)) / hint.size, findings)
 

@@ -13,7 +13,8 @@ Layout under the output folder ``DIR`` (``<id>`` may contain ``/``, e.g. ``drive
   maps' encoding (:mod:`~sdgdepth_cli.inference.uncertainty`; at most 255 m, read as "or more").
 - ``DIR/preview/<id>.jpg``: the left image beside the colour-mapped depth, for people.
 - ``DIR/points/<id>.ply``: the depth as a coloured point cloud of the left camera, binary PLY
-  (:mod:`sdgdepth_cli.io.points`).
+  (:mod:`sdgdepth_cli.io.points`); ``DIR/lidar-points/<id>.ply`` the same in the LiDAR's frame
+  (frames whose calibration has ``T_cam_lidar``).
 
 Every file is written through :mod:`sdgdepth_cli.io.atomic`, so a file under its final name is
 complete; a frame counts as done when all its requested files exist and its record
@@ -50,7 +51,7 @@ from sdgdepth_cli.io.provenance import INFER_RECORDS, Records, as_recorded, diff
 from sdgdepth_cli.manifest import ManifestEntry
 
 FORMATS = ("png", "exr")
-SUFFIX_OF = {"preview": ".jpg", "points": ".ply"}
+SUFFIX_OF = {"preview": ".jpg", "points": ".ply", "lidar-points": ".ply"}
 """The extras written in one file format whatever ``--format`` is."""
 CONFIDENCE_PNG_SCALE = 65535.0
 #: Which network output each map comes from (the saved disparity is the final one, after DDC).
@@ -144,15 +145,23 @@ class OutputSpec:
 def frame_made_from(entry: ManifestEntry, made_with: Mapping[str, Any]) -> dict[str, Any]:
     """What one frame's outputs depend on: its input files and calibration, and ``made_with``
     (the weights, preset and precision of the run)."""
-    return {**made_with, "left": stamp(entry.left), "right": stamp(entry.right),
-            "hint_disparity": stamp(entry.hint_disparity), "focal_px": entry.focal_px,
-            "baseline_m": entry.baseline_m}
+    made_from = {**made_with, "left": stamp(entry.left), "right": stamp(entry.right),
+                 "hint_disparity": stamp(entry.hint_disparity), "focal_px": entry.focal_px,
+                 "baseline_m": entry.baseline_m}
+    if entry.T_cam_lidar is not None:  # the LiDAR-frame points move with it
+        made_from["T_cam_lidar"] = [list(row) for row in entry.T_cam_lidar]
+    return made_from
 
 
 def check_outputs(spec: OutputSpec, entries: Sequence[ManifestEntry]) -> None:
     """Before any work: every id must make safe output names, and no output may be one of the
     run's own input files (an id ``hints/x_depth`` with ``--out`` the prepared folder would
     overwrite a hint). Raises :class:`InputError` naming the frame and the file."""
+    if "lidar-points" in spec.extras:
+        lacking = [entry.id for entry in entries if entry.T_cam_lidar is None]
+        if lacking:
+            raise InputError(None, f"--save lidar-points needs each frame's T_cam_lidar; frame {lacking[0]!r} "
+                                   f"({len(lacking)} of {len(entries)}) has none (its calibration gives no LiDAR)")
     inputs: dict[Path, str] = {}
     for entry in entries:
         for path in (entry.left, entry.right, entry.hint_depth, entry.hint_disparity, entry.gt_depth):
@@ -220,8 +229,10 @@ def write_frame_outputs(spec: OutputSpec, frame: Frame, maps: dict[str, np.ndarr
             write_rgb(path, depth_preview(frame.left, maps["depth"]))
         elif name == "confidence":
             write_confidence(path, maps["confidence"])
-        elif name == "points":
-            write_point_cloud(path, maps["depth"], frame.left, frame.entry.focal_px, frame.entry.principal_point)
+        elif name in ("points", "lidar-points"):
+            transform = frame.entry.T_cam_lidar if name == "lidar-points" else None
+            write_point_cloud(path, maps["depth"], frame.left, frame.entry.focal_px, frame.entry.principal_point,
+                              None if transform is None else np.array(transform))
         elif name == "uncertainty":
             write_map(path, maps["uncertainty"], "depth")
         else:

@@ -63,11 +63,7 @@ class StereoCalibration:
             K.setflags(write=False)
             object.__setattr__(self, "K", K)
         if self.T_cam_lidar is not None:
-            T = np.array(self.T_cam_lidar, dtype=np.float64)
-            if T.shape != (4, 4) or not np.all(np.isfinite(T)) or not np.allclose(T[3], [0, 0, 0, 1]):
-                raise InputError(where, "T_cam_lidar must be a finite 4x4 matrix with last row 0 0 0 1")
-            T.setflags(write=False)
-            object.__setattr__(self, "T_cam_lidar", T)
+            object.__setattr__(self, "T_cam_lidar", checked_transform(self.T_cam_lidar, where))
         object.__setattr__(self, "focal_px", float(self.focal_px))
         object.__setattr__(self, "baseline_m", float(self.baseline_m))
 
@@ -87,6 +83,19 @@ class StereoCalibration:
         """The same rig with other left intrinsics (e.g. of a cropped image); focal from ``K``."""
         K = np.asarray(K, dtype=np.float64)
         return dataclasses.replace(self, K=K, focal_px=float(K[0, 0]), source=source)
+
+
+def checked_transform(value: object, where: str | Path | None) -> np.ndarray:
+    """``value`` as a read-only float64 4x4 ``T_cam_lidar``; :class:`InputError` naming ``where`` for
+    anything but a finite 4x4 matrix whose last row is 0 0 0 1."""
+    try:
+        T = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        T = np.zeros(0)
+    if T.shape != (4, 4) or not np.all(np.isfinite(T)) or not np.allclose(T[3], [0, 0, 0, 1]):
+        raise InputError(where, "T_cam_lidar must be a finite 4x4 matrix with last row 0 0 0 1")
+    T.setflags(write=False)
+    return T
 
 
 # --- KITTI ---------------------------------------------------------------------------------

@@ -18,7 +18,7 @@ _UNUSABLE = re.compile(r"[/\\\x00-\x1f\x7f]")
 the other control characters. Spaces, accents, commas, ``#``, quotes and colons are fine."""
 MAX_PART_BYTES = 200
 """A part becomes a file name with a suffix (``_disparity.png``); file systems allow 255 bytes."""
-EXTRAS = ("disparity", "confidence", "uncertainty", "hint", "preview", "points")
+EXTRAS = ("disparity", "confidence", "uncertainty", "hint", "preview", "points", "lidar-points")
 """The extra maps ``infer --save`` writes, each in the sub-folder of its name."""
 RESERVED_FOLDERS = (*EXTRAS, "prepared")
 """Sub-folders of the output folder that ``infer`` itself uses (``prepared`` holds a dataset

@@ -4,7 +4,9 @@ Back-projection: pixel ``(row v, column u)`` at depth ``z`` [m] is the point
 ``((u - cx) z / f, (v - cy) z / f, z)`` of the rectified left camera (x right, y down, z forward;
 pixel centres at whole numbers, square pixels), with ``f`` the manifest's focal length and
 ``(cx, cy)`` its principal point, the image centre where the calibration gives none (the file's
-header then says so). Pixels without a depth (0) give no point.
+header then says so). Pixels without a depth (0) give no point. In the LiDAR's frame (with the
+calibration's ``T_cam_lidar``, camera = T lidar) each point is ``R^T (p - t)``, ``T = [R t]``: the
+cloud then lies where the LiDAR's own points do.
 
 The writer is ours: a binary PLY is a short text header and one structured numpy array, which
 needs no dependency; the tests read the files back with ``plyfile``.
@@ -50,16 +52,27 @@ def ply_bytes(points: np.ndarray, colours: np.ndarray, comments: tuple[str, ...]
     return ("\n".join(header) + "\n").encode("ascii") + vertices.tobytes()
 
 
+def to_lidar_frame(points: np.ndarray, T_cam_lidar: np.ndarray) -> np.ndarray:
+    """``(N, 3)`` camera points [m] in the LiDAR's frame, with ``T_cam_lidar`` (4x4, LiDAR to camera)."""
+    T = np.asarray(T_cam_lidar, dtype=np.float64)
+    rotation, translation = T[:3, :3], T[:3, 3]
+    return ((points.astype(np.float64) - translation) @ rotation).astype(np.float32)  # R^T (p - t), row by row
+
+
 def write_point_cloud(path: str | Path, depth: np.ndarray, left_rgb: np.ndarray, focal_px: float,
-                      principal_point: tuple[float, float] | None) -> int:
+                      principal_point: tuple[float, float] | None, T_cam_lidar: np.ndarray | None = None) -> int:
     """Write the coloured point cloud of ``depth`` (colours from ``left_rgb`` ``(H, W, 3)`` uint8)
-    atomically to ``path``; returns the number of points."""
+    atomically to ``path``, in the left camera's frame or, with ``T_cam_lidar``, the LiDAR's;
+    returns the number of points."""
     height, width = depth.shape
-    comments = ("sdgdepth: rectified left camera, x right, y down, z forward, metres",)
+    comments = ("sdgdepth: rectified left camera, x right, y down, z forward, metres" if T_cam_lidar is None
+                else "sdgdepth: LiDAR frame (the calibration's T_cam_lidar inverted), metres",)
     if principal_point is None:
         principal_point = image_centre(height, width)
         comments += ("principal point not calibrated: taken at the image centre",)
     points = depth_to_points(depth, focal_px, principal_point)
+    if T_cam_lidar is not None:
+        points = to_lidar_frame(points, T_cam_lidar)
     colours = left_rgb[depth > 0]
     write_bytes_atomic(path, ply_bytes(points, colours, comments))
     return len(points)
