@@ -254,10 +254,12 @@ def convert_checkpoint(source: Path, target: Path, preset: str | None = None,
     return CheckpointConversion(name, len(authors), note)
 
 
-def convert_points(plan: ConversionPlan, entries: Sequence[ManifestEntry], root: Path | None) -> ConvertResult:
+def convert_points(plan: ConversionPlan, entries: Sequence[ManifestEntry], root: Path | None,
+                   in_lidar_frame: bool = False) -> ConvertResult:
     """Depth maps to coloured point clouds (binary PLY, :mod:`sdgdepth_cli.io.points`): focal
     length and principal point from each file's manifest entry (:func:`frame_of`), colours from
-    its left image."""
+    its left image; in the LiDAR's frame with ``in_lidar_frame`` (the entry's ``T_cam_lidar``; a
+    frame without one fails naming its file)."""
     from sdgdepth_cli.io.images import read_rgb
     from sdgdepth_cli.io.points import write_point_cloud
 
@@ -270,6 +272,12 @@ def convert_points(plan: ConversionPlan, entries: Sequence[ManifestEntry], root:
         if left.shape[:2] != depth.shape:
             raise InputError(source, f"size {depth.shape[1]}x{depth.shape[0]} differs from frame {entry.id}'s "
                                      f"left image {left.shape[1]}x{left.shape[0]} (width x height)")
-        write_point_cloud(target, depth, left, entry.focal_px, entry.principal_point)
+        transform = None
+        if in_lidar_frame:
+            if entry.T_cam_lidar is None:
+                raise InputError(source, f"frame {entry.id} has no T_cam_lidar in the manifest (its calibration "
+                                         f"gives no LiDAR): no LiDAR frame to put its points in")
+            transform = np.array(entry.T_cam_lidar)
+        write_point_cloud(target, depth, left, entry.focal_px, entry.principal_point, transform)
 
     return _convert_each(plan, one)

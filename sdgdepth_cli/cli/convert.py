@@ -146,8 +146,11 @@ def format_(source: Path, target: Path, kind: str, to: str | None, as_json: bool
 @_target
 @click.option("--manifest", required=True, type=click.Path(exists=True, dir_okay=False, path_type=Path),
               help="manifest.jsonl of the frames: focal length, principal point and the left image of each.")
+@click.option("--frame", "points_frame", type=click.Choice(("camera", "lidar")), default="camera", show_default=True,
+              help="camera: the rectified left camera's axes; lidar: the LiDAR's, with each frame's T_cam_lidar "
+                   "from the manifest (prepare keeps it where the calibration has one).")
 @_json
-def depth_to_points(source: Path, target: Path, manifest: Path, as_json: bool) -> None:
+def depth_to_points(source: Path, target: Path, manifest: Path, points_frame: str, as_json: bool) -> None:
     """Turn depth maps (file or folder) into coloured point clouds, binary PLY (x, y, z in metres
     in the left camera: x right, y down, z forward; RGB from the left image; no point where the
     depth has no value). A file's path below SOURCE without suffix is its frame id. Without a
@@ -161,7 +164,7 @@ def depth_to_points(source: Path, target: Path, manifest: Path, as_json: bool) -
 
     entries = read_manifest(manifest)
     plan = _plan(source, target, "ply" if source.is_dir() else None, (".ply",))
-    _report(convert_points(plan, entries, source if source.is_dir() else None), as_json)
+    _report(convert_points(plan, entries, source if source.is_dir() else None, points_frame == "lidar"), as_json)
 
 
 @click.command("checkpoint", epilog=exit_status_help(ExitCode.SOME_FAILED))

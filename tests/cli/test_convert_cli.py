@@ -247,3 +247,29 @@ def test_depth_to_points_writes_a_cloud_per_map_from_its_frame(tmp_path):
     assert vertex.count == depth.size - 1
     np.testing.assert_allclose(np.stack([vertex["x"], vertex["y"], vertex["z"]], axis=1),
                                depth_to_points(depth, entries[0].focal_px, (20.0, 14.0)))
+
+
+def test_depth_to_points_in_the_lidar_frame_takes_each_frames_transform(tmp_path):
+    from dataclasses import replace
+
+    from plyfile import PlyData
+
+    from sdgdepth_cli.io.points import depth_to_points, to_lidar_frame
+    from tests.fixtures.frames import write_ramp_frames
+
+    manifest = write_ramp_frames(tmp_path / "data", [(32, 48)] * 2)
+    transform = ((0.0, -1.0, 0.0, 0.0), (0.0, 0.0, -1.0, -0.1), (1.0, 0.0, 0.0, -0.3), (0.0, 0.0, 0.0, 1.0))
+    first, second = read_manifest(manifest)
+    write_manifest(manifest, [replace(first, T_cam_lidar=transform), second])  # the second has none
+    depth = np.full((32, 48), 7.0, np.float32)
+    for entry in (first, second):
+        write_map(tmp_path / "depth" / f"{entry.id}.exr", depth, "depth")
+    result = run_cli("convert", "depth-to-points", tmp_path / "depth", tmp_path / "clouds", "--manifest", manifest,
+                     "--frame", "lidar", "--json")
+    assert result.exit_code == 3, result.output
+    failures = json.loads(result.stdout)["failures"]
+    assert len(failures) == 1 and f"frame {second.id} has no T_cam_lidar" in failures[0]["reason"]
+    vertex = PlyData.read(str(tmp_path / "clouds" / f"{first.id}.ply"))["vertex"]
+    camera = depth_to_points(depth, first.focal_px, (23.5, 15.5))  # no principal point: the image centre
+    np.testing.assert_allclose(np.stack([vertex["x"], vertex["y"], vertex["z"]], axis=1),
+                               to_lidar_frame(camera, np.array(transform)), atol=1e-5)
