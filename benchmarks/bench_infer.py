@@ -27,7 +27,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from sdgdepth_cli.inference import OutputSpec, run_inference  # noqa: E402
+from sdgdepth_cli.inference import OutputSpec, RunOptions, run_inference  # noqa: E402
 from sdgdepth_cli.heap import prefer_huge_pages  # noqa: E402
 from sdgdepth_cli.inference.runner import peak_rss_mib  # noqa: E402
 from sdgdepth_cli.io.images import read_rgb  # noqa: E402
@@ -90,7 +90,7 @@ def main() -> None:
         model.predict(*read_inputs(entries[0]))  # warm-up: first-call allocations
         loop_s, loop_network_s = predict_loop(model, entries, root / "loop")
         summary = run_inference(model, entries, OutputSpec(root / "infer", ("png",)),
-                                batch_size=args.batch_size, workers=args.workers)
+                                RunOptions(batch_size=args.batch_size, workers=args.workers))
         differences = np.concatenate([np.abs(read_map(root / "loop" / f"{e.id}.png") - read_map(root / "infer" / f"{e.id}.png")).ravel()
                                       for e in entries])
 

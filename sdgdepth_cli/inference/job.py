@@ -18,7 +18,7 @@ from sdgdepth_cli.inference.frames import FrameFailure
 from sdgdepth_cli.inference.inputs import check_dataset, find_manifest, prepare_into
 from sdgdepth_cli.inference.outputs import OutputSpec, check_outputs
 from sdgdepth_cli.inference.plan import ScaleRequest
-from sdgdepth_cli.inference.runner import Predictor, RunSummary, Shard, run_inference
+from sdgdepth_cli.inference.runner import Predictor, RunCallbacks, RunOptions, RunSummary, Shard, run_inference
 from sdgdepth_cli.inference.support import support_constants
 from sdgdepth_cli.inference.uncertainty import FITTED
 from sdgdepth_cli.launch import LaunchContext
@@ -179,11 +179,12 @@ def _run(request: InferRequest, model: Predictor, made_with: dict[str, Any], ent
     precision = request.precision
     if request.method != "network" and precision == AUTO:
         precision = "fp32"  # a classical method has no arithmetic to choose
-    summary = run_inference(
-        model, entries, spec, batch_size=request.batch_size, precision=precision, shard=shard,
-        overwrite=request.overwrite, made_with=made_with, workers=request.workers, scale=request.scale,
-        memory_limit_mib=request.memory_limit_mib, strict=request.strict,
-        on_frame=on_frame, on_start=observer.on_total, on_warning=lambda line: observer.say(f"warning: {line}"))
+    options = RunOptions(batch_size=request.batch_size, precision=precision, shard=shard, overwrite=request.overwrite,
+                         made_with=made_with, workers=request.workers, scale=request.scale,
+                         memory_limit_mib=request.memory_limit_mib, strict=request.strict)
+    callbacks = RunCallbacks(on_start=observer.on_total, on_frame=on_frame,
+                             on_warning=lambda line: observer.say(f"warning: {line}"))
+    summary = run_inference(model, entries, spec, options, callbacks)
     for frame_id, reason in list(summary.redone.items())[:MAX_LISTED_REDONE]:
         observer.say(f"frame {frame_id} redone: {reason}")
     return summary

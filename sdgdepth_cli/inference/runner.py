@@ -211,15 +211,36 @@ def _earlier_choice(spec: OutputSpec, entries: Sequence[ManifestEntry], made_wit
     return best if done[best] else None
 
 
-def run_inference(
-    model: Predictor, entries: Sequence[ManifestEntry], spec: OutputSpec, *, batch_size: int = 1,
-    precision: str = "fp32", shard: Shard = Shard(), overwrite: bool = False,
-    made_with: Mapping[str, Any] | None = None, workers: int = 2, scale: ScaleRequest = ScaleRequest(),
-    memory_limit_mib: float | None = None, on_start: Callable[[int], None] | None = None,
-    on_frame: Callable[[str, FrameFailure | None], None] | None = None,
-    on_warning: Callable[[str], None] | None = None, strict: bool = False,
-) -> RunSummary:
-    """Run the network over ``shard`` of ``entries`` and write ``spec``'s files for each frame.
+@dataclass(frozen=True)
+class RunOptions:
+    """How a run goes over its frames: everything of ``infer`` but the model, the frames and the files."""
+
+    batch_size: int = 1
+    precision: str = "fp32"
+    shard: Shard = Shard()
+    overwrite: bool = False
+    made_with: Mapping[str, Any] = field(default_factory=dict)
+    """What else the outputs depend on (the method, the weights' stamp), recorded with each frame."""
+    workers: int = 2
+    scale: ScaleRequest = ScaleRequest()
+    memory_limit_mib: float | None = None
+    strict: bool = False
+
+
+@dataclass(frozen=True)
+class RunCallbacks:
+    """What a run reports as it goes (each optional): the number of frames it will process, each
+    processed frame (its id, its failure or None), each run-wide warning."""
+
+    on_start: Callable[[int], None] | None = None
+    on_frame: Callable[[str, FrameFailure | None], None] | None = None
+    on_warning: Callable[[str], None] | None = None
+
+
+def run_inference(model: Predictor, entries: Sequence[ManifestEntry], spec: OutputSpec,
+                  options: RunOptions = RunOptions(), callbacks: RunCallbacks = RunCallbacks()) -> RunSummary:
+    """Run the network over ``options.shard`` of ``entries`` and write ``spec``'s files for each frame
+    (the names below are the fields of ``options`` and ``callbacks``).
 
     Frames whose files all exist, made from the same inputs, ``made_with`` (what else the outputs
     depend on, e.g. the weights' :func:`~sdgdepth_cli.io.provenance.stamp`), preset and precision,
@@ -242,27 +263,30 @@ def run_inference(
     listed in ``summary.frame_warnings``, or with ``strict`` fails the frame. Raises ValueError
     for a bad ``batch_size`` or ``precision``.
     """
-    mine = shard.select(entries)
+    o, on_warning = options, callbacks.on_warning
+    mine = o.shard.select(entries)
     summary = RunSummary(frames=len(mine), device=str(model.device), preset=getattr(model, "preset", None),
-                         batch_size=batch_size, shard=str(shard), out_dir=str(spec.out_dir),
+                         batch_size=o.batch_size, shard=str(o.shard), out_dir=str(spec.out_dir),
                          threads=torch.get_num_threads())
-    made_with = {**(made_with or {}), "preset": summary.preset}
-    spec = replace(spec, made_with={**made_with, "precision": precision, "scale": asdict(scale)})
-    chosen = _start_precision(precision, overwrite, spec, mine, made_with, summary)
-    memory_limit_mib = memory_limit(model.device, memory_limit_mib)
-    plan = plan_scales(scale, [(e.height, e.width) for e in mine], summary.preset, batch_size, memory_limit_mib,
+    made_with = {**o.made_with, "preset": summary.preset}
+    spec = replace(spec, made_with={**made_with, "precision": o.precision, "scale": asdict(o.scale)})
+    chosen = _start_precision(o.precision, o.overwrite, spec, mine, made_with, summary)
+    memory_limit_mib = memory_limit(model.device, o.memory_limit_mib)
+    plan = plan_scales(o.scale, [(e.height, e.width) for e in mine], summary.preset, o.batch_size, memory_limit_mib,
                        getattr(getattr(model, "config", None), "max_disparity", None))
     summary.scales = {f"{h}x{w}": s for (h, w), s in sorted(plan.by_size.items())}
-    todo, made_from = _frames_to_do(mine, spec, made_with, plan, overwrite, summary)
-    check_memory(plan, [(e.height, e.width) for e in todo], summary.preset, batch_size, memory_limit_mib)
-    _claim_folder(spec, entries, sorted(set(made_from) - {e.id for e in todo}), made_from, overwrite, summary, on_warning)
-    batches = plan_batches(todo, batch_size)
+    todo, made_from = _frames_to_do(mine, spec, made_with, plan, o.overwrite, summary)
+    check_memory(plan, [(e.height, e.width) for e in todo], summary.preset, o.batch_size, memory_limit_mib)
+    _claim_folder(spec, entries, sorted(set(made_from) - {e.id for e in todo}), made_from, o.overwrite, summary,
+                  on_warning)
+    batches = plan_batches(todo, o.batch_size)
     if todo and chosen is not None and not has_native_kernels(model.device.type, chosen):
         _warn(summary, on_warning, f"{chosen} has no native kernels on this CPU (oneDNN's need AVX-512): it runs "
                                    f"about 100x slower than fp32; --precision fp32 or auto avoids that")
-    if on_start is not None:
-        on_start(len(todo))
-    _Pass(model, spec, plan, summary, made_from, chosen, on_frame, on_warning, strict).run(batches, workers, batch_size)
+    if callbacks.on_start is not None:
+        callbacks.on_start(len(todo))
+    _Pass(model, spec, plan, summary, made_from, chosen, callbacks.on_frame, on_warning, o.strict).run(
+        batches, o.workers, o.batch_size)
     return summary
 
 

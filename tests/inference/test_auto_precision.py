@@ -8,11 +8,11 @@ import math
 import pytest
 import torch
 
-from sdgdepth_cli.inference import OutputSpec, auto_precision, run_inference, runner
+from sdgdepth_cli.inference import OutputSpec, auto_precision, runner
 from sdgdepth_cli.io.provenance import Records
 from sdgdepth_cli.manifest import read_manifest
 from tests.fixtures.frames import write_ramp_frames
-from tests.fixtures.standin import StandInModel
+from tests.fixtures.standin import StandInModel, run_with
 
 
 class DriftingModel(StandInModel):
@@ -103,7 +103,7 @@ def test_a_run_records_what_auto_chose_and_a_rerun_keeps_it(tmp_path, monkeypatc
     out = tmp_path / "out"
     _timings(monkeypatch, fp32=2.0, bf16=1.0)
     model = DriftingModel(0.001)
-    summary = run_inference(model, entries, OutputSpec(out), precision="auto")
+    summary = run_with(model, entries, OutputSpec(out), precision="auto")
     assert summary.written == 3 and summary.precision == "bf16" and "auto: bf16 1 s vs fp32 2 s" in summary.precision_choice
     assert model.calls == ["fp32", "fp32", "bf16", "bf16", "bf16", "bf16"]  # measured on the first batch only
     assert _made_with_precision(out, entries) == {"bf16"}
@@ -111,18 +111,18 @@ def test_a_run_records_what_auto_chose_and_a_rerun_keeps_it(tmp_path, monkeypatc
     (out / f"{entries[1].id}.png").unlink()
     _timings(monkeypatch, fp32=1.0, bf16=2.0)  # would choose fp32 now: the finished frames decide
     model = DriftingModel(0.001)
-    again = run_inference(model, entries, OutputSpec(out), precision="auto")
+    again = run_with(model, entries, OutputSpec(out), precision="auto")
     assert (again.written, again.skipped, again.precision) == (1, 2, "bf16") and model.calls == ["bf16"]
     assert "finished frames" in again.precision_choice and _made_with_precision(out, entries) == {"bf16"}
-    assert run_inference(DriftingModel(), entries, OutputSpec(out), precision="fp32").skipped == 0
+    assert run_with(DriftingModel(), entries, OutputSpec(out), precision="fp32").skipped == 0
 
 
 def test_a_precision_asked_for_on_a_cpu_without_its_kernels_is_warned_once(tmp_path, monkeypatch):
     monkeypatch.setattr(runner, "has_native_kernels", lambda device_type, precision: precision != "bf16")
     entries = read_manifest(write_ramp_frames(tmp_path / "data", [(32, 48)] * 3))
     said = []
-    summary = run_inference(DriftingModel(), entries, OutputSpec(tmp_path / "out"), precision="bf16", on_warning=said.append)
+    summary = run_with(DriftingModel(), entries, OutputSpec(tmp_path / "out"), precision="bf16", on_warning=said.append)
     assert summary.written == 3 and said == summary.warnings and len(said) == 1
     assert said[0].startswith("bf16 has no native kernels on this CPU") and "--precision fp32 or auto" in said[0]
-    fp32 = run_inference(DriftingModel(), entries, OutputSpec(tmp_path / "fp32"), precision="fp32", on_warning=said.append)
+    fp32 = run_with(DriftingModel(), entries, OutputSpec(tmp_path / "fp32"), precision="fp32", on_warning=said.append)
     assert fp32.written == 3 and fp32.warnings == [] and len(said) == 1

@@ -10,12 +10,12 @@ import pytest
 
 from sdgdepth_cli.devices import resolve_device
 from sdgdepth_cli.errors import InputError
-from sdgdepth_cli.inference import LaunchContext, OutputSpec, Shard, run_inference
+from sdgdepth_cli.inference import LaunchContext, OutputSpec, Shard
 from sdgdepth_cli.inference.preview import depth_preview
 from sdgdepth_cli.io.maps import read_map
 from sdgdepth_cli.manifest import read_manifest
 from tests.fixtures.frames import write_ramp_frames
-from tests.fixtures.standin import StandInModel
+from tests.fixtures.standin import StandInModel, run_with
 
 SIZES = [(40, 60), (32, 48), (40, 60), (40, 60), (32, 48)]
 
@@ -27,7 +27,7 @@ def entries(tmp_path):
 
 def _run(entries, out, **kwargs):
     spec = OutputSpec(out, kwargs.pop("formats", ("png", "exr")), frozenset(kwargs.pop("extras", ())))
-    return run_inference(StandInModel(), entries, spec, **kwargs)
+    return run_with(StandInModel(), entries, spec, **kwargs)
 
 
 def test_writes_exact_sizes_and_png_exr_agree(entries, tmp_path):
@@ -71,9 +71,9 @@ def _inputs(entry):
 
 def test_batch_size_does_not_change_results_and_batches_are_equal_size(entries, tmp_path):
     model = StandInModel()
-    run_inference(model, entries, OutputSpec(tmp_path / "b3", ("exr",)), batch_size=3)
+    run_with(model, entries, OutputSpec(tmp_path / "b3", ("exr",)), batch_size=3)
     assert model.batch_sizes == [3, 2]  # three 40x60 frames, then two 32x48
-    run_inference(StandInModel(), entries, OutputSpec(tmp_path / "b1", ("exr",)), batch_size=1)
+    run_with(StandInModel(), entries, OutputSpec(tmp_path / "b1", ("exr",)), batch_size=1)
     for entry in entries:
         np.testing.assert_array_equal(read_map(tmp_path / "b3" / f"{entry.id}.exr"),
                                       read_map(tmp_path / "b1" / f"{entry.id}.exr"))
@@ -171,12 +171,12 @@ class _FarStandIn(StandInModel):
 
 def test_depth_a_png_cannot_hold_fails_that_frame_alone_and_exr_keeps_it(entries, tmp_path):
     spec = OutputSpec(tmp_path / "png", ("png",), frozenset())
-    summary = run_inference(_FarStandIn(), entries, spec)
+    summary = run_with(_FarStandIn(), entries, spec)
     far = [e.id for e in entries if e.width == 48]
     assert summary.failed == len(far) and summary.written == len(entries) - len(far)
     assert all("do not fit a 16-bit PNG" in failure.reason for failure in summary.failures)
     assert not any((tmp_path / "png" / f"{frame_id}.png").exists() for frame_id in far)
-    summary = run_inference(_FarStandIn(), entries, OutputSpec(tmp_path / "exr", ("exr",), frozenset()))
+    summary = run_with(_FarStandIn(), entries, OutputSpec(tmp_path / "exr", ("exr",), frozenset()))
     assert summary.failed == 0 and read_map(tmp_path / "exr" / f"{far[0]}.exr", "depth").max() == 300.0
 
 

@@ -8,19 +8,19 @@ import numpy as np
 import pytest
 import torch
 
-from sdgdepth_cli.inference import OutputSpec, run_inference
+from sdgdepth_cli.inference import OutputSpec
 from sdgdepth_cli.io.maps import read_map
 from sdgdepth_cli.io.provenance import Records
 from sdgdepth_cli.manifest import read_manifest
 from tests.fixtures.frames import write_ramp_frames
-from tests.fixtures.standin import StandInModel
+from tests.fixtures.standin import StandInModel, run_with
 
 SIZES = [(40, 60), (40, 60), (32, 48)]
 
 
 def _run(entries, out, model=None, **kwargs):
     spec = OutputSpec(out, kwargs.pop("formats", ("png",)), frozenset(kwargs.pop("extras", ())))
-    return run_inference(model or StandInModel(), entries, spec, **kwargs)
+    return run_with(model or StandInModel(), entries, spec, **kwargs)
 
 
 @pytest.fixture

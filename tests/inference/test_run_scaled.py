@@ -10,14 +10,14 @@ import pytest
 import torch
 
 from sdgdepth_cli.errors import InputError
-from sdgdepth_cli.inference import OutputSpec, run_inference
+from sdgdepth_cli.inference import OutputSpec
 from sdgdepth_cli.inference.memory import estimate_peak_mib
 from sdgdepth_cli.inference.plan import ScaleRequest, plan_scales
 from sdgdepth_cli.inference.scaling import scaled_size
 from sdgdepth_cli.io.maps import read_map, write_map
 from sdgdepth_cli.manifest import read_manifest
 from tests.fixtures.frames import FOCAL_PX, BASELINE_M, write_ramp_frames
-from tests.fixtures.standin import StandInModel
+from tests.fixtures.standin import StandInModel, run_with
 
 
 class HintModel(StandInModel):
@@ -47,7 +47,7 @@ def frames_with_hint(root, sizes, disparity: float) -> list:
 
 
 def run(entries, out, model, extras=("disparity",), **kwargs):
-    return run_inference(model, entries, OutputSpec(out, ("exr",), frozenset(extras)), **kwargs)
+    return run_with(model, entries, OutputSpec(out, ("exr",), frozenset(extras)), **kwargs)
 
 
 def test_a_half_scale_run_keeps_metric_depth_and_full_size_disparity_at_odd_sizes(tmp_path):
