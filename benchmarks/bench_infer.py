@@ -29,7 +29,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from sdgdepth_cli.inference import OutputSpec, RunOptions, run_inference  # noqa: E402
 from sdgdepth_cli.heap import prefer_huge_pages  # noqa: E402
-from sdgdepth_cli.inference.runner import peak_rss_mib  # noqa: E402
+from sdgdepth_cli.inference.memory import peak_rss_mib  # noqa: E402
 from sdgdepth_cli.io.images import read_rgb  # noqa: E402
 from sdgdepth_cli.io.maps import read_map, write_map  # noqa: E402
 from sdgdepth_cli.io.output_paths import frame_output_path  # noqa: E402

@@ -47,7 +47,7 @@ def measure_here(preset: str, height: int, width: int) -> dict[str, float]:
     import torch
 
     from sdgdepth_cli.inference.memory import current_rss_mib
-    from sdgdepth_cli.inference.runner import peak_rss_mib
+    from sdgdepth_cli.inference.memory import peak_rss_mib
     from sdgdepth_cli.model import load_model
 
     if preset == "official":

@@ -18,7 +18,9 @@ from sdgdepth_cli.inference.frames import FrameFailure
 from sdgdepth_cli.inference.inputs import check_dataset, find_manifest, prepare_into
 from sdgdepth_cli.inference.outputs import OutputSpec, check_outputs
 from sdgdepth_cli.inference.plan import ScaleRequest
-from sdgdepth_cli.inference.runner import Predictor, RunCallbacks, RunOptions, RunSummary, Shard, run_inference
+from sdgdepth_cli.inference.run_options import RunCallbacks, RunOptions, Shard
+from sdgdepth_cli.inference.runner import Predictor, run_inference
+from sdgdepth_cli.inference.summary import RunSummary
 from sdgdepth_cli.inference.support import support_constants
 from sdgdepth_cli.inference.uncertainty import FITTED
 from sdgdepth_cli.launch import LaunchContext

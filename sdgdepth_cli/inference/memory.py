@@ -9,6 +9,7 @@ is what costs memory. Only presets with a measured model get an estimate.
 from __future__ import annotations
 
 import os
+import resource
 from dataclasses import dataclass
 
 from sdgdepth_cli.inference.scaling import SCALE_STEP, scaled_size
@@ -27,7 +28,7 @@ class MemoryModel:
 
 # Fitted with ``benchmarks/bench_scaling.py --threads 1 --fit`` (CPU, fp32, huge pages on as the
 # ``sdgdepth`` command sets them): one ``predict`` per size in a fresh process, peak from
-# ``runner.peak_rss_mib`` (VmHWM), a least-squares line through the peaks against the padded
+# :func:`peak_rss_mib` (VmHWM), a least-squares line through the peaks against the padded
 # megapixels; the measured peaks and the fit's error are in ``benchmarks/README.md``. Refit
 # whenever the inference path changes what it holds.
 MEMORY_MODELS: dict[str, MemoryModel] = {
@@ -92,3 +93,22 @@ def current_rss_mib() -> float:
             return int(handle.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
     except (OSError, ValueError, IndexError):
         return 0.0
+
+
+def peak_rss_mib() -> float:
+    """Peak resident memory of this process so far, in MiB.
+
+    Linux: ``VmHWM`` of ``/proc/self/status``, the high-water mark of this process's own memory.
+    ``ru_maxrss`` is not used there: on exec it keeps the peak of the process image replaced, so
+    a small program started by a large one (a test runner, a notebook) reports the parent's peak.
+    Elsewhere ``ru_maxrss`` (macOS reports bytes).
+    """
+    try:
+        with open("/proc/self/status", encoding="ascii") as handle:
+            for line in handle:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024  # kB
+    except OSError:
+        pass
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return peak / (1024 * 1024) if os.uname().sysname == "Darwin" else peak / 1024

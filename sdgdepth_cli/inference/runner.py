@@ -1,4 +1,4 @@
-"""The inference run: shard selection, resume, batched forward passes, and the run summary.
+"""The inference run: resume, batched forward passes, the maps' uncertainty and masks, the summary filled.
 
 Frames are decoded ahead of the network by :class:`~sdgdepth_cli.inference.frames.BatchLoader`
 and written behind it by :class:`~sdgdepth_cli.inference.outputs.OutputWriter`, so on a steady
@@ -7,27 +7,25 @@ run the time per frame is the network's.
 
 from __future__ import annotations
 
-import os
-import resource
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, replace
 from typing import Any, Protocol
 
 import numpy as np
 import torch
 
-from sdgdepth_cli.consistency import Finding
 from sdgdepth_cli.inference.auto_precision import CANDIDATES, choose_precision
 from sdgdepth_cli.inference.frames import BatchLoader, Frame, FrameFailure, plan_batches
-from sdgdepth_cli.inference.memory import available_mib
+from sdgdepth_cli.inference.memory import available_mib, peak_rss_mib
 from sdgdepth_cli.inference.outputs import OutputSpec, OutputWriter, check_other_runs, frame_made_from
-from sdgdepth_cli.inference.plan import ScalePlan, ScaleRequest, check_memory, plan_scales
+from sdgdepth_cli.inference.plan import ScalePlan, check_memory, plan_scales
+from sdgdepth_cli.inference.run_options import RunCallbacks, RunOptions
 from sdgdepth_cli.inference.scaling import resample_hint, resize_image, restore_maps, scaled_size
+from sdgdepth_cli.inference.summary import RunSummary
 from sdgdepth_cli.inference.support import mask_unsupported
 from sdgdepth_cli.inference.uncertainty import add_uncertainty
 from sdgdepth_cli.io.provenance import NOT_DONE
-from sdgdepth_cli.launch import LaunchContext
 from sdgdepth_cli.manifest import ManifestEntry
 from sdgdepth_cli.precision import AUTO, check_precision, has_native_kernels
 
@@ -40,108 +38,6 @@ class Predictor(Protocol):
     def predict(self, left: torch.Tensor, right: torch.Tensor, hint_disparity: torch.Tensor,
                 focal_baseline: torch.Tensor, precision: str = "fp32") -> dict[str, torch.Tensor]:
         ...
-
-
-@dataclass(frozen=True)
-class Shard:
-    """Shard ``index`` of ``count``: frames ``index, index + count, index + 2 count, ...``."""
-
-    index: int = 0
-    count: int = 1
-
-    def __post_init__(self) -> None:
-        if self.count < 1 or not 0 <= self.index < self.count:
-            raise ValueError(f"shard must be K/N with 0 <= K < N, got {self.index}/{self.count}")
-
-    def __str__(self) -> str:
-        return f"{self.index}/{self.count}"
-
-    @classmethod
-    def parse(cls, text: str) -> Shard:
-        """Parse ``"K/N"``; raises ValueError with a readable message."""
-        try:
-            index, count = (int(part) for part in text.split("/"))
-        except ValueError:
-            raise ValueError(f"shard must look like K/N (e.g. 0/4), got {text!r}") from None
-        return cls(index, count)
-
-    def within(self, inner: Shard) -> Shard:
-        """The shard of the whole set that is shard ``inner`` of this shard's frames."""
-        return Shard(self.index + self.count * inner.index, self.count * inner.count)
-
-    def of_process(self, launch: LaunchContext) -> Shard:
-        """The part of this shard that process ``launch`` of a ``torchrun`` takes (alone: all of it)."""
-        return self.within(Shard(launch.rank, launch.world_size)) if launch.world_size > 1 else self
-
-    def select(self, entries: Sequence[ManifestEntry]) -> list[ManifestEntry]:
-        """This shard's entries, in manifest order."""
-        return list(entries[self.index::self.count])
-
-
-@dataclass
-class RunSummary:
-    """What a run did; ``to_json`` is the machine-readable form ``--json`` prints."""
-
-    frames: int = 0               # frames in this shard
-    written: int = 0              # frames whose outputs were written in this run
-    skipped: int = 0              # frames whose outputs already existed, made from the same inputs
-    redone: dict[str, str] = field(default_factory=dict)  # id -> why its existing outputs were redone
-    failed: int = 0
-    failures: list[FrameFailure] = field(default_factory=list)
-    wall_s: float = 0.0           # from the first frame decoded to the last file written
-    network_s: float = 0.0        # time inside the forward passes
-    peak_rss_mib: float = 0.0     # peak resident memory of this process
-    peak_gpu_mib: float | None = None
-    device: str = "cpu"
-    preset: str | None = None
-    precision: str = "fp32"       # the one used (what ``auto`` chose)
-    precision_choice: str | None = None  # how ``auto`` chose it
-    batch_size: int = 1
-    shard: str = "0/1"
-    out_dir: str = ""
-    scales: dict[str, float] = field(default_factory=dict)  # "HxW" input size -> scale it runs at (auto: at most)
-    beyond_range: int = 0         # frames run with hinted disparities beyond the network's range
-    warnings: list[str] = field(default_factory=list)  # said once per run
-    threads: int = 1              # CPU threads torch computed with
-    frame_warnings: list[tuple[str, Finding]] = field(default_factory=list)  # (id, what its inputs disagree on)
-    masked: dict[str, float] = field(default_factory=dict)  # id -> share of pixels masked (uncertain, unsupported)
-
-    @property
-    def seconds_per_frame(self) -> float | None:
-        """Mean wall time per written frame."""
-        return self.wall_s / self.written if self.written else None
-
-    @property
-    def frames_per_s(self) -> float | None:
-        return self.written / self.wall_s if self.written and self.wall_s > 0 else None
-
-    def to_json(self) -> dict[str, object]:
-        record = asdict(self)
-        record["failures"] = [asdict(f) for f in self.failures]
-        record["frame_warnings"] = [{"id": frame_id, **asdict(finding)} for frame_id, finding in self.frame_warnings]
-        record["seconds_per_frame"] = self.seconds_per_frame
-        record["frames_per_s"] = self.frames_per_s
-        record["network_seconds_per_frame"] = self.network_s / self.written if self.written else None
-        return record
-
-
-def peak_rss_mib() -> float:
-    """Peak resident memory of this process so far, in MiB.
-
-    Linux: ``VmHWM`` of ``/proc/self/status``, the high-water mark of this process's own memory.
-    ``ru_maxrss`` is not used there: on exec it keeps the peak of the process image replaced, so
-    a small program started by a large one (a test runner, a notebook) reports the parent's peak.
-    Elsewhere ``ru_maxrss`` (macOS reports bytes).
-    """
-    try:
-        with open("/proc/self/status", encoding="ascii") as handle:
-            for line in handle:
-                if line.startswith("VmHWM:"):
-                    return int(line.split()[1]) / 1024  # kB
-    except OSError:
-        pass
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    return peak / (1024 * 1024) if os.uname().sysname == "Darwin" else peak / 1024
 
 
 def stack_frames(frames: Sequence[Frame], device: torch.device, scale: float = 1.0) -> tuple[torch.Tensor, ...]:
@@ -209,32 +105,6 @@ def _earlier_choice(spec: OutputSpec, entries: Sequence[ManifestEntry], made_wit
             for precision in CANDIDATES}
     best = max(CANDIDATES, key=done.__getitem__)
     return best if done[best] else None
-
-
-@dataclass(frozen=True)
-class RunOptions:
-    """How a run goes over its frames: everything of ``infer`` but the model, the frames and the files."""
-
-    batch_size: int = 1
-    precision: str = "fp32"
-    shard: Shard = Shard()
-    overwrite: bool = False
-    made_with: Mapping[str, Any] = field(default_factory=dict)
-    """What else the outputs depend on (the method, the weights' stamp), recorded with each frame."""
-    workers: int = 2
-    scale: ScaleRequest = ScaleRequest()
-    memory_limit_mib: float | None = None
-    strict: bool = False
-
-
-@dataclass(frozen=True)
-class RunCallbacks:
-    """What a run reports as it goes (each optional): the number of frames it will process, each
-    processed frame (its id, its failure or None), each run-wide warning."""
-
-    on_start: Callable[[int], None] | None = None
-    on_frame: Callable[[str, FrameFailure | None], None] | None = None
-    on_warning: Callable[[str], None] | None = None
 
 
 def run_inference(model: Predictor, entries: Sequence[ManifestEntry], spec: OutputSpec,

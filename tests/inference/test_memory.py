@@ -62,6 +62,6 @@ def test_the_peak_is_this_process_own_not_the_one_that_started_it():
     ballast = bytearray(800 * 2**20)
     for page in range(0, len(ballast), 4096):  # touch every page: resident in this process
         ballast[page] = 1
-    code = "from sdgdepth_cli.inference.runner import peak_rss_mib; print(peak_rss_mib())"
+    code = "from sdgdepth_cli.inference.memory import peak_rss_mib; print(peak_rss_mib())"
     child = float(subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout)
     assert child < 600 and len(ballast) == 800 * 2**20
