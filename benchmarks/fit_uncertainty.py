@@ -7,7 +7,7 @@ Each ``--set`` is a prepared manifest of training scenes with ground truth (neve
 set) and the folder of ``sdgdepth infer --format exr`` depth maps of its frames; the sets weigh
 the same (``--samples`` pixels each). The fit maximises the likelihood of the depth
 errors under a Laplace distribution of standard deviation ``sigma_z`` (heavy-tailed, as completion
-errors are: a Gaussian fit inflates every sigma to cover the few gross errors), over the three
+errors are: a Gaussian fit inflates every sigma to cover the few gross errors), over the four
 constants, on a seeded sample of ground-truth pixels; it prints the constants, the share of
 pixels within one and two standard deviations and how much RMSE drops when the 10 % most uncertain
 pixels are removed, on the same frames. The fitted constants are then scaled by one factor so that
@@ -25,23 +25,25 @@ from pathlib import Path
 import numpy as np
 
 from sdgdepth_cli.geometry import depth_to_disparity
-from sdgdepth_cli.inference.uncertainty import MAX_SIGMA_M, UncertaintyModel, edge_range, hint_reach
+from sdgdepth_cli.inference.support import unsupported_pixels
+from sdgdepth_cli.inference.uncertainty import MAX_SIGMA_M, UncertaintyModel, edge_range, feature_sigma, hint_reach
+from sdgdepth_cli.io.images import read_rgb
 from sdgdepth_cli.io.maps import read_map
 from sdgdepth_cli.manifest import read_manifest
 
 NORMAL_ONE_SIGMA = 0.6827
 """The share of a normal distribution within one standard deviation."""
-START = UncertaintyModel(floor=0.3, edge_gain=0.3, reach_gain=0.05)
+START = UncertaintyModel(floor=0.3, edge_gain=0.3, reach_gain=0.05, unsupported_gain=0.3)
 """Where the search starts (any positive constants do: the likelihood has one optimum here)."""
 
 
 def pixel_samples(manifest: Path, predictions: Path, samples: int, seed: int = 0) -> dict[str, np.ndarray]:
-    """Depth errors [m], depths, focal x baselines and the two features at a seeded sample of every
+    """Depth errors [m], depths, focal x baselines and the three features at a seeded sample of every
     frame's ground-truth pixels."""
     rng = np.random.default_rng(seed)
     entries = read_manifest(manifest)
     per_frame = max(1, samples // len(entries))
-    columns: dict[str, list[np.ndarray]] = {name: [] for name in ("error", "depth", "focal_baseline", "edge", "reach")}
+    columns: dict[str, list[np.ndarray]] = {name: [] for name in ("error", "depth", "focal_baseline", "edge", "reach", "unsupported")}
     for entry in entries:
         gt = read_map(entry.gt_depth, "depth")
         depth = read_map(predictions / f"{entry.id}.exr", "depth")
@@ -56,12 +58,14 @@ def pixel_samples(manifest: Path, predictions: Path, samples: int, seed: int = 0
         columns["focal_baseline"].append(np.full(len(rows), fb))
         columns["edge"].append(edge_range(disparity)[rows, cols])
         columns["reach"].append(hint_reach(hint)[rows, cols])
+        unsupported = unsupported_pixels(depth, read_rgb(entry.left), read_rgb(entry.right), hint, fb)
+        columns["unsupported"].append(unsupported[rows, cols].astype(np.float32))
     return {name: np.concatenate(parts) for name, parts in columns.items()}
 
 
 def sigma_of(model: UncertaintyModel, data: dict[str, np.ndarray]) -> np.ndarray:
     """``sigma_z`` [m] at the sampled pixels, as :func:`~sdgdepth_cli.inference.uncertainty.depth_sigma` has it."""
-    sigma_d = np.sqrt(model.floor ** 2 + (model.edge_gain * data["edge"]) ** 2 + (model.reach_gain * data["reach"]) ** 2)
+    sigma_d = feature_sigma(model, data["edge"], data["reach"], data["unsupported"]).astype(np.float64)
     return np.minimum(sigma_d * data["depth"] ** 2 / data["focal_baseline"], MAX_SIGMA_M)
 
 
@@ -86,7 +90,7 @@ def fit(data: dict[str, np.ndarray], rounds: int = 40) -> UncertaintyModel:
     best = negative_log_likelihood(model, data)
     for _ in range(rounds):
         improved = False
-        for name in ("floor", "edge_gain", "reach_gain"):
+        for name in ("floor", "edge_gain", "reach_gain", "unsupported_gain"):
             for factor in (step, 1 / step):
                 candidate = replace(model, **{name: getattr(model, name) * factor})
                 score = negative_log_likelihood(candidate, data)
@@ -100,7 +104,7 @@ def fit(data: dict[str, np.ndarray], rounds: int = 40) -> UncertaintyModel:
 
 
 def calibrated(model: UncertaintyModel, data: dict[str, np.ndarray], share: float = NORMAL_ONE_SIGMA) -> UncertaintyModel:
-    """``model`` with its three constants scaled by one factor (its ranking of the pixels kept) so
+    """``model`` with its constants scaled by one factor (its ranking of the pixels kept) so
     that ``share`` of the errors lie within one standard deviation: the likelihood fit alone puts
     94 % there, completion errors being far more peaked than a Laplace's."""
     low, high = 1e-3, 1e3

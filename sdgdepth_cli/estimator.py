@@ -21,8 +21,8 @@ from sdgdepth_cli.geometry import depth_to_disparity
 from sdgdepth_cli.inference.plan import ScaleRequest, plan_scales, usable_disparity
 from sdgdepth_cli.inference.runner import memory_limit, network_inputs
 from sdgdepth_cli.inference.scaling import restore_maps
-from sdgdepth_cli.inference.support import mask_unsupported as mask_unsupported_pixels
-from sdgdepth_cli.inference.uncertainty import add_uncertainty
+from sdgdepth_cli.inference.support import unsupported_pixels
+from sdgdepth_cli.inference.uncertainty import add_uncertainty, mask_maps
 from sdgdepth_cli.io.plausibility import BASELINE_RANGE_M, FOCAL_RANGE_PX, plausible
 
 OUTPUTS = ("depth", "confidence")
@@ -107,11 +107,12 @@ class DepthEstimator:
         warnings = [finding.message for finding in check_frame(left, right, hint)]
         chosen = self._scale(left.shape[:2], hint, scale)
         maps = self._predict(left, right, hint, focal_baseline, chosen)
-        add_uncertainty(maps, hint, focal_baseline, max_uncertainty_m)
+        searched = self._max_disparity()  # at the scale the network ran at; a classical method: None
+        unsupported = unsupported_pixels(maps["depth"], left, right, hint, focal_baseline,
+                                         None if searched is None else usable_disparity(searched) / chosen)
+        add_uncertainty(maps, hint, focal_baseline, max_uncertainty_m, unsupported=unsupported)
         if mask_unsupported:
-            searched = self._max_disparity()  # at the scale the network ran at; a classical method: None
-            mask_unsupported_pixels(maps, left, right, hint, focal_baseline,
-                                    None if searched is None else usable_disparity(searched) / chosen)
+            mask_maps(maps, unsupported)
         return DepthPrediction(maps["depth"], maps["uncertainty"], maps["confidence"], chosen, warnings)
 
     def _scale(self, size: tuple[int, int], hint: np.ndarray, scale: float | None) -> float:

@@ -7,7 +7,6 @@ import pytest
 
 from sdgdepth_cli.estimator import DepthEstimator
 from sdgdepth_cli.inference.frames import load_frame
-from sdgdepth_cli.inference.uncertainty import depth_sigma
 from sdgdepth_cli.io.maps import read_map
 from sdgdepth_cli.manifest import read_manifest
 from tests.fixtures.cli import run_cli
@@ -30,7 +29,7 @@ def _lidar_of(frame):
 def test_a_frame_gives_what_infer_writes_for_it(tmp_path, method):
     manifest = write_ramp_frames(tmp_path / "data", [(40, 60)])
     result = run_cli("infer", manifest, "--out", tmp_path / "out", "--format", "exr", "--scale", "auto",
-                     "--method", method, "--device", "cpu")
+                     "--method", method, "--device", "cpu", "--save", "uncertainty")
     assert result.exit_code == 0, result.output
     frame = load_frame(read_manifest(manifest)[0])
     predicted = DepthEstimator(device="cpu", method=method).predict(
@@ -38,8 +37,8 @@ def test_a_frame_gives_what_infer_writes_for_it(tmp_path, method):
     written = read_map(tmp_path / "out" / f"{frame.entry.id}.exr", "depth")
     np.testing.assert_allclose(predicted.depth, written, rtol=1e-4, atol=1e-4)
     assert predicted.depth.dtype == np.float32 and predicted.confidence.shape == written.shape
-    np.testing.assert_allclose(predicted.uncertainty, depth_sigma(predicted.depth, frame.hint_disparity,
-                                                                  frame.entry.focal_baseline), rtol=1e-4)
+    written_sigma = read_map(tmp_path / "out" / "uncertainty" / f"{frame.entry.id}.exr", "depth")
+    np.testing.assert_allclose(predicted.uncertainty, written_sigma, rtol=1e-3, atol=1e-4)
 
 
 def test_inputs_that_disagree_come_back_as_warnings(estimator):

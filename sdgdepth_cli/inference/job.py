@@ -102,12 +102,14 @@ def infer_job(request: InferRequest, launch: LaunchContext, observer: InferObser
     else:
         check_dataset(request.input_path, request.layout, request.splits, request.raw_root)
     model, made_with = _predictor(request, device)
-    if "uncertainty" in request.extras or request.max_uncertainty_m is not None:  # the maps change with its constants
+    if spec.needs_uncertainty:  # the maps change with its constants
         made_with["uncertainty_model"] = asdict(FITTED)
     if request.max_uncertainty_m is not None:  # and with the threshold: another one redoes the frames
         made_with["max_uncertainty_m"] = request.max_uncertainty_m
-    if request.mask_unsupported:  # the same for the mask and its constants
-        made_with["mask_unsupported"] = support_constants()
+    if spec.needs_uncertainty or spec.mask_unsupported:  # both read which pixels are supported
+        made_with["support"] = support_constants()
+    if spec.mask_unsupported:
+        made_with["mask_unsupported"] = True
     output_folder(request.out_dir)  # before any frame is run
     not_prepared: list[FrameFailure] = []
     if manifest is None:

@@ -33,7 +33,7 @@ import torch
 
 from sdgdepth_cli.baselines import SGBM_BLOCK_SIZE, sgbm_disparity
 from sdgdepth_cli.geometry import depth_to_disparity
-from sdgdepth_cli.inference.uncertainty import hint_reach, mask_maps
+from sdgdepth_cli.inference.uncertainty import hint_reach
 from sdgdepth_cli.model.config import PriorConfig
 from sdgdepth_cli.model.prior import joint_bilateral_prior
 
@@ -122,9 +122,3 @@ def unsupported_pixels(depth: np.ndarray, left: np.ndarray, right: np.ndarray, h
     near_hints = hints_of_the_colour(left, hint_disparity, radius)
     disparity = depth_to_disparity(depth, focal_baseline)
     return ~near_hints & ~stereo_evidence(left, right, disparity, max_disparity)
-
-
-def mask_unsupported(maps: dict[str, np.ndarray], left: np.ndarray, right: np.ndarray, hint_disparity: np.ndarray,
-                     focal_baseline: float, max_disparity: float | None = None) -> None:
-    """Set every map of one frame to 0, "no value", at :func:`unsupported_pixels` of its depth."""
-    mask_maps(maps, unsupported_pixels(maps["depth"], left, right, hint_disparity, focal_baseline, max_disparity))

@@ -7,10 +7,13 @@ Aloe 2 % of the pixels, all within 7 px of an edge, hold 98 % of the squared err
 and far from every hint (sky, the top of the image above a LiDAR's field of view). So, in
 disparity pixels,
 
-    sigma_d = sqrt(floor^2 + (edge_gain * edge)^2 + (reach_gain * reach)^2)
+    sigma_d = sqrt(floor^2 + (edge_gain * edge)^2 + (reach_gain * reach)^2 + (unsupported_gain * unsupported)^2)
 
 with ``edge`` the range (max - min) of the map's disparity over a ``(2 EDGE_WINDOW + 1)^2``
-window and ``reach`` the distance [px] to the nearest hint; in metres, to first order,
+window, ``reach`` the distance [px] to the nearest hint and ``unsupported`` 1 where neither hints of
+the pixel's colour in reach nor a stereo match support the depth
+(:func:`~sdgdepth_cli.inference.support.unsupported_pixels`: there the value is invented, the sky
+or a wall above the LiDAR's reach filled from the hints below), else 0; in metres, to first order,
 ``sigma_z = sigma_d z^2 / (focal x baseline)``, at most :data:`MAX_SIGMA_M` (a 16-bit PNG holds
 it; "this much or more"). The constants are fitted to the depth errors of the bundled network on
 synthetic training scenes (``benchmarks/fit_uncertainty.py``), never on an evaluation frame.
@@ -38,9 +41,10 @@ class UncertaintyModel:
     floor: float
     edge_gain: float
     reach_gain: float
+    unsupported_gain: float = 0.0
 
 
-FITTED = UncertaintyModel(floor=0.00612, edge_gain=0.0621, reach_gain=0.124)
+FITTED = UncertaintyModel(floor=0.00248, edge_gain=0.112, reach_gain=0.0343, unsupported_gain=14.4)
 """``benchmarks/fit_uncertainty.py`` on 32 synthetic training scenes of seed 5 (16 streets, 16
 close-range yards; the bundled weights, ``infer --scale auto``): a Laplace likelihood fit, then
 scaled so that 68 % of the errors lie within one standard deviation."""
@@ -63,16 +67,22 @@ def hint_reach(hint_disparity: np.ndarray) -> np.ndarray:
     return cv2.distanceTransform((~has_hint).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
 
 
-def disparity_sigma(disparity: np.ndarray, hint_disparity: np.ndarray,
-                    model: UncertaintyModel = FITTED) -> np.ndarray:
-    """``(H, W)`` float32 standard deviation [px] of the disparity map ``disparity``."""
-    edge = edge_range(disparity)
-    reach = hint_reach(hint_disparity)
-    return np.sqrt(model.floor ** 2 + (model.edge_gain * edge) ** 2 + (model.reach_gain * reach) ** 2).astype(np.float32)
+def disparity_sigma(disparity: np.ndarray, hint_disparity: np.ndarray, model: UncertaintyModel = FITTED,
+                    unsupported: np.ndarray | None = None) -> np.ndarray:
+    """``(H, W)`` float32 standard deviation [px] of the disparity map ``disparity``; ``unsupported``
+    (bool, ``(H, W)``) marks the pixels nothing supports (None: none)."""
+    unsupported = np.zeros(disparity.shape, np.float32) if unsupported is None else unsupported.astype(np.float32)
+    return feature_sigma(model, edge_range(disparity), hint_reach(hint_disparity), unsupported)
+
+
+def feature_sigma(model: UncertaintyModel, edge: np.ndarray, reach: np.ndarray, unsupported: np.ndarray) -> np.ndarray:
+    """The standard deviation [px] of the module docstring from its three features (arrays of one shape)."""
+    return np.sqrt(model.floor ** 2 + (model.edge_gain * edge) ** 2 + (model.reach_gain * reach) ** 2
+                   + (model.unsupported_gain * unsupported) ** 2).astype(np.float32)
 
 
 def depth_sigma(depth: np.ndarray, hint_disparity: np.ndarray, focal_baseline: float,
-                model: UncertaintyModel = FITTED) -> np.ndarray:
+                model: UncertaintyModel = FITTED, unsupported: np.ndarray | None = None) -> np.ndarray:
     """``(H, W)`` float32 standard deviation [m] of the depth map ``depth`` [m] (0 = no value, which
     gets :data:`MAX_SIGMA_M`), from its disparity's (:func:`disparity_sigma`).
 
@@ -82,17 +92,20 @@ def depth_sigma(depth: np.ndarray, hint_disparity: np.ndarray, focal_baseline: f
     >>> bool(sigma[10, 14] > 5 * sigma[10, 3])                              # larger at the edge
     True
     """
-    sigma = disparity_sigma(depth_to_disparity(depth, focal_baseline), hint_disparity, model) * depth ** 2 / focal_baseline
+    disparity = depth_to_disparity(depth, focal_baseline)
+    sigma = disparity_sigma(disparity, hint_disparity, model, unsupported) * depth ** 2 / focal_baseline
     return np.where(depth > 0, np.minimum(sigma, MAX_SIGMA_M), MAX_SIGMA_M).astype(np.float32)
 
 
 def add_uncertainty(maps: dict[str, np.ndarray], hint_disparity: np.ndarray, focal_baseline: float,
-                    max_sigma_m: float | None = None, model: UncertaintyModel = FITTED) -> float | None:
+                    max_sigma_m: float | None = None, model: UncertaintyModel = FITTED,
+                    unsupported: np.ndarray | None = None) -> float | None:
     """Add ``maps["uncertainty"]``, the standard deviation of ``maps["depth"]`` (one frame's maps,
-    ``(H, W)`` each); with ``max_sigma_m``, set every map to 0, "no value", where it is larger and
-    return the share of pixels so masked (None without). A robot planning on the map then sees
-    holes where the inputs say little, not invented depth."""
-    maps["uncertainty"] = depth_sigma(maps["depth"], hint_disparity, focal_baseline, model)
+    ``(H, W)`` each; ``unsupported`` as for :func:`disparity_sigma`); with ``max_sigma_m``, set every
+    map to 0, "no value", where it is larger and return the share of pixels so masked (None
+    without). A robot planning on the map then sees holes where the inputs say little, not
+    invented depth."""
+    maps["uncertainty"] = depth_sigma(maps["depth"], hint_disparity, focal_baseline, model, unsupported)
     if max_sigma_m is None:
         return None
     masked = maps["uncertainty"] > max_sigma_m

@@ -9,6 +9,8 @@ import pytest
 
 from sdgdepth_cli.inference.uncertainty import (FITTED, MAX_SIGMA_M, UncertaintyModel, depth_sigma, edge_range, hint_reach,
                                                 add_uncertainty)
+from sdgdepth_cli.inference.support import unsupported_pixels
+from sdgdepth_cli.io.images import read_rgb
 from sdgdepth_cli.io.maps import read_map
 from sdgdepth_cli.manifest import read_manifest
 from tests.fixtures.cli import run_cli
@@ -58,9 +60,26 @@ def test_infer_saves_the_standard_deviation_of_the_depth_it_writes(tmp_path, fmt
     entry = read_manifest(manifest)[0]
     depth = read_map(tmp_path / "out" / f"{entry.id}.{fmt}", "depth")
     saved = read_map(tmp_path / "out" / "uncertainty" / f"{entry.id}.{fmt}", "depth")
-    hints = read_map(entry.hint_disparity, "disparity")
-    expected = depth_sigma(depth, hints, entry.focal_baseline)
+    expected = _expected_sigma(entry, depth)
     np.testing.assert_allclose(saved, expected, rtol=1e-3, atol=1 / 256 if fmt == "png" else 1e-6)
+
+
+def _expected_sigma(entry, depth):
+    """The standard deviation infer gives ``depth`` of ``entry``'s frame (a classical method's: no range)."""
+    hints = read_map(entry.hint_disparity, "disparity")
+    unsupported = unsupported_pixels(depth, read_rgb(entry.left), read_rgb(entry.right), hints, entry.focal_baseline)
+    return depth_sigma(depth, hints, entry.focal_baseline, unsupported=unsupported)
+
+
+def test_an_unsupported_pixel_gets_the_unsupported_term():
+    depth = np.full((20, 20), 10.0, np.float32)
+    hints = np.full((20, 20), 10.0, np.float32)
+    unsupported = np.zeros((20, 20), bool)
+    unsupported[5, 5] = True
+    model = UncertaintyModel(floor=0.1, edge_gain=0.0, reach_gain=0.0, unsupported_gain=2.0)
+    sigma = depth_sigma(depth, hints, 100.0, model, unsupported)
+    assert sigma[5, 5] == pytest.approx(np.hypot(0.1, 2.0) * 100 / 100.0, rel=1e-5)
+    assert sigma[0, 0] == pytest.approx(0.1, rel=1e-5)
 
 
 def test_saved_uncertainty_is_redone_when_its_model_changes(tmp_path, monkeypatch):
@@ -99,7 +118,7 @@ def test_infer_max_uncertainty_masks_and_says_how_much(tmp_path):
     args = ["infer", manifest, "--out", tmp_path / "out", "--format", "exr", "--method", "lidar-linear", "--json"]
     plain = json.loads(run_cli(*args).stdout)
     depth = read_map(tmp_path / "out" / f"{entry.id}.exr", "depth")
-    sigma = depth_sigma(depth, read_map(entry.hint_disparity, "disparity"), entry.focal_baseline)
+    sigma = _expected_sigma(entry, depth)
     limit = float(np.median(sigma))
     masked = json.loads(run_cli(*args, "--max-uncertainty", str(limit)).stdout)
     assert plain["masked"] == {} and len(masked["redone"]) == 1  # another setting: the frame is redone
