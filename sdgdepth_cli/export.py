@@ -2,12 +2,13 @@
 
 An exported file holds one frame size: the network pads the frame to its size multiple (edge
 pixels repeated, as ``predict`` does) and crops its maps back, inside the graph, so the file takes
-the frame as it comes. Inputs: ``left``, ``right`` ``(1, 3, H, W)`` float32 RGB 0..255,
-``hint_disparity`` ``(1, 1, H, W)`` px (0 = none), ``focal_baseline`` ``(1,)`` px m; outputs: the maps
-of :meth:`~sdgdepth_cli.model.predictor.DepthModel.predict` that the preset has, ``(1, H, W)`` each,
-named as it names them. One frame per call: the batch is fixed at 1 (a batch holds no more frames
-per second on a CPU). The file records the preset and its config, so ``infer --engine`` plans a run
-as it does for the PyTorch model.
+the frame as it comes. Inputs: ``left``, ``right`` ``(B, 3, H, W)`` float32 RGB 0..255,
+``hint_disparity`` ``(B, 1, H, W)`` px (0 = none), ``focal_baseline`` ``(B,)`` px m; outputs: the maps
+of :meth:`~sdgdepth_cli.model.predictor.DepthModel.predict` that the preset has, ``(B, H, W)`` each,
+named as it names them. ONNX files take any batch ``B`` (exported from a batch of two: ``torch.export``
+would fix a batch of one); TorchScript files, traced, take ``B = 1``, and ``ExportedModel`` runs a
+batch through them frame by frame. The file records the preset and its config, so ``infer --engine``
+plans a run as it does for the PyTorch model.
 
 ONNX goes through ``torch.export``; TorchScript through tracing. Both see the layers' export forms
 where PyTorch's fast CPU paths use operators they do not know (the prior's scatter over the hints,
@@ -43,6 +44,7 @@ INPUTS = ("left", "right", "hint_disparity", "focal_baseline")
 WITHIN_M = 1e-3
 MIN_SHARE_WITHIN = 0.999
 """An export is kept when at least this share of the checked pixels is within :data:`WITHIN_M` of PyTorch's depth."""
+_MAX_BATCH = 256
 _METADATA = "sdgdepth.json"
 """The key (ONNX metadata) or extra file (TorchScript) that holds the preset, config, size and outputs."""
 
@@ -74,22 +76,22 @@ class FrameNetwork(nn.Module):
         return tuple(maps[name] for name in self.outputs)
 
 
-def example_inputs(size: tuple[int, int], seed: int = 0) -> tuple[torch.Tensor, ...]:
-    """A random frame of ``size`` with hints on 5 % of the pixels (what an export is traced and
-    first checked with)."""
+def example_inputs(size: tuple[int, int], seed: int = 0, batch: int = 1) -> tuple[torch.Tensor, ...]:
+    """``batch`` random frames of ``size`` with hints on 5 % of the pixels (what an export is traced
+    and first checked with)."""
     generator = torch.Generator().manual_seed(seed)
     h, w = size
-    left = torch.rand(1, 3, h, w, generator=generator) * 255
+    left = torch.rand(batch, 3, h, w, generator=generator) * 255
     right = torch.roll(left, -4, dims=-1)
-    hints = torch.where(torch.rand(1, 1, h, w, generator=generator) < 0.05, torch.full((1, 1, h, w), 4.0),
-                        torch.zeros(1, 1, h, w))
-    return left, right, hints, torch.tensor([100.0])
+    hints = torch.where(torch.rand(batch, 1, h, w, generator=generator) < 0.05, torch.full((batch, 1, h, w), 4.0),
+                        torch.zeros(batch, 1, h, w))
+    return left, right, hints, torch.full((batch,), 100.0)
 
 
 def metadata(model: DepthModel, network: FrameNetwork, fmt: str) -> dict[str, Any]:
     """What an exported file records about itself."""
     return {"format": fmt, "preset": model.preset, "config": config_to_dict(model.config),
-            "size": list(network.size), "outputs": list(network.outputs)}
+            "size": list(network.size), "outputs": list(network.outputs), "batch": None if fmt == "onnx" else 1}
 
 
 def export(model: DepthModel, size: tuple[int, int], fmt: str, path: Path) -> dict[str, Any]:
@@ -98,17 +100,18 @@ def export(model: DepthModel, size: tuple[int, int], fmt: str, path: Path) -> di
     network = FrameNetwork(model, size).eval()
     record = metadata(model, network, fmt)
     temporary = path.with_name(f".{path.name}.part")
-    inputs = example_inputs(size)
     with torch.no_grad(), warnings.catch_warnings(), _quiet_logger("torch.onnx"):
         warnings.simplefilter("ignore")  # the tracer's and exporter's notes on constants: about shapes we fix
         if fmt == "onnx":
             _require_onnx()
-            program = torch.onnx.export(network, inputs, input_names=list(INPUTS), output_names=list(network.outputs),
-                                        dynamo=True, optimize=False, verbose=False)
+            batch = torch.export.Dim("batch", min=1, max=_MAX_BATCH)
+            program = torch.onnx.export(network, example_inputs(size, batch=2), input_names=list(INPUTS),
+                                        output_names=list(network.outputs), dynamo=True, optimize=False,
+                                        verbose=False, dynamic_shapes={name: {0: batch} for name in INPUTS})
             program.model.metadata_props[_METADATA] = json.dumps(record)
             program.save(str(temporary))
         elif fmt == "torchscript":
-            traced = torch.jit.trace(network, inputs, check_trace=False)
+            traced = torch.jit.trace(network, example_inputs(size), check_trace=False)
             torch.jit.save(traced, str(temporary), _extra_files={_METADATA: json.dumps(record)})
         else:
             raise ValueError(f"unknown export format {fmt!r} (known: {', '.join(FORMATS)})")
@@ -155,6 +158,8 @@ class ExportedModel:
         self.config: ModelConfig = config_from_dict(record["config"])
         self.size = tuple(record["size"])
         self.outputs = tuple(record["outputs"])
+        self.batch: int | None = record.get("batch", 1)
+        """Frames per call the file takes; None: any."""
 
     def _open(self, path: Path) -> dict[str, Any]:
         """Load ``path`` with its runtime and return its :func:`metadata`."""
@@ -179,17 +184,18 @@ class ExportedModel:
     @torch.no_grad()
     def predict(self, left: torch.Tensor, right: torch.Tensor, hint_disparity: torch.Tensor,
                 focal_baseline: torch.Tensor | float, precision: str = "fp32") -> dict[str, torch.Tensor]:
-        """``DepthModel.predict`` through the exported file, frame by frame; another frame size or a
-        precision other than fp32 raises ``ValueError``."""
+        """``DepthModel.predict`` through the exported file (a TorchScript one frame by frame); another
+        frame size or a precision other than fp32 raises ``ValueError``."""
         if precision != "fp32":
             raise ValueError(f"{self.path}: an exported model runs in fp32, not {precision}")
         if tuple(left.shape[-2:]) != self.size:
             raise ValueError(f"{self.path}: exported for {self.size[0]}x{self.size[1]} frames, "
                              f"not {left.shape[-2]}x{left.shape[-1]} (export again with --size)")
-        fb = torch.as_tensor(focal_baseline, dtype=torch.float32).expand(left.shape[0])
-        per_frame = [self._run([x[i : i + 1].float().cpu() for x in (left, right, hint_disparity)] + [fb[i : i + 1]])
-                     for i in range(left.shape[0])]
-        return {name: torch.cat([maps[k] for maps in per_frame]) for k, name in enumerate(self.outputs)}
+        fb = torch.as_tensor(focal_baseline, dtype=torch.float32).expand(left.shape[0]).contiguous()
+        inputs = [x.float().cpu().contiguous() for x in (left, right, hint_disparity)] + [fb]
+        step = left.shape[0] if self.batch is None else self.batch
+        parts = [self._run([x[i : i + step] for x in inputs]) for i in range(0, left.shape[0], step)]
+        return {name: torch.cat([maps[k] for maps in parts]) for k, name in enumerate(self.outputs)}
 
 
 @dataclass(frozen=True)

@@ -135,11 +135,14 @@ def test_an_onnx_file_gives_pytorchs_depth(preset, tmp_path):
 
     weights = None if preset == "guided" else SDGDepthNet(get_preset("official")).state_dict()  # stand-in weights
     model = load_model(weights, preset=preset, device="cpu", inference_only=True)
-    export(model, SIZE, "onnx", tmp_path / "m.onnx")
+    record = export(model, SIZE, "onnx", tmp_path / "m.onnx")
     exported = ExportedModel(tmp_path / "m.onnx")
-    inputs = example_inputs(SIZE, seed=4)
-    difference = (model.predict(*inputs)["depth"] - exported.predict(*inputs)["depth"]).abs()
-    assert float((difference <= 1e-3).float().mean()) >= 0.999
+    assert record["batch"] is None and exported.batch is None  # any batch
+    for batch in (1, 3):
+        inputs = example_inputs(SIZE, seed=4, batch=batch)
+        ours, theirs = model.predict(*inputs)["depth"], exported.predict(*inputs)["depth"]
+        assert theirs.shape == (batch, *SIZE)
+        assert float(((ours - theirs).abs() <= 1e-3).float().mean()) >= 0.999
 
 
 @pytest.mark.parametrize("name", ["model.pt", "model.onnx"])

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import torch
 
+from sdgdepth_cli.model.tracing import exporting
+
 INFERENCE_LAYOUT = torch.channels_last_3d
 """Volumes for inference are built channels-last, where oneDNN's 3D convolutions run fastest
 (training keeps the default layout, see :func:`sdgdepth_cli.model.layers.inference_layout`)."""
@@ -89,8 +91,9 @@ def sampled_volume(left_gwc: torch.Tensor, right_gwc: torch.Tensor, left_cat: to
     c = left_cat.shape[1]
     volume = torch.empty(b, groups + 2 * c + 1 + context.shape[1], s, h, w, dtype=left_gwc.dtype,
                          device=left_gwc.device, memory_format=memory_format)
-    differentiable = torch.is_grad_enabled() or left_gwc.dtype == torch.float16
-    fill = _fill_sample if differentiable else _SampleWriter(left_gwc, right_cat, groups)
+    # The writer's reused buffers (out= arguments) hold no symbolic batch: an export takes the plain form.
+    plain = torch.is_grad_enabled() or left_gwc.dtype == torch.float16 or exporting()
+    fill = _fill_sample if plain else _SampleWriter(left_gwc, right_cat, groups)
     for k in range(s):
         fill(volume, k, left_gwc, right_gwc, right_cat, samples[:, k], groups)
     volume[:, groups : groups + c] = left_cat.unsqueeze(2)
