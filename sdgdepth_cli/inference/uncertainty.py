@@ -44,10 +44,11 @@ class UncertaintyModel:
     unsupported_gain: float = 0.0
 
 
-FITTED = UncertaintyModel(floor=0.00248, edge_gain=0.112, reach_gain=0.0343, unsupported_gain=14.4)
+FITTED = UncertaintyModel(floor=0.000563, edge_gain=0.121, reach_gain=0.00381, unsupported_gain=15.5)
 """``benchmarks/fit_uncertainty.py`` on 32 synthetic training scenes of seed 5 (16 streets, 16
-close-range yards; the bundled weights, ``infer --scale auto``): a Laplace likelihood fit, then
-scaled so that 68 % of the errors lie within one standard deviation."""
+close-range yards; the bundled weights, ``infer --scale auto``), each with its LiDAR scan lines and
+with uniformly sampled hints: a Laplace likelihood fit, then scaled so that 68 % of the errors lie
+within one standard deviation."""
 
 
 def edge_range(disparity: np.ndarray, window: int = EDGE_WINDOW) -> np.ndarray:
