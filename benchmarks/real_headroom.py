@@ -32,7 +32,8 @@ import cv2
 import numpy as np
 
 from sdgdepth_cli.baselines import METHODS
-from sdgdepth_cli.evaluation.metrics import depth_metrics, fill_holes_like_devkit
+from sdgdepth_cli.evaluation.hole_filling import fill_holes_like_devkit
+from sdgdepth_cli.evaluation.metrics import depth_metrics
 from sdgdepth_cli.io.maps import read_map
 
 from eval_real import (ALOE_BASELINE_M, ALOE_FILES, ALOE_FOCAL_PX, FRAME_ID, NETWORK, PATTERNS, BenchmarkError,

@@ -29,7 +29,7 @@ import cv2
 import numpy as np
 import torch
 
-from sdgdepth_cli.evaluation.metrics import fill_holes_like_devkit
+from sdgdepth_cli.evaluation.hole_filling import fill_holes_like_devkit
 from sdgdepth_cli.model.config import GUIDED
 from sdgdepth_cli.model.prior import PriorConfig, joint_bilateral_prior
 

@@ -23,13 +23,13 @@ import cv2
 import numpy as np
 
 from sdgdepth_cli.evaluation.gates import Gate
+from sdgdepth_cli.evaluation.hole_filling import fill_holes_like_devkit
 from sdgdepth_cli.evaluation.metrics import (
     ALL_PIXELS,
     METRIC_BY_KEY,
     METRICS,
     PAPER_MAX_DEPTH_M,
     PAPER_MIN_DEPTH_M,
-    fill_holes_like_devkit,
 )
 from sdgdepth_cli.evaluation.scoring import FramePair, ScoreOptions, ScoreRun, load_pair
 from sdgdepth_cli.io.atomic import write_text_atomic

@@ -8,10 +8,10 @@ import math
 import numpy as np
 import pytest
 
+from sdgdepth_cli.evaluation.hole_filling import fill_holes_like_devkit
 from sdgdepth_cli.evaluation.metrics import (
     DepthRange,
     depth_metrics,
-    fill_holes_like_devkit,
     frame_metrics,
     mean_over_frames,
     paper_mask,
