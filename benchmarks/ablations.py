@@ -36,7 +36,8 @@ from sdgdepth_cli.ablation import Ablation  # noqa: E402
 from sdgdepth_cli.model import DepthModel, SDGDepthNet, load_model  # noqa: E402
 from sdgdepth_cli.model.config import ModelConfig, get_preset, switched_off  # noqa: E402
 from sdgdepth_cli.model.checkpoints import Checkpoint, load_state, network_config, read_checkpoint  # noqa: E402
-from sdgdepth_cli.training.loop import FINAL_WEIGHTS, LAST_CHECKPOINT, TrainOptions, train  # noqa: E402
+from sdgdepth_cli.training.loop import FINAL_WEIGHTS, LAST_CHECKPOINT, train  # noqa: E402
+from sdgdepth_cli.training.options import TrainOptions  # noqa: E402
 
 DEFAULT_PRESET = "lite"
 VARIANTS: dict[str, tuple[str, ...]] = {

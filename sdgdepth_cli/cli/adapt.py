@@ -64,7 +64,7 @@ def adapt(source: Path, out: Path, weights: Path | None, preset: str | None, ste
     from sdgdepth_cli.inference.inputs import find_manifest, prepare_into
     from sdgdepth_cli.io.atomic import output_folder
     from sdgdepth_cli.training.adapt import AdaptOptions, adapt as run_adaptation
-    from sdgdepth_cli.training.loop import SilentObserver
+    from sdgdepth_cli.training.options import SilentObserver
 
     if steps is None and minutes is None:
         steps = 200

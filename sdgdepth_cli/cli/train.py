@@ -168,7 +168,8 @@ def train(data: tuple[Path, ...], val: Path | None, out: Path, preset: str, init
     from sdgdepth_cli.cli.progress import progress_bar
     from sdgdepth_cli.io.atomic import output_folder
     from sdgdepth_cli.model.config import get_preset
-    from sdgdepth_cli.training.loop import SilentObserver, TrainOptions, train as run_training
+    from sdgdepth_cli.training.loop import train as run_training
+    from sdgdepth_cli.training.options import SilentObserver, TrainOptions
 
     config = replace(get_preset(preset), ablation=ablation)
     options = TrainOptions(data=data, out=out, config=config, preset=preset, val=val, init=init, epochs=epochs,

@@ -34,7 +34,8 @@ from sdgdepth_cli.model import bundled_weights, load_model
 from sdgdepth_cli.model.checkpoints import network_config, read_checkpoint
 from sdgdepth_cli.model.predictor import DepthModel
 from sdgdepth_cli.training.data import read_training_manifest
-from sdgdepth_cli.training.loop import FINAL_WEIGHTS, HISTORY, LAST_CHECKPOINT, TrainingObserver, TrainOptions, train
+from sdgdepth_cli.training.loop import FINAL_WEIGHTS, HISTORY, LAST_CHECKPOINT, train
+from sdgdepth_cli.training.options import TrainingObserver, TrainOptions
 from sdgdepth_cli.training.self_supervised import SelfSupervisedWeights, hide_hints
 
 MIN_HINTS = 50

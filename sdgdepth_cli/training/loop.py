@@ -1,5 +1,8 @@
 """The training loop: Adam, gradient clipping, MultiStepLR, non-finite-loss skipping, checkpoints
-with exact resume, per-epoch validation, and data parallelism under ``torchrun``.
+with exact resume (:mod:`~sdgdepth_cli.training.checkpoint`), per-epoch validation, and data
+parallelism under ``torchrun`` (:mod:`~sdgdepth_cli.training.distributed`); what a run is asked for
+is :class:`~sdgdepth_cli.training.options.TrainOptions`, its objective
+:func:`~sdgdepth_cli.training.losses.compute_loss`.
 
 Output folder ``out``::
 
@@ -17,270 +20,37 @@ same device and number of processes).
 from __future__ import annotations
 
 import json
-import math
 import time
 import warnings
-from collections import Counter
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
-import numpy as np
 import torch
 import torch.distributed as dist
 from torch import nn
 from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import DataLoader, Subset
 
-from sdgdepth_cli.ablation import Ablation
 from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.io.atomic import write_text_atomic
 from sdgdepth_cli.launch import LaunchContext
-from sdgdepth_cli.devices import resolve_device
-from sdgdepth_cli.model.checkpoints import FORMAT_NAME, load_state, read_checkpoint, recorded_config, save_checkpoint
-from sdgdepth_cli.model.config import ModelConfig, config_to_dict
+from sdgdepth_cli.model.checkpoints import load_state, read_checkpoint, save_checkpoint
 from sdgdepth_cli.model.network import SDGDepthNet
-from sdgdepth_cli.model.outputs import NetworkOutput
 from sdgdepth_cli.precision import autocast, check_precision, fp32_arithmetic
 from sdgdepth_cli.training.augment import AugmentConfig
 from sdgdepth_cli.training.data import UNCHANGED_VIEWS, TrainingFrames, ValidationFrames, read_training_manifest
-from sdgdepth_cli.training.losses import LossWeights, sdg_depth_loss
-from sdgdepth_cli.training.self_supervised import SelfSupervisedWeights, self_supervised_loss
+from sdgdepth_cli.training.checkpoint import (check_finite, check_resumable, read_training_checkpoint, restore_scheduler,
+                                              write_training_checkpoint)
+from sdgdepth_cli.training.distributed import all_true, epoch_batches, join_process_group, share_buffers
+from sdgdepth_cli.training.losses import compute_loss, loss_terms
+from sdgdepth_cli.training.options import DEFAULT_BATCH_SIZE, Position, SilentObserver, TrainingObserver, TrainOptions
 from sdgdepth_cli.training.sensor import SensorConfig
 from sdgdepth_cli.training.validation import validate
 
 LAST_CHECKPOINT = "last.pt"
 FINAL_WEIGHTS = "model.pt"
 HISTORY = "history.jsonl"
-DEFAULT_BATCH_SIZE = 4
-"""The default frames per step and process; batches may repeat frames up to this size."""
-
-
-@dataclass(frozen=True)
-class TrainOptions:
-    """Everything a training run depends on (the defaults are the authors' KITTI schedule).
-
-    ``data``: the training manifests, whose frames are used together (in order).
-    """
-
-    data: tuple[Path, ...]
-    out: Path
-    config: ModelConfig
-    """The network to train (a preset's config, possibly with components switched off)."""
-    preset: str = "custom"
-    """The name checkpoints record beside ``config`` (the preset it was made from); a label only."""
-    val: Path | None = None
-    init: Path | None = None
-    epochs: int = 25
-    batch_size: int = DEFAULT_BATCH_SIZE
-    lr: float = 1e-3
-    milestones: tuple[int, ...] = (14, 17, 19, 24)
-    lr_gamma: float = 0.5
-    crop: tuple[int, int] = (256, 512)
-    clip_norm: float = 1.0
-    resume: bool = False
-    device: str = "auto"
-    precision: str = "fp32"
-    seed: int = 0
-    workers: int = 0
-    save_every: int = 0
-    """Also write ``last.pt`` every this many steps (0: only at the end of each epoch)."""
-    loss_weights: LossWeights = LossWeights()
-    train_only: tuple[str, ...] = ()
-    """Top-level modules of the network that learn (e.g. ``("fusion", "conversion")``); the others
-    keep their weights and batch-norm statistics. Empty: all of them."""
-    sensor_augmentation: bool = False
-    """Also simulate real sensors (:mod:`sdgdepth_cli.training.sensor`): uniform hints beside scan
-    lines, exposure/white-balance differences, blur, noise, JPEG, vertical mis-rectification."""
-    self_supervised: SelfSupervisedWeights | None = None
-    """The objective of ``adapt`` (:mod:`~sdgdepth_cli.training.self_supervised`) instead of the
-    paper's: no ground truth is read, the views are only cropped, and the batch norms keep their
-    trained statistics (a few frames of one rig, one crop a step, would otherwise replace them).
-    None: the paper's objective."""
-    max_steps: int | None = None
-    """Stop after this many steps in all (mid-epoch too); None: after ``epochs``."""
-    max_seconds: float | None = None
-    """Stop at the first step that ends past this many seconds of training in all (resumed
-    runs count the time before the interruption); None: no time limit."""
-
-
-class TrainingObserver(Protocol):
-    """Receives progress; the CLI draws a progress bar with it."""
-
-    def on_start(self, total_steps: int, done_steps: int) -> None: ...
-    def on_step(self, loss: float | None, lr: float) -> None: ...
-    def on_epoch(self, record: dict[str, Any]) -> None: ...
-
-
-class SilentObserver:
-    def on_start(self, total_steps: int, done_steps: int) -> None: ...
-    def on_step(self, loss: float | None, lr: float) -> None: ...
-    def on_epoch(self, record: dict[str, Any]) -> None: ...
-
-
-@dataclass
-class Position:
-    """Where a run stands: finished epochs, steps done inside the current epoch, counters.
-
-    The ``epoch_*`` fields accumulate the current epoch's statistics, so that an epoch resumed
-    part-way reports the same mean losses, skipped steps and time as an uninterrupted one.
-    """
-
-    epoch: int = 0
-    step_in_epoch: int = 0
-    global_step: int = 0
-    skipped: int = 0
-    epoch_loss_sums: dict[str, float] = field(default_factory=dict)
-    epoch_finite_steps: int = 0
-    epoch_seconds: float = 0.0
-    seconds_before_epoch: float = 0.0
-    """Training time of the finished epochs."""
-
-    @property
-    def epoch_skipped(self) -> int:
-        """Steps of the current epoch skipped for a non-finite loss or gradient."""
-        return self.step_in_epoch - self.epoch_finite_steps
-
-    def start_epoch(self) -> None:
-        """Close the finished epoch: the next one starts at its first step with empty statistics."""
-        self.epoch += 1
-        self.step_in_epoch = 0
-        self.seconds_before_epoch += self.epoch_seconds
-        self.epoch_loss_sums, self.epoch_finite_steps, self.epoch_seconds = {}, 0, 0.0
-
-    def limit_reached(self, options: TrainOptions) -> bool:
-        """Whether ``options.max_steps`` or ``options.max_seconds`` ends the run here."""
-        steps = options.max_steps is not None and self.global_step >= options.max_steps
-        return steps or (options.max_seconds is not None
-                         and self.seconds_before_epoch + self.epoch_seconds >= options.max_seconds)
-
-
-# -- processes and devices --------------------------------------------------------------------
-
-def join_process_group(device: str) -> tuple[LaunchContext, torch.device]:
-    """Initialise ``torch.distributed`` when started by ``torchrun`` (gloo on the CPU, nccl on GPUs)."""
-    group = LaunchContext.from_env()
-    resolved = resolve_device(device, group.local_rank)
-    if group.world_size == 1:
-        return group, resolved
-    if resolved.type == "cuda":
-        torch.cuda.set_device(resolved)
-    if not dist.is_initialized():
-        dist.init_process_group("nccl" if resolved.type == "cuda" else "gloo")
-    return group, resolved
-
-
-def epoch_batches(n: int, batch_size: int, seed: int, epoch: int, group: LaunchContext) -> list[list[int]]:
-    """This process's batches of frame indices in ``epoch``: a seeded permutation, repeated to
-    fill whole batches for every process so that all processes take the same number of steps."""
-    per_step = batch_size * group.world_size
-    steps = max(1, math.ceil(n / per_step))
-    order = np.random.default_rng([seed, epoch]).permutation(n)
-    order = np.resize(order, steps * per_step)
-    return [order[(s * group.world_size + group.rank) * batch_size:][:batch_size].tolist() for s in range(steps)]
-
-
-def _all_true(flag: bool, device: torch.device, group: LaunchContext) -> bool:
-    """True when ``flag`` holds on every process (one all-reduce under torchrun)."""
-    if group.world_size == 1:
-        return flag
-    value = torch.tensor([1.0 if flag else 0.0], device=device)
-    dist.all_reduce(value, op=dist.ReduceOp.MIN)
-    return bool(value.item() > 0)
-
-
-def _share_buffers(network: nn.Module, group: LaunchContext) -> None:
-    """Give every process rank 0's batch-norm statistics (those its checkpoint holds): DDP sends
-    them at the start of each forward pass, which then updates them with the process's own batch."""
-    if group.world_size > 1:
-        for buffer in network.buffers():
-            dist.broadcast(buffer, 0)
-
-
-# -- checkpoints ------------------------------------------------------------------------------
-
-def _scheduler_state(scheduler: torch.optim.lr_scheduler.MultiStepLR) -> dict[str, Any]:
-    """The scheduler's state with its ``Counter`` as a plain dict, loadable with ``weights_only``."""
-    state = scheduler.state_dict()
-    state["milestones"] = dict(state["milestones"])
-    return state
-
-
-def _restore_scheduler(scheduler: torch.optim.lr_scheduler.MultiStepLR, state: dict[str, Any]) -> None:
-    state = dict(state)
-    state["milestones"] = Counter(state["milestones"])
-    scheduler.load_state_dict(state)
-
-
-def _check_finite(network: nn.Module) -> None:
-    bad = [name for name, p in network.state_dict().items() if p.is_floating_point() and not bool(torch.isfinite(p).all())]
-    if bad:
-        raise RuntimeError(f"non-finite values in {bad[0]} (+{len(bad) - 1} more); refusing to write a checkpoint")
-
-
-def write_training_checkpoint(path: Path, network: nn.Module, optimizer: torch.optim.Optimizer,
-                              scheduler: torch.optim.lr_scheduler.MultiStepLR, position: Position,
-                              options: TrainOptions) -> None:
-    """Our checkpoint format with everything needed to resume exactly."""
-    _check_finite(network)
-    save_checkpoint(path, network.state_dict(), options.config, options.preset, extra={
-        "optimizer": optimizer.state_dict(),
-        "scheduler": _scheduler_state(scheduler),
-        "position": asdict(position),
-        "seed": options.seed,
-        "sensor_augmentation": options.sensor_augmentation,
-        "train_only": list(options.train_only),
-        **_recorded_settings(options),
-    })
-
-
-def _recorded_settings(options: TrainOptions) -> dict[str, Any]:
-    """What else a resumed run must share with the run it continues (checked by ``_check_resumable``;
-    checkpoints written before these were recorded are not checked for them)."""
-    return {"lr": options.lr, "batch_size": options.batch_size, "crop": list(options.crop),
-            "self_supervised": asdict(options.self_supervised) if options.self_supervised is not None else None}
-
-
-def read_training_checkpoint(path: Path) -> dict[str, Any]:
-    """The full payload of a checkpoint written by :func:`write_training_checkpoint`."""
-    if not path.is_file():
-        raise InputError(path, "no checkpoint to resume from (train without --resume first)")
-    try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # torch raises many types for corrupt files
-        raise InputError(path, f"cannot load checkpoint ({str(exc).strip().splitlines()[0][:200] if str(exc).strip() else type(exc).__name__})") from None
-    if not isinstance(payload, dict) or payload.get("format") != FORMAT_NAME or "optimizer" not in payload:
-        raise InputError(path, "not a training checkpoint of sdgdepth train (no optimizer state)")
-    return payload
-
-
-def _check_resumable(payload: dict[str, Any], options: TrainOptions, path: Path) -> None:
-    """:class:`InputError` when the run in ``payload`` was made with other settings than ``options``."""
-    saved = recorded_config(payload, str(path))
-    if saved is None:
-        raise InputError(path, f"checkpoint was trained with preset {payload.get('preset')!r}, whose config "
-                               "this version does not know")
-    for label, before, wanted in (("preset", payload.get("preset"), options.preset),
-                                  ("ablation switches off", list(saved.ablation.off), list(options.config.ablation.off)),
-                                  ("network config", *_differing_fields(saved, options.config)),
-                                  ("seed", payload.get("seed"), options.seed),
-                                  ("sensor augmentation", payload.get("sensor_augmentation", False),
-                                   options.sensor_augmentation),
-                                  ("modules that learn", payload.get("train_only", []), list(options.train_only)),
-                                  *((key.replace("_", " "), payload[key], value)
-                                    for key, value in _recorded_settings(options).items() if key in payload)):
-        if before != wanted:
-            raise InputError(path, f"checkpoint was trained with {label} {before!r}, this run asks for {wanted!r}")
-
-
-def _differing_fields(saved: ModelConfig, wanted: ModelConfig) -> tuple[dict[str, Any], dict[str, Any]]:
-    """The fields (switches aside) whose values differ: ``saved``'s and ``wanted``'s."""
-    before = config_to_dict(replace(saved, ablation=Ablation()))
-    after = config_to_dict(replace(wanted, ablation=Ablation()))
-    keys = [key for key in before if before[key] != after[key]]
-    return {key: before[key] for key in keys}, {key: after[key] for key in keys}
-
-
 # -- the loop ---------------------------------------------------------------------------------
 
 def _append_history(path: Path, record: dict[str, Any]) -> None:
@@ -361,7 +131,7 @@ def _train(options: TrainOptions, observer: TrainingObserver) -> dict[str, Any]:
             break
         _end_epoch(run, started)
     if run.group.is_main:
-        _check_finite(run.network)
+        check_finite(run.network)
         save_checkpoint(run.out / FINAL_WEIGHTS, run.network.state_dict(), options.config, options.preset)
     return {"out": str(run.out), "epochs": position.epoch, "steps": position.global_step, "skipped": position.skipped,
             "val": run.val_metrics, "processes": run.group.world_size, "device": str(run.device)}
@@ -470,10 +240,10 @@ def _resume(last: Path, options: TrainOptions, network: nn.Module, optimizer: to
             scheduler: torch.optim.lr_scheduler.MultiStepLR) -> Position:
     """Load the state of ``last`` into the network and optimiser; where that run stands."""
     payload = read_training_checkpoint(last)
-    _check_resumable(payload, options, last)
+    check_resumable(payload, options, last)
     load_state(network, payload["model"], str(last))
     optimizer.load_state_dict(payload["optimizer"])
-    _restore_scheduler(scheduler, payload["scheduler"])
+    restore_scheduler(scheduler, payload["scheduler"])
     return Position(**payload["position"])
 
 
@@ -492,7 +262,7 @@ def _run_epoch(run: _Run) -> float:
         run.observer.on_step(loss, run.optimizer.param_groups[0]["lr"])
         if options.save_every and position.global_step % options.save_every == 0:
             run.save(run.out / LAST_CHECKPOINT)
-        if _all_true(position.limit_reached(options), run.device, run.group):
+        if all_true(position.limit_reached(options), run.device, run.group):
             break
     return started
 
@@ -507,7 +277,7 @@ def _train_step(run: _Run, batch: dict[str, torch.Tensor]) -> float | None:
     outputs = outputs.float()
     losses = compute_loss(outputs, batch, options)
     loss = losses["total"]
-    ok = _all_true(bool(torch.isfinite(loss)), run.device, run.group)
+    ok = all_true(bool(torch.isfinite(loss)), run.device, run.group)
     ok = ok and optimizer_step(loss, run.network, optimizer, run.scaler, options.clip_norm)
     if ok:
         position.epoch_finite_steps += 1
@@ -528,7 +298,7 @@ def _end_epoch(run: _Run, started: float) -> None:
     record: dict[str, Any] = {
         "epoch": position.epoch + 1, "steps": position.global_step, "lr": run.optimizer.param_groups[0]["lr"],
         "loss": sums["total"] / finite_steps if finite_steps else None,
-        **{f"loss_{k}": sums[k] / finite_steps if finite_steps else None for k in _loss_terms(run.options)},
+        **{f"loss_{k}": sums[k] / finite_steps if finite_steps else None for k in loss_terms(run.options)},
         "skipped": position.epoch_skipped, "seconds": round(time.monotonic() - started, 3),
     }
     with warnings.catch_warnings():
@@ -538,7 +308,7 @@ def _end_epoch(run: _Run, started: float) -> None:
         run.scheduler.step()
     position.start_epoch()
     if run.val_frames is not None:  # on every process, each a share of the frames
-        _share_buffers(run.network, group)
+        share_buffers(run.network, group)
         run.val_metrics = validate(run.network, run.val_frames, run.device, group)
         training_mode(run.network, run.options.train_only, run.options.self_supervised is not None)
         record["val"] = run.val_metrics
@@ -549,17 +319,3 @@ def _end_epoch(run: _Run, started: float) -> None:
     run.observer.on_epoch(record)
     if group.world_size > 1:
         dist.barrier()
-
-
-def _loss_terms(options: TrainOptions) -> tuple[str, ...]:
-    """The terms besides ``total`` that :func:`compute_loss` returns for ``options``."""
-    return ("hint", "photometric", "smoothness") if options.self_supervised is not None else ("stereo", "hint", "depth")
-
-
-def compute_loss(outputs: NetworkOutput, batch: dict[str, torch.Tensor], options: TrainOptions) -> dict[str, torch.Tensor]:
-    """The objective for one batch (the paper's, or adaptation's); a seam so tests can inject non-finite losses."""
-    if options.self_supervised is not None:
-        return self_supervised_loss(outputs, batch, options.self_supervised)
-    config = options.config
-    return sdg_depth_loss(outputs, batch["gt_disparity"], batch["focal_baseline"], config.max_disparity,
-                          options.loss_weights, with_propagation=config.ablation.use_propagation)

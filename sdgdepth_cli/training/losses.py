@@ -17,11 +17,16 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import torch
 import torch.nn.functional as F
 
 from sdgdepth_cli.model.outputs import STAGE_HEADS, Head, NetworkOutput, SupervisedHead
+from sdgdepth_cli.training.self_supervised import self_supervised_loss
+
+if TYPE_CHECKING:  # the options hold the loss weights: imported for the annotations only
+    from sdgdepth_cli.training.options import TrainOptions
 
 SCALE_WEIGHTS = {8: 0.5, 4: 1.0, 2: 2.0}
 """Stereo heads at 1/8, 1/4 and 1/2 resolution, by factor."""
@@ -96,3 +101,17 @@ def sdg_depth_loss(outputs: NetworkOutput, gt_disparity: torch.Tensor, focal_bas
     gt_depth = torch.where(mask, fb / gt_disparity.clamp(min=1e-6), torch.zeros_like(gt_disparity))
     depth = depth_loss(outputs.depth, gt_depth, mask, weights)
     return {"total": stereo + hint + depth, "stereo": stereo, "hint": hint, "depth": depth}
+
+
+def loss_terms(options: TrainOptions) -> tuple[str, ...]:
+    """The terms besides ``total`` that :func:`compute_loss` returns for ``options``."""
+    return ("hint", "photometric", "smoothness") if options.self_supervised is not None else ("stereo", "hint", "depth")
+
+
+def compute_loss(outputs: NetworkOutput, batch: dict[str, torch.Tensor], options: TrainOptions) -> dict[str, torch.Tensor]:
+    """The objective for one batch (the paper's, or adaptation's); a seam so tests can inject non-finite losses."""
+    if options.self_supervised is not None:
+        return self_supervised_loss(outputs, batch, options.self_supervised)
+    config = options.config
+    return sdg_depth_loss(outputs, batch["gt_disparity"], batch["focal_baseline"], config.max_disparity,
+                          options.loss_weights, with_propagation=config.ablation.use_propagation)

@@ -8,7 +8,8 @@ from pathlib import Path
 
 import torch
 
-from sdgdepth_cli.training.loop import TrainOptions, train
+from sdgdepth_cli.training.loop import train
+from sdgdepth_cli.training.options import TrainOptions
 from tests.fixtures.tiny_preset import TINY_PRESET, tiny_config
 
 if __name__ == "__main__":

@@ -18,7 +18,10 @@ from sdgdepth_cli.launch import LaunchContext
 from sdgdepth_cli.ablation import ABLATION_SWITCHES
 from sdgdepth_cli.model.checkpoints import recorded_config
 from sdgdepth_cli.model.config import switched_off
-from sdgdepth_cli.training.loop import Position, TrainOptions, epoch_batches, read_training_checkpoint, train
+from sdgdepth_cli.training.checkpoint import read_training_checkpoint, write_training_checkpoint
+from sdgdepth_cli.training.distributed import epoch_batches
+from sdgdepth_cli.training.loop import train
+from sdgdepth_cli.training.options import Position, TrainOptions
 from sdgdepth_cli.training.self_supervised import SelfSupervisedWeights
 from tests.fixtures.tiny_preset import TINY_PRESET, tiny_config
 
@@ -213,7 +216,7 @@ def test_a_position_inside_an_epoch_reads_back_from_the_training_checkpoint(mani
     scheduler = torch.optim.lr_scheduler.MultiStepLR(optimizer, milestones=[1])
     position = Position(epoch=3, step_in_epoch=7, global_step=52, skipped=2, epoch_loss_sums={"loss": 12.5, "loss_hint": 0.25},
                         epoch_finite_steps=6, epoch_seconds=81.75)
-    loop.write_training_checkpoint(tmp_path / "last.pt", network, optimizer, scheduler, position,
+    write_training_checkpoint(tmp_path / "last.pt", network, optimizer, scheduler, position,
                                    _options(manifest, tmp_path))
     restored = Position(**read_training_checkpoint(tmp_path / "last.pt")["position"])
     assert restored == position and restored.epoch_skipped == 1

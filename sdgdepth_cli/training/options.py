@@ -1,0 +1,114 @@
+"""What a training run is asked to do (:class:`TrainOptions`), where it stands (:class:`Position`)
+and whom it reports its progress to (:class:`TrainingObserver`)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+from sdgdepth_cli.model.config import ModelConfig
+from sdgdepth_cli.training.losses import LossWeights
+from sdgdepth_cli.training.self_supervised import SelfSupervisedWeights
+
+DEFAULT_BATCH_SIZE = 4
+"""The default frames per step and process; batches may repeat frames up to this size."""
+
+
+@dataclass(frozen=True)
+class TrainOptions:
+    """Everything a training run depends on (the defaults are the authors' KITTI schedule).
+
+    ``data``: the training manifests, whose frames are used together (in order).
+    """
+
+    data: tuple[Path, ...]
+    out: Path
+    config: ModelConfig
+    """The network to train (a preset's config, possibly with components switched off)."""
+    preset: str = "custom"
+    """The name checkpoints record beside ``config`` (the preset it was made from); a label only."""
+    val: Path | None = None
+    init: Path | None = None
+    epochs: int = 25
+    batch_size: int = DEFAULT_BATCH_SIZE
+    lr: float = 1e-3
+    milestones: tuple[int, ...] = (14, 17, 19, 24)
+    lr_gamma: float = 0.5
+    crop: tuple[int, int] = (256, 512)
+    clip_norm: float = 1.0
+    resume: bool = False
+    device: str = "auto"
+    precision: str = "fp32"
+    seed: int = 0
+    workers: int = 0
+    save_every: int = 0
+    """Also write ``last.pt`` every this many steps (0: only at the end of each epoch)."""
+    loss_weights: LossWeights = LossWeights()
+    train_only: tuple[str, ...] = ()
+    """Top-level modules of the network that learn (e.g. ``("fusion", "conversion")``); the others
+    keep their weights and batch-norm statistics. Empty: all of them."""
+    sensor_augmentation: bool = False
+    """Also simulate real sensors (:mod:`sdgdepth_cli.training.sensor`): uniform hints beside scan
+    lines, exposure/white-balance differences, blur, noise, JPEG, vertical mis-rectification."""
+    self_supervised: SelfSupervisedWeights | None = None
+    """The objective of ``adapt`` (:mod:`~sdgdepth_cli.training.self_supervised`) instead of the
+    paper's: no ground truth is read, the views are only cropped, and the batch norms keep their
+    trained statistics (a few frames of one rig, one crop a step, would otherwise replace them).
+    None: the paper's objective."""
+    max_steps: int | None = None
+    """Stop after this many steps in all (mid-epoch too); None: after ``epochs``."""
+    max_seconds: float | None = None
+    """Stop at the first step that ends past this many seconds of training in all (resumed
+    runs count the time before the interruption); None: no time limit."""
+
+
+class TrainingObserver(Protocol):
+    """Receives progress; the CLI draws a progress bar with it."""
+
+    def on_start(self, total_steps: int, done_steps: int) -> None: ...
+    def on_step(self, loss: float | None, lr: float) -> None: ...
+    def on_epoch(self, record: dict[str, Any]) -> None: ...
+
+
+class SilentObserver:
+    def on_start(self, total_steps: int, done_steps: int) -> None: ...
+    def on_step(self, loss: float | None, lr: float) -> None: ...
+    def on_epoch(self, record: dict[str, Any]) -> None: ...
+
+
+@dataclass
+class Position:
+    """Where a run stands: finished epochs, steps done inside the current epoch, counters.
+
+    The ``epoch_*`` fields accumulate the current epoch's statistics, so that an epoch resumed
+    part-way reports the same mean losses, skipped steps and time as an uninterrupted one.
+    """
+
+    epoch: int = 0
+    step_in_epoch: int = 0
+    global_step: int = 0
+    skipped: int = 0
+    epoch_loss_sums: dict[str, float] = field(default_factory=dict)
+    epoch_finite_steps: int = 0
+    epoch_seconds: float = 0.0
+    seconds_before_epoch: float = 0.0
+    """Training time of the finished epochs."""
+
+    @property
+    def epoch_skipped(self) -> int:
+        """Steps of the current epoch skipped for a non-finite loss or gradient."""
+        return self.step_in_epoch - self.epoch_finite_steps
+
+    def start_epoch(self) -> None:
+        """Close the finished epoch: the next one starts at its first step with empty statistics."""
+        self.epoch += 1
+        self.step_in_epoch = 0
+        self.seconds_before_epoch += self.epoch_seconds
+        self.epoch_loss_sums, self.epoch_finite_steps, self.epoch_seconds = {}, 0, 0.0
+
+    def limit_reached(self, options: TrainOptions) -> bool:
+        """Whether ``options.max_steps`` or ``options.max_seconds`` ends the run here."""
+        steps = options.max_steps is not None and self.global_step >= options.max_steps
+        return steps or (options.max_seconds is not None
+                         and self.seconds_before_epoch + self.epoch_seconds >= options.max_seconds)
