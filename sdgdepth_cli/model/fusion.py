@@ -30,7 +30,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from sdgdepth_cli.model.context import GuidedContextNet
-from sdgdepth_cli.model.conversion import warp_right_image
+from sdgdepth_cli.model.ddc import warp_right_image
 
 CANDIDATES = 3
 """The disparity-averaged prior, the depth-averaged prior, stereo."""

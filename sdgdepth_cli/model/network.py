@@ -31,7 +31,7 @@ from sdgdepth_cli.model.aggregation import (
     whole_pixel_samples,
 )
 from sdgdepth_cli.model.config import ModelConfig
-from sdgdepth_cli.model.conversion import DisparityDepthConversion, depth_from_disparity
+from sdgdepth_cli.model.ddc import DisparityDepthConversion, depth_from_disparity
 from sdgdepth_cli.model.cost_volume import INFERENCE_LAYOUT, full_range_volumes, sampled_volume
 from sdgdepth_cli.model.features import FeaturePyramid, PyramidFeatures
 from sdgdepth_cli.model.fusion import PriorFusion

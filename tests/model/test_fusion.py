@@ -66,7 +66,7 @@ def test_guided_preset_predicts_the_prior_keys_and_a_dense_depth() -> None:
 
 
 def test_ddc_corrects_only_the_stereo_share_of_a_fused_disparity() -> None:
-    from sdgdepth_cli.model.conversion import DisparityDepthConversion
+    from sdgdepth_cli.model.ddc import DisparityDepthConversion
 
     torch.manual_seed(0)
     ddc = DisparityDepthConversion(get_preset("guided")).eval()

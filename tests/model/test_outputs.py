@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from sdgdepth_cli.model import SDGDepthNet, get_preset
-from sdgdepth_cli.model.conversion import DisparityDepthConversion
+from sdgdepth_cli.model.ddc import DisparityDepthConversion
 from sdgdepth_cli.model.outputs import Head, NetworkOutput, SupervisedHead
 from sdgdepth_cli.model.shapes import ShapeError
 
