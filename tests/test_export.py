@@ -130,10 +130,9 @@ def test_an_export_that_differs_from_pytorch_is_not_kept(tmp_path, monkeypatch):
 @pytest.mark.slow
 @pytest.mark.parametrize("preset", ["guided", "official"])
 def test_an_onnx_file_gives_pytorchs_depth(preset, tmp_path):
-    from sdgdepth_cli.model.config import get_preset
-    from sdgdepth_cli.model.network import SDGDepthNet
+    from tests.model.reference_weights import authors_state_dict
 
-    weights = None if preset == "guided" else SDGDepthNet(get_preset("official")).state_dict()  # stand-in weights
+    weights = None if preset == "guided" else authors_state_dict()  # the fixture's stand-in weights: fixed
     model = load_model(weights, preset=preset, device="cpu", inference_only=True)
     record = export(model, SIZE, "onnx", tmp_path / "m.onnx")
     exported = ExportedModel(tmp_path / "m.onnx")
