@@ -24,7 +24,7 @@ from sdgdepth_cli.synth.camera import Photometry, render_view  # noqa: E402
 from sdgdepth_cli.synth.frame import SynthFrame, frame_rng, semidense  # noqa: E402
 from sdgdepth_cli.synth.lidar import LidarSpec, scan  # noqa: E402
 from sdgdepth_cli.synth.rig import Rig  # noqa: E402
-from sdgdepth_cli.synth.scene import sample_scene  # noqa: E402
+from sdgdepth_cli.synth.scene_sampling import sample_scene  # noqa: E402
 from sdgdepth_cli.synth.writers import write_calibration, write_frame  # noqa: E402
 
 

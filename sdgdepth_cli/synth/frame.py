@@ -12,7 +12,8 @@ from sdgdepth_cli.synth.camera import Photometry, render_view
 from sdgdepth_cli.synth.flying import FlyingScene, flying_scan, render_flying_view, sample_flying_scene
 from sdgdepth_cli.synth.lidar import LidarSpec, coverage, scan
 from sdgdepth_cli.synth.rig import Rig
-from sdgdepth_cli.synth.scene import SCENE_KINDS, Scene, sample_scene
+from sdgdepth_cli.synth.scene import Scene
+from sdgdepth_cli.synth.scene_sampling import SCENE_KINDS, sample_scene
 
 FRAME_KINDS = (*SCENE_KINDS, "flying")
 """What ``render_frame`` renders: the ray-traced scene kinds, and flying objects over photographs."""
@@ -62,7 +63,7 @@ def semidense(depth: np.ndarray, points: np.ndarray, rig: Rig, spec: LidarSpec, 
 def render_frame(seed: int, index: int, rig: Rig, spec: LidarSpec | None = None,
                  scenes: str = "driving", photos: tuple[Path, ...] = ()) -> SynthFrame:
     """Render frame ``index`` of run ``seed`` with a scene of kind ``scenes`` (see
-    :data:`~sdgdepth_cli.synth.scene.SCENE_KINDS`, or ``flying``: objects textured with
+    :data:`~sdgdepth_cli.synth.scene_sampling.SCENE_KINDS`, or ``flying``: objects textured with
     ``photos``, :mod:`~sdgdepth_cli.synth.flying`); the same arguments always give the same frame."""
     spec = spec or LidarSpec()
     rng = frame_rng(seed, index)

@@ -9,7 +9,7 @@ from sdgdepth_cli.synth.lidar import LidarSpec, SphericalGrid
 from sdgdepth_cli.synth.raycast import (MISS, cast, intersect_box, intersect_cylinder, intersect_ground,
                                         shadowed)
 from sdgdepth_cli.synth.rig import Rig
-from sdgdepth_cli.synth.scene import sample_scene
+from sdgdepth_cli.synth.scene_sampling import sample_scene
 
 
 def test_ground_plane_t_is_height_over_downward_component() -> None:

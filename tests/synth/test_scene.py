@@ -11,12 +11,8 @@ import pytest
 from sdgdepth_cli.cli.synth import SCENE_CHOICES
 from sdgdepth_cli.synth.frame import FRAME_KINDS, frame_rng, render_frame
 from sdgdepth_cli.synth.rig import KITTI_WIDTH, Rig
-from sdgdepth_cli.synth.scene import (
-    CLOSE_OBJECT_RANGE_M,
-    CLOSE_WALL_RANGE_M,
-    Scene,
-    sample_scene,
-)
+from sdgdepth_cli.synth.scene import Scene
+from sdgdepth_cli.synth.scene_sampling import CLOSE_OBJECT_RANGE_M, CLOSE_WALL_RANGE_M, sample_scene
 
 # Fingerprints of frames (seed, index)'s driving scenes, recorded before close-range scenes were
 # added: driving runs must stay the same scenes.
