@@ -29,12 +29,11 @@ from typing import Any
 
 import numpy as np
 import torch
-import torch.nn.functional as F
 from torch import nn
 
 from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.model.config import ModelConfig, config_from_dict, config_to_dict
-from sdgdepth_cli.model.predictor import PREDICT_FIELDS, DepthModel, symmetric_padding
+from sdgdepth_cli.model.predictor import DepthModel, padded_maps
 
 FORMATS = ("onnx", "torchscript")
 SUFFIXES = {"onnx": ".onnx", "torchscript": ".pt"}
@@ -50,29 +49,19 @@ _METADATA = "sdgdepth.json"
 
 
 class FrameNetwork(nn.Module):
-    """The inference network for frames of ``size`` ``(H, W)``: pads, runs, crops, returns the
-    ``outputs`` maps in that order."""
+    """The inference network for frames of ``size`` ``(H, W)``: :func:`padded_maps`, its maps returned
+    as a tuple in the order of ``outputs``."""
 
     def __init__(self, model: DepthModel, size: tuple[int, int]) -> None:
         super().__init__()
         self.network = model.inference_network
         self.size = size
-        self.padding = symmetric_padding(*size, model.config.size_multiple)
-        probe = self._maps(*example_inputs(size))
-        self.outputs = tuple(name for name in PREDICT_FIELDS if probe[name] is not None)
-
-    def _maps(self, left: torch.Tensor, right: torch.Tensor, hint_disparity: torch.Tensor,
-              focal_baseline: torch.Tensor) -> dict[str, torch.Tensor | None]:
-        padded = [F.pad(x, self.padding, mode="replicate") for x in (left, right, hint_disparity)]
-        out = self.network(*padded, focal_baseline)
-        top, left_pad = self.padding[2], self.padding[0]
-        h, w = self.size
-        crop = lambda m: None if m is None else m[:, 0, top : top + h, left_pad : left_pad + w]  # noqa: E731
-        return {name: crop(getattr(out, field)) for name, field in PREDICT_FIELDS.items()}
+        with torch.no_grad():  # one probe: which maps this preset has
+            self.outputs = tuple(padded_maps(self.network, *example_inputs(size)))
 
     def forward(self, left: torch.Tensor, right: torch.Tensor, hint_disparity: torch.Tensor,
                 focal_baseline: torch.Tensor) -> tuple[torch.Tensor, ...]:
-        maps = self._maps(left, right, hint_disparity, focal_baseline)
+        maps = padded_maps(self.network, left, right, hint_disparity, focal_baseline)
         return tuple(maps[name] for name in self.outputs)
 
 

@@ -109,11 +109,20 @@ class DepthModel:
         if not bool(torch.all(fb > 0)):
             raise ValueError(f"focal_baseline must be positive, got {fb.tolist()}")
         check_precision(precision)
-        h, w = left.shape[-2:]
-        pad = symmetric_padding(h, w, self.config.size_multiple)
-        inputs = [F.pad(x.to(self.device, torch.float32), pad, mode="replicate") for x in (left, right, hint_disparity)]
+        inputs = [x.to(self.device, torch.float32) for x in (left, right, hint_disparity)]
         with precision_scope(self.device.type, precision):
-            out = self.inference_network(*inputs, fb.to(self.device))
-        top, left_pad = pad[2], pad[0]
-        maps = {key: getattr(out, field) for key, field in PREDICT_FIELDS.items()}
-        return {key: m[:, 0, top : top + h, left_pad : left_pad + w].float() for key, m in maps.items() if m is not None}
+            maps = padded_maps(self.inference_network, *inputs, fb.to(self.device))
+        return {key: m.float() for key, m in maps.items()}
+
+
+def padded_maps(network: SDGDepthNet, left: torch.Tensor, right: torch.Tensor, hint_disparity: torch.Tensor,
+                focal_baseline: torch.Tensor) -> dict[str, torch.Tensor]:
+    """The network on frames of any size: padded to its size multiple (edge pixels repeated), run,
+    and each of :data:`PREDICT_FIELDS` it has cropped back to ``(B, H, W)``. What ``predict`` and
+    the exported graphs (:mod:`sdgdepth_cli.export`) compute."""
+    h, w = left.shape[-2:]
+    pad = symmetric_padding(h, w, network.config.size_multiple)
+    out = network(*(F.pad(x, pad, mode="replicate") for x in (left, right, hint_disparity)), focal_baseline)
+    top, left_pad = pad[2], pad[0]
+    maps = {key: getattr(out, field) for key, field in PREDICT_FIELDS.items()}
+    return {key: m[:, 0, top : top + h, left_pad : left_pad + w] for key, m in maps.items() if m is not None}
