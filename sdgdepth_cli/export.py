@@ -212,13 +212,16 @@ def export_checked(weights: Path | None, preset: str | None, size: tuple[int, in
     from sdgdepth_cli.model import load_model
 
     model = load_model(weights, preset=preset, device="cpu", inference_only=True)
-    record = export(model, size, fmt, path)
-    checked = [example_inputs(size, seed=1), *frames]
-    largest, share = largest_difference(model, ExportedModel(path), checked)
-    if share < MIN_SHARE_WITHIN:
-        path.unlink()
-        raise InputError(path, f"not written: the export differs from PyTorch by more than {WITHIN_M * 1000:g} mm "
-                               f"on {100 * (1 - share):.2f} % of the pixels (largest {largest:.4f} m)")
+    staged = path.with_name(f".{path.stem}.checking{path.suffix}")  # a file already at ``path`` stays until it passes
+    try:
+        record = export(model, size, fmt, staged)
+        largest, share = largest_difference(model, ExportedModel(staged), [example_inputs(size, seed=1), *frames])
+        if share < MIN_SHARE_WITHIN:
+            raise InputError(path, f"not written: the export differs from PyTorch by more than {WITHIN_M * 1000:g} mm "
+                                   f"on {100 * (1 - share):.2f} % of the pixels (largest {largest:.4f} m)")
+        staged.replace(path)
+    finally:
+        staged.unlink(missing_ok=True)
     return ExportReport(str(path), fmt, model.preset, size, tuple(record["outputs"]), len(frames), largest, share)
 
 

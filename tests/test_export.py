@@ -121,10 +121,12 @@ def test_frames_of_another_size_are_named(tmp_path):
 def test_an_export_that_differs_from_pytorch_is_not_kept(tmp_path, monkeypatch):
     import sdgdepth_cli.export as module
 
+    (tmp_path / "g.pt").write_bytes(b"an earlier export")
     monkeypatch.setattr(module, "largest_difference", lambda *args: (0.5, 0.9))
     done = run_cli("export", "--format", "torchscript", "--size", "64x128", "--out", tmp_path / "g.pt")
     assert done.exit_code == 1 and "not written: the export differs from PyTorch" in done.stderr
-    assert not (tmp_path / "g.pt").exists()
+    assert (tmp_path / "g.pt").read_bytes() == b"an earlier export"  # the file there is kept
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["g.pt"]  # and nothing staged is left
 
 
 @pytest.mark.slow
