@@ -35,7 +35,7 @@ from sdgdepth_cli.baselines import SGBM_BLOCK_SIZE, sgbm_disparity
 from sdgdepth_cli.geometry import depth_to_disparity
 from sdgdepth_cli.inference.uncertainty import hint_reach
 from sdgdepth_cli.model.config import PriorConfig
-from sdgdepth_cli.model.prior import joint_bilateral_prior
+from sdgdepth_cli.model.prior import joint_bilateral_prior, window_offsets
 
 MIN_REACH_PX = 8.0
 """A hint supports every pixel within this distance [px], whatever its pattern."""
@@ -78,8 +78,7 @@ def hints_of_the_colour(left: np.ndarray, hint_disparity: np.ndarray, radius: fl
     config = PriorConfig(radius=max(1, int(round(radius))), spatial_sigma=_FLAT, colour_sigma=COLOUR_SIGMA)
     image = torch.from_numpy(np.ascontiguousarray(left)).permute(2, 0, 1)[None].float()
     _, support = joint_bilateral_prior(torch.from_numpy(hint_disparity)[None, None].float(), image, config)
-    window = sum(1 for dy in range(-config.radius, config.radius + 1) for dx in range(-config.radius, config.radius + 1)
-                 if dy * dy + dx * dx <= config.radius**2)  # the prior's disc; support is a share of it
+    window = len(window_offsets(config.radius))  # the prior's support is a share of its window
     return support[0, 0].numpy() * window >= MIN_HINT_WEIGHT
 
 

@@ -131,7 +131,7 @@ def joint_bilateral_prior(hint: torch.Tensor, image: torch.Tensor, config: Prior
     lab = rgb_to_lab(image.float())
     sums = _gathered_sums if exporting() else _scattered_sums
     numerator, denominator = sums(hint, lab, config, right, hint_disparity)
-    spatial_total = sum(math.exp(_log_spatial(y, x, config)) for y, x in _window_offsets(config.radius))
+    spatial_total = sum(math.exp(_log_spatial(y, x, config)) for y, x in window_offsets(config.radius))
     denominator = torch.where(denominator > _MIN_WEIGHT, denominator, torch.zeros_like(denominator))
     prior = torch.where(denominator > 0, numerator / denominator.clamp(min=_MIN_WEIGHT), torch.zeros_like(numerator))
     support = denominator / spatial_total
@@ -139,7 +139,7 @@ def joint_bilateral_prior(hint: torch.Tensor, image: torch.Tensor, config: Prior
     return push_pull_fill(prior, reached).to(hint.dtype), support.clamp(max=1).to(hint.dtype)
 
 
-def _window_offsets(radius: int) -> list[tuple[int, int]]:
+def window_offsets(radius: int) -> list[tuple[int, int]]:
     """The window's ``(row, column)`` offsets: a disc of ``radius`` (the corners of the square carry
     weights below exp(-r^2 / 2 s^2)). Python numbers, so that an export holds them as constants."""
     return [(y, x) for y in range(-radius, radius + 1) for x in range(-radius, radius + 1) if y * y + x * x <= radius**2]
@@ -157,7 +157,7 @@ def _scattered_sums(hint: torch.Tensor, lab: torch.Tensor, config: PriorConfig, 
     b, c, h, w = hint.shape
     r = config.radius
     hp, wp = h + 2 * r, w + 2 * r
-    window = _window_offsets(r)
+    window = window_offsets(r)
     dy = torch.tensor([y for y, _ in window], device=hint.device)
     dx = torch.tensor([x for _, x in window], device=hint.device)
     log_spatial = torch.tensor([_log_spatial(y, x, config) for y, x in window], device=hint.device)
@@ -194,7 +194,7 @@ def _gathered_sums(hint: torch.Tensor, lab: torch.Tensor, config: PriorConfig, r
         columns = torch.arange(w, device=hint.device, dtype=torch.float32).view(1, 1, 1, w)
     numerator = torch.zeros_like(hint)
     denominator = torch.zeros_like(hint[:, :1])
-    for y0, x0 in _window_offsets(r):
+    for y0, x0 in window_offsets(r):
         source = shifted(padded_hint, y0, x0)  # the hint q = p - offset, whose window holds p
         log_weight = (lab - shifted(padded_lab, y0, x0)).square().sum(dim=1, keepdim=True) * (
             -1.0 / (2 * config.colour_sigma**2)) + _log_spatial(y0, x0, config)
