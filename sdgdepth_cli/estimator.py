@@ -21,8 +21,7 @@ from sdgdepth_cli.geometry import depth_to_disparity
 from sdgdepth_cli.inference.plan import ScaleRequest, plan_scales, usable_disparity
 from sdgdepth_cli.inference.runner import memory_limit, network_inputs
 from sdgdepth_cli.inference.scaling import restore_maps
-from sdgdepth_cli.inference.support import unsupported_pixels
-from sdgdepth_cli.inference.uncertainty import add_uncertainty, mask_maps
+from sdgdepth_cli.inference.support import finish_maps
 from sdgdepth_cli.io.plausibility import BASELINE_RANGE_M, FOCAL_RANGE_PX, plausible
 
 OUTPUTS = ("depth", "confidence")
@@ -108,11 +107,8 @@ class DepthEstimator:
         chosen = self._scale(left.shape[:2], hint, scale)
         maps = self._predict(left, right, hint, focal_baseline, chosen)
         searched = self._max_disparity()  # at the scale the network ran at; a classical method: None
-        unsupported = unsupported_pixels(maps["depth"], left, right, hint, focal_baseline,
-                                         None if searched is None else usable_disparity(searched) / chosen)
-        add_uncertainty(maps, hint, focal_baseline, max_uncertainty_m, unsupported=unsupported)
-        if mask_unsupported:
-            mask_maps(maps, unsupported)
+        max_disparity = None if searched is None else usable_disparity(searched) / chosen
+        finish_maps(maps, left, right, hint, focal_baseline, max_disparity, True, max_uncertainty_m, mask_unsupported)
         return DepthPrediction(maps["depth"], maps["uncertainty"], maps["confidence"], chosen, warnings)
 
     def _scale(self, size: tuple[int, int], hint: np.ndarray, scale: float | None) -> float:

@@ -23,8 +23,7 @@ from sdgdepth_cli.inference.plan import ScalePlan, check_memory, plan_scales
 from sdgdepth_cli.inference.run_options import RunCallbacks, RunOptions
 from sdgdepth_cli.inference.scaling import resample_hint, resize_image, restore_maps, scaled_size
 from sdgdepth_cli.inference.summary import RunSummary
-from sdgdepth_cli.inference.support import unsupported_pixels
-from sdgdepth_cli.inference.uncertainty import add_uncertainty, mask_maps
+from sdgdepth_cli.inference.support import finish_maps
 from sdgdepth_cli.io.provenance import NOT_DONE
 from sdgdepth_cli.manifest import ManifestEntry
 from sdgdepth_cli.precision import AUTO, check_precision, has_native_kernels
@@ -312,17 +311,10 @@ class _Pass:
         for frame, maps_of_frame in zip(frames, maps):
             problem = non_finite_output(maps_of_frame, self.chosen)
             if problem is None:
-                unsupported = None
-                if self.spec.needs_uncertainty or self.spec.mask_unsupported:
-                    usable = self.plan.usable_disparity
-                    unsupported = unsupported_pixels(maps_of_frame["depth"], frame.left, frame.right,
-                                                     frame.hint_disparity, frame.entry.focal_baseline,
-                                                     None if usable is None else usable / scale)
-                if self.spec.needs_uncertainty:
-                    add_uncertainty(maps_of_frame, frame.hint_disparity, frame.entry.focal_baseline,
-                                    self.spec.max_uncertainty_m, unsupported=unsupported)
-                if self.spec.mask_unsupported:
-                    mask_maps(maps_of_frame, unsupported)
+                usable = self.plan.usable_disparity
+                finish_maps(maps_of_frame, frame.left, frame.right, frame.hint_disparity, frame.entry.focal_baseline,
+                            None if usable is None else usable / scale, self.spec.needs_uncertainty,
+                            self.spec.max_uncertainty_m, self.spec.mask_unsupported)
                 if self.spec.masks:  # the network's depth has a value everywhere: what is 0 now was masked
                     self.summary.masked[frame.entry.id] = float((maps_of_frame["depth"] <= 0).mean())
                 writer.submit(frame, maps_of_frame, self.made_from[frame.entry.id])

@@ -33,7 +33,7 @@ import torch
 
 from sdgdepth_cli.baselines import SGBM_BLOCK_SIZE, sgbm_disparity
 from sdgdepth_cli.geometry import depth_to_disparity
-from sdgdepth_cli.inference.uncertainty import hint_reach
+from sdgdepth_cli.inference.uncertainty import add_uncertainty, hint_reach, mask_maps
 from sdgdepth_cli.model.config import PriorConfig
 from sdgdepth_cli.model.prior import joint_bilateral_prior, window_offsets
 
@@ -121,3 +121,18 @@ def unsupported_pixels(depth: np.ndarray, left: np.ndarray, right: np.ndarray, h
     near_hints = hints_of_the_colour(left, hint_disparity, radius)
     disparity = depth_to_disparity(depth, focal_baseline)
     return ~near_hints & ~stereo_evidence(left, right, disparity, max_disparity)
+
+
+def finish_maps(maps: dict[str, np.ndarray], left: np.ndarray, right: np.ndarray, hint_disparity: np.ndarray,
+                focal_baseline: float, max_disparity: float | None, uncertainty: bool,
+                max_sigma_m: float | None = None, mask: bool = False) -> None:
+    """One frame's maps after the method: with ``uncertainty`` its standard deviation added
+    (``maps["uncertainty"]``, every map emptied where it exceeds ``max_sigma_m``), with ``mask``
+    every map emptied at the :func:`unsupported_pixels`, which both read (found once)."""
+    if not (uncertainty or mask):
+        return
+    unsupported = unsupported_pixels(maps["depth"], left, right, hint_disparity, focal_baseline, max_disparity)
+    if uncertainty:
+        add_uncertainty(maps, hint_disparity, focal_baseline, max_sigma_m, unsupported=unsupported)
+    if mask:
+        mask_maps(maps, unsupported)
