@@ -44,25 +44,25 @@ def _parse_scale(_ctx: click.Context, _param: click.Parameter, value: str) -> fl
     return scale
 
 
-def _parse_save(save: str) -> frozenset[str]:
+def _parse_save(_ctx: click.Context, _param: click.Parameter, save: str) -> frozenset[str]:
     """``--save``: the extra outputs named, comma separated."""
     from sdgdepth_cli.inference import EXTRAS
 
     extras = {name.strip() for name in save.split(",") if name.strip()}
     if extras - set(EXTRAS):
         raise click.BadParameter(f"unknown output(s) {', '.join(sorted(extras - set(EXTRAS)))}; "
-                                 f"choose from {', '.join(EXTRAS)}", param_hint="--save")
+                                 f"choose from {', '.join(EXTRAS)}")
     return frozenset(extras)
 
 
-def _parse_shard(text: str | None) -> Shard:
+def _parse_shard(_ctx: click.Context, _param: click.Parameter, text: str | None) -> Shard:
     """``--shard K/N`` (default: all frames)."""
     from sdgdepth_cli.inference import Shard
 
     try:
         return Shard.parse(text) if text else Shard()
     except ValueError as exc:
-        raise click.BadParameter(str(exc), param_hint="--shard") from None
+        raise click.BadParameter(str(exc)) from None
 
 
 def launch_context() -> LaunchContext:
@@ -163,13 +163,13 @@ def _format_summary(summary: RunSummary) -> str:
                   "and its depth is within 1 % (mean relative) of fp32's, else fp32; a rerun keeps the precision "
                   "its finished frames were made with (each frame's record holds it).",
                   choices=(AUTO, *PRECISIONS))
-@click.option("--format", "output_format", type=click.Choice(list(FORMAT_CHOICES)), default="png",
-              show_default=True, help="Depth file format: 16-bit PNG (x256), float32 EXR, or both.")
-@click.option("--save", default="", metavar="LIST",
+@click.option("--format", "formats", type=click.Choice(list(FORMAT_CHOICES)), default="png", show_default=True,
+              callback=lambda _ctx, _param, name: FORMAT_CHOICES[name], help="Depth file format: 16-bit PNG (x256), float32 EXR, or both.")
+@click.option("--save", "extras", default="", metavar="LIST", callback=_parse_save,
               help="Extra outputs, comma separated: disparity, confidence, uncertainty (the depth's standard "
                    "deviation, metres), hint, preview, points (a coloured PLY point cloud of the left camera), "
                    "lidar-points (the same in the LiDAR's frame, from the calibration's T_cam_lidar) (in DIR/<name>/<id>.*).")
-@click.option("--shard", default=None, metavar="K/N",
+@click.option("--shard", default=None, metavar="K/N", callback=_parse_shard,
               help="Process frames K, K+N, K+2N, ... (0-based), e.g. $SLURM_ARRAY_TASK_ID/8.")
 @click.option("--overwrite", is_flag=True, help="Recompute frames whose outputs already exist, and remove the "
                                                "maps of frames of another run from --out.")
@@ -185,8 +185,8 @@ def _format_summary(summary: RunSummary) -> str:
                    "limit and keeps the hinted disparities inside the network's range.")
 @click.option("--max-width", type=click.IntRange(min=1), default=None, metavar="PX",
               help="Also shrink wider images so the network runs at most PX pixels wide.")
-@click.option("--memory-limit", "memory_limit_gib", type=FiniteFloat(min=0, min_open=True), default=None,
-              metavar="GIB", help="CPU: refuse, before the first frame, a run whose estimated peak memory "
+@click.option("--memory-limit", "memory_limit_mib", type=FiniteFloat(min=0, min_open=True), default=None,
+              metavar="GIB", callback=lambda _ctx, _param, gib: None if gib is None else gib * 1024, help="CPU: refuse, before the first frame, a run whose estimated peak memory "
                                   "exceeds GIB GiB (default: the memory available now).")
 @click.option("--limit", type=click.IntRange(min=1), default=None,
               help="Take only the first N frames (manifest order; a dataset folder: id order, as prepare --limit).")
@@ -202,12 +202,7 @@ def _format_summary(summary: RunSummary) -> str:
                    "instead of warning about them.")
 @threads_option()
 @json_option("No progress bar; print a JSON summary on stdout.")
-def infer(input_path: Path, out_dir: Path, weights: Path | None, preset: str | None, method: str, engine: str,
-          batch_size: int,
-          device: str, precision: str, output_format: str, save: str, shard: str | None,
-          overwrite: bool, layout: str, splits: tuple[str, ...], raw_root: Path | None, workers: int,
-          scale: float | None, max_width: int | None, memory_limit_gib: float | None, limit: int | None,
-          max_uncertainty_m: float | None, mask_unsupported: bool, strict: bool, as_json: bool) -> None:
+def infer(as_json: bool, **options: Any) -> None:
     """Predict depth for every frame of INPUT: a manifest.jsonl from `sdgdepth prepare`, a
     prepared folder, or a dataset folder prepare understands (prepared into DIR/prepared).
 
@@ -227,20 +222,12 @@ def infer(input_path: Path, out_dir: Path, weights: Path | None, preset: str | N
     """
     from sdgdepth_cli.cli.progress import DeferredProgress
     from sdgdepth_cli.inference.job import InferRequest, infer_job
-    from sdgdepth_cli.inference.plan import ScaleRequest
     from sdgdepth_cli.io.folder_lock import folder_lock
 
-    request = InferRequest(
-        input_path=input_path, out_dir=out_dir, weights=weights, preset=preset, method=method, engine=engine,
-        batch_size=batch_size,
-        device=device, precision=precision, formats=FORMAT_CHOICES[output_format], extras=_parse_save(save),
-        shard=_parse_shard(shard), overwrite=overwrite, layout=layout, splits=splits, raw_root=raw_root,
-        workers=workers, scale=ScaleRequest(scale, max_width),
-        memory_limit_mib=None if memory_limit_gib is None else memory_limit_gib * 1024, strict=strict, limit=limit,
-        max_uncertainty_m=max_uncertainty_m, mask_unsupported=mask_unsupported)
+    request = InferRequest(**options)  # the options are named as its fields, parsed by their callbacks
     launch = launch_context()
     mine = request.shard.of_process(launch)
-    with (folder_lock(out_dir, None if mine.count == 1 else f"shard {mine}"),
+    with (folder_lock(request.out_dir, None if mine.count == 1 else f"shard {mine}"),
           DeferredProgress("frames", enabled=not as_json and launch.local_rank == 0) as display):
         summary = infer_job(request, launch, _ProgressReport(display))
     click.echo(json.dumps(summary.to_json()) if as_json else _format_summary(summary))

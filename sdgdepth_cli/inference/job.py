@@ -53,7 +53,10 @@ class InferRequest:
     splits: tuple[str, ...] = ()
     raw_root: Path | None = None
     workers: int = 2
-    scale: ScaleRequest = ScaleRequest()
+    scale: float | None = 1.0
+    """Resize the frames by this factor for the network; None: ``auto`` (:class:`~sdgdepth_cli.inference.plan.ScaleRequest`)."""
+    max_width: int | None = None
+    """... and run the network at most this many pixels wide."""
     memory_limit_mib: float | None = None
     strict: bool = False
     limit: int | None = None
@@ -184,7 +187,7 @@ def _run(request: InferRequest, model: Predictor, made_with: dict[str, Any], ent
     if request.method != "network" and precision == AUTO:
         precision = "fp32"  # a classical method has no arithmetic to choose
     options = RunOptions(batch_size=request.batch_size, precision=precision, shard=shard, overwrite=request.overwrite,
-                         made_with=made_with, workers=request.workers, scale=request.scale,
+                         made_with=made_with, workers=request.workers, scale=ScaleRequest(request.scale, request.max_width),
                          memory_limit_mib=request.memory_limit_mib, strict=request.strict)
     callbacks = RunCallbacks(on_start=observer.on_total, on_frame=on_frame,
                              on_warning=lambda line: observer.say(f"warning: {line}"))
