@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
+from typing import Any
 
 import click
 
@@ -44,9 +45,7 @@ from sdgdepth_cli.cli.train import TrainingProgress, out_lock, parse_crop
 @split_option("Dataset folder INPUT: part(s) to take, as `sdgdepth prepare --split`.")
 @threads_option()
 @json_option("No progress bar; print the report as JSON on stdout.")
-def adapt(source: Path, out: Path, weights: Path | None, preset: str | None, steps: int | None, minutes: float | None,
-          batch_size: int, crop: tuple[int, int] | None, lr: float, seed: int, device: str, workers: int, layout: str,
-          splits: tuple[str, ...], as_json: bool) -> None:
+def adapt(source: Path, layout: str, splits: tuple[str, ...], as_json: bool, **options: Any) -> None:
     """Fit the network to your rig from its own frames, without ground truth.
 
     INPUT is a manifest.jsonl from `sdgdepth prepare`, a prepared folder, or a dataset folder
@@ -66,8 +65,9 @@ def adapt(source: Path, out: Path, weights: Path | None, preset: str | None, ste
     from sdgdepth_cli.training.adapt import AdaptOptions, adapt as run_adaptation
     from sdgdepth_cli.training.options import SilentObserver
 
-    if steps is None and minutes is None:
-        steps = 200
+    if options["steps"] is None and options["minutes"] is None:
+        options["steps"] = 200
+    out = options["out"]
     with out_lock(out):
         output_folder(out)
         manifest = find_manifest(source)
@@ -76,14 +76,12 @@ def adapt(source: Path, out: Path, weights: Path | None, preset: str | None, ste
             manifest = out / "prepared" / "manifest.jsonl"
             if not prepared.entries:
                 raise click.ClickException(f"{source}: no frame could be prepared")
-        options = AdaptOptions(manifest=manifest, out=out, weights=weights, preset=preset, steps=steps,
-                               minutes=minutes, batch_size=batch_size, crop=crop, lr=lr, seed=seed, device=device,
-                               workers=workers)
+        request = AdaptOptions(manifest=manifest, **options)  # the other options are named as its fields
         if as_json:
-            report = run_adaptation(options, SilentObserver())
+            report = run_adaptation(request, SilentObserver())
         else:
             with progress_bar("steps", columns=TrainingProgress.COLUMNS) as bar:
-                report = run_adaptation(options, TrainingProgress(bar))
+                report = run_adaptation(request, TrainingProgress(bar))
     if as_json:
         click.echo(json.dumps(report))
         return

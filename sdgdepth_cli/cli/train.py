@@ -152,10 +152,7 @@ class TrainingProgress:
                    "gamma and white-balance differences, vignetting, blur, noise, JPEG, vertical mis-rectification.")
 @threads_option()
 @json_option("No progress bar; print a JSON summary on stdout.")
-def train(data: tuple[Path, ...], val: Path | None, out: Path, preset: str, init: Path | None, epochs: int, batch_size: int,
-          lr: float, milestones: tuple[int, ...], crop: tuple[int, int], resume: bool, device: str, precision: str,
-          seed: int, workers: int, save_every: int, ablation: Ablation, train_only: tuple[str, ...], sensor_augmentation: bool,
-          as_json: bool) -> None:
+def train(preset: str, ablation: Ablation, as_json: bool, **options: Any) -> None:
     """Train SDG-Depth with the paper's objective and schedule (Adam, MultiStepLR, clipping).
 
     Run data-parallel with e.g. `torchrun --nproc-per-node 2 -m sdgdepth_cli train ...`. Example,
@@ -172,17 +169,14 @@ def train(data: tuple[Path, ...], val: Path | None, out: Path, preset: str, init
     from sdgdepth_cli.training.options import SilentObserver, TrainOptions
 
     config = replace(get_preset(preset), ablation=ablation)
-    options = TrainOptions(data=data, out=out, config=config, preset=preset, val=val, init=init, epochs=epochs,
-                           batch_size=batch_size, lr=lr, milestones=milestones, crop=crop, resume=resume, device=device,
-                           precision=precision, seed=seed, workers=workers, save_every=save_every,
-                           train_only=train_only, sensor_augmentation=sensor_augmentation)
-    with out_lock(out):  # an --out it created and left empty goes when training fails: bad input leaves no trace
-        output_folder(out)  # an unwritable --out fails now, not after the first epoch
+    request = TrainOptions(config=config, preset=preset, **options)  # the other options are named as its fields
+    with out_lock(request.out):  # an --out it created and left empty goes when training fails: bad input leaves no trace
+        output_folder(request.out)  # an unwritable --out fails now, not after the first epoch
         if as_json:
-            summary = run_training(options, SilentObserver())
+            summary = run_training(request, SilentObserver())
         else:
             with progress_bar("steps", columns=TrainingProgress.COLUMNS) as bar:
-                summary = run_training(options, TrainingProgress(bar))
+                summary = run_training(request, TrainingProgress(bar))
     if as_json:
         click.echo(json.dumps(summary))
     else:
