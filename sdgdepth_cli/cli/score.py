@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import fields
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -83,22 +84,8 @@ def _print_table(summary: dict) -> None:
 @click.option("--jobs", type=click.IntRange(min=1), default=None, help="Worker processes (default: all cores).")
 @threads_option()
 @json_option("Print the summary as JSON on stdout (no table, no progress).")
-def score(
-    pred: Path,
-    gt: Path | None,
-    manifest: Path | None,
-    min_depth: float | None,
-    max_depth: float | None,
-    ranges: tuple[DepthRange, ...],
-    focal_baseline: float | None,
-    out_dir: Path | None,
-    worst: int,
-    fail_if: tuple[str, ...],
-    protocol: str,
-    allow_missing: bool,
-    jobs: int | None,
-    as_json: bool,
-) -> None:
+def score(pred: Path, gt: Path | None, manifest: Path | None, fail_if: tuple[str, ...], as_json: bool,
+          **options: Any) -> None:
     """Score depth maps in PRED against ground truth GT with the KITTI devkit's metrics.
 
     PRED and GT are folders of depth maps (16-bit PNG as KITTI, EXR or NPY, in metres) matched
@@ -119,17 +106,17 @@ def score(
     from sdgdepth_cli.evaluation.scoring import ScoreOptions
 
     manifest, gt = _ground_truth(pred, gt, manifest)
-    if min_depth is not None and max_depth is not None and min_depth >= max_depth:
+    # The options are named as the fields of ScoreOptions (what to score) and ScoreRequest (the rest).
+    limits = ScoreOptions(**{f.name: options.pop(f.name) for f in fields(ScoreOptions)})
+    if limits.min_depth is not None and limits.max_depth is not None and limits.min_depth >= limits.max_depth:
         raise click.BadParameter("--min-depth must be below --max-depth")
-    gates = _parse_gates(fail_if, ranges)
-    if protocol == "paper" and manifest is None and focal_baseline is None:
+    gates = _parse_gates(fail_if, limits.ranges)
+    if limits.protocol == "paper" and manifest is None and options["focal_baseline"] is None:
         raise click.UsageError("--protocol paper needs calibration: give --manifest or --focal-baseline")
-    options = ScoreOptions(ranges=ranges, min_depth=min_depth, max_depth=max_depth, protocol=protocol)
-    request = ScoreRequest(pred, gt, manifest, options, focal_baseline=focal_baseline, gates=gates, worst=worst,
-                           out_dir=out_dir, allow_missing=allow_missing, jobs=jobs)
+    request = ScoreRequest(pred, gt, manifest, limits, gates=gates, **options)
     with DeferredProgress("frames", enabled=not as_json) as display:
         run, summary = score_job(request, _ScoreProgress(display))
-    _report(run, summary, gates, out_dir, as_json)
+    _report(run, summary, gates, request.out_dir, as_json)
 
 
 def _ground_truth(pred: Path, gt: Path | None, manifest: Path | None) -> tuple[Path | None, Path | None]:
