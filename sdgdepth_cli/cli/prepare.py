@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import click
 
@@ -43,21 +44,8 @@ MAX_LISTED_SKIPS = 20
                    "instead of warning about them.")
 @threads_option()
 @json_option("Print the summary as JSON on stdout; no progress bar.")
-def prepare(
-    source: Path,
-    out_dir: Path,
-    layout: str,
-    splits: tuple[str, ...],
-    raw_root: Path | None,
-    hint_density: float,
-    seed: int,
-    hint_sampling: str,
-    limit: int | None,
-    overwrite: bool,
-    remove_see_through: bool,
-    strict: bool,
-    as_json: bool,
-) -> None:
+def prepare(source: Path, out_dir: Path, layout: str, limit: int | None, overwrite: bool, strict: bool, as_json: bool,
+            **layout_options: Any) -> None:
     """Read a stereo-LiDAR dataset in SOURCE and write sparse hints and a manifest to --out.
 
     Writes, per frame, hints/<id>_depth.png (metres x 256) and hints/<id>_disparity.png
@@ -80,7 +68,7 @@ def prepare(
     from sdgdepth_cli.datasets.options import LayoutOptions
     from sdgdepth_cli.datasets.prepare import prepare_dataset
 
-    options = LayoutOptions(splits, raw_root, hint_density, seed, remove_see_through, hint_sampling)
+    options = LayoutOptions(**layout_options)  # the other options are named as its fields
     with progress_bar("frames", enabled=not as_json) as bar:
         task = bar.add_task("prepare", total=None)
         summary = prepare_dataset(source, out_dir, layout, options, limit, overwrite,
