@@ -35,7 +35,7 @@ from sdgdepth_cli.baselines import lidar_linear, lidar_nearest, sgbm_depth  # no
 from sdgdepth_cli.io.images import read_rgb  # noqa: E402
 from sdgdepth_cli.io.maps import read_map  # noqa: E402
 from sdgdepth_cli.evaluation.metrics import METRIC_BY_KEY, DepthRange, score_arrays  # noqa: E402
-from sdgdepth_cli.synth.generate import generate  # noqa: E402
+from sdgdepth_cli.synth.generate import SynthRequest, generate  # noqa: E402
 from sdgdepth_cli.synth.rig import Rig  # noqa: E402
 from sdgdepth_cli.datasets.options import LayoutOptions  # noqa: E402
 from sdgdepth_cli.manifest import read_manifest  # noqa: E402
@@ -57,7 +57,7 @@ def main() -> None:
     height, width = (int(v) for v in args.size.lower().split("x"))
     rig = Rig(width=width, height=height)
     cv2.setNumThreads(1)
-    generate(args.root, args.frames, HELDOUT_SEED, rig, "kitti-completion", split="val")
+    generate(SynthRequest(args.root, args.frames, HELDOUT_SEED, rig, "kitti-completion", split="val"))
     summary = prepare_dataset(args.root, args.root / "prepared", "kitti-completion", LayoutOptions(("val",)))
     entries = sorted(read_manifest(summary.manifest), key=lambda e: e.id)[: args.frames]
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
+from typing import Any
 
 import click
 
@@ -41,8 +42,8 @@ SCENE_CHOICES = ("driving", "close-range", "mixed", "flying")
 @click.option("--jobs", type=click.IntRange(min=1), default=None,
               help="Worker processes rendering frames in parallel (default: all cores).")
 @json_option("Print a JSON summary on stdout, no progress bar.")
-def synth(out: Path, frames: int, size: tuple[int, int], seed: int, layout: str, split: str,
-          lidar_noise: float, scenes: str, photos: Path | None, jobs: int | None, as_json: bool) -> None:
+def synth(size: tuple[int, int], lidar_noise: float, split: str | None, photos: Path | None, jobs: int | None,
+          as_json: bool, **options: Any) -> None:
     """Render FRAMES synthetic driving or close-range scenes into OUT: left/right images
     ray-cast from their own camera centres, a 64-beam LiDAR scan (Velodyne .bin) with KITTI
     calibration, and exact ground-truth depth. Frames already complete in OUT are skipped, so
@@ -54,15 +55,14 @@ def synth(out: Path, frames: int, size: tuple[int, int], seed: int, layout: str,
     from sdgdepth_cli.cli.progress import progress_bar
     from sdgdepth_cli.io.atomic import output_folder
     from sdgdepth_cli.io.folder_lock import folder_lock
-    from sdgdepth_cli.synth.generate import generate
+    from sdgdepth_cli.synth.generate import SynthRequest, generate
     from sdgdepth_cli.synth.lidar import LidarSpec
     from sdgdepth_cli.synth.rig import Rig
 
-    if split is not None and layout != "kitti-completion":
-        raise click.BadParameter(f"only the kitti-completion layout has splits, not {layout}",
+    if split is not None and options["layout"] != "kitti-completion":
+        raise click.BadParameter(f"only the kitti-completion layout has splits, not {options['layout']}",
                                  param_hint="'--split'")
-    split = split or "train"
-    if (scenes == "flying") != (photos is not None):
+    if (options["scenes"] == "flying") != (photos is not None):
         raise click.BadParameter("flying scenes need --photos, and only they take it", param_hint="'--photos'")
     photo_files = ()
     if photos is not None:
@@ -72,17 +72,16 @@ def synth(out: Path, frames: int, size: tuple[int, int], seed: int, layout: str,
             photo_files = list_photos(photos)
         except ValueError as exc:
             raise click.BadParameter(str(exc), param_hint="'--photos'") from None
-    rig = Rig(width=size[1], height=size[0])
-    spec = LidarSpec(range_noise_m=lidar_noise)
-    with folder_lock(out), progress_bar("frames", enabled=not as_json) as progress:
-        output_folder(out)
-        task = progress.add_task("synth", total=frames)
-        summary = generate(out, frames, seed, rig, layout, split, spec, jobs=jobs or os.cpu_count() or 1,
-                           on_frame=lambda index, rendered: progress.advance(task), scenes=scenes,
-                           photos=photo_files)
+    # The other options (out, frames, seed, layout, scenes) are named as the request's fields.
+    request = SynthRequest(rig=Rig(width=size[1], height=size[0]), spec=LidarSpec(range_noise_m=lidar_noise),
+                           split=split or "train", photos=photo_files, jobs=jobs or os.cpu_count() or 1, **options)
+    with folder_lock(request.out), progress_bar("frames", enabled=not as_json) as progress:
+        output_folder(request.out)
+        task = progress.add_task("synth", total=request.frames)
+        summary = generate(request, on_frame=lambda index, rendered: progress.advance(task))
     if as_json:
         click.echo(json.dumps(summary.to_json()))
         return
     speed = f", {summary.seconds_per_frame:.2f} s/frame" if summary.seconds_per_frame else ""
-    click.echo(f"{out}: {summary.rendered} frame(s) written, {summary.skipped} already there "
-               f"({layout}, {scenes} scenes, seed {seed}, {size[0]}x{size[1]}){speed}")
+    click.echo(f"{request.out}: {summary.rendered} frame(s) written, {summary.skipped} already there "
+               f"({request.layout}, {request.scenes} scenes, seed {request.seed}, {size[0]}x{size[1]}){speed}")

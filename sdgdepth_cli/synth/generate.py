@@ -35,9 +35,28 @@ class SynthSummary:
         return asdict(self)
 
 
-def _render_and_write(job: tuple[Path, int, int, Rig, str, str, LidarSpec | None, str, tuple[Path, ...]]) -> int:
-    out, seed, index, rig, layout, split, spec, scenes, photos = job
-    write_frame(out, layout, render_frame(seed, index, rig, spec, scenes, photos), rig, split)
+@dataclass(frozen=True)
+class SynthRequest:
+    """What to generate: frames ``0..frames-1`` of ``seed``, of scene kind ``scenes`` (``flying``
+    ones textured with ``photos``), seen by ``rig`` and ``spec``'s LiDAR, written in ``layout``
+    (``split``: kitti-completion's split folder), rendered in ``jobs`` processes."""
+
+    out: Path
+    frames: int
+    seed: int
+    rig: Rig
+    layout: str
+    split: str = "train"
+    spec: LidarSpec | None = None
+    scenes: str = "driving"
+    photos: tuple[Path, ...] = ()
+    jobs: int = 1
+
+
+def _render_and_write(job: tuple[SynthRequest, int]) -> int:
+    request, index = job
+    frame = render_frame(request.seed, index, request.rig, request.spec, request.scenes, request.photos)
+    write_frame(request.out, request.layout, frame, request.rig, request.split)
     return index
 
 
@@ -48,32 +67,29 @@ def _single_threaded() -> None:
     cv2.setNumThreads(1)
 
 
-def generate(out: Path, frames: int, seed: int, rig: Rig, layout: str, split: str = "train",
-             spec: LidarSpec | None = None, jobs: int = 1,
-             on_frame: Callable[[int, bool], None] | None = None,
-             scenes: str = "driving", photos: tuple[Path, ...] = ()) -> SynthSummary:
-    """Write frames ``0..frames-1`` of ``seed`` with scenes of kind ``scenes`` (``flying`` ones
-    textured with ``photos``); frames whose files all exist are skipped (whatever kind they were
-    rendered as).
+def generate(request: SynthRequest, on_frame: Callable[[int, bool], None] | None = None) -> SynthSummary:
+    """Write the frames of ``request``; frames whose files all exist are skipped (whatever kind
+    they were rendered as).
 
     ``jobs`` > 1 renders frames in that many processes (each frame depends only on its seed
     and index, so the output is the same). ``on_frame(index, rendered)`` is called after each
     frame, in completion order (for progress display).
     """
     start = time.perf_counter()
-    write_calibration(out, layout, rig)
+    r = request
+    write_calibration(r.out, r.layout, r.rig)
     pending = []
-    for index in range(frames):
-        if all(path.is_file() for path in frame_outputs(out, layout, seed, index, split).values()):
+    for index in range(r.frames):
+        if all(path.is_file() for path in frame_outputs(r.out, r.layout, r.seed, index, r.split).values()):
             if on_frame is not None:
                 on_frame(index, False)
         else:
             pending.append(index)
-    job_list = [(out, seed, index, rig, layout, split, spec, scenes, photos) for index in pending]
-    if jobs > 1 and len(pending) > 1:
+    job_list = [(r, index) for index in pending]
+    if r.jobs > 1 and len(pending) > 1:
         # "spawn", not fork: forking a process whose libraries (OpenMP, OpenCV) already run
         # threads can deadlock the children on locks those threads held.
-        with process_pool(min(jobs, len(pending)), _single_threaded, "spawn") as pool:
+        with process_pool(min(r.jobs, len(pending)), _single_threaded, "spawn") as pool:
             for index in pool.imap_unordered(_render_and_write, job_list):
                 if on_frame is not None:
                     on_frame(index, True)
@@ -85,8 +101,7 @@ def generate(out: Path, frames: int, seed: int, rig: Rig, layout: str, split: st
     rendered = len(pending)
     seconds = time.perf_counter() - start
     return SynthSummary(
-        out=str(out), layout=layout, seed=seed, height=rig.height, width=rig.width, frames=frames,
-        scenes=scenes,
-        rendered=rendered, skipped=frames - rendered, jobs=jobs, seconds=round(seconds, 3),
+        out=str(r.out), layout=r.layout, seed=r.seed, height=r.rig.height, width=r.rig.width, frames=r.frames,
+        scenes=r.scenes, rendered=rendered, skipped=r.frames - rendered, jobs=r.jobs, seconds=round(seconds, 3),
         seconds_per_frame=round(seconds / rendered, 4) if rendered else None,
     )
