@@ -26,7 +26,8 @@ import cv2
 import numpy as np
 
 MATCH_WIDTH = 320
-"""The images are matched at this width at most: 15-35 ms a frame, and the verdicts of full size."""
+"""The images are matched at this width at most: a small cost per frame (``benchmarks/bench_input_checks.py``),
+and the verdicts of full size."""
 MIN_MATCH_SIZE = (16, 64)
 """The smallest (height, width) matched: the matcher's block and its least search (32 px) fit."""
 MIN_SAMPLES = 50

@@ -34,8 +34,8 @@ _ONEDNN_PROBES = {"bf16": "_is_mkldnn_bf16_supported", "fp16": "_is_mkldnn_fp16_
 
 def has_native_kernels(device_type: str, precision: str) -> bool:
     """Whether ``precision`` runs on kernels of its own on ``device_type``. On a CPU without them
-    (oneDNN's bf16 and fp16 need AVX-512) autocast falls back to reference kernels about a
-    hundred times slower than fp32 (``benchmarks/bench_model.py`` measures it).
+    (oneDNN's bf16 and fp16 need AVX-512) autocast falls back to reference kernels far
+    slower than fp32 (``benchmarks/bench_model.py`` times them).
     True for fp32, tf32 and other devices (a missing GPU kernel shows when it runs)."""
     import torch
 

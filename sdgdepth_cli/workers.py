@@ -1,7 +1,7 @@
 """Worker process pools that end with their command: at once on Ctrl-C, SIGTERM or an error.
 
 ``concurrent.futures.ProcessPoolExecutor`` leaving a ``with`` block waits for every task already
-queued (``synth -n 100 --jobs 2`` took 11 s to stop), and its workers print a traceback of
+queued (``synth -n 100 --jobs 2`` went on rendering after Ctrl-C), and its workers print a traceback of
 their own on Ctrl-C. :func:`process_pool` uses ``multiprocessing.Pool``, whose exit terminates the
 workers, and starts them with SIGINT ignored, so the command alone reacts to an interrupt.
 """

@@ -27,7 +27,7 @@ from rich.text import Text
 class RateColumn(ProgressColumn):
     """Items per second since the task started, e.g. ``0.14 frames/s``: the figure the commands'
     summaries give (items done / wall time), not rich's estimate over its last few updates, which
-    disagreed with them by 2x when the first items were quick."""
+    disagrees with them when the first items were quick."""
 
     def __init__(self, unit: str) -> None:
         super().__init__()

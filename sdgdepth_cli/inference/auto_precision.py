@@ -34,7 +34,8 @@ class PrecisionChoice:
     drift: float
 
     def describe(self) -> str:
-        """One line for the run's summary, e.g. ``bf16 (auto: 1.20 s vs fp32 2.40 s, depth within 0.31 %)``."""
+        """One line for the run's summary: ``bf16 (auto: T1 s vs fp32 T2 s, depth within R %)``, with the
+        times and the mean relative difference it found."""
         if math.isinf(self.seconds["bf16"]):
             return f"{self.precision} (auto: no usable bf16 on this device; fp32 {self.seconds['fp32']:.3g} s per batch)"
         return (f"{self.precision} (auto: bf16 {self.seconds['bf16']:.3g} s vs fp32 {self.seconds['fp32']:.3g} s "

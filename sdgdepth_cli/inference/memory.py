@@ -3,7 +3,7 @@
 The estimate is the whole process's peak resident memory [MiB] while the network predicts one
 batch on the CPU: ``base + per_megapixel * padded megapixels * batch``. The network runs on the
 input padded to a multiple of 128 (see :mod:`sdgdepth_cli.model.predictor`), so the padded size
-is what costs memory. Only presets with a measured model get an estimate.
+is what costs memory. Only presets with a fitted model get an estimate.
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ class MemoryModel:
 # Fitted with ``benchmarks/bench_scaling.py --threads 1 --fit`` (CPU, fp32, huge pages on as the
 # ``sdgdepth`` command sets them): one ``predict`` per size in a fresh process, peak from
 # :func:`peak_rss_mib` (VmHWM), a least-squares line through the peaks against the padded
-# megapixels; the measured peaks and the fit's error are in ``benchmarks/README.md``. Refit
+# megapixels; the peaks and the fit's error are in ``benchmarks/README.md``. Refit
 # whenever the inference path changes what it holds.
 MEMORY_MODELS: dict[str, MemoryModel] = {
     "official": MemoryModel(base_mib=779.0, per_megapixel_mib=1168.0),
@@ -48,7 +48,7 @@ def padded_megapixels(height: int, width: int, multiple: int = SIZE_MULTIPLE) ->
 
 def estimate_peak_mib(preset: str | None, height: int, width: int, batch_size: int = 1) -> float | None:
     """Estimated peak RSS [MiB] of one batch of ``height x width`` frames (the size the network
-    runs at), or None for a preset without a measured model."""
+    runs at), or None for a preset without a fitted model."""
     model = MEMORY_MODELS.get(preset or "")
     if model is None:
         return None

@@ -3,7 +3,7 @@
 Derived from the map itself and the hints, so it exists for the network (every preset) and for
 the classical methods alike. Depth completion errs where its input says little: at depth edges,
 where an interpolation or a network has to choose between a near and a far surface (on Middlebury's
-Aloe 2 % of the pixels, all within 7 px of an edge, hold 98 % of the squared error of the prior),
+Aloe most of the prior's squared error lies within a few pixels of an edge: ``benchmarks/real_headroom.py``),
 and far from every hint (sky, the top of the image above a LiDAR's field of view). So, in
 disparity pixels,
 

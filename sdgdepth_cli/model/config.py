@@ -180,7 +180,7 @@ LITE = ModelConfig(
 )
 """Same components, narrower features, thinner sampled volumes (4 disparities at 1/4 and 1/2), a
 5x5 propagation window and DDC at 1/4 resolution, sized for CPUs by ``benchmarks/bench_lite.py``
-(measured times: ``docs/lite.md``). ``samples + 2`` must be a multiple of 4 (the hourglasses halve the
+(timings: ``docs/lite.md``). ``samples + 2`` must be a multiple of 4 (the hourglasses halve the
 disparity axis twice); gwc channels must divide by ``num_groups`` (by half of it at 1/2)."""
 
 GUIDED = replace(LITE, prior=PriorConfig(photometric_scale=10.0), disparity_residual_range=0.05, aux_heads_full_volume=False,

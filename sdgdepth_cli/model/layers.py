@@ -12,7 +12,7 @@ from sdgdepth_cli.model.tracing import exporting
 
 
 FEATURE_LAYOUT = torch.channels_last
-"""In inference, 2D encoders run channels-last inside (oneDNN's native layout, ~15 % faster on the
+"""In inference, 2D encoders run channels-last inside (oneDNN's native layout, faster on the
 CPU) and hand contiguous maps to the rest of the network."""
 
 
@@ -21,7 +21,7 @@ def inference_layout(x: torch.Tensor, training: bool, memory_format: torch.memor
     batch-norm statistics reproduce the published network's training numerics (its fixture).
 
     A one-channel map fits both layouts' strides, and oneDNN then writes contiguous outputs (the
-    hint pyramid ran its whole encoder-decoder so, about a third slower): it gets channels-last
+    hint pyramid ran its whole encoder-decoder so, slower): it gets channels-last
     strides explicitly.
     """
     if training:

@@ -65,7 +65,7 @@ class DeformablePropagation(nn.Module):
         side = 2 * self.radius + 1
         offsets = window_offsets(self.radius, features.device).float().view(1, -1, 1, 1, 2)
         if self.offset_head is not None:
-            # in oneDNN's layout: its larger convolution 44 against 77 ms on official's 96x320 features
+            # in oneDNN's layout, where the larger of its convolutions runs faster
             laid_out = inference_layout(features, self.training, FEATURE_LAYOUT)
             learned = self.offset_range * (torch.sigmoid(self.offset_head(laid_out).float()) - 0.5) * 2.0
             centre = offsets.shape[1] // 2
@@ -125,9 +125,8 @@ class DeformablePropagation(nn.Module):
         whole pixels around the tap. Those products are computed once per whole displacement the
         taps can reach: ``(2R + 1)^2`` maps with ``R = radius + ceil(offset_range) + 1`` (169 for
         ``official``). grid_sample's mapping back to pixels and its border clamp are kept, and
-        replicate padding gives the clamped pixels their values. Equal up to rounding (1e-5 on
-        logits of 60 in a one-off check); on ``official``'s 96x320 features :meth:`propagate`
-        takes 0.18-0.21 against 0.53-0.57 s (AVX2 CPU, 2 threads).
+        replicate padding gives the clamped pixels their values. Equal up to rounding (the parity tests
+        against the authors' forward pass cover it), and cheaper: a product per displacement, not per tap.
         """
         b, _, h, w = features.shape
         taps = grid.shape[1]

@@ -24,7 +24,7 @@ _ROW = 4096  # cv2.remap wants maps below 32767 per side: 1-D batches become row
 
 
 def _wrap(x: np.ndarray, period: float | np.ndarray) -> np.ndarray:
-    """``x mod period`` in [0, period) via floor (numpy's float ``mod`` is ~30x slower)."""
+    """``x mod period`` in [0, period) via floor (numpy's float ``mod`` is much slower)."""
     period = np.asarray(period, np.float32)
     return x - np.floor(x / period) * period
 
