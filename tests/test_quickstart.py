@@ -33,7 +33,7 @@ def test_sample_data_runs_end_to_end_with_the_bundled_weights(tmp_path):
     assert scored.exit_code == 0, scored.output
     summary = json.loads(scored.stdout)
     assert summary["frames"] == 3 and summary["frames_missing"] == 0
-    # The bundled guided weights (docs/guide.md "Training"): RMSE below every baseline's on these frames,
+    # The bundled guided weights (docs/guide/training.md): RMSE below every baseline's on these frames,
     # and at least 20 % below LiDAR linear interpolation; MAE far below stereo alone.
     overall = summary["metrics"]["all"]
     assert 0 < overall["mae"] < 600 and 0 < overall["rmse"] < 2200

@@ -1,4 +1,4 @@
-"""The user guide's "Reproduce the paper" commands: one chain per benchmark whose steps feed each other,
+"""The user guide's "Reproducing the paper" commands: one chain per benchmark whose steps feed each other,
 using only subcommands, options and choices that exist."""
 
 from __future__ import annotations
@@ -11,11 +11,11 @@ import click
 
 from sdgdepth_cli.cli.main import main
 
-GUIDE = Path(__file__).resolve().parents[1] / "docs" / "guide.md"
+GUIDE = Path(__file__).resolve().parents[1] / "docs" / "guide" / "reproduce.md"
 
 
-def _section(title: str) -> str:
-    return GUIDE.read_text(encoding="utf-8").split(f"\n## {title}\n", 1)[1].split("\n## ", 1)[0]
+def _page() -> str:
+    return GUIDE.read_text(encoding="utf-8")
 
 
 def _chains(section: str) -> list[list[list[str]]]:
@@ -32,7 +32,7 @@ def test_each_benchmark_is_one_chain_prepare_infer_score():
     """One block per row of the benchmarks table, in its order: ``prepare`` takes the frames the
     row names, ``infer`` reads the manifest ``prepare`` wrote, and every ``score`` scores what
     ``infer`` wrote against that manifest."""
-    section = _section("Reproduce the paper")
+    section = _page()
     rows = re.findall(r"^\| (?!benchmark |---)[^|]+\| `([^`]+)`", section, flags=re.MULTILINE)
     chains = _chains(section)
     assert rows and len(chains) == len(rows)
@@ -48,7 +48,7 @@ def test_each_benchmark_is_one_chain_prepare_infer_score():
 
 
 def test_every_reproduce_command_parses():
-    commands = [words for chain in _chains(_section("Reproduce the paper")) for words in chain]
+    commands = [words for chain in _chains(_page()) for words in chain]
     for words in commands:
         command = main.commands[words[1]]
         options = {opt: param for param in command.params if isinstance(param, click.Option) for opt in param.opts}

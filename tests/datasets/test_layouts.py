@@ -145,7 +145,7 @@ def test_vkitti2_frames_and_splits(vkitti2_root):
 
 
 def test_vkitti2_paper_test_selection_is_one_variation_of_the_test_scenes(tmp_path):
-    # The authors evaluate on 15-deg-left of Scene06, Scene18 and Scene20 (docs/guide.md "Reproduce the paper").
+    # The authors evaluate on 15-deg-left of Scene06, Scene18 and Scene20 (docs/guide/reproduce.md).
     scenes = [(scene, variation) for scene in ("Scene01", "Scene06", "Scene18", "Scene20") for variation in ("15-deg-left", "clone")]
     write_vkitti2(tmp_path, scenes=scenes, frames=1)
     splits = ("Scene06/15-deg-left", "Scene18/15-deg-left", "Scene20/15-deg-left")

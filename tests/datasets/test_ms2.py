@@ -230,7 +230,7 @@ def test_malicious_calibration_is_refused_and_runs_nothing(tmp_path):
 
 
 def test_prepare_infer_score_chain_of_the_paper(content_root, tmp_path):
-    """docs/guide.md "Reproduce the paper", MS2, with the bundled weights in place of the authors' checkpoint."""
+    """docs/guide/reproduce.md, MS2, with the bundled weights in place of the authors' checkpoint."""
     prepared, depth = tmp_path / "prepared", tmp_path / "depth"
     steps = (
         ["prepare", content_root, "--out", prepared, "--split", "test", "--json"],
