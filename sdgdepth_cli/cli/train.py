@@ -121,7 +121,7 @@ class TrainingProgress:
 @click.option("--out", "out", required=True, type=click.Path(file_okay=False, path_type=Path),
               help="Folder for last.pt, epoch_NNN.pt, model.pt and history.jsonl.")
 @preset_option("Network: the paper's (official), the CPU-sized one (lite), or lite with a dense prior from "
-               "the hints fused with stereo (guided).", default="official")
+               "the hints fused with stereo (guided).", default="official")  # model.config.PAPER_PRESET (a test checks)
 @click.option("--init", "init", type=click.Path(path_type=Path), default=None,
               help="Start from these weights (any checkpoint load_model reads) instead of random ones.")
 @click.option("--epochs", type=click.IntRange(min=1), default=25, show_default=True)

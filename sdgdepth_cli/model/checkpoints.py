@@ -31,7 +31,7 @@ from sdgdepth_cli import __version__
 from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.io.atomic import atomic_path
 from sdgdepth_cli.io.files import check_regular_file
-from sdgdepth_cli.model.config import PRESETS, ModelConfig, config_from_dict, config_to_dict, get_preset, switched_off
+from sdgdepth_cli.model.config import PAPER_PRESET, PRESETS, ModelConfig, config_from_dict, config_to_dict, get_preset, switched_off
 
 FORMAT_NAME = "sdgdepth"
 FORMAT_VERSION = 2
@@ -203,11 +203,11 @@ def parse_checkpoint(obj: Any, source: str) -> Checkpoint:
 
 def network_config(checkpoint: Checkpoint, preset: str | None, source: str) -> tuple[str, ModelConfig]:
     """The preset name and config to build ``checkpoint``'s network with: the config it records,
-    else that of ``preset``, of its recorded preset, or ``official``. :class:`InputError` when
+    else that of ``preset``, of its recorded preset, or :data:`~sdgdepth_cli.model.config.PAPER_PRESET`. :class:`InputError` when
     ``preset`` contradicts the recorded one or names no preset."""
     if preset and checkpoint.preset and preset != checkpoint.preset:
         raise InputError(source, f"checkpoint was saved for preset {checkpoint.preset!r}, not {preset!r}")
-    name = checkpoint.preset or preset or "official"
+    name = checkpoint.preset or preset or PAPER_PRESET
     if checkpoint.config is not None:
         return name, checkpoint.config
     try:

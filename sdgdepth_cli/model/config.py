@@ -203,6 +203,8 @@ PRESETS: dict[str, ModelConfig] = {
 }
 DEFAULT_PRESET = "guided"
 """The preset of the bundled default weights, used when no checkpoint is given."""
+PAPER_PRESET = "official"
+"""The authors' network: what their checkpoints (which record no preset) hold and what ``train`` trains by default."""
 
 
 def get_preset(name: str) -> ModelConfig:

@@ -30,7 +30,7 @@ from sdgdepth_cli.io.images import read_rgb
 from sdgdepth_cli.io.maps import read_map
 from sdgdepth_cli.launch import LaunchContext
 from sdgdepth_cli.manifest import ManifestEntry
-from sdgdepth_cli.model import bundled_weights, load_model
+from sdgdepth_cli.model import DEFAULT_PRESET, bundled_weights, load_model
 from sdgdepth_cli.model.checkpoints import network_config, read_checkpoint
 from sdgdepth_cli.model.predictor import DepthModel
 from sdgdepth_cli.training.data import read_training_manifest
@@ -137,7 +137,7 @@ def _check_subset(entries: list[ManifestEntry], count: int) -> list[ManifestEntr
 def adapt(options: AdaptOptions, observer: TrainingObserver | None = None) -> dict[str, Any]:
     """Adapt (or resume adapting) and report; returns the summary ``report.json`` holds."""
     entries = usable_frames(options.manifest)
-    source = options.weights or bundled_weights(options.preset or "guided")
+    source = options.weights or bundled_weights(options.preset or DEFAULT_PRESET)
     label, config = network_config(read_checkpoint(source), options.preset, str(source))
     crop = options.crop or default_crop(entries, config.size_multiple)
     steps_per_epoch = max(1, len(entries) // options.batch_size)

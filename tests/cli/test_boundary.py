@@ -112,10 +112,12 @@ def test_every_help_documents_its_own_exit_statuses():
 
 def test_shared_choices_follow_the_code():
     from sdgdepth_cli.baselines import METHODS
-    from sdgdepth_cli.model.config import PRESETS
+    from sdgdepth_cli.cli.train import train
+    from sdgdepth_cli.model.config import PAPER_PRESET, PRESETS
 
     assert PRESET_CHOICES == tuple(PRESETS)
     assert METHOD_CHOICES == ("network", *METHODS)
+    assert next(p for p in train.params if p.name == "preset").default == PAPER_PRESET  # literal there: --help needs no torch
 
 
 def test_convert_checkpoint_into_a_folder_is_one_line(tmp_path, authors_weights):
