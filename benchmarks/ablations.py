@@ -1,13 +1,14 @@
 """The paper's Table 5 at small scale: train each ablation of a preset the same way, score each.
 
-    PYTHONPATH=. python benchmarks/ablations.py --data prepared/train/manifest.jsonl \\
+    python -m benchmarks.ablations --data prepared/train/manifest.jsonl \\
         --val prepared/val/manifest.jsonl --out runs/ablations --preset lite --epochs 2 --crop 128x512
 
 Variants: full, and one per switch of ``sdgdepth_cli.ablation.Ablation``, named after its
 ``train`` flag (no_propagation, no_confidence_modulation, no_conversion, fixed_window). Every variant uses the same seed, data, schedule and crop; a rerun resumes unfinished variants.
-Prints one JSON report (``evaluate`` of ``eval_synth.py``, model rows only) per variant.
+Prints one JSON report (``evaluate`` of ``eval_synth``, model rows only) per variant; all of them
+are written to ``OUT/ablations.json`` and ``benchmarks/results/ablations.json`` (``--results DIR``).
 
-    PYTHONPATH=. python benchmarks/ablations.py --knockout run/model.pt --val prepared/val/manifest.jsonl \
+    python -m benchmarks.ablations --knockout run/model.pt --val prepared/val/manifest.jsonl \
         --out runs/knockouts --preset guided
 
 ``--knockout``: no training; the given weights of the full network are scored with each module
@@ -29,15 +30,15 @@ from pathlib import Path
 
 import torch
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from eval_synth import evaluate  # noqa: E402
+from sdgdepth_cli.ablation import Ablation
+from sdgdepth_cli.model import DepthModel, SDGDepthNet, load_model
+from sdgdepth_cli.model.config import ModelConfig, get_preset, switched_off
+from sdgdepth_cli.model.checkpoints import Checkpoint, load_state, network_config, read_checkpoint
+from sdgdepth_cli.training.loop import FINAL_WEIGHTS, LAST_CHECKPOINT, train
+from sdgdepth_cli.training.options import TrainOptions
 
-from sdgdepth_cli.ablation import Ablation  # noqa: E402
-from sdgdepth_cli.model import DepthModel, SDGDepthNet, load_model  # noqa: E402
-from sdgdepth_cli.model.config import ModelConfig, get_preset, switched_off  # noqa: E402
-from sdgdepth_cli.model.checkpoints import Checkpoint, load_state, network_config, read_checkpoint  # noqa: E402
-from sdgdepth_cli.training.loop import FINAL_WEIGHTS, LAST_CHECKPOINT, train  # noqa: E402
-from sdgdepth_cli.training.options import TrainOptions  # noqa: E402
+from benchmarks.eval_synth import evaluate
+from benchmarks.harness import add_results_option, write_results
 
 DEFAULT_PRESET = "lite"
 VARIANTS: dict[str, tuple[str, ...]] = {
@@ -99,6 +100,7 @@ def main() -> None:
     parser.add_argument("--batch-size", type=int, default=2)
     parser.add_argument("--crop", default="128x512")
     parser.add_argument("--seed", type=int, default=0)
+    add_results_option(parser)
     args = parser.parse_args()
     if not (args.data or args.knockout):
         parser.error("give --data (train each variant) or --knockout WEIGHTS")
@@ -118,6 +120,7 @@ def main() -> None:
         print(json.dumps({name: results[name]}), flush=True)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "ablations.json").write_text(json.dumps(results, indent=2) + "\n", encoding="utf-8")
+    write_results("ablations", results, sys.argv[1:], args.results)
 
 
 if __name__ == "__main__":

@@ -11,8 +11,10 @@ Methods (``sdgdepth_cli.baselines``): LiDAR-only nearest-hint and Delaunay-linea
 interpolation, and OpenCV SGBM stereo without LiDAR. Scored with the KITTI devkit's semantics
 (holes in a prediction are filled the devkit's way), overall and for 0-20 m and 20-100 m::
 
-    python benchmarks/bench_baselines.py                       # 20 frames, 375x1242
-    python benchmarks/bench_baselines.py --frames 50 --root /tmp/heldout --json
+    python -m benchmarks.bench_baselines                       # 20 frames, 375x1242
+    python -m benchmarks.bench_baselines --frames 50 --root /tmp/heldout --json
+
+The figures are also saved in ``benchmarks/results/bench_baselines.json`` (``--results DIR``: elsewhere).
 """
 
 from __future__ import annotations
@@ -24,22 +26,21 @@ import time
 from pathlib import Path
 
 import cv2
+from rich.console import Console
+from rich.markup import escape
+from rich.table import Table
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from sdgdepth_cli.baselines import lidar_linear, lidar_nearest, sgbm_depth
+from sdgdepth_cli.io.images import read_rgb
+from sdgdepth_cli.io.maps import read_map
+from sdgdepth_cli.evaluation.metrics import METRIC_BY_KEY, DepthRange, score_arrays
+from sdgdepth_cli.synth.generate import SynthRequest, generate
+from sdgdepth_cli.synth.rig import Rig
+from sdgdepth_cli.datasets.options import LayoutOptions
+from sdgdepth_cli.manifest import read_manifest
+from sdgdepth_cli.datasets.prepare import prepare_dataset
 
-from rich.console import Console  # noqa: E402
-from rich.markup import escape  # noqa: E402
-from rich.table import Table  # noqa: E402
-
-from sdgdepth_cli.baselines import lidar_linear, lidar_nearest, sgbm_depth  # noqa: E402
-from sdgdepth_cli.io.images import read_rgb  # noqa: E402
-from sdgdepth_cli.io.maps import read_map  # noqa: E402
-from sdgdepth_cli.evaluation.metrics import METRIC_BY_KEY, DepthRange, score_arrays  # noqa: E402
-from sdgdepth_cli.synth.generate import SynthRequest, generate  # noqa: E402
-from sdgdepth_cli.synth.rig import Rig  # noqa: E402
-from sdgdepth_cli.datasets.options import LayoutOptions  # noqa: E402
-from sdgdepth_cli.manifest import read_manifest  # noqa: E402
-from sdgdepth_cli.datasets.prepare import prepare_dataset  # noqa: E402
+from benchmarks.harness import add_results_option, write_results
 
 HELDOUT_SEED = 1000  # training uses seeds < 1000
 RANGES = (DepthRange(0, 20), DepthRange(20, 100))
@@ -53,6 +54,7 @@ def main() -> None:
     parser.add_argument("--root", type=Path, default=Path("/tmp/sdgdepth_heldout"),
                         help="where the held-out set is (re)generated; reused when complete")
     parser.add_argument("--json", action="store_true", help="print the results as JSON")
+    add_results_option(parser)
     args = parser.parse_args()
     height, width = (int(v) for v in args.size.lower().split("x"))
     rig = Rig(width=width, height=height)
@@ -83,9 +85,10 @@ def main() -> None:
     for name in methods:
         score = score_arrays(zip(predictions[name], gts), ranges=RANGES, focal_baselines=focal_baselines)
         results[name] = {"mean": score.mean, "seconds_per_frame": seconds[name] / len(entries)}
+    figures = {"seed": HELDOUT_SEED, "frames": args.frames, "size": [height, width], "results": results}
+    write_results("bench_baselines", figures, sys.argv[1:], args.results)
     if args.json:
-        print(json.dumps({"seed": HELDOUT_SEED, "frames": args.frames, "size": [height, width],
-                          "results": results}, indent=2))
+        print(json.dumps(figures, indent=2))
         return
     table = Table(title=f"Baselines, held-out synthetic set: seed {HELDOUT_SEED}, frames 0-{args.frames - 1}, "
                         f"{height}x{width}")

@@ -7,32 +7,26 @@ on a channels-last volume in inference), then times each shape on random contigu
 included) against ``before_ms`` (eight oneDNN convolutions, one per output parity, the path
 autograd keeps). Prints one JSON line per shape.
 
-    PYTHONPATH=. python benchmarks/bench_conv3d_paths.py --preset official --threads 2
+    python -m benchmarks.bench_conv3d_paths --preset official --threads 2
 """
 
 from __future__ import annotations
 
 import json
-import sys
-import time
 from collections.abc import Callable
-from pathlib import Path
 
 import torch
 
-ROOT = Path(__file__).resolve().parents[1]
-for path in (ROOT, ROOT / "benchmarks"):
-    if str(path) not in sys.path:
-        sys.path.insert(0, str(path))
+from sdgdepth_cli.heap import prefer_huge_pages
+from sdgdepth_cli.model.layers import ConvTranspose3d
 
-from bench_model import _frame, _load, per_call_options  # noqa: E402
-from sdgdepth_cli.model.layers import ConvTranspose3d  # noqa: E402
-from sdgdepth_cli.heap import prefer_huge_pages  # noqa: E402
+from benchmarks.bench_model import load_preset, per_call_options, synthetic_frame
+from benchmarks.harness import seconds
 
 
 def transposed_shapes(preset: str, height: int, width: int) -> list[tuple[tuple[int, ...], ConvTranspose3d]]:
     """Each distinct (input shape, layer) among the preset's transposed 3D convolutions."""
-    model = _load(preset, inference_only=True)
+    model = load_preset(preset, inference_only=True)
     seen: dict[tuple, ConvTranspose3d] = {}
     layers = [m for m in model.inference_network.modules() if isinstance(m, ConvTranspose3d)]
 
@@ -40,20 +34,16 @@ def transposed_shapes(preset: str, height: int, width: int) -> list[tuple[tuple[
         seen.setdefault((tuple(args[0].shape), layer.out_channels), layer)
 
     hooks = [layer.register_forward_pre_hook(record) for layer in layers]
-    model.predict(*_frame(height, width))
+    model.predict(*synthetic_frame(height, width))
     for hook in hooks:
         hook.remove()
     return [(key[0], layer) for key, layer in sorted(seen.items(), key=lambda item: item[0])]
 
 
 def best_ms(call: Callable[[], object], repeats: int) -> float:
+    """Milliseconds of the fastest of ``repeats`` calls after one warm-up call."""
     call()
-    best = float("inf")
-    for _ in range(repeats):
-        start = time.perf_counter()
-        call()
-        best = min(best, time.perf_counter() - start)
-    return round(1000 * best, 2)
+    return round(1000 * min(seconds(call) for _ in range(repeats)), 2)
 
 
 def main(argv: list[str] | None = None) -> None:

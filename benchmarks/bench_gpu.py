@@ -17,7 +17,7 @@ Checks, in order, each one JSON line in ``--out`` (and a short line on stdout):
 Exit status 0: every check passed; 1: a check failed; 2: no CUDA device. ``--device cpu --tiny``
 runs every check on the CPU at small sizes, to test this script where there is no GPU.
 
-    python benchmarks/bench_gpu.py --out gpu_results.jsonl
+    python -m benchmarks.bench_gpu --out gpu_results.jsonl
 """
 
 from __future__ import annotations
@@ -35,14 +35,14 @@ from pathlib import Path
 import numpy as np
 import torch
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
+from sdgdepth_cli.model import DepthModel, load_model
+from sdgdepth_cli.heap import prefer_huge_pages
+from sdgdepth_cli.precision import has_native_kernels
+from tests.model.reference_weights import REFERENCE_DIR, authors_state_dict
 
-from sdgdepth_cli.model import DepthModel, load_model  # noqa: E402
-from sdgdepth_cli.heap import prefer_huge_pages  # noqa: E402
-from sdgdepth_cli.precision import has_native_kernels  # noqa: E402
-from tests.model.reference_weights import REFERENCE_DIR, authors_state_dict  # noqa: E402
+from benchmarks.bench_model import synthetic_frame
+
+ROOT = Path(__file__).resolve().parents[1]
 
 PARITY_OUTPUTS = {"depth": "depth", "disparity": "disparity_s2", "disparity_s3": "disparity_s3",
                   "disparity_s4": "disparity_s4", "hint": "propagated_hint", "confidence": "propagated_confidence"}
@@ -136,17 +136,15 @@ def _synchronize(device: torch.device) -> None:
 def check_speed(results: Results, model: DepthModel, size: tuple[int, int], warmup: int, runs: int) -> None:
     """Frames per second and peak device memory of ``predict`` per precision on one synthetic frame."""
     device = model.device
-    g = torch.Generator().manual_seed(0)
-    left = (torch.rand(1, 3, *size, generator=g) * 255).to(device)
-    right = torch.roll(left, -12, dims=3)
-    hint = torch.where(torch.rand(1, 1, *size, generator=g) < 0.05, 12.0, 0.0).to(device)
+    left, right, hint, focal_baseline = synthetic_frame(*size)
+    left, right, hint = left.to(device), right.to(device), hint.to(device)
     for precision in PRECISIONS:
         record: dict = {"check": f"speed/{precision}", "size": list(size), "runs": runs}
         if not has_native_kernels(device.type, precision):
             results.emit(record | {"ok": None, "skipped": f"no {precision} kernels on this {device.type}"})
             continue
         try:
-            call: Callable[[], dict] = lambda: model.predict(left, right, hint, 389.0, precision=precision)  # noqa: E731
+            call: Callable[[], dict] = lambda: model.predict(left, right, hint, focal_baseline, precision=precision)  # noqa: E731
             for _ in range(warmup):
                 call()
             if device.type == "cuda":

@@ -5,8 +5,10 @@ warm-up forward pass. The loop is what a user would write by hand: read the thre
 ``predict``, write the depth PNG, next frame. ``infer`` should approach the network's own time
 per frame, the decoding and writing hidden behind the forward passes.
 
-    python benchmarks/bench_infer.py                       # 20 frames of 375x1242, official preset
-    python benchmarks/bench_infer.py --frames 4 --preset lite --json
+    python -m benchmarks.bench_infer                       # 20 frames of 375x1242, official preset
+    python -m benchmarks.bench_infer --frames 4 --preset lite --json
+
+The figures are also saved in ``benchmarks/results/bench_infer.json`` (``--results DIR``: elsewhere).
 
 Weights: ``--weights FILE``, else the reference fixture's deterministic stand-in for the
 authors' weights (same network, same cost; the depth values are meaningless).
@@ -25,17 +27,17 @@ from pathlib import Path
 import numpy as np
 import torch
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from sdgdepth_cli.inference import OutputSpec, RunOptions, run_inference
+from sdgdepth_cli.heap import prefer_huge_pages
+from sdgdepth_cli.inference.memory import peak_rss_mib
+from sdgdepth_cli.io.images import read_rgb
+from sdgdepth_cli.io.maps import read_map, write_map
+from sdgdepth_cli.io.output_paths import frame_output_path
+from sdgdepth_cli.manifest import read_manifest
+from sdgdepth_cli.model import load_model
+from tests.fixtures.frames import write_ramp_frames
 
-from sdgdepth_cli.inference import OutputSpec, RunOptions, run_inference  # noqa: E402
-from sdgdepth_cli.heap import prefer_huge_pages  # noqa: E402
-from sdgdepth_cli.inference.memory import peak_rss_mib  # noqa: E402
-from sdgdepth_cli.io.images import read_rgb  # noqa: E402
-from sdgdepth_cli.io.maps import read_map, write_map  # noqa: E402
-from sdgdepth_cli.io.output_paths import frame_output_path  # noqa: E402
-from sdgdepth_cli.manifest import read_manifest  # noqa: E402
-from sdgdepth_cli.model import load_model  # noqa: E402
-from tests.fixtures.frames import write_ramp_frames  # noqa: E402
+from benchmarks.harness import add_results_option, write_results
 
 
 def read_inputs(entry) -> tuple[torch.Tensor, ...]:
@@ -71,6 +73,7 @@ def main() -> None:
     parser.add_argument("--batch-size", type=int, default=1)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
+    add_results_option(parser)
     args = parser.parse_args()
 
     if args.weights is None:
@@ -119,6 +122,7 @@ def main() -> None:
     else:
         for key, value in figures.items():
             print(f"{key:28s} {value}")
+    write_results("bench_infer", figures, sys.argv[1:], args.results, threads=figures["threads"])
 
 
 if __name__ == "__main__":

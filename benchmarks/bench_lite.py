@@ -2,14 +2,15 @@
 
 The ``lite`` preset's target: median <= 1.0 s on 2 cores. Rerun with::
 
-    PYTHONPATH=. python benchmarks/bench_lite.py --preset lite --threads 2 --repeats 5
+    python -m benchmarks.bench_lite --preset lite --threads 2 --repeats 5
 
 ``--set field=value`` (repeatable) times a variant of the preset, e.g. ``--set num_groups=8``;
 tuples are written with commas: ``--set encoder_channels=16,24,32,48,64``; a field of a nested
 config after a dot: ``--set prior.photometric_scale=None`` (``guided`` without the prior's stereo
 check). ``--weights`` times
 trained weights instead of random ones (``bundled``: the preset's bundled weights); random
-weights can be several times slower (denormal numbers in untrained activations).
+weights can be several times slower (denormal numbers in untrained activations). The JSON line is
+also saved in ``benchmarks/results/bench_lite.json`` (``--results DIR``: elsewhere).
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ import argparse
 import ast
 import json
 import statistics
-import time
+import sys
 from dataclasses import fields, replace
 
 import torch
@@ -27,6 +28,8 @@ from sdgdepth_cli.model import DepthModel, SDGDepthNet, bundled_weights, get_pre
 from sdgdepth_cli.heap import prefer_huge_pages
 from sdgdepth_cli.model.checkpoints import load_state, read_checkpoint
 from sdgdepth_cli.model.config import ModelConfig
+
+from benchmarks.harness import add_results_option, seconds, write_results
 
 
 def parse_override(text: str) -> tuple[str, object]:
@@ -63,6 +66,7 @@ def main() -> None:
     parser.add_argument("--width", type=int, default=1280)
     parser.add_argument("--weights", default=None, help="checkpoint, or 'bundled' (default: random weights)")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="FIELD=VALUE")
+    add_results_option(parser)
     args = parser.parse_args()
 
     torch.set_num_threads(args.threads)
@@ -84,16 +88,14 @@ def main() -> None:
     rows = torch.arange(h // 2, h, 4)
     hint[0, 0, rows[:, None], torch.arange(0, w, 3)[None, :]] = 20.0  # LiDAR-like scan lines
     model.predict(left, right, hint, 380.0)  # warm-up: allocator and thread pool
-    times = []
-    for _ in range(args.repeats):
-        start = time.perf_counter()
-        model.predict(left, right, hint, 380.0)
-        times.append(time.perf_counter() - start)
-    print(json.dumps({
+    times = [seconds(lambda: model.predict(left, right, hint, 380.0)) for _ in range(args.repeats)]
+    figures = {
         "preset": args.preset, "weights": args.weights, "overrides": dict(parse_override(o) for o in args.overrides),
         "threads": args.threads, "size": [h, w], "parameters": parameters,
         "median_s": round(statistics.median(times), 3), "times_s": [round(t, 3) for t in times],
-    }))
+    }
+    print(json.dumps(figures))
+    write_results("bench_lite", figures, sys.argv[1:], args.results, threads=args.threads)
 
 
 if __name__ == "__main__":

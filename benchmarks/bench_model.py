@@ -1,7 +1,7 @@
 """Speed and peak memory of ``DepthModel.predict`` on one frame (384x1280 by default, KITTI's padded
 size), against what the machine can do and, optionally, against the authors' own code.
 
-Prints one JSON object per line: the CPU (model, AVX-512 F, AVX512_BF16 and AMX flags), a matrix
+Prints one JSON object per line: the CPU (``harness.cpu_info``: model, cores, AVX2 to AMX flags), a matrix
 product probe (GFLOP/s of ``torch.mm`` on the same thread count, in fp32 and, when it is measured,
 bf16), then one line per precision, each measured in its own subprocess so that its peak resident memory is its own: median
 wall time of ``--runs`` calls after one warm-up, CPU seconds per call divided by the thread count (a
@@ -16,9 +16,11 @@ says whether PyTorch's allocator uses transparent huge pages (``huge_pages``: on
 ``THP_MEM_ALLOC_ENABLE=0``, see ``sdgdepth_cli/heap.py``); the reference, in the same process,
 shares that setting, and it gains more from it than this network does.
 
-    python benchmarks/bench_model.py --threads 2 --runs 3 [--preset official] [--reference DIR] [--processes 5]
-    python benchmarks/bench_model.py --preset guided --height 375 --width 1242 --precisions fp32 \
+    python -m benchmarks.bench_model --threads 2 --runs 3 [--preset official] [--reference DIR] [--processes 5]
+    python -m benchmarks.bench_model --preset guided --height 375 --width 1242 --precisions fp32 \
         --exported guided.onnx --exported guided.pt
+
+Every line is also saved in ``benchmarks/results/bench_model.json`` (``--results DIR``: elsewhere).
 """
 
 from __future__ import annotations
@@ -26,6 +28,8 @@ from __future__ import annotations
 import argparse
 import functools
 import importlib
+import importlib.machinery
+import importlib.util
 import json
 import os
 import resource
@@ -37,14 +41,18 @@ from argparse import Namespace
 from collections.abc import Callable
 from pathlib import Path
 from types import ModuleType
+from typing import TYPE_CHECKING
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
+from sdgdepth_cli.heap import prefer_huge_pages
 
-from sdgdepth_cli.heap import prefer_huge_pages  # noqa: E402
+from benchmarks.harness import add_results_option, cpu_info, seconds, write_results
 
-CPU_FLAGS = {"avx512f": "AVX-512 F", "avx512_bf16": "AVX512_BF16", "amx_tile": "AMX", "amx_bf16": "AMX-BF16"}
+if TYPE_CHECKING:
+    import torch
+
+    from sdgdepth_cli.model import DepthModel
+
+REFERENCE_PACKAGE = "core"
 REFERENCE_MODULE = "core.sdg_depth.net"
 REFERENCE_ARGS = {  # the paper configuration (the repository's scripts/eval.sh and its parser defaults)
     "max_disp": 192, "guided_flag": 1, "cfnet_confidence_value": 0.4, "gsm_validhint": "conf_04",
@@ -54,19 +62,6 @@ REFERENCE_ARGS = {  # the paper configuration (the repository's scripts/eval.sh 
     "disp_to_depth_convert_disp_range": 0.2, "disp_to_depth_convert_depth_range": 0.6, "expand_flag": 1,
     "hints_density": 0.05, "more_bottom": 0.0, "mixed_precision": False,
 }
-
-
-def cpu_info() -> dict[str, object]:
-    """CPU model name and the instruction-set flags that decide fp32/bf16 speed (Linux /proc/cpuinfo)."""
-    try:
-        text = Path("/proc/cpuinfo").read_text()
-    except OSError:
-        return {"cpu": "unknown (no /proc/cpuinfo)"}
-    fields = dict(line.split(":", 1) for line in text.split("\n\n")[0].splitlines() if ":" in line)
-    fields = {k.strip(): v.strip() for k, v in fields.items()}
-    flags = set(fields.get("flags", "").split())
-    return {"cpu": fields.get("model name", "unknown"), "logical_cpus": os.cpu_count(),
-            **{name: flag in flags for flag, name in CPU_FLAGS.items()}}
 
 
 def matmul_probe(threads: int, size: int, bf16: bool = True, repeats: int = 3) -> dict[str, float]:
@@ -82,15 +77,9 @@ def matmul_probe(threads: int, size: int, bf16: bool = True, repeats: int = 3) -
     for name, dtype in dtypes.items():
         a, b = torch.randn(size, size, dtype=dtype), torch.randn(size, size, dtype=dtype)
         torch.mm(a, b)
-        best = min(_seconds(lambda: torch.mm(a, b)) for _ in range(repeats))
+        best = min(seconds(lambda: torch.mm(a, b)) for _ in range(repeats))
         result[f"mm_{name}_gflops"] = round(2 * size**3 / best / 1e9, 1)
     return result
-
-
-def _seconds(call: Callable[[], object]) -> float:
-    start = time.perf_counter()
-    call()
-    return time.perf_counter() - start
 
 
 def count_flops(call: Callable[[], object]) -> int:
@@ -121,17 +110,20 @@ def count_flops(call: Callable[[], object]) -> int:
 
 def import_reference(directory: Path) -> ModuleType:
     """The authors' network module from a copy of their repository at ``directory``; ``SystemExit``
-    with one line when the copy is missing or does not import."""
-    if not (directory / "core" / "sdg_depth" / "net.py").is_file():
+    with one line when the copy is missing or does not import. Their code imports its own modules
+    as ``core.*``: that package is looked up in ``directory`` alone and registered under its name,
+    so the rest of the import path is neither searched for it nor changed."""
+    if not (directory / REFERENCE_PACKAGE / "sdg_depth" / "net.py").is_file():
         raise SystemExit(f"bench_model: --reference {directory}: no core/sdg_depth/net.py there "
                          "(give a CPU-runnable copy of the authors' repository)")
-    sys.path.insert(0, str(directory))
     try:
+        spec = importlib.machinery.PathFinder.find_spec(REFERENCE_PACKAGE, [str(directory)])
+        package = importlib.util.module_from_spec(spec)
+        sys.modules[REFERENCE_PACKAGE] = package
+        spec.loader.exec_module(package)
         return importlib.import_module(REFERENCE_MODULE)
     except Exception as exc:  # whatever their code raises: one line, not a traceback
         raise SystemExit(f"bench_model: --reference {directory}: cannot import {REFERENCE_MODULE} ({_one_line(exc)})") from None
-    finally:
-        sys.path.remove(str(directory))
 
 
 def _one_line(exc: BaseException) -> str:
@@ -160,7 +152,9 @@ def load_reference(directory: Path, state: dict) -> Callable:
     return run
 
 
-def _frame(height: int, width: int):
+def synthetic_frame(height: int, width: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, float]:
+    """A seeded frame for ``predict``: a random left view, the right one shifted by 12 px, hints of
+    12 px disparity at 5 % of the pixels, and focal x baseline 389."""
     import torch
 
     g = torch.Generator().manual_seed(0)
@@ -171,8 +165,10 @@ def _frame(height: int, width: int):
     return left, right, hint, 389.0
 
 
-def _load(preset: str, inference_only: bool):
-    """The model as ``infer`` loads it (``inference_only``) or with its batch-norm network kept."""
+def load_preset(preset: str, inference_only: bool) -> DepthModel:
+    """The model of ``preset`` (``official``: the reference fixture's stand-in for the authors'
+    weights; else the bundled ones) as ``infer`` loads it (``inference_only``) or with its
+    batch-norm network kept."""
     from sdgdepth_cli.model import load_model
     from tests.model.reference_weights import authors_state_dict
 
@@ -222,8 +218,8 @@ def measure(options: Namespace) -> dict[str, object]:
     import torch
 
     torch.set_num_threads(options.threads)
-    model = _load(options.preset, inference_only=not options.unfolded)
-    left, right, hint, fb = _frame(options.height, options.width)
+    model = load_preset(options.preset, inference_only=not options.unfolded)
+    left, right, hint, fb = synthetic_frame(options.height, options.width)
     ours = lambda: model.predict(left, right, hint, fb, precision=options.child)  # noqa: E731
     ours()  # warm-up
     variants: dict[str, Callable[[], object]] = {"ours": ours}
@@ -298,7 +294,8 @@ def _timed(call: Callable[[], object], threads: int, walls: list[float], cpus: l
 
 def _child(forwarded: list[str], precision: str) -> dict[str, object]:
     """One precision measured in a fresh process (its peak RSS is its own)."""
-    done = subprocess.run([sys.executable, __file__, *forwarded, "--child", precision], capture_output=True, text=True)
+    done = subprocess.run([sys.executable, "-m", "benchmarks.bench_model", *forwarded, "--child", precision],
+                          capture_output=True, text=True)
     if done.returncode:
         raise SystemExit(done.stderr.strip().splitlines()[-1] if done.stderr.strip() else f"{precision} failed")
     return json.loads(done.stdout.strip().splitlines()[-1])
@@ -337,6 +334,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--exported", metavar="FILE", action="append",
                         help="a file of `sdgdepth export` for --height x --width, timed beside PyTorch in fp32 "
                              "(repeat for several)")
+    add_results_option(parser)
     parser.add_argument("--child", help=argparse.SUPPRESS)
     options = parser.parse_args(argv)
     if options.processes < 1:
@@ -351,14 +349,19 @@ def main(argv: list[str] | None = None) -> None:
     if options.reference:
         import_reference(Path(options.reference))  # fail in one line before anything is timed
     precisions = tuple(options.precisions.split(","))
-    print(json.dumps({**cpu_info(), "huge_pages": os.environ.get("THP_MEM_ALLOC_ENABLE") == "1",
-                      "load_average": os.getloadavg()[0]}))
+    machine = {"huge_pages": os.environ.get("THP_MEM_ALLOC_ENABLE") == "1", "load_average": os.getloadavg()[0]}
+    print(json.dumps({**cpu_info(), **machine}))
     probe = matmul_probe(options.threads, options.probe_size, bf16="bf16" in precisions)
     print(json.dumps({"threads": options.threads, **probe}))
     forwarded = argv if argv is not None else sys.argv[1:]
+    measured = {}
     for precision in precisions:
-        print(json.dumps(merge_processes([_child(forwarded, precision) for _ in range(options.processes)])))
-    print(json.dumps({"load_average_after": os.getloadavg()[0]}))
+        measured[precision] = merge_processes([_child(forwarded, precision) for _ in range(options.processes)])
+        print(json.dumps(measured[precision]))
+    after = {"load_average_after": os.getloadavg()[0]}
+    print(json.dumps(after))
+    write_results("bench_model", {**machine, "probe": probe, "precisions": measured, **after}, forwarded,
+                  options.results, threads=options.threads)
 
 
 if __name__ == "__main__":

@@ -6,9 +6,9 @@ report. ``official`` runs the reference fixture's stand-in weights (the authors'
 cost, meaningless values), ``guided`` its bundled weights. ``--fit`` fits the per-preset linear
 memory model of :mod:`sdgdepth_cli.inference.memory` to the measured peaks and prints it.
 
-    python benchmarks/bench_scaling.py --threads 1                       # the table, both presets
-    python benchmarks/bench_scaling.py --threads 1 --sizes 256x512,384x1280 --fit
-    python benchmarks/bench_scaling.py --threads 1 --quality --frames 2  # scale 0.5 against 1 at 750x2484
+    python -m benchmarks.bench_scaling --threads 1                       # the table, both presets
+    python -m benchmarks.bench_scaling --threads 1 --sizes 256x512,384x1280 --fit
+    python -m benchmarks.bench_scaling --threads 1 --quality --frames 2  # scale 0.5 against 1 at 750x2484
 
 The quality part renders ``sdgdepth synth --size 750x2484`` frames, runs ``infer`` (default
 preset) at scale 1 and 0.5 and scores both at the full size with ``sdgdepth score``.
@@ -27,9 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-from sdgdepth_cli.heap import prefer_huge_pages  # noqa: E402
+from sdgdepth_cli.heap import prefer_huge_pages
 
 DEFAULT_SIZES = "256x512,384x1280,768x1280,1152x1920"
 PRESETS = ("official", "guided")
@@ -69,8 +67,8 @@ def measure_here(preset: str, height: int, width: int) -> dict[str, float]:
 def measure(preset: str, height: int, width: int, threads: int) -> dict[str, float]:
     """:func:`measure_here` in a fresh process with ``threads`` threads."""
     env = {**os.environ, "OMP_NUM_THREADS": str(threads), "MKL_NUM_THREADS": str(threads)}
-    done = subprocess.run([sys.executable, __file__, "--measure-one", preset, f"{height}x{width}"],
-                          capture_output=True, text=True, env=env, check=True)
+    command = [sys.executable, "-m", "benchmarks.bench_scaling", "--measure-one", preset, f"{height}x{width}"]
+    done = subprocess.run(command, capture_output=True, text=True, env=env, check=True)
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 

@@ -3,8 +3,8 @@
 Generates sparse ground truth (~15 % density, as KITTI's) and dense predictions with holes
 (see ``synthetic.py``), then times the whole CLI run, reports included, as a user runs it::
 
-    python benchmarks/bench_score.py                 # 1000 frames, all cores
-    python benchmarks/bench_score.py --frames 200 --jobs 2 --keep /tmp/bench_score
+    python -m benchmarks.bench_score                 # 1000 frames, all cores
+    python -m benchmarks.bench_score --frames 200 --jobs 2 --keep /tmp/bench_score
 
 Prints the wall-clock seconds of the ``score`` run (not of the data generation), its CPU
 seconds (all its processes) and the machine's load average, since other work on the same cores
@@ -22,10 +22,7 @@ import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from synthetic import write_frames  # noqa: E402
+from benchmarks.synthetic import write_frames
 
 
 def main() -> None:

@@ -1,6 +1,6 @@
 """Generation speed of ``sdgdepth synth``: seconds per 375x1242 frame, split by stage.
 
-Run: ``python benchmarks/bench_synth.py [--frames 10] [--size 375x1242]``. Renders frames
+Run: ``python -m benchmarks.bench_synth [--frames 10] [--size 375x1242]``. Renders frames
 1..N of seed 0 in one process (single-threaded numpy/OpenCV; frame 0 warms up) and writes each
 in the kitti-raw and kitti-completion layouts to a temporary folder; prints the mean CPU time
 per stage (process time: on a shared machine it is the single-core cost, where wall time also
@@ -10,7 +10,6 @@ counts other programs) and the wall time per frame.
 from __future__ import annotations
 
 import argparse
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -18,14 +17,12 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from sdgdepth_cli.synth.camera import Photometry, render_view  # noqa: E402
-from sdgdepth_cli.synth.frame import SynthFrame, frame_rng, semidense  # noqa: E402
-from sdgdepth_cli.synth.lidar import LidarSpec, scan  # noqa: E402
-from sdgdepth_cli.synth.rig import Rig  # noqa: E402
-from sdgdepth_cli.synth.scene_sampling import sample_scene  # noqa: E402
-from sdgdepth_cli.synth.writers import write_calibration, write_frame  # noqa: E402
+from sdgdepth_cli.synth.camera import Photometry, render_view
+from sdgdepth_cli.synth.frame import SynthFrame, frame_rng, semidense
+from sdgdepth_cli.synth.lidar import LidarSpec, scan
+from sdgdepth_cli.synth.rig import Rig
+from sdgdepth_cli.synth.scene_sampling import sample_scene
+from sdgdepth_cli.synth.writers import write_calibration, write_frame
 
 
 def main() -> None:

@@ -9,33 +9,26 @@ Alternating matters: each path then meets a heap that the other has just used, a
 forward pass, instead of its own freed blocks of the same sizes (best of a row of calls to one
 path hides the page faults of mapping fresh 40 MB blocks).
 
-    PYTHONPATH=. python benchmarks/bench_volumes.py --preset official --threads 2
+    python -m benchmarks.bench_volumes --preset official --threads 2
 """
 
 from __future__ import annotations
 
 import json
-import statistics
-import sys
-import time
 from collections.abc import Callable
-from pathlib import Path
 
 import torch
 
-ROOT = Path(__file__).resolve().parents[1]
-for path in (ROOT, ROOT / "benchmarks"):
-    if str(path) not in sys.path:
-        sys.path.insert(0, str(path))
+from sdgdepth_cli.heap import prefer_huge_pages
+from sdgdepth_cli.model import cost_volume, network
 
-from bench_model import _frame, _load, per_call_options  # noqa: E402
-from sdgdepth_cli.model import cost_volume, network  # noqa: E402
-from sdgdepth_cli.heap import prefer_huge_pages  # noqa: E402
+from benchmarks.bench_model import load_preset, per_call_options, synthetic_frame
+from benchmarks.harness import alternating_medians
 
 
 def recorded_calls(preset: str, height: int, width: int) -> list[tuple[tuple, dict]]:
     """The arguments of every ``sampled_volume`` call of one ``predict`` of ``preset``."""
-    model = _load(preset, inference_only=True)
+    model = load_preset(preset, inference_only=True)
     calls: list[tuple[tuple, dict]] = []
 
     def record(*args, **kwargs):
@@ -44,22 +37,10 @@ def recorded_calls(preset: str, height: int, width: int) -> list[tuple[tuple, di
 
     network.sampled_volume = record
     try:
-        model.predict(*_frame(height, width))
+        model.predict(*synthetic_frame(height, width))
     finally:
         network.sampled_volume = cost_volume.sampled_volume
     return calls
-
-
-def alternate_ms(calls: dict[str, Callable[[], object]], repeats: int) -> dict[str, float]:
-    """Median milliseconds of each call, the calls made in turn ``repeats`` times after one warm-up round."""
-    times: dict[str, list[float]] = {name: [] for name in calls}
-    for round_ in range(repeats + 1):
-        for name, call in calls.items():
-            start = time.perf_counter()
-            call()
-            if round_:
-                times[name].append(time.perf_counter() - start)
-    return {name: round(1000 * statistics.median(t), 2) for name, t in times.items()}
 
 
 def differentiable(build: Callable[[], torch.Tensor]) -> Callable[[], torch.Tensor]:
@@ -77,7 +58,9 @@ def main(argv: list[str] | None = None) -> None:
         build = lambda: cost_volume.sampled_volume(*args, **kwargs)  # noqa: E731
         with torch.no_grad():
             identical = torch.equal(build(), differentiable(build)())
-            ms = alternate_ms({"inference": build, "differentiable": differentiable(build)}, options.repeats)
+            medians = alternating_medians({"inference": build, "differentiable": differentiable(build)}, options.repeats,
+                                          warmup=1)
+        ms = {name: round(1000 * value, 2) for name, value in medians.items()}
         left_gwc, samples = args[0], args[5]
         print(json.dumps({"features": list(left_gwc.shape), "samples": samples.shape[1], "inference_ms": ms["inference"],
                           "differentiable_ms": ms["differentiable"], "identical": identical}))

@@ -1,13 +1,13 @@
 """Does ``infer --engine`` write PyTorch's depth? Each exported file's depth maps against PyTorch's.
 
-    PYTHONPATH=. python benchmarks/compare_engines.py MANIFEST --exported guided.onnx [--exported guided.pt] \\
-        [--weights W] [--batch-size N] [--work runs/engines] [--out report.json]
+    python -m benchmarks.compare_engines MANIFEST --exported guided.onnx [--exported guided.pt] \\
+        [--weights W] [--batch-size N] [--work runs/engines] [--out report.json] [--results DIR]
 
 Runs ``sdgdepth infer MANIFEST --format exr`` with PyTorch (``--weights W``, default the bundled
 weights; the checkpoint the files were exported from), then once per ``--exported`` file with
 ``--engine onnxruntime`` (``.onnx``) or ``--engine torchscript`` (``.pt``) and ``--batch-size N``,
 and reports per file the largest depth difference [mm] and the share of pixels within 1 mm of
-PyTorch's depth, over every frame.
+PyTorch's depth, over every frame; saved in ``benchmarks/results/compare_engines.json`` too.
 """
 
 from __future__ import annotations
@@ -22,7 +22,8 @@ from sdgdepth_cli.export import ENGINE_FORMATS, SUFFIXES, WITHIN_M
 from sdgdepth_cli.io.maps import read_map
 from sdgdepth_cli.manifest import read_manifest
 
-from eval_real import BenchmarkError, print_and_save, sdgdepth
+from benchmarks.eval_real import BenchmarkError, sdgdepth
+from benchmarks.harness import add_results_option, print_and_save, write_results
 
 ENGINE_OF_SUFFIX = {SUFFIXES[fmt]: engine for engine, fmt in ENGINE_FORMATS.items()}
 
@@ -67,12 +68,14 @@ def main() -> None:
     parser.add_argument("--batch-size", type=int, default=1)
     parser.add_argument("--work", type=Path, default=Path("runs/engines"))
     parser.add_argument("--out", type=Path, help="write the results as JSON here")
+    add_results_option(parser)
     args = parser.parse_args()
     try:
         results = compare(args.manifest, args.exported, args.weights, args.batch_size, args.work)
     except BenchmarkError as exc:
         sys.exit(f"compare_engines: {exc}")
     print_and_save(markdown_table(results), results, args.out)
+    write_results("compare_engines", results, sys.argv[1:], args.results)
 
 
 if __name__ == "__main__":

@@ -1,9 +1,9 @@
 """Adaptation without ground truth: the default network before and after ``sdgdepth adapt``.
 
-    PYTHONPATH=. python benchmarks/eval_adapt.py aloe [--minutes 10] [--work runs/eval_adapt]
-    PYTHONPATH=. python benchmarks/eval_adapt.py new-rig --photos DIR [--minutes 20] [--frames 30 --held-out 16]
+    python -m benchmarks.eval_adapt aloe [--minutes 10] [--work runs/eval_adapt]
+    python -m benchmarks.eval_adapt new-rig --photos DIR [--minutes 20] [--frames 30 --held-out 16]
 
-``aloe``: Middlebury's Aloe pair with its two simulated hint patterns (``eval_real.py``), adapted
+``aloe``: Middlebury's Aloe pair with its two simulated hint patterns (``eval_real``), adapted
 on its own images and hints, then scored against its ground truth; this is what a user does with
 a recording, and the ground truth is read only by ``score``. ``new-rig``: synthetic frames of a
 kind the bundle never saw in training: flying objects textured with real photographs
@@ -11,7 +11,8 @@ kind the bundle never saw in training: flying objects textured with real photogr
 LiDAR-like hints of 32 scan lines simulated from the ground truth instead of the 64-beam scan;
 adapted on ``--frames`` unlabelled frames and scored on ``--held-out`` others of the same rig.
 Every step goes through the CLI (``synth``, ``prepare``, ``adapt``, ``infer``, ``score``); prints
-one Markdown table and, with ``--out``, the JSON figures.
+one Markdown table and, with ``--out``, the JSON figures; they are also saved in
+``benchmarks/results/eval_adapt.json`` (``--results DIR``: elsewhere).
 """
 
 from __future__ import annotations
@@ -24,8 +25,9 @@ from pathlib import Path
 
 from sdgdepth_cli.io.maps import read_map, write_map
 
-from eval_real import (ALOE_FILES, PATTERNS, BenchmarkError, fetch_aloe, print_and_save, scan_line_hint_depth,
-                       sdgdepth, write_dataset)
+from benchmarks.eval_real import (ALOE_FILES, PATTERNS, BenchmarkError, fetch_aloe, scan_line_hint_depth, sdgdepth,
+                                  write_dataset)
+from benchmarks.harness import add_results_option, print_and_save, write_results
 
 NEW_RIG_SIZE = "384x640"
 NEW_RIG_LINES = 32
@@ -112,17 +114,19 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=30)
     parser.add_argument("--held-out", type=int, default=16)
     parser.add_argument("--out", type=Path)
+    add_results_option(parser)
     args = parser.parse_args()
     try:
         if args.situation == "aloe":
             results = aloe(args.work, args.aloe or fetch_aloe(args.work / "source"), args.minutes or 10.0)
         else:
             if args.photos is None:
-                raise BenchmarkError("new-rig needs --photos DIR (benchmarks/fetch_photographs.py makes one)")
+                raise BenchmarkError("new-rig needs --photos DIR (python -m benchmarks.fetch_photographs makes one)")
             results = new_rig(args.work, args.photos, args.minutes or 20.0, args.frames, args.held_out)
     except BenchmarkError as exc:
         sys.exit(f"eval_adapt: {exc}")
     print_and_save(markdown_table(results), results, args.out)
+    write_results("eval_adapt", results, sys.argv[1:], args.results)
 
 
 if __name__ == "__main__":

@@ -1,7 +1,7 @@
 """Real photographs: the default network against every classical method on Middlebury's Aloe pair.
 
-    PYTHONPATH=. python benchmarks/eval_real.py [--work runs/real] [--frames DIR] \\
-        [--weights W] [--knockouts] [--patterns uniform,scan-lines] [--out report.json]
+    python -m benchmarks.eval_real [--work runs/real] [--frames DIR] \\
+        [--weights W] [--knockouts] [--patterns uniform,scan-lines] [--out report.json] [--results DIR]
 
 Aloe (Middlebury 2006, 1282x1110) is a real stereo photograph with dense ground-truth disparity;
 Debian's ``opencv-doc`` package ships it. Without ``--frames`` the package is fetched with
@@ -18,6 +18,7 @@ dropout, about 4 % of the pixels). Each pattern becomes a ``generic`` dataset fo
 gives RMSE / MAE [mm], iRMSE / iMAE [1/km] and seconds per frame (infer's own figure).
 ``--knockouts`` also scores the network with each learned part switched off at inference (the
 same weights, see ``benchmarks/ablations.py``), saved as checkpoints that ``infer --weights`` reads.
+The figures are saved in ``benchmarks/results/eval_real.json`` (``--results DIR``: elsewhere).
 """
 
 from __future__ import annotations
@@ -38,9 +39,10 @@ from sdgdepth_cli.io.maps import write_map
 from sdgdepth_cli.model import bundled_weights
 from sdgdepth_cli.model.checkpoints import read_checkpoint, network_config, save_checkpoint
 
-from ablations import PRIOR_VARIANTS, VARIANTS, knockout_network, prior_only
-from debian_packages import PackageError, unpacked_package
-from eval_synth import uniform_hint_depth
+from benchmarks.ablations import PRIOR_VARIANTS, VARIANTS, knockout_network, prior_only
+from benchmarks.debian_packages import PackageError, unpacked_package
+from benchmarks.eval_synth import uniform_hint_depth
+from benchmarks.harness import add_results_option, print_and_save, write_results
 
 ALOE_FILES = ("aloeL.jpg", "aloeR.jpg", "aloeGT.png")
 ALOE_PACKAGE = "opencv-doc"
@@ -212,13 +214,6 @@ def _change(value: float, reference: float) -> str:
     return f"{100 * (value / reference - 1):+.1f} %"
 
 
-def print_and_save(table: str, results: dict, out: Path | None) -> None:
-    """Print ``table`` and, with ``out``, write ``results`` there as JSON (both benchmarks' last step)."""
-    print(table)
-    if out:
-        out.write_text(json.dumps(results, indent=2) + "\n", encoding="utf-8")
-
-
 def names_from(text: str, known: tuple[str, ...], option: str) -> tuple[str, ...]:
     """The comma-separated names of ``text``, each one of ``known``."""
     names = tuple(name for name in text.split(",") if name)
@@ -238,6 +233,7 @@ def main() -> None:
                         help="methods, comma separated (default: the network and every classical one)")
     parser.add_argument("--knockouts", action="store_true", help="also score each learned part switched off")
     parser.add_argument("--out", type=Path, help="write the results as JSON here")
+    add_results_option(parser)
     args = parser.parse_args()
     torch.set_num_threads(1)  # this process only writes files and checkpoints; infer runs in its own
     try:
@@ -251,6 +247,7 @@ def main() -> None:
     except BenchmarkError as exc:
         sys.exit(f"eval_real: {exc}")
     print_and_save(markdown_table(results), results, args.out)
+    write_results("eval_real", results, sys.argv[1:], args.results)
 
 
 if __name__ == "__main__":

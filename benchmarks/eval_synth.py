@@ -1,8 +1,8 @@
 """Held-out quality: a model against every classical baseline, overall and by range.
 
-    PYTHONPATH=. python benchmarks/eval_synth.py --manifest prepared/val/manifest.jsonl \\
+    python -m benchmarks.eval_synth --manifest prepared/val/manifest.jsonl \\
         [--weights run/model.pt] [--preset guided] [--hints uniform --hint-density 0.05] [--max-depth 100] \\
-        [--set disparity_residual_range=0.2] [--sensor-nuisances 0] [--out report.json]
+        [--set disparity_residual_range=0.2] [--sensor-nuisances 0] [--out report.json] [--results DIR]
 
 Baselines: LiDAR nearest, linear, morphological (Ku et al.), image-guided (joint bilateral; with
 the default window and with the wider ``WIDE_PRIOR``), stereo-guided (the default window with the
@@ -13,12 +13,14 @@ scores dense ground truth inside the network's 100 m range only; ``--sensor-nuis
 every method the views through training's simulated camera (noise, blur, exposure and colour
 differences between the views, JPEG, vignetting, vertical mis-rectification). Scores with ``sdgdepth
 score``'s devkit protocol (holes filled, every ground-truth pixel), mean over frames, RMSE/MAE in mm.
+The report is also saved in ``benchmarks/results/eval_synth.json`` (``--results DIR``: elsewhere).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from collections.abc import Iterator
 
@@ -34,7 +36,8 @@ from sdgdepth_cli.model import DepthModel, SDGDepthNet, load_model
 from sdgdepth_cli.training.augment import Frame
 from sdgdepth_cli.training.sensor import SensorConfig, sensor_nuisances
 
-from bench_lite import with_overrides
+from benchmarks.bench_lite import with_overrides
+from benchmarks.harness import add_results_option, write_results
 
 RANGES = (DepthRange(0, 20), DepthRange(20, 100))
 KEYS = ("rmse", "mae", "irmse", "imae")
@@ -127,6 +130,7 @@ def main() -> None:
                         help="every method sees the views through training's simulated camera, drawn from SEED")
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--out", default=None)
+    add_results_option(parser)
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     model = load_model(args.weights, preset=args.preset, device="cpu")
@@ -142,6 +146,7 @@ def main() -> None:
         with open(args.out, "w", encoding="utf-8") as f:
             f.write(text + "\n")
     print(text)
+    write_results("eval_synth", report, sys.argv[1:], args.results, threads=args.threads)
 
 
 if __name__ == "__main__":

@@ -1,7 +1,7 @@
 """How well ``infer --save uncertainty`` tells the pixels to trust: sparsification, AUSE, coverage.
 
-    PYTHONPATH=. python benchmarks/eval_uncertainty.py --synthetic prep/valgen/manifest.jsonl \\
-        [--work runs/uncertainty] [--frames DIR] [--weights W] [--method M] [--out report.json]
+    python -m benchmarks.eval_uncertainty --synthetic prep/valgen/manifest.jsonl \\
+        [--work runs/uncertainty] [--frames DIR] [--weights W] [--method M] [--out report.json] [--results DIR]
 
 Sets: the synthetic held-out frames of ``--synthetic`` (a prepared generic folder with ground
 truth: its LiDAR scan lines, and the same frames with 5 % of the ground-truth pixels as uniform
@@ -35,8 +35,9 @@ import numpy as np
 from sdgdepth_cli.io.maps import read_map, write_map
 from sdgdepth_cli.manifest import read_manifest
 
-from eval_real import PATTERNS, UNIFORM_DENSITY, BenchmarkError, fetch_aloe, print_and_save, sdgdepth, write_dataset
-from eval_synth import uniform_hint_depth
+from benchmarks.eval_real import PATTERNS, UNIFORM_DENSITY, BenchmarkError, fetch_aloe, sdgdepth, write_dataset
+from benchmarks.eval_synth import uniform_hint_depth
+from benchmarks.harness import add_results_option, print_and_save, write_results
 
 FRACTIONS = np.round(np.arange(0, 1, 0.05), 2)
 THRESHOLDS_M = (2.0, 5.0, 10.0)
@@ -174,6 +175,7 @@ def main() -> None:
     parser.add_argument("--weights", type=Path)
     parser.add_argument("--method", default="network")
     parser.add_argument("--out", type=Path)
+    add_results_option(parser)
     options = parser.parse_args()
     try:
         sets = {"synthetic, scan lines": options.synthetic,
@@ -187,6 +189,7 @@ def main() -> None:
     except BenchmarkError as exc:
         sys.exit(f"error: {exc}")
     print_and_save(markdown_table(results), results, options.out)
+    write_results("eval_uncertainty", results, sys.argv[1:], options.results)
 
 
 if __name__ == "__main__":

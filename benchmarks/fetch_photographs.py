@@ -1,6 +1,6 @@
 """Real photographs for ``sdgdepth synth --scenes flying``: Debian's wallpapers and OpenCV's samples.
 
-    PYTHONPATH=. python benchmarks/fetch_photographs.py --out photos [--cache runs/packages]
+    python -m benchmarks.fetch_photographs --out photos [--cache runs/packages]
 
 Takes every wallpaper of ``plasma-workspace-wallpapers`` (its largest picture, the light variant)
 and the photographs among the ``opencv-doc`` sample images (:data:`OPENCV_PHOTOGRAPHS`; never the
@@ -20,7 +20,7 @@ import cv2
 
 from sdgdepth_cli.io.images import read_rgb, write_rgb
 
-from debian_packages import PackageError, unpacked_package
+from benchmarks.debian_packages import PackageError, unpacked_package
 
 WALLPAPERS = "plasma-workspace-wallpapers"
 OPENCV_SAMPLES = "opencv-doc"

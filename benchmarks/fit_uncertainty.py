@@ -1,7 +1,7 @@
 """Fit the constants of ``sdgdepth_cli/inference/uncertainty.py`` to a method's errors on training frames.
 
-    PYTHONPATH=. python benchmarks/fit_uncertainty.py --set prep/gen5/manifest.jsonl out/gen5 \\
-        [--set MANIFEST PREDICTIONS ...] [--samples 200000] [--out fit.json]
+    python -m benchmarks.fit_uncertainty --set prep/gen5/manifest.jsonl out/gen5 \\
+        [--set MANIFEST PREDICTIONS ...] [--samples 200000] [--out fit.json] [--results DIR]
 
 Each ``--set`` is a prepared manifest of training scenes with ground truth (never an evaluation
 set) and the folder of ``sdgdepth infer --format exr`` depth maps of its frames; the sets weigh
@@ -12,13 +12,14 @@ constants, on a seeded sample of ground-truth pixels; it prints the constants, t
 pixels within one and two standard deviations and how much RMSE drops when the 10 % most uncertain
 pixels are removed, on the same frames. The fitted constants are then scaled by one factor so that
 68 % of the errors lie within one standard deviation, as for a normal distribution
-(:func:`calibrated`).
+(:func:`calibrated`). The result is also saved in ``benchmarks/results/fit_uncertainty.json``.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import sys
 from dataclasses import asdict, astuple, replace
 from pathlib import Path
 
@@ -30,6 +31,8 @@ from sdgdepth_cli.inference.uncertainty import MAX_SIGMA_M, UncertaintyModel, ed
 from sdgdepth_cli.io.images import read_rgb
 from sdgdepth_cli.io.maps import read_map
 from sdgdepth_cli.manifest import read_manifest
+
+from benchmarks.harness import add_results_option, write_results
 
 NORMAL_ONE_SIGMA = 0.6827
 """The share of a normal distribution within one standard deviation."""
@@ -121,6 +124,7 @@ def main() -> None:
                         metavar=("MANIFEST", "PREDICTIONS"), help="training frames and their predictions")
     parser.add_argument("--samples", type=int, default=200_000, help="pixels sampled per set")
     parser.add_argument("--out", type=Path)
+    add_results_option(parser)
     options = parser.parse_args()
     samples = [pixel_samples(manifest, predictions, options.samples) for manifest, predictions in options.set]
     data = {name: np.concatenate([sample[name] for sample in samples]) for name in samples[0]}
@@ -130,6 +134,7 @@ def main() -> None:
     print(json.dumps(result))
     if options.out:
         options.out.write_text(json.dumps(result, indent=2) + "\n")
+    write_results("fit_uncertainty", result, sys.argv[1:], options.results)
 
 
 if __name__ == "__main__":

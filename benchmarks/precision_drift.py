@@ -1,8 +1,8 @@
 """How far reduced precision moves trained weights' depth from fp32, and how fast it runs, on
 prepared frames (the accuracy half of ``infer --precision auto``'s decision).
 
-    PYTHONPATH=. python benchmarks/precision_drift.py --manifest runs/sample/prepared/manifest.jsonl \\
-        [--weights run/model.pt] [--precisions bf16] [--scale 0.34] [--no-timing] [--threads 2]
+    python -m benchmarks.precision_drift --manifest runs/sample/prepared/manifest.jsonl \\
+        [--weights run/model.pt] [--precisions bf16] [--scale 0.34] [--no-timing] [--threads 2] [--results DIR]
 
 Without ``--weights`` the bundled default weights are used. Frames are resized by ``--scale`` the
 way ``infer --scale`` resizes them. Per precision: the mean over frames of ``depth_drift`` (mean
@@ -10,7 +10,7 @@ relative depth difference from fp32, what ``auto`` compares with 1 %), the large
 drift, the sizes the frames ran at, and the median warm seconds per frame of each precision, side
 by side. ``--no-timing`` runs each precision once per frame and reports no times: for CPUs
 without bf16 kernels, where one warm-up and one timed call of ``official`` would take an hour per
-full-size frame.
+full-size frame. The report is also saved in ``benchmarks/results/precision_drift.json``.
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
+import sys
 
 import torch
 
@@ -26,6 +27,8 @@ from sdgdepth_cli.inference.frames import load_frame
 from sdgdepth_cli.inference.runner import stack_frames
 from sdgdepth_cli.manifest import read_manifest
 from sdgdepth_cli.model import load_model
+
+from benchmarks.harness import add_results_option, write_results
 
 
 def main() -> None:
@@ -38,6 +41,7 @@ def main() -> None:
     parser.add_argument("--no-timing", dest="timing", action="store_false",
                         help="one call per precision and frame, no times")
     parser.add_argument("--threads", type=int, default=2)
+    add_results_option(parser)
     args = parser.parse_args()
     if not 0 < args.scale <= 1:
         parser.error(f"--scale must be in (0, 1], got {args.scale}")
@@ -67,6 +71,7 @@ def main() -> None:
     report["drift_mean"] = {p: round(statistics.fmean(d), 5) for p, d in drifts.items()}
     report["drift_max"] = {p: round(max(d), 5) for p, d in drifts.items()}
     print(json.dumps(report))
+    write_results("precision_drift", report, sys.argv[1:], args.results, threads=args.threads)
 
 
 if __name__ == "__main__":

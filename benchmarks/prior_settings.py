@@ -1,7 +1,7 @@
 """The classical priors of the ``guided`` preset under several joint bilateral settings, against
 LiDAR linear interpolation, on held-out frames (no network involved).
 
-    PYTHONPATH=. python benchmarks/prior_settings.py --manifest prep/val/manifest.jsonl \\
+    python -m benchmarks.prior_settings --manifest prep/val/manifest.jsonl \\
         --settings 4:9:12,2:8:4,2:8:4:10 [--frames 8] [--hints uniform --hint-density 0.05 --max-depth 100]
 
 Each setting is ``spatial_sigma:radius:colour_sigma[:photometric_scale]`` (the last: the stereo
@@ -25,7 +25,7 @@ from sdgdepth_cli.evaluation.metrics import score_arrays
 from sdgdepth_cli.model.config import PriorConfig
 from sdgdepth_cli.model.prior import dense_prior
 
-from eval_synth import RANGES, held_out_frames
+from benchmarks.eval_synth import RANGES, held_out_frames
 
 
 def parse_setting(text: str) -> PriorConfig:

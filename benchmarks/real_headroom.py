@@ -1,9 +1,9 @@
 """How much a per-pixel choice between the prior and another method could gain on Aloe, and what
 photometric evidence picks when it makes that choice.
 
-    PYTHONPATH=. python benchmarks/real_headroom.py [--work runs/real] [--out headroom.json]
+    python -m benchmarks.real_headroom [--work runs/real] [--out headroom.json] [--results DIR]
 
-Reads what ``benchmarks/eval_real.py --work WORK`` wrote (each method's depth
+Reads what ``python -m benchmarks.eval_real --work WORK`` wrote (each method's depth
 ``WORK/PATTERN/METHOD/aloe.png`` and the ground truth under ``WORK/source/``) and reports, per hint
 pattern, RMSE / MAE [mm]:
 
@@ -19,7 +19,8 @@ pattern, RMSE / MAE [mm]:
   from the prior only when the gain exceeds a tenth of the prior's mean cost. This is the evidence
   a fusion can see without ground truth.
 
-The ground truth is read here for evaluation only; nothing is fitted to it.
+The ground truth is read here for evaluation only; nothing is fitted to it. The figures are saved
+in ``benchmarks/results/real_headroom.json`` (``--results DIR``: elsewhere).
 """
 
 from __future__ import annotations
@@ -36,8 +37,9 @@ from sdgdepth_cli.evaluation.hole_filling import fill_holes_like_devkit
 from sdgdepth_cli.evaluation.metrics import depth_metrics
 from sdgdepth_cli.io.maps import read_map
 
-from eval_real import (ALOE_BASELINE_M, ALOE_FILES, ALOE_FOCAL_PX, FRAME_ID, NETWORK, PATTERNS, BenchmarkError,
-                       ground_truth_depth, names_from, print_and_save)
+from benchmarks.eval_real import (ALOE_BASELINE_M, ALOE_FILES, ALOE_FOCAL_PX, FRAME_ID, NETWORK, PATTERNS,
+                                  BenchmarkError, ground_truth_depth, names_from)
+from benchmarks.harness import add_results_option, print_and_save, write_results
 
 PRIOR = "stereo-guided"
 PHOTOMETRIC_CANDIDATES = (PRIOR, "sgbm", "lidar-linear")
@@ -92,7 +94,7 @@ def headroom(work: Path, pattern: str) -> dict[str, dict[str, float]]:
     for method in (NETWORK, *METHODS):
         path = work / pattern / method / f"{FRAME_ID}.png"
         if not path.is_file():
-            raise BenchmarkError(f"{path}: missing (run benchmarks/eval_real.py --work {work} first)")
+            raise BenchmarkError(f"{path}: missing (run python -m benchmarks.eval_real --work {work} first)")
         depths[method] = fill_holes_like_devkit(read_map(path, "depth"))  # as score fills them
     prior = depths[PRIOR]
     best = {key: min(scores(depths[m], truth)[key] for m in METHODS) for key in ("rmse", "mae")}
@@ -135,12 +137,14 @@ def main() -> None:
     parser.add_argument("--work", type=Path, default=Path("runs/real"), help="eval_real.py's working folder")
     parser.add_argument("--patterns", default=",".join(PATTERNS), help="hint patterns, comma separated")
     parser.add_argument("--out", type=Path, help="write the results as JSON here")
+    add_results_option(parser)
     args = parser.parse_args()
     try:
         results = {pattern: headroom(args.work, pattern) for pattern in names_from(args.patterns, PATTERNS, "--patterns")}
     except BenchmarkError as exc:
         sys.exit(f"real_headroom: {exc}")
     print_and_save(markdown_table(results), results, args.out)
+    write_results("real_headroom", results, sys.argv[1:], args.results)
 
 
 if __name__ == "__main__":

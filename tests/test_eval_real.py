@@ -11,19 +11,13 @@ import cv2
 import numpy as np
 import pytest
 
+from benchmarks import eval_adapt, eval_real
 from sdgdepth_cli.baselines import METHODS
 from sdgdepth_cli.io.maps import read_map
 from tests.fixtures.frames import ramp_frame
-from tests.fixtures.scripts import benchmark_script
 
 ROOT = Path(__file__).resolve().parents[1]
-EVAL_REAL = ROOT / "benchmarks" / "eval_real.py"
-
-
-@pytest.fixture(scope="module")
-def eval_real():
-    with benchmark_script("eval_real") as module:
-        yield module
+EVAL_REAL = ("-m", "benchmarks.eval_real")
 
 
 def _stand_in_aloe(folder: Path, height: int = 96, width: int = 160) -> Path:
@@ -38,7 +32,7 @@ def _stand_in_aloe(folder: Path, height: int = 96, width: int = 160) -> Path:
     return folder
 
 
-def test_scan_lines_are_curved_rows_of_about_four_percent_of_the_pixels(eval_real):
+def test_scan_lines_are_curved_rows_of_about_four_percent_of_the_pixels():
     gt = np.full((1110, 1282), 5.0, np.float32)
     gt[:, :40] = 0  # no ground truth there: no hints either
     hints = eval_real.scan_line_hint_depth(gt)
@@ -52,7 +46,7 @@ def test_scan_lines_are_curved_rows_of_about_four_percent_of_the_pixels(eval_rea
     np.testing.assert_array_equal(hints, eval_real.scan_line_hint_depth(gt))  # seeded
 
 
-def test_uniform_hints_take_five_percent_of_the_pixels_from_the_ground_truth(eval_real):
+def test_uniform_hints_take_five_percent_of_the_pixels_from_the_ground_truth():
     gt = np.random.default_rng(0).uniform(3, 14, (200, 300)).astype(np.float32)
     hints = eval_real.hint_depth(gt, "uniform")
     assert (hints > 0).mean() == pytest.approx(0.05, abs=1e-3)
@@ -61,7 +55,7 @@ def test_uniform_hints_take_five_percent_of_the_pixels_from_the_ground_truth(eva
         eval_real.hint_depth(gt, "rings")
 
 
-def test_the_dataset_folder_holds_depth_from_the_disparity_and_the_calibration(eval_real, tmp_path):
+def test_the_dataset_folder_holds_depth_from_the_disparity_and_the_calibration(tmp_path):
     frames = _stand_in_aloe(tmp_path / "aloe")
     folder = eval_real.write_dataset(tmp_path / "data", frames, "scan-lines")
     gt = read_map(folder / "gt" / "aloe.exr", "depth")
@@ -74,7 +68,7 @@ def test_the_dataset_folder_holds_depth_from_the_disparity_and_the_calibration(e
     assert json.loads((folder / "calib.json").read_text()) == {"fx": 3740.0, "baseline": 0.160}
 
 
-def test_fetching_uses_the_cache_and_fails_in_one_line_without_apt(eval_real, tmp_path, monkeypatch):
+def test_fetching_uses_the_cache_and_fails_in_one_line_without_apt(tmp_path, monkeypatch):
     frames = _stand_in_aloe(tmp_path / "cache")
     assert eval_real.fetch_aloe(frames) == frames  # nothing to fetch
     monkeypatch.setenv("PATH", str(tmp_path / "no-tools"))
@@ -82,7 +76,7 @@ def test_fetching_uses_the_cache_and_fails_in_one_line_without_apt(eval_real, tm
         eval_real.fetch_aloe(tmp_path / "empty")
 
 
-def test_the_table_compares_the_network_with_the_best_classical_method(eval_real):
+def test_the_table_compares_the_network_with_the_best_classical_method():
     row = lambda rmse, mae: {"rmse": rmse, "mae": mae, "irmse": 1.0, "imae": 0.5, "seconds_per_frame": 0.1}  # noqa: E731
     results = {"uniform": {"network": row(90, 45), "lidar-linear": row(100, 60), "stereo-guided": row(120, 50),
                            "knockout:no_prior": row(99, 45)}}
@@ -92,11 +86,11 @@ def test_the_table_compares_the_network_with_the_best_classical_method(eval_real
 
 
 def test_bad_options_fail_in_one_line(tmp_path):
-    done = subprocess.run([sys.executable, str(EVAL_REAL), "--work", str(tmp_path), "--frames", str(tmp_path),
+    done = subprocess.run([sys.executable, *EVAL_REAL, "--work", str(tmp_path), "--frames", str(tmp_path),
                            "--patterns", "rings"], capture_output=True, text=True, cwd=ROOT)
     assert done.returncode == 1 and done.stderr.strip().count("\n") == 0
     assert "--patterns: unknown or empty rings" in done.stderr
-    done = subprocess.run([sys.executable, str(EVAL_REAL), "--work", str(tmp_path), "--frames", str(tmp_path)],
+    done = subprocess.run([sys.executable, *EVAL_REAL, "--work", str(tmp_path), "--frames", str(tmp_path)],
                           capture_output=True, text=True, cwd=ROOT)
     assert done.returncode == 1 and "missing aloeL.jpg, aloeR.jpg, aloeGT.png" in done.stderr
 
@@ -105,8 +99,8 @@ def test_bad_options_fail_in_one_line(tmp_path):
 def test_every_method_and_the_knockouts_run_through_the_cli(tmp_path):
     frames = _stand_in_aloe(tmp_path / "aloe")
     report = tmp_path / "report.json"
-    done = subprocess.run([sys.executable, str(EVAL_REAL), "--work", str(tmp_path / "work"), "--frames", str(frames),
-                           "--patterns", "uniform", "--knockouts", "--out", str(report)],
+    done = subprocess.run([sys.executable, *EVAL_REAL, "--work", str(tmp_path / "work"), "--frames", str(frames),
+                           "--patterns", "uniform", "--knockouts", "--out", str(report), "--results", str(tmp_path)],
                           capture_output=True, text=True, cwd=ROOT, timeout=900)
     assert done.returncode == 0, done.stderr
     rows = json.loads(report.read_text())["uniform"]
@@ -115,10 +109,11 @@ def test_every_method_and_the_knockouts_run_through_the_cli(tmp_path):
     assert all(np.isfinite(row["rmse"]) and row["rmse"] > 0 and row["seconds_per_frame"] > 0 for row in rows.values())
     assert rows["knockout:no_prior"]["rmse"] != rows["network"]["rmse"]
     assert "| uniform | network |" in done.stdout
+    assert json.loads((tmp_path / "eval_real.json").read_text())["figures"] == json.loads(report.read_text())
 
 
 @pytest.mark.slow
-def test_the_real_aloe_pair_is_fetched_with_its_ground_truth(eval_real, tmp_path):
+def test_the_real_aloe_pair_is_fetched_with_its_ground_truth(tmp_path):
     try:
         frames = eval_real.fetch_aloe(tmp_path / "source")
     except eval_real.BenchmarkError as exc:
@@ -129,14 +124,13 @@ def test_the_real_aloe_pair_is_fetched_with_its_ground_truth(eval_real, tmp_path
     assert 2.8 < gt[gt > 0].min() < 2.9 and 13.8 < gt.max() < 14.0
 
 
-EVAL_ADAPT = ROOT / "benchmarks" / "eval_adapt.py"
+EVAL_ADAPT = ("-m", "benchmarks.eval_adapt")
 
 
-def test_eval_adapt_tabulates_before_and_after_and_needs_photographs_for_a_new_rig(eval_real, tmp_path):
-    with benchmark_script("eval_adapt") as module:
-        table = module.markdown_table({"aloe uniform": _adapt_row()})
+def test_eval_adapt_tabulates_before_and_after_and_needs_photographs_for_a_new_rig(tmp_path):
+    table = eval_adapt.markdown_table({"aloe uniform": _adapt_row()})
     assert "| aloe uniform | 100 / 50 | 80 / 55 | -20.0 % / +10.0 % | 12 | 40 / 30 |" in table
-    done = subprocess.run([sys.executable, str(EVAL_ADAPT), "new-rig", "--work", str(tmp_path)],
+    done = subprocess.run([sys.executable, *EVAL_ADAPT, "new-rig", "--work", str(tmp_path)],
                           capture_output=True, text=True, cwd=ROOT)
     assert done.returncode == 1 and "new-rig needs --photos DIR" in done.stderr
 
@@ -153,9 +147,10 @@ def test_eval_adapt_new_rig_runs_through_the_cli(tmp_path):
     rng = np.random.default_rng(0)
     for name in ("a.jpg", "b.jpg"):
         cv2.imwrite(str(photos / name), cv2.resize(rng.integers(0, 256, (30, 40, 3)).astype(np.uint8), (400, 300)))
-    done = subprocess.run([sys.executable, str(EVAL_ADAPT), "new-rig", "--work", str(tmp_path / "work"), "--photos",
+    done = subprocess.run([sys.executable, *EVAL_ADAPT, "new-rig", "--work", str(tmp_path / "work"), "--photos",
                            str(photos), "--frames", "2", "--held-out", "1", "--minutes", "0.05",
-                           "--out", str(tmp_path / "r.json")], capture_output=True, text=True, cwd=ROOT, timeout=900)
+                           "--out", str(tmp_path / "r.json"), "--results", str(tmp_path)],
+                          capture_output=True, text=True, cwd=ROOT, timeout=900)
     assert done.returncode == 0, done.stderr
     result = json.loads((tmp_path / "r.json").read_text())["new-rig"]
     assert result["steps"] >= 1 and result["before"]["rmse"] > 0 and result["after"]["rmse"] > 0

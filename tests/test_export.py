@@ -157,15 +157,14 @@ def test_a_file_that_is_not_an_export_is_named(name, tmp_path):
 
 
 def test_compare_engines_reports_each_files_agreement_with_pytorch(tmp_path):
-    from tests.fixtures.scripts import benchmark_script
+    from benchmarks import compare_engines
 
     manifest = write_ramp_frames(tmp_path / "data", [SIZE, SIZE])
     export(load_model(None, preset="guided", device="cpu", inference_only=True), SIZE, "torchscript", tmp_path / "g.pt")
-    with benchmark_script("compare_engines") as script:
-        results = script.compare(manifest, [tmp_path / "g.pt"], None, 2, tmp_path / "work")
-        assert results["g.pt"]["engine"] == "torchscript" and results["g.pt"]["pixels"] == 2 * SIZE[0] * SIZE[1]
-        assert results["g.pt"]["share_within_1_mm"] >= 0.999 and results["g.pt"]["largest_mm"] < 10
-        assert "| g.pt | torchscript |" in script.markdown_table(results)
-        (tmp_path / "g.bin").write_bytes(b"")
-        with pytest.raises(script.BenchmarkError, match=r"g.bin: not an export"):
-            script.compare(manifest, [tmp_path / "g.bin"], None, 1, tmp_path / "work")
+    results = compare_engines.compare(manifest, [tmp_path / "g.pt"], None, 2, tmp_path / "work")
+    assert results["g.pt"]["engine"] == "torchscript" and results["g.pt"]["pixels"] == 2 * SIZE[0] * SIZE[1]
+    assert results["g.pt"]["share_within_1_mm"] >= 0.999 and results["g.pt"]["largest_mm"] < 10
+    assert "| g.pt | torchscript |" in compare_engines.markdown_table(results)
+    (tmp_path / "g.bin").write_bytes(b"")
+    with pytest.raises(compare_engines.BenchmarkError, match=r"g.bin: not an export"):
+        compare_engines.compare(manifest, [tmp_path / "g.bin"], None, 1, tmp_path / "work")

@@ -6,36 +6,30 @@ import cv2
 import numpy as np
 import pytest
 
+from benchmarks import real_headroom
 from sdgdepth_cli.baselines import METHODS
 from sdgdepth_cli.io.maps import write_map
 from tests.fixtures.frames import ramp_frame
-from tests.fixtures.scripts import benchmark_script
-
-
-@pytest.fixture(scope="module")
-def headroom():
-    with benchmark_script("real_headroom") as module:
-        yield module
 
 
 def _grey(image: np.ndarray) -> np.ndarray:
     return cv2.cvtColor(image, cv2.COLOR_RGB2GRAY).astype(np.float32)
 
 
-def test_the_true_disparity_explains_the_right_image_best(headroom):
+def test_the_true_disparity_explains_the_right_image_best():
     frame = ramp_frame(64, 128, seed=1)
     left, right = _grey(frame.left), _grey(frame.right)
     truth = np.linspace(4.0, 12.0, 64, dtype=np.float32)[:, None].repeat(128, 1)
     inner = (slice(8, -8), slice(24, -24))
-    right_cost = headroom.zncc_cost(left, right, truth, 5)[inner]
+    right_cost = real_headroom.zncc_cost(left, right, truth, 5)[inner]
     for wrong in (truth + 3, truth - 3):
-        assert (right_cost < headroom.zncc_cost(left, right, wrong, 5)[inner]).mean() > 0.9
+        assert (right_cost < real_headroom.zncc_cost(left, right, wrong, 5)[inner]).mean() > 0.9
     assert right_cost.mean() < 0.05
 
 
-def test_the_oracle_takes_whichever_candidate_is_nearer_the_truth(headroom):
+def test_the_oracle_takes_whichever_candidate_is_nearer_the_truth():
     truth = np.array([[5.0, 5.0, 0.0]])
-    np.testing.assert_array_equal(headroom.oracle(np.array([[4.0, 6.0, 1.0]]), np.array([[5.5, 8.0, 2.0]]), truth),
+    np.testing.assert_array_equal(real_headroom.oracle(np.array([[4.0, 6.0, 1.0]]), np.array([[5.5, 8.0, 2.0]]), truth),
                                   [[5.5, 6.0, 1.0]])
 
 
@@ -51,10 +45,10 @@ def _work_folder(folder, truth: np.ndarray) -> None:
         write_map(folder / "uniform" / method / "aloe.png", truth * (1 + 0.01 * offset) + rng.normal(0, 0.05, truth.shape))
 
 
-def test_each_pattern_gets_the_target_the_oracles_and_the_photometric_rows(headroom, tmp_path):
+def test_each_pattern_gets_the_target_the_oracles_and_the_photometric_rows(tmp_path):
     truth = np.full((48, 96), 3740 * 0.16 / 50)
     _work_folder(tmp_path, truth)
-    rows = headroom.headroom(tmp_path, "uniform")
+    rows = real_headroom.headroom(tmp_path, "uniform")
     classical = {m: rows[m] for m in METHODS}
     assert rows["target"]["rmse"] == pytest.approx(0.9 * min(r["rmse"] for r in classical.values()))
     prior = rows["stereo-guided"]
@@ -65,12 +59,12 @@ def test_each_pattern_gets_the_target_the_oracles_and_the_photometric_rows(headr
     assert {"photometric:5", "photometric:9+margin"} <= set(rows)
     assert 0 <= rows["photometric:5"]["moved_share"] <= 1
     assert 0 < rows["prior far off"]["pixel_share"] <= 1
-    table = headroom.markdown_table({"uniform": rows})
+    table = real_headroom.markdown_table({"uniform": rows})
     assert "| uniform | oracle:sgbm |" in table and "of the squared error in" in table
 
 
-def test_a_missing_method_names_its_file_and_eval_real(headroom, tmp_path):
+def test_a_missing_method_names_its_file_and_eval_real(tmp_path):
     _work_folder(tmp_path, np.full((48, 96), 10.0))
     (tmp_path / "uniform" / "sgbm" / "aloe.png").unlink()
-    with pytest.raises(headroom.BenchmarkError, match=r"sgbm/aloe.png: missing \(run benchmarks/eval_real.py"):
-        headroom.headroom(tmp_path, "uniform")
+    with pytest.raises(real_headroom.BenchmarkError, match=r"sgbm/aloe.png: missing \(run python -m benchmarks.eval_real"):
+        real_headroom.headroom(tmp_path, "uniform")

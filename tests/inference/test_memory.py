@@ -20,7 +20,7 @@ from sdgdepth_cli.inference.memory import (
 )
 from sdgdepth_cli.inference.scaling import scaled_size
 
-BENCH = Path(__file__).resolve().parents[2] / "benchmarks" / "bench_scaling.py"
+ROOT = Path(__file__).resolve().parents[2]
 
 
 class TestEstimate:
@@ -51,8 +51,8 @@ class TestEstimate:
 @pytest.mark.parametrize("preset, size", [("guided", "384x640"), ("official", "256x512")])
 def test_the_estimate_is_within_20_percent_of_the_measured_peak(preset: str, size: str) -> None:
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    done = subprocess.run([sys.executable, str(BENCH), "--measure-one", preset, size],
-                          capture_output=True, text=True, env=env, check=True)
+    done = subprocess.run([sys.executable, "-m", "benchmarks.bench_scaling", "--measure-one", preset, size],
+                          capture_output=True, text=True, env=env, cwd=ROOT, check=True)
     measured = json.loads(done.stdout.strip().splitlines()[-1])["peak_rss_mib"]
     height, width = (int(v) for v in size.split("x"))
     assert estimate_peak_mib(preset, height, width) == pytest.approx(measured, rel=0.2)

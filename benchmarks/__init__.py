@@ -1,0 +1,1 @@
+"""The benchmark and evaluation scripts, each run from the repository root as ``python -m benchmarks.<name>``."""
