@@ -9,7 +9,7 @@ import re
 from pathlib import Path
 from typing import NamedTuple
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 PACKAGE = "sdgdepth_cli"
 ARCHITECTURE = ROOT / "docs" / "architecture.md"
 _ROW = re.compile(r"^\|\s*(\d+)\s*\|\s*([\w ]+?)\s*\|([^|]*)\|")
