@@ -177,8 +177,10 @@ def _format_summary(summary: RunSummary) -> str:
 @split_option("Dataset folder INPUT: part(s) to take, as `sdgdepth prepare --split`.")
 @click.option("--raw-root", type=click.Path(exists=True, file_okay=False, path_type=Path),
               help="Dataset folder INPUT (kitti-completion): where the KITTI raw drives are.")
-@click.option("--workers", type=click.IntRange(min=1), default=2, show_default=True,
+@click.option("--io-threads", type=click.IntRange(min=1), default=2, show_default=True,
               help="Threads decoding inputs and writing outputs alongside the network.")
+@click.option("--workers", type=click.IntRange(min=1), default=None, hidden=True,
+              deprecated="--io-threads replaces it (--workers means processes in train and adapt)")
 @click.option("--scale", default="1", show_default=True, metavar="F|auto", callback=_parse_scale,
               help="Run the network on images resized by F (0 < F <= 1; focal length and hints follow) and "
                    "bring its maps back to the input size. auto: the largest scale that fits the memory "
@@ -202,7 +204,7 @@ def _format_summary(summary: RunSummary) -> str:
                    "instead of warning about them.")
 @threads_option()
 @json_option("No progress bar; print a JSON summary on stdout.")
-def infer(as_json: bool, **options: Any) -> None:
+def infer(as_json: bool, workers: int | None, **options: Any) -> None:
     """Predict depth for every frame of INPUT: a manifest.jsonl from `sdgdepth prepare`, a
     prepared folder, or a dataset folder prepare understands (prepared into DIR/prepared).
 
@@ -224,6 +226,8 @@ def infer(as_json: bool, **options: Any) -> None:
     from sdgdepth_cli.inference.job import InferRequest, infer_job
     from sdgdepth_cli.io.folder_lock import folder_lock
 
+    if workers is not None:  # the deprecated spelling of --io-threads
+        options["io_threads"] = workers
     request = InferRequest(**options)  # the options are named as its fields, parsed by their callbacks
     launch = launch_context()
     mine = request.shard.of_process(launch)

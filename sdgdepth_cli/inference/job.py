@@ -52,7 +52,7 @@ class InferRequest:
     layout: str = "auto"
     splits: tuple[str, ...] = ()
     raw_root: Path | None = None
-    workers: int = 2
+    io_threads: int = 2
     scale: float | None = 1.0
     """Resize the frames by this factor for the network; None: ``auto`` (:class:`~sdgdepth_cli.inference.plan.ScaleRequest`)."""
     max_width: int | None = None
@@ -187,7 +187,7 @@ def _run(request: InferRequest, model: Predictor, made_with: dict[str, Any], ent
     if request.method != "network" and precision == AUTO:
         precision = "fp32"  # a classical method has no arithmetic to choose
     options = RunOptions(batch_size=request.batch_size, precision=precision, shard=shard, overwrite=request.overwrite,
-                         made_with=made_with, workers=request.workers, scale=ScaleRequest(request.scale, request.max_width),
+                         made_with=made_with, io_threads=request.io_threads, scale=ScaleRequest(request.scale, request.max_width),
                          memory_limit_mib=request.memory_limit_mib, strict=request.strict)
     callbacks = RunCallbacks(on_start=observer.on_total, on_frame=on_frame,
                              on_warning=lambda line: observer.say(f"warning: {line}"))

@@ -58,7 +58,8 @@ class RunOptions:
     overwrite: bool = False
     made_with: Mapping[str, Any] = field(default_factory=dict)
     """What else the outputs depend on (the method, the weights' stamp), recorded with each frame."""
-    workers: int = 2
+    io_threads: int = 2
+    """Threads decoding inputs and writing outputs alongside the network."""
     scale: ScaleRequest = ScaleRequest()
     memory_limit_mib: float | None = None
     strict: bool = False

@@ -155,7 +155,7 @@ def run_inference(model: Predictor, entries: Sequence[ManifestEntry], spec: Outp
     if callbacks.on_start is not None:
         callbacks.on_start(len(todo))
     _Pass(model, spec, plan, summary, made_from, chosen, callbacks.on_frame, on_warning, o.strict).run(
-        batches, o.workers, o.batch_size)
+        batches, o.io_threads, o.batch_size)
     return summary
 
 
@@ -233,15 +233,15 @@ class _Pass:
     strict: bool = False
     """Fail the frames whose inputs disagree, instead of warning."""
 
-    def run(self, batches: list[list[ManifestEntry]], workers: int, batch_size: int) -> None:
+    def run(self, batches: list[list[ManifestEntry]], io_threads: int, batch_size: int) -> None:
         """Load, predict and write every batch; the run's times and peak memory into the summary."""
         device, summary = self.model.device, self.summary
         if device.type == "cuda":
             torch.cuda.reset_peak_memory_stats(device)
         start = time.perf_counter()
-        writer = OutputWriter(self.spec, self.frame_done, workers=workers, max_pending=2 * batch_size + 2)
+        writer = OutputWriter(self.spec, self.frame_done, workers=io_threads, max_pending=2 * batch_size + 2)
         try:
-            with BatchLoader(batches, workers=workers, prefetch=2, check_inputs=True) as loader:
+            with BatchLoader(batches, workers=io_threads, prefetch=2, check_inputs=True) as loader:
                 for loaded in loader:
                     for failure in loaded.failures:
                         self.frame_done(failure.id, failure)

@@ -265,3 +265,18 @@ def test_limit_takes_the_first_frames_of_a_manifest_or_a_dataset(tmp_path):
                      "--json")
     assert result.exit_code == 0 and json.loads(result.stdout)["frames"] == 1
     assert len(read_manifest(tmp_path / "rig_out" / "prepared" / "manifest.jsonl")) == 1
+
+
+def test_workers_is_the_deprecated_spelling_of_io_threads(tmp_path):
+    """``--workers`` means processes in train and adapt; infer's threads are ``--io-threads`` (the old
+    spelling still runs, with a deprecation warning, and is not offered in --help)."""
+    sample = ROOT / "sample_data" / "kitti"
+    new = run_cli("infer", sample, "--layout", "kitti-completion", "--out", tmp_path / "new", "--method", "lidar-linear",
+                  "--io-threads", "1", "--json")
+    old = run_cli("infer", sample, "--layout", "kitti-completion", "--out", tmp_path / "old", "--method", "lidar-linear",
+                  "--workers", "1", "--json")
+    assert new.exit_code == old.exit_code == 0, (new.output, old.output)
+    assert "deprecated" not in new.stderr and "--io-threads replaces it" in old.stderr
+    assert json.loads(old.stdout)["written"] == 3
+    help_text = run_cli("infer", "--help").output
+    assert "--io-threads" in help_text and "--workers" not in help_text
