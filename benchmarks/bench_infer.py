@@ -71,7 +71,7 @@ def main() -> None:
     parser.add_argument("--weights", type=Path, default=None)
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--batch-size", type=int, default=1)
-    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--workers", type=int, default=2, help="decode and write threads (infer --io-threads)")
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
     add_results_option(parser)
     args = parser.parse_args()
@@ -93,7 +93,7 @@ def main() -> None:
         model.predict(*read_inputs(entries[0]))  # warm-up: first-call allocations
         loop_s, loop_network_s = predict_loop(model, entries, root / "loop")
         summary = run_inference(model, entries, OutputSpec(root / "infer", ("png",)),
-                                RunOptions(batch_size=args.batch_size, workers=args.workers))
+                                RunOptions(batch_size=args.batch_size, io_threads=args.workers))
         differences = np.concatenate([np.abs(read_map(root / "loop" / f"{e.id}.png") - read_map(root / "infer" / f"{e.id}.png")).ravel()
                                       for e in entries])
 
