@@ -106,7 +106,7 @@ def quality(frames: int, size: str, threads: int) -> dict[str, dict]:
         sdgdepth("prepare", str(root / "synth"), "--out", str(root / "prepared"), threads=threads)
         for scale in ("1", "0.5"):
             out = str(root / f"scale{scale}")
-            infer = sdgdepth("infer", manifest, "--out", out, "--scale", scale, "--workers", "1", threads=threads)
+            infer = sdgdepth("infer", manifest, "--out", out, "--scale", scale, "--io-threads", "1", threads=threads)
             scored = sdgdepth("score", out, "--manifest", manifest, "--jobs", "1", threads=threads)
             results[scale] = {"network_s_per_frame": round(infer["network_seconds_per_frame"], 2),
                               "peak_rss_mib": round(infer["peak_rss_mib"]),

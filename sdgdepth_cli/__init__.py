@@ -2,7 +2,7 @@
 
 The packages are layered (core, platform, records, domain, applications, interface, entry): a module
 imports only from its own package and from lower layers. The table is in ``docs/architecture.md``
-and ``tests/test_layering.py`` enforces it.
+and ``tests/meta/test_layering.py`` enforces it.
 
 Importing the package changes no process-wide setting; the ``sdgdepth`` command does
 (:func:`sdgdepth_cli.heap.prefer_huge_pages`, OpenCV's log level).

@@ -9,7 +9,7 @@ measurements).
 
 glibc keeps freed blocks below its (self-raising, up to 32 MB) mmap threshold inside the heap.
 Loading a checkpoint frees two copies of the weights (the file's tensors and, for an inference-only
-model, the network before batch-norm folding): about 300 MB for ``official`` that stay resident,
+model, the network before batch-norm folding), which stay resident
 and that the forward pass's differently sized volumes reuse only in part, so peak RSS grows by
 most of it. ``malloc_trim`` returns those pages; there is no Python or torch call for it.
 """

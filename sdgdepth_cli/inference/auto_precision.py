@@ -2,7 +2,7 @@
 within :data:`MAX_DRIFT` of its depth; else fp32. A CPU without bf16 kernels
 (:func:`~sdgdepth_cli.precision.has_native_kernels`) keeps fp32 without trying bf16.
 
-Measured once per run, on its first batch: each candidate runs twice and the second (warm) call
+Decided once per run, on its first batch: each candidate runs twice and the second (warm) call
 is timed, so one-time costs (kernel selection, allocation) count for neither. That batch's
 outputs come from the chosen precision.
 """

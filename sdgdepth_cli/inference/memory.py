@@ -26,7 +26,7 @@ class MemoryModel:
     per_megapixel_mib: float
 
 
-# Fitted with ``benchmarks/bench_scaling.py --threads 1 --fit`` (CPU, fp32, huge pages on as the
+# Fitted with ``python -m benchmarks.bench_scaling --threads 1 --fit`` (CPU, fp32, huge pages on as the
 # ``sdgdepth`` command sets them): one ``predict`` per size in a fresh process, peak from
 # :func:`peak_rss_mib` (VmHWM), a least-squares line through the peaks against the padded
 # megapixels; the peaks and the fit's error are in ``benchmarks/README.md``. Refit
