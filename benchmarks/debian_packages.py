@@ -39,6 +39,6 @@ def unpacked_package(package: str, cache: Path) -> Path:
         archives = sorted(Path(scratch).glob(f"{package}_*.deb"))
         if not archives:
             raise PackageError(f"apt-get download {package}: left no {package}_*.deb in {scratch}")
-        run_tool(["dpkg-deb", "-x", str(archives[0]), "unpacked"], scratch)
+        run_tool(["dpkg-deb", "-x", archives[0].name, "unpacked"], scratch)  # run in scratch: the name, not a relative path
         (Path(scratch) / "unpacked").replace(root)
     return root
