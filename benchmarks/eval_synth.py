@@ -141,6 +141,7 @@ def main() -> None:
         model = DepthModel(network, model.preset, torch.device("cpu"))
     report = evaluate(model, args.manifest, not args.no_baselines, args.hints, args.hint_density, args.max_depth,
                       args.nuisance_seed)
+    report = {"network": {"preset": model.preset, "weights": args.weights or "bundled"}, **report}
     text = json.dumps(report, indent=2)
     if args.out:
         with open(args.out, "w", encoding="utf-8") as f:
