@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from sdgdepth_cli.geometry import depth_to_disparity
-from sdgdepth_cli.inference.support import unsupported_pixels
+from sdgdepth_cli.inference.support import SIGMA_MARGIN, unsupported_pixels
 from sdgdepth_cli.inference.uncertainty import MAX_SIGMA_M, UncertaintyModel, edge_range, feature_sigma, hint_reach
 from sdgdepth_cli.io.images import read_rgb
 from sdgdepth_cli.io.maps import read_map
@@ -40,9 +40,11 @@ START = UncertaintyModel(floor=0.3, edge_gain=0.3, reach_gain=0.05, unsupported_
 """Where the search starts (any positive constants do: the likelihood has one optimum here)."""
 
 
-def pixel_samples(manifest: Path, predictions: Path, samples: int, seed: int = 0) -> dict[str, np.ndarray]:
+def pixel_samples(manifest: Path, predictions: Path, samples: int, seed: int = 0,
+                  stereo_margin: int = SIGMA_MARGIN) -> dict[str, np.ndarray]:
     """Depth errors [m], depths, focal x baselines and the three features at a seeded sample of every
-    frame's ground-truth pixels."""
+    frame's ground-truth pixels (the unsupported one with the stereo evidence ``stereo_margin`` px
+    inside its region)."""
     rng = np.random.default_rng(seed)
     entries = read_manifest(manifest)
     per_frame = max(1, samples // len(entries))
@@ -61,7 +63,8 @@ def pixel_samples(manifest: Path, predictions: Path, samples: int, seed: int = 0
         columns["focal_baseline"].append(np.full(len(rows), fb))
         columns["edge"].append(edge_range(disparity)[rows, cols])
         columns["reach"].append(hint_reach(hint)[rows, cols])
-        unsupported = unsupported_pixels(depth, read_rgb(entry.left), read_rgb(entry.right), hint, fb)
+        unsupported = unsupported_pixels(depth, read_rgb(entry.left), read_rgb(entry.right), hint, fb,
+                                         margin=stereo_margin)
         columns["unsupported"].append(unsupported[rows, cols].astype(np.float32))
     return {name: np.concatenate(parts) for name, parts in columns.items()}
 
@@ -123,10 +126,13 @@ def main() -> None:
     parser.add_argument("--set", nargs=2, action="append", required=True, type=Path,
                         metavar=("MANIFEST", "PREDICTIONS"), help="training frames and their predictions")
     parser.add_argument("--samples", type=int, default=200_000, help="pixels sampled per set")
+    parser.add_argument("--stereo-margin", type=int, default=SIGMA_MARGIN,
+                        help="px inside its region that stereo evidence counts (default: the standard deviation's)")
     parser.add_argument("--out", type=Path)
     add_results_option(parser)
     options = parser.parse_args()
-    samples = [pixel_samples(manifest, predictions, options.samples) for manifest, predictions in options.set]
+    samples = [pixel_samples(manifest, predictions, options.samples, stereo_margin=options.stereo_margin)
+               for manifest, predictions in options.set]
     data = {name: np.concatenate([sample[name] for sample in samples]) for name in samples[0]}
     model = calibrated(fit(data), data)
     result = {"model": asdict(model), **quality(model, data),

@@ -16,9 +16,11 @@ sees phantom obstacles; with the mask they are 0, "no value", in every map.
 - *Stereo evidence for the value*: on a textured patch (grey-level standard deviation of at least
   :data:`MIN_TEXTURE` over :data:`TEXTURE_WINDOW`, above a camera's noise), OpenCV's semi-global
   matcher with its left-right and uniqueness checks (:func:`~sdgdepth_cli.baselines.sgbm_disparity`)
-  finds a match within :data:`STEREO_TOLERANCE_PX` of the map's disparity. Without the texture
-  test, the matcher's smoothing carries a wall's disparity into the flat sky beside it, where a
-  network that did the same would be confirmed. Stereo cannot vouch where the right camera does not
+  finds a match within :data:`STEREO_TOLERANCE_PX` of the map's disparity, at least
+  :data:`EDGE_MARGIN` px inside the region where it does. Without the texture test, the matcher's
+  smoothing carries a wall's disparity into the flat sky beside it, where a network that did the
+  same would be confirmed; without the margin, the windows straddling the wall's edge do the same
+  for the strip of sky along it. Stereo cannot vouch where the right camera does not
   see the point (``x - d < 0``) or beyond the disparities the method searched.
 
 The constants were chosen on synthetic selection scenes (seed 3; never the held-out sets or a
@@ -50,6 +52,13 @@ STEREO_TOLERANCE_PX = 1.0
 MIN_TEXTURE = 3.0
 """Grey levels (0..255): the standard deviation of a patch that stereo can match."""
 TEXTURE_WINDOW = 7
+EDGE_MARGIN = max(SGBM_BLOCK_SIZE, TEXTURE_WINDOW) // 2
+"""Stereo evidence stops this far [px] from the edge of the region it covers: half the larger of the
+matcher's block and the texture window, which both straddle the region's edge that far."""
+SIGMA_MARGIN = 0
+"""The margin of the stereo evidence the standard deviation's "nothing supports it" term reads: none,
+which ranks the errors of the training scenes better than :data:`EDGE_MARGIN` (``python -m
+benchmarks.fit_uncertainty --stereo-margin``, ``benchmarks/README.md``, "Uncertainty")."""
 _FLAT = 1e6  # a spatial sigma that makes the prior's window flat: every hint in reach counts alike
 _SEARCH_STEP = 16  # OpenCV's numDisparities is a multiple of 16
 _SEARCH_MARGIN = 1.25  # searched up to this factor beyond the map's largest disparity
@@ -59,7 +68,8 @@ def support_constants() -> dict[str, float]:
     """The constants the mask depends on, as an infer record keeps them (other ones redo the frames)."""
     return {"min_reach_px": MIN_REACH_PX, "reach_gaps": REACH_GAPS, "colour_sigma": COLOUR_SIGMA,
             "min_hint_weight": MIN_HINT_WEIGHT, "stereo_tolerance_px": STEREO_TOLERANCE_PX,
-            "min_texture": MIN_TEXTURE, "texture_window": TEXTURE_WINDOW}
+            "min_texture": MIN_TEXTURE, "texture_window": TEXTURE_WINDOW, "edge_margin": EDGE_MARGIN,
+            "sigma_margin": SIGMA_MARGIN}
 
 
 def reach_radius(reach: np.ndarray, hint_disparity: np.ndarray) -> float:
@@ -93,10 +103,10 @@ def textured(left: np.ndarray) -> np.ndarray:
 
 
 def stereo_evidence(left: np.ndarray, right: np.ndarray, disparity: np.ndarray,
-                    max_disparity: float | None = None) -> np.ndarray:
+                    max_disparity: float | None = None, margin: int = EDGE_MARGIN) -> np.ndarray:
     """``(H, W)`` bool: where stereo matches ``disparity`` [px] (see the module docstring) on the
-    uint8 RGB pair; the search covers the map's disparities (up to ``max_disparity`` [px], and at
-    most half the image width)."""
+    uint8 RGB pair, at least ``margin`` px inside the region where it does; the search covers the
+    map's disparities (up to ``max_disparity`` [px], and at most half the image width)."""
     height, width = disparity.shape
     limit = width / 2 if max_disparity is None else min(max_disparity, width / 2)
     wanted = min(float(disparity.max(initial=0.0)) * _SEARCH_MARGIN, limit)
@@ -109,18 +119,36 @@ def stereo_evidence(left: np.ndarray, right: np.ndarray, disparity: np.ndarray,
     seen_by_right = columns - disparity >= 0
     in_range = (disparity > 0) & (disparity <= limit)
     agrees = (matched > 0) & (np.abs(matched - disparity) <= STEREO_TOLERANCE_PX)
-    return agrees & seen_by_right & in_range & textured(left)
+    return inside(agrees & seen_by_right & in_range & textured(left), margin)
+
+
+def inside(region: np.ndarray, margin: int) -> np.ndarray:
+    """``(H, W)`` bool: the pixels of ``region`` at least ``margin`` px from its edge (OpenCV's
+    erosion). Within half a window of its edge, a region's texture and match come from the windows
+    straddling the edge: the nearer surface's, which the matcher (and a network) extends into the
+    background beside it."""
+    if margin == 0:
+        return region
+    kernel = np.ones((2 * margin + 1, 2 * margin + 1), np.uint8)
+    return cv2.erode(region.astype(np.uint8), kernel).astype(bool)
+
+
+def _support(depth: np.ndarray, left: np.ndarray, right: np.ndarray, hint_disparity: np.ndarray,
+             focal_baseline: float, max_disparity: float | None) -> tuple[np.ndarray, np.ndarray]:
+    """Where hints of the pixel's colour are in reach, and where stereo matches ``depth`` (no margin)."""
+    radius = reach_radius(hint_reach(hint_disparity), hint_disparity)
+    near_hints = hints_of_the_colour(left, hint_disparity, radius)
+    stereo = stereo_evidence(left, right, depth_to_disparity(depth, focal_baseline), max_disparity, margin=0)
+    return near_hints, stereo
 
 
 def unsupported_pixels(depth: np.ndarray, left: np.ndarray, right: np.ndarray, hint_disparity: np.ndarray,
-                       focal_baseline: float, max_disparity: float | None = None) -> np.ndarray:
-    """``(H, W)`` bool: the pixels of ``depth`` [m] that neither hints in reach nor stereo support
-    (``hint_disparity`` [px], 0 = none; images uint8 RGB; ``max_disparity`` [px] the largest the
-    method could find by stereo, None for half the width)."""
-    radius = reach_radius(hint_reach(hint_disparity), hint_disparity)
-    near_hints = hints_of_the_colour(left, hint_disparity, radius)
-    disparity = depth_to_disparity(depth, focal_baseline)
-    return ~near_hints & ~stereo_evidence(left, right, disparity, max_disparity)
+                       focal_baseline: float, max_disparity: float | None = None, margin: int = EDGE_MARGIN) -> np.ndarray:
+    """``(H, W)`` bool: the pixels of ``depth`` [m] that neither hints in reach nor stereo (``margin``
+    px inside its region) support (``hint_disparity`` [px], 0 = none; images uint8 RGB;
+    ``max_disparity`` [px] the largest the method could find by stereo, None for half the width)."""
+    near_hints, stereo = _support(depth, left, right, hint_disparity, focal_baseline, max_disparity)
+    return ~near_hints & ~inside(stereo, margin)
 
 
 def finish_maps(maps: dict[str, np.ndarray], left: np.ndarray, right: np.ndarray, hint_disparity: np.ndarray,
@@ -128,11 +156,13 @@ def finish_maps(maps: dict[str, np.ndarray], left: np.ndarray, right: np.ndarray
                 max_sigma_m: float | None = None, mask: bool = False) -> None:
     """One frame's maps after the method: with ``uncertainty`` its standard deviation added
     (``maps["uncertainty"]``, every map emptied where it exceeds ``max_sigma_m``), with ``mask``
-    every map emptied at the :func:`unsupported_pixels`, which both read (found once)."""
+    every map emptied at the :func:`unsupported_pixels`; the support both read is found once (the
+    standard deviation's with :data:`SIGMA_MARGIN`, the mask's with :data:`EDGE_MARGIN`)."""
     if not (uncertainty or mask):
         return
-    unsupported = unsupported_pixels(maps["depth"], left, right, hint_disparity, focal_baseline, max_disparity)
+    near_hints, stereo = _support(maps["depth"], left, right, hint_disparity, focal_baseline, max_disparity)
     if uncertainty:
+        unsupported = ~near_hints & ~inside(stereo, SIGMA_MARGIN)
         add_uncertainty(maps, hint_disparity, focal_baseline, max_sigma_m, unsupported=unsupported)
     if mask:
-        mask_maps(maps, unsupported)
+        mask_maps(maps, ~near_hints & ~inside(stereo, EDGE_MARGIN))

@@ -79,6 +79,21 @@ def test_stereo_does_not_vouch_for_a_flat_noisy_sky_its_smoothing_fills():
     assert not stereo_evidence(left, right, _ramp_disparity(96, 160))[:36].any()  # 4 rows from the ground
 
 
+def test_stereo_does_not_vouch_for_the_strip_of_sky_a_foreground_edge_fattens():
+    rng = np.random.default_rng(2)
+    sky = np.clip(150 + rng.normal(0, 1, (64, 128, 1)), 0, 255).astype(np.uint8).repeat(3, axis=2)
+    board = rng.integers(0, 256, (32, 40, 3), dtype=np.uint8)  # a textured board 10 px away in disparity
+    left, right = sky.copy(), sky.copy()
+    left[16:48, 60:100], right[16:48, 50:90] = board, board
+    disparity = np.full((64, 128), 10.0, np.float32)  # the board's disparity, fattened into the sky around it
+    evidence = stereo_evidence(left, right, disparity)
+    assert evidence[22:42, 66:94].mean() > 0.9  # inside the board
+    strip = np.zeros((64, 128), bool)
+    strip[13:51, 57:103] = True
+    strip[16:48, 60:100] = False  # 3 px of sky around the board (EDGE_MARGIN)
+    assert not evidence[strip].any() and not evidence[:, :50].any()
+
+
 def test_the_sky_is_unsupported_and_the_hinted_ground_is_not():
     frame = sky_frame()
     depth = 100.0 / np.where(frame.hint_disparity > 0, frame.hint_disparity, _ramp_disparity(96, 160))

@@ -9,7 +9,7 @@ import pytest
 
 from sdgdepth_cli.inference.uncertainty import (FITTED, MAX_SIGMA_M, UncertaintyModel, depth_sigma, edge_range, hint_reach,
                                                 add_uncertainty)
-from sdgdepth_cli.inference.support import unsupported_pixels
+from sdgdepth_cli.inference.support import SIGMA_MARGIN, unsupported_pixels
 from sdgdepth_cli.io.images import read_rgb
 from sdgdepth_cli.io.maps import read_map
 from sdgdepth_cli.manifest import read_manifest
@@ -67,7 +67,8 @@ def test_infer_saves_the_standard_deviation_of_the_depth_it_writes(tmp_path, fmt
 def _expected_sigma(entry, depth):
     """The standard deviation infer gives ``depth`` of ``entry``'s frame (a classical method's: no range)."""
     hints = read_map(entry.hint_disparity, "disparity")
-    unsupported = unsupported_pixels(depth, read_rgb(entry.left), read_rgb(entry.right), hints, entry.focal_baseline)
+    unsupported = unsupported_pixels(depth, read_rgb(entry.left), read_rgb(entry.right), hints, entry.focal_baseline,
+                                     margin=SIGMA_MARGIN)  # the standard deviation's, not the mask's
     return depth_sigma(depth, hints, entry.focal_baseline, unsupported=unsupported)
 
 
