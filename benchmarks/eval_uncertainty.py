@@ -32,14 +32,19 @@ from pathlib import Path
 
 import numpy as np
 
+from sdgdepth_cli.geometry import depth_to_disparity
+from sdgdepth_cli.io.images import read_rgb
 from sdgdepth_cli.io.maps import read_map, write_map
 from sdgdepth_cli.manifest import read_manifest
 
 from benchmarks.eval_real import PATTERNS, UNIFORM_DENSITY, BenchmarkError, fetch_aloe, sdgdepth, write_dataset
 from benchmarks.eval_synth import uniform_hint_depth
 from benchmarks.harness import add_results_option, print_and_save, write_results
+from benchmarks.support_truth import supported_pixels
 
 FRACTIONS = np.round(np.arange(0, 1, 0.05), 2)
+OFF_PX = 1.0
+"""A depth is wrong where its disparity is more than this from the truth's [px]."""
 THRESHOLDS_M = (2.0, 5.0, 10.0)
 
 
@@ -104,20 +109,33 @@ def uncertainty_quality(errors: np.ndarray, sigmas: np.ndarray,
 def mask_quality(manifest: Path, plain: Path, masked: Path) -> dict[str, float]:
     """What the run in ``masked`` (``--mask-unsupported``) blanked, against the run in ``plain``: the
     shares of the pixels without and with ground truth, and the RMSE [mm] of the ground-truth pixels
-    kept and of those masked (their depth in ``plain``)."""
-    counts = np.zeros(4)  # pixels without GT, of them masked, pixels with GT, of them masked
+    kept and of those masked (their depth in ``plain``); then against what the inputs really support
+    (:mod:`benchmarks.support_truth`): the shares of the unsupported pixels (the sky included) and of
+    the supported ones masked, and of the supported ones masked, the share where ``plain``'s disparity
+    is more than :data:`OFF_PX` from the truth (the mask dropped a wrong value)."""
+    counts = dict.fromkeys(("no_gt", "no_gt_masked", "gt", "gt_masked", "unsupported", "unsupported_masked",
+                            "supported", "supported_masked", "supported_masked_off"), 0)
     squared = {"kept": [], "masked": []}
     for entry in read_manifest(manifest):
         gt = read_map(entry.gt_depth, "depth")
         depth = read_map(plain / f"{entry.id}.exr", "depth")
         blank = read_map(masked / f"{entry.id}.exr", "depth") <= 0
-        counts += [(gt <= 0).sum(), (blank & (gt <= 0)).sum(), (gt > 0).sum(), (blank & (gt > 0)).sum()]
+        supported = supported_pixels(gt, read_map(entry.hint_disparity, "disparity"), read_rgb(entry.left),
+                                     read_rgb(entry.right), entry.focal_baseline)
+        off = np.abs(depth_to_disparity(depth, entry.focal_baseline) - depth_to_disparity(gt, entry.focal_baseline)) > OFF_PX
+        for name, region in (("no_gt", gt <= 0), ("gt", gt > 0), ("unsupported", ~supported), ("supported", supported)):
+            counts[name] += int(region.sum())
+            counts[f"{name}_masked"] += int((region & blank).sum())
+        counts["supported_masked_off"] += int((supported & blank & off).sum())
         squared["kept"].append(((depth - gt) ** 2)[(gt > 0) & ~blank])
         squared["masked"].append(((depth - gt) ** 2)[(gt > 0) & blank])
     rmse = {key: float(np.sqrt(np.concatenate(values).mean()) * 1000) if sum(map(len, values)) else None
             for key, values in squared.items()}
-    return {"without_gt": float(counts[1] / counts[0]) if counts[0] else None,
-            "ground_truth": float(counts[3] / counts[2]), "rmse_kept_mm": rmse["kept"], "rmse_masked_mm": rmse["masked"]}
+    share = lambda part, whole: counts[part] / counts[whole] if counts[whole] else None  # noqa: E731
+    return {"without_gt": share("no_gt_masked", "no_gt"), "ground_truth": share("gt_masked", "gt"),
+            "rmse_kept_mm": rmse["kept"], "rmse_masked_mm": rmse["masked"],
+            "unsupported": share("unsupported_masked", "unsupported"), "supported": share("supported_masked", "supported"),
+            "supported_masked_off": share("supported_masked_off", "supported_masked")}
 
 
 def evaluate(sets: dict[str, Path], work: Path, weights: Path | None, method: str) -> dict[str, dict[str, object]]:
@@ -150,14 +168,20 @@ def markdown_table(results: dict[str, dict[str, object]]) -> str:
         shares = " | ".join(_shares(r["masked"].get(f"{m:g}")) for m in THRESHOLDS_M)
         rows.append(f"| {name} | {100 * r['rmse_drop_at_10_percent']:.1f} % | {r['ause']:.3f} | "
                     f"{100 * r['within_1_sigma']:.1f} % | {100 * r['within_2_sigma']:.1f} % | {shares} |")
-    rows += ["", "| set | --mask-unsupported masks: no GT / GT | RMSE of the GT pixels kept / masked [mm] |",
-             "|---|---|---|"]
+    rows += ["", "| set | --mask-unsupported masks: no GT / GT | RMSE of the GT pixels kept / masked [mm] | "
+                 "unsupported / supported masked | of the supported masked, wrong by > 1 px |", "|---|---|---|---|---|"]
     for name, r in results.items():
         mask = r.get("mask_unsupported")
         if mask:
             masked_rmse = "-" if mask["rmse_masked_mm"] is None else f"{mask['rmse_masked_mm']:.0f}"
-            rows.append(f"| {name} | {_shares(mask)} | {mask['rmse_kept_mm']:.0f} / {masked_rmse} |")
+            rows.append(f"| {name} | {_shares(mask)} | {mask['rmse_kept_mm']:.0f} / {masked_rmse} | "
+                        f"{_percent(mask['unsupported'])} / {_percent(mask['supported'])} | "
+                        f"{_percent(mask['supported_masked_off'])} |")
     return "\n".join(rows)
+
+
+def _percent(share: float | None) -> str:
+    return "-" if share is None else f"{100 * share:.1f} %"
 
 
 def _shares(masked: dict[str, float | None] | None) -> str:

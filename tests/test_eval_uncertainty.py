@@ -32,18 +32,32 @@ def test_the_masking_shares_count_pixels_above_each_threshold():
     assert masked["10"] == {"without_gt": 0.5, "ground_truth": 0.25}
 
 
-def test_the_mask_shares_and_the_rmse_of_what_it_keeps_and_masks(tmp_path):
+def test_the_mask_shares_the_rmse_of_what_it_keeps_and_masks_and_what_the_inputs_support(tmp_path):
+    import cv2
+
     from sdgdepth_cli.io.maps import write_map
     from sdgdepth_cli.manifest import ManifestEntry, write_manifest
 
-    gt = np.array([[0.0, 10.0, 10.0, 10.0]], np.float32)  # one pixel without ground truth
-    plain = np.array([[20.0, 11.0, 10.0, 14.0]], np.float32)
-    masked = np.array([[0.0, 11.0, 10.0, 0.0]], np.float32)  # the sky and the worst pixel masked
+    gt = np.full((20, 40), 10.0, np.float32)
+    gt[:5] = 0.0  # the sky
+    hints = np.zeros((20, 40), np.float32)
+    hints[10] = 5.0  # one line of hints on the wall, 10 m at 50 px m: it reaches 8 px, rows 2-18
+    plain = np.full((20, 40), 10.0, np.float32)  # the sky filled with the wall's depth
+    plain[12, 5] = 14.0  # a supported pixel with a wrong depth (3.6 px of disparity against 5)
+    masked = plain.copy()
+    masked[:5], masked[19], masked[12, 5] = 0.0, 0.0, 0.0  # the sky, the row out of reach, the wrong pixel
+    grey = np.full((20, 40, 3), 128, np.uint8)  # no texture: no stereo evidence anywhere
+    for name, image in (("l.png", grey), ("r.png", grey)):
+        cv2.imwrite(str(tmp_path / name), image)
+    write_map(tmp_path / "hints.exr", hints, "disparity")
     for folder, depth in (("gt", gt), ("plain", plain), ("masked", masked)):
         write_map(tmp_path / folder / "f.exr", depth, "depth")
-    entry = ManifestEntry(id="f", left="l.png", right="r.png", hint_depth="h.png", hint_disparity="d.png",
-                          focal_px=100.0, baseline_m=0.5, height=1, width=4, gt_depth=str(tmp_path / "gt" / "f.exr"))
+    entry = ManifestEntry(id="f", left=str(tmp_path / "l.png"), right=str(tmp_path / "r.png"), hint_depth="h.png",
+                          hint_disparity=str(tmp_path / "hints.exr"), focal_px=100.0, baseline_m=0.5, height=20,
+                          width=40, gt_depth=str(tmp_path / "gt" / "f.exr"))
     write_manifest(tmp_path / "manifest.jsonl", [entry])
     quality = eval_uncertainty.mask_quality(tmp_path / "manifest.jsonl", tmp_path / "plain", tmp_path / "masked")
-    assert quality["without_gt"] == 1.0 and quality["ground_truth"] == pytest.approx(1 / 3)
-    assert quality["rmse_kept_mm"] == pytest.approx(np.sqrt(0.5) * 1000) and quality["rmse_masked_mm"] == pytest.approx(4000)
+    assert quality["without_gt"] == 1.0 and quality["ground_truth"] == pytest.approx(41 / 600)
+    assert quality["rmse_kept_mm"] == 0.0 and quality["rmse_masked_mm"] == pytest.approx(np.sqrt(16 / 41) * 1000)
+    assert quality["unsupported"] == 1.0  # the sky and row 19
+    assert quality["supported"] == pytest.approx(1 / 560) and quality["supported_masked_off"] == 1.0
