@@ -15,7 +15,9 @@ from sdgdepth_cli.cli.options import (
     device_option,
     json_option,
     layout_option,
+    out_folder_option,
     preset_option,
+    seed_option,
     split_option,
     threads_option,
 )
@@ -24,8 +26,7 @@ from sdgdepth_cli.cli.train import TrainingProgress, out_lock, parse_crop
 
 @click.command("adapt", epilog=exit_status_help())
 @click.argument("source", metavar="INPUT", type=click.Path(path_type=Path))
-@click.option("--out", required=True, type=click.Path(file_okay=False, path_type=Path),
-              help="Folder for model.pt (what infer --weights reads), the checkpoints, history.jsonl and report.md.")
+@out_folder_option("Folder for model.pt (what infer --weights reads), the checkpoints, history.jsonl and report.md.", name="out")
 @click.option("--weights", type=click.Path(path_type=Path), default=None,
               help="Weights to start from; default: the bundled 'guided' weights (left untouched).")
 @preset_option("Network of --weights when the file records none.")
@@ -37,8 +38,7 @@ from sdgdepth_cli.cli.train import TrainingProgress, out_lock, parse_crop
 @click.option("--crop", default=None, callback=lambda c, p, v: None if v is None else parse_crop(c, p, v),
               help="Training crop HEIGHTxWIDTH, multiples of 128 (default: up to 256x512 inside every frame).")
 @click.option("--lr", type=FiniteFloat(min=0, min_open=True), default=1e-4, show_default=True, help="Adam learning rate.")
-@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
-              help="Seeds the crops, the hidden hints and the frame order.")
+@seed_option("Seeds the crops, the hidden hints and the frame order.")
 @device_option()
 @click.option("--workers", type=click.IntRange(min=0), default=0, show_default=True, help="Data-loading worker processes.")
 @layout_option("Dataset folder INPUT: its layout (as `sdgdepth prepare --layout`).")

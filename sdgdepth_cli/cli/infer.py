@@ -10,11 +10,12 @@ import click
 
 from sdgdepth_cli.cli.exit_codes import ExitCode, SomeFailed, exit_status_help
 from sdgdepth_cli.cli.options import (
-    METHOD_CHOICES,
     FiniteFloat,
+    METHOD_CHOICES,
     device_option,
     json_option,
     layout_option,
+    out_folder_option,
     precision_option,
     preset_option,
     split_option,
@@ -137,8 +138,7 @@ def _format_summary(summary: RunSummary) -> str:
 
 @click.command(short_help="Depth maps for every frame of a manifest or dataset folder.", epilog=exit_status_help(ExitCode.SOME_FAILED))
 @click.argument("input_path", metavar="INPUT", type=click.Path(exists=True, path_type=Path))
-@click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False, path_type=Path),
-              help="Output folder: DIR/<id>.png (depth, metres x 256) and/or DIR/<id>.exr.")
+@out_folder_option("Output folder: DIR/<id>.png (depth, metres x 256) and/or DIR/<id>.exr.")
 @click.option("--weights", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Checkpoint: the authors' .pth (e.g. model_kitti.pth) or ours "
                    "(`sdgdepth convert checkpoint`, which records the preset); default: the bundled "

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 import re
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any, TypeVar
 
 import click
@@ -37,6 +38,18 @@ class FiniteFloat(click.FloatRange):
         if number is not None and not math.isfinite(number):
             self.fail(f"{value!r} is not a finite number", param, ctx)
         return number
+
+
+def out_folder_option(help: str, name: str = "out_dir", required: bool = True) -> Callable[[F], F]:
+    """``--out DIR``: the folder a command writes into (the parameter ``name``; optional where
+    ``required`` is False, then None when not given)."""
+    return click.option("--out", name, required=required, default=None,
+                        type=click.Path(file_okay=False, path_type=Path), help=help)
+
+
+def seed_option(help: str) -> Callable[[F], F]:
+    """``--seed N``: a non-negative seed, 0 by default."""
+    return click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help=help)
 
 
 def json_option(help: str = "Print a JSON summary on stdout; no progress bar.") -> Callable[[F], F]:

@@ -9,7 +9,15 @@ from typing import Any
 import click
 
 from sdgdepth_cli.cli.exit_codes import ExitCode, SomeFailed, exit_status_help
-from sdgdepth_cli.cli.options import FiniteFloat, json_option, layout_option, split_option, threads_option
+from sdgdepth_cli.cli.options import (
+    FiniteFloat,
+    json_option,
+    layout_option,
+    out_folder_option,
+    seed_option,
+    split_option,
+    threads_option,
+)
 
 # Kept literal so that ``sdgdepth --help`` does not import the dataset code (checked by a test).
 HINT_SAMPLING_CHOICES = ("per-frame", "authors")  # datasets.record.HINT_SAMPLERS, literal for the same reason
@@ -18,8 +26,7 @@ MAX_LISTED_SKIPS = 20
 
 @click.command("prepare", epilog=exit_status_help(ExitCode.SOME_FAILED))
 @click.argument("source", type=click.Path(exists=True, file_okay=False, path_type=Path))
-@click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False, path_type=Path),
-              help="Output folder: hints/, manifest.jsonl (created; a rerun resumes here).")
+@out_folder_option("Output folder: hints/, manifest.jsonl (created; a rerun resumes here).")
 @layout_option("Dataset layout; 'auto' detects it from the folder structure and says which.")
 @split_option("Part(s) to take; repeat or comma-separate. kitti-completion: train, val, "
               "val_selection_cropped. ms2: train, test, val (300 of the test frames) or a "
@@ -30,7 +37,7 @@ MAX_LISTED_SKIPS = 20
                    "when they are not under SOURCE.")
 @click.option("--hint-density", type=FiniteFloat(0, 1, min_open=True), default=0.05, show_default=True,
               help="vkitti2: fraction of the pixels sampled from ground truth as hints.")
-@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="vkitti2: seed of the hint sampling.")
+@seed_option("vkitti2: seed of the hint sampling.")
 @click.option("--hint-sampling", type=click.Choice(HINT_SAMPLING_CHOICES), default="per-frame", show_default=True,
               help="vkitti2: per-frame = seeded by --seed and the frame id; authors = the SDG-Depth "
                    "authors' draw (seed 1000 for every frame), for exactly their inputs.")

@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING, Any
 import click
 
 from sdgdepth_cli.cli.exit_codes import ExitCode, GateFailed, exit_status_help
-from sdgdepth_cli.cli.options import FiniteFloat, json_option, threads_option
+from sdgdepth_cli.cli.options import FiniteFloat, json_option, out_folder_option, threads_option
 from sdgdepth_cli.io.plausibility import FOCAL_BASELINE_RANGE
 
 if TYPE_CHECKING:
@@ -67,9 +67,8 @@ def _print_table(summary: dict) -> None:
 @click.option("--focal-baseline", type=FiniteFloat(*FOCAL_BASELINE_RANGE), default=None, metavar="PX_M",
               help="focal [px] x baseline [m] for all frames of folder input, enabling EPE and D1 "
                    "(a manifest gives it per frame).")
-@click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path), default=None,
-              help="Write stats_depth.txt (devkit format), per_frame.csv, summary.json, report.md, "
-                   "error images of the worst frames and rmse_by_depth.png here.")
+@out_folder_option("Write stats_depth.txt (devkit format), per_frame.csv, summary.json, report.md, "
+                   "error images of the worst frames and rmse_by_depth.png here.", required=False)
 @click.option("--worst", type=click.IntRange(min=0), default=10, show_default=True,
               help="Number of worst frames (by RMSE) listed and given error images.")
 @click.option("--fail-if", "fail_if", multiple=True, metavar="COND",

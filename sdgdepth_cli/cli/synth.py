@@ -10,7 +10,7 @@ from typing import Any
 import click
 
 from sdgdepth_cli.cli.exit_codes import exit_status_help
-from sdgdepth_cli.cli.options import FiniteFloat, json_option, parse_size
+from sdgdepth_cli.cli.options import FiniteFloat, json_option, parse_size, seed_option
 
 _LAYOUTS = ("kitti-raw", "kitti-completion", "generic")
 # synth.frame.FRAME_KINDS, literal so that ``sdgdepth --help`` does not import numpy (a test checks).
@@ -23,8 +23,7 @@ SCENE_CHOICES = ("driving", "close-range", "mixed", "flying")
               help="Number of frames to write (frames 0..N-1 of the seed).")
 @click.option("--size", default="375x1242", show_default=True, callback=parse_size,
               help="Image size HEIGHTxWIDTH; intrinsics scale with the width (KITTI's field of view).")
-@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
-              help="Run seed; frame i of seed S is always the same scene. Also names the drive.")
+@seed_option("Run seed; frame i of seed S is always the same scene. Also names the drive.")
 @click.option("--layout", type=click.Choice(_LAYOUTS), default="kitti-raw", show_default=True,
               help="Dataset layout to write (the one `sdgdepth prepare` reads back).")
 @click.option("--split", type=click.Choice(("train", "val")), default=None,

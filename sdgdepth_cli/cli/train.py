@@ -19,8 +19,10 @@ from sdgdepth_cli.cli.options import (
     FiniteFloat,
     device_option,
     json_option,
+    out_folder_option,
     precision_option,
     preset_option,
+    seed_option,
     threads_option,
 )
 
@@ -118,8 +120,7 @@ class TrainingProgress:
                    "Repeat to train on the frames of several manifests together.")
 @click.option("--val", "val", type=click.Path(path_type=Path), default=None,
               help="Validation manifest, scored (MAE, RMSE, iMAE, iRMSE) after every epoch.")
-@click.option("--out", "out", required=True, type=click.Path(file_okay=False, path_type=Path),
-              help="Folder for last.pt, epoch_NNN.pt, model.pt and history.jsonl.")
+@out_folder_option("Folder for last.pt, epoch_NNN.pt, model.pt and history.jsonl.", name="out")
 @preset_option("Network: the paper's (official), the CPU-sized one (lite), or lite with a dense prior from "
                "the hints fused with stereo (guided).", default="official")  # model.config.PAPER_PRESET (a test checks)
 @click.option("--init", "init", type=click.Path(path_type=Path), default=None,
@@ -137,8 +138,7 @@ class TrainingProgress:
 @device_option()
 @precision_option("fp32: IEEE fp32 (TF32 off on GPUs); tf32: TF32 convolutions and matrix products on Ampere "
                   "or newer GPUs; bf16/fp16: autocast of the forward pass (fp16 needs CUDA).")
-@click.option("--seed", type=int, default=0, show_default=True,
-              help="Seeds the initial weights, the frame order and the augmentation.")
+@seed_option("Seeds the initial weights, the frame order and the augmentation.")
 @click.option("--workers", type=click.IntRange(min=0), default=0, show_default=True,
               help="Data-loading worker processes.")
 @click.option("--save-every", type=click.IntRange(min=0), default=0, show_default=True,

@@ -204,3 +204,19 @@ def test_after_kill_9_the_rerun_finishes_and_leaves_no_temporaries(tmp_path, aut
     summary = json.loads(rerun.stdout.strip().splitlines()[-1])
     assert summary["written"] + summary["skipped"] == 6 and summary["written"] >= 1
     assert not list(out.rglob(".*.tmp*"))
+
+
+def test_options_several_commands_take_are_declared_once_and_mean_one_thing():
+    """--out (a folder), --seed and the rest come from cli/options.py; export's --out is a file, the
+    one exception. A visible --workers is a number of processes (train, adapt); infer has --io-threads."""
+    from pathlib import Path
+
+    from sdgdepth_cli.cli.main import main
+
+    cli = Path(__file__).resolve().parents[2] / "sdgdepth_cli" / "cli"
+    declared = {path.name: path.read_text(encoding="utf-8") for path in cli.glob("*.py") if path.name != "options.py"}
+    assert not [name for name, text in declared.items() if 'click.option("--seed"' in text]
+    assert [name for name, text in declared.items() if 'click.option("--out"' in text] == ["export.py"]
+    visible_workers = {name for name, command in main.commands.items()
+                       if any("--workers" in p.opts and not getattr(p, "hidden", False) for p in command.params)}
+    assert visible_workers == {"train", "adapt"}
