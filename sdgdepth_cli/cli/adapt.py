@@ -21,7 +21,7 @@ from sdgdepth_cli.cli.options import (
     split_option,
     threads_option,
 )
-from sdgdepth_cli.cli.train import TrainingProgress, out_lock, parse_crop
+from sdgdepth_cli.cli.train import out_lock, parse_crop, training_observer
 
 
 @click.command("adapt", epilog=exit_status_help())
@@ -59,11 +59,9 @@ def adapt(source: Path, layout: str, splits: tuple[str, ...], as_json: bool, **o
         sdgdepth adapt prepared/my_rig/manifest.jsonl --out adapted/ --minutes 10
         sdgdepth infer prepared/my_rig/manifest.jsonl --out depth/ --weights adapted/model.pt
     """
-    from sdgdepth_cli.cli.progress import progress_bar
     from sdgdepth_cli.inference.inputs import find_manifest, prepare_into
     from sdgdepth_cli.io.atomic import output_folder
     from sdgdepth_cli.training.adapt import AdaptOptions, adapt as run_adaptation
-    from sdgdepth_cli.training.options import SilentObserver
 
     if options["steps"] is None and options["minutes"] is None:
         options["steps"] = 200
@@ -77,11 +75,8 @@ def adapt(source: Path, layout: str, splits: tuple[str, ...], as_json: bool, **o
             if not prepared.entries:
                 raise click.ClickException(f"{source}: no frame could be prepared")
         request = AdaptOptions(manifest=manifest, **options)  # the other options are named as its fields
-        if as_json:
-            report = run_adaptation(request, SilentObserver())
-        else:
-            with progress_bar("steps", columns=TrainingProgress.COLUMNS) as bar:
-                report = run_adaptation(request, TrainingProgress(bar))
+        with training_observer(as_json) as observer:
+            report = run_adaptation(request, observer)
     if as_json:
         click.echo(json.dumps(report))
         return

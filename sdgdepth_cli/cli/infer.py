@@ -25,7 +25,6 @@ from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.precision import AUTO, PRECISIONS
 
 if TYPE_CHECKING:  # imported lazily at run time, so that `sdgdepth --help` stays fast
-    from sdgdepth_cli.cli.progress import DeferredProgress
     from sdgdepth_cli.inference import RunSummary, Shard
     from sdgdepth_cli.launch import LaunchContext
 
@@ -74,37 +73,6 @@ def launch_context() -> LaunchContext:
         return LaunchContext.from_env()
     except ValueError as exc:
         raise InputError(None, f"torchrun environment: {exc}") from None
-
-
-class _ProgressReport:
-    """A job's progress on the shared progress bar: a ``prepare`` task for dataset folders, then
-    the ``infer`` task; each line said above the bar."""
-
-    def __init__(self, display: DeferredProgress) -> None:
-        self.display = display
-        self.prepare_task: Any = None
-        self.infer_task: Any = None
-
-    @property
-    def progress(self) -> Any:
-        return self.display.bar
-
-    def on_prepare(self, done: int, total: int | None) -> None:
-        if self.prepare_task is None:
-            self.prepare_task = self.progress.add_task("prepare", total=None)
-        self.progress.update(self.prepare_task, completed=done, total=total)
-
-    def on_infer(self, label: str) -> None:
-        self.infer_task = self.progress.add_task(label, total=None)
-
-    def on_total(self, frames: int) -> None:
-        self.progress.update(self.infer_task, total=frames)
-
-    def on_frame(self) -> None:
-        self.progress.advance(self.infer_task)
-
-    def say(self, line: str) -> None:
-        self.progress.print(line, markup=False)
 
 
 def _format_summary(summary: RunSummary) -> str:
@@ -222,7 +190,7 @@ def infer(as_json: bool, workers: int | None, **options: Any) -> None:
         sdgdepth infer prepared/manifest.jsonl --out depth/ --weights model_kitti.pth
         sdgdepth infer data/kitti_raw/2011_09_26 --out depth/ --weights model_kitti.pth --format both
     """
-    from sdgdepth_cli.cli.progress import DeferredProgress
+    from sdgdepth_cli.cli.progress import DeferredProgress, ProgressObserver
     from sdgdepth_cli.inference.job import InferRequest, infer_job
     from sdgdepth_cli.io.folder_lock import folder_lock
 
@@ -233,7 +201,7 @@ def infer(as_json: bool, workers: int | None, **options: Any) -> None:
     mine = request.shard.of_process(launch)
     with (folder_lock(request.out_dir, None if mine.count == 1 else f"shard {mine}"),
           DeferredProgress("frames", enabled=not as_json and launch.local_rank == 0) as display):
-        summary = infer_job(request, launch, _ProgressReport(display))
+        summary = infer_job(request, launch, ProgressObserver(display))
     click.echo(json.dumps(summary.to_json()) if as_json else _format_summary(summary))
     if summary.failed:
         raise SomeFailed(summary.failed)

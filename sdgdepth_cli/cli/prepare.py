@@ -70,16 +70,14 @@ def prepare(source: Path, out_dir: Path, layout: str, limit: int | None, overwri
     """
     from rich.console import Console
 
-    from sdgdepth_cli.cli.progress import progress_bar
+    from sdgdepth_cli.cli.progress import DeferredProgress, ProgressObserver
     from sdgdepth_cli.consistency import CheckPolicy
     from sdgdepth_cli.datasets.options import LayoutOptions
     from sdgdepth_cli.datasets.prepare import prepare_dataset
 
     options = LayoutOptions(**layout_options)  # the other options are named as its fields
-    with progress_bar("frames", enabled=not as_json) as bar:
-        task = bar.add_task("prepare", total=None)
-        summary = prepare_dataset(source, out_dir, layout, options, limit, overwrite,
-                                  lambda done, total, _: bar.update(task, completed=done, total=total),
+    with DeferredProgress("frames", enabled=not as_json) as display:
+        summary = prepare_dataset(source, out_dir, layout, options, limit, overwrite, ProgressObserver(display),
                                   CheckPolicy(strict=strict))
     if as_json:
         click.echo(json.dumps(summary.to_json()))

@@ -7,8 +7,9 @@ accepts the same calls and still prints status lines (``print``) on stderr.
 from __future__ import annotations
 
 import sys
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from contextlib import ExitStack, contextmanager
+from typing import Any
 
 from rich.console import Console
 from rich.progress import (
@@ -77,15 +78,15 @@ class DeferredProgress:
     a ``with``): commands whose library call reports progress through it show no bar for the input
     errors found before the work starts."""
 
-    def __init__(self, unit: str, enabled: bool = True) -> None:
-        self.unit, self.enabled = unit, enabled
+    def __init__(self, unit: str, enabled: bool = True, columns: Sequence[str] = ()) -> None:
+        self.unit, self.enabled, self.columns = unit, enabled, columns
         self._stack = ExitStack()
         self._bar: Progress | NullProgress | None = None
 
     @property
     def bar(self) -> Progress | NullProgress:
         if self._bar is None:
-            self._bar = self._stack.enter_context(progress_bar(self.unit, self.enabled))
+            self._bar = self._stack.enter_context(progress_bar(self.unit, self.enabled, self.columns))
         return self._bar
 
     def close(self) -> None:
@@ -96,3 +97,29 @@ class DeferredProgress:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+class ProgressObserver:
+    """Every command's :class:`~sdgdepth_cli.observer.Observer` on its progress bar: a task per
+    stage, the status values in the bar's extra ``columns`` (their ``fields`` start as given), each
+    line said printed above the bar."""
+
+    def __init__(self, display: DeferredProgress, fields: Mapping[str, str] | None = None) -> None:
+        self.display = display
+        self.fields = dict(fields or {})
+        self.tasks: dict[str, Any] = {}
+        self.current: Any = None
+
+    def stage(self, name: str, total: int | None = None, done: int = 0) -> None:
+        bar = self.display.bar
+        if name in self.tasks:
+            bar.update(self.tasks[name], total=total, completed=done)
+        else:
+            self.tasks[name] = bar.add_task(name, total=total, completed=done, **self.fields)
+        self.current = self.tasks[name]
+
+    def advance(self, items: int = 1, **status: str) -> None:
+        self.display.bar.update(self.current, advance=items, **status)
+
+    def say(self, line: str) -> None:
+        self.display.bar.print(line, markup=False)

@@ -14,7 +14,6 @@ from sdgdepth_cli.cli.options import FiniteFloat, json_option, out_folder_option
 from sdgdepth_cli.io.plausibility import FOCAL_BASELINE_RANGE
 
 if TYPE_CHECKING:
-    from sdgdepth_cli.cli.progress import DeferredProgress
     from sdgdepth_cli.evaluation.gates import Gate
     from sdgdepth_cli.evaluation.metrics import DepthRange
     from sdgdepth_cli.evaluation.scoring import ScoreRun
@@ -100,7 +99,7 @@ def score(pred: Path, gt: Path | None, manifest: Path | None, fail_if: tuple[str
       sdgdepth score out/depth data/val_selection_cropped/groundtruth_depth --out report/
       sdgdepth score out/depth --manifest prepared/manifest.jsonl --fail-if "rmse>700"
     """
-    from sdgdepth_cli.cli.progress import DeferredProgress
+    from sdgdepth_cli.cli.progress import DeferredProgress, ProgressObserver
     from sdgdepth_cli.evaluation.score_job import ScoreRequest, score_job
     from sdgdepth_cli.evaluation.scoring import ScoreOptions
 
@@ -114,7 +113,7 @@ def score(pred: Path, gt: Path | None, manifest: Path | None, fail_if: tuple[str
         raise click.UsageError("--protocol paper needs calibration: give --manifest or --focal-baseline")
     request = ScoreRequest(pred, gt, manifest, limits, gates=gates, **options)
     with DeferredProgress("frames", enabled=not as_json) as display:
-        run, summary = score_job(request, _ScoreProgress(display))
+        run, summary = score_job(request, ProgressObserver(display))
     _report(run, summary, gates, request.out_dir, as_json)
 
 
@@ -143,23 +142,6 @@ def _parse_gates(fail_if: tuple[str, ...], ranges: tuple[DepthRange, ...]) -> li
         return [parse_gate(text, regions) for text in fail_if]
     except ValueError as exc:
         raise click.BadParameter(str(exc), param_hint="--fail-if") from None
-
-
-class _ScoreProgress:
-    """Scoring progress on the shared progress bar, shown while the frames are scored."""
-
-    def __init__(self, display: DeferredProgress) -> None:
-        self.display = display
-        self.task: Any = None
-
-    def start(self, frames: int) -> None:
-        self.task = self.display.bar.add_task("score", total=frames)
-
-    def advance(self, frames: int) -> None:
-        self.display.bar.advance(self.task, frames)
-
-    def done(self) -> None:
-        self.display.close()
 
 
 def _report(run: ScoreRun, summary: dict, gates: list[Gate], out_dir: Path | None, as_json: bool) -> None:

@@ -51,7 +51,7 @@ def synth(size: tuple[int, int], lidar_noise: float, split: str | None, photos: 
     \b
         sdgdepth synth scenes -n 160 --seed 1 --jobs 2
     """
-    from sdgdepth_cli.cli.progress import progress_bar
+    from sdgdepth_cli.cli.progress import DeferredProgress, ProgressObserver
     from sdgdepth_cli.io.atomic import output_folder
     from sdgdepth_cli.io.folder_lock import folder_lock
     from sdgdepth_cli.synth.generate import SynthRequest, generate
@@ -74,10 +74,9 @@ def synth(size: tuple[int, int], lidar_noise: float, split: str | None, photos: 
     # The other options (out, frames, seed, layout, scenes) are named as the request's fields.
     request = SynthRequest(rig=Rig(width=size[1], height=size[0]), spec=LidarSpec(range_noise_m=lidar_noise),
                            split=split or "train", photos=photo_files, jobs=jobs or os.cpu_count() or 1, **options)
-    with folder_lock(request.out), progress_bar("frames", enabled=not as_json) as progress:
+    with folder_lock(request.out), DeferredProgress("frames", enabled=not as_json) as display:
         output_folder(request.out)
-        task = progress.add_task("synth", total=request.frames)
-        summary = generate(request, on_frame=lambda index, rendered: progress.advance(task))
+        summary = generate(request, ProgressObserver(display))
     if as_json:
         click.echo(json.dumps(summary.to_json()))
         return

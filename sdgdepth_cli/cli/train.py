@@ -5,11 +5,11 @@ from __future__ import annotations
 import functools
 import json
 import sys
-from collections.abc import Callable
-from contextlib import AbstractContextManager
+from collections.abc import Callable, Iterator
+from contextlib import AbstractContextManager, contextmanager
 from dataclasses import fields, replace
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import click
 
@@ -25,6 +25,9 @@ from sdgdepth_cli.cli.options import (
     seed_option,
     threads_option,
 )
+
+if TYPE_CHECKING:
+    from sdgdepth_cli.observer import Observer
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -87,31 +90,23 @@ def ablation_options(command: F) -> F:
     return with_ablation  # type: ignore[return-value]
 
 
-class TrainingProgress:
-    """Training progress on the shared progress bar: the running loss and learning rate, and a
-    line per epoch with its validation scores."""
+TRAINING_COLUMNS = ("loss {task.fields[loss]}  lr {task.fields[lr]}  skipped {task.fields[skipped]}",)
+"""The progress bar's columns of a training step's status (the loop's ``advance`` fields)."""
+TRAINING_FIELDS = {"loss": "-", "lr": "-", "skipped": "0"}
 
-    COLUMNS = ("loss {task.fields[loss]}  lr {task.fields[lr]}  skipped {task.fields[skipped]}",)
 
-    def __init__(self, progress: Any) -> None:
-        self.progress = progress
-        self.task = None
-        self.skipped = 0
+@contextmanager
+def training_observer(as_json: bool) -> Iterator[Observer]:
+    """The observer of ``train`` and ``adapt``: the progress bar with the step's loss, learning rate
+    and skipped steps, and a line per epoch; with ``--json``, silent."""
+    from sdgdepth_cli.cli.progress import DeferredProgress, ProgressObserver
+    from sdgdepth_cli.observer import SILENT
 
-    def on_start(self, total_steps: int, done_steps: int) -> None:
-        self.task = self.progress.add_task("train", total=total_steps, completed=done_steps, loss="-", lr="-", skipped=0)
-
-    def on_step(self, loss: float | None, lr: float) -> None:
-        self.skipped += loss is None
-        self.progress.update(self.task, advance=1, loss="nan" if loss is None else f"{loss:.3f}", lr=f"{lr:.2e}",
-                             skipped=self.skipped)
-
-    def on_epoch(self, record: dict[str, Any]) -> None:
-        val = record.get("val")
-        text = f"epoch {record['epoch']}: loss {record['loss']}, skipped {record['skipped']}"
-        if val:
-            text += f", val RMSE {val['rmse']:.0f} mm, MAE {val['mae']:.0f} mm"
-        self.progress.print(text)
+    if as_json:
+        yield SILENT
+        return
+    with DeferredProgress("steps", columns=TRAINING_COLUMNS) as display:
+        yield ProgressObserver(display, TRAINING_FIELDS)
 
 
 @click.command("train", epilog=exit_status_help())
@@ -162,21 +157,17 @@ def train(preset: str, ablation: Ablation, as_json: bool, **options: Any) -> Non
         sdgdepth train --data prepared/scenes/manifest.jsonl --out runs/lite --preset lite --epochs 4
         sdgdepth train --data prepared/scenes/manifest.jsonl --out runs/lite --resume
     """
-    from sdgdepth_cli.cli.progress import progress_bar
     from sdgdepth_cli.io.atomic import output_folder
     from sdgdepth_cli.model.config import get_preset
     from sdgdepth_cli.training.loop import train as run_training
-    from sdgdepth_cli.training.options import SilentObserver, TrainOptions
+    from sdgdepth_cli.training.options import TrainOptions
 
     config = replace(get_preset(preset), ablation=ablation)
     request = TrainOptions(config=config, preset=preset, **options)  # the other options are named as its fields
     with out_lock(request.out):  # an --out it created and left empty goes when training fails: bad input leaves no trace
         output_folder(request.out)  # an unwritable --out fails now, not after the first epoch
-        if as_json:
-            summary = run_training(request, SilentObserver())
-        else:
-            with progress_bar("steps", columns=TrainingProgress.COLUMNS) as bar:
-                summary = run_training(request, TrainingProgress(bar))
+        with training_observer(as_json) as observer:
+            summary = run_training(request, observer)
     if as_json:
         click.echo(json.dumps(summary))
     else:

@@ -26,7 +26,6 @@ redone and listed in ``PrepareSummary.redone``.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -46,11 +45,11 @@ from sdgdepth_cli.io.maps import PNG_SCALE, write_map
 from sdgdepth_cli.io.output_paths import check_frame_id, frame_output_path
 from sdgdepth_cli.io.provenance import NOT_DONE, Records, describe
 from sdgdepth_cli.manifest import MANIFEST_NAME, ManifestEntry, read_manifest, write_manifest
+from sdgdepth_cli.observer import SILENT, Observer
 
 PNG_MAX_VALUE = 65535 / PNG_SCALE  # largest depth [m] / disparity [px] a KITTI PNG holds
 MANIFEST_FLUSH_S = 10.0  # rewrite the manifest at least this often during a run
 
-ProgressCallback = Callable[[int, int, str], None]
 
 
 @dataclass(frozen=True)
@@ -286,13 +285,13 @@ def prepare_dataset(
     options: LayoutOptions | None = None,
     limit: int | None = None,
     overwrite: bool = False,
-    progress: ProgressCallback | None = None,
+    observer: Observer = SILENT,
     checks: CheckPolicy = CheckPolicy(),
 ) -> PrepareSummary:
     """Prepare every frame of ``source`` into ``out_dir`` (see the module docstring).
 
-    ``limit`` takes the first N frames in id order (per layout). ``progress(done, total, id)``
-    is called once before the first frame (``done = 0``) and after each frame. Each frame
+    ``limit`` takes the first N frames in id order (per layout). ``observer`` hears of the
+    ``prepare`` stage and of each frame. Each frame
     prepared is checked by ``checks`` (:func:`prepare_frame`); findings go to
     ``summary.frame_warnings``.
     Raises :class:`InputError` when the folder is not a dataset, ``out_dir`` is not writable,
@@ -308,14 +307,12 @@ def prepare_dataset(
         summary = PrepareSummary(opened.name, opened.detected, manifest.path, frames=len(frames))
         check_unique_ids(frames)
         records = Records(out_dir, "prepare")
-        if progress:
-            progress(0, len(frames), "")
+        observer.stage("prepare", len(frames))
         try:
-            for done, record in enumerate(frames, start=1):
+            for record in frames:
                 _prepare_or_reuse(record, out_dir, overwrite, records, manifest, summary, checks)
                 manifest.flush_if_due()
-                if progress:
-                    progress(done, len(frames), record.id)
+                observer.advance()
         finally:
             manifest.close()
         return summary

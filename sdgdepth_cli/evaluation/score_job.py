@@ -1,8 +1,8 @@
 """A ``score`` job end to end: pair predictions with ground truth (folders or a manifest), score
 them, summarise with the gates' verdicts, and write the reports.
 
-:func:`score_job` is what ``sdgdepth score`` calls once; it reports progress through a
-:class:`ScoreProgress`. Nothing here knows about the command line.
+:func:`score_job` is what ``sdgdepth score`` calls once; it reports progress through an
+:class:`~sdgdepth_cli.observer.Observer`. Nothing here knows about the command line.
 """
 
 from __future__ import annotations
@@ -10,13 +10,14 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
 from sdgdepth_cli.evaluation.gates import Gate
 from sdgdepth_cli.io.atomic import output_folder
 from sdgdepth_cli.evaluation.reports import summary_dict, write_reports
 from sdgdepth_cli.evaluation import scoring
 from sdgdepth_cli.evaluation.scoring import ScoreOptions, ScoreRun
+from sdgdepth_cli.observer import SILENT, Observer
 
 
 @dataclass(frozen=True)
@@ -42,22 +43,10 @@ class ScoreRequest:
             raise ValueError("give either a GT folder or a manifest")
 
 
-class ScoreProgress(Protocol):
-    """Scoring progress; the CLI draws its progress bar with it."""
-
-    def start(self, frames: int) -> None:
-        """Scoring starts, of this many frames."""
-
-    def advance(self, frames: int) -> None:
-        """This many more frames are scored."""
-
-    def done(self) -> None:
-        """Scoring is over (summarising and writing reports follow)."""
-
-
-def score_job(request: ScoreRequest, progress: ScoreProgress) -> tuple[ScoreRun, dict[str, Any]]:
+def score_job(request: ScoreRequest, observer: Observer = SILENT) -> tuple[ScoreRun, dict[str, Any]]:
     """Score ``request``: the run and its summary (:func:`~sdgdepth_cli.evaluation.reports.summary_dict`),
-    the reports written to ``out_dir`` when given. Bad input (no ground truth, a missing
+    the reports written to ``out_dir`` when given; ``observer`` hears of the ``score`` stage and each
+    frame scored. Bad input (no ground truth, a missing
     prediction, an unreadable map) raises :class:`~sdgdepth_cli.errors.InputError`."""
     if request.manifest is not None:
         pairs, without_gt = scoring.pair_manifest(request.pred, request.manifest)
@@ -65,12 +54,9 @@ def score_job(request: ScoreRequest, progress: ScoreProgress) -> tuple[ScoreRun,
         pairs, without_gt = scoring.pair_folders(request.pred, request.gt, request.focal_baseline)
     if request.out_dir is not None:
         output_folder(request.out_dir)
-    progress.start(sum(p.pred is not None for p in pairs))
-    try:
-        run = scoring.run_scoring(pairs, request.options, allow_missing=request.allow_missing, without_gt=without_gt,
-                                  jobs=request.jobs, progress=progress.advance)
-    finally:
-        progress.done()
+    observer.stage("score", sum(p.pred is not None for p in pairs))
+    run = scoring.run_scoring(pairs, request.options, allow_missing=request.allow_missing, without_gt=without_gt,
+                              jobs=request.jobs, progress=observer.advance)
     summary = summary_dict(run, request.options, request.gates, request.worst)
     if request.out_dir is not None:
         write_reports(run, request.options, summary, request.out_dir, request.worst)

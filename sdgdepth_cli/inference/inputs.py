@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -10,6 +10,7 @@ from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.io.files import check_regular_file
 from sdgdepth_cli.inference.frames import FrameFailure
 from sdgdepth_cli.manifest import MANIFEST_NAME, ManifestEntry, read_manifest
+from sdgdepth_cli.observer import SILENT, Observer
 
 #: Where a dataset folder given to ``infer`` is prepared, inside the output folder.
 PREPARED_FOLDER = "prepared"
@@ -54,17 +55,16 @@ def check_dataset(source: Path, layout: str = "auto", splits: Sequence[str] = ()
 
 
 def prepare_into(source: Path, out_dir: Path, layout: str = "auto", splits: Sequence[str] = (),
-                 raw_root: Path | None = None,
-                 progress: Callable[[int, int, str], None] | None = None, limit: int | None = None) -> PreparedInput:
+                 raw_root: Path | None = None, observer: Observer = SILENT, limit: int | None = None) -> PreparedInput:
     """Prepare the dataset folder ``source`` (its first ``limit`` frames) into ``out_dir/prepared``,
-    resuming an earlier preparation there, and return those frames. Raises :class:`InputError`
+    resuming an earlier preparation there (telling ``observer``), and return those frames. Raises :class:`InputError`
     when ``source`` is no dataset ``prepare`` understands or none of its frames can be prepared."""
     from sdgdepth_cli.consistency import CheckPolicy
     from sdgdepth_cli.datasets.options import LayoutOptions
     from sdgdepth_cli.datasets.prepare import prepare_dataset
 
     summary = prepare_dataset(source, out_dir / PREPARED_FOLDER, layout, LayoutOptions(tuple(splits), raw_root),
-                              limit=limit, progress=progress, checks=CheckPolicy(images=False))  # infer checks its frames itself
+                              limit=limit, observer=observer, checks=CheckPolicy(images=False))  # infer checks its frames itself
     wanted = set(summary.written) | set(summary.reused)
     if not wanted and summary.skipped:
         first = summary.skipped[0]

@@ -2,14 +2,14 @@
 prepare first), the model or classical method, the run, and the frames prepare could not make.
 
 :func:`infer_job` is what ``sdgdepth infer`` calls once; it reports progress and one-line
-messages through an :class:`InferObserver`.
+messages through an :class:`~sdgdepth_cli.observer.Observer`.
 """
 
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
 import torch
 
@@ -18,13 +18,14 @@ from sdgdepth_cli.inference.frames import FrameFailure
 from sdgdepth_cli.inference.inputs import check_dataset, find_manifest, prepare_into
 from sdgdepth_cli.inference.outputs import OutputSpec, check_outputs
 from sdgdepth_cli.inference.plan import ScaleRequest
-from sdgdepth_cli.inference.run_options import RunCallbacks, RunOptions, Shard
+from sdgdepth_cli.inference.run_options import RunOptions, Shard
 from sdgdepth_cli.inference.runner import Predictor, run_inference
 from sdgdepth_cli.inference.summary import RunSummary
 from sdgdepth_cli.inference.support import support_constants
 from sdgdepth_cli.inference.uncertainty import FITTED
 from sdgdepth_cli.launch import LaunchContext
 from sdgdepth_cli.manifest import ManifestEntry, read_manifest
+from sdgdepth_cli.observer import SILENT, Observer
 from sdgdepth_cli.precision import AUTO
 
 MAX_LISTED_REDONE = 5
@@ -67,26 +68,7 @@ class InferRequest:
     """Mask the pixels neither hints nor stereo support (no value in every map)."""
 
 
-class InferObserver(Protocol):
-    """What a job reports as it goes; the CLI draws its progress bar with it."""
-
-    def on_prepare(self, done: int, total: int | None) -> None:
-        """Frames of a dataset folder prepared so far (first called with ``done = 0``)."""
-
-    def on_infer(self, label: str) -> None:
-        """The network's part starts (``infer``, or ``infer shard K/N``)."""
-
-    def on_total(self, frames: int) -> None:
-        """The number of frames it will process."""
-
-    def on_frame(self) -> None:
-        """One frame processed (written or failed)."""
-
-    def say(self, line: str) -> None:
-        """A line for the user: a failed or redone frame, a warning."""
-
-
-def infer_job(request: InferRequest, launch: LaunchContext, observer: InferObserver) -> RunSummary:
+def infer_job(request: InferRequest, launch: LaunchContext, observer: Observer = SILENT) -> RunSummary:
     """Run ``request`` as process ``launch`` (of torchrun, or alone): its shard of the frames.
 
     Input problems found before the first frame raise :class:`~sdgdepth_cli.errors.InputError`;
@@ -158,12 +140,12 @@ def _exported(request: InferRequest) -> Predictor:
 
 
 def _prepare(request: InferRequest, spec: OutputSpec, shard: Shard,
-             observer: InferObserver) -> tuple[list[ManifestEntry], list[FrameFailure]]:
+             observer: Observer) -> tuple[list[ManifestEntry], list[FrameFailure]]:
     """Prepare the dataset folder into ``out_dir/prepared``: its entries, and the frames it could
     not make (reported by the first shard only, so that each is said once)."""
-    observer.on_prepare(0, None)
+    observer.stage("prepare")
     prepared = prepare_into(request.input_path, request.out_dir, request.layout, request.splits, request.raw_root,
-                            lambda done, total, _: observer.on_prepare(done, total), request.limit)
+                            observer, request.limit)
     check_outputs(spec, prepared.entries)
     not_prepared = prepared.skipped if shard.index == 0 else []
     for failure in not_prepared:
@@ -174,24 +156,15 @@ def _prepare(request: InferRequest, spec: OutputSpec, shard: Shard,
 
 
 def _run(request: InferRequest, model: Predictor, made_with: dict[str, Any], entries: list[ManifestEntry],
-         spec: OutputSpec, shard: Shard, observer: InferObserver) -> RunSummary:
+         spec: OutputSpec, shard: Shard, observer: Observer) -> RunSummary:
     """The network (or method) over this shard of ``entries``; names the first frames redone."""
-    observer.on_infer("infer" if shard.count == 1 else f"infer shard {shard}")
-
-    def on_frame(frame_id: str, failure: FrameFailure | None) -> None:
-        if failure is not None:
-            observer.say(f"frame {frame_id} failed: {failure.reason}")
-        observer.on_frame()
-
     precision = request.precision
     if request.method != "network" and precision == AUTO:
         precision = "fp32"  # a classical method has no arithmetic to choose
     options = RunOptions(batch_size=request.batch_size, precision=precision, shard=shard, overwrite=request.overwrite,
                          made_with=made_with, io_threads=request.io_threads, scale=ScaleRequest(request.scale, request.max_width),
                          memory_limit_mib=request.memory_limit_mib, strict=request.strict)
-    callbacks = RunCallbacks(on_start=observer.on_total, on_frame=on_frame,
-                             on_warning=lambda line: observer.say(f"warning: {line}"))
-    summary = run_inference(model, entries, spec, options, callbacks)
+    summary = run_inference(model, entries, spec, options, observer)
     for frame_id, reason in list(summary.redone.items())[:MAX_LISTED_REDONE]:
         observer.say(f"frame {frame_id} redone: {reason}")
     return summary

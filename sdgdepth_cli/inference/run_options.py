@@ -1,12 +1,11 @@
-"""How an inference run goes over its frames: which of them (a shard), with what options, reporting to whom."""
+"""How an inference run goes over its frames: which of them (a shard), and with what options."""
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from sdgdepth_cli.inference.frames import FrameFailure
 from sdgdepth_cli.inference.plan import ScaleRequest
 from sdgdepth_cli.launch import LaunchContext
 from sdgdepth_cli.manifest import ManifestEntry
@@ -63,13 +62,3 @@ class RunOptions:
     scale: ScaleRequest = ScaleRequest()
     memory_limit_mib: float | None = None
     strict: bool = False
-
-
-@dataclass(frozen=True)
-class RunCallbacks:
-    """What a run reports as it goes (each optional): the number of frames it will process, each
-    processed frame (its id, its failure or None), each run-wide warning."""
-
-    on_start: Callable[[int], None] | None = None
-    on_frame: Callable[[str, FrameFailure | None], None] | None = None
-    on_warning: Callable[[str], None] | None = None

@@ -20,12 +20,13 @@ from sdgdepth_cli.inference.frames import BatchLoader, Frame, FrameFailure, plan
 from sdgdepth_cli.inference.memory import available_mib, peak_rss_mib
 from sdgdepth_cli.inference.outputs import OutputSpec, OutputWriter, check_other_runs, frame_made_from
 from sdgdepth_cli.inference.plan import ScalePlan, check_memory, plan_scales
-from sdgdepth_cli.inference.run_options import RunCallbacks, RunOptions
+from sdgdepth_cli.inference.run_options import RunOptions
 from sdgdepth_cli.inference.scaling import resample_hint, resize_image, restore_maps, scaled_size
 from sdgdepth_cli.inference.summary import RunSummary
 from sdgdepth_cli.inference.support import finish_maps
 from sdgdepth_cli.io.provenance import NOT_DONE
 from sdgdepth_cli.manifest import ManifestEntry
+from sdgdepth_cli.observer import SILENT, Observer
 from sdgdepth_cli.precision import AUTO, check_precision, has_native_kernels
 
 
@@ -107,9 +108,10 @@ def _earlier_choice(spec: OutputSpec, entries: Sequence[ManifestEntry], made_wit
 
 
 def run_inference(model: Predictor, entries: Sequence[ManifestEntry], spec: OutputSpec,
-                  options: RunOptions = RunOptions(), callbacks: RunCallbacks = RunCallbacks()) -> RunSummary:
+                  options: RunOptions = RunOptions(), observer: Observer = SILENT) -> RunSummary:
     """Run the network over ``options.shard`` of ``entries`` and write ``spec``'s files for each frame
-    (the names below are the fields of ``options`` and ``callbacks``).
+    (the names below are the fields of ``options``), telling ``observer`` of the ``infer`` stage
+    (``infer shard K/N``), each frame processed, each failure and each warning.
 
     Frames whose files all exist, made from the same inputs, ``made_with`` (what else the outputs
     depend on, e.g. the weights' :func:`~sdgdepth_cli.io.provenance.stamp`), preset and precision,
@@ -118,21 +120,20 @@ def run_inference(model: Predictor, entries: Sequence[ManifestEntry], spec: Outp
     :mod:`~sdgdepth_cli.inference.outputs`). ``precision`` ``auto`` keeps the precision that this
     shard's finished frames were made with, else measures fp32 and bf16 on the first batch
     (:mod:`~sdgdepth_cli.inference.auto_precision`); the records hold the precision used. A frame that fails to load,
-    predict or write, or whose network output is not finite, is recorded in the summary and the run goes on. ``on_start`` receives the
-    number of frames to process; ``on_frame`` is called once per processed frame (id, failure
-    or None) for progress display.
+    predict or write, or whose network output is not finite, is recorded in the summary and the run goes on.
 
     The network runs at ``scale`` (:mod:`~sdgdepth_cli.inference.plan`), its maps brought back to
     each input's size. On the CPU, a run whose estimated peak memory for one batch exceeds
     ``memory_limit_mib`` (default: what the system has available) is refused before the first
     frame with :class:`~sdgdepth_cli.errors.InputError`. Hints beyond the network's disparity
-    range are said once, through ``on_warning`` and ``summary.warnings``, and so is a reduced
+    range are said once, to ``observer`` and in ``summary.warnings``, and so is a reduced
     ``precision`` asked for on a CPU without kernels for it. Each frame's inputs are checked to
-    agree (:mod:`~sdgdepth_cli.consistency`); what disagrees is said through ``on_warning`` and
+    agree (:mod:`~sdgdepth_cli.consistency`); what disagrees is said to ``observer`` and
     listed in ``summary.frame_warnings``, or with ``strict`` fails the frame. Raises ValueError
     for a bad ``batch_size`` or ``precision``.
     """
-    o, on_warning = options, callbacks.on_warning
+    o = options
+    on_warning = lambda line: observer.say(f"warning: {line}")  # noqa: E731
     mine = o.shard.select(entries)
     summary = RunSummary(frames=len(mine), device=str(model.device), preset=getattr(model, "preset", None),
                          batch_size=o.batch_size, shard=str(o.shard), out_dir=str(spec.out_dir),
@@ -152,16 +153,15 @@ def run_inference(model: Predictor, entries: Sequence[ManifestEntry], spec: Outp
     if todo and chosen is not None and not has_native_kernels(model.device.type, chosen):
         _warn(summary, on_warning, f"{chosen} has no native kernels on this CPU (oneDNN's need AVX-512): it runs "
                                    f"about 100x slower than fp32; --precision fp32 or auto avoids that")
-    if callbacks.on_start is not None:
-        callbacks.on_start(len(todo))
-    _Pass(model, spec, plan, summary, made_from, chosen, callbacks.on_frame, on_warning, o.strict).run(
+    observer.stage("infer" if o.shard.count == 1 else f"infer shard {o.shard}", len(todo))
+    _Pass(model, spec, plan, summary, made_from, chosen, observer, on_warning, o.strict).run(
         batches, o.io_threads, o.batch_size)
     return summary
 
 
 def _claim_folder(spec: OutputSpec, entries: Sequence[ManifestEntry], done: Sequence[str],
                   made_from: Mapping[str, Mapping[str, Any]], overwrite: bool, summary: RunSummary,
-                  on_warning: Callable[[str], None] | None) -> None:
+                  on_warning: Callable[[str], None]) -> None:
     """Leave no maps of another run in the folder: refuse (or, ``overwrite``, remove) the frames
     of other runs that ``entries`` do not cover, and make the frames ``done`` already this run's."""
     removed = check_other_runs(spec, entries, overwrite)
@@ -171,11 +171,10 @@ def _claim_folder(spec: OutputSpec, entries: Sequence[ManifestEntry], done: Sequ
         spec.keep(frame_id, made_from[frame_id])
 
 
-def _warn(summary: RunSummary, on_warning: Callable[[str], None] | None, line: str) -> None:
+def _warn(summary: RunSummary, on_warning: Callable[[str], None], line: str) -> None:
     """Record a run-wide warning in ``summary`` and pass it to ``on_warning``."""
     summary.warnings.append(line)
-    if on_warning is not None:
-        on_warning(line)
+    on_warning(line)
 
 
 def _start_precision(precision: str, overwrite: bool, spec: OutputSpec, entries: Sequence[ManifestEntry],
@@ -228,8 +227,8 @@ class _Pass:
     made_from: dict[str, dict[str, Any]]
     chosen: str | None
     """The precision; None until ``auto`` decides on the first batch."""
-    on_frame: Callable[[str, FrameFailure | None], None] | None
-    on_warning: Callable[[str], None] | None
+    observer: Observer
+    on_warning: Callable[[str], None]
     strict: bool = False
     """Fail the frames whose inputs disagree, instead of warning."""
 
@@ -256,15 +255,16 @@ class _Pass:
                 summary.peak_gpu_mib = torch.cuda.max_memory_allocated(device) / 2**20
 
     def frame_done(self, frame_id: str, failure: FrameFailure | None) -> None:
-        """Count a finished frame (written, or failed) and tell ``on_frame``."""
+        """Count a finished frame (written, or failed) and tell the observer."""
         if failure is None:
             self.summary.written += 1
         else:  # a frame that was to be redone and failed counts as failed only, so the counts add up
             self.summary.failed += 1
             self.summary.failures.append(failure)
             self.summary.redone.pop(frame_id, None)
-        if self.on_frame is not None:
-            self.on_frame(frame_id, failure)
+        if failure is not None:
+            self.observer.say(f"frame {frame_id} failed: {failure.reason}")
+        self.observer.advance()
 
     def screened(self, frames: list[Frame]) -> list[Frame]:
         """``frames`` less those whose inputs disagree when ``strict`` (failed); every finding
@@ -274,7 +274,7 @@ class _Pass:
             frame_id = frame.entry.id
             for finding in frame.findings:
                 self.summary.frame_warnings.append((frame_id, finding))
-                if self.on_warning is not None and not self.strict:
+                if not self.strict:
                     self.on_warning(f"frame {frame_id}: inputs disagree: {finding.message}")
             if self.strict and frame.findings:
                 reason = "; ".join(finding.message for finding in frame.findings)

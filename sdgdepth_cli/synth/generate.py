@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -11,6 +10,7 @@ from sdgdepth_cli.synth.frame import render_frame
 from sdgdepth_cli.synth.lidar import LidarSpec
 from sdgdepth_cli.synth.rig import Rig
 from sdgdepth_cli.synth.writers import frame_outputs, write_calibration, write_frame
+from sdgdepth_cli.observer import SILENT, Observer
 from sdgdepth_cli.workers import process_pool
 
 
@@ -53,11 +53,11 @@ class SynthRequest:
     jobs: int = 1
 
 
-def _render_and_write(job: tuple[SynthRequest, int]) -> int:
+def _render_and_write(job: tuple[SynthRequest, int]) -> None:
     request, index = job
     frame = render_frame(request.seed, index, request.rig, request.spec, request.scenes, request.photos)
     write_frame(request.out, request.layout, frame, request.rig, request.split)
-    return index
+
 
 
 def _single_threaded() -> None:
@@ -67,22 +67,22 @@ def _single_threaded() -> None:
     cv2.setNumThreads(1)
 
 
-def generate(request: SynthRequest, on_frame: Callable[[int, bool], None] | None = None) -> SynthSummary:
+def generate(request: SynthRequest, observer: Observer = SILENT) -> SynthSummary:
     """Write the frames of ``request``; frames whose files all exist are skipped (whatever kind
     they were rendered as).
 
     ``jobs`` > 1 renders frames in that many processes (each frame depends only on its seed
-    and index, so the output is the same). ``on_frame(index, rendered)`` is called after each
-    frame, in completion order (for progress display).
+    and index, so the output is the same). ``observer`` hears of the ``synth`` stage and of each
+    frame, skipped or rendered (in completion order).
     """
     start = time.perf_counter()
     r = request
     write_calibration(r.out, r.layout, r.rig)
+    observer.stage("synth", r.frames)
     pending = []
     for index in range(r.frames):
         if all(path.is_file() for path in frame_outputs(r.out, r.layout, r.seed, index, r.split).values()):
-            if on_frame is not None:
-                on_frame(index, False)
+            observer.advance()
         else:
             pending.append(index)
     job_list = [(r, index) for index in pending]
@@ -90,14 +90,12 @@ def generate(request: SynthRequest, on_frame: Callable[[int, bool], None] | None
         # "spawn", not fork: forking a process whose libraries (OpenMP, OpenCV) already run
         # threads can deadlock the children on locks those threads held.
         with process_pool(min(r.jobs, len(pending)), _single_threaded, "spawn") as pool:
-            for index in pool.imap_unordered(_render_and_write, job_list):
-                if on_frame is not None:
-                    on_frame(index, True)
+            for _ in pool.imap_unordered(_render_and_write, job_list):
+                observer.advance()
     else:
         for job in job_list:
-            index = _render_and_write(job)
-            if on_frame is not None:
-                on_frame(index, True)
+            _render_and_write(job)
+            observer.advance()
     rendered = len(pending)
     seconds = time.perf_counter() - start
     return SynthSummary(

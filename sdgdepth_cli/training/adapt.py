@@ -33,9 +33,10 @@ from sdgdepth_cli.manifest import ManifestEntry
 from sdgdepth_cli.model import DEFAULT_PRESET, bundled_weights, load_model
 from sdgdepth_cli.model.checkpoints import network_config, read_checkpoint
 from sdgdepth_cli.model.predictor import DepthModel
+from sdgdepth_cli.observer import SILENT, Observer
 from sdgdepth_cli.training.data import read_training_manifest
 from sdgdepth_cli.training.loop import FINAL_WEIGHTS, HISTORY, LAST_CHECKPOINT, train
-from sdgdepth_cli.training.options import TrainingObserver, TrainOptions
+from sdgdepth_cli.training.options import TrainOptions
 from sdgdepth_cli.training.self_supervised import SelfSupervisedWeights, hide_hints
 
 MIN_HINTS = 50
@@ -134,7 +135,7 @@ def _check_subset(entries: list[ManifestEntry], count: int) -> list[ManifestEntr
     return [entries[int(i)] for i in np.linspace(0, len(entries) - 1, count).round()]
 
 
-def adapt(options: AdaptOptions, observer: TrainingObserver | None = None) -> dict[str, Any]:
+def adapt(options: AdaptOptions, observer: Observer = SILENT) -> dict[str, Any]:
     """Adapt (or resume adapting) and report; returns the summary ``report.json`` holds."""
     entries = usable_frames(options.manifest)
     source = options.weights or bundled_weights(options.preset or DEFAULT_PRESET)

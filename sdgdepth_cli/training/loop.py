@@ -38,13 +38,14 @@ from sdgdepth_cli.launch import LaunchContext
 from sdgdepth_cli.model.checkpoints import load_state, read_checkpoint, save_checkpoint
 from sdgdepth_cli.model.network import SDGDepthNet
 from sdgdepth_cli.precision import autocast, check_precision, fp32_arithmetic
+from sdgdepth_cli.observer import SILENT, Observer
 from sdgdepth_cli.training.augment import AugmentConfig
 from sdgdepth_cli.training.data import UNCHANGED_VIEWS, TrainingFrames, ValidationFrames, read_training_manifest
 from sdgdepth_cli.training.checkpoint import (check_finite, check_resumable, read_training_checkpoint, restore_scheduler,
                                               write_training_checkpoint)
 from sdgdepth_cli.training.distributed import all_true, epoch_batches, join_process_group, share_buffers
 from sdgdepth_cli.training.losses import compute_loss, loss_terms
-from sdgdepth_cli.training.options import DEFAULT_BATCH_SIZE, Position, SilentObserver, TrainingObserver, TrainOptions
+from sdgdepth_cli.training.options import DEFAULT_BATCH_SIZE, Position, TrainOptions, epoch_line
 from sdgdepth_cli.training.sensor import SensorConfig
 from sdgdepth_cli.training.validation import validate
 
@@ -109,21 +110,23 @@ def optimizer_step(loss: torch.Tensor, network: nn.Module, optimizer: torch.opti
     return ok
 
 
-def train(options: TrainOptions, observer: TrainingObserver | None = None) -> dict[str, Any]:
+def train(options: TrainOptions, observer: Observer = SILENT) -> dict[str, Any]:
     """Run (or resume) training; returns a summary (epochs, steps, skipped, last validation).
+    ``observer`` hears of the ``train`` stage, each step (its loss, learning rate and the steps
+    skipped so far) and each epoch (:func:`~sdgdepth_cli.training.options.epoch_line`).
 
     TF32 is allowed only for precision ``tf32``, in the forward and backward passes alike."""
     check_options(options)
     with fp32_arithmetic(options.precision):
-        return _train(options, observer or SilentObserver())
+        return _train(options, observer)
 
 
-def _train(options: TrainOptions, observer: TrainingObserver) -> dict[str, Any]:
+def _train(options: TrainOptions, observer: Observer) -> dict[str, Any]:
     run = _build_run(options, observer)
     steps_per_epoch = len(epoch_batches(len(run.frames), options.batch_size, options.seed, 0, run.group))
     position = run.position
-    observer.on_start(options.epochs * steps_per_epoch,
-                      min(position.epoch, options.epochs) * steps_per_epoch + position.step_in_epoch)
+    observer.stage("train", options.epochs * steps_per_epoch,
+                   min(position.epoch, options.epochs) * steps_per_epoch + position.step_in_epoch)
     while position.epoch < options.epochs and not position.limit_reached(options):
         started = _run_epoch(run)
         if position.limit_reached(options) and position.step_in_epoch < steps_per_epoch:
@@ -142,7 +145,7 @@ class _Run:
     """What the steps of one training run share: its data, network, optimisation state and position."""
 
     options: TrainOptions
-    observer: TrainingObserver
+    observer: Observer
     group: LaunchContext
     device: torch.device
     out: Path
@@ -163,7 +166,7 @@ class _Run:
             write_training_checkpoint(path, self.network, self.optimizer, self.scheduler, self.position, self.options)
 
 
-def _build_run(options: TrainOptions, observer: TrainingObserver) -> _Run:
+def _build_run(options: TrainOptions, observer: Observer) -> _Run:
     """Processes, data, the network (initial, ``init`` or resumed weights) and its optimiser."""
     group, device = join_process_group(options.device)
     if options.precision == "fp16" and device.type != "cuda":
@@ -259,7 +262,8 @@ def _run_epoch(run: _Run) -> float:
     for batch in loader:
         loss = _train_step(run, {k: v.to(run.device) for k, v in batch.items()})
         position.epoch_seconds = time.monotonic() - started
-        run.observer.on_step(loss, run.optimizer.param_groups[0]["lr"])
+        run.observer.advance(loss="nan" if loss is None else f"{loss:.3f}",
+                             lr=f"{run.optimizer.param_groups[0]['lr']:.2e}", skipped=str(position.skipped))
         if options.save_every and position.global_step % options.save_every == 0:
             run.save(run.out / LAST_CHECKPOINT)
         if all_true(position.limit_reached(options), run.device, run.group):
@@ -316,6 +320,6 @@ def _end_epoch(run: _Run, started: float) -> None:
         run.save(run.out / f"epoch_{position.epoch:03d}.pt")
         run.save(run.out / LAST_CHECKPOINT)
         _append_history(run.out / HISTORY, record)
-    run.observer.on_epoch(record)
+    run.observer.say(epoch_line(record))
     if group.world_size > 1:
         dist.barrier()

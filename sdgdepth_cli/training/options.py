@@ -1,11 +1,11 @@
 """What a training run is asked to do (:class:`TrainOptions`), where it stands (:class:`Position`)
-and whom it reports its progress to (:class:`TrainingObserver`)."""
+and how an epoch is told (:func:`epoch_line`)."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
 from sdgdepth_cli.model.config import ModelConfig
 from sdgdepth_cli.training.losses import LossWeights
@@ -63,18 +63,13 @@ class TrainOptions:
     runs count the time before the interruption); None: no time limit."""
 
 
-class TrainingObserver(Protocol):
-    """Receives progress; the CLI draws a progress bar with it."""
-
-    def on_start(self, total_steps: int, done_steps: int) -> None: ...
-    def on_step(self, loss: float | None, lr: float) -> None: ...
-    def on_epoch(self, record: dict[str, Any]) -> None: ...
-
-
-class SilentObserver:
-    def on_start(self, total_steps: int, done_steps: int) -> None: ...
-    def on_step(self, loss: float | None, lr: float) -> None: ...
-    def on_epoch(self, record: dict[str, Any]) -> None: ...
+def epoch_line(record: dict[str, Any]) -> str:
+    """The line an epoch's record is said as: its loss and skipped steps, and its validation scores."""
+    val = record.get("val")
+    text = f"epoch {record['epoch']}: loss {record['loss']}, skipped {record['skipped']}"
+    if val:
+        text += f", val RMSE {val['rmse']:.0f} mm, MAE {val['mae']:.0f} mm"
+    return text
 
 
 @dataclass

@@ -12,7 +12,7 @@ from sdgdepth_cli.inference import OutputSpec, auto_precision, runner
 from sdgdepth_cli.io.provenance import Records
 from sdgdepth_cli.manifest import read_manifest
 from tests.fixtures.frames import write_ramp_frames
-from tests.fixtures.standin import StandInModel, run_with
+from tests.fixtures.standin import Said, StandInModel, run_with
 
 
 class DriftingModel(StandInModel):
@@ -120,9 +120,9 @@ def test_a_run_records_what_auto_chose_and_a_rerun_keeps_it(tmp_path, monkeypatc
 def test_a_precision_asked_for_on_a_cpu_without_its_kernels_is_warned_once(tmp_path, monkeypatch):
     monkeypatch.setattr(runner, "has_native_kernels", lambda device_type, precision: precision != "bf16")
     entries = read_manifest(write_ramp_frames(tmp_path / "data", [(32, 48)] * 3))
-    said = []
-    summary = run_with(DriftingModel(), entries, OutputSpec(tmp_path / "out"), precision="bf16", on_warning=said.append)
-    assert summary.written == 3 and said == summary.warnings and len(said) == 1
-    assert said[0].startswith("bf16 has no native kernels on this CPU") and "--precision fp32 or auto" in said[0]
-    fp32 = run_with(DriftingModel(), entries, OutputSpec(tmp_path / "fp32"), precision="fp32", on_warning=said.append)
-    assert fp32.written == 3 and fp32.warnings == [] and len(said) == 1
+    said = Said()
+    summary = run_with(DriftingModel(), entries, OutputSpec(tmp_path / "out"), said, precision="bf16")
+    assert summary.written == 3 and said.warnings == summary.warnings and len(said.warnings) == 1
+    assert said.warnings[0].startswith("bf16 has no native kernels on this CPU") and "--precision fp32 or auto" in said.warnings[0]
+    fp32 = run_with(DriftingModel(), entries, OutputSpec(tmp_path / "fp32"), said, precision="fp32")
+    assert fp32.written == 3 and fp32.warnings == [] and len(said.warnings) == 1

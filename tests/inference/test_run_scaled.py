@@ -17,7 +17,7 @@ from sdgdepth_cli.inference.scaling import scaled_size
 from sdgdepth_cli.io.maps import read_map, write_map
 from sdgdepth_cli.manifest import read_manifest
 from tests.fixtures.frames import FOCAL_PX, BASELINE_M, write_ramp_frames
-from tests.fixtures.standin import StandInModel, run_with
+from tests.fixtures.standin import Said, StandInModel, run_with
 
 
 class HintModel(StandInModel):
@@ -87,10 +87,10 @@ def test_a_rerun_at_another_scale_redoes_the_frames_and_at_the_same_scale_skips_
 
 def test_hints_beyond_the_range_are_said_once_with_a_scale_that_fits(tmp_path):
     entries = frames_with_hint(tmp_path / "data", [(40, 60)] * 3, disparity=250.0)
-    said = []
-    summary = run(entries, tmp_path / "out", HintModel(), on_warning=said.append)
+    observer = Said()
+    summary = run(entries, tmp_path / "out", HintModel(), observer=observer)
     assert summary.written == 3 and summary.beyond_range == 3
-    said = [line for line in said if "inputs disagree" not in line]  # its hints are not the images' (checked elsewhere)
+    said = [line for line in observer.warnings if "inputs disagree" not in line]  # its hints are not the images' (checked elsewhere)
     assert said == summary.warnings and len(said) == 1
     assert "reach 250 px at scale 1, beyond the 190 px range" in said[0] and "--scale 0.76" in said[0]
     inside = run(frames_with_hint(tmp_path / "near", [(40, 60)], disparity=150.0), tmp_path / "out2", HintModel())

@@ -14,6 +14,7 @@ from sdgdepth_cli.io.maps import write_map
 from sdgdepth_cli.manifest import read_manifest
 from sdgdepth_cli.model.checkpoints import read_checkpoint, save_checkpoint
 from sdgdepth_cli.model.network import SDGDepthNet
+from sdgdepth_cli.observer import Silent
 from sdgdepth_cli.training import adapt as adapt_module
 from sdgdepth_cli.training import data as data_module
 from sdgdepth_cli.training.adapt import AdaptOptions, adapt
@@ -109,13 +110,10 @@ def test_adaptation_never_opens_ground_truth(manifest, tmp_path, tiny_weights, m
 def test_a_killed_run_resumes_to_the_weights_of_an_uninterrupted_one(manifest, tmp_path, tiny_weights) -> None:
     adapt(_options(manifest, tmp_path / "whole", tiny_weights, steps=6))
 
-    class Kill:
+    class Kill(Silent):
         steps = 0
 
-        def on_start(self, total, done): ...
-        def on_epoch(self, record): ...
-
-        def on_step(self, loss, lr):
+        def advance(self, items=1, **status):
             self.steps += 1
             if self.steps == 4:
                 raise KeyboardInterrupt

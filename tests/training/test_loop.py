@@ -13,6 +13,7 @@ import torch
 from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.model import load_model
 from sdgdepth_cli.model.network import SDGDepthNet
+from sdgdepth_cli.observer import Silent
 from sdgdepth_cli.training import loop
 from sdgdepth_cli.launch import LaunchContext
 from sdgdepth_cli.ablation import ABLATION_SWITCHES
@@ -82,18 +83,14 @@ class _Interrupt(Exception):
     pass
 
 
-class _StopAfter:
+class _StopAfter(Silent):
     def __init__(self, steps: int) -> None:
         self.steps = steps
 
-    def on_start(self, total_steps: int, done_steps: int) -> None: ...
-
-    def on_step(self, loss, lr) -> None:
+    def advance(self, items=1, **status) -> None:
         self.steps -= 1
         if self.steps < 0:
             raise _Interrupt
-
-    def on_epoch(self, record) -> None: ...
 
 
 def test_resume_in_the_middle_of_an_epoch_is_exact(manifest, tmp_path):
