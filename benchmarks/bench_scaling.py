@@ -3,7 +3,7 @@
 Each (preset, size) runs in its own process, so its peak resident memory (``VmHWM``) is that
 one forward pass's and no earlier one's: load the model, one ``predict`` on a generated frame,
 report. ``official`` runs the reference fixture's stand-in weights (the authors' network and
-cost, meaningless values), ``guided`` its bundled weights. ``--fit`` fits the per-preset linear
+cost, meaningless values), ``lite`` and ``guided`` their bundled weights. ``--fit`` fits the per-preset linear
 memory model of :mod:`sdgdepth_cli.inference.memory` to the measured peaks and prints it.
 
     python -m benchmarks.bench_scaling --threads 1                       # the table, both presets
@@ -29,8 +29,10 @@ import numpy as np
 
 from sdgdepth_cli.heap import prefer_huge_pages
 
+from benchmarks.harness import add_results_option, write_results
+
 DEFAULT_SIZES = "256x512,384x1280,768x1280,1152x1920"
-PRESETS = ("official", "guided")
+PRESETS = ("official", "lite", "guided")
 SCORED = ("mae", "rmse", "abs_rel", "delta1", "d1")
 """Metrics of ``sdgdepth score`` the quality part reports (all pixels; mm, mm, ratio, fraction, %)."""
 
@@ -75,11 +77,13 @@ def measure(preset: str, height: int, width: int, threads: int) -> dict[str, flo
 def fit(rows: list[dict]) -> dict[str, tuple[float, float]]:
     """Least-squares ``peak MiB = base + per_mpx * padded megapixels`` per preset."""
     from sdgdepth_cli.inference.memory import padded_megapixels
+    from sdgdepth_cli.model.config import PRESETS as CONFIGS
 
     models = {}
     for preset in {r["preset"] for r in rows}:
         mine = [r for r in rows if r["preset"] == preset]
-        x = np.array([padded_megapixels(r["height"], r["width"]) for r in mine])
+        multiple = CONFIGS[preset].size_multiple
+        x = np.array([padded_megapixels(r["height"], r["width"], multiple) for r in mine])
         y = np.array([r["peak_rss_mib"] for r in mine])
         per_mpx, base = np.polyfit(x, y, 1) if len(mine) > 1 else (0.0, float(y[0]))
         models[preset] = (round(float(base)), round(float(per_mpx)))
@@ -125,6 +129,7 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=2, help="--quality: synthetic frames to score")
     parser.add_argument("--quality-size", default="750x2484", help="--quality: HEIGHTxWIDTH of the frames")
     parser.add_argument("--measure-one", nargs=2, metavar=("PRESET", "SIZE"), help=argparse.SUPPRESS)
+    add_results_option(parser)
     args = parser.parse_args()
 
     if args.measure_one:
@@ -146,9 +151,12 @@ def main() -> None:
             print(f"{preset:9s} {height:5d}x{width:<5d} {row['seconds']:8.2f} s  peak {row['peak_rss_mib']:7.0f} MiB"
                   f"  (loaded {row['loaded_rss_mib']:5.0f}, model estimate {row['estimated_peak_mib'] or 0:7.0f})",
                   flush=True)
-    print(json.dumps({"threads": args.threads, "rows": rows, "load_average": os.getloadavg()[0]}))
+    figures = {"threads": args.threads, "rows": rows, "load_average": os.getloadavg()[0]}
+    print(json.dumps(figures))
     if args.fit:
-        print(json.dumps({"fit_base_mib_per_megapixel": fit(rows)}))
+        figures["fit_base_mib_per_megapixel"] = fit(rows)
+        print(json.dumps({"fit_base_mib_per_megapixel": figures["fit_base_mib_per_megapixel"]}))
+    write_results("bench_scaling", figures, sys.argv[1:], args.results, threads=args.threads)
 
 
 if __name__ == "__main__":

@@ -2,8 +2,8 @@
 
 The estimate is the whole process's peak resident memory [MiB] while the network predicts one
 batch on the CPU: ``base + per_megapixel * padded megapixels * batch``. The network runs on the
-input padded to a multiple of 128 (see :mod:`sdgdepth_cli.model.predictor`), so the padded size
-is what costs memory. Only presets with a fitted model get an estimate.
+input padded to its preset's size multiple (``ModelConfig.size_multiple``, see
+:mod:`sdgdepth_cli.model.predictor`), so the padded size is what costs memory. Each preset has a fitted model; a preset without one gets no estimate.
 """
 
 from __future__ import annotations
@@ -13,10 +13,7 @@ import resource
 from dataclasses import dataclass
 
 from sdgdepth_cli.inference.scaling import SCALE_STEP, scaled_size
-
-SIZE_MULTIPLE = 128
-"""The network's padding multiple (``ModelConfig.size_multiple`` of every preset)."""
-
+from sdgdepth_cli.model.config import PRESETS
 
 @dataclass(frozen=True)
 class MemoryModel:
@@ -29,18 +26,20 @@ class MemoryModel:
 # Fitted with ``python -m benchmarks.bench_scaling --threads 1 --fit`` (CPU, fp32, huge pages on as the
 # ``sdgdepth`` command sets them): one ``predict`` per size in a fresh process, peak from
 # :func:`peak_rss_mib` (VmHWM), a least-squares line through the peaks against the padded
-# megapixels; the peaks and the fit's error are in ``benchmarks/README.md``. Refit
+# megapixels; the peaks are in ``benchmarks/results/bench_scaling.json`` (earlier fits' in
+# ``benchmarks/README.md``). Refit
 # whenever the inference path changes what it holds.
 MEMORY_MODELS: dict[str, MemoryModel] = {
-    "official": MemoryModel(base_mib=779.0, per_megapixel_mib=1168.0),
-    "guided": MemoryModel(base_mib=342.0, per_megapixel_mib=310.0),
+    "official": MemoryModel(base_mib=743.0, per_megapixel_mib=1189.0),
+    "lite": MemoryModel(base_mib=289.0, per_megapixel_mib=281.0),
+    "guided": MemoryModel(base_mib=338.0, per_megapixel_mib=298.0),
 }
 
 
-def padded_megapixels(height: int, width: int, multiple: int = SIZE_MULTIPLE) -> float:
+def padded_megapixels(height: int, width: int, multiple: int) -> float:
     """Pixels of ``height x width`` padded up to ``multiple``, in millions.
 
-    >>> padded_megapixels(375, 1242)  # KITTI: 384 x 1280
+    >>> padded_megapixels(375, 1242, 128)  # KITTI: 384 x 1280
     0.49152
     """
     return (-(-height // multiple) * multiple) * (-(-width // multiple) * multiple) / 1e6
@@ -52,7 +51,8 @@ def estimate_peak_mib(preset: str | None, height: int, width: int, batch_size: i
     model = MEMORY_MODELS.get(preset or "")
     if model is None:
         return None
-    return model.base_mib + model.per_megapixel_mib * padded_megapixels(height, width) * batch_size
+    padded = padded_megapixels(height, width, PRESETS[preset].size_multiple)
+    return model.base_mib + model.per_megapixel_mib * padded * batch_size
 
 
 def largest_fitting_scale(preset: str | None, height: int, width: int, batch_size: int,
@@ -63,7 +63,7 @@ def largest_fitting_scale(preset: str | None, height: int, width: int, batch_siz
     >>> largest_fitting_scale("guided", 1200, 1920, 1, limit_mib=2048.0)
     1.0
     >>> largest_fitting_scale("guided", 1200, 1920, 1, limit_mib=1024.0)
-    0.93
+    0.96
     """
     steps = round(upper / SCALE_STEP)
     for step in range(steps, 0, -1):

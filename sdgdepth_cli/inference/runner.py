@@ -152,7 +152,7 @@ def run_inference(model: Predictor, entries: Sequence[ManifestEntry], spec: Outp
     batches = plan_batches(todo, o.batch_size)
     if todo and chosen is not None and not has_native_kernels(model.device.type, chosen):
         _warn(summary, on_warning, f"{chosen} has no native kernels on this CPU (oneDNN's need AVX-512): it runs "
-                                   f"about 100x slower than fp32; --precision fp32 or auto avoids that")
+                                   f"far slower than fp32; --precision fp32 or auto avoids that")
     observer.stage("infer" if o.shard.count == 1 else f"infer shard {o.shard}", len(todo))
     _Pass(model, spec, plan, summary, made_from, chosen, observer, on_warning, o.strict).run(
         batches, o.io_threads, o.batch_size)

@@ -24,9 +24,20 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 class TestEstimate:
+    def test_every_preset_has_a_model_and_pads_by_its_own_multiple(self, monkeypatch):
+        from dataclasses import replace
+
+        from sdgdepth_cli.inference import memory
+        from sdgdepth_cli.model.config import PRESETS
+
+        assert set(MEMORY_MODELS) == set(PRESETS)
+        before = estimate_peak_mib("guided", 300, 300)
+        monkeypatch.setattr(memory, "PRESETS", {**PRESETS, "guided": replace(PRESETS["guided"], size_multiple=256)})
+        assert estimate_peak_mib("guided", 300, 300) > before  # 512 x 512 padded, not 384 x 384
+
     def test_it_grows_with_the_padded_size_and_the_batch(self):
         model = MEMORY_MODELS["guided"]
-        assert padded_megapixels(129, 257) == 256 * 384 / 1e6
+        assert padded_megapixels(129, 257, 128) == 256 * 384 / 1e6
         assert estimate_peak_mib("guided", 375, 1242) == pytest.approx(model.base_mib + model.per_megapixel_mib * 0.49152)
         assert estimate_peak_mib("guided", 370, 1200) == estimate_peak_mib("guided", 375, 1242)  # same padding
         two = estimate_peak_mib("guided", 375, 1242, batch_size=2) - model.base_mib
