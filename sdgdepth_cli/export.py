@@ -32,6 +32,7 @@ import torch
 from torch import nn
 
 from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.io.atomic import atomic_path
 from sdgdepth_cli.model.config import ModelConfig, config_from_dict, config_to_dict
 from sdgdepth_cli.model.predictor import DepthModel, padded_maps
 
@@ -85,10 +86,15 @@ def metadata(model: DepthModel, network: FrameNetwork, fmt: str) -> dict[str, An
 
 def export(model: DepthModel, size: tuple[int, int], fmt: str, path: Path) -> dict[str, Any]:
     """Write ``model`` for frames of ``size`` as ``fmt`` (one of :data:`FORMATS`) to ``path``
-    (atomically); returns its :func:`metadata`."""
+    (atomically: :func:`~sdgdepth_cli.io.atomic.atomic_path`); returns its :func:`metadata`."""
+    with atomic_path(path) as staged:
+        return _write(model, size, fmt, staged)
+
+
+def _write(model: DepthModel, size: tuple[int, int], fmt: str, path: Path) -> dict[str, Any]:
+    """Write the file of :func:`export` at ``path`` itself; its :func:`metadata`."""
     network = FrameNetwork(model, size).eval()
     record = metadata(model, network, fmt)
-    temporary = path.with_name(f".{path.name}.part")
     with torch.no_grad(), warnings.catch_warnings(), _quiet_logger("torch.onnx"):
         warnings.simplefilter("ignore")  # the tracer's and exporter's notes on constants: about shapes we fix
         if fmt == "onnx":
@@ -98,13 +104,12 @@ def export(model: DepthModel, size: tuple[int, int], fmt: str, path: Path) -> di
                                         output_names=list(network.outputs), dynamo=True, optimize=False,
                                         verbose=False, dynamic_shapes={name: {0: batch} for name in INPUTS})
             program.model.metadata_props[_METADATA] = json.dumps(record)
-            program.save(str(temporary))
+            program.save(str(path))
         elif fmt == "torchscript":
             traced = torch.jit.trace(network, example_inputs(size), check_trace=False)
-            torch.jit.save(traced, str(temporary), _extra_files={_METADATA: json.dumps(record)})
+            torch.jit.save(traced, str(path), _extra_files={_METADATA: json.dumps(record)})
         else:
             raise ValueError(f"unknown export format {fmt!r} (known: {', '.join(FORMATS)})")
-    temporary.replace(path)
     return record
 
 
@@ -212,16 +217,12 @@ def export_checked(weights: Path | None, preset: str | None, size: tuple[int, in
     from sdgdepth_cli.model import load_model
 
     model = load_model(weights, preset=preset, device="cpu", inference_only=True)
-    staged = path.with_name(f".{path.stem}.checking{path.suffix}")  # a file already at ``path`` stays until it passes
-    try:
-        record = export(model, size, fmt, staged)
+    with atomic_path(path) as staged:  # a file already at ``path`` stays unless the new one passes
+        record = _write(model, size, fmt, staged)
         largest, share = largest_difference(model, ExportedModel(staged), [example_inputs(size, seed=1), *frames])
         if share < MIN_SHARE_WITHIN:
             raise InputError(path, f"not written: the export differs from PyTorch by more than {WITHIN_M * 1000:g} mm "
                                    f"on {100 * (1 - share):.2f} % of the pixels (largest {largest:.4f} m)")
-        staged.replace(path)
-    finally:
-        staged.unlink(missing_ok=True)
     return ExportReport(str(path), fmt, model.preset, size, tuple(record["outputs"]), len(frames), largest, share)
 
 
