@@ -14,6 +14,8 @@ from collections.abc import Callable
 from datetime import datetime, timezone
 from pathlib import Path
 
+from sdgdepth_cli.io.atomic import write_text_atomic
+
 RESULTS = Path(__file__).resolve().parent / "results"
 """Where :func:`write_results` writes unless told otherwise: the files the documentation cites."""
 CPU_FLAGS = {"avx2": "AVX2", "fma": "FMA", "avx512f": "AVX-512 F", "avx512bw": "AVX-512 BW", "avx512vl": "AVX-512 VL",
@@ -72,17 +74,11 @@ def write_results(name: str, figures: dict, argv: list[str], folder: Path = RESU
                   threads: int | None = None) -> Path:
     """Write ``folder/<name>.json``: the benchmark's name, its command line (``python -m
     benchmarks.<name>`` and ``argv``), the UTC date, :func:`cpu_info`, the torch ``threads`` where
-    they matter (else null) and ``figures``. The file appears whole or not at all (written beside
-    it, then renamed), replacing the one of an earlier run; returns its path."""
+    they matter (else null) and ``figures``. The file appears whole or not at all
+    (:func:`~sdgdepth_cli.io.atomic.write_text_atomic`), replacing the one of an earlier run; returns its path."""
     record = {"benchmark": name, "command": f"python -m benchmarks.{name} {shlex.join(argv)}".rstrip(),
               "date": datetime.now(timezone.utc).isoformat(timespec="seconds"), "cpu": cpu_info(),
               "threads": threads, "figures": figures}
-    text = json.dumps(record, indent=2) + "\n"
-    folder.mkdir(parents=True, exist_ok=True)
-    path, staged = folder / f"{name}.json", folder / f".{name}.json.part"
-    try:
-        staged.write_text(text, encoding="utf-8")
-        os.replace(staged, path)
-    finally:
-        staged.unlink(missing_ok=True)
+    path = folder / f"{name}.json"
+    write_text_atomic(path, json.dumps(record, indent=2) + "\n")
     return path
