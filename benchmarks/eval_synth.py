@@ -22,6 +22,7 @@ import argparse
 import json
 import sys
 import time
+from pathlib import Path
 from collections.abc import Iterator
 
 import numpy as np
@@ -32,7 +33,7 @@ from sdgdepth_cli.evaluation.metrics import DepthRange, score_arrays
 from sdgdepth_cli.io.images import read_rgb
 from sdgdepth_cli.io.maps import read_map
 from sdgdepth_cli.manifest import read_manifest
-from sdgdepth_cli.model import DepthModel, SDGDepthNet, load_model
+from sdgdepth_cli.model import DepthModel, SDGDepthNet, bundled_presets, bundled_weights, load_model
 from sdgdepth_cli.training.augment import Frame
 from sdgdepth_cli.training.sensor import SensorConfig, sensor_nuisances
 
@@ -141,7 +142,9 @@ def main() -> None:
         model = DepthModel(network, model.preset, torch.device("cpu"))
     report = evaluate(model, args.manifest, not args.no_baselines, args.hints, args.hint_density, args.max_depth,
                       args.nuisance_seed)
-    report = {"network": {"preset": model.preset, "weights": args.weights or "bundled"}, **report}
+    bundled = args.weights is None or (model.preset in bundled_presets()
+                                       and Path(args.weights).resolve() == bundled_weights(model.preset).resolve())
+    report = {"network": {"preset": model.preset, "weights": "bundled" if bundled else args.weights}, **report}
     text = json.dumps(report, indent=2)
     if args.out:
         with open(args.out, "w", encoding="utf-8") as f:

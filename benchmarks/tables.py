@@ -25,24 +25,22 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 METHOD_NAMES = {
     "network": "guided, bundled",
-    "lidar_nearest": "LiDAR nearest", "lidar-nearest": "LiDAR nearest",
-    "lidar_linear": "LiDAR linear", "lidar-linear": "LiDAR linear",
-    "lidar_morphological": "LiDAR morphological (Ku et al.)", "lidar-morphological": "LiDAR morphological (Ku et al.)",
-    "image_guided": "image-guided", "image-guided": "image-guided",
-    "image_guided_wide": "image-guided wide",
-    "stereo_guided": "stereo-guided (the prior alone)", "stereo-guided": "stereo-guided (the prior alone)",
+    "lidar-nearest": "LiDAR nearest",
+    "lidar-linear": "LiDAR linear",
+    "lidar-morphological": "LiDAR morphological (Ku et al.)",
+    "image-guided": "image-guided",
+    "image-guided-wide": "image-guided wide",
+    "stereo-guided": "stereo-guided (the prior alone)",
     "sgbm": "SGBM (search range from the hints, holes filled)",
 }
-"""The docs' name of each method key of ``eval_synth`` and ``eval_real`` results (``eval_synth``'s
-network is named by :func:`network_label`; ``eval_real``'s is the bundle)."""
+"""The docs' name of each method (``infer --method``'s names, :func:`methods` of a results file;
+``eval_synth``'s network is named by :func:`network_label`; ``eval_real``'s is the bundle)."""
 HELD_OUT_COLUMNS = (("all", "rmse", "RMSE all"), ("all", "mae", "MAE all"), ("all", "irmse", "iRMSE"),
                     ("all", "imae", "iMAE"), ("0-20", "rmse", "RMSE 0-20 m"), ("0-20", "mae", "MAE 0-20 m"),
                     ("20-100", "rmse", "RMSE 20-100 m"), ("20-100", "mae", "MAE 20-100 m"))
-SUMMARY_METHODS = (("guided", "model", "network"), ("LiDAR linear", "lidar_linear", "lidar-linear"),
-                   ("morphological", "lidar_morphological", "lidar-morphological"),
-                   ("image-guided", "image_guided", "image-guided"), ("stereo-guided", "stereo_guided", "stereo-guided"),
-                   ("SGBM", "sgbm", "sgbm"))
-"""The summary's columns: its heading, the method's key in ``eval_synth`` and in ``eval_real`` results."""
+SUMMARY_METHODS = (("guided", "network"), ("LiDAR linear", "lidar-linear"), ("morphological", "lidar-morphological"),
+                   ("image-guided", "image-guided"), ("stereo-guided", "stereo-guided"), ("SGBM", "sgbm"))
+"""The summary's columns: its heading and the method."""
 SUMMARY_ROWS = (
     ("synthetic, scan-line hints (16 frames)", "benchmarks/results/held_out_scan_lines/eval_synth.json", None),
     ("synthetic, uniform 5 % hints (16 frames)", "benchmarks/results/held_out_uniform/eval_synth.json", None),
@@ -82,19 +80,24 @@ def _bold_best(rows: Sequence[tuple[str, Sequence[float]]], metrics: Sequence[st
     return cell
 
 
+def methods(scores: dict[str, dict]) -> dict[str, dict]:
+    """``scores`` by method under ``infer --method``'s names: ``eval_synth`` writes them with
+    underscores and its network as ``model``, ``eval_real`` as they are."""
+    return {"network" if key == "model" else key.replace("_", "-"): value for key, value in scores.items()}
+
+
 def network_label(network: dict[str, str]) -> str:
     """The network's row name: its preset and weights (``eval_synth``'s ``network`` record)."""
     weights = network["weights"]
-    bundled = weights == "bundled" or Path(weights).parent.as_posix().endswith("sdgdepth_cli/weights")
-    return f"{network['preset']}, {'bundled' if bundled else Path(weights).name}"
+    return f"{network['preset']}, {'bundled' if weights == 'bundled' else Path(weights).name}"
 
 
 def held_out_table(path: str | Path) -> str:
     """Every method of an ``eval_synth`` results file, overall and per depth range."""
     data = figures(path)
-    names = {**METHOD_NAMES, "model": network_label(data["network"])}
+    names = {**METHOD_NAMES, "network": network_label(data["network"])}
     rows = [(names[key], [scores[region][metric] for region, metric, _ in HELD_OUT_COLUMNS])
-            for key, scores in data["methods"].items()]
+            for key, scores in methods(data["methods"]).items()]
     return _markdown(["method", *(title for _, _, title in HELD_OUT_COLUMNS)], rows,
                      _bold_best(rows, [metric for _, metric, _ in HELD_OUT_COLUMNS]))
 
@@ -118,12 +121,11 @@ def summary_table() -> str:
     rows = []
     for label, path, pattern in SUMMARY_ROWS:
         data = figures(path)
-        scores = {metric: [data[pattern][real][metric] if pattern else data["methods"][synth]["all"][metric]
-                           for _, synth, real in SUMMARY_METHODS] for metric in ("rmse", "mae")}
-        columns = [(name, [scores["rmse"][i], scores["mae"][i]]) for i, name in enumerate(SUMMARY_METHODS)]
+        by_method = methods(data[pattern]) if pattern else {m: s["all"] for m, s in methods(data["methods"]).items()}
+        columns = [(title, [by_method[method]["rmse"], by_method[method]["mae"]]) for title, method in SUMMARY_METHODS]
         bold = _bold_best(columns, ["rmse", "mae"])  # the methods are this row's columns: bold its best
         rows.append((label, [f"{bold(pair, 0)} / {bold(pair, 1)}" for _, pair in columns]))
-    heading = ["set (RMSE / MAE, mm)", *(title for title, _, _ in SUMMARY_METHODS)]
+    heading = ["set (RMSE / MAE, mm)", *(title for title, _ in SUMMARY_METHODS)]
     return _markdown(heading, rows, lambda cells, i: cells[i])
 
 
