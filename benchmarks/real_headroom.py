@@ -35,6 +35,7 @@ import numpy as np
 from sdgdepth_cli.baselines import METHODS
 from sdgdepth_cli.evaluation.hole_filling import fill_holes_like_devkit
 from sdgdepth_cli.evaluation.metrics import depth_metrics
+from sdgdepth_cli.geometry import depth_to_disparity
 from sdgdepth_cli.io.maps import read_map
 
 from benchmarks.eval_real import (ALOE_BASELINE_M, ALOE_FILES, ALOE_FOCAL_PX, FRAME_ID, NETWORK, PATTERNS,
@@ -79,7 +80,7 @@ def photometric_choice(depths: np.ndarray, left: np.ndarray, right: np.ndarray, 
     """Among ``depths`` ``(N, H, W)`` [m] (the prior first), each pixel's candidate of least
     :func:`zncc_cost`, and the share of pixels moved off the prior. With ``margin`` a pixel leaves
     the prior only when the gain exceeds :data:`MARGIN_SHARE` of the prior's mean cost."""
-    disparities = ALOE_FOCAL_PX * ALOE_BASELINE_M / np.maximum(depths, 1e-3)
+    disparities = depth_to_disparity(depths, ALOE_FOCAL_PX * ALOE_BASELINE_M)
     costs = np.stack([zncc_cost(left, right, disparity, window) for disparity in disparities])
     best = costs.argmin(axis=0)
     if margin:
@@ -97,12 +98,12 @@ def headroom(work: Path, pattern: str) -> dict[str, dict[str, float]]:
             raise BenchmarkError(f"{path}: missing (run python -m benchmarks.eval_real --work {work} first)")
         depths[method] = fill_holes_like_devkit(read_map(path, "depth"))  # as score fills them
     prior = depths[PRIOR]
-    best = {key: min(scores(depths[m], truth)[key] for m in METHODS) for key in ("rmse", "mae")}
-    rows = {"target": {key: TARGET_SHARE * value for key, value in best.items()}}
-    rows |= {method: scores(depth, truth) for method, depth in depths.items()}
+    scored = {method: scores(depth, truth) for method, depth in depths.items()}
+    best = {key: min(scored[m][key] for m in METHODS) for key in ("rmse", "mae")}
+    rows = {"target": {key: TARGET_SHARE * value for key, value in best.items()}, **scored}
     fb = ALOE_FOCAL_PX * ALOE_BASELINE_M
     valid = truth > 0
-    far_off = valid & (np.abs(fb / np.maximum(prior, 1e-3) - fb / np.maximum(truth, 1e-3)) > FAR_OFF_PX)
+    far_off = valid & (np.abs(depth_to_disparity(prior, fb) - depth_to_disparity(truth, fb)) > FAR_OFF_PX)
     squared = np.where(valid, (prior - truth) ** 2, 0)
     rows["prior far off"] = {"squared_error_share": float(squared[far_off].sum() / squared.sum()),
                              "pixel_share": float(far_off.sum() / valid.sum())}
