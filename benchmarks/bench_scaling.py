@@ -3,7 +3,8 @@
 Each (preset, size) runs in its own process, so its peak resident memory (``VmHWM``) is that
 one forward pass's and no earlier one's: load the model, one ``predict`` on a generated frame,
 report. ``official`` runs the reference fixture's stand-in weights (the authors' network and
-cost, meaningless values), ``lite`` and ``guided`` their bundled weights. ``--fit`` fits the per-preset linear
+cost, meaningless values), ``lite`` and ``guided`` their bundled weights, each loaded as ``infer``
+loads it (the folded network alone). ``--fit`` fits the per-preset linear
 memory model of :mod:`sdgdepth_cli.inference.memory` to the measured peaks and prints it.
 
     python -m benchmarks.bench_scaling --threads 1                       # the table, both presets
@@ -43,26 +44,17 @@ def parse_size(text: str) -> tuple[int, int]:
 
 
 def measure_here(preset: str, height: int, width: int) -> dict[str, float]:
-    """One ``predict`` at ``height x width`` in this process: seconds, RSS before and peak [MiB]."""
-    import torch
+    """One ``predict`` at ``height x width`` in this process, the model loaded as ``infer`` loads it:
+    seconds, RSS before and peak [MiB]."""
+    from sdgdepth_cli.inference.memory import current_rss_mib, peak_rss_mib
 
-    from sdgdepth_cli.inference.memory import current_rss_mib
-    from sdgdepth_cli.inference.memory import peak_rss_mib
-    from sdgdepth_cli.model import load_model
+    from benchmarks.bench_model import load_preset, synthetic_frame
 
-    if preset == "official":
-        from tests.model.reference_weights import authors_state_dict
-
-        model = load_model(authors_state_dict(), preset="official", device="cpu")
-    else:
-        model = load_model(None, preset=preset, device="cpu")
-    rng = np.random.default_rng(0)
-    left = torch.from_numpy(rng.uniform(0, 255, (1, 3, height, width)).astype(np.float32))
-    right = torch.roll(left, -8, dims=3)
-    hint = torch.from_numpy(np.where(rng.random((1, 1, height, width)) < 0.05, 8.0, 0.0).astype(np.float32))
+    model = load_preset(preset, inference_only=True)
+    frame = synthetic_frame(height, width)
     loaded_mib = current_rss_mib()
     tick = time.perf_counter()
-    model.predict(left, right, hint, 200.0)
+    model.predict(*frame)
     return {"seconds": time.perf_counter() - tick, "loaded_rss_mib": loaded_mib, "peak_rss_mib": peak_rss_mib()}
 
 

@@ -24,15 +24,15 @@ class MemoryModel:
 
 
 # Fitted with ``python -m benchmarks.bench_scaling --threads 1 --fit`` (CPU, fp32, huge pages on as the
-# ``sdgdepth`` command sets them): one ``predict`` per size in a fresh process, peak from
-# :func:`peak_rss_mib` (VmHWM), a least-squares line through the peaks against the padded
+# ``sdgdepth`` command sets them, the model loaded as ``infer`` loads it): one ``predict`` per size
+# in a fresh process, peak from :func:`peak_rss_mib` (VmHWM), a least-squares line through the peaks against the padded
 # megapixels; the peaks are in ``benchmarks/results/bench_scaling.json`` (earlier fits' in
 # ``benchmarks/README.md``). Refit
 # whenever the inference path changes what it holds.
 MEMORY_MODELS: dict[str, MemoryModel] = {
-    "official": MemoryModel(base_mib=743.0, per_megapixel_mib=1189.0),
-    "lite": MemoryModel(base_mib=289.0, per_megapixel_mib=281.0),
-    "guided": MemoryModel(base_mib=338.0, per_megapixel_mib=298.0),
+    "official": MemoryModel(base_mib=655.0, per_megapixel_mib=1234.0),
+    "lite": MemoryModel(base_mib=296.0, per_megapixel_mib=279.0),
+    "guided": MemoryModel(base_mib=352.0, per_megapixel_mib=283.0),
 }
 
 
