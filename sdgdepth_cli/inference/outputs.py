@@ -210,6 +210,14 @@ def write_confidence(path: Path, confidence: np.ndarray) -> None:
         write_exr(path, "Y", values)
 
 
+def _finish_and_write(spec: OutputSpec, frame: Frame, maps: dict[str, np.ndarray], made_from: Mapping[str, Any],
+                      finish: Callable[[dict[str, np.ndarray]], Any] | None) -> Any:
+    """One background job of :class:`OutputWriter`: ``finish(maps)``, then the frame's files; what ``finish`` returned."""
+    finished = None if finish is None else finish(maps)
+    write_frame_outputs(spec, frame, maps, made_from)
+    return finished
+
+
 def write_frame_outputs(spec: OutputSpec, frame: Frame, maps: dict[str, np.ndarray],
                         made_from: Mapping[str, Any]) -> None:
     """Write the requested files of one frame; ``maps`` holds float32 ``(H, W)`` network outputs
@@ -241,11 +249,12 @@ def write_frame_outputs(spec: OutputSpec, frame: Frame, maps: dict[str, np.ndarr
 
 
 class OutputWriter:
-    """Write frames' outputs in background threads, at most ``max_pending`` frames queued, so
-    encoding and disk writes overlap with the next batch's forward pass. ``on_done`` is called
-    (from the calling thread, in submission order) with the frame id and a failure or None."""
+    """Finish and write frames' outputs in background threads, at most ``max_pending`` frames
+    queued, so the work after the network (the uncertainty and mask, encoding, disk writes)
+    overlaps with the next batch's forward pass. ``on_done`` is called (from the calling thread, in
+    submission order) with the frame id, a failure or None, and what the frame's ``finish`` returned."""
 
-    def __init__(self, spec: OutputSpec, on_done: Callable[[str, FrameFailure | None], None],
+    def __init__(self, spec: OutputSpec, on_done: Callable[[str, FrameFailure | None, Any], None],
                  workers: int = 2, max_pending: int = 8) -> None:
         self._spec = spec
         self._on_done = on_done
@@ -254,10 +263,12 @@ class OutputWriter:
         self._pool = ThreadPoolExecutor(max_workers=max(1, workers),
                                         thread_name_prefix="sdgdepth-write")
 
-    def submit(self, frame: Frame, maps: dict[str, np.ndarray], made_from: Mapping[str, Any]) -> None:
-        """Queue one frame's files; blocks while ``max_pending`` frames are still being written."""
-        self._pending.append((frame.entry.id,
-                              self._pool.submit(write_frame_outputs, self._spec, frame, maps, made_from)))
+    def submit(self, frame: Frame, maps: dict[str, np.ndarray], made_from: Mapping[str, Any],
+               finish: Callable[[dict[str, np.ndarray]], Any] | None = None) -> None:
+        """Queue one frame's files, ``finish(maps)`` (which may change the maps) run first in the
+        same background job; blocks while ``max_pending`` frames are still being written."""
+        self._pending.append((frame.entry.id, self._pool.submit(_finish_and_write, self._spec, frame, maps, made_from,
+                                                                finish)))
         while len(self._pending) > self._max_pending:
             self._finish_oldest()
         while self._pending and self._pending[0][1].done():
@@ -266,11 +277,11 @@ class OutputWriter:
     def _finish_oldest(self) -> None:
         frame_id, future = self._pending.popleft()
         try:
-            future.result()
+            finished = future.result()
         except (InputError, OSError, RuntimeError, ValueError) as exc:
-            self._on_done(frame_id, FrameFailure(frame_id, f"writing outputs failed: {exc}"))
+            self._on_done(frame_id, FrameFailure(frame_id, f"writing outputs failed: {exc}"), None)
         else:
-            self._on_done(frame_id, None)
+            self._on_done(frame_id, None, finished)
 
     def finish(self) -> None:
         """Wait for every queued frame and report it."""

@@ -1,8 +1,9 @@
 """The inference run: resume, batched forward passes, the maps' uncertainty and masks, the summary filled.
 
 Frames are decoded ahead of the network by :class:`~sdgdepth_cli.inference.frames.BatchLoader`
-and written behind it by :class:`~sdgdepth_cli.inference.outputs.OutputWriter`, so on a steady
-run the time per frame is the network's.
+and finished (uncertainty, masks) and written behind it by
+:class:`~sdgdepth_cli.inference.outputs.OutputWriter`, so on a steady run the time per frame is the
+network's.
 """
 
 from __future__ import annotations
@@ -254,10 +255,26 @@ class _Pass:
             if device.type == "cuda":
                 summary.peak_gpu_mib = torch.cuda.max_memory_allocated(device) / 2**20
 
-    def frame_done(self, frame_id: str, failure: FrameFailure | None) -> None:
-        """Count a finished frame (written, or failed) and tell the observer."""
+    def finisher(self, frame: Frame, scale: float) -> Callable[[dict[str, np.ndarray]], float | None]:
+        """What runs on ``frame``'s maps (run at ``scale``) before they are written: the uncertainty
+        and the masks of :func:`~sdgdepth_cli.inference.support.finish_maps`; it returns the share
+        masked (None when nothing is asked to be)."""
+        usable = self.plan.usable_disparity
+        searched = None if usable is None else usable / scale
+
+        def finish(maps: dict[str, np.ndarray]) -> float | None:
+            finish_maps(maps, frame.left, frame.right, frame.hint_disparity, frame.entry.focal_baseline, searched,
+                        self.spec.needs_uncertainty, self.spec.max_uncertainty_m, self.spec.mask_unsupported)
+            # the network's depth has a value everywhere: what is 0 now was masked
+            return float((maps["depth"] <= 0).mean()) if self.spec.masks else None
+        return finish
+
+    def frame_done(self, frame_id: str, failure: FrameFailure | None, masked: float | None = None) -> None:
+        """Count a finished frame (written, with the share ``masked``, or failed) and tell the observer."""
         if failure is None:
             self.summary.written += 1
+            if masked is not None:
+                self.summary.masked[frame_id] = masked
         else:  # a frame that was to be redone and failed counts as failed only, so the counts add up
             self.summary.failed += 1
             self.summary.failures.append(failure)
@@ -311,13 +328,7 @@ class _Pass:
         for frame, maps_of_frame in zip(frames, maps):
             problem = non_finite_output(maps_of_frame, self.chosen)
             if problem is None:
-                usable = self.plan.usable_disparity
-                finish_maps(maps_of_frame, frame.left, frame.right, frame.hint_disparity, frame.entry.focal_baseline,
-                            None if usable is None else usable / scale, self.spec.needs_uncertainty,
-                            self.spec.max_uncertainty_m, self.spec.mask_unsupported)
-                if self.spec.masks:  # the network's depth has a value everywhere: what is 0 now was masked
-                    self.summary.masked[frame.entry.id] = float((maps_of_frame["depth"] <= 0).mean())
-                writer.submit(frame, maps_of_frame, self.made_from[frame.entry.id])
+                writer.submit(frame, maps_of_frame, self.made_from[frame.entry.id], self.finisher(frame, scale))
             else:
                 self.frame_done(frame.entry.id, FrameFailure(frame.entry.id, problem))
 
