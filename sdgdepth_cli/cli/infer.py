@@ -10,8 +10,8 @@ import click
 
 from sdgdepth_cli.cli.exit_codes import ExitCode, SomeFailed, exit_status_help
 from sdgdepth_cli.cli.options import (
-    FiniteFloat,
     METHOD_CHOICES,
+    FiniteFloat,
     device_option,
     json_option,
     layout_option,

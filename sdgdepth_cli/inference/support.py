@@ -107,7 +107,7 @@ def stereo_evidence(left: np.ndarray, right: np.ndarray, disparity: np.ndarray,
     """``(H, W)`` bool: where stereo matches ``disparity`` [px] (see the module docstring) on the
     uint8 RGB pair, at least ``margin`` px inside the region where it does; the search covers the
     map's disparities (up to ``max_disparity`` [px], and at most half the image width)."""
-    height, width = disparity.shape
+    width = disparity.shape[1]
     limit = width / 2 if max_disparity is None else min(max_disparity, width / 2)
     wanted = min(float(disparity.max(initial=0.0)) * _SEARCH_MARGIN, limit)
     count = max(_SEARCH_STEP, int(np.ceil(wanted / _SEARCH_STEP)) * _SEARCH_STEP)
