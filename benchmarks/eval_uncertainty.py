@@ -1,7 +1,8 @@
 """How well ``infer --save uncertainty`` tells the pixels to trust: sparsification, AUSE, coverage.
 
     python -m benchmarks.eval_uncertainty --synthetic prep/valgen/manifest.jsonl \\
-        [--work runs/uncertainty] [--frames DIR] [--weights W] [--method M] [--out report.json] [--results DIR]
+        [--semi-dense prep/val/manifest.jsonl] [--work runs/uncertainty] [--frames DIR] [--weights W] [--method M]
+        [--out report.json] [--results DIR]
 
 Sets: the synthetic held-out frames of ``--synthetic`` (a prepared generic folder with ground
 truth: its LiDAR scan lines, and the same frames with 5 % of the ground-truth pixels as uniform
@@ -19,7 +20,12 @@ together:
   pixels without ground truth (the sky of the synthetic scenes; on Aloe, its unknown pixels) and
   the share of the ground-truth pixels;
 - what ``infer --mask-unsupported`` masks (a second run): the same two shares, and the RMSE of the
-  ground-truth pixels it keeps and of those it masks (their depth in the first run).
+  ground-truth pixels it keeps and of those it masks (their depth in the first run);
+- the ranking and the mask's share again on the ground truth within the hint rows (from the first
+  to the last image row with a hint: a LiDAR's vertical field of view, where KITTI's ground truth
+  lies), apart from what lies above and below a scan pattern; with ``--semi-dense``, the same
+  scan-line frames with ground truth as KITTI has it (semi-dense, where an accumulated LiDAR sees:
+  the kitti-completion layout of the same seed), the share of that ground truth the mask blanks.
 """
 
 from __future__ import annotations
@@ -66,10 +72,20 @@ def uniform_dataset(folder: Path, manifest: Path) -> Path:
     return folder
 
 
-def pooled_pixels(manifest: Path, out: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def hint_rows(hint_disparity: np.ndarray) -> np.ndarray:
+    """``(H, W)`` bool: the image rows from the first to the last with a hint (none without hints)."""
+    rows = np.flatnonzero((hint_disparity > 0).any(axis=1))
+    within = np.zeros(hint_disparity.shape, bool)
+    if rows.size:
+        within[rows[0] : rows[-1] + 1] = True
+    return within
+
+
+def pooled_pixels(manifest: Path, out: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Absolute depth errors and standard deviations [m] at every ground-truth pixel of the set,
-    and the standard deviations at the pixels without ground truth."""
-    errors, sigmas, unknown = [], [], []
+    the standard deviations at the pixels without ground truth, and which ground-truth pixels lie
+    in the :func:`hint_rows`."""
+    errors, sigmas, unknown, in_rows = [], [], [], []
     for entry in read_manifest(manifest):
         gt = read_map(entry.gt_depth, "depth")
         depth = read_map(out / f"{entry.id}.exr", "depth")
@@ -78,7 +94,8 @@ def pooled_pixels(manifest: Path, out: Path) -> tuple[np.ndarray, np.ndarray, np
         errors.append(np.abs(depth - gt)[valid])
         sigmas.append(sigma[valid])
         unknown.append(sigma[gt <= 0])
-    return np.concatenate(errors), np.concatenate(sigmas), np.concatenate(unknown)
+        in_rows.append(hint_rows(read_map(entry.hint_disparity, "disparity"))[valid])
+    return tuple(np.concatenate(parts) for parts in (errors, sigmas, unknown, in_rows))
 
 
 def sparsification(errors: np.ndarray, order: np.ndarray) -> np.ndarray:
@@ -106,27 +123,41 @@ def uncertainty_quality(errors: np.ndarray, sigmas: np.ndarray,
                        for m in THRESHOLDS_M} if unknown_sigmas is not None else {}}
 
 
+def ranking_in_hint_rows(errors: np.ndarray, sigmas: np.ndarray, in_rows: np.ndarray) -> dict[str, float]:
+    """:func:`uncertainty_quality`'s ranking figures on the ground-truth pixels ``in_rows`` alone
+    (none without such pixels)."""
+    if not in_rows.any():
+        return {}
+    quality = uncertainty_quality(errors[in_rows], sigmas[in_rows])
+    return {key: quality[key] for key in ("rmse_drop_at_10_percent", "within_1_sigma", "ause", "pixels")}
+
+
 def mask_quality(manifest: Path, plain: Path, masked: Path) -> dict[str, float]:
     """What the run in ``masked`` (``--mask-unsupported``) blanked, against the run in ``plain``: the
     shares of the pixels without and with ground truth, and the RMSE [mm] of the ground-truth pixels
     kept and of those masked (their depth in ``plain``); then against what the inputs really support
     (:mod:`benchmarks.support_truth`): the shares of the unsupported pixels (the sky included) and of
     the supported ones masked, and of the supported ones masked, the share where ``plain``'s disparity
-    is more than :data:`OFF_PX` from the truth (the mask dropped a wrong value)."""
+    is more than :data:`OFF_PX` from the truth (the mask dropped a wrong value); the share of the
+    ground truth the inputs do not support (what a right mask removes of it), and the share of the
+    ground truth in the :func:`hint_rows` masked."""
     counts = dict.fromkeys(("no_gt", "no_gt_masked", "gt", "gt_masked", "unsupported", "unsupported_masked",
-                            "supported", "supported_masked", "supported_masked_off"), 0)
+                            "supported", "supported_masked", "supported_masked_off", "gt_in_rows",
+                            "gt_in_rows_masked", "gt_unsupported"), 0)
     squared = {"kept": [], "masked": []}
     for entry in read_manifest(manifest):
         gt = read_map(entry.gt_depth, "depth")
         depth = read_map(plain / f"{entry.id}.exr", "depth")
         blank = read_map(masked / f"{entry.id}.exr", "depth") <= 0
-        supported = supported_pixels(gt, read_map(entry.hint_disparity, "disparity"), read_rgb(entry.left),
-                                     read_rgb(entry.right), entry.focal_baseline)
+        hints = read_map(entry.hint_disparity, "disparity")
+        supported = supported_pixels(gt, hints, read_rgb(entry.left), read_rgb(entry.right), entry.focal_baseline)
         off = np.abs(depth_to_disparity(depth, entry.focal_baseline) - depth_to_disparity(gt, entry.focal_baseline)) > OFF_PX
-        for name, region in (("no_gt", gt <= 0), ("gt", gt > 0), ("unsupported", ~supported), ("supported", supported)):
+        for name, region in (("no_gt", gt <= 0), ("gt", gt > 0), ("unsupported", ~supported), ("supported", supported),
+                             ("gt_in_rows", (gt > 0) & hint_rows(hints))):
             counts[name] += int(region.sum())
             counts[f"{name}_masked"] += int((region & blank).sum())
         counts["supported_masked_off"] += int((supported & blank & off).sum())
+        counts["gt_unsupported"] += int(((gt > 0) & ~supported).sum())
         squared["kept"].append(((depth - gt) ** 2)[(gt > 0) & ~blank])
         squared["masked"].append(((depth - gt) ** 2)[(gt > 0) & blank])
     rmse = {key: float(np.sqrt(np.concatenate(values).mean()) * 1000) if sum(map(len, values)) else None
@@ -135,20 +166,40 @@ def mask_quality(manifest: Path, plain: Path, masked: Path) -> dict[str, float]:
     return {"without_gt": share("no_gt_masked", "no_gt"), "ground_truth": share("gt_masked", "gt"),
             "rmse_kept_mm": rmse["kept"], "rmse_masked_mm": rmse["masked"],
             "unsupported": share("unsupported_masked", "unsupported"), "supported": share("supported_masked", "supported"),
-            "supported_masked_off": share("supported_masked_off", "supported_masked")}
+            "supported_masked_off": share("supported_masked_off", "supported_masked"),
+            "ground_truth_unsupported": share("gt_unsupported", "gt"),
+            "ground_truth_in_hint_rows": share("gt_in_rows_masked", "gt_in_rows")}
+
+
+def infer_options(weights: Path | None, method: str) -> list[str]:
+    """The options of every infer run of the benchmark."""
+    return ["--format", "exr", "--scale", "auto", "--method", method, *(["--weights", str(weights)] if weights else [])]
+
+
+def semi_dense_masked(manifest: Path, masked: Path, options: list[str]) -> float:
+    """The share of the ground-truth pixels of ``manifest`` that ``infer --mask-unsupported`` (run
+    into ``masked``) blanks."""
+    sdgdepth("infer", str(manifest), "--out", str(masked), "--mask-unsupported", *options)
+    gt_pixels = blank = 0
+    for entry in read_manifest(manifest):
+        gt = read_map(entry.gt_depth, "depth") > 0
+        gt_pixels += int(gt.sum())
+        blank += int((gt & (read_map(masked / f"{entry.id}.exr", "depth") <= 0)).sum())
+    return blank / gt_pixels
 
 
 def evaluate(sets: dict[str, Path], work: Path, weights: Path | None, method: str) -> dict[str, dict[str, object]]:
     """Run infer on each prepared set (plain, and with ``--mask-unsupported``) and score its
     uncertainty and its mask."""
     results = {}
+    options = infer_options(weights, method)
     for name, manifest in sets.items():
         out, masked = work / "out" / name, work / "masked" / name
-        extra = ["--weights", str(weights)] if weights else []
-        options = ["--format", "exr", "--scale", "auto", "--method", method, *extra]
         sdgdepth("infer", str(manifest), "--out", str(out), "--save", "uncertainty", *options)
         sdgdepth("infer", str(manifest), "--out", str(masked), "--mask-unsupported", *options)
-        results[name] = uncertainty_quality(*pooled_pixels(manifest, out))
+        errors, sigmas, unknown, in_rows = pooled_pixels(manifest, out)
+        results[name] = uncertainty_quality(errors, sigmas, unknown)
+        results[name]["in_hint_rows"] = ranking_in_hint_rows(errors, sigmas, in_rows)
         results[name]["mask_unsupported"] = mask_quality(manifest, out, masked)
         print(json.dumps({name: {k: v for k, v in results[name].items() if k not in ("sparsification", "oracle")}}),
               flush=True)
@@ -177,6 +228,13 @@ def markdown_table(results: dict[str, dict[str, object]]) -> str:
             rows.append(f"| {name} | {_shares(mask)} | {mask['rmse_kept_mm']:.0f} / {masked_rmse} | "
                         f"{_percent(mask['unsupported'])} / {_percent(mask['supported'])} | "
                         f"{_percent(mask['supported_masked_off'])} |")
+    rows += ["", "| set | GT the inputs do not support | semi-dense GT masked | in the hint rows: GT masked | "
+                 "RMSE drop, 10 % most uncertain removed | within 1 sigma |", "|---|---|---|---|---|---|"]
+    for name, r in results.items():
+        mask, within = r.get("mask_unsupported") or {}, r.get("in_hint_rows") or {}
+        rows.append(f"| {name} | {_percent(mask.get('ground_truth_unsupported'))} | "
+                    f"{_percent(mask.get('ground_truth_semi_dense'))} | {_percent(mask.get('ground_truth_in_hint_rows'))} | "
+                    f"{_percent(within.get('rmse_drop_at_10_percent'))} | {_percent(within.get('within_1_sigma'))} |")
     return "\n".join(rows)
 
 
@@ -194,6 +252,7 @@ def _shares(masked: dict[str, float | None] | None) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--synthetic", type=Path, required=True, help="prepared held-out manifest with ground truth")
+    parser.add_argument("--semi-dense", type=Path, help="the same frames with KITTI's semi-dense ground truth")
     parser.add_argument("--work", type=Path, default=Path("runs/uncertainty"))
     parser.add_argument("--frames", type=Path, help="folder with Aloe's files (default: fetch them)")
     parser.add_argument("--weights", type=Path)
@@ -210,6 +269,9 @@ def main() -> None:
             dataset = write_dataset(options.work / f"aloe_{pattern}", frames, pattern)
             sets[f"Aloe, {pattern}"] = prepared(dataset, options.work / "prepared" / f"aloe_{pattern}")
         results = evaluate(sets, options.work, options.weights, options.method)
+        if options.semi_dense:
+            results["synthetic, scan lines"]["mask_unsupported"]["ground_truth_semi_dense"] = semi_dense_masked(
+                options.semi_dense, options.work / "masked" / "semi-dense", infer_options(options.weights, options.method))
     except BenchmarkError as exc:
         sys.exit(f"error: {exc}")
     print_and_save(markdown_table(results), results, options.out)

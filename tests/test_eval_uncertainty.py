@@ -61,3 +61,41 @@ def test_the_mask_shares_the_rmse_of_what_it_keeps_and_masks_and_what_the_inputs
     assert quality["rmse_kept_mm"] == 0.0 and quality["rmse_masked_mm"] == pytest.approx(np.sqrt(16 / 41) * 1000)
     assert quality["unsupported"] == 1.0  # the sky and row 19
     assert quality["supported"] == pytest.approx(1 / 560) and quality["supported_masked_off"] == 1.0
+    assert quality["ground_truth_unsupported"] == pytest.approx(40 / 600)  # row 19, out of reach
+    assert quality["ground_truth_in_hint_rows"] == 0.0  # the hint rows are row 10 alone, none of it masked
+
+
+def test_the_hint_rows_run_from_the_first_to_the_last_row_with_a_hint():
+    hints = np.zeros((8, 5), np.float32)
+    hints[2, 1], hints[5, 3] = 4.0, 3.0
+    assert eval_uncertainty.hint_rows(hints).any(axis=1).tolist() == [False, False, True, True, True, True, False, False]
+    assert not eval_uncertainty.hint_rows(np.zeros((3, 3), np.float32)).any()
+
+
+def test_the_ranking_in_the_hint_rows_reads_only_their_pixels():
+    errors = np.array([1.0, 2.0, 3.0, 100.0])
+    sigmas = np.array([4.0, 3.0, 2.0, 1.0])  # ranks backwards, worst on the pixel outside the rows
+    in_rows = np.array([True, True, True, False])
+    within = eval_uncertainty.ranking_in_hint_rows(errors, sigmas, in_rows)
+    assert within["pixels"] == 3 and within["within_1_sigma"] == pytest.approx(2 / 3)
+    assert eval_uncertainty.ranking_in_hint_rows(errors, sigmas, np.zeros(4, bool)) == {}
+
+
+def test_the_semi_dense_share_counts_the_masked_ground_truth_of_each_frame(tmp_path, monkeypatch):
+    from sdgdepth_cli.io.maps import write_map
+    from sdgdepth_cli.manifest import ManifestEntry, write_manifest
+
+    calls = []
+    monkeypatch.setattr(eval_uncertainty, "sdgdepth", lambda *args: calls.append(args))
+    gt = np.zeros((4, 5), np.float32)
+    gt[2:] = 10.0  # semi-dense: the lower two rows, 10 pixels
+    masked = np.full((4, 5), 10.0, np.float32)
+    masked[3, :2] = 0.0  # two of them blanked
+    write_map(tmp_path / "gt.exr", gt, "depth")
+    write_map(tmp_path / "masked" / "f.exr", masked, "depth")
+    entry = ManifestEntry(id="f", left="l.png", right="r.png", hint_depth="h.png", hint_disparity="h.exr",
+                          focal_px=100.0, baseline_m=0.5, height=4, width=5, gt_depth=str(tmp_path / "gt.exr"))
+    write_manifest(tmp_path / "manifest.jsonl", [entry])
+    share = eval_uncertainty.semi_dense_masked(tmp_path / "manifest.jsonl", tmp_path / "masked", ["--format", "exr"])
+    assert share == pytest.approx(2 / 10)
+    assert calls and "--mask-unsupported" in calls[0] and "--format" in calls[0]
