@@ -182,9 +182,13 @@ def semi_dense_masked(manifest: Path, masked: Path, options: list[str]) -> float
     sdgdepth("infer", str(manifest), "--out", str(masked), "--mask-unsupported", *options)
     gt_pixels = blank = 0
     for entry in read_manifest(manifest):
+        if entry.gt_depth is None:
+            raise BenchmarkError(f"{manifest}: frame '{entry.id}' has no ground truth")
         gt = read_map(entry.gt_depth, "depth") > 0
         gt_pixels += int(gt.sum())
         blank += int((gt & (read_map(masked / f"{entry.id}.exr", "depth") <= 0)).sum())
+    if gt_pixels == 0:
+        raise BenchmarkError(f"{manifest}: no ground-truth pixel in any frame")
     return blank / gt_pixels
 
 

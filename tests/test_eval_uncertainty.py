@@ -99,3 +99,14 @@ def test_the_semi_dense_share_counts_the_masked_ground_truth_of_each_frame(tmp_p
     share = eval_uncertainty.semi_dense_masked(tmp_path / "manifest.jsonl", tmp_path / "masked", ["--format", "exr"])
     assert share == pytest.approx(2 / 10)
     assert calls and "--mask-unsupported" in calls[0] and "--format" in calls[0]
+
+
+def test_a_semi_dense_set_without_ground_truth_is_an_error(tmp_path, monkeypatch):
+    from sdgdepth_cli.manifest import ManifestEntry, write_manifest
+
+    monkeypatch.setattr(eval_uncertainty, "sdgdepth", lambda *args: None)
+    entry = ManifestEntry(id="f", left="l.png", right="r.png", hint_depth="h.png", hint_disparity="h.exr",
+                          focal_px=100.0, baseline_m=0.5, height=4, width=5)
+    write_manifest(tmp_path / "manifest.jsonl", [entry])
+    with pytest.raises(eval_uncertainty.BenchmarkError, match="no ground truth"):
+        eval_uncertainty.semi_dense_masked(tmp_path / "manifest.jsonl", tmp_path / "masked", [])
