@@ -39,6 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from sdgdepth_cli.geometry import depth_to_disparity
+from sdgdepth_cli.inference.support import hint_rows
 from sdgdepth_cli.io.images import read_rgb
 from sdgdepth_cli.io.maps import read_map, write_map
 from sdgdepth_cli.manifest import read_manifest
@@ -72,19 +73,17 @@ def uniform_dataset(folder: Path, manifest: Path) -> Path:
     return folder
 
 
-def hint_rows(hint_disparity: np.ndarray) -> np.ndarray:
-    """``(H, W)`` bool: the image rows from the first to the last with a hint (none without hints)."""
-    rows = np.flatnonzero((hint_disparity > 0).any(axis=1))
+def in_hint_rows(hint_disparity: np.ndarray) -> np.ndarray:
+    """``(H, W)`` bool: the pixels of :func:`~sdgdepth_cli.inference.support.hint_rows`."""
     within = np.zeros(hint_disparity.shape, bool)
-    if rows.size:
-        within[rows[0] : rows[-1] + 1] = True
+    within[hint_rows(hint_disparity)] = True
     return within
 
 
 def pooled_pixels(manifest: Path, out: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Absolute depth errors and standard deviations [m] at every ground-truth pixel of the set,
     the standard deviations at the pixels without ground truth, and which ground-truth pixels lie
-    in the :func:`hint_rows`."""
+    in the hint rows (:func:`in_hint_rows`)."""
     errors, sigmas, unknown, in_rows = [], [], [], []
     for entry in read_manifest(manifest):
         gt = read_map(entry.gt_depth, "depth")
@@ -94,7 +93,7 @@ def pooled_pixels(manifest: Path, out: Path) -> tuple[np.ndarray, np.ndarray, np
         errors.append(np.abs(depth - gt)[valid])
         sigmas.append(sigma[valid])
         unknown.append(sigma[gt <= 0])
-        in_rows.append(hint_rows(read_map(entry.hint_disparity, "disparity"))[valid])
+        in_rows.append(in_hint_rows(read_map(entry.hint_disparity, "disparity"))[valid])
     return tuple(np.concatenate(parts) for parts in (errors, sigmas, unknown, in_rows))
 
 
@@ -140,7 +139,7 @@ def mask_quality(manifest: Path, plain: Path, masked: Path) -> dict[str, float]:
     the supported ones masked, and of the supported ones masked, the share where ``plain``'s disparity
     is more than :data:`OFF_PX` from the truth (the mask dropped a wrong value); the share of the
     ground truth the inputs do not support (what a right mask removes of it), and the share of the
-    ground truth in the :func:`hint_rows` masked."""
+    ground truth in the hint rows (:func:`in_hint_rows`) masked."""
     counts = dict.fromkeys(("no_gt", "no_gt_masked", "gt", "gt_masked", "unsupported", "unsupported_masked",
                             "supported", "supported_masked", "supported_masked_off", "gt_in_rows",
                             "gt_in_rows_masked", "gt_unsupported"), 0)
@@ -153,7 +152,7 @@ def mask_quality(manifest: Path, plain: Path, masked: Path) -> dict[str, float]:
         supported = supported_pixels(gt, hints, read_rgb(entry.left), read_rgb(entry.right), entry.focal_baseline)
         off = np.abs(depth_to_disparity(depth, entry.focal_baseline) - depth_to_disparity(gt, entry.focal_baseline)) > OFF_PX
         for name, region in (("no_gt", gt <= 0), ("gt", gt > 0), ("unsupported", ~supported), ("supported", supported),
-                             ("gt_in_rows", (gt > 0) & hint_rows(hints))):
+                             ("gt_in_rows", (gt > 0) & in_hint_rows(hints))):
             counts[name] += int(region.sum())
             counts[f"{name}_masked"] += int((region & blank).sum())
         counts["supported_masked_off"] += int((supported & blank & off).sum())

@@ -68,8 +68,9 @@ def test_the_mask_shares_the_rmse_of_what_it_keeps_and_masks_and_what_the_inputs
 def test_the_hint_rows_run_from_the_first_to_the_last_row_with_a_hint():
     hints = np.zeros((8, 5), np.float32)
     hints[2, 1], hints[5, 3] = 4.0, 3.0
-    assert eval_uncertainty.hint_rows(hints).any(axis=1).tolist() == [False, False, True, True, True, True, False, False]
-    assert not eval_uncertainty.hint_rows(np.zeros((3, 3), np.float32)).any()
+    assert eval_uncertainty.in_hint_rows(hints).any(axis=1).tolist() == [False, False, True, True, True, True, False, False]
+    assert eval_uncertainty.in_hint_rows(hints)[2:6].all()
+    assert not eval_uncertainty.in_hint_rows(np.zeros((3, 3), np.float32)).any()
 
 
 def test_the_ranking_in_the_hint_rows_reads_only_their_pixels():

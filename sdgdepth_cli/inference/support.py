@@ -72,13 +72,20 @@ def support_constants() -> dict[str, float]:
             "sigma_margin": SIGMA_MARGIN}
 
 
+def hint_rows(hint_disparity: np.ndarray) -> slice:
+    """The image rows from the first to the last with a hint (a LiDAR's vertical field of view; an
+    empty slice without hints)."""
+    rows = np.flatnonzero((hint_disparity > 0).any(axis=1))
+    return slice(int(rows[0]), int(rows[-1]) + 1) if rows.size else slice(0, 0)
+
+
 def reach_radius(reach: np.ndarray, hint_disparity: np.ndarray) -> float:
     """The distance [px] within which a hint supports a pixel (see the module docstring), from
     ``reach`` (each pixel's distance to the nearest hint, :func:`~sdgdepth_cli.inference.uncertainty.hint_reach`)."""
-    rows = np.flatnonzero((hint_disparity > 0).any(axis=1))
-    if rows.size == 0:
+    rows = hint_rows(hint_disparity)
+    if rows.stop == rows.start:
         return MIN_REACH_PX
-    typical = float(np.median(reach[rows[0] : rows[-1] + 1]))
+    typical = float(np.median(reach[rows]))
     return max(MIN_REACH_PX, REACH_GAPS * typical)
 
 
