@@ -13,7 +13,6 @@ PyTorch's depth, over every frame; saved in ``benchmarks/results/compare_engines
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -22,8 +21,8 @@ from sdgdepth_cli.export import ENGINE_FORMATS, SUFFIXES, WITHIN_M
 from sdgdepth_cli.io.maps import read_map
 from sdgdepth_cli.manifest import read_manifest
 
-from benchmarks.eval_real import BenchmarkError, sdgdepth
-from benchmarks.harness import add_results_option, print_and_save, write_results
+from benchmarks.eval_real import sdgdepth
+from benchmarks.harness import BenchmarkError, add_results_option, report
 
 ENGINE_OF_SUFFIX = {SUFFIXES[fmt]: engine for engine, fmt in ENGINE_FORMATS.items()}
 
@@ -70,12 +69,8 @@ def main() -> None:
     parser.add_argument("--out", type=Path, help="write the results as JSON here")
     add_results_option(parser)
     args = parser.parse_args()
-    try:
-        results = compare(args.manifest, args.exported, args.weights, args.batch_size, args.work)
-    except BenchmarkError as exc:
-        sys.exit(f"compare_engines: {exc}")
-    print_and_save(markdown_table(results), results, args.out)
-    write_results("compare_engines", results, sys.argv[1:], args.results)
+    report("compare_engines", lambda: compare(args.manifest, args.exported, args.weights, args.batch_size, args.work),
+           markdown_table, args)
 
 
 if __name__ == "__main__":

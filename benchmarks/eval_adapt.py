@@ -25,9 +25,9 @@ from pathlib import Path
 
 from sdgdepth_cli.io.maps import read_map, write_map
 
-from benchmarks.eval_real import (ALOE_FILES, PATTERNS, BenchmarkError, fetch_aloe, scan_line_hint_depth, sdgdepth,
+from benchmarks.eval_real import (ALOE_FILES, PATTERNS, fetch_aloe, scan_line_hint_depth, sdgdepth,
                                   write_dataset)
-from benchmarks.harness import add_results_option, print_and_save, write_results
+from benchmarks.harness import BenchmarkError, add_results_option, report
 
 NEW_RIG_SIZE = "384x640"
 NEW_RIG_LINES = 32
@@ -116,17 +116,16 @@ def main() -> None:
     parser.add_argument("--out", type=Path)
     add_results_option(parser)
     args = parser.parse_args()
-    try:
-        if args.situation == "aloe":
-            results = aloe(args.work, args.aloe or fetch_aloe(args.work / "source"), args.minutes or 10.0)
-        else:
-            if args.photos is None:
-                raise BenchmarkError("new-rig needs --photos DIR (python -m benchmarks.fetch_photographs makes one)")
-            results = new_rig(args.work, args.photos, args.minutes or 20.0, args.frames, args.held_out)
-    except BenchmarkError as exc:
-        sys.exit(f"eval_adapt: {exc}")
-    print_and_save(markdown_table(results), results, args.out)
-    write_results("eval_adapt", results, sys.argv[1:], args.results)
+    report("eval_adapt", lambda: measured(args), markdown_table, args)
+
+
+def measured(args: argparse.Namespace) -> dict:
+    """The command line's situation, adapted and scored."""
+    if args.situation == "aloe":
+        return aloe(args.work, args.aloe or fetch_aloe(args.work / "source"), args.minutes or 10.0)
+    if args.photos is None:
+        raise BenchmarkError("new-rig needs --photos DIR (python -m benchmarks.fetch_photographs makes one)")
+    return new_rig(args.work, args.photos, args.minutes or 20.0, args.frames, args.held_out)
 
 
 if __name__ == "__main__":

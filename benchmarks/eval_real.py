@@ -42,7 +42,7 @@ from sdgdepth_cli.model.checkpoints import read_checkpoint, network_config, save
 from benchmarks.ablations import PRIOR_VARIANTS, VARIANTS, knockout_network, prior_only
 from benchmarks.debian_packages import PackageError, unpacked_package
 from benchmarks.eval_synth import uniform_hint_depth
-from benchmarks.harness import add_results_option, print_and_save, write_results
+from benchmarks.harness import BenchmarkError, add_results_option, report
 
 ALOE_FILES = ("aloeL.jpg", "aloeR.jpg", "aloeGT.png")
 ALOE_PACKAGE = "opencv-doc"
@@ -57,10 +57,6 @@ SCAN_DROPOUT = 0.10
 HINT_SEED = 0
 METRICS = ("rmse", "mae", "irmse", "imae")
 NETWORK = "network"
-
-
-class BenchmarkError(Exception):
-    """A step that cannot go on; its message is one line naming the file or command."""
 
 
 def fetch_aloe(cache: Path) -> Path:
@@ -236,18 +232,18 @@ def main() -> None:
     add_results_option(parser)
     args = parser.parse_args()
     torch.set_num_threads(1)  # this process only writes files and checkpoints; infer runs in its own
-    try:
-        patterns = names_from(args.patterns, PATTERNS, "--patterns")
-        methods = names_from(args.methods, (NETWORK, *METHODS), "--methods")
-        frames = args.frames or fetch_aloe(args.work / "source")
-        missing = [name for name in ALOE_FILES if not (frames / name).is_file()]
-        if missing:
-            raise BenchmarkError(f"{frames}: missing {', '.join(missing)}")
-        results = evaluate(args.work, frames, patterns, methods, args.weights, args.knockouts)
-    except BenchmarkError as exc:
-        sys.exit(f"eval_real: {exc}")
-    print_and_save(markdown_table(results), results, args.out)
-    write_results("eval_real", results, sys.argv[1:], args.results)
+    report("eval_real", lambda: measured(args), markdown_table, args)
+
+
+def measured(args: argparse.Namespace) -> dict:
+    """:func:`evaluate` on the command line's patterns, methods and Aloe's files."""
+    patterns = names_from(args.patterns, PATTERNS, "--patterns")
+    methods = names_from(args.methods, (NETWORK, *METHODS), "--methods")
+    frames = args.frames or fetch_aloe(args.work / "source")
+    missing = [name for name in ALOE_FILES if not (frames / name).is_file()]
+    if missing:
+        raise BenchmarkError(f"{frames}: missing {', '.join(missing)}")
+    return evaluate(args.work, frames, patterns, methods, args.weights, args.knockouts)
 
 
 if __name__ == "__main__":

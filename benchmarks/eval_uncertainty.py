@@ -33,7 +33,6 @@ from __future__ import annotations
 import argparse
 import json
 import shutil
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -44,9 +43,9 @@ from sdgdepth_cli.io.images import read_rgb
 from sdgdepth_cli.io.maps import read_map, write_map
 from sdgdepth_cli.manifest import read_manifest
 
-from benchmarks.eval_real import PATTERNS, UNIFORM_DENSITY, BenchmarkError, fetch_aloe, sdgdepth, write_dataset
+from benchmarks.eval_real import PATTERNS, UNIFORM_DENSITY, fetch_aloe, sdgdepth, write_dataset
 from benchmarks.eval_synth import uniform_hint_depth
-from benchmarks.harness import add_results_option, print_and_save, write_results
+from benchmarks.harness import BenchmarkError, add_results_option, report
 from benchmarks.support_truth import supported_pixels
 
 FRACTIONS = np.round(np.arange(0, 1, 0.05), 2)
@@ -263,22 +262,23 @@ def main() -> None:
     parser.add_argument("--out", type=Path)
     add_results_option(parser)
     options = parser.parse_args()
-    try:
-        sets = {"synthetic, scan lines": options.synthetic,
-                "synthetic, uniform 5 %": prepared(uniform_dataset(options.work / "synthetic_uniform", options.synthetic),
-                                                   options.work / "prepared" / "synthetic_uniform")}
-        frames = options.frames or fetch_aloe(options.work / "source")
-        for pattern in PATTERNS:
-            dataset = write_dataset(options.work / f"aloe_{pattern}", frames, pattern)
-            sets[f"Aloe, {pattern}"] = prepared(dataset, options.work / "prepared" / f"aloe_{pattern}")
-        results = evaluate(sets, options.work, options.weights, options.method)
-        if options.semi_dense:
-            results["synthetic, scan lines"]["mask_unsupported"]["ground_truth_semi_dense"] = semi_dense_masked(
-                options.semi_dense, options.work / "masked" / "semi-dense", infer_options(options.weights, options.method))
-    except BenchmarkError as exc:
-        sys.exit(f"error: {exc}")
-    print_and_save(markdown_table(results), results, options.out)
-    write_results("eval_uncertainty", results, sys.argv[1:], options.results)
+    report("eval_uncertainty", lambda: measured(options), markdown_table, options)
+
+
+def measured(options: argparse.Namespace) -> dict[str, dict[str, object]]:
+    """:func:`evaluate` on the command line's sets (and the semi-dense share with ``--semi-dense``)."""
+    sets = {"synthetic, scan lines": options.synthetic,
+            "synthetic, uniform 5 %": prepared(uniform_dataset(options.work / "synthetic_uniform", options.synthetic),
+                                               options.work / "prepared" / "synthetic_uniform")}
+    frames = options.frames or fetch_aloe(options.work / "source")
+    for pattern in PATTERNS:
+        dataset = write_dataset(options.work / f"aloe_{pattern}", frames, pattern)
+        sets[f"Aloe, {pattern}"] = prepared(dataset, options.work / "prepared" / f"aloe_{pattern}")
+    results = evaluate(sets, options.work, options.weights, options.method)
+    if options.semi_dense:
+        results["synthetic, scan lines"]["mask_unsupported"]["ground_truth_semi_dense"] = semi_dense_masked(
+            options.semi_dense, options.work / "masked" / "semi-dense", infer_options(options.weights, options.method))
+    return results
 
 
 if __name__ == "__main__":

@@ -9,11 +9,13 @@ import json
 import os
 import shlex
 import statistics
+import sys
 import time
 from collections.abc import Callable
 from datetime import datetime, timezone
 from pathlib import Path
 
+from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.io.atomic import write_text_atomic
 
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -56,12 +58,24 @@ def alternating_medians(calls: dict[str, Callable[[], object]], repeats: int, wa
     return {name: statistics.median(values) for name, values in times.items()}
 
 
-def print_and_save(table: str, figures: dict, out: Path | None) -> None:
-    """Print ``table`` and, with ``out``, write ``figures`` there as JSON (``--out`` of the scripts
-    that print a Markdown table)."""
-    print(table)
-    if out:
-        out.write_text(json.dumps(figures, indent=2) + "\n", encoding="utf-8")
+class BenchmarkError(Exception):
+    """A step that cannot go on; its message is one line naming the file or command."""
+
+
+def report(name: str, measure: Callable[[], dict], table: Callable[[dict], str], options: argparse.Namespace) -> None:
+    """The end of a script that prints a Markdown table: run ``measure`` (a :class:`BenchmarkError`,
+    or the package's :class:`~sdgdepth_cli.errors.InputError` on a bad file, ends the script with
+    ``name: message``, exit status 1), print ``table`` of its figures, write
+    them as JSON to ``options.out`` when given and to the results file in ``options.results``
+    (:func:`write_results`)."""
+    try:
+        figures = measure()
+    except (BenchmarkError, InputError) as exc:
+        sys.exit(f"{name}: {exc}")
+    print(table(figures))
+    if options.out:
+        options.out.write_text(json.dumps(figures, indent=2) + "\n", encoding="utf-8")
+    write_results(name, figures, sys.argv[1:], options.results)
 
 
 def add_results_option(parser: argparse.ArgumentParser) -> None:

@@ -26,7 +26,6 @@ in ``benchmarks/results/real_headroom.json`` (``--results DIR``: elsewhere).
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 import cv2
@@ -39,8 +38,8 @@ from sdgdepth_cli.geometry import depth_to_disparity
 from sdgdepth_cli.io.maps import read_map
 
 from benchmarks.eval_real import (ALOE_BASELINE_M, ALOE_FILES, ALOE_FOCAL_PX, FRAME_ID, NETWORK, PATTERNS,
-                                  BenchmarkError, ground_truth_depth, names_from)
-from benchmarks.harness import add_results_option, print_and_save, write_results
+                                  ground_truth_depth, names_from)
+from benchmarks.harness import BenchmarkError, add_results_option, report
 
 PRIOR = "stereo-guided"
 PHOTOMETRIC_CANDIDATES = (PRIOR, "sgbm", "lidar-linear")
@@ -140,12 +139,8 @@ def main() -> None:
     parser.add_argument("--out", type=Path, help="write the results as JSON here")
     add_results_option(parser)
     args = parser.parse_args()
-    try:
-        results = {pattern: headroom(args.work, pattern) for pattern in names_from(args.patterns, PATTERNS, "--patterns")}
-    except BenchmarkError as exc:
-        sys.exit(f"real_headroom: {exc}")
-    print_and_save(markdown_table(results), results, args.out)
-    write_results("real_headroom", results, sys.argv[1:], args.results)
+    report("real_headroom", lambda: {pattern: headroom(args.work, pattern)
+                                     for pattern in names_from(args.patterns, PATTERNS, "--patterns")}, markdown_table, args)
 
 
 if __name__ == "__main__":

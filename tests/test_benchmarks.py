@@ -14,6 +14,7 @@ import torch
 
 from benchmarks import bench_lite, bench_model, eval_synth, harness
 from sdgdepth_cli.baselines import METHODS
+from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.model import get_preset
 from sdgdepth_cli.model.layers import Conv3d, ConvTranspose3d
 from sdgdepth_cli.precision import has_native_kernels
@@ -87,6 +88,31 @@ def test_results_are_written_whole_with_the_command_the_date_and_the_machine(tmp
         harness.write_results("bench_x", {"median_s": object()}, [], tmp_path)
     assert json.loads(path.read_text())["figures"] == {"median_s": 1.0}
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bench_x.json"]
+
+
+def test_report_prints_the_table_and_writes_the_figures_or_exits_with_the_error_in_one_line(tmp_path, monkeypatch, capsys):
+    import argparse
+
+    monkeypatch.setattr(sys, "argv", ["bench_x", "--fast"])
+    options = argparse.Namespace(out=tmp_path / "out.json", results=tmp_path)
+    harness.report("bench_x", lambda: {"rmse": 2.0}, lambda figures: f"| rmse | {figures['rmse']} |", options)
+    assert capsys.readouterr().out == "| rmse | 2.0 |\n"
+    assert json.loads(options.out.read_text()) == {"rmse": 2.0}
+    record = json.loads((tmp_path / "bench_x.json").read_text())
+    assert record["figures"] == {"rmse": 2.0} and record["command"] == "python -m benchmarks.bench_x --fast"
+
+    def failing() -> dict:
+        raise harness.BenchmarkError("a.png: missing")
+
+    with pytest.raises(SystemExit, match=r"^bench_x: a.png: missing$"):
+        harness.report("bench_x", failing, str, argparse.Namespace(out=None, results=tmp_path / "none"))
+    assert not (tmp_path / "none").exists()
+
+    def unreadable() -> dict:
+        raise InputError(tmp_path / "gt.png", "file not found")
+
+    with pytest.raises(SystemExit, match=r"^bench_x: .*gt.png: file not found$"):
+        harness.report("bench_x", unreadable, str, argparse.Namespace(out=None, results=tmp_path))
 
 
 def test_alternating_medians_leave_the_warm_up_rounds_out():
