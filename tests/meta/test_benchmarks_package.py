@@ -7,6 +7,8 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
+from tests.fixtures.source_tree import write_tree
+
 ROOT = Path(__file__).resolve().parents[2]
 BENCHMARKS = ROOT / "benchmarks"
 PACKAGE = "benchmarks"
@@ -55,8 +57,7 @@ def test_each_kind_of_violation_is_named(tmp_path):
         "bare.py": "from harness import public\nimport harness\n",
         "private.py": "from benchmarks.harness import _private\nfrom .harness import _private as p\n",
     }
-    for name, text in files.items():
-        (tmp_path / name).write_text(text, encoding="utf-8")
+    write_tree(tmp_path, files)
     assert violations(tmp_path) == [
         "bare.py:1: imports from the sibling harness by its bare name",
         "bare.py:2: imports the sibling harness by its bare name",

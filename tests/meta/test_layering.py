@@ -9,6 +9,8 @@ import re
 from pathlib import Path
 from typing import NamedTuple
 
+from tests.fixtures.source_tree import write_tree
+
 ROOT = Path(__file__).resolve().parents[2]
 PACKAGE = "sdgdepth_cli"
 ARCHITECTURE = ROOT / "docs" / "architecture.md"
@@ -110,9 +112,7 @@ def test_upward_peer_lazy_and_relative_imports_are_each_named(tmp_path):
         "training/loop.py": "from .. import model\nfrom ..inference import runner\n",  # lower; relative peer
         "cli/__init__.py": "from sdgdepth_cli import __version__, training\n",
     }
-    for name, text in files.items():
-        (tmp_path / PACKAGE / name).parent.mkdir(parents=True, exist_ok=True)
-        (tmp_path / PACKAGE / name).write_text(text)
+    write_tree(tmp_path / PACKAGE, files)
     found = violations(documented_layers(ARCHITECTURE.read_text(encoding="utf-8")), tmp_path)
     assert found == [
         "sdgdepth_cli.io.maps imports sdgdepth_cli.cli: platform may not import interface",
