@@ -267,6 +267,9 @@ def main() -> None:
 
 def measured(options: argparse.Namespace) -> dict[str, dict[str, object]]:
     """:func:`evaluate` on the command line's sets (and the semi-dense share with ``--semi-dense``)."""
+    for manifest in (options.synthetic, options.semi_dense):
+        if manifest is not None and not manifest.is_file():
+            raise BenchmarkError(f"{manifest}: no such manifest (sdgdepth prepare writes one)")
     sets = {"synthetic, scan lines": options.synthetic,
             "synthetic, uniform 5 %": prepared(uniform_dataset(options.work / "synthetic_uniform", options.synthetic),
                                                options.work / "prepared" / "synthetic_uniform")}

@@ -111,3 +111,15 @@ def test_a_semi_dense_set_without_ground_truth_is_an_error(tmp_path, monkeypatch
     write_manifest(tmp_path / "manifest.jsonl", [entry])
     with pytest.raises(eval_uncertainty.BenchmarkError, match="no ground truth"):
         eval_uncertainty.semi_dense_masked(tmp_path / "manifest.jsonl", tmp_path / "masked", [])
+
+
+def test_a_missing_manifest_is_named_before_any_set_runs(tmp_path, monkeypatch):
+    import argparse
+
+    calls = []
+    monkeypatch.setattr(eval_uncertainty, "sdgdepth", lambda *args: calls.append(args))
+    (tmp_path / "held.jsonl").write_text("")
+    options = argparse.Namespace(synthetic=tmp_path / "held.jsonl", semi_dense=tmp_path / "val.jsonl", work=tmp_path)
+    with pytest.raises(eval_uncertainty.BenchmarkError, match=r"val.jsonl: no such manifest"):
+        eval_uncertainty.measured(options)
+    assert calls == []
