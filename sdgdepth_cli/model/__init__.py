@@ -8,67 +8,34 @@
 >>> out = model.predict(left, right, hint_disparity, focal_baseline=380.0)
 >>> out["depth"].shape  # (B, H, W), metres
 torch.Size([1, 60, 90])
+
+The names are imported on first use, so that importing a torch-free module of this package
+(:mod:`~sdgdepth_cli.model.config`, which ``sdgdepth --help`` reads) imports no torch.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from pathlib import Path
+import importlib
+from typing import TYPE_CHECKING, Any
 
-import torch
-
-from sdgdepth_cli.devices import resolve_device
-from sdgdepth_cli.errors import InputError
-from sdgdepth_cli.heap import release_free_memory
-from sdgdepth_cli.model.checkpoints import load_state, network_config, parse_checkpoint, read_checkpoint
-from sdgdepth_cli.model.config import DEFAULT_PRESET, PRESETS, ModelConfig, get_preset
-from sdgdepth_cli.model.network import SDGDepthNet
-from sdgdepth_cli.model.predictor import DepthModel
+if TYPE_CHECKING:
+    from sdgdepth_cli.model.config import DEFAULT_PRESET, PRESETS, ModelConfig, get_preset
+    from sdgdepth_cli.model.loading import BUNDLED_PRESET, bundled_presets, bundled_weights, load_model
+    from sdgdepth_cli.model.network import SDGDepthNet
+    from sdgdepth_cli.model.predictor import DepthModel
 
 __all__ = ["BUNDLED_PRESET", "DEFAULT_PRESET", "bundled_presets", "DepthModel", "ModelConfig", "PRESETS", "SDGDepthNet", "bundled_weights", "get_preset", "load_model"]
 
-
-BUNDLED_PRESET = DEFAULT_PRESET
-"""The preset whose trained weights are used when no checkpoint is given."""
-_WEIGHTS_DIR = Path(__file__).resolve().parent.parent / "weights"
-
-
-def bundled_presets() -> tuple[str, ...]:
-    """Presets whose trained weights ship inside the package (``sdgdepth_cli/weights/<preset>.pt``)."""
-    return tuple(sorted(p.stem for p in _WEIGHTS_DIR.glob("*.pt") if p.stem in PRESETS))
+_HOMES = {"DEFAULT_PRESET": "config", "PRESETS": "config", "ModelConfig": "config", "get_preset": "config",
+          "BUNDLED_PRESET": "loading", "bundled_presets": "loading", "bundled_weights": "loading",
+          "load_model": "loading", "SDGDepthNet": "network", "DepthModel": "predictor"}
+"""The submodule each name of :data:`__all__` is defined in."""
 
 
-def bundled_weights(preset: str) -> Path:
-    """Path of the packaged weights of ``preset``; :class:`InputError` when none ship for it."""
-    path = _WEIGHTS_DIR / f"{preset}.pt"
-    if preset not in bundled_presets():
-        raise InputError(None, f"no bundled weights for preset {preset!r} (pass --weights with a checkpoint file; "
-                               f"bundled: {', '.join(bundled_presets())})")
-    return path
-
-
-def load_model(weights: str | Path | Mapping[str, torch.Tensor] | None, preset: str | None = None,
-               device: str | torch.device = "auto", inference_only: bool = False) -> DepthModel:
-    """Build the network of ``preset`` and load ``weights`` into it.
-
-    ``weights``: a checkpoint path (the authors' ``.pth``, a bare or ``module.``-prefixed state
-    dict, or our format), a state dict in memory, or None for the weights bundled with the
-    package (preset ``guided`` unless another is named; trained on synthetic scenes, see the README).
-    The network is built from the config the checkpoint records; for files that record none, from
-    ``preset``'s (default: the recorded preset, else ``official``). Unusable weights raise
-    :class:`InputError` (one line). ``inference_only`` keeps the batch-norm-folded network alone
-    (:class:`DepthModel`): what ``infer`` runs, with one copy of the weights less in memory.
-    """
-    if weights is None:
-        weights = bundled_weights(preset or BUNDLED_PRESET)
-    source = "state dict" if isinstance(weights, Mapping) else str(weights)
-    checkpoint = parse_checkpoint(weights, source) if isinstance(weights, Mapping) else read_checkpoint(weights)
-    name, config = network_config(checkpoint, preset, source)
-    network = SDGDepthNet(config)
-    load_state(network, checkpoint.state, source)
-    del checkpoint  # its tensors were copied into the network: free them before folding makes more
-    model = DepthModel(network, name, resolve_device(device), inference_only)
-    if inference_only:
-        del network
-        release_free_memory()  # the checkpoint's and the unfolded network's tensors
-    return model
+def __getattr__(name: str) -> Any:
+    """``name`` of :data:`__all__` from its submodule, imported now (PEP 562)."""
+    if name not in _HOMES:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{_HOMES[name]}"), name)
+    globals()[name] = value
+    return value
