@@ -36,8 +36,8 @@ from sdgdepth_cli.model.predictor import DepthModel
 from sdgdepth_cli.observer import SILENT, Observer
 from sdgdepth_cli.training.data import read_training_manifest
 from sdgdepth_cli.training.loop import FINAL_WEIGHTS, HISTORY, LAST_CHECKPOINT, train
-from sdgdepth_cli.training.options import TrainOptions
-from sdgdepth_cli.training.self_supervised import SelfSupervisedWeights, hide_hints
+from sdgdepth_cli.training.options import SelfSupervisedWeights, TrainOptions
+from sdgdepth_cli.training.self_supervised import hide_hints
 
 MIN_HINTS = 50
 """A frame with fewer hints than this gives the hold-out term nothing to learn from: refused."""

@@ -16,17 +16,13 @@ paper writes L1:
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import torch
 import torch.nn.functional as F
 
 from sdgdepth_cli.model.outputs import STAGE_HEADS, Head, NetworkOutput, SupervisedHead
+from sdgdepth_cli.training.options import LossWeights, TrainOptions
 from sdgdepth_cli.training.self_supervised import self_supervised_loss
-
-if TYPE_CHECKING:  # the options hold the loss weights: imported for the annotations only
-    from sdgdepth_cli.training.options import TrainOptions
 
 SCALE_WEIGHTS = {8: 0.5, 4: 1.0, 2: 2.0}
 """Stereo heads at 1/8, 1/4 and 1/2 resolution, by factor."""
@@ -39,15 +35,6 @@ STEREO_HEAD_WEIGHTS: dict[Head, float] = {
     for head, weight in zip(STAGE_HEADS[factor], HEAD_WEIGHTS, strict=True)
 } | {Head.REFINED: REFINED_WEIGHT}
 """The loss weight of every supervised head."""
-
-
-@dataclass(frozen=True)
-class LossWeights:
-    """Weights of the three terms (the authors' training script: 0.5, 0.7, 0.7)."""
-
-    hint: float = 0.5
-    depth_l1: float = 0.7
-    depth_l2: float = 0.7
 
 
 def supervision_mask(gt_disparity: torch.Tensor, max_disparity: float) -> torch.Tensor:

@@ -1,18 +1,50 @@
-"""What a training run is asked to do (:class:`TrainOptions`), where it stands (:class:`Position`)
-and how an epoch is told (:func:`epoch_line`)."""
+"""What a training run is asked to do (:class:`TrainOptions`, with the weights of its objective),
+where it stands (:class:`Position`) and how an epoch is told (:func:`epoch_line`).
+
+Imports no torch, so that the command line can read the options' types and defaults."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from sdgdepth_cli.model.config import ModelConfig
-from sdgdepth_cli.training.losses import LossWeights
-from sdgdepth_cli.training.self_supervised import SelfSupervisedWeights
 
 DEFAULT_BATCH_SIZE = 4
 """The default frames per step and process; batches may repeat frames up to this size."""
+
+
+@dataclass(frozen=True)
+class LossWeights:
+    """Weights of the three terms of the paper's objective (:mod:`~sdgdepth_cli.training.losses`;
+    the authors' training script: 0.5, 0.7, 0.7)."""
+
+    hint: float = 0.5
+    depth_l1: float = 0.7
+    depth_l2: float = 0.7
+
+
+@dataclass(frozen=True)
+class SelfSupervisedWeights:
+    """Weights of the terms of adaptation's objective (:mod:`~sdgdepth_cli.training.self_supervised`);
+    ``hold_out`` is the share of hints each sample hides."""
+
+    hint: float = 1.0
+    photometric: float = 1.0
+    smoothness: float = 1e-3
+    stereo_share: float = 0.5
+    hold_out: float = 0.2
+    hint_huber: float = 0.05
+    """Where the log-disparity error turns from quadratic to linear (about 5 % of the depth)."""
+
+    def __post_init__(self) -> None:
+        values = (self.hint, self.photometric, self.smoothness, self.stereo_share, self.hint_huber)
+        if not all(math.isfinite(v) and v >= 0 for v in values) or self.hint_huber <= 0:
+            raise ValueError(f"self-supervised weights must be finite and non-negative, got {self}")
+        if not 0 < self.hold_out < 1:
+            raise ValueError(f"the hidden share of hints must lie in (0, 1), got {self.hold_out}")
 
 
 @dataclass(frozen=True)

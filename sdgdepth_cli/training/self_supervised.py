@@ -17,34 +17,13 @@ stereo stage, so that adaptation can improve what stereo contributes and not onl
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 import torch
 import torch.nn.functional as F
 
 from sdgdepth_cli.model.fusion import warp_to_left
 from sdgdepth_cli.model.outputs import NetworkOutput
-
-
-@dataclass(frozen=True)
-class SelfSupervisedWeights:
-    """Weights of the terms; ``hold_out`` is the share of hints each sample hides."""
-
-    hint: float = 1.0
-    photometric: float = 1.0
-    smoothness: float = 1e-3
-    stereo_share: float = 0.5
-    hold_out: float = 0.2
-    hint_huber: float = 0.05
-    """Where the log-disparity error turns from quadratic to linear (about 5 % of the depth)."""
-
-    def __post_init__(self) -> None:
-        values = (self.hint, self.photometric, self.smoothness, self.stereo_share, self.hint_huber)
-        if not all(np.isfinite(v) and v >= 0 for v in values) or self.hint_huber <= 0:
-            raise ValueError(f"self-supervised weights must be finite and non-negative, got {self}")
-        if not 0 < self.hold_out < 1:
-            raise ValueError(f"the hidden share of hints must lie in (0, 1), got {self.hold_out}")
+from sdgdepth_cli.training.options import SelfSupervisedWeights
 
 
 def hide_hints(hint: np.ndarray, share: float, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:

@@ -18,8 +18,8 @@ from sdgdepth_cli.observer import Silent
 from sdgdepth_cli.training import adapt as adapt_module
 from sdgdepth_cli.training import data as data_module
 from sdgdepth_cli.training.adapt import AdaptOptions, adapt
+from sdgdepth_cli.training.options import SelfSupervisedWeights
 from sdgdepth_cli.training.self_supervised import (
-    SelfSupervisedWeights,
     hide_hints,
     hint_error,
     photometric_error,

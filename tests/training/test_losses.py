@@ -8,12 +8,12 @@ import torch
 from sdgdepth_cli.model.outputs import Head, NetworkOutput, SupervisedHead
 from sdgdepth_cli.training.losses import (
     STEREO_HEAD_WEIGHTS,
-    LossWeights,
     masked_mse,
     masked_smooth_l1,
     sdg_depth_loss,
     supervision_mask,
 )
+from sdgdepth_cli.training.options import LossWeights
 
 REFERENCE_HEAD_WEIGHTS = (0.5 * 0.5, 0.5 * 0.7, 0.5 * 1.0, 1.0 * 0.5, 1.0 * 0.7, 1.0 * 1.0, 2.0 * 0.5, 2.0 * 0.7, 2.0 * 1.0, 2.0)
 """The authors' weights of the ten heads, coarse to fine, DDC last: scale x per-head weight."""
