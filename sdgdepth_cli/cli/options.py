@@ -1,8 +1,8 @@
 """Option definitions that several commands share, so they read, check and document alike.
 
-Choices are literal here so that ``sdgdepth --help`` imports neither torch nor the dataset code;
-tests check them against :data:`sdgdepth_cli.model.config.PRESETS`, the baselines and the layouts.
-Precisions come from :mod:`sdgdepth_cli.precision`, which imports no torch.
+The methods and layouts are literal here so that ``sdgdepth --help`` imports neither torch nor the
+dataset code; tests check them against the baselines and the layouts. Presets and precisions come
+from :mod:`sdgdepth_cli.model.config` and :mod:`sdgdepth_cli.precision`, which import no torch.
 """
 
 from __future__ import annotations
@@ -15,15 +15,15 @@ from typing import Any, TypeVar
 
 import click
 
+from sdgdepth_cli.model.config import PRESETS
 from sdgdepth_cli.precision import PRECISIONS
 
 F = TypeVar("F", bound=Callable[..., Any])
 
-PRESET_CHOICES = ("official", "lite", "guided")
 METHOD_CHOICES = ("network", "lidar-nearest", "lidar-linear", "lidar-morphological", "image-guided", "stereo-guided",
                   "sgbm")
 """``infer --method``: the network, or a classical method of :data:`sdgdepth_cli.baselines.METHODS`."""
-LAYOUT_CHOICES = ("auto", "kitti-completion", "ms2", "kitti-raw", "vkitti2", "generic")
+LAYOUT_CHOICES = ("auto", "kitti-completion", "ms2", "kitti-raw", "vkitti2", "generic", "middlebury")
 _DEVICE = re.compile(r"^(auto|cpu|cuda|cuda:\d+)$")
 
 
@@ -97,7 +97,7 @@ def precision_option(help: str, choices: tuple[str, ...] = PRECISIONS) -> Callab
 
 
 def preset_option(help: str, default: str | None = None) -> Callable[[F], F]:
-    return click.option("--preset", type=click.Choice(PRESET_CHOICES), default=default,
+    return click.option("--preset", type=click.Choice(tuple(PRESETS)), default=default,
                         show_default=default is not None, help=help)
 
 

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from sdgdepth_cli.cli.exit_codes import EXIT_STATUS_HELP, ExitCode, exit_status_help
-from sdgdepth_cli.cli.options import METHOD_CHOICES, PRESET_CHOICES
+from sdgdepth_cli.cli.options import METHOD_CHOICES
 from sdgdepth_cli.io.maps import write_map
 from sdgdepth_cli.manifest import read_manifest, write_manifest
 from tests.fixtures.cli import CHILD_ENV, module_command, run_cli, run_module
@@ -113,9 +113,8 @@ def test_every_help_documents_its_own_exit_statuses():
 def test_shared_choices_follow_the_code():
     from sdgdepth_cli.baselines import METHODS
     from sdgdepth_cli.cli.train import train
-    from sdgdepth_cli.model.config import PAPER_PRESET, PRESETS
+    from sdgdepth_cli.model.config import PAPER_PRESET
 
-    assert PRESET_CHOICES == tuple(PRESETS)
     assert METHOD_CHOICES == ("network", *METHODS)
     assert next(p for p in train.params if p.name == "preset").default == PAPER_PRESET  # literal there: --help needs no torch
 
