@@ -1,6 +1,7 @@
 """The layers of ``docs/architecture.md``, enforced: every import in ``sdgdepth_cli`` (lazy ones
 inside functions included) goes to the module's own unit or to a lower layer. The table in that
-file is the rule; this test reads it, so the documented rule and the checked one cannot drift."""
+file is the rule; this test reads it, so the documented rule and the checked one cannot drift.
+Inside a unit, where the layers allow any import, no modules may import each other round."""
 
 from __future__ import annotations
 
@@ -86,6 +87,50 @@ def violations(layers: dict[str, Layer], root: Path = ROOT) -> list[str]:
     return found
 
 
+def import_graph(root: Path = ROOT) -> dict[str, list[str]]:
+    """``{module: the modules it imports}`` over ``sdgdepth_cli``. Every import statement counts:
+    at module level, under ``if TYPE_CHECKING:`` and inside functions alike, since a lazy or
+    annotation-only import ties two modules together as much as any. An import names its module
+    only, not the packages above it that Python runs first: a package whose ``__init__`` re-exports
+    its submodules is no cycle."""
+    return {module_name(path, root): imported_modules(path, root) for path in package_modules(root)}
+
+
+def import_cycles(graph: dict[str, list[str]]) -> list[list[str]]:
+    """Each group of modules that import each other round (a strongly connected component of
+    ``graph`` with two or more modules, by Tarjan's algorithm), sorted."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    cycles = []
+
+    def visit(module: str) -> None:
+        index[module] = low[module] = len(index)
+        stack.append(module)
+        for imported in graph.get(module, []):
+            if imported not in index:
+                visit(imported)
+                low[module] = min(low[module], low[imported])
+            elif imported in stack:
+                low[module] = min(low[module], index[imported])
+        if low[module] == index[module]:
+            component = stack[stack.index(module):]
+            del stack[stack.index(module):]
+            if len(component) > 1:
+                cycles.append(sorted(component))
+
+    for module in graph:
+        if module not in index:
+            visit(module)
+    return sorted(cycles)
+
+
+def cycle_text(cycle: list[str], graph: dict[str, list[str]]) -> str:
+    """``"a imports b, b imports a"``: the imports that close ``cycle``."""
+    return ", ".join(f"{module} imports {imported}" for module in cycle for imported in graph[module]
+                     if imported in cycle)
+
+
 def test_every_unit_has_a_documented_layer():
     layers = documented_layers(ARCHITECTURE.read_text(encoding="utf-8"))
     units = {unit_of(module_name(path)) for path in package_modules()}
@@ -118,4 +163,37 @@ def test_upward_peer_lazy_and_relative_imports_are_each_named(tmp_path):
         "sdgdepth_cli.io.maps imports sdgdepth_cli.cli: platform may not import interface",
         "sdgdepth_cli.model imports sdgdepth_cli.datasets.record: domain may not import domain",
         "sdgdepth_cli.training.loop imports sdgdepth_cli.inference: applications may not import applications",
+    ]
+
+
+def test_no_import_cycle_anywhere_type_checking_imports_included():
+    graph = import_graph()
+    found = [cycle_text(cycle, graph) for cycle in import_cycles(graph)]
+    assert not found, "modules that import each other round:\n" + "\n".join(found)
+
+
+def test_cycles_through_annotation_only_lazy_and_relative_imports_are_each_named(tmp_path):
+    """A made-up package: each cycle is named by the imports that close it; a face is none."""
+    files = {
+        "__init__.py": "",
+        "errors.py": "",
+        "training/__init__.py": "",
+        "training/losses.py": "from typing import TYPE_CHECKING\n\nif TYPE_CHECKING:\n"
+                              "    from sdgdepth_cli.training.options import TrainOptions\n",
+        "training/options.py": "from sdgdepth_cli.training.losses import LossWeights\n",
+        "model/__init__.py": "from sdgdepth_cli.model.network import Net\n",  # a face over its submodules
+        "model/network.py": "from sdgdepth_cli.model.config import Config\nfrom sdgdepth_cli import errors\n",
+        "model/config.py": "",
+        "io/__init__.py": "",
+        "io/a.py": "def read():\n    from sdgdepth_cli.io import b\n",  # lazy
+        "io/b.py": "from sdgdepth_cli.io.c import write\n",
+        "io/c.py": "from . import a\n",  # relative
+    }
+    write_tree(tmp_path / PACKAGE, files)
+    graph = import_graph(tmp_path)
+    assert [cycle_text(cycle, graph) for cycle in import_cycles(graph)] == [
+        "sdgdepth_cli.io.a imports sdgdepth_cli.io.b, sdgdepth_cli.io.b imports sdgdepth_cli.io.c, "
+        "sdgdepth_cli.io.c imports sdgdepth_cli.io.a",
+        "sdgdepth_cli.training.losses imports sdgdepth_cli.training.options, "
+        "sdgdepth_cli.training.options imports sdgdepth_cli.training.losses",
     ]
