@@ -34,6 +34,7 @@ import numpy as np
 import torch
 
 from sdgdepth_cli.baselines import METHODS
+from sdgdepth_cli.datasets.simulated_lidar import scan_line_hints
 from sdgdepth_cli.io.images import read_image
 from sdgdepth_cli.io.maps import write_map
 from sdgdepth_cli.model import bundled_weights
@@ -86,22 +87,9 @@ def ground_truth_depth(gt_png: Path) -> np.ndarray:
 
 def scan_line_hint_depth(gt_depth: np.ndarray, lines: int = SCAN_LINES, dropout: float = SCAN_DROPOUT,
                          seed: int = HINT_SEED) -> np.ndarray:
-    """LiDAR-like hints: ``lines`` rows across the image, each bowed like a projected scan line
-    (a parabola through the image centre, up to 3 % of the height) with a slight tilt, one point
-    per column, ``dropout`` of them lost at random, kept where the ground truth is valid."""
-    height, width = gt_depth.shape
-    rng = np.random.default_rng([seed, 2000])
-    spacing = height / lines
-    rows = (np.arange(lines) + 0.5) * spacing + rng.uniform(-0.2, 0.2, lines) * spacing
-    bows = rng.uniform(0.01, 0.03, lines) * height
-    tilts = rng.uniform(-0.005, 0.005, lines) * height
-    u = (np.arange(width) - width / 2) / (width / 2)  # -1..1 across the image
-    ys = np.rint(rows[:, None] + bows[:, None] * (u[None] ** 2 - 1) / 2 + tilts[:, None] * u[None]).astype(int)
-    xs = np.broadcast_to(np.arange(width), ys.shape)
-    keep = (ys >= 0) & (ys < height) & (rng.random(ys.shape) >= dropout)
-    hints = np.zeros_like(gt_depth)
-    hints[ys[keep], xs[keep]] = gt_depth[ys[keep], xs[keep]]
-    return hints
+    """LiDAR-like hints (:func:`~sdgdepth_cli.datasets.simulated_lidar.scan_line_hints`): ``lines``
+    bowed rows, ``dropout`` of their points lost, drawn from ``seed``."""
+    return scan_line_hints(gt_depth, lines, np.random.default_rng([seed, 2000]), dropout)
 
 
 def hint_depth(gt_depth: np.ndarray, pattern: str) -> np.ndarray:

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from sdgdepth_cli.datasets.simulated_lidar import uniform_hints
 from sdgdepth_cli.training.augment import Frame
 
 
@@ -45,15 +46,6 @@ class SensorConfig:
     jpeg_quality: tuple[int, int] = (35, 95)
     vertical_shift: float = 0.4
     """Right view moved up or down by up to this many pixels."""
-
-
-def uniform_hints(gt_disparity: np.ndarray, density: float, rng: np.random.Generator) -> np.ndarray:
-    """A hint map (H, W) float32 keeping each valid ground-truth pixel with probability
-    ``density`` times the image's pixel count over the valid ones (so ``density`` of the image)."""
-    valid = gt_disparity > 0
-    share = min(1.0, density * valid.size / max(int(valid.sum()), 1))
-    keep = valid & (rng.random(gt_disparity.shape) < share)
-    return np.where(keep, gt_disparity, 0).astype(np.float32)
 
 
 def _camera_response(image: np.ndarray, rng: np.random.Generator, cfg: SensorConfig, exposure: float,
