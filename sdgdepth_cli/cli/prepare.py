@@ -21,6 +21,7 @@ from sdgdepth_cli.cli.options import (
 
 # Kept literal so that ``sdgdepth --help`` does not import the dataset code (checked by a test).
 HINT_SAMPLING_CHOICES = ("per-frame", "authors")  # datasets.record.HINT_SAMPLERS, literal for the same reason
+HINT_PATTERN_CHOICES = ("uniform", "lines")  # datasets.simulated_lidar.HINT_PATTERNS, literal for the same reason
 MAX_LISTED_SKIPS = 20
 
 
@@ -36,8 +37,18 @@ MAX_LISTED_SKIPS = 20
               help="kitti-completion: folder of the KITTI raw date folders (images, calibration) "
                    "when they are not under SOURCE.")
 @click.option("--hint-density", type=FiniteFloat(0, 1, min_open=True), default=0.05, show_default=True,
-              help="vkitti2: fraction of the pixels sampled from ground truth as hints.")
-@seed_option("vkitti2: seed of the hint sampling.")
+              help="vkitti2, middlebury: fraction of the pixels sampled from ground truth as hints.")
+@click.option("--hints", "hint_pattern", type=click.Choice(HINT_PATTERN_CHOICES), default="uniform", show_default=True,
+              help="vkitti2, middlebury: the pattern of the hints drawn from ground truth: uniform pixels, or "
+                   "LiDAR-like scan lines (one point per column, as many lines as give --hint-density).")
+@click.option("--focal", "focal_px", type=FiniteFloat(0, min_open=True),
+              help="middlebury: focal length [px] of the scenes without a calib.txt.")
+@click.option("--baseline", "baseline_m", type=FiniteFloat(0, min_open=True),
+              help="middlebury: baseline [m] of the scenes without a calib.txt.")
+@click.option("--gt-scale", "disparity_scale", type=FiniteFloat(0, min_open=True),
+              help="middlebury: what PNG/PGM ground truth is divided by to give pixels, where a scene's calib.txt "
+                   "has no disp_scale (Tsukuba 16, Venus 8, 2003 quarter size 4, 2005/2006 half size 2).")
+@seed_option("vkitti2, middlebury: seed of the hint sampling.")
 @click.option("--hint-sampling", type=click.Choice(HINT_SAMPLING_CHOICES), default="per-frame", show_default=True,
               help="vkitti2: per-frame = seeded by --seed and the frame id; authors = the SDG-Depth "
                    "authors' draw (seed 1000 for every frame), for exactly their inputs.")
@@ -63,10 +74,12 @@ def prepare(source: Path, out_dir: Path, layout: str, limit: int | None, overwri
     Layouts: kitti-completion (train/, val/, val_selection_cropped/ + raw drives), ms2
     (sync_data/<seq>/rgb/img_left + proj_depth/), kitti-raw (<date>/<drive>_sync with
     velodyne_points), vkitti2 (Scene*/<variation>/frames), generic (left/, right/, lidar/,
-    calib.json). Example:
+    calib.json), middlebury (scene folders: im0/im1/disp0GT.pfm/calib.txt, or view<N>|im<N> with
+    disp<N>; hints drawn from the ground truth). Examples:
 
     \b
         sdgdepth prepare data/kitti_depth --out prepared/kitti --split val
+        sdgdepth prepare data/middlebury --layout middlebury --hints lines --out prepared/mb
     """
     from rich.console import Console
 

@@ -1,6 +1,7 @@
 """Dataset layouts: each turns a folder into a list of :class:`~sdgdepth_cli.datasets.record.FrameRecord`.
 
-Layouts (see each module): ``kitti-completion``, ``ms2``, ``kitti-raw``, ``vkitti2``, ``generic``. Every
+Layouts (see each module): ``kitti-completion``, ``ms2``, ``kitti-raw``, ``vkitti2``, ``generic``,
+``middlebury``. Every
 layout module has ``NAME``, ``SPLITS_HELP``, ``detect(root) -> bool`` and
 ``list_frames(root, options) -> list[FrameRecord]``; add a layout by writing such a module and
 listing it in :data:`LAYOUTS`. :mod:`.prepare` turns a layout's frames into hint maps and a manifest.
@@ -11,14 +12,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from sdgdepth_cli.datasets import generic, kitti_completion, kitti_raw, ms2, vkitti2
+from sdgdepth_cli.datasets import generic, kitti_completion, kitti_raw, middlebury, ms2, vkitti2
 from sdgdepth_cli.datasets.options import LayoutOptions
 from sdgdepth_cli.datasets.record import FrameRecord
 from sdgdepth_cli.errors import InputError
 
 # Detection order: most specific first (a depth-completion root also holds raw drives). MS2's
-# sync_data/<seq>/rgb/img_left matches none of the other layouts' markers.
-LAYOUTS = {module.NAME: module for module in (kitti_completion, ms2, kitti_raw, vkitti2, generic)}
+# sync_data/<seq>/rgb/img_left matches none of the other layouts' markers. Middlebury comes last: its
+# markers are file names (im0.png, view1.png), which another layout's folder may hold too.
+LAYOUTS = {module.NAME: module for module in (kitti_completion, ms2, kitti_raw, vkitti2, generic, middlebury)}
 AUTO = "auto"
 
 
@@ -48,7 +50,8 @@ def detect_layout(root: str | Path) -> str:
         "no known dataset layout here (expected KITTI depth completion train/val/val_selection_cropped, "
         "MS2 sync_data/<seq>/rgb/img_left, KITTI raw <date>/<drive>_sync with calib files, "
         "Virtual KITTI 2 Scene*/<variation>/frames, "
-        "or left/ + right/ + lidar/ + calib.json); name one with --layout",
+        "left/ + right/ + lidar/ + calib.json, or Middlebury scenes im0/im1/disp0GT.pfm or view<N>/disp<N>); "
+        "name one with --layout",
     )
 
 

@@ -25,6 +25,11 @@ class LayoutOptions:
             SDG-Depth authors' draw, to reproduce their inputs exactly); see
             :class:`~sdgdepth_cli.datasets.record.SampledHint`.
         remove_see_through: drop LiDAR points the camera cannot see when projecting raw scans.
+        hint_pattern: the pattern of hints drawn from dense ground truth (vkitti2, middlebury):
+            ``"uniform"`` or ``"lines"`` (:mod:`~sdgdepth_cli.datasets.simulated_lidar`).
+        focal_px, baseline_m: the calibration of Middlebury scenes whose folder has no ``calib.txt``.
+        disparity_scale: what a Middlebury scene's PNG/PGM ground truth is divided by to give
+            pixels, where its ``calib.txt`` does not say (PFM needs none).
     """
 
     splits: tuple[str, ...] = ()
@@ -33,6 +38,10 @@ class LayoutOptions:
     seed: int = 0
     remove_see_through: bool = True
     hint_sampling: str = "per-frame"
+    hint_pattern: str = "uniform"
+    focal_px: float | None = None
+    baseline_m: float | None = None
+    disparity_scale: float | None = None
 
     def wants_everything(self) -> bool:
         return not self.splits or ALL_SPLITS in self.splits

@@ -29,6 +29,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from sdgdepth_cli.consistency import CheckPolicy, Finding, check_frame
@@ -152,6 +153,14 @@ def _crop(record: FrameRecord, right: np.ndarray, shape: tuple[int, int]) -> np.
     return right[y : y + height, x : x + width]
 
 
+def shift_left(image: np.ndarray, pixels: float) -> np.ndarray:
+    """``image`` moved ``pixels`` (sub-pixel, bilinear) to the left: ``out(x) = image(x + pixels)``;
+    the columns it uncovers are black."""
+    matrix = np.float32([[1, 0, pixels], [0, 1, 0]])
+    return cv2.warpAffine(image, matrix, (image.shape[1], image.shape[0]), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                          borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+
+
 def _outputs(out_dir: Path, frame_id: str) -> dict[str, Path]:
     return {
         "hint_depth": frame_output_path(out_dir / "hints", frame_id, "_depth.png"),
@@ -188,6 +197,9 @@ def prepare_frame(record: FrameRecord, out_dir: Path, checks: CheckPolicy = Chec
     right_path = record.right
     if record.right_crop is not None:
         right = _crop(record, right, shape)
+        right_path = paths["right"]
+    if record.right_shift_px:
+        right = shift_left(right, record.right_shift_px)
         right_path = paths["right"]
     check_shape(record.right, right, shape, "right image")
     hint, findings = _checked_hint(record, left, right, record.hint.depth(calibration, shape), calibration, checks)

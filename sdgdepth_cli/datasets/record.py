@@ -15,6 +15,7 @@ from typing import Literal
 import cv2
 import numpy as np
 
+from sdgdepth_cli.datasets.simulated_lidar import HINT_PATTERNS, simulated_hints
 from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.io.calibration import StereoCalibration
 from sdgdepth_cli.io.images import read_image
@@ -62,6 +63,47 @@ class GroundTruth:
 
 
 @dataclass(frozen=True)
+class DisparityGroundTruth:
+    """Ground truth stored as disparity, as Middlebury publishes it: a PFM (float, ``inf`` = unknown)
+    or an 8/16-bit PNG/PGM whose values are the disparity times ``scale`` (0 = unknown).
+
+    Depth [m] = ``focal_baseline`` / (disparity + ``doffs_px``), ``doffs_px`` being the difference
+    of the two cameras' principal points (Middlebury 2014's ``doffs``).
+    """
+
+    path: Path
+    scale: float
+    focal_baseline: float
+    doffs_px: float = 0.0
+
+    def disparity(self, shape: tuple[int, int]) -> np.ndarray:
+        """Float32 ``(H, W)`` disparity [px] as the file gives it, 0 = unknown."""
+        if self.path.suffix.lower() == ".pfm":
+            values = read_map(self.path, "disparity")
+        else:
+            values = read_image(self.path, cv2.IMREAD_UNCHANGED, "ground-truth disparity")
+            if values.ndim == 3 and np.all(values == values[..., :1]):
+                values = values[..., 0]  # a grey picture saved with three equal channels
+            if values.ndim != 2 or values.dtype not in (np.uint8, np.uint16):
+                raise InputError(self.path, f"expected a single-channel 8- or 16-bit disparity image, got "
+                                            f"{values.dtype} with shape {values.shape}")
+        check_shape(self.path, values, shape, "ground-truth disparity")
+        return np.where(values > 0, values.astype(np.float32) / np.float32(self.scale), np.float32(0))
+
+    def read(self, shape: tuple[int, int]) -> np.ndarray:
+        """Float32 ``(H, W)`` depth [m], 0 = no value; the size must match the left image."""
+        measured = self.disparity(shape)
+        disparity = measured + np.float32(self.doffs_px)
+        known = (measured > 0) & (disparity > 0)
+        return np.where(known, self.focal_baseline / np.maximum(disparity, 1e-6), 0).astype(np.float32)
+
+    @property
+    def readable_as_map(self) -> bool:
+        """Never: the depth is computed from the disparity, so ``prepare`` writes it."""
+        return False
+
+
+@dataclass(frozen=True)
 class DepthImageHint:
     """A sparse depth image already in the left camera (e.g. KITTI ``velodyne_raw`` PNGs)."""
 
@@ -93,21 +135,35 @@ class SampledHint:
     ``sampler`` names one of :data:`HINT_SAMPLERS`: ``"per-frame"`` seeds the generator with
     ``(seed, crc32(frame_id))``, so a frame gets the same hints whatever the order, ``--limit`` or
     resumption of the run; ``"authors"`` is the SDG-Depth authors' draw
-    (:func:`sample_hints_as_authors`, ``seed`` unused).
+    (:func:`sample_hints_as_authors`, ``seed`` unused). ``pattern`` ``"lines"`` draws LiDAR-like
+    scan lines instead (:mod:`~sdgdepth_cli.datasets.simulated_lidar`, per-frame seeding only).
     """
 
-    gt: GroundTruth
+    gt: GroundTruth | DisparityGroundTruth
     density: float
     seed: int
     frame_id: str
     sampler: str = "per-frame"
+    pattern: str = "uniform"
 
     def __post_init__(self) -> None:
         if self.sampler not in HINT_SAMPLERS:
             raise InputError(None, f"unknown hint sampling '{self.sampler}' (use {', '.join(HINT_SAMPLERS)})")
+        if self.pattern not in HINT_PATTERNS:
+            raise InputError(None, f"unknown hint pattern '{self.pattern}' (use {', '.join(HINT_PATTERNS)})")
+        if self.pattern != "uniform" and self.sampler != "per-frame":
+            raise InputError(None, f"the {self.sampler} hint sampling draws uniform hints only, not {self.pattern}")
 
     def depth(self, calibration: StereoCalibration, shape: tuple[int, int]) -> np.ndarray:
-        return HINT_SAMPLERS[self.sampler](self, self.gt.read(shape))
+        truth = self.gt.read(shape)
+        if self.pattern == "uniform":
+            return HINT_SAMPLERS[self.sampler](self, truth)
+        return simulated_hints(truth, self.pattern, self.density, np.random.default_rng(self.frame_seed))
+
+    @property
+    def frame_seed(self) -> tuple[int, int]:
+        """The seed of this frame's draw: ``(seed, crc32(frame_id))``."""
+        return self.seed, zlib.crc32(self.frame_id.encode())
 
 
 AUTHORS_HINT_SEED = 1000
@@ -148,7 +204,7 @@ def sample_hints_as_authors(depth: np.ndarray, density: float) -> np.ndarray:
 
 
 HINT_SAMPLERS: dict[str, Callable[[SampledHint, np.ndarray], np.ndarray]] = {
-    "per-frame": lambda hint, depth: sample_hints(depth, hint.density, (hint.seed, zlib.crc32(hint.frame_id.encode()))),
+    "per-frame": lambda hint, depth: sample_hints(depth, hint.density, hint.frame_seed),
     "authors": lambda hint, depth: sample_hints_as_authors(depth, hint.density),
 }
 """How :class:`SampledHint` draws its pixels from a frame's ground-truth depth, by name."""
@@ -176,6 +232,9 @@ class FrameRecord:
             ``(x, y)`` top-left corner of a window of the left image's size; None = use as is.
         unavailable: why this frame cannot be prepared, when the layout already knows (a
             one-line reason naming the file); None for a normal frame.
+        right_shift_px: the right image is moved this many pixels to the left (sub-pixel) so that
+            disparity = focal x baseline / depth where the cameras' principal points differ
+            (Middlebury's ``doffs``); 0 = used as is.
     """
 
     id: str
@@ -183,6 +242,7 @@ class FrameRecord:
     right: Path
     hint: HintSource
     calibration: Callable[[], StereoCalibration]
-    gt: GroundTruth | None = None
+    gt: GroundTruth | DisparityGroundTruth | None = None
     right_crop: Callable[[], tuple[int, int]] | None = None
     unavailable: str | None = None
+    right_shift_px: float = 0.0

@@ -11,6 +11,7 @@ Supported sources:
 - Virtual KITTI 2 ``intrinsic.txt`` / ``extrinsic.txt``; see :func:`read_vkitti2_calibration`.
 - MS2 ``calib.npy`` (a dict saved with ``np.save``); see :func:`read_ms2_calibration`.
 - A generic ``calib.json``; see :func:`read_calib_json`.
+- Middlebury ``calib.txt`` (``cam0``, ``baseline`` [mm], ``doffs``); see :func:`read_middlebury_calib`.
 """
 
 from __future__ import annotations
@@ -261,6 +262,71 @@ def read_ms2_calibration(path: str | Path) -> StereoCalibration:
         raise InputError(path, f"'T_rgbR' must hold 3 values (a translation in mm), got shape {T.shape}")
     baseline = abs(float(T.ravel()[0])) * MS2_TRANSLATION_UNIT_M
     return StereoCalibration(float(K[0, 0]), baseline, K, None, str(path))
+
+
+# --- Middlebury calib.txt -------------------------------------------------------------------
+
+MIDDLEBURY_BASELINE_UNIT_M = 0.001
+"""Middlebury's ``baseline`` is in millimetres."""
+MIDDLEBURY_DISPARITY_SCALE_KEY = "disp_scale"
+"""Not Middlebury's: sdgdepth also reads this key, the number a PNG/PGM ground truth of the
+2001-2006 scenes is divided by to give pixels (16 for Tsukuba, 8 for Venus, 4 for 2003's quarter
+size, 2 for 2005/2006's half size), so a folder of scenes of several years prepares in one run."""
+
+
+@dataclass(frozen=True)
+class MiddleburyCalibration:
+    """What a Middlebury scene's ``calib.txt`` gives: any of its values may be absent (None)."""
+
+    focal_px: float | None
+    baseline_m: float | None
+    doffs_px: float
+    disparity_scale: float | None
+    K: np.ndarray | None
+
+
+def _middlebury_matrix(text: str, path: Path) -> np.ndarray:
+    """``[a b c; d e f; g h i]`` as a 3x3 float array."""
+    rows = [row.split() for row in text.strip().strip("[]").split(";")]
+    try:
+        values = np.array([[float(v) for v in row] for row in rows], dtype=np.float64)
+    except ValueError:
+        raise InputError(path, f"'cam0' must be a 3x3 matrix [f 0 cx; 0 f cy; 0 0 1], got {text.strip()!r}") from None
+    if values.shape != (3, 3) or not np.all(np.isfinite(values)):
+        raise InputError(path, f"'cam0' must be a 3x3 matrix of finite numbers, got {text.strip()!r}")
+    return values
+
+
+def read_middlebury_calib(path: str | Path) -> MiddleburyCalibration:
+    """A Middlebury 2014/2021 ``calib.txt`` (``key=value`` lines): ``cam0`` gives the focal length
+    and K, ``baseline`` [mm] the baseline, ``doffs`` [px] the principal points' difference (0 when
+    absent); also :data:`MIDDLEBURY_DISPARITY_SCALE_KEY`. Other keys (``cam1``, ``ndisp``, ...) are
+    ignored."""
+    path = Path(path)
+    entries: dict[str, str] = {}
+    for line in read_text(path, "calibration file").splitlines():
+        key, equals, value = line.partition("=")
+        if equals:
+            entries[key.strip()] = value.strip()
+    K = _middlebury_matrix(entries["cam0"], path) if "cam0" in entries else None
+
+    def scalar(key: str) -> float | None:
+        if key not in entries:
+            return None
+        try:
+            value = float(entries[key])
+        except ValueError:
+            raise InputError(path, f"'{key}' must be a number, got {entries[key]!r}") from None
+        if not np.isfinite(value):
+            raise InputError(path, f"'{key}' must be finite, got {entries[key]!r}")
+        return value
+
+    baseline_mm, doffs, scale = scalar("baseline"), scalar("doffs"), scalar(MIDDLEBURY_DISPARITY_SCALE_KEY)
+    if scale is not None and scale <= 0:
+        raise InputError(path, f"'{MIDDLEBURY_DISPARITY_SCALE_KEY}' must be positive, got {scale:g}")
+    return MiddleburyCalibration(None if K is None else float(K[0, 0]),
+                                 None if baseline_mm is None else baseline_mm * MIDDLEBURY_BASELINE_UNIT_M,
+                                 doffs or 0.0, scale, K)
 
 
 # --- generic calib.json ----------------------------------------------------------------------
