@@ -46,6 +46,17 @@ def _parse_names(_ctx: click.Context, _param: click.Parameter, text: str) -> tup
     return tuple(dict.fromkeys(part.strip() for part in text.split(",") if part.strip()))
 
 
+HINT_PATTERNS = ("uniform", "lines")  # datasets.simulated_lidar.HINT_PATTERNS, literal: --help imports no dataset code
+
+
+def _parse_patterns(ctx: click.Context, param: click.Parameter, text: str) -> tuple[str, ...]:
+    names = _parse_names(ctx, param, text)
+    unknown = [name for name in names if name not in HINT_PATTERNS]
+    if unknown:
+        raise click.BadParameter(f"unknown hint pattern {unknown[0]!r} (use {', '.join(HINT_PATTERNS)})")
+    return names
+
+
 CROP_MULTIPLE = 128
 """What a training crop's sides must be multiples of: the padding multiple of the network
 (``ModelConfig.size_multiple``, itself a multiple of 128), known here without importing torch."""
@@ -145,6 +156,13 @@ def training_observer(as_json: bool) -> Iterator[Observer]:
 @click.option("--sensor-augmentation", is_flag=True,
               help="Also simulate real sensors: uniformly sampled hints (1-10 %) beside scan lines, exposure, "
                    "gamma and white-balance differences, vignetting, blur, noise, JPEG, vertical mis-rectification.")
+@click.option("--repeat", type=click.IntRange(min=1), default=1, show_default=True,
+              help="Samples per frame and epoch, each with its own crop, jitter and hints (few scenes, dense "
+                   "ground truth: e.g. 50 for a handful of Middlebury scenes).")
+@click.option("--hints-from-gt", "hint_patterns", default="", metavar="PATTERN[,PATTERN...]", callback=_parse_patterns,
+              help="Draw every sample's hints anew from its dense ground truth (2-8 % of the pixels) in one of "
+                   "these patterns, chosen at random: uniform, lines. Default: the manifest's hints.")
+@click.option("--vertical-flip", is_flag=True, help="Turn half of the samples upside down (views and maps together).")
 @threads_option()
 @json_option("No progress bar; print a JSON summary on stdout.")
 def train(preset: str, ablation: Ablation, as_json: bool, **options: Any) -> None:

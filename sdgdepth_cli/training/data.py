@@ -11,12 +11,14 @@ file, and carry ``hidden_hint``, the hints hidden from ``hint``.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
 from torch.utils.data import Dataset
 
+from sdgdepth_cli.datasets.simulated_lidar import simulated_hints
 from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.io.images import read_rgb
 from sdgdepth_cli.io.maps import read_map
@@ -83,15 +85,43 @@ def read_training_manifest(path: str | Path, with_gt: bool = True) -> list[Manif
     return entries
 
 
+REDRAWN_HINT_DENSITY = (0.02, 0.08)
+"""The share of a sample's pixels that redrawn hints cover, drawn per sample (the real-scene
+benchmarks use 4-5 %)."""
+
+
+@dataclass(frozen=True)
+class SampleDraws:
+    """What each training sample draws beyond the authors' augmentation: ``repeat`` samples per
+    frame an epoch, hints redrawn from the ground truth in one of ``hint_patterns`` (empty: the
+    manifest's), and with ``vertical_flip`` half of them upside down."""
+
+    repeat: int = 1
+    hint_patterns: tuple[str, ...] = ()
+    vertical_flip: bool = False
+
+    def apply(self, frame: Frame, rng: np.random.Generator) -> Frame:
+        """``frame`` with its hints redrawn and turned over, as drawn from ``rng``."""
+        hint = frame.hint
+        if self.hint_patterns:
+            pattern = self.hint_patterns[int(rng.integers(len(self.hint_patterns)))]
+            hint = simulated_hints(frame.gt_disparity, pattern, float(rng.uniform(*REDRAWN_HINT_DENSITY)), rng)
+        frame = Frame(frame.left, frame.right, hint, frame.gt_disparity)
+        if self.vertical_flip and rng.random() < 0.5:
+            frame = Frame(*(np.ascontiguousarray(part[::-1]) for part in (frame.left, frame.right, frame.hint,
+                                                                         frame.gt_disparity)))
+        return frame
+
+
 class TrainingFrames(Dataset):
     """Augmented, cropped samples of a manifest's frames (crop ``(h, w)``, multiples of the network's);
-    with ``sensor`` also the simulated sensor nuisances of :mod:`.sensor` (hint pattern included).
-    With ``hold_out`` in (0, 1): samples for self-supervision, without ground truth, that share of
-    the hints hidden from ``hint`` and given as ``hidden_hint``."""
+    with ``sensor`` also the simulated sensor nuisances of :mod:`.sensor` (hint pattern included),
+    then ``draws`` (:class:`SampleDraws`). With ``hold_out`` in (0, 1): samples for self-supervision,
+    without ground truth, that share of the hints hidden from ``hint`` and given as ``hidden_hint``."""
 
     def __init__(self, entries: list[ManifestEntry], crop: tuple[int, int], seed: int = 0,
                  augment_config: AugmentConfig = AugmentConfig(), sensor: SensorConfig | None = None,
-                 hold_out: float | None = None) -> None:
+                 hold_out: float | None = None, draws: SampleDraws = SampleDraws()) -> None:
         small = [e for e in entries if e.height < crop[0] or e.width < crop[1]]
         if small:
             e = small[0]
@@ -104,20 +134,24 @@ class TrainingFrames(Dataset):
         self.augment_config = augment_config
         self.sensor = sensor
         self.hold_out = hold_out
+        self.draws = draws
+        if draws.hint_patterns and hold_out is not None:
+            raise ValueError("hints redrawn from ground truth need ground truth, which self-supervision never reads")
 
     def set_epoch(self, epoch: int) -> None:
         """Select the random draws of ``epoch`` (call before iterating)."""
         self.epoch = epoch
 
     def __len__(self) -> int:
-        return len(self.entries)
+        return len(self.entries) * self.draws.repeat
 
     def __getitem__(self, index: int) -> dict[str, torch.Tensor]:
-        entry = self.entries[index]
+        entry = self.entries[index % len(self.entries)]
         rng = np.random.default_rng([self.seed, self.epoch, index])
         frame = augment(load_frame(entry, with_gt=self.hold_out is None), self.crop, rng, self.augment_config)
         if self.sensor is not None:
             frame = sensor_nuisances(frame, rng, self.sensor)
+        frame = self.draws.apply(frame, rng)
         if self.hold_out is None:
             return frame_tensors(frame, entry.focal_baseline)
         visible, hidden = hide_hints(frame.hint, self.hold_out, rng)

@@ -40,7 +40,7 @@ from sdgdepth_cli.model.network import SDGDepthNet
 from sdgdepth_cli.precision import autocast, check_precision, fp32_arithmetic
 from sdgdepth_cli.observer import SILENT, Observer
 from sdgdepth_cli.training.augment import AugmentConfig
-from sdgdepth_cli.training.data import UNCHANGED_VIEWS, TrainingFrames, ValidationFrames, read_training_manifest
+from sdgdepth_cli.training.data import UNCHANGED_VIEWS, SampleDraws, TrainingFrames, ValidationFrames, read_training_manifest
 from sdgdepth_cli.training.checkpoint import (check_finite, check_resumable, read_training_checkpoint, restore_scheduler,
                                               write_training_checkpoint)
 from sdgdepth_cli.training.distributed import all_true, epoch_batches, join_process_group, share_buffers
@@ -180,7 +180,8 @@ def _build_run(options: TrainOptions, observer: Observer) -> _Run:
     frames = TrainingFrames(entries, options.crop, options.seed,
                             augment_config=AugmentConfig() if supervised else UNCHANGED_VIEWS,
                             sensor=SensorConfig() if options.sensor_augmentation else None,
-                            hold_out=None if supervised else options.self_supervised.hold_out)
+                            hold_out=None if supervised else options.self_supervised.hold_out,
+                            draws=SampleDraws(options.repeat, options.hint_patterns, options.vertical_flip))
     _check_batch_fits(options.batch_size, group.world_size, len(frames))
     val_frames = ValidationFrames(read_training_manifest(options.val)) if options.val else None
     network = _initial_network(options)

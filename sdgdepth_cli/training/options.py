@@ -83,6 +83,15 @@ class TrainOptions:
     sensor_augmentation: bool = False
     """Also simulate real sensors (:mod:`sdgdepth_cli.training.sensor`): uniform hints beside scan
     lines, exposure/white-balance differences, blur, noise, JPEG, vertical mis-rectification."""
+    repeat: int = 1
+    """Each training frame gives this many samples an epoch, each with its own crop, jitter and
+    hints: a few scenes with dense ground truth still fill an epoch."""
+    hint_patterns: tuple[str, ...] = ()
+    """Draw every sample's hints anew from its dense ground truth, in one of these patterns of
+    :mod:`~sdgdepth_cli.datasets.simulated_lidar` (chosen at random), instead of the manifest's
+    hints. Empty: the manifest's hints."""
+    vertical_flip: bool = False
+    """Turn half of the samples upside down (both views and every map: rows still correspond)."""
     self_supervised: SelfSupervisedWeights | None = None
     """The objective of ``adapt`` (:mod:`~sdgdepth_cli.training.self_supervised`) instead of the
     paper's: no ground truth is read, the views are only cropped, and the batch norms keep their

@@ -11,7 +11,9 @@ import torch
 from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.io.maps import write_map
 from sdgdepth_cli.manifest import read_manifest, write_manifest
-from sdgdepth_cli.training.data import TrainingFrames, ValidationFrames, disparity_from_depth, read_training_manifest
+from sdgdepth_cli.training.augment import Frame
+from sdgdepth_cli.training.data import (SampleDraws, TrainingFrames, ValidationFrames, disparity_from_depth,
+                                        read_training_manifest)
 from tests.fixtures.frames import BASELINE_M, FOCAL_PX
 
 
@@ -65,3 +67,36 @@ def test_map_of_another_size_names_the_file(manifest):
     with pytest.raises(InputError, match="differs from the left image") as err:
         TrainingFrames(read_training_manifest(manifest), (128, 128))[0]
     assert str(entry.gt_depth) in str(err.value)
+
+
+def test_repeated_frames_give_distinct_samples_with_hints_redrawn_from_ground_truth(manifest):
+    entries = read_training_manifest(manifest)
+    frames = TrainingFrames(entries, (128, 128), seed=0, draws=SampleDraws(repeat=3, hint_patterns=("uniform", "lines")))
+    assert len(frames) == 3 * len(entries)
+    samples = [frames[i] for i in (0, len(entries), 2 * len(entries))]  # the same frame three times
+    hints = [s["hint"] > 0 for s in samples]
+    assert not torch.equal(hints[0], hints[1]) and not torch.equal(hints[1], hints[2])
+    for sample, hint in zip(samples, hints):
+        assert torch.equal(sample["hint"][hint], sample["gt_disparity"][hint]) and bool((sample["gt_disparity"][hint] > 0).all())
+        assert 0.005 < float(hint.float().mean()) < 0.15  # 2-8 % of the pixels, roughly (lines are drawn by rows)
+    manifest_hints = TrainingFrames(entries, (128, 128), seed=0)[0]["hint"] > 0
+    assert not torch.equal(manifest_hints, hints[0])
+
+
+def test_vertical_flip_turns_views_and_maps_together():
+    rng = np.random.default_rng(0)
+    left, right = rng.integers(0, 256, (2, 6, 8, 3), dtype=np.uint8)
+    hint, gt = rng.random((2, 6, 8)).astype(np.float32)
+    flips = [SampleDraws(vertical_flip=True).apply(Frame(left, right, hint, gt), np.random.default_rng(seed))
+             for seed in range(8)]
+    turned = [f for f in flips if not np.array_equal(f.left, left)]
+    assert 0 < len(turned) < len(flips)
+    for frame in turned:
+        for part, original in zip((frame.left, frame.right, frame.hint, frame.gt_disparity), (left, right, hint, gt)):
+            np.testing.assert_array_equal(part, original[::-1])
+
+
+def test_redrawn_hints_refuse_self_supervision(manifest):
+    with pytest.raises(ValueError, match="ground truth"):
+        TrainingFrames(read_training_manifest(manifest, with_gt=False), (128, 128), hold_out=0.2,
+                       draws=SampleDraws(hint_patterns=("uniform",)))

@@ -101,3 +101,22 @@ def test_without_flags_every_component_is_on_and_flags_combine(monkeypatch, mani
     assert _options_of(monkeypatch, manifest, tmp_path).config == get_preset("lite")
     both = _options_of(monkeypatch, manifest, tmp_path, "--no-propagation", "--fixed-window")
     assert both.config.ablation.off == ("use_propagation", "learned_offsets")
+
+
+def test_real_scene_draws_reach_the_run_and_an_unknown_pattern_is_one_line(monkeypatch, manifest, tmp_path):
+    options = _options_of(monkeypatch, manifest, tmp_path, "--repeat", "5", "--hints-from-gt", "lines, uniform",
+                          "--vertical-flip")
+    assert (options.repeat, options.hint_patterns, options.vertical_flip) == (5, ("lines", "uniform"), True)
+    plain = _options_of(monkeypatch, manifest, tmp_path / "plain")
+    assert (plain.repeat, plain.hint_patterns, plain.vertical_flip) == (1, (), False)
+    monkeypatch.undo()
+    bad = run_cli("train", "--data", str(manifest), "--out", str(tmp_path / "bad"), "--hints-from-gt", "rings")
+    assert bad.exit_code == 2 and "unknown hint pattern 'rings' (use uniform, lines)" in bad.output
+
+
+def test_the_literal_hint_patterns_match_the_simulator():
+    from sdgdepth_cli.cli.prepare import HINT_PATTERN_CHOICES
+    from sdgdepth_cli.cli.train import HINT_PATTERNS
+    from sdgdepth_cli.datasets.simulated_lidar import HINT_PATTERNS as SIMULATED
+
+    assert HINT_PATTERNS == HINT_PATTERN_CHOICES == SIMULATED
