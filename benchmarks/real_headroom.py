@@ -39,6 +39,7 @@ from sdgdepth_cli.io.maps import read_map
 
 from benchmarks.eval_real import (ALOE_BASELINE_M, ALOE_FILES, ALOE_FOCAL_PX, FRAME_ID, NETWORK, PATTERNS,
                                   ground_truth_depth, names_from)
+from benchmarks.eval_real_scenes import oracle
 from benchmarks.harness import BenchmarkError, add_results_option, report
 
 PRIOR = "stereo-guided"
@@ -53,11 +54,6 @@ def scores(depth: np.ndarray, truth: np.ndarray) -> dict[str, float]:
     """RMSE and MAE [mm] of ``depth`` against ``truth`` [m] where ``truth`` > 0, as ``score`` has them."""
     metrics = depth_metrics(depth, truth)
     return {"rmse": metrics["rmse"], "mae": metrics["mae"]}
-
-
-def oracle(prior: np.ndarray, other: np.ndarray, truth: np.ndarray) -> np.ndarray:
-    """Per pixel whichever of ``prior`` and ``other`` is nearer ``truth`` (the prior where no truth)."""
-    return np.where(np.abs(other - truth) < np.abs(prior - truth), other, prior)
 
 
 def zncc_cost(left: np.ndarray, right: np.ndarray, disparity: np.ndarray, window: int) -> np.ndarray:

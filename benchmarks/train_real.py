@@ -1,0 +1,93 @@
+"""Real-domain training of the default on Middlebury scenes, leave one scene out.
+
+    python -m benchmarks.train_real --manifest PREPARED/manifest.jsonl --out runs/train_real \\
+        [--init sdgdepth_cli/weights/guided.pt] [--folds all|SCENE,...] [--repeat 50] [--lr 0.0002] \\
+        [--threads 2]
+
+``--manifest`` is a Middlebury folder prepared by ``sdgdepth prepare --layout middlebury`` (any
+hint pattern: training draws its own). For every scene ``S`` a fold trains on every other scene
+and writes ``OUT/held_out/S.pt``, which ``eval_real_scenes --held-out-weights OUT/held_out`` scores
+on ``S`` alone; the fold ``all`` trains on every scene and writes ``OUT/all.pt``, the candidate for
+the bundle (it never sees Aloe, which is not in the manifest). Each fold is one ``sdgdepth train``
+run from ``--init``: one epoch of ``--repeat`` samples per scene, batch 2, 256x384 crops, hints
+drawn anew per sample from the dense ground truth (uniform or scan lines, 2-8 % of the pixels),
+vertical flips and the authors' photometric jitter. A fold already written is skipped; an
+interrupted one resumes (``train --resume``), so the script continues where a stopped run left.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+from sdgdepth_cli.manifest import read_manifest, write_manifest
+
+from benchmarks.harness import BenchmarkError
+
+ALL = "all"
+CROP = "256x384"
+BATCH = 2
+
+
+def fold_manifest(manifest: Path, held_out: str | None, folder: Path) -> Path:
+    """The frames of ``manifest`` without ``held_out`` (None: all), written into ``folder``."""
+    entries = [entry for entry in read_manifest(manifest) if entry.id != held_out]
+    path = folder / "train.jsonl"
+    folder.mkdir(parents=True, exist_ok=True)
+    write_manifest(path, entries)
+    return path
+
+
+def train_fold(manifest: Path, held_out: str | None, folder: Path, args: argparse.Namespace) -> Path:
+    """One fold's training (resumed when interrupted); its final weights."""
+    data = fold_manifest(manifest, held_out, folder)
+    run = folder / "run"
+    command = [sys.executable, "-m", "sdgdepth_cli", "train", "--data", str(data), "--out", str(run),
+               "--preset", "guided", "--init", str(args.init), "--epochs", "1", "--milestones", "1",
+               "--batch-size", str(BATCH), "--crop", CROP, "--repeat", str(args.repeat), "--lr", str(args.lr),
+               "--hints-from-gt", "uniform,lines", "--vertical-flip", "--seed", str(args.seed),
+               "--save-every", "10", "--threads", str(args.threads), "--json"]
+    if (run / "last.pt").is_file():
+        command.append("--resume")
+    done = subprocess.run(command, capture_output=True, text=True)
+    if done.returncode:
+        reason = (done.stderr.strip().splitlines() or ["no message"])[-1]
+        raise BenchmarkError(f"fold {held_out or ALL}: sdgdepth train exit {done.returncode} ({reason})")
+    return run / "model.pt"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--manifest", type=Path, required=True, help="prepared Middlebury manifest")
+    parser.add_argument("--out", type=Path, required=True, help="folder of the folds' runs and weights")
+    parser.add_argument("--init", type=Path, default=Path("sdgdepth_cli/weights/guided.pt"), help="starting weights")
+    parser.add_argument("--folds", default=None, help=f"comma-separated scenes to hold out, or {ALL} (default: every "
+                                                      f"scene, then {ALL})")
+    parser.add_argument("--repeat", type=int, default=50, help="samples per scene in the fold's one epoch")
+    parser.add_argument("--lr", type=float, default=2e-4, help="learning rate")
+    parser.add_argument("--seed", type=int, default=37, help="seed of the draws")
+    parser.add_argument("--threads", type=int, default=2, help="CPU threads of each training run")
+    args = parser.parse_args()
+    scenes = [entry.id for entry in read_manifest(args.manifest)]
+    folds = args.folds.split(",") if args.folds else [*scenes, ALL]
+    try:
+        for fold in folds:
+            if fold != ALL and fold not in scenes:
+                raise BenchmarkError(f"--folds: no scene {fold!r} in {args.manifest} (scenes: {', '.join(scenes)})")
+            target = args.out / (f"{ALL}.pt" if fold == ALL else f"held_out/{fold.replace('/', '_')}.pt")
+            if target.is_file():
+                continue
+            weights = train_fold(args.manifest, None if fold == ALL else fold, args.out / "folds" / fold, args)
+            target.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(weights, target.with_suffix(".part"))
+            target.with_suffix(".part").replace(target)
+            print(f"{fold}: {target}", flush=True)
+    except BenchmarkError as exc:
+        raise SystemExit(f"train_real: {exc}") from None
+
+
+if __name__ == "__main__":
+    main()
