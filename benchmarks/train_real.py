@@ -1,8 +1,8 @@
 """Real-domain training of the default on Middlebury scenes, leave one scene out.
 
     python -m benchmarks.train_real --manifest PREPARED/manifest.jsonl --out runs/train_real \\
-        [--init sdgdepth_cli/weights/guided.pt] [--folds all|SCENE,...] [--repeat 50] [--lr 0.0002] \\
-        [--threads 2]
+        [--init sdgdepth_cli/weights/guided.pt] [--folds all|SCENE,...] [--repeat 60] [--lr 0.0002] \\
+        [--stereo-gate off] [--threads 2]
 
 ``--manifest`` is a Middlebury folder prepared by ``sdgdepth prepare --layout middlebury`` (any
 hint pattern: training draws its own). For every scene ``S`` a fold trains on every other scene
@@ -11,7 +11,9 @@ on ``S`` alone; the fold ``all`` trains on every scene and writes ``OUT/all.pt``
 the bundle (it never sees Aloe, which is not in the manifest). Each fold is one ``sdgdepth train``
 run from ``--init``: one epoch of ``--repeat`` samples per scene, batch 2, 256x384 crops, hints
 drawn anew per sample from the dense ground truth (uniform or scan lines, 2-8 % of the pixels),
-vertical flips and the authors' photometric jitter. A fold already written is skipped; an
+vertical flips and the authors' photometric jitter, and the fusion's hint-agreement gate off
+(``train --stereo-gate off``): the stereo branch learns real pixels, and the fusion learns where
+to trust it, instead of stereo counting only beside a hint. A fold already written is skipped; an
 interrupted one resumes (``train --resume``), so the script continues where a stopped run left.
 """
 
@@ -49,7 +51,7 @@ def train_fold(manifest: Path, held_out: str | None, folder: Path, args: argpars
                "--preset", "guided", "--init", str(args.init), "--epochs", "1", "--milestones", "1",
                "--batch-size", str(BATCH), "--crop", CROP, "--repeat", str(args.repeat), "--lr", str(args.lr),
                "--hints-from-gt", "uniform,lines", "--vertical-flip", "--seed", str(args.seed),
-               "--save-every", "10", "--threads", str(args.threads), "--json"]
+               "--stereo-gate", args.stereo_gate, "--save-every", "10", "--threads", str(args.threads), "--json"]
     if (run / "last.pt").is_file():
         command.append("--resume")
     done = subprocess.run(command, capture_output=True, text=True)
@@ -66,10 +68,11 @@ def main() -> None:
     parser.add_argument("--init", type=Path, default=Path("sdgdepth_cli/weights/guided.pt"), help="starting weights")
     parser.add_argument("--folds", default=None, help=f"comma-separated scenes to hold out, or {ALL} (default: every "
                                                       f"scene, then {ALL})")
-    parser.add_argument("--repeat", type=int, default=50, help="samples per scene in the fold's one epoch")
+    parser.add_argument("--repeat", type=int, default=60, help="samples per scene in the fold's one epoch")
     parser.add_argument("--lr", type=float, default=2e-4, help="learning rate")
     parser.add_argument("--seed", type=int, default=37, help="seed of the draws")
     parser.add_argument("--threads", type=int, default=2, help="CPU threads of each training run")
+    parser.add_argument("--stereo-gate", default="off", help="train --stereo-gate: off (default) or a radius [px]")
     args = parser.parse_args()
     scenes = [entry.id for entry in read_manifest(args.manifest)]
     folds = args.folds.split(",") if args.folds else [*scenes, ALL]

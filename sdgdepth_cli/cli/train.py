@@ -57,6 +57,21 @@ def _parse_patterns(ctx: click.Context, param: click.Parameter, text: str) -> tu
     return names
 
 
+GATE_OFF = "off"
+
+
+def _parse_gate(_ctx: click.Context, _param: click.Parameter, text: str | None) -> int | str | None:
+    if text is None or text.strip().lower() == GATE_OFF:
+        return None if text is None else GATE_OFF
+    try:
+        radius = int(text)
+    except ValueError:
+        radius = 0
+    if radius < 1:
+        raise click.BadParameter(f"expected a radius in pixels (1 or more) or {GATE_OFF}, got {text!r}")
+    return radius
+
+
 CROP_MULTIPLE = 128
 """What a training crop's sides must be multiples of: the padding multiple of the network
 (``ModelConfig.size_multiple``, itself a multiple of 128), known here without importing torch."""
@@ -163,9 +178,13 @@ def training_observer(as_json: bool) -> Iterator[Observer]:
               help="Draw every sample's hints anew from its dense ground truth (2-8 % of the pixels) in one of "
                    "these patterns, chosen at random: uniform, lines. Default: the manifest's hints.")
 @click.option("--vertical-flip", is_flag=True, help="Turn half of the samples upside down (views and maps together).")
+@click.option("--stereo-gate", "stereo_gate", default=None, metavar="RADIUS|off", callback=_parse_gate,
+              help="Presets with a fusion (guided): stereo counts only where it agrees with the hints within RADIUS "
+                   "px; off lets the fusion alone weigh it (for a stereo branch trained on the target domain). "
+                   "Default: the preset's. Stored in the checkpoints.")
 @threads_option()
 @json_option("No progress bar; print a JSON summary on stdout.")
-def train(preset: str, ablation: Ablation, as_json: bool, **options: Any) -> None:
+def train(preset: str, ablation: Ablation, stereo_gate: int | str | None, as_json: bool, **options: Any) -> None:
     """Train SDG-Depth with the paper's objective and schedule (Adam, MultiStepLR, clipping).
 
     Run data-parallel with e.g. `torchrun --nproc-per-node 2 -m sdgdepth_cli train ...`. Example,
@@ -181,6 +200,8 @@ def train(preset: str, ablation: Ablation, as_json: bool, **options: Any) -> Non
     from sdgdepth_cli.training.options import TrainOptions
 
     config = replace(get_preset(preset), ablation=ablation)
+    if stereo_gate is not None:
+        config = replace(config, fusion_evidence_radius=None if stereo_gate == GATE_OFF else stereo_gate)
     request = TrainOptions(config=config, preset=preset, **options)  # the other options are named as its fields
     with out_lock(request.out):  # an --out it created and left empty goes when training fails: bad input leaves no trace
         output_folder(request.out)  # an unwritable --out fails now, not after the first epoch

@@ -120,3 +120,13 @@ def test_the_literal_hint_patterns_match_the_simulator():
     from sdgdepth_cli.datasets.simulated_lidar import HINT_PATTERNS as SIMULATED
 
     assert HINT_PATTERNS == HINT_PATTERN_CHOICES == SIMULATED
+
+
+def test_the_stereo_gate_is_the_presets_unless_set_and_bad_radii_are_refused(monkeypatch, manifest, tmp_path):
+    gate = lambda *flags: _options_of(monkeypatch, manifest, tmp_path / str(len(flags)), "--preset", "guided",  # noqa: E731
+                                      *flags).config.fusion_evidence_radius
+    assert gate() == get_preset("guided").fusion_evidence_radius == 2
+    assert gate("--stereo-gate", "off") is None and gate("--stereo-gate", "5", "--json") == 5
+    monkeypatch.undo()
+    bad = run_cli("train", "--data", str(manifest), "--out", str(tmp_path / "bad"), "--stereo-gate", "0")
+    assert bad.exit_code == 2 and "expected a radius in pixels (1 or more) or off, got '0'" in bad.output
