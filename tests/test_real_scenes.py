@@ -104,3 +104,22 @@ def test_leave_one_scene_out_training_writes_a_checkpoint_per_fold_and_resumes(t
     assert again.returncode == 0 and again.stdout == ""  # the fold is there: nothing to do
     unknown = _run("train_real", *args[:4], "--folds", "gamma")
     assert unknown.returncode == 1 and "no scene 'gamma'" in unknown.stderr
+
+
+@pytest.mark.slow
+def test_the_stereo_branch_prior_and_fusion_are_scored_per_scene(tmp_path) -> None:
+    scenes = _scenes(tmp_path / "scenes")
+    prepared = subprocess.run([sys.executable, "-m", "sdgdepth_cli", "prepare", str(scenes), "--layout", "middlebury",
+                               "--out", str(tmp_path / "prep"), "--json"], capture_output=True, text=True, cwd=ROOT)
+    assert prepared.returncode == 0, prepared.stderr
+    done = _run("eval_stereo_branch", "--manifest", tmp_path / "prep" / "manifest.jsonl", "--out", tmp_path / "r.json",
+                "--results", tmp_path)
+    assert done.returncode == 0, done.stderr
+    figures = json.loads((tmp_path / "r.json").read_text())["guided.pt"]
+    assert set(figures) == {"alpha", "beta"}
+    for rows in figures.values():
+        assert rows["oracle"]["epe"] <= min(rows["stereo"]["epe"], rows["prior"]["epe"]) + 1e-6
+        assert 0 <= rows["stereo_weight"] <= 1 and rows["prior"]["epe"] < 1.0  # 5 % exact hints on planes
+    missing = _run("eval_stereo_branch", "--manifest", tmp_path / "prep" / "manifest.jsonl", "--held-out-weights",
+                   tmp_path / "none", "--results", tmp_path)
+    assert missing.returncode == 1 and "alpha.pt: not found (network held-out, scene 'alpha')" in missing.stderr

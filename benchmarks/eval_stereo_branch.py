@@ -1,0 +1,96 @@
+"""Inside the network on real scenes: how good its stereo branch, its prior and its fusion are, pixel by pixel.
+
+    python -m benchmarks.eval_stereo_branch --manifest PREPARED/manifest.jsonl \\
+        [--weights W ...] [--held-out-weights DIR] [--out report.json] [--results DIR]
+
+``--manifest``: a prepared Middlebury folder (``prepare --layout middlebury``; its hints are the
+pattern it was prepared with). For each scene and each network (every ``--weights``, labelled by
+file name, default the bundled ones; ``--held-out-weights DIR``: scene ``S`` with ``DIR/S.pt``)
+it reports, against the dense ground-truth disparity: the end-point error [px] and the share of
+pixels more than 2 px off of the finest stereo stage, of the prior, and of the fused disparity
+(after DDC); stereo's mean fusion weight; and the oracle prior-or-stereo (each pixel the nearer of
+the two: what a perfect fusion of them reaches). The stereo branch can only help where it is right
+and the prior is not; this says whether it is, before the fusion decides. Saved in
+``benchmarks/results/eval_stereo_branch.json`` (``--results DIR``: elsewhere).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from sdgdepth_cli.manifest import read_manifest
+from sdgdepth_cli.model import bundled_weights, load_model
+from sdgdepth_cli.training.data import frame_tensors, load_frame
+
+from benchmarks.harness import BenchmarkError, add_results_option, report
+
+FAR_OFF_PX = 2.0
+HELD_OUT = "held-out"
+
+
+def errors(disparity: np.ndarray, truth: np.ndarray) -> dict[str, float]:
+    """End-point error [px] and the share of pixels more than :data:`FAR_OFF_PX` off, where ``truth`` > 0."""
+    off = np.abs(disparity - truth)[truth > 0]
+    return {"epe": float(off.mean()), "far_off": float((off > FAR_OFF_PX).mean())}
+
+
+def inside(weights: Path, entry) -> dict[str, dict[str, float] | float]:
+    """The rows of one scene through the network of ``weights``."""
+    sample = frame_tensors(load_frame(entry), entry.focal_baseline)
+    model = load_model(weights, device="cpu", inference_only=True)
+    if model.inference_network.config.prior is None:
+        raise BenchmarkError(f"{weights}: the {model.preset} network has no prior to compare stereo with")
+    maps = model.predict(sample["left"][None], sample["right"][None], sample["hint"][None], entry.focal_baseline)
+    truth = sample["gt_disparity"][0].numpy()
+    stereo, prior = maps["disparity"][0].numpy(), maps["prior"][0].numpy()
+    nearer = np.where(np.abs(stereo - truth) < np.abs(prior - truth), stereo, prior)
+    return {"stereo": errors(stereo, truth), "prior": errors(prior, truth),
+            "fused": errors(maps["refined_disparity"][0].numpy(), truth), "oracle": errors(nearer, truth),
+            "stereo_weight": float(maps["stereo_weight"][0].mean())}
+
+
+def measured(args: argparse.Namespace) -> dict:
+    """Per network label, per scene, the rows of :func:`inside`."""
+    networks: dict[str, object] = {path.name: path for path in args.weights or [bundled_weights("guided")]}
+    if args.held_out_weights:
+        networks[HELD_OUT] = args.held_out_weights
+    figures: dict[str, dict] = {}
+    for entry in read_manifest(args.manifest):
+        for label, source in networks.items():
+            weights = source / f"{entry.id.replace('/', '_')}.pt" if label == HELD_OUT else source
+            if not Path(weights).is_file():
+                raise BenchmarkError(f"{weights}: not found (network {label}, scene {entry.id!r})")
+            figures.setdefault(label, {})[entry.id] = inside(Path(weights), entry)
+    return figures
+
+
+def markdown_table(figures: dict) -> str:
+    """One row per network and scene: EPE [px] / share > 2 px of stereo, prior, fused, oracle; stereo's weight."""
+    lines = ["| network | scene | stereo | prior | fused | oracle prior-or-stereo | stereo weight |",
+             "|---|---|---|---|---|---|---|"]
+    cell = lambda row: f"{row['epe']:.2f} / {100 * row['far_off']:.1f} %"  # noqa: E731
+    for label, scenes in figures.items():
+        for scene, rows in scenes.items():
+            lines.append(f"| {label} | {scene} | {cell(rows['stereo'])} | {cell(rows['prior'])} | {cell(rows['fused'])} | "
+                         f"{cell(rows['oracle'])} | {rows['stereo_weight']:.3f} |")
+    return "\n".join(lines)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--manifest", type=Path, required=True, help="prepared Middlebury manifest")
+    parser.add_argument("--weights", type=Path, action="append", help="a checkpoint (repeatable; default: bundled)")
+    parser.add_argument("--held-out-weights", type=Path, help="folder of <scene>.pt, each trained without its scene")
+    parser.add_argument("--out", type=Path, help="write the results as JSON here")
+    add_results_option(parser)
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    report("eval_stereo_branch", lambda: measured(args), markdown_table, args)
+
+
+if __name__ == "__main__":
+    main()
