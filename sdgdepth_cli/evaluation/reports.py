@@ -3,7 +3,8 @@
 - ``stats_depth.txt``: the KITTI devkit's format (``mean``/``min``/``max`` lines per metric,
   the devkit's names, order and units: metres and 1/m).
 - ``per_frame.csv``, ``summary.json``, ``report.md``.
-- ``errors/<frame>.png``: error images of the worst frames in the devkit's log-colour scheme.
+- ``errors/<frame>.png``: error images of the worst frames in the devkit's log-colour scheme,
+  one file per frame (:func:`report_names`).
 - ``rmse_by_depth.png``: RMSE (pooled over pixels) per 5 m ground-truth depth bin.
 
 All files are written atomically.
@@ -12,11 +13,13 @@ All files are written atomically.
 from __future__ import annotations
 
 import csv
+import hashlib
 import io
 import json
 import math
 import re
-from collections.abc import Sequence
+from collections import Counter
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 
 import cv2
@@ -51,6 +54,24 @@ LOG_COLORS: tuple[tuple[float, float, tuple[int, int, int]], ...] = (
 
 
 _SAFE_NAME = re.compile(r"[^A-Za-z0-9._+-]")
+READABLE_CHARS = 100
+"""At most this much of an id shows in its report file name (file systems allow 255 bytes)."""
+
+
+def report_names(frame_ids: Iterable[str]) -> dict[str, str]:
+    """A file name stem for each of ``frame_ids``, distinct for distinct ids, on file systems that
+    ignore case too: the id's safe form (letters, digits, ``._+-``; ``/`` as ``__``), and where
+    other ids share it but for case, ``~`` and a hash of the id, unless it is the id itself (``~``
+    is no safe character, so a hashed name never meets another)."""
+    readable = {i: _SAFE_NAME.sub("_", i.replace("/", "__"))[:READABLE_CHARS] for i in frame_ids}
+    shared = Counter(name.casefold() for name in readable.values())
+    own = Counter(i.casefold() for i, name in readable.items() if name == i)
+    return {i: name if shared[name.casefold()] == 1 or (name == i and own[i.casefold()] == 1)
+            else f"{name}~{_digest(i)}" for i, name in readable.items()}
+
+
+def _digest(frame_id: str) -> str:
+    return hashlib.sha256(frame_id.encode("utf-8", "surrogateescape")).hexdigest()[:10]
 
 
 def _finite(value: float) -> float | None:
@@ -259,13 +280,13 @@ def write_reports(run: ScoreRun, options: ScoreOptions, summary: dict, out_dir: 
     text("per_frame.csv", per_frame_csv(run))
     text("summary.json", json.dumps(summary, indent=2) + "\n")
     error_images: dict[str, str] = {}
-    for index in _worst(run, worst):
+    shown = [i for i in _worst(run, worst) if run.result.per_frame[i].pixels[ALL_PIXELS] > 0]
+    names = report_names(run.pairs[i].id for i in shown)
+    for index in shown:
         pair: FramePair = run.pairs[index]
-        if run.result.per_frame[index].pixels[ALL_PIXELS] == 0:
-            continue
         pred, gt = load_pair(pair)
         filled = fill_holes_like_devkit(pred) if options.protocol == "devkit" else pred
-        path = out_dir / "errors" / (_SAFE_NAME.sub("_", pair.id.replace("/", "__")) + ".png")
+        path = out_dir / "errors" / f"{names[pair.id]}.png"
         write_rgb(path, error_image(filled, gt))
         error_images[pair.id] = path.relative_to(out_dir).as_posix()
         written.append(path)

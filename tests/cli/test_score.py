@@ -221,3 +221,21 @@ def test_a_fifo_among_the_predictions_is_named_not_skipped(tmp_path):
     result = run_cli("score", tmp_path / "pred", tmp_path / "gt", "--json")
     assert result.exit_code == 1
     assert result.stderr.strip() == f"Error: {tmp_path / 'pred' / 'c.exr'}: not a regular file but a FIFO; expected a file"
+
+
+def test_frames_whose_ids_sanitise_alike_get_error_images_of_their_own(tmp_path):
+    rng = np.random.default_rng(2)
+    ids = ["a b", "a_b", "c/d", "c__d", "E", "e"]
+    for frame_id in ids:
+        pred, gt = _frame(rng)
+        write_map(frame_output_path(tmp_path / "gt", frame_id, ".png"), gt)
+        write_map(frame_output_path(tmp_path / "pred", frame_id, ".png"), pred)
+    result = run_cli("score", tmp_path / "pred", tmp_path / "gt", "--out", tmp_path / "r")
+    assert result.exit_code == 0, result.output + result.stderr
+    links = dict(line[3:].split("](") for line in (tmp_path / "r" / "report.md").read_text().splitlines()
+                 if line.startswith("- ["))
+    links = {frame_id: link.split(")")[0] for frame_id, link in links.items()}
+    assert sorted(links) == sorted(ids) and len({link.casefold() for link in links.values()}) == len(ids)
+    assert sorted(p.relative_to(tmp_path / "r").as_posix() for p in (tmp_path / "r" / "errors").iterdir()) == sorted(links.values())
+    assert links["a_b"] == "errors/a_b.png" and links["c__d"] == "errors/c__d.png"  # safe ids keep their names
+    assert links["E"] != "errors/E.png" and links["e"] != "errors/e.png"  # one file on a case-insensitive system

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from sdgdepth_cli.evaluation.metrics import DepthRange, summarise, frame_metrics
-from sdgdepth_cli.evaluation.reports import LOG_COLORS, error_image, per_frame_csv, stats_depth_text
+from sdgdepth_cli.evaluation.reports import LOG_COLORS, error_image, per_frame_csv, report_names, stats_depth_text
 from sdgdepth_cli.evaluation.scoring import FramePair, ScoreRun
 
 DEVKIT_NAMES = ["mae", "rmse", "inverse mae", "inverse rmse", "log mae", "log rmse",
@@ -58,3 +58,13 @@ def test_error_image_skips_the_one_pixel_border_like_the_devkit():
     gt = np.zeros((4, 4), dtype=np.float32)
     gt[0, 0] = gt[3, 3] = 5.0
     assert not error_image(np.full((4, 4), 5.0, np.float32), gt).any()
+
+
+def test_report_names_are_distinct_readable_and_keep_safe_ids():
+    ids = ["a b", "a_b", "drive/0005", "E", "e", "x" * 300, "x" * 301, "café"]
+    names = report_names(ids)
+    assert len({name.casefold() for name in names.values()}) == len(ids)
+    assert names["a_b"] == "a_b" and names["drive/0005"] == "drive__0005" and names["café"] == "caf_"
+    assert names["a b"].startswith("a_b~") and names["E"].startswith("E~") and names["e"].startswith("e~")
+    assert all(len(name) < 120 for name in names.values())
+    assert report_names(["a b"]) == {"a b": "a_b"}  # a hash only where names would meet
