@@ -201,11 +201,24 @@ def _map_of(folder: Path, frame_id: str) -> Path | None:
 
 
 def check_distinct(pairs: Sequence[FramePair]) -> None:
-    """A prediction must not be its own ground truth (PRED and GT the same folder), which would
-    score perfectly; :class:`InputError` naming the file."""
+    """A prediction must not be its own ground truth (PRED and GT the same folder, or a symbolic or
+    hard link to the GT file), which would score perfectly; :class:`InputError` naming the files."""
     for pair in pairs:
-        if pair.pred is not None and pair.pred.resolve() == pair.gt.resolve():
+        if pair.pred is None:
+            continue
+        if pair.pred.absolute() == pair.gt.absolute():
             raise InputError(pair.pred, f"is both the prediction and the ground truth of frame {pair.id!r}")
+        if _same_file(pair.pred, pair.gt):
+            raise InputError(pair.pred, f"is the ground truth {pair.gt} of frame {pair.id!r} itself (a link to "
+                                        "it), not a prediction")
+
+
+def _same_file(first: Path, second: Path) -> bool:
+    """Whether two paths name one file (device and inode); False where one cannot be read."""
+    try:
+        return os.path.samefile(first, second)
+    except OSError:
+        return False
 
 
 def check_missing(pairs: list[FramePair], allow_missing: bool) -> tuple[list[FramePair], list[FramePair]]:

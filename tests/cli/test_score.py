@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 from pathlib import Path
 
 import cv2
@@ -239,3 +240,22 @@ def test_frames_whose_ids_sanitise_alike_get_error_images_of_their_own(tmp_path)
     assert sorted(p.relative_to(tmp_path / "r").as_posix() for p in (tmp_path / "r" / "errors").iterdir()) == sorted(links.values())
     assert links["a_b"] == "errors/a_b.png" and links["c__d"] == "errors/c__d.png"  # safe ids keep their names
     assert links["E"] != "errors/E.png" and links["e"] != "errors/e.png"  # one file on a case-insensitive system
+
+
+@pytest.mark.parametrize("link", ["hard", "symbolic"])
+def test_predictions_that_are_links_to_their_ground_truth_are_refused(folders, tmp_path, link):
+    _, gt_dir = folders
+    linked = tmp_path / "linked"
+    linked.mkdir()
+    for name in NAMES:
+        (os.link if link == "hard" else os.symlink)(gt_dir / f"{name}.png", linked / f"{name}.png")
+    entries = [ManifestEntry(id=name, left=tmp_path / "l.png", right=tmp_path / "r.png", hint_depth=tmp_path / "h.png",
+                             hint_disparity=tmp_path / "d.png", focal_px=721.5377, baseline_m=0.5327, height=H,
+                             width=W, gt_depth=gt_dir / f"{name}.png") for name in NAMES]
+    write_manifest(tmp_path / "manifest.jsonl", entries)
+    first = linked / f"{NAMES[0]}.png"
+    for ground_truth in ([gt_dir], ["--manifest", tmp_path / "manifest.jsonl"]):
+        result = run_cli("score", linked, *ground_truth, "--json")
+        assert result.exit_code == 1 and result.stdout == ""
+        assert result.stderr == (f"Error: {first}: is the ground truth {gt_dir / first.name} of frame {NAMES[0]!r} "
+                                 "itself (a link to it), not a prediction\n")
