@@ -67,7 +67,8 @@ def _print_table(summary: dict) -> None:
               help="focal [px] x baseline [m] for all frames of folder input, enabling EPE and D1 "
                    "(a manifest gives it per frame).")
 @out_folder_option("Write stats_depth.txt (devkit format), per_frame.csv, summary.json, report.md, "
-                   "error images of the worst frames and rmse_by_depth.png here.", required=False)
+                   "error images of the worst frames and rmse_by_depth.png here (a folder outside PRED and GT).",
+                   required=False)
 @click.option("--worst", type=click.IntRange(min=0), default=10, show_default=True,
               help="Number of worst frames (by RMSE) listed and given error images.")
 @click.option("--fail-if", "fail_if", multiple=True, metavar="COND",

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.evaluation.gates import Gate
 from sdgdepth_cli.io.atomic import output_folder
 from sdgdepth_cli.evaluation.reports import summary_dict, write_reports
@@ -47,7 +48,10 @@ def score_job(request: ScoreRequest, observer: Observer = SILENT) -> tuple[Score
     """Score ``request``: the run and its summary (:func:`~sdgdepth_cli.evaluation.reports.summary_dict`),
     the reports written to ``out_dir`` when given; ``observer`` hears of the ``score`` stage and each
     frame scored. Bad input (no ground truth, a missing
-    prediction, an unreadable map) raises :class:`~sdgdepth_cli.errors.InputError`."""
+    prediction, an unreadable map, ``out_dir`` inside a folder it reads) raises
+    :class:`~sdgdepth_cli.errors.InputError`."""
+    if request.out_dir is not None:
+        _check_out_dir(request.out_dir, request.pred, request.gt)
     if request.manifest is not None:
         pairs, without_gt = scoring.pair_manifest(request.pred, request.manifest)
     else:
@@ -61,3 +65,12 @@ def score_job(request: ScoreRequest, observer: Observer = SILENT) -> tuple[Score
     if request.out_dir is not None:
         write_reports(run, request.options, summary, request.out_dir, request.worst)
     return run, summary
+
+
+def _check_out_dir(out_dir: Path, pred: Path, gt: Path | None) -> None:
+    """The reports must stay out of the folders a score reads (the predictions, a GT folder): the
+    next score would take their error images for frames. :class:`InputError` naming both."""
+    for kind, folder in (("prediction", pred), ("ground-truth", gt)):
+        if folder is not None and out_dir.resolve().is_relative_to(folder.resolve()):
+            raise InputError(out_dir, f"lies inside the {kind} folder {folder}: the next score would read the "
+                                      "reports as frames; write them to a folder outside it")

@@ -259,3 +259,29 @@ def test_predictions_that_are_links_to_their_ground_truth_are_refused(folders, t
         assert result.exit_code == 1 and result.stdout == ""
         assert result.stderr == (f"Error: {first}: is the ground truth {gt_dir / first.name} of frame {NAMES[0]!r} "
                                  "itself (a link to it), not a prediction\n")
+
+
+@pytest.mark.parametrize("inside", ["gt", "gt/rep", "pred", "pred/rep"])
+def test_reports_inside_a_folder_score_reads_are_refused(folders, inside):
+    pred_dir, gt_dir = folders
+    out = {"gt": gt_dir, "pred": pred_dir}[inside.split("/")[0]] / inside.partition("/")[2]
+    result = run_cli("score", pred_dir, gt_dir, "--out", out)
+    folder = gt_dir if inside.startswith("gt") else pred_dir
+    kind = "ground-truth" if inside.startswith("gt") else "prediction"
+    assert result.exit_code == 1 and result.stderr == (
+        f"Error: {out}: lies inside the {kind} folder {folder}: the next score would read the reports as "
+        "frames; write them to a folder outside it\n")
+    assert not (out / "errors").exists() and not (out / "summary.json").exists()
+    assert run_cli("score", pred_dir, gt_dir).exit_code == 0
+
+
+def test_reports_inside_the_prediction_folder_of_a_manifest_are_refused(tmp_path):
+    gt, pred = tmp_path / "gt.png", tmp_path / "pred" / "a.png"
+    write_map(gt, np.full((H, W), 5.0, np.float32))
+    write_map(pred, np.full((H, W), 5.0, np.float32))
+    write_manifest(tmp_path / "manifest.jsonl", [ManifestEntry(
+        id="a", left=tmp_path / "l.png", right=tmp_path / "r.png", hint_depth=tmp_path / "h.png",
+        hint_disparity=tmp_path / "d.png", focal_px=721.5377, baseline_m=0.5327, height=H, width=W, gt_depth=gt)])
+    result = run_cli("score", tmp_path / "pred", "--manifest", tmp_path / "manifest.jsonl", "--out", tmp_path / "pred")
+    assert result.exit_code == 1 and "lies inside the prediction folder" in result.stderr
+    assert run_cli("score", tmp_path / "pred", "--manifest", tmp_path / "manifest.jsonl", "--out", tmp_path).exit_code == 0
