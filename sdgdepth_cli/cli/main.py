@@ -1,7 +1,8 @@
 """The ``sdgdepth`` command group and its one error boundary; each subcommand lives in its own module.
 
 Every subcommand runs inside :meth:`Boundary.invoke`, which maps what the command raises to one
-line on stderr and one exit status of :class:`~sdgdepth_cli.cli.exit_codes.ExitCode`:
+line on stderr (values longer than a file name shortened, :func:`~sdgdepth_cli.errors.shorten`)
+and one exit status of :class:`~sdgdepth_cli.cli.exit_codes.ExitCode`:
 
 ===============================================  =========================================
 :class:`~sdgdepth_cli.errors.InputError`         1, ``Error: <file>: <problem>``
@@ -26,7 +27,7 @@ import click
 
 from sdgdepth_cli import __version__
 from sdgdepth_cli.cli.exit_codes import EXIT_STATUS_HELP, ExitCode, GateFailed, SomeFailed
-from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.errors import InputError, shorten
 from sdgdepth_cli.heap import prefer_huge_pages
 
 INTERRUPTED_MESSAGE = "interrupted: finished files are kept; rerun the same command to resume (train: with --resume)"
@@ -57,7 +58,7 @@ def describe(exc: BaseException) -> tuple[ExitCode, str | None]:
         return ExitCode.FATAL, f"Error: {exc}"
     if isinstance(exc, OSError) and exc.strerror:
         where = exc.filename if exc.filename is not None else "output"
-        return ExitCode.FATAL, f"Error: {where}: {exc.strerror}"
+        return ExitCode.FATAL, f"Error: {shorten(str(where))}: {shorten(exc.strerror)}"
     reason = " ".join(str(exc).split())[:300] or "no message"
     return ExitCode.FATAL, f"Error: internal error ({type(exc).__name__}: {reason}); rerun with --debug for the traceback"
 

@@ -76,6 +76,26 @@ def test_a_repeated_id_is_refused_naming_both_lines(tmp_path):
         _one_line_error(result, "dup.jsonl:3: frame id 'drive/0000' repeats line 1")
 
 
+@pytest.mark.parametrize("huge_id", ["x" * 10_000_000, "it's \"a\" frame " * 700_000], ids=["plain", "quotes-and-spaces"])
+def test_a_huge_frame_id_is_shortened_in_the_one_line_of_every_command(tmp_path, huge_id):
+    from tests.fixtures.datasets import write_generic
+
+    manifest = write_ramp_frames(tmp_path / "data", [(40, 60)])
+    record = json.loads(manifest.read_text())
+    manifest.write_text(json.dumps({**record, "id": huge_id}) + "\n")
+    write_generic(tmp_path / "rig", kinds=("png",))
+    (tmp_path / "prepared").mkdir()
+    (tmp_path / "prepared" / "manifest.jsonl").write_text(manifest.read_text())
+    commands = {**_commands_reading(manifest, tmp_path), "prepare": ["prepare", tmp_path / "rig", "--out", tmp_path / "prepared"]}
+    for name, args in commands.items():
+        result = run_cli(*args)
+        assert result.exit_code == 1, (name, result.output[:300])
+        _one_line_error(result, "frame id", "characters)")
+        assert len(result.output) < 400, (name, result.output[:300])
+        if huge_id[0] == "x":
+            assert f"'{'x' * 80}...' (10000000 characters)" in result.output, name
+
+
 def test_a_frame_id_may_not_name_an_input_of_the_run(tmp_path, authors_weights):
     root = tmp_path / "data"
     [entry] = read_manifest(write_ramp_frames(root, [(40, 60)], prefix=""))
