@@ -10,7 +10,9 @@ checked to agree (:mod:`sdgdepth_cli.consistency`).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
+from numbers import Real
 from pathlib import Path
 
 import numpy as np
@@ -47,6 +49,8 @@ def _check_image(name: str, image: np.ndarray, shape: tuple[int, ...] | None = N
     if not isinstance(image, np.ndarray) or image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3:
         described = f"{image.dtype} {image.shape}" if isinstance(image, np.ndarray) else type(image).__name__
         raise ValueError(f"{name} must be a uint8 RGB array (H, W, 3), got {described}")
+    if image.size == 0:
+        raise ValueError(f"{name} has no pixels: {image.shape}")
     if shape is not None and image.shape != shape:
         raise ValueError(f"{name} is {image.shape}, the left image {shape}")
 
@@ -57,6 +61,12 @@ def _check_number(name: str, value: float, bounds: tuple[float, float], unit: st
         return plausible(value, name, unit, bounds, None)
     except InputError as exc:
         raise ValueError(exc.problem) from None
+
+
+def _check_max_uncertainty(value: float | None) -> None:
+    """``infer --max-uncertainty``'s range: None, or metres in (0, inf); else ``ValueError``."""
+    if value is not None and not (isinstance(value, Real) and 0 < value < math.inf):
+        raise ValueError(f"max_uncertainty_m must be a number of metres in (0, inf), got {value!r}")
 
 
 class DepthEstimator:
@@ -94,9 +104,11 @@ class DepthEstimator:
         (0, 1], or None for ``infer --scale auto``'s choice; ``max_uncertainty_m``: no value (0)
         where the depth's standard deviation exceeds it, as ``infer --max-uncertainty``;
         ``mask_unsupported``: no value where neither hints nor stereo support the depth, as ``infer
-        --mask-unsupported``. Bad inputs raise ``ValueError``."""
+        --mask-unsupported``. Bad inputs (an empty image, ``max_uncertainty_m`` outside (0, inf))
+        raise ``ValueError`` naming the argument."""
         _check_image("left", left)
         _check_image("right", right, left.shape)
+        _check_max_uncertainty(max_uncertainty_m)
         lidar = np.asarray(lidar_depth_m, dtype=np.float32)
         if lidar.shape != left.shape[:2]:
             raise ValueError(f"lidar_depth_m is {lidar.shape}, the images {left.shape[:2]}")

@@ -76,3 +76,20 @@ def test_max_uncertainty_leaves_no_value_where_sigma_is_larger(estimator):
     masked = estimator.predict(left, right, lidar, 721.5, 0.54, max_uncertainty_m=limit)
     assert (masked.depth[full.uncertainty > limit] == 0).all()
     np.testing.assert_array_equal(masked.depth[full.uncertainty <= limit], full.depth[full.uncertainty <= limit])
+
+
+@pytest.mark.parametrize("shape", [(0, 256, 3), (128, 0, 3)])
+def test_empty_images_are_refused_naming_the_argument_and_its_shape(estimator, shape):
+    empty = np.zeros(shape, np.uint8)
+    with pytest.raises(ValueError) as err:
+        estimator.predict(empty, empty, np.zeros(shape[:2], np.float32), 100.0, 0.5)
+    assert str(err.value) == f"left has no pixels: {shape}"
+
+
+@pytest.mark.parametrize("limit", [-1.0, 0.0, float("nan"), float("inf"), "1"])
+def test_a_max_uncertainty_outside_zero_to_infinity_is_refused(estimator, limit):
+    left = np.zeros((32, 48, 3), np.uint8)
+    with pytest.raises(ValueError) as err:
+        estimator.predict(left, left, np.full((32, 48), 5.0, np.float32), 100.0, 0.5, max_uncertainty_m=limit)
+    assert str(err.value) == f"max_uncertainty_m must be a number of metres in (0, inf), got {limit!r}"
+
