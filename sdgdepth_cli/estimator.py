@@ -25,6 +25,7 @@ from sdgdepth_cli.inference.runner import memory_limit, network_inputs
 from sdgdepth_cli.inference.scaling import restore_maps
 from sdgdepth_cli.inference.support import finish_maps
 from sdgdepth_cli.io.plausibility import BASELINE_RANGE_M, FOCAL_RANGE_PX, plausible
+from sdgdepth_cli.precision import check_precision
 
 OUTPUTS = ("depth", "confidence")
 
@@ -73,7 +74,10 @@ class DepthEstimator:
     """Dense metric depth from one rectified stereo pair and its LiDAR depth, numpy arrays in and out.
 
     ``weights``: a checkpoint (the authors' ``.pth`` or ours) or None for the bundled default;
-    ``method``: ``network`` or a classical method of ``sdgdepth infer --method``.
+    ``method``: ``network`` or a classical method of ``sdgdepth infer --method`` (which takes no
+    ``weights`` nor ``preset``); ``precision``: one of :data:`~sdgdepth_cli.precision.PRECISIONS`.
+    Every argument is checked here: a bad one (a weights file that cannot be read, an unknown
+    device) raises ``ValueError`` naming it.
 
     >>> import numpy as np
     >>> rng = np.random.default_rng(0)
@@ -88,13 +92,20 @@ class DepthEstimator:
     def __init__(self, weights: str | Path | None = None, preset: str | None = None, device: str = "auto",
                  method: str = "network", precision: str = "fp32") -> None:
         from sdgdepth_cli.baselines import BaselinePredictor
+        from sdgdepth_cli.devices import resolve_device
         from sdgdepth_cli.model import load_model
 
-        if method == "network":
-            self.model = load_model(weights, preset=preset, device=device, inference_only=True)
-        else:
-            self.model = BaselinePredictor(method)
-        self.precision = precision
+        self.precision = check_precision(precision)
+        try:
+            resolve_device(device)  # before the weights are read, and for a classical method too
+            if method == "network":
+                self.model = load_model(weights, preset=preset, device=device, inference_only=True)
+            else:
+                self.model = BaselinePredictor(method)
+        except InputError as exc:
+            raise ValueError(str(exc)) from None
+        if method != "network" and (weights is not None or preset is not None):
+            raise ValueError(f"method {method!r} takes no weights or preset (they are the network's)")
 
     def predict(self, left: np.ndarray, right: np.ndarray, lidar_depth_m: np.ndarray, focal_px: float,
                 baseline_m: float, scale: float | None = None, max_uncertainty_m: float | None = None,

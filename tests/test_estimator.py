@@ -93,3 +93,18 @@ def test_a_max_uncertainty_outside_zero_to_infinity_is_refused(estimator, limit)
         estimator.predict(left, left, np.full((32, 48), 5.0, np.float32), 100.0, 0.5, max_uncertainty_m=limit)
     assert str(err.value) == f"max_uncertainty_m must be a number of metres in (0, inf), got {limit!r}"
 
+
+@pytest.mark.parametrize("arguments, message", [
+    ({"weights": "nosuch.pt"}, "nosuch.pt: weights file not found"),
+    ({"device": "tpu"}, "unknown device 'tpu' (use auto, cpu, cuda or cuda:N)"),
+    ({"precision": "fp8"}, "precision must be one of fp32, tf32, bf16, fp16, got 'fp8'"),
+    ({"preset": "huge"}, "no bundled weights for preset 'huge'"),
+    ({"method": "nosuch"}, "unknown method 'nosuch'"),
+    ({"method": "lidar-linear", "device": "tpu"}, "unknown device 'tpu'"),
+    ({"method": "lidar-linear", "precision": "fp8"}, "precision must be one of"),
+    ({"method": "lidar-linear", "weights": "model.pt"}, "method 'lidar-linear' takes no weights or preset"),
+])
+def test_every_argument_is_checked_at_construction_and_refused_as_value_error(arguments, message):
+    with pytest.raises(ValueError) as err:
+        DepthEstimator(**arguments)
+    assert type(err.value) is ValueError and str(err.value).startswith(message)
