@@ -30,15 +30,14 @@ from pathlib import Path
 
 import torch
 
-from sdgdepth_cli.ablation import Ablation
-from sdgdepth_cli.model import DepthModel, SDGDepthNet, load_model
-from sdgdepth_cli.model.config import ModelConfig, get_preset, switched_off
-from sdgdepth_cli.model.checkpoints import Checkpoint, load_state, network_config, read_checkpoint
-from sdgdepth_cli.training.loop import FINAL_WEIGHTS, LAST_CHECKPOINT, train
-from sdgdepth_cli.training.options import TrainOptions
-
 from benchmarks.eval_synth import evaluate
 from benchmarks.harness import add_results_option, write_results
+from sdgdepth_cli.ablation import Ablation
+from sdgdepth_cli.model import DepthModel, SDGDepthNet, load_model
+from sdgdepth_cli.model.checkpoints import Checkpoint, load_state, network_config, read_checkpoint
+from sdgdepth_cli.model.config import ModelConfig, get_preset, switched_off
+from sdgdepth_cli.training.loop import FINAL_WEIGHTS, LAST_CHECKPOINT, train
+from sdgdepth_cli.training.options import TrainOptions
 
 DEFAULT_PRESET = "lite"
 VARIANTS: dict[str, tuple[str, ...]] = {

@@ -30,17 +30,16 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
+from benchmarks.harness import add_results_option, write_results
 from sdgdepth_cli.baselines import lidar_linear, lidar_nearest, sgbm_depth
+from sdgdepth_cli.datasets.options import LayoutOptions
+from sdgdepth_cli.datasets.prepare import prepare_dataset
+from sdgdepth_cli.evaluation.metrics import METRIC_BY_KEY, DepthRange, score_arrays
 from sdgdepth_cli.io.images import read_rgb
 from sdgdepth_cli.io.maps import read_map
-from sdgdepth_cli.evaluation.metrics import METRIC_BY_KEY, DepthRange, score_arrays
+from sdgdepth_cli.manifest import read_manifest
 from sdgdepth_cli.synth.generate import SynthRequest, generate
 from sdgdepth_cli.synth.rig import Rig
-from sdgdepth_cli.datasets.options import LayoutOptions
-from sdgdepth_cli.manifest import read_manifest
-from sdgdepth_cli.datasets.prepare import prepare_dataset
-
-from benchmarks.harness import add_results_option, write_results
 
 HELDOUT_SEED = 1000  # training uses seeds < 1000
 RANGES = (DepthRange(0, 20), DepthRange(20, 100))

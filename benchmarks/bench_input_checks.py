@@ -23,13 +23,12 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from benchmarks.harness import add_results_option, alternating_medians, cpu_info, seconds, write_results
 from sdgdepth_cli.consistency import check_frame
 from sdgdepth_cli.datasets.prepare import prepare_dataset
 from sdgdepth_cli.inference.frames import load_frame
 from sdgdepth_cli.io.strict_decode import decode_strictly
 from sdgdepth_cli.manifest import read_manifest
-
-from benchmarks.harness import add_results_option, alternating_medians, cpu_info, seconds, write_results
 
 SAMPLE = Path(__file__).resolve().parents[1] / "sample_data" / "kitti"
 

@@ -43,9 +43,8 @@ from pathlib import Path
 from types import ModuleType
 from typing import TYPE_CHECKING
 
-from sdgdepth_cli.heap import prefer_huge_pages
-
 from benchmarks.harness import add_results_option, cpu_info, seconds, write_results
+from sdgdepth_cli.heap import prefer_huge_pages
 
 if TYPE_CHECKING:
     import torch
@@ -169,10 +168,9 @@ def load_preset(preset: str, inference_only: bool) -> DepthModel:
     """The model of ``preset`` (``official``: the reference fixture's stand-in for the authors'
     weights; else the bundled ones) as ``infer`` loads it (``inference_only``) or with its
     batch-norm network kept."""
+    from sdgdepth_cli.heap import release_free_memory
     from sdgdepth_cli.model import load_model
     from tests.model.reference_weights import authors_state_dict
-
-    from sdgdepth_cli.heap import release_free_memory
 
     weights = authors_state_dict() if preset == "official" else None  # the fixture's stand-in, or the bundle
     model = load_model(weights, preset=preset, device="cpu", inference_only=inference_only)
@@ -201,6 +199,7 @@ def _fixture_deviation(model, precision: str) -> dict[str, float]:
     """Depth deviation of ``precision`` from fp32 on the fixture's first case."""
     import numpy as np
     import torch
+
     from tests.model.reference_weights import REFERENCE_DIR
 
     case = np.load(REFERENCE_DIR / "case0_inputs.npz")

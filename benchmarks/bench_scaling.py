@@ -28,9 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
-from sdgdepth_cli.heap import prefer_huge_pages
-
 from benchmarks.harness import add_results_option, write_results
+from sdgdepth_cli.heap import prefer_huge_pages
 
 DEFAULT_SIZES = "256x512,384x1280,768x1280,1152x1920"
 PRESETS = ("official", "lite", "guided")
@@ -46,9 +45,8 @@ def parse_size(text: str) -> tuple[int, int]:
 def measure_here(preset: str, height: int, width: int) -> dict[str, float]:
     """One ``predict`` at ``height x width`` in this process, the model loaded as ``infer`` loads it:
     seconds, RSS before and peak [MiB]."""
-    from sdgdepth_cli.inference.memory import current_rss_mib, peak_rss_mib
-
     from benchmarks.bench_model import load_preset, synthetic_frame
+    from sdgdepth_cli.inference.memory import current_rss_mib, peak_rss_mib
 
     model = load_preset(preset, inference_only=True)
     frame = synthetic_frame(height, width)

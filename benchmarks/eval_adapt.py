@@ -23,11 +23,9 @@ import shutil
 import sys
 from pathlib import Path
 
-from sdgdepth_cli.io.maps import read_map, write_map
-
-from benchmarks.eval_real import (ALOE_FILES, PATTERNS, fetch_aloe, scan_line_hint_depth, sdgdepth,
-                                  write_dataset)
+from benchmarks.eval_real import ALOE_FILES, PATTERNS, fetch_aloe, scan_line_hint_depth, sdgdepth, write_dataset
 from benchmarks.harness import BenchmarkError, add_results_option, report
+from sdgdepth_cli.io.maps import read_map, write_map
 
 NEW_RIG_SIZE = "384x640"
 NEW_RIG_LINES = 32

@@ -33,17 +33,16 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from benchmarks.ablations import PRIOR_VARIANTS, VARIANTS, knockout_network, prior_only
+from benchmarks.debian_packages import PackageError, unpacked_package
+from benchmarks.eval_synth import uniform_hint_depth
+from benchmarks.harness import BenchmarkError, add_results_option, report
 from sdgdepth_cli.baselines import METHODS
 from sdgdepth_cli.datasets.simulated_lidar import scan_line_hints
 from sdgdepth_cli.io.images import read_image
 from sdgdepth_cli.io.maps import write_map
 from sdgdepth_cli.model import bundled_weights
-from sdgdepth_cli.model.checkpoints import read_checkpoint, network_config, save_checkpoint
-
-from benchmarks.ablations import PRIOR_VARIANTS, VARIANTS, knockout_network, prior_only
-from benchmarks.debian_packages import PackageError, unpacked_package
-from benchmarks.eval_synth import uniform_hint_depth
-from benchmarks.harness import BenchmarkError, add_results_option, report
+from sdgdepth_cli.model.checkpoints import network_config, read_checkpoint, save_checkpoint
 
 ALOE_FILES = ("aloeL.jpg", "aloeR.jpg", "aloeGT.png")
 ALOE_PACKAGE = "opencv-doc"

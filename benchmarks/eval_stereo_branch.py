@@ -22,11 +22,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from benchmarks.harness import BenchmarkError, add_results_option, report
 from sdgdepth_cli.manifest import read_manifest
 from sdgdepth_cli.model import bundled_weights, load_model
 from sdgdepth_cli.training.data import frame_tensors, load_frame
-
-from benchmarks.harness import BenchmarkError, add_results_option, report
 
 FAR_OFF_PX = 2.0
 HELD_OUT = "held-out"

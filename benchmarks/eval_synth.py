@@ -22,12 +22,14 @@ import argparse
 import json
 import sys
 import time
-from pathlib import Path
 from collections.abc import Iterator
+from pathlib import Path
 
 import numpy as np
 import torch
 
+from benchmarks.bench_lite import with_overrides
+from benchmarks.harness import add_results_option, write_results
 from sdgdepth_cli.baselines import METHODS, WIDE_PRIOR, DepthMethod, image_guided
 from sdgdepth_cli.evaluation.metrics import DepthRange, score_arrays
 from sdgdepth_cli.io.images import read_rgb
@@ -36,9 +38,6 @@ from sdgdepth_cli.manifest import read_manifest
 from sdgdepth_cli.model import DepthModel, SDGDepthNet, bundled_presets, bundled_weights, load_model
 from sdgdepth_cli.training.augment import Frame
 from sdgdepth_cli.training.sensor import SensorConfig, sensor_nuisances
-
-from benchmarks.bench_lite import with_overrides
-from benchmarks.harness import add_results_option, write_results
 
 RANGES = (DepthRange(0, 20), DepthRange(20, 100))
 KEYS = ("rmse", "mae", "irmse", "imae")

@@ -37,16 +37,15 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmarks.eval_real import PATTERNS, UNIFORM_DENSITY, fetch_aloe, sdgdepth, write_dataset
+from benchmarks.eval_synth import uniform_hint_depth
+from benchmarks.harness import BenchmarkError, add_results_option, report
+from benchmarks.support_truth import supported_pixels
 from sdgdepth_cli.geometry import depth_to_disparity
 from sdgdepth_cli.inference.support import hint_rows
 from sdgdepth_cli.io.images import read_rgb
 from sdgdepth_cli.io.maps import read_map, write_map
 from sdgdepth_cli.manifest import read_manifest
-
-from benchmarks.eval_real import PATTERNS, UNIFORM_DENSITY, fetch_aloe, sdgdepth, write_dataset
-from benchmarks.eval_synth import uniform_hint_depth
-from benchmarks.harness import BenchmarkError, add_results_option, report
-from benchmarks.support_truth import supported_pixels
 
 FRACTIONS = np.round(np.arange(0, 1, 0.05), 2)
 OFF_PX = 1.0

@@ -18,9 +18,8 @@ from pathlib import Path
 
 import cv2
 
-from sdgdepth_cli.io.images import read_rgb, write_rgb
-
 from benchmarks.debian_packages import PackageError, unpacked_package
+from sdgdepth_cli.io.images import read_rgb, write_rgb
 
 WALLPAPERS = "plasma-workspace-wallpapers"
 OPENCV_SAMPLES = "opencv-doc"

@@ -30,10 +30,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from benchmarks.harness import BenchmarkError
 from sdgdepth_cli.io.atomic import write_text_atomic
 from sdgdepth_cli.io.images import read_image, read_rgb
-
-from benchmarks.harness import BenchmarkError
 
 BASELINE_MM = 160.0
 

@@ -20,12 +20,11 @@ from itertools import islice
 import numpy as np
 import torch
 
+from benchmarks.eval_synth import RANGES, held_out_frames
 from sdgdepth_cli.baselines import lidar_linear
 from sdgdepth_cli.evaluation.metrics import score_arrays
 from sdgdepth_cli.model.config import PriorConfig
 from sdgdepth_cli.model.prior import dense_prior
-
-from benchmarks.eval_synth import RANGES, held_out_frames
 
 
 def parse_setting(text: str) -> PriorConfig:

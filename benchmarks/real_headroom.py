@@ -31,16 +31,23 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from benchmarks.eval_real import (
+    ALOE_BASELINE_M,
+    ALOE_FILES,
+    ALOE_FOCAL_PX,
+    FRAME_ID,
+    NETWORK,
+    PATTERNS,
+    ground_truth_depth,
+    names_from,
+)
+from benchmarks.eval_real_scenes import oracle
+from benchmarks.harness import BenchmarkError, add_results_option, report
 from sdgdepth_cli.baselines import METHODS
 from sdgdepth_cli.evaluation.hole_filling import fill_holes_like_devkit
 from sdgdepth_cli.evaluation.metrics import depth_metrics
 from sdgdepth_cli.geometry import depth_to_disparity
 from sdgdepth_cli.io.maps import read_map
-
-from benchmarks.eval_real import (ALOE_BASELINE_M, ALOE_FILES, ALOE_FOCAL_PX, FRAME_ID, NETWORK, PATTERNS,
-                                  ground_truth_depth, names_from)
-from benchmarks.eval_real_scenes import oracle
-from benchmarks.harness import BenchmarkError, add_results_option, report
 
 PRIOR = "stereo-guided"
 PHOTOMETRIC_CANDIDATES = (PRIOR, "sgbm", "lidar-linear")

@@ -25,9 +25,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-from sdgdepth_cli.manifest import read_manifest, write_manifest
-
 from benchmarks.harness import BenchmarkError
+from sdgdepth_cli.manifest import read_manifest, write_manifest
 
 ALL = "all"
 CROP = "256x384"

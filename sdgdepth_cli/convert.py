@@ -231,8 +231,13 @@ def convert_checkpoint(source: Path, target: Path, preset: str | None = None,
     import torch
 
     from sdgdepth_cli.io.atomic import atomic_path
-    from sdgdepth_cli.model.checkpoints import (load_state, network_config, read_checkpoint, save_checkpoint,
-                                                to_authors_state_dict)
+    from sdgdepth_cli.model.checkpoints import (
+        load_state,
+        network_config,
+        read_checkpoint,
+        save_checkpoint,
+        to_authors_state_dict,
+    )
     from sdgdepth_cli.model.network import SDGDepthNet
 
     if source.resolve() == target.resolve():

@@ -21,7 +21,6 @@ import functools
 import os
 from collections.abc import Callable
 
-
 HUGE_PAGES_VARIABLE = "THP_MEM_ALLOC_ENABLE"
 
 

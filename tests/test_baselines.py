@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
-
 import torch
-
-from dataclasses import replace
 
 from sdgdepth_cli.baselines import (
     WIDE_PRIOR,

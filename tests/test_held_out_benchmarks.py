@@ -8,8 +8,8 @@ import sys
 from pathlib import Path
 
 import pytest
-from tests.fixtures.cli import run_cli
 
+from tests.fixtures.cli import run_cli
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -61,7 +61,8 @@ def adapt(source: Path, layout: str, splits: tuple[str, ...], as_json: bool, **o
     """
     from sdgdepth_cli.inference.inputs import find_manifest, prepare_into
     from sdgdepth_cli.io.atomic import output_folder
-    from sdgdepth_cli.training.adapt import AdaptOptions, adapt as run_adaptation
+    from sdgdepth_cli.training.adapt import AdaptOptions
+    from sdgdepth_cli.training.adapt import adapt as run_adaptation
 
     if options["steps"] is None and options["minutes"] is None:
         options["steps"] = 200

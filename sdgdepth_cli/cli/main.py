@@ -94,14 +94,15 @@ def main(debug: bool) -> None:
     """Dense metric depth from rectified stereo and sparse LiDAR (SDG-Depth)."""
 
 
-from sdgdepth_cli.cli.prepare import prepare  # noqa: E402  (subcommand modules import their work lazily)
+# The subcommand modules import their work lazily, so these imports stay light.
+from sdgdepth_cli.cli.adapt import adapt  # noqa: E402
+from sdgdepth_cli.cli.convert import convert  # noqa: E402
+from sdgdepth_cli.cli.export import export  # noqa: E402
+from sdgdepth_cli.cli.infer import infer  # noqa: E402
+from sdgdepth_cli.cli.prepare import prepare  # noqa: E402
 from sdgdepth_cli.cli.score import score  # noqa: E402
 from sdgdepth_cli.cli.synth import synth  # noqa: E402
-from sdgdepth_cli.cli.infer import infer  # noqa: E402
-from sdgdepth_cli.cli.convert import convert  # noqa: E402
 from sdgdepth_cli.cli.train import train  # noqa: E402
-from sdgdepth_cli.cli.adapt import adapt  # noqa: E402
-from sdgdepth_cli.cli.export import export  # noqa: E402
 
 for _command in (prepare, score, synth, infer, convert, train, adapt, export):
     main.add_command(_command)

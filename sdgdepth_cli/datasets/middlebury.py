@@ -28,8 +28,12 @@ from pathlib import Path
 from sdgdepth_cli.datasets.options import LayoutOptions
 from sdgdepth_cli.datasets.record import DepthImageHint, DisparityGroundTruth, FrameRecord, SampledHint, no_calibration
 from sdgdepth_cli.errors import InputError
-from sdgdepth_cli.io.calibration import (MIDDLEBURY_DISPARITY_SCALE_KEY, MiddleburyCalibration, StereoCalibration,
-                                         read_middlebury_calib)
+from sdgdepth_cli.io.calibration import (
+    MIDDLEBURY_DISPARITY_SCALE_KEY,
+    MiddleburyCalibration,
+    StereoCalibration,
+    read_middlebury_calib,
+)
 
 NAME = "middlebury"
 SPLITS_HELP = "all, or a scene's id"

@@ -37,9 +37,9 @@ from sdgdepth_cli.datasets import AUTO, open_layout
 from sdgdepth_cli.datasets.options import LayoutOptions
 from sdgdepth_cli.datasets.record import FrameRecord, check_shape
 from sdgdepth_cli.errors import InputError
-from sdgdepth_cli.io.calibration import StereoCalibration
 from sdgdepth_cli.geometry import depth_to_disparity
 from sdgdepth_cli.io.atomic import output_folder
+from sdgdepth_cli.io.calibration import StereoCalibration
 from sdgdepth_cli.io.folder_lock import folder_lock
 from sdgdepth_cli.io.images import read_rgb, write_rgb
 from sdgdepth_cli.io.maps import PNG_SCALE, write_map

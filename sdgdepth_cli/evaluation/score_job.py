@@ -13,11 +13,11 @@ from pathlib import Path
 from typing import Any
 
 from sdgdepth_cli.errors import InputError
-from sdgdepth_cli.evaluation.gates import Gate
-from sdgdepth_cli.io.atomic import output_folder
-from sdgdepth_cli.evaluation.reports import summary_dict, write_reports
 from sdgdepth_cli.evaluation import scoring
+from sdgdepth_cli.evaluation.gates import Gate
+from sdgdepth_cli.evaluation.reports import summary_dict, write_reports
 from sdgdepth_cli.evaluation.scoring import ScoreOptions, ScoreRun
+from sdgdepth_cli.io.atomic import output_folder
 from sdgdepth_cli.observer import SILENT, Observer
 
 

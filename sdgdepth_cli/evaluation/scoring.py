@@ -20,7 +20,15 @@ from pathlib import Path, PurePosixPath
 import numpy as np
 
 from sdgdepth_cli.errors import InputError
-from sdgdepth_cli.evaluation.metrics import ALL_PIXELS, DepthRange, FrameScore, Protocol, ScoreResult, frame_metrics, summarise
+from sdgdepth_cli.evaluation.metrics import (
+    ALL_PIXELS,
+    DepthRange,
+    FrameScore,
+    Protocol,
+    ScoreResult,
+    frame_metrics,
+    summarise,
+)
 from sdgdepth_cli.io.maps import read_map
 from sdgdepth_cli.io.output_paths import frame_output_path
 from sdgdepth_cli.io.provenance import INFER_RECORDS, Records, differences

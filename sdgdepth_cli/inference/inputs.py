@@ -7,8 +7,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from sdgdepth_cli.errors import InputError
-from sdgdepth_cli.io.files import check_regular_file
 from sdgdepth_cli.inference.frames import FrameFailure
+from sdgdepth_cli.io.files import check_regular_file
 from sdgdepth_cli.manifest import MANIFEST_NAME, ManifestEntry, read_manifest
 from sdgdepth_cli.observer import SILENT, Observer
 

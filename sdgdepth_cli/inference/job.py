@@ -73,8 +73,8 @@ def infer_job(request: InferRequest, launch: LaunchContext, observer: Observer =
 
     Input problems found before the first frame raise :class:`~sdgdepth_cli.errors.InputError`;
     the summary counts the frames that failed, those prepare could not make included."""
-    from sdgdepth_cli.io.atomic import output_folder
     from sdgdepth_cli.devices import resolve_device
+    from sdgdepth_cli.io.atomic import output_folder
 
     device = resolve_device(request.device, launch.local_rank)
     shard = request.shard.of_process(launch)

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from sdgdepth_cli.inference.scaling import SCALE_STEP, scaled_size
 from sdgdepth_cli.model.config import PRESETS
 
+
 @dataclass(frozen=True)
 class MemoryModel:
     """Peak RSS ``base_mib + per_megapixel_mib * padded megapixels * batch`` of one forward pass."""

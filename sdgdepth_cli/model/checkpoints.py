@@ -31,7 +31,15 @@ from sdgdepth_cli import __version__
 from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.io.atomic import atomic_path
 from sdgdepth_cli.io.files import check_regular_file
-from sdgdepth_cli.model.config import PAPER_PRESET, PRESETS, ModelConfig, config_from_dict, config_to_dict, get_preset, switched_off
+from sdgdepth_cli.model.config import (
+    PAPER_PRESET,
+    PRESETS,
+    ModelConfig,
+    config_from_dict,
+    config_to_dict,
+    get_preset,
+    switched_off,
+)
 
 FORMAT_NAME = "sdgdepth"
 FORMAT_VERSION = 2

@@ -10,7 +10,6 @@ from torch import nn
 
 from sdgdepth_cli.model.tracing import exporting
 
-
 FEATURE_LAYOUT = torch.channels_last
 """In inference, 2D encoders run channels-last inside (oneDNN's native layout, faster on the
 CPU) and hand contiguous maps to the rest of the network."""

@@ -31,8 +31,8 @@ from sdgdepth_cli.model.aggregation import (
     whole_pixel_samples,
 )
 from sdgdepth_cli.model.config import ModelConfig
-from sdgdepth_cli.model.ddc import DisparityDepthConversion, depth_from_disparity
 from sdgdepth_cli.model.cost_volume import INFERENCE_LAYOUT, full_range_volumes, sampled_volume
+from sdgdepth_cli.model.ddc import DisparityDepthConversion, depth_from_disparity
 from sdgdepth_cli.model.features import FeaturePyramid, PyramidFeatures
 from sdgdepth_cli.model.fusion import PriorFusion
 from sdgdepth_cli.model.modulation import confidence_weights, raw_hint_weights, subsample_hint

@@ -11,9 +11,9 @@ import torch.nn.functional as F
 
 from sdgdepth_cli.model.config import ModelConfig
 from sdgdepth_cli.model.folding import fold_batch_norm, weights_signature
-from sdgdepth_cli.model.subpixel import fuse_nearest_upsampling
 from sdgdepth_cli.model.network import SDGDepthNet
 from sdgdepth_cli.model.shapes import check_stereo_inputs
+from sdgdepth_cli.model.subpixel import fuse_nearest_upsampling
 from sdgdepth_cli.precision import check_precision, precision_scope
 
 PREDICT_FIELDS = {

@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
-
-from pathlib import Path
 
 from sdgdepth_cli.synth.camera import Photometry, render_view
 from sdgdepth_cli.synth.flying import FlyingScene, flying_scan, render_flying_view, sample_flying_scene

@@ -22,11 +22,11 @@ import numpy as np
 
 from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.io.atomic import write_bytes_atomic, write_text_atomic
+from sdgdepth_cli.io.calibration import StereoCalibration, read_kitti_calibration
 from sdgdepth_cli.io.images import write_rgb
+from sdgdepth_cli.io.lidar import project_points, zbuffer
 from sdgdepth_cli.io.maps import write_map
 from sdgdepth_cli.synth.frame import SynthFrame
-from sdgdepth_cli.io.calibration import StereoCalibration, read_kitti_calibration
-from sdgdepth_cli.io.lidar import project_points, zbuffer
 from sdgdepth_cli.synth.rig import DATE, KITTI_CAMERA_TX, Rig
 
 LAYOUTS = ("kitti-raw", "kitti-completion", "generic")

@@ -37,12 +37,23 @@ from sdgdepth_cli.io.atomic import write_text_atomic
 from sdgdepth_cli.launch import LaunchContext
 from sdgdepth_cli.model.checkpoints import load_state, read_checkpoint, save_checkpoint
 from sdgdepth_cli.model.network import SDGDepthNet
-from sdgdepth_cli.precision import autocast, check_precision, fp32_arithmetic
 from sdgdepth_cli.observer import SILENT, Observer
+from sdgdepth_cli.precision import autocast, check_precision, fp32_arithmetic
 from sdgdepth_cli.training.augment import AugmentConfig
-from sdgdepth_cli.training.data import UNCHANGED_VIEWS, SampleDraws, TrainingFrames, ValidationFrames, read_training_manifest
-from sdgdepth_cli.training.checkpoint import (check_finite, check_resumable, read_training_checkpoint, restore_scheduler,
-                                              write_training_checkpoint)
+from sdgdepth_cli.training.checkpoint import (
+    check_finite,
+    check_resumable,
+    read_training_checkpoint,
+    restore_scheduler,
+    write_training_checkpoint,
+)
+from sdgdepth_cli.training.data import (
+    UNCHANGED_VIEWS,
+    SampleDraws,
+    TrainingFrames,
+    ValidationFrames,
+    read_training_manifest,
+)
 from sdgdepth_cli.training.distributed import all_true, epoch_batches, join_process_group, share_buffers
 from sdgdepth_cli.training.losses import compute_loss, loss_terms
 from sdgdepth_cli.training.options import DEFAULT_BATCH_SIZE, Position, TrainOptions, epoch_line

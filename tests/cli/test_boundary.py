@@ -22,8 +22,6 @@ from tests.fixtures.cli import CHILD_ENV, module_command, run_cli, run_module
 from tests.fixtures.frames import write_ramp_frames
 
 
-
-
 def _one_line_error(result, *fragments):
     assert "Traceback" not in result.output, result.output
     lines = [line for line in result.output.strip().splitlines() if line.startswith("Error: ")]

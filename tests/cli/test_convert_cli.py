@@ -5,13 +5,12 @@ from __future__ import annotations
 import json
 
 import numpy as np
-import torch
 import pytest
+import torch
 
 from sdgdepth_cli.io.maps import read_map, write_map
 from sdgdepth_cli.manifest import ManifestEntry, read_manifest, write_manifest
 from tests.fixtures.cli import run_cli
-
 
 
 @pytest.fixture

@@ -19,7 +19,6 @@ from tests.fixtures.cli import run_cli, run_module
 from tests.fixtures.datasets import DATE, write_generic, write_kitti_raw_drive, write_vkitti2
 
 
-
 def test_json_summary_and_manifest(tmp_path):
     write_vkitti2(tmp_path / "vk", scenes=(("Scene02", "rain"),), frames=2)
     result = run_cli("prepare", tmp_path / "vk", "--out", tmp_path / "out", "--json", "--hint-density", "0.02", "--seed", "3")

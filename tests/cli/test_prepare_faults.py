@@ -16,7 +16,6 @@ from tests.fixtures.datasets import write_generic
 from tests.fixtures.disk import fill
 
 
-
 def test_other_inputs_with_the_same_ids_are_redone_not_reused(tmp_path):
     write_generic(tmp_path / "a", kinds=("png", "bin"))
     shutil.copytree(tmp_path / "a", tmp_path / "b")

@@ -5,8 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sdgdepth_cli.datasets.simulated_lidar import (lines_for_density, scan_line_hints, simulated_hints,
-                                                   uniform_hints)
+from sdgdepth_cli.datasets.simulated_lidar import lines_for_density, scan_line_hints, simulated_hints, uniform_hints
 
 
 def _truth() -> np.ndarray:

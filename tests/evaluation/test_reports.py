@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sdgdepth_cli.evaluation.metrics import DepthRange, summarise, frame_metrics
+from sdgdepth_cli.evaluation.metrics import DepthRange, frame_metrics, summarise
 from sdgdepth_cli.evaluation.reports import LOG_COLORS, error_image, per_frame_csv, report_names, stats_depth_text
 from sdgdepth_cli.evaluation.scoring import FramePair, ScoreRun
 

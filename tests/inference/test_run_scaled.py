@@ -16,7 +16,7 @@ from sdgdepth_cli.inference.plan import ScaleRequest, plan_scales
 from sdgdepth_cli.inference.scaling import scaled_size
 from sdgdepth_cli.io.maps import read_map, write_map
 from sdgdepth_cli.manifest import read_manifest
-from tests.fixtures.frames import FOCAL_PX, BASELINE_M, write_ramp_frames
+from tests.fixtures.frames import BASELINE_M, FOCAL_PX, write_ramp_frames
 from tests.fixtures.standin import Said, StandInModel, run_with
 
 

@@ -8,8 +8,14 @@ import numpy as np
 import pytest
 
 from sdgdepth_cli.estimator import DepthEstimator
-from sdgdepth_cli.inference.support import (MIN_REACH_PX, hints_of_the_colour, reach_radius, stereo_evidence, textured,
-                                            unsupported_pixels)
+from sdgdepth_cli.inference.support import (
+    MIN_REACH_PX,
+    hints_of_the_colour,
+    reach_radius,
+    stereo_evidence,
+    textured,
+    unsupported_pixels,
+)
 from sdgdepth_cli.inference.uncertainty import hint_reach
 from sdgdepth_cli.io.maps import read_map
 from tests.fixtures.cli import run_cli

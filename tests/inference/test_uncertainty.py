@@ -7,9 +7,16 @@ import json
 import numpy as np
 import pytest
 
-from sdgdepth_cli.inference.uncertainty import (FITTED, MAX_SIGMA_M, UncertaintyModel, depth_sigma, edge_range, hint_reach,
-                                                add_uncertainty)
 from sdgdepth_cli.inference.support import SIGMA_MARGIN, unsupported_pixels
+from sdgdepth_cli.inference.uncertainty import (
+    FITTED,
+    MAX_SIGMA_M,
+    UncertaintyModel,
+    add_uncertainty,
+    depth_sigma,
+    edge_range,
+    hint_reach,
+)
 from sdgdepth_cli.io.images import read_rgb
 from sdgdepth_cli.io.maps import read_map
 from sdgdepth_cli.manifest import read_manifest

@@ -12,7 +12,7 @@ from torch.nn.modules.batchnorm import _BatchNorm
 
 from sdgdepth_cli.model import DepthModel, SDGDepthNet, get_preset, load_model
 from sdgdepth_cli.model.folding import fold_batch_norm
-from sdgdepth_cli.model.layers import ConvBnAct, Conv3d, deconv_bn
+from sdgdepth_cli.model.layers import Conv3d, ConvBnAct, deconv_bn
 from tests.model.reference_weights import REFERENCE_DIR
 
 

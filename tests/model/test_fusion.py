@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import torch
-
-from sdgdepth_cli.model import DepthModel, SDGDepthNet, get_preset
 from dataclasses import replace
 
 import pytest
+import torch
 
+from sdgdepth_cli.model import DepthModel, SDGDepthNet, get_preset
 from sdgdepth_cli.model.fusion import PriorFusion, hint_range, warp_to_left
 
 

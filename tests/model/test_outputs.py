@@ -28,11 +28,11 @@ def test_shape_errors_are_value_errors():
 
 
 @pytest.mark.parametrize("bad, message", [
-    (lambda l, r, h, f: (l[:, :2], r, h, f), r"left must be \(\*, 3, \*, \*\), got \(1, 2, 128, 128\)"),
-    (lambda l, r, h, f: (l, r[..., :64], h, f), r"right must be \(1, 3, 128, 128\), got \(1, 3, 128, 64\)"),
-    (lambda l, r, h, f: (l, r, h.expand(1, 2, 128, 128), f), r"hint must be \(1, 1, 128, 128\)"),
-    (lambda l, r, h, f: (l, r, h, f.view(1, 1)), r"focal_baseline must be \(1,\), got \(1, 1\)"),
-    (lambda l, r, h, f: _inputs(1, 128, 192), r"multiples of 128, got \(1, 3, 128, 192\)"),
+    (lambda left, right, hint, fb: (left[:, :2], right, hint, fb), r"left must be \(\*, 3, \*, \*\), got \(1, 2, 128, 128\)"),
+    (lambda left, right, hint, fb: (left, right[..., :64], hint, fb), r"right must be \(1, 3, 128, 128\), got \(1, 3, 128, 64\)"),
+    (lambda left, right, hint, fb: (left, right, hint.expand(1, 2, 128, 128), fb), r"hint must be \(1, 1, 128, 128\)"),
+    (lambda left, right, hint, fb: (left, right, hint, fb.view(1, 1)), r"focal_baseline must be \(1,\), got \(1, 1\)"),
+    (lambda left, right, hint, fb: _inputs(1, 128, 192), r"multiples of 128, got \(1, 3, 128, 192\)"),
 ])
 def test_forward_names_the_bad_input(lite, bad, message):
     with pytest.raises(ShapeError, match=message):

@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 import json
-from tests.fixtures.cli import run_cli, run_module
 from pathlib import Path
 
-
+from tests.fixtures.cli import run_cli, run_module
 
 SMALL = ["--size", "48x128"]
 

@@ -9,8 +9,13 @@ import numpy as np
 from sdgdepth_cli.synth.frame import render_frame
 from sdgdepth_cli.synth.lidar import BEAM_ELEVATIONS_DEG, LidarSpec, SphericalGrid
 from sdgdepth_cli.synth.rig import Rig
-from sdgdepth_cli.synth.writers import (frame_outputs, sparse_lidar_depth, write_calibration, write_frame,
-                                        written_calibration)
+from sdgdepth_cli.synth.writers import (
+    frame_outputs,
+    sparse_lidar_depth,
+    write_calibration,
+    write_frame,
+    written_calibration,
+)
 
 RIG = Rig(width=320, height=120)
 EXACT = LidarSpec(range_noise_m=0.0)

@@ -6,8 +6,7 @@ import numpy as np
 
 from sdgdepth_cli.synth.camera import PinholeGrid
 from sdgdepth_cli.synth.lidar import LidarSpec, SphericalGrid
-from sdgdepth_cli.synth.raycast import (MISS, cast, intersect_box, intersect_cylinder, intersect_ground,
-                                        shadowed)
+from sdgdepth_cli.synth.raycast import MISS, cast, intersect_box, intersect_cylinder, intersect_ground, shadowed
 from sdgdepth_cli.synth.rig import Rig
 from sdgdepth_cli.synth.scene_sampling import sample_scene
 

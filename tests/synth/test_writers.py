@@ -13,9 +13,15 @@ from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.io.maps import read_map
 from sdgdepth_cli.synth.frame import render_frame
 from sdgdepth_cli.synth.rig import KITTI_FX, Rig
-from sdgdepth_cli.synth.writers import (cam_to_cam_text, frame_outputs, sparse_lidar_depth,
-                                        velo_to_cam_text, write_calibration, write_frame,
-                                        written_calibration)
+from sdgdepth_cli.synth.writers import (
+    cam_to_cam_text,
+    frame_outputs,
+    sparse_lidar_depth,
+    velo_to_cam_text,
+    write_calibration,
+    write_frame,
+    written_calibration,
+)
 
 RIG = Rig(width=160, height=64)
 

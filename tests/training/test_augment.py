@@ -5,7 +5,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sdgdepth_cli.training.augment import AugmentConfig, Frame, augment, crop_origin, jitter_colour, occlude, photometric
+from sdgdepth_cli.training.augment import (
+    AugmentConfig,
+    Frame,
+    augment,
+    crop_origin,
+    jitter_colour,
+    occlude,
+    photometric,
+)
 
 NO_PATCHES = AugmentConfig(eraser_prob=0.0, occlusion_prob=0.0)
 

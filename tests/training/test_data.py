@@ -12,8 +12,13 @@ from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.io.maps import write_map
 from sdgdepth_cli.manifest import read_manifest, write_manifest
 from sdgdepth_cli.training.augment import Frame
-from sdgdepth_cli.training.data import (SampleDraws, TrainingFrames, ValidationFrames, disparity_from_depth,
-                                        read_training_manifest)
+from sdgdepth_cli.training.data import (
+    SampleDraws,
+    TrainingFrames,
+    ValidationFrames,
+    disparity_from_depth,
+    read_training_manifest,
+)
 from tests.fixtures.frames import BASELINE_M, FOCAL_PX
 
 

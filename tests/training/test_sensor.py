@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from sdgdepth_cli.training.augment import Frame
 from sdgdepth_cli.datasets.simulated_lidar import uniform_hints
+from sdgdepth_cli.training.augment import Frame
 from sdgdepth_cli.training.sensor import SensorConfig, sensor_nuisances, shift_vertically
 
 
