@@ -154,7 +154,7 @@ def read_manifest(path: str | os.PathLike[str], allow_empty: bool = False) -> li
     UTF-8, a malformed line, an implausible value, an id that repeats an earlier line's, or, unless
     ``allow_empty``, a manifest without frames."""
     path = Path(path)
-    if not path.is_file():
+    if not path.exists():  # anything else that is there is named by read_text (a FIFO, a folder)
         raise InputError(path, "manifest not found")
     text = read_text(path, "manifest")
     root = path.parent

@@ -49,10 +49,10 @@ def _by_stem(folder: Path, suffixes: tuple[str, ...]) -> dict[str, list[Path]]:
 def _calibration_loader(root: Path, stem: str):
     def load() -> StereoCalibration:
         per_frame = root / "calib" / f"{stem}.json"
-        if per_frame.is_file():
+        if per_frame.exists():
             return read_calib_json(per_frame)
         shared = root / "calib.json"
-        if not shared.is_file():
+        if not shared.exists():
             raise InputError(shared, f"calibration file not found (nor {per_frame})")
         return read_calib_json(shared)
 

@@ -105,7 +105,7 @@ def checked_transform(value: object, where: str | Path | None) -> np.ndarray:
 def read_kitti_calib_file(path: str | Path) -> dict[str, str]:
     """Parse a KITTI calibration text file (``key: values`` per line) into raw value strings."""
     path = Path(path)
-    if not path.is_file():
+    if not path.exists():  # a folder or FIFO by that name is named by read_text
         raise InputError(path, "calibration file not found")
     text = read_text(path, "calibration file")
     entries: dict[str, str] = {}
@@ -125,8 +125,12 @@ def kitti_matrix(entries: dict[str, str], key: str, shape: tuple[int, ...], path
         values = np.array([float(v) for v in entries[key].split()], dtype=np.float64)
     except ValueError:
         raise InputError(path, f"'{key}' has non-numeric values") from None
-    if values.size != int(np.prod(shape)) or not np.all(np.isfinite(values)):
+    if values.size != int(np.prod(shape)):
         raise InputError(path, f"'{key}' needs {int(np.prod(shape))} finite numbers, got {values.size}")
+    if not np.all(np.isfinite(values)):
+        position = int(np.flatnonzero(~np.isfinite(values))[0])
+        raise InputError(path, f"'{key}' needs {values.size} finite numbers, but number {position + 1} is "
+                               f"{entries[key].split()[position]}")
     return values.reshape(shape)
 
 
@@ -170,7 +174,7 @@ def read_kitti_calibration(cam_to_cam: str | Path, velo_to_cam: str | Path | Non
 def read_intrinsics_txt(path: str | Path) -> np.ndarray:
     """A ``(3, 3)`` K from a text file of 9 whitespace-separated floats, row-major (KITTI cropped val)."""
     path = Path(path)
-    if not path.is_file():
+    if not path.exists():  # a folder or FIFO by that name is named by read_text
         raise InputError(path, "intrinsics file not found")
     text = read_text(path, "intrinsics file")
     try:
@@ -187,7 +191,7 @@ def read_intrinsics_txt(path: str | Path) -> np.ndarray:
 
 def _read_table(path: Path, columns: int) -> np.ndarray:
     """Rows of a whitespace table with a one-line header, as float64 ``(N, columns)``."""
-    if not path.is_file():
+    if not path.exists():  # a folder or FIFO by that name is named by read_text
         raise InputError(path, "calibration file not found")
     rows = []
     lines = read_text(path, "calibration file").splitlines()
@@ -353,7 +357,7 @@ def read_calib_json(path: str | Path) -> StereoCalibration:
     needed only to project point clouds.
     """
     path = Path(path)
-    if not path.is_file():
+    if not path.exists():  # a folder or FIFO by that name is named by read_text
         raise InputError(path, "calibration file not found")
     text = read_text(path, "calibration file")
     try:

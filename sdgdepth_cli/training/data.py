@@ -20,6 +20,7 @@ from torch.utils.data import Dataset
 
 from sdgdepth_cli.datasets.simulated_lidar import simulated_hints
 from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.io.files import check_regular_file
 from sdgdepth_cli.io.images import read_rgb
 from sdgdepth_cli.io.maps import read_map
 from sdgdepth_cli.manifest import ManifestEntry, read_manifest
@@ -80,8 +81,9 @@ def read_training_manifest(path: str | Path, with_gt: bool = True) -> list[Manif
     for entry in entries:
         roles = (("left", entry.left), ("right", entry.right), ("hint_disparity", entry.hint_disparity))
         for role, file in roles + ((("gt_depth", entry.gt_depth),) if with_gt else ()):
-            if not Path(file).is_file():
+            if not Path(file).exists():
                 raise InputError(file, f"file not found ({role} of frame {entry.id} in {path})")
+            check_regular_file(file, f"{role} of frame {entry.id} in {path}")
     return entries
 
 

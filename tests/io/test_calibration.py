@@ -65,6 +65,8 @@ def test_missing_kitti_calibration_names_the_file(tmp_path):
         ("P_rect_02: 1 2 3\n", "'P_rect_02' needs 12 finite numbers, got 3"),
         ("P_rect_02: 7.2e+02 0 6e+02 4.4e+01 0 7.2e+02 1.7e+02 0 0 0 1 0\n", "no 'P_rect_03' entry"),
         ("P_rect_02: a b c\n", "'P_rect_02' has non-numeric values"),
+        ("P_rect_02: 7.2e+02 0 nan 4.4e+01 0 7.2e+02 1.7e+02 0 0 0 1 0\n",
+         "'P_rect_02' needs 12 finite numbers, but number 3 is nan"),
     ],
 )
 def test_malformed_kitti_calibration_is_one_line_error(tmp_path, text, problem):
