@@ -168,3 +168,17 @@ def test_compare_engines_reports_each_files_agreement_with_pytorch(tmp_path):
     (tmp_path / "g.bin").write_bytes(b"")
     with pytest.raises(compare_engines.BenchmarkError, match=r"g.bin: not an export"):
         compare_engines.compare(manifest, [tmp_path / "g.bin"], None, 1, tmp_path / "work")
+
+
+def test_export_and_infer_state_one_rule_for_a_checkpoint_without_a_preset(monkeypatch, tmp_path):
+    import sdgdepth_cli.model as model_face
+
+    seen = []
+    monkeypatch.setattr(model_face, "load_model", lambda weights, preset, **_: seen.append(preset) or 1 / 0)
+    weights = tmp_path / "bare.pt"
+    weights.write_bytes(b"")
+    run_cli("export", "--format", "torchscript", "--weights", weights, "--out", tmp_path / "x.pt")
+    assert seen == [None]  # the preset is left to load_model's rule, as infer leaves it
+    rule = "default: the one recorded in the checkpoint, else 'official' ('guided' without --weights)"
+    for command in ("export", "infer"):
+        assert rule in " ".join(run_cli(command, "--help").output.split())

@@ -40,7 +40,8 @@ def check_frames(manifest: Path, size: tuple[int, int]) -> list[tuple[Any, ...]]
               help="onnx (for onnxruntime, TensorRT; needs the onnx extra) or torchscript (C++, ROS nodes).")
 @click.option("--weights", type=click.Path(dir_okay=False, exists=True, path_type=Path), default=None,
               help="Checkpoint to export (default: the bundled weights of --preset).")
-@preset_option("Preset of the network (default: the one the checkpoint records, else guided).")
+@preset_option("Network configuration; default: the one recorded in the checkpoint, else 'official' "
+               "('guided' without --weights), as for infer.")
 @click.option("--size", default="375x1242", show_default=True, callback=parse_size,
               help="Frame size HEIGHTxWIDTH the file takes; the graph pads it to the network's multiple of "
                    "128 (edge pixels repeated) and crops the maps back.")
