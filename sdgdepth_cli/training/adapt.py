@@ -184,9 +184,11 @@ def report_text(report: dict[str, Any]) -> str:
     """``report.md``: what changed, in a few lines a person reads."""
     before, after = report["hold_out_before"], report["hold_out_after"]
     change = lambda key: 100 * (after[key] / before[key] - 1) if before[key] else 0.0  # noqa: E731
+    losses = [f"- {row['steps']}: {row['loss']:.4f}" for row in report["loss_curve"] if row["loss"] is not None]
     lines = [
         "# sdgdepth adapt", "",
-        f"Weights: `{report['weights']}` (from `{report['started_from']}`, preset {report['preset']}), "
+        f"Weights: `{Path(report['weights']).name}` beside this report (from `{report['started_from']}`, preset "
+        f"{report['preset']}), "
         f"{report['steps']} steps on {report['frames']} frame(s), crop {report['crop'][0]}x{report['crop'][1]}, "
         f"{report['skipped']} skipped.", "",
         f"Hold-out hint error ({after['hints']} hidden hints on {after['frames']} frame(s); no ground truth read):", "",
@@ -194,7 +196,8 @@ def report_text(report: dict[str, Any]) -> str:
         f"| before | {before['mae_mm']:.0f} | {before['rmse_mm']:.0f} | {before['relative']:.4f} |",
         f"| after | {after['mae_mm']:.0f} | {after['rmse_mm']:.0f} | {after['relative']:.4f} |",
         f"| change | {change('mae_mm'):+.1f} % | {change('rmse_mm'):+.1f} % | {change('relative'):+.1f} % |", "",
-        "Loss by epoch (steps: total loss):", "",
-        *(f"- {row['steps']}: {row['loss']:.4f}" for row in report["loss_curve"] if row["loss"] is not None), "",
+        *(["Loss by epoch (steps: total loss):", "", *losses] if losses else
+          [f"Loss by epoch: no epoch finished (the run stopped after {report['steps']} steps, inside its first)."]),
+        "",
     ]
     return "\n".join(lines)

@@ -149,3 +149,17 @@ def test_a_rerun_with_other_settings_is_refused_not_resumed(manifest, tmp_path, 
     adapt(_options(manifest, tmp_path / "out", tiny_weights, steps=2))
     with pytest.raises(InputError, match="checkpoint was trained with lr 0.0001, this run asks for 0.001"):
         adapt(_options(manifest, tmp_path / "out", tiny_weights, steps=2, lr=1e-3))
+
+
+def test_the_report_names_the_weights_beside_it_and_says_when_no_epoch_finished(tmp_path):
+    from sdgdepth_cli.training.adapt import report_text
+
+    error = {"mae_mm": 100.0, "rmse_mm": 200.0, "relative": 0.01, "hints": 50, "frames": 1}
+    report = {"weights": str(tmp_path / "deep" / "out" / "model.pt"), "started_from": "guided.pt", "preset": "guided",
+              "frames": 1, "steps": 7, "skipped": 0, "crop": [128, 256], "hold_out_before": error,
+              "hold_out_after": error, "loss_curve": []}
+    text = report_text(report)
+    assert "`model.pt` beside this report" in text and str(tmp_path) not in text
+    assert "no epoch finished (the run stopped after 7 steps" in text and not text.rstrip().endswith(":")
+    report["loss_curve"] = [{"steps": 7, "loss": 0.5}]
+    assert "- 7: 0.5000" in report_text(report)
