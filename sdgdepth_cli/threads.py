@@ -19,9 +19,10 @@ def usable_cores() -> int:
 
 
 def use_threads(threads: int | None = None) -> int:
-    """Compute with ``threads`` CPU threads (default: :func:`usable_cores`) and return the number.
-    On a busy machine fewer threads than cores can be faster."""
-    threads = threads or usable_cores()
+    """Compute with ``threads`` CPU threads (default and at most: :func:`usable_cores`) and return
+    the number used. On a busy machine fewer threads than cores can be faster; more never are (the
+    threads of one pool then wait on each other, far slower with thousands)."""
+    threads = min(threads or usable_cores(), usable_cores())
     os.environ["OMP_NUM_THREADS"] = str(threads)  # read by torch when it is imported, and by children
     if "torch" in sys.modules:
         sys.modules["torch"].set_num_threads(threads)

@@ -43,3 +43,13 @@ def test_infer_reports_the_threads_it_used(tmp_path, restored_threads):
     assert result.exit_code == 0 and json.loads(result.stdout)["threads"] == 1
     text = run_cli("infer", manifest, "--out", tmp_path / "out2", "--method", "lidar-nearest", "--threads", "1")
     assert "(1 CPU thread)" in text.stdout
+
+
+def test_more_threads_than_cores_are_capped_with_a_warning_and_reported_as_used(tmp_path, restored_threads):
+    assert use_threads(10_000) == usable_cores() == torch.get_num_threads()
+    manifest = write_ramp_frames(tmp_path / "data", [(32, 48)])
+    result = run_cli("infer", manifest, "--out", tmp_path / "out", "--method", "lidar-nearest", "--threads", "10000",
+                     "--json")
+    assert result.exit_code == 0 and json.loads(result.stdout)["threads"] == usable_cores()
+    assert result.stderr.strip().splitlines()[0] == (f"warning: --threads 10000 is more than the {usable_cores()} cores "
+                                                    f"this process may use; computing with {usable_cores()}")

@@ -80,10 +80,13 @@ def device_option(help: str = "auto, cpu, cuda or cuda:N; auto picks this proces
     return click.option("--device", default="auto", show_default=True, callback=_check_device, help=help)
 
 
-def _use_threads(ctx: click.Context, _param: click.Parameter, value: int | None) -> None:
+def _use_threads(_ctx: click.Context, _param: click.Parameter, value: int | None) -> None:
     from sdgdepth_cli.threads import use_threads
 
-    ctx.meta["threads"] = use_threads(value)
+    used = use_threads(value)
+    if value is not None and used < value:
+        click.echo(f"warning: --threads {value} is more than the {used} cores this process may use; "
+                   f"computing with {used}", err=True)
 
 
 def threads_option() -> Callable[[F], F]:
