@@ -2,6 +2,7 @@
 
     python -m benchmarks.tables held-out benchmarks/results/held_out_scan_lines/eval_synth.json
     python -m benchmarks.tables real benchmarks/results/eval_real.json
+    python -m benchmarks.tables real-scenes benchmarks/results/eval_real_scenes.json
     python -m benchmarks.tables summary
 
 A table in the docs follows a line ``<!-- results-table: KIND [FILE] -->`` and is this module's
@@ -10,7 +11,9 @@ when, where and with which command; ``tests/test_doc_figures.py`` renders each m
 and compares. After rerunning a benchmark, paste the new rendering in place of the old table.
 
 Kinds: ``held-out`` (``eval_synth``: every method, overall and per depth range), ``real``
-(``eval_real``: every method, both hint patterns), ``summary`` (the guide's one-line-per-set
+(``eval_real``: every method, both hint patterns), ``real-scenes`` and ``real-standing``
+(``eval_real_scenes``: per scene the best classical method, the network and the oracle; the
+network's geometric mean and worst scene against the best classical method), ``summary`` (the guide's one-line-per-set
 table: :data:`SUMMARY_ROWS` from several files). RMSE / MAE in mm, iRMSE / iMAE in 1/km; the best
 value of each column is bold.
 """
@@ -115,6 +118,33 @@ def real_table(path: str | Path) -> str:
     return _markdown(["method", *(f"{p} (RMSE / MAE)" for p in names)], pairs, lambda cells, i: cells[i])
 
 
+def real_scenes_table(path: str | Path) -> str:
+    """An ``eval_real_scenes`` results file: per hint pattern and scene, the best classical method
+    (named), the network and the prior-or-SGBM oracle (RMSE / MAE)."""
+    data = figures(path)
+    rows = []
+    for pattern, scenes in data["scenes"].items():
+        for scene, by_method in scenes.items():
+            classical = {m: s for m, s in by_method.items() if m in METHOD_NAMES and m != "network"}
+            best = {key: min(classical, key=lambda m, key=key: classical[m][key]) for key in ("rmse", "mae")}
+            best_cell = " / ".join(f"{classical[best[key]][key]:.0f} ({METHOD_NAMES[best[key]].split(' (')[0]})"
+                                   for key in ("rmse", "mae"))
+            pair = lambda row: f"{row['rmse']:.0f} / {row['mae']:.0f}"  # noqa: E731
+            rows.append((f"{pattern}, {scene}", [best_cell, pair(by_method["network"]), pair(by_method["oracle"])]))
+    return _markdown(["pattern, scene (RMSE / MAE, mm)", "best classical", "network", "oracle prior-or-SGBM"], rows,
+                     lambda cells, i: cells[i])
+
+
+def real_standing_table(path: str | Path) -> str:
+    """An ``eval_real_scenes`` results file's standing: per hint pattern, the geometric mean over
+    scenes and the worst scene of the network's RMSE and MAE over the best classical method's."""
+    standing = [(pattern, [f"{row['rmse_geometric_mean']:.3f}", f"{row['mae_geometric_mean']:.3f}",
+                           f"{row['rmse_worst']:.3f}", f"{row['mae_worst']:.3f}"])
+                for pattern, row in figures(path)["standing"].items()]
+    return _markdown(["network / best classical", "RMSE, geometric mean", "MAE, geometric mean", "RMSE, worst scene",
+                      "MAE, worst scene"], standing, lambda cells, i: cells[i])
+
+
 def summary_table() -> str:
     """RMSE / MAE of :data:`SUMMARY_METHODS` on every set of :data:`SUMMARY_ROWS`; the best RMSE and
     the best MAE of each row (set) are bold."""
@@ -129,7 +159,9 @@ def summary_table() -> str:
     return _markdown(heading, rows, lambda cells, i: cells[i])
 
 
-RENDERERS: dict[str, Callable[..., str]] = {"held-out": held_out_table, "real": real_table, "summary": summary_table}
+RENDERERS: dict[str, Callable[..., str]] = {"held-out": held_out_table, "real": real_table,
+                                            "real-scenes": real_scenes_table, "real-standing": real_standing_table,
+                                            "summary": summary_table}
 
 
 def render(kind: str, path: str | None = None) -> str:
