@@ -33,6 +33,15 @@ def _scenes(root: Path) -> Path:
     return root
 
 
+def _prepared_scenes(tmp_path: Path) -> Path:
+    """The two scenes of :func:`_scenes` prepared into ``tmp_path/prep`` as a user prepares them."""
+    scenes = _scenes(tmp_path / "scenes")
+    prepared = subprocess.run([sys.executable, "-m", "sdgdepth_cli", "prepare", str(scenes), "--layout", "middlebury",
+                               "--out", str(tmp_path / "prep"), "--json"], capture_output=True, text=True, cwd=ROOT)
+    assert prepared.returncode == 0, prepared.stderr
+    return tmp_path / "prep"
+
+
 def test_standing_is_the_geometric_mean_and_the_worst_ratio_to_the_best_classical_method() -> None:
     rows = lambda net, best, other: {"network": {"rmse": net, "mae": net}, "sgbm": {"rmse": best, "mae": best},  # noqa: E731
                                      "lidar-linear": {"rmse": other, "mae": other}}
@@ -89,10 +98,7 @@ def test_the_table_scores_each_scene_with_its_held_out_weights(tmp_path) -> None
 
 @pytest.mark.slow
 def test_leave_one_scene_out_training_writes_a_checkpoint_per_fold_and_resumes(tmp_path) -> None:
-    scenes = _scenes(tmp_path / "scenes")
-    prepared = subprocess.run([sys.executable, "-m", "sdgdepth_cli", "prepare", str(scenes), "--layout", "middlebury",
-                               "--out", str(tmp_path / "prep"), "--json"], capture_output=True, text=True, cwd=ROOT)
-    assert prepared.returncode == 0, prepared.stderr
+    _prepared_scenes(tmp_path)
     args = ["--manifest", tmp_path / "prep" / "manifest.jsonl", "--out", tmp_path / "train", "--folds", "alpha",
             "--repeat", "2", "--threads", "1"]
     done = _run("train_real", *args)
@@ -108,10 +114,7 @@ def test_leave_one_scene_out_training_writes_a_checkpoint_per_fold_and_resumes(t
 
 @pytest.mark.slow
 def test_the_stereo_branch_prior_and_fusion_are_scored_per_scene(tmp_path) -> None:
-    scenes = _scenes(tmp_path / "scenes")
-    prepared = subprocess.run([sys.executable, "-m", "sdgdepth_cli", "prepare", str(scenes), "--layout", "middlebury",
-                               "--out", str(tmp_path / "prep"), "--json"], capture_output=True, text=True, cwd=ROOT)
-    assert prepared.returncode == 0, prepared.stderr
+    _prepared_scenes(tmp_path)
     done = _run("eval_stereo_branch", "--manifest", tmp_path / "prep" / "manifest.jsonl", "--out", tmp_path / "r.json",
                 "--results", tmp_path)
     assert done.returncode == 0, done.stderr
