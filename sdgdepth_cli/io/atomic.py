@@ -62,18 +62,33 @@ def atomic_path(target: str | os.PathLike[str]) -> Iterator[Path]:
     target = Path(target)
     if target.is_dir():
         raise IsADirectoryError(errno.EISDIR, "is a folder, not a file name", str(target))
-    target.parent.mkdir(parents=True, exist_ok=True)
-    tmp, fd = _create_locked(target)
+    with _naming(target):
+        target.parent.mkdir(parents=True, exist_ok=True)
+        tmp, fd = _create_locked(target)
     try:
-        yield tmp
-        os.fsync(fd)  # the writer's data, whatever handle it used, reaches the disk or fails here
-        os.replace(tmp, target)
-        _sync_folder(target.parent)
+        with _naming(target):
+            yield tmp
+            os.fsync(fd)  # the writer's data, whatever handle it used, reaches the disk or fails here
+            os.replace(tmp, target)
+            _sync_folder(target.parent)
     finally:
         try:
             tmp.unlink(missing_ok=True)
         finally:
             os.close(fd)
+
+
+@contextmanager
+def _naming(target: Path) -> Iterator[None]:
+    """An ``OSError`` inside names ``target``, the file the user asked for, not the hidden temporary
+    or a parent that is a file: ``cannot write here (Read-only file system)``, with its errno (so a
+    full disk stays ``ENOSPC``)."""
+    try:
+        yield
+    except OSError as exc:
+        if exc.filename == str(target):
+            raise
+        raise OSError(exc.errno, f"cannot write here ({exc.strerror or exc})", str(target)) from None
 
 
 def write_bytes_atomic(target: str | os.PathLike[str], data: bytes) -> None:

@@ -15,6 +15,7 @@ their ``ablation`` entry (``{switch: False}``) switches off.
 
 from __future__ import annotations
 
+import io
 import pickle
 import re
 import warnings
@@ -29,7 +30,7 @@ from torch import nn
 
 from sdgdepth_cli import __version__
 from sdgdepth_cli.errors import InputError
-from sdgdepth_cli.io.atomic import atomic_path
+from sdgdepth_cli.io.atomic import write_bytes_atomic
 from sdgdepth_cli.io.files import check_regular_file
 from sdgdepth_cli.model.config import (
     PAPER_PRESET,
@@ -285,8 +286,9 @@ def save_checkpoint(path: str | Path, state: Mapping[str, torch.Tensor], config:
     is stored beside."""
     payload = {"format": FORMAT_NAME, "version": FORMAT_VERSION, "written_by": f"sdgdepth {__version__}",
                "preset": preset, "config": config_to_dict(config), "model": dict(state), **(extra or {})}
-    with atomic_path(path) as tmp:
-        torch.save(payload, tmp)
+    buffer = io.BytesIO()  # torch.save reports a full disk as a RuntimeError: write the bytes ourselves
+    torch.save(payload, buffer)
+    write_bytes_atomic(path, buffer.getvalue())
 
 
 def load_state(model: nn.Module, state: Mapping[str, torch.Tensor], source: str,

@@ -10,6 +10,7 @@ import torch
 
 from sdgdepth_cli.io.maps import read_map, write_map
 from sdgdepth_cli.manifest import ManifestEntry, read_manifest, write_manifest
+from sdgdepth_cli.model import bundled_weights
 from tests.fixtures.cli import run_cli
 
 
@@ -272,3 +273,18 @@ def test_depth_to_points_in_the_lidar_frame_takes_each_frames_transform(tmp_path
     camera = depth_to_points(depth, first.focal_px, (23.5, 15.5))  # no principal point: the image centre
     np.testing.assert_allclose(np.stack([vertex["x"], vertex["y"], vertex["z"]], axis=1),
                                to_lidar_frame(camera, np.array(transform)), atol=1e-5)
+
+
+def test_convert_checkpoint_names_its_target_when_it_cannot_write(tmp_path, tiny_disk):
+    from tests.fixtures.disk import fill
+
+    source = bundled_weights("guided")
+    (tmp_path / "regfile").write_text("a file where a folder is needed\n")
+    blocked = run_cli("convert", "checkpoint", source, tmp_path / "regfile" / "x.pt")
+    assert blocked.exit_code == 1 and "Traceback" not in blocked.output
+    assert blocked.output.strip() == f"Error: {tmp_path / 'regfile' / 'x.pt'}: cannot write here (File exists)"
+    fill(tiny_disk, leave=100_000)
+    full = run_cli("convert", "checkpoint", source, tiny_disk / "x.pt")
+    assert full.exit_code == 1 and "internal error" not in full.output
+    assert full.output.strip() == f"Error: {tiny_disk / 'x.pt'}: cannot write here (No space left on device)"
+    assert [p.name for p in tiny_disk.iterdir()] == ["filler"]  # no temporary left
