@@ -28,6 +28,25 @@ def _shortened(match: re.Match[str]) -> str:
     return f"{quote}{value[:SHOWN_CHARS]}...{quote} ({len(value)} characters)"
 
 
+LIBRARY_REASON_CHARS = 200
+"""The most of a library's own message (torch, onnxruntime) that a one-line error quotes."""
+
+
+def library_reason(exc: BaseException, limit: int = LIBRARY_REASON_CHARS) -> str:
+    """The first line of ``exc``'s message (its type's name when it has none), cut after its last
+    whole sentence within ``limit`` characters, or at its last whole word followed by ``...``:
+    never in the middle of a word or a sentence."""
+    lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
+    text = lines[0] if lines else type(exc).__name__
+    if len(text) <= limit:
+        return text
+    head = text[:limit]
+    sentence_end = head.rfind(". ")
+    if sentence_end > 0:
+        return head[:sentence_end + 1]
+    return head[:head.rfind(" ")].rstrip(" ,;:") + " ..." if " " in head else head + "..."
+
+
 class InputError(Exception):
     """A problem with a user-supplied file or value, rendered as one line: ``<file>: <problem>``
     (long values shortened, :func:`shorten`)."""

@@ -31,7 +31,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.errors import InputError, library_reason
 from sdgdepth_cli.io.atomic import atomic_path
 from sdgdepth_cli.model.config import ModelConfig, config_from_dict, config_to_dict
 from sdgdepth_cli.model.predictor import DepthModel, padded_maps
@@ -145,8 +145,7 @@ class ExportedModel:
         except InputError:
             raise
         except Exception as exc:  # onnxruntime's errors derive from Exception alone; torch's are RuntimeErrors
-            reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-            raise InputError(path, f"not a file of `sdgdepth export` ({reason[:200]})") from None
+            raise InputError(path, f"not a file of `sdgdepth export` ({library_reason(exc)})") from None
         self.engine = record["format"]
         self.preset: str = record["preset"]
         self.config: ModelConfig = config_from_dict(record["config"])

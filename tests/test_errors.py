@@ -30,3 +30,16 @@ def test_long_unquoted_values_are_shortened_and_short_ones_kept():
 def test_the_boundary_shortens_what_an_os_error_names():
     code, line = describe(OSError(28, "No space left on device", "z" * 5000))
     assert line == f"Error: {'z' * 80}... (5000 characters): No space left on device"
+
+
+def test_a_librarys_reason_is_cut_after_a_whole_sentence_or_word() -> None:
+    from sdgdepth_cli.errors import library_reason
+
+    torch_text = ("PytorchStreamReader failed reading zip archive: failed finding central directory. This is an "
+                  "internal miniz error. If you are seeing this error, there is a high likelihood that your "
+                  "checkpoint file is corrupted\nmore lines")
+    assert library_reason(RuntimeError(torch_text)) == ("PytorchStreamReader failed reading zip archive: failed "
+                                                        "finding central directory. This is an internal miniz error.")
+    assert library_reason(RuntimeError("short reason\nsecond line")) == "short reason"
+    assert library_reason(ValueError("")) == "ValueError"
+    assert library_reason(RuntimeError("word " * 60), limit=23) == "word word word word ..."

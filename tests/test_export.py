@@ -146,14 +146,18 @@ def test_an_onnx_file_gives_pytorchs_depth(preset, tmp_path):
         assert float(((ours - theirs).abs() <= 1e-3).float().mean()) >= 0.999
 
 
-@pytest.mark.parametrize("name", ["model.pt", "model.onnx"])
-def test_a_file_that_is_not_an_export_is_named(name, tmp_path):
+@pytest.mark.parametrize("name, content", [("model.pt", b"not a model"), ("model.onnx", b"not a model"),
+                                           ("random.pt", bytes(range(256)) * 20), ("checkpoint.pt", None)])
+def test_a_file_that_is_not_an_export_is_named(name, content, tmp_path):
+    from sdgdepth_cli.model import bundled_weights
+
     manifest = write_ramp_frames(tmp_path / "data", [SIZE])
-    (tmp_path / name).write_bytes(b"not a model")
+    (tmp_path / name).write_bytes(content if content is not None else bundled_weights("guided").read_bytes())
     engine = "torchscript" if name.endswith(".pt") else "onnxruntime"
     done = run_cli("infer", manifest, "--out", tmp_path / "out", "--engine", engine, "--weights", tmp_path / name)
     assert done.exit_code == 1 and done.stderr.count("\n") == 1
     assert f"{name}: not a file of `sdgdepth export`" in done.stderr
+    assert done.stderr.rstrip().endswith(".)")  # the library's reason ends with a whole sentence
 
 
 def test_compare_engines_reports_each_files_agreement_with_pytorch(tmp_path):

@@ -29,7 +29,7 @@ import torch
 from torch import nn
 
 from sdgdepth_cli import __version__
-from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.errors import InputError, library_reason
 from sdgdepth_cli.io.atomic import write_bytes_atomic
 from sdgdepth_cli.io.files import check_regular_file
 from sdgdepth_cli.model.config import (
@@ -245,9 +245,8 @@ def read_checkpoint(path: str | Path) -> Checkpoint:
         raise InputError(path, "cannot load weights (not a PyTorch checkpoint, or one holding "
                                "objects other than tensors, which are refused)") from None
     except Exception as exc:  # torch raises many types for damaged files, with messages about its own code
-        reason = str(exc).strip().splitlines()[0].split(" (Could this error")[0] if str(exc).strip() else ""
-        raise InputError(path, "cannot load weights: a damaged or foreign checkpoint"
-                               + (f" ({reason[:160]})" if reason else "")) from None
+        reason = library_reason(exc).split(" (Could this error")[0]  # torch's guess at its own cause
+        raise InputError(path, f"cannot load weights: a damaged or foreign checkpoint ({reason})") from None
     return parse_checkpoint(obj, str(path))
 
 

@@ -12,7 +12,7 @@ import torch
 from torch import nn
 
 from sdgdepth_cli.ablation import Ablation
-from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.errors import InputError, library_reason
 from sdgdepth_cli.model.checkpoints import FORMAT_NAME, recorded_config, save_checkpoint
 from sdgdepth_cli.model.config import ModelConfig, config_to_dict
 from sdgdepth_cli.training.options import Position, TrainOptions
@@ -67,7 +67,7 @@ def read_training_checkpoint(path: Path) -> dict[str, Any]:
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # torch raises many types for corrupt files
-        raise InputError(path, f"cannot load checkpoint ({str(exc).strip().splitlines()[0][:200] if str(exc).strip() else type(exc).__name__})") from None
+        raise InputError(path, f"cannot load checkpoint ({library_reason(exc)})") from None
     if not isinstance(payload, dict) or payload.get("format") != FORMAT_NAME or "optimizer" not in payload:
         raise InputError(path, "not a training checkpoint of sdgdepth train (no optimizer state)")
     return payload
