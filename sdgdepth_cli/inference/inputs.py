@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -67,6 +68,7 @@ def prepare_into(source: Path, out_dir: Path, layout: str = "auto", splits: Sequ
                               limit=limit, observer=observer, checks=CheckPolicy(images=False))  # infer checks its frames itself
     wanted = set(summary.written) | set(summary.reused)
     if not wanted and summary.skipped:
+        _remove_if_empty(summary.manifest)
         first = summary.skipped[0]
         raise InputError(source, f"none of its {summary.frames} frame(s) could be prepared; "
                                  f"the first, {first.id}: {first.reason}")
@@ -74,3 +76,12 @@ def prepare_into(source: Path, out_dir: Path, layout: str = "auto", splits: Sequ
     skipped = [FrameFailure(s.id, f"not prepared: {s.reason}") for s in summary.skipped]
     warnings = [f"frame {frame_id}: {finding.message}" for frame_id, finding in summary.frame_warnings]
     return PreparedInput(entries, skipped, summary.layout, warnings)
+
+
+def _remove_if_empty(manifest: Path) -> None:
+    """Remove a manifest that lists no frame, and its folder if nothing else is in it: a run whose
+    every frame failed to prepare leaves no empty preparation behind for the next one to trip on."""
+    if manifest.is_file() and not read_manifest(manifest, allow_empty=True):
+        manifest.unlink()
+        with contextlib.suppress(OSError):  # not empty (an earlier run's files, the lock): it stays
+            manifest.parent.rmdir()

@@ -45,3 +45,16 @@ def test_a_training_frame_whose_left_image_is_a_fifo_is_named_so(tmp_path) -> No
     os.mkfifo(left)
     with pytest.raises(InputError, match="not a regular file but a FIFO; expected a left of frame"):
         read_training_manifest(manifest)
+
+
+def test_infer_on_a_folder_none_of_whose_frames_prepare_leaves_no_empty_manifest(tmp_path) -> None:
+    write_generic(tmp_path / "rig", kinds=("png",))
+    (tmp_path / "rig" / "calib.json").write_bytes(b"\xff\xfe{not utf-8")
+    for out in (tmp_path / "new", tmp_path / "kept"):
+        if out.name == "kept":
+            (out / "prepared").mkdir(parents=True)
+            (out / "prepared" / "notes.txt").write_text("the user's\n")
+        result = run_cli("infer", tmp_path / "rig", "--out", out)
+        assert result.exit_code == 1 and "not a UTF-8 text calibration file" in result.output
+        assert not (out / "prepared" / "manifest.jsonl").exists()
+    assert not (tmp_path / "new").exists() and (tmp_path / "kept" / "prepared" / "notes.txt").is_file()
