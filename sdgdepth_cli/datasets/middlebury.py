@@ -82,14 +82,15 @@ SCENE_DEPTH = 3
 """How deep below SOURCE scenes are looked for (``MiddEval3/trainingQ/Adirondack`` is 3)."""
 
 
-def _scene_folders(root: Path) -> list[Path]:
+def _scenes(root: Path) -> list[tuple[Path, SceneFiles]]:
+    """Every scene folder at most :data:`SCENE_DEPTH` below ``root`` (``root`` included), with its files."""
     below = (p for depth in range(1, SCENE_DEPTH + 1) for p in root.glob("/".join(["*"] * depth)))
     folders = [root, *sorted(p for p in below if p.is_dir() and not any(part.startswith(".") for part in p.parts))]
-    return [folder for folder in folders if scene_files(folder) is not None]
+    return [(folder, files) for folder in folders if (files := scene_files(folder)) is not None]
 
 
 def detect(root: Path) -> bool:
-    return bool(_scene_folders(root))
+    return bool(_scenes(root))
 
 
 def _scene_calibration(folder: Path, files: SceneFiles, options: LayoutOptions) -> MiddleburyCalibration:
@@ -112,9 +113,7 @@ def _scene_calibration(folder: Path, files: SceneFiles, options: LayoutOptions) 
     return MiddleburyCalibration(focal, baseline, given.doffs_px, scale, given.K)
 
 
-def _record(root: Path, folder: Path, options: LayoutOptions) -> FrameRecord:
-    files = scene_files(folder)
-    assert files is not None  # only scene folders are listed
+def _record(root: Path, folder: Path, files: SceneFiles, options: LayoutOptions) -> FrameRecord:
     frame_id = folder.relative_to(root).as_posix() if folder != root else root.resolve().name
     try:
         found = _scene_calibration(folder, files, options)
@@ -129,7 +128,7 @@ def _record(root: Path, folder: Path, options: LayoutOptions) -> FrameRecord:
 
 
 def list_frames(root: Path, options: LayoutOptions) -> list[FrameRecord]:
-    records = [_record(root, folder, options) for folder in _scene_folders(root)]
+    records = [_record(root, folder, files, options) for folder, files in _scenes(root)]
     if options.wants_everything():
         return records
     unknown = sorted(set(options.splits) - {record.id for record in records})

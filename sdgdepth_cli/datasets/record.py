@@ -17,6 +17,7 @@ import numpy as np
 
 from sdgdepth_cli.datasets.simulated_lidar import HINT_PATTERNS, simulated_hints
 from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.geometry import disparity_to_depth
 from sdgdepth_cli.io.calibration import StereoCalibration
 from sdgdepth_cli.io.images import read_image
 from sdgdepth_cli.io.lidar import lidar_depth_map, read_points
@@ -93,9 +94,7 @@ class DisparityGroundTruth:
     def read(self, shape: tuple[int, int]) -> np.ndarray:
         """Float32 ``(H, W)`` depth [m], 0 = no value; the size must match the left image."""
         measured = self.disparity(shape)
-        disparity = measured + np.float32(self.doffs_px)
-        known = (measured > 0) & (disparity > 0)
-        return np.where(known, self.focal_baseline / np.maximum(disparity, 1e-6), 0).astype(np.float32)
+        return disparity_to_depth(np.where(measured > 0, measured + np.float32(self.doffs_px), 0), self.focal_baseline)
 
     @property
     def readable_as_map(self) -> bool:
