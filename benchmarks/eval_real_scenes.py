@@ -46,6 +46,12 @@ PRIOR, PARTNER = "stereo-guided", "sgbm"
 ORACLE = "oracle"
 
 
+def scene_file_name(scene: str) -> str:
+    """A scene id as one file name (``2014/Adirondack`` -> ``2014_Adirondack``): the name of its
+    held-out checkpoint (``train_real``), manifest and network run here."""
+    return scene.replace("/", "_")
+
+
 def prepared(scenes: Path, folder: Path, pattern: str) -> Path:
     """``scenes`` prepared with ``pattern``'s hints into ``folder``; its manifest."""
     hints, density = PATTERNS[pattern]
@@ -58,7 +64,7 @@ def scene_manifests(manifest: Path) -> dict[str, Path]:
     """One manifest per scene under ``manifest``'s folder, by frame id."""
     out = {}
     for entry in read_manifest(manifest):
-        path = manifest.parent / "scenes" / f"{entry.id.replace('/', '_')}.jsonl"
+        path = manifest.parent / "scenes" / f"{scene_file_name(entry.id)}.jsonl"
         path.parent.mkdir(parents=True, exist_ok=True)
         write_manifest(path, [entry])
         out[entry.id] = path
@@ -75,10 +81,10 @@ def network_runs(manifest: Path, out: Path, weights: Path | None, held_out: Path
         return {scene: out for scene in ids}
     folders = {}
     for scene, scene_manifest in scene_manifests(manifest).items():
-        checkpoint = held_out / f"{scene.replace('/', '_')}.pt"
+        checkpoint = held_out / f"{scene_file_name(scene)}.pt"
         if not checkpoint.is_file():
             raise BenchmarkError(f"{checkpoint}: no held-out checkpoint for scene {scene!r}")
-        folders[scene] = out / scene.replace("/", "_")
+        folders[scene] = out / scene_file_name(scene)
         sdgdepth("infer", str(scene_manifest), "--out", str(folders[scene]), "--scale", "auto", "--overwrite",
                  "--weights", str(checkpoint))
     return folders

@@ -17,14 +17,16 @@ and the prior is not; this says whether it is, before the fusion decides. Saved 
 from __future__ import annotations
 
 import argparse
+import functools
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from benchmarks.eval_real_scenes import scene_file_name
 from benchmarks.harness import BenchmarkError, add_results_option, report
 from sdgdepth_cli.manifest import read_manifest
-from sdgdepth_cli.model import bundled_weights, load_model
+from sdgdepth_cli.model import DepthModel, bundled_weights, load_model
 from sdgdepth_cli.training.data import frame_tensors, load_frame
 
 FAR_OFF_PX = 2.0
@@ -37,10 +39,16 @@ def errors(disparity: np.ndarray, truth: np.ndarray) -> dict[str, float]:
     return {"epe": float(off.mean()), "far_off": float((off > FAR_OFF_PX).mean())}
 
 
+@functools.lru_cache(maxsize=2)
+def _model(weights: Path) -> DepthModel:
+    """The network of ``weights``, loaded once for every scene it is run on."""
+    return load_model(weights, device="cpu", inference_only=True)
+
+
 def inside(weights: Path, entry) -> dict[str, dict[str, float] | float]:
     """The rows of one scene through the network of ``weights``."""
     sample = frame_tensors(load_frame(entry), entry.focal_baseline)
-    model = load_model(weights, device="cpu", inference_only=True)
+    model = _model(weights)
     if model.inference_network.config.prior is None:
         raise BenchmarkError(f"{weights}: the {model.preset} network has no prior to compare stereo with")
     maps = model.predict(sample["left"][None], sample["right"][None], sample["hint"][None], entry.focal_baseline)
@@ -60,7 +68,7 @@ def measured(args: argparse.Namespace) -> dict:
     figures: dict[str, dict] = {}
     for entry in read_manifest(args.manifest):
         for label, source in networks.items():
-            weights = source / f"{entry.id.replace('/', '_')}.pt" if label == HELD_OUT else source
+            weights = source / f"{scene_file_name(entry.id)}.pt" if label == HELD_OUT else source
             if not Path(weights).is_file():
                 raise BenchmarkError(f"{weights}: not found (network {label}, scene {entry.id!r})")
             figures.setdefault(label, {})[entry.id] = inside(Path(weights), entry)

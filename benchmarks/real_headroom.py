@@ -41,11 +41,10 @@ from benchmarks.eval_real import (
     ground_truth_depth,
     names_from,
 )
-from benchmarks.eval_real_scenes import oracle
+from benchmarks.eval_real_scenes import oracle, scores
 from benchmarks.harness import BenchmarkError, add_results_option, report
 from sdgdepth_cli.baselines import METHODS
 from sdgdepth_cli.evaluation.hole_filling import fill_holes_like_devkit
-from sdgdepth_cli.evaluation.metrics import depth_metrics
 from sdgdepth_cli.geometry import depth_to_disparity
 from sdgdepth_cli.io.maps import read_map
 
@@ -55,12 +54,6 @@ WINDOWS = (5, 9)
 MARGIN_SHARE = 0.1
 FAR_OFF_PX = 2.0
 TARGET_SHARE = 0.9
-
-
-def scores(depth: np.ndarray, truth: np.ndarray) -> dict[str, float]:
-    """RMSE and MAE [mm] of ``depth`` against ``truth`` [m] where ``truth`` > 0, as ``score`` has them."""
-    metrics = depth_metrics(depth, truth)
-    return {"rmse": metrics["rmse"], "mae": metrics["mae"]}
 
 
 def zncc_cost(left: np.ndarray, right: np.ndarray, disparity: np.ndarray, window: int) -> np.ndarray:

@@ -25,6 +25,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+from benchmarks.eval_real_scenes import scene_file_name
 from benchmarks.harness import BenchmarkError
 from sdgdepth_cli.manifest import read_manifest, write_manifest
 
@@ -79,7 +80,7 @@ def main() -> None:
         for fold in folds:
             if fold != ALL and fold not in scenes:
                 raise BenchmarkError(f"--folds: no scene {fold!r} in {args.manifest} (scenes: {', '.join(scenes)})")
-            target = args.out / (f"{ALL}.pt" if fold == ALL else f"held_out/{fold.replace('/', '_')}.pt")
+            target = args.out / (f"{ALL}.pt" if fold == ALL else f"held_out/{scene_file_name(fold)}.pt")
             if target.is_file():
                 continue
             weights = train_fold(args.manifest, None if fold == ALL else fold, args.out / "folds" / fold, args)
