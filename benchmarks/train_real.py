@@ -1,8 +1,8 @@
 """Real-domain training of the default on Middlebury scenes, leave one scene out.
 
     python -m benchmarks.train_real --manifest PREPARED/manifest.jsonl --out runs/train_real \\
-        [--init sdgdepth_cli/weights/guided.pt] [--folds all|SCENE,...] [--repeat 60] [--lr 0.0002] \\
-        [--stereo-gate off] [--threads 2]
+        [--init sdgdepth_cli/weights/guided.pt | --continue-from PREVIOUS_OUT] [--folds all|SCENE,...] \\
+        [--repeat 60] [--lr 0.0002] [--stereo-gate off] [--train-only MODULE,...] [--selection-loss 0] [--threads 2]
 
 ``--manifest`` is a Middlebury folder prepared by ``sdgdepth prepare --layout middlebury`` (any
 hint pattern: training draws its own). For every scene ``S`` a fold trains on every other scene
@@ -15,6 +15,10 @@ vertical flips and the authors' photometric jitter, and the fusion's hint-agreem
 (``train --stereo-gate off``): the stereo branch learns real pixels, and the fusion learns where
 to trust it, instead of stereo counting only beside a hint. A fold already written is skipped; an
 interrupted one resumes (``train --resume``), so the script continues where a stopped run left.
+
+``--continue-from`` starts each fold from the same fold of an earlier run of this script (its
+``held_out/S.pt``, or ``all.pt``) instead of ``--init``: a second stage that still never saw
+its held-out scene.
 """
 
 from __future__ import annotations
@@ -43,15 +47,26 @@ def fold_manifest(manifest: Path, held_out: str | None, folder: Path) -> Path:
     return path
 
 
+def fold_weights(folder: Path, held_out: str | None) -> Path:
+    """Where a run of this script in ``folder`` keeps the weights of the fold without ``held_out``
+    (None: the fold of every scene)."""
+    return folder / (f"{ALL}.pt" if held_out is None else f"held_out/{scene_file_name(held_out)}.pt")
+
+
 def train_fold(manifest: Path, held_out: str | None, folder: Path, args: argparse.Namespace) -> Path:
     """One fold's training (resumed when interrupted); its final weights."""
     data = fold_manifest(manifest, held_out, folder)
     run = folder / "run"
+    init = args.init if args.continue_from is None else fold_weights(args.continue_from, held_out)
+    if not init.is_file():
+        raise BenchmarkError(f"fold {held_out or ALL}: no starting weights {init}")
     command = [sys.executable, "-m", "sdgdepth_cli", "train", "--data", str(data), "--out", str(run),
-               "--preset", "guided", "--init", str(args.init), "--epochs", "1", "--milestones", "1",
+               "--preset", "guided", "--init", str(init), "--epochs", "1", "--milestones", "1",
                "--batch-size", str(BATCH), "--crop", CROP, "--repeat", str(args.repeat), "--lr", str(args.lr),
                "--hints-from-gt", "uniform,lines", "--vertical-flip", "--seed", str(args.seed),
-               "--stereo-gate", args.stereo_gate, "--save-every", "10", "--threads", str(args.threads), "--json"]
+               "--stereo-gate", args.stereo_gate, "--train-only", args.train_only,
+               "--selection-loss", str(args.selection_loss), "--save-every", "10", "--threads", str(args.threads),
+               "--json"]
     if (run / "last.pt").is_file():
         command.append("--resume")
     done = subprocess.run(command, capture_output=True, text=True)
@@ -66,6 +81,8 @@ def main() -> None:
     parser.add_argument("--manifest", type=Path, required=True, help="prepared Middlebury manifest")
     parser.add_argument("--out", type=Path, required=True, help="folder of the folds' runs and weights")
     parser.add_argument("--init", type=Path, default=Path("sdgdepth_cli/weights/guided.pt"), help="starting weights")
+    parser.add_argument("--continue-from", type=Path, default=None,
+                        help="an earlier --out of this script: each fold starts from its weights there")
     parser.add_argument("--folds", default=None, help=f"comma-separated scenes to hold out, or {ALL} (default: every "
                                                       f"scene, then {ALL})")
     parser.add_argument("--repeat", type=int, default=60, help="samples per scene in the fold's one epoch")
@@ -73,6 +90,8 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=37, help="seed of the draws")
     parser.add_argument("--threads", type=int, default=2, help="CPU threads of each training run")
     parser.add_argument("--stereo-gate", default="off", help="train --stereo-gate: off (default) or a radius [px]")
+    parser.add_argument("--train-only", default="", help="train --train-only: the modules that learn (default: all)")
+    parser.add_argument("--selection-loss", type=float, default=0.0, help="train --selection-loss (default 0: off)")
     args = parser.parse_args()
     scenes = [entry.id for entry in read_manifest(args.manifest)]
     folds = args.folds.split(",") if args.folds else [*scenes, ALL]
@@ -80,7 +99,7 @@ def main() -> None:
         for fold in folds:
             if fold != ALL and fold not in scenes:
                 raise BenchmarkError(f"--folds: no scene {fold!r} in {args.manifest} (scenes: {', '.join(scenes)})")
-            target = args.out / (f"{ALL}.pt" if fold == ALL else f"held_out/{scene_file_name(fold)}.pt")
+            target = fold_weights(args.out, None if fold == ALL else fold)
             if target.is_file():
                 continue
             weights = train_fold(args.manifest, None if fold == ALL else fold, args.out / "folds" / fold, args)

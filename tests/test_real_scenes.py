@@ -110,6 +110,15 @@ def test_leave_one_scene_out_training_writes_a_checkpoint_per_fold_and_resumes(t
     assert again.returncode == 0 and again.stdout == ""  # the fold is there: nothing to do
     unknown = _run("train_real", *args[:4], "--folds", "gamma")
     assert unknown.returncode == 1 and "no scene 'gamma'" in unknown.stderr
+    stage2 = [*args[:2], "--out", tmp_path / "stage2", *args[4:], "--continue-from", tmp_path / "train",
+              "--train-only", "fusion", "--selection-loss", "1"]
+    continued = _run("train_real", *stage2)
+    assert continued.returncode == 0, continued.stderr
+    run = tmp_path / "stage2" / "folds" / "alpha" / "run"
+    assert json.loads((run / "history.jsonl").read_text().splitlines()[-1])["loss_selection"] is not None
+    no_start = _run("train_real", *stage2[:3], tmp_path / "stage3", *stage2[4:8], "--folds", "beta", "--continue-from",
+                    tmp_path / "train")
+    assert no_start.returncode == 1 and "beta.pt" in no_start.stderr and "no starting weights" in no_start.stderr
 
 
 @pytest.mark.slow

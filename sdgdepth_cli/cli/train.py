@@ -182,9 +182,13 @@ def training_observer(as_json: bool) -> Iterator[Observer]:
               help="Presets with a fusion (guided): stereo counts only where it agrees with the hints within RADIUS "
                    "px; off lets the fusion alone weigh it (for a stereo branch trained on the target domain). "
                    "Default: the preset's. Stored in the checkpoints.")
+@click.option("--selection-loss", "selection_loss", type=FiniteFloat(min=0), default=0.0, show_default=True,
+              help="Presets with a fusion (guided): weight of a loss that tells the fusion, per pixel, whether stereo "
+                   "or the prior is nearer the ground truth (0: the paper's objective only).")
 @threads_option()
 @json_option("No progress bar; print a JSON summary on stdout.")
-def train(preset: str, ablation: Ablation, stereo_gate: int | str | None, as_json: bool, **options: Any) -> None:
+def train(preset: str, ablation: Ablation, stereo_gate: int | str | None, selection_loss: float, as_json: bool,
+          **options: Any) -> None:
     """Train SDG-Depth with the paper's objective and schedule (Adam, MultiStepLR, clipping).
 
     Run data-parallel with e.g. `torchrun --nproc-per-node 2 -m sdgdepth_cli train ...`. Example,
@@ -197,12 +201,15 @@ def train(preset: str, ablation: Ablation, stereo_gate: int | str | None, as_jso
     from sdgdepth_cli.io.atomic import output_folder
     from sdgdepth_cli.model.config import get_preset
     from sdgdepth_cli.training.loop import train as run_training
-    from sdgdepth_cli.training.options import TrainOptions
+    from sdgdepth_cli.training.options import LossWeights, TrainOptions
 
     config = replace(get_preset(preset), ablation=ablation)
+    if selection_loss > 0 and config.prior is None:
+        raise click.BadParameter(f"needs a preset with a prior fusion (guided), not {preset}",
+                                 param_hint="'--selection-loss'")
     if stereo_gate is not None:
         config = replace(config, fusion_evidence_radius=None if stereo_gate == GATE_OFF else stereo_gate)
-    request = TrainOptions(config=config, preset=preset, **options)  # the other options are named as its fields
+    request = TrainOptions(config=config, preset=preset, loss_weights=LossWeights(selection=selection_loss), **options)  # the other options are named as its fields
     with out_lock(request.out):  # an --out it created and left empty goes when training fails: bad input leaves no trace
         output_folder(request.out)  # an unwritable --out fails now, not after the first epoch
         with training_observer(as_json) as observer:

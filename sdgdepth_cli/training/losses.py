@@ -11,6 +11,13 @@ paper writes L1:
 - hint: ``a * smoothL1(propagated hint, d_gt)`` [px], a = 0.5;
 - depth: ``lambda1 * smoothL1(depth, z_gt) + lambda2 * MSE(depth, z_gt)`` [m], lambdas 0.7,
   with ``z_gt = focal_baseline / d_gt``.
+
+With a prior fusion a fourth term may be asked for (``LossWeights.selection``, ours): the
+binary cross-entropy of stereo's weight against 1 where stereo is nearer the ground truth than
+the prior, 0 where the prior is, each pixel weighted by how much the choice matters (the
+difference of the two errors, at most :data:`SELECTION_MARGIN_CAP` px). The depth loss reaches
+the weight only through the blend, where nearly equal candidates give it almost no gradient;
+this term tells the fusion directly, on the pixels where one candidate is clearly the better.
 """
 
 from __future__ import annotations
@@ -30,6 +37,9 @@ HEAD_WEIGHTS = (0.5, 0.7, 1.0)
 """Within one scale: first auxiliary head, second auxiliary head, the scale's output."""
 REFINED_WEIGHT = 2.0
 """The disparity after disparity-depth conversion (DDC)."""
+SELECTION_MARGIN_CAP = 4.0
+"""Largest per-pixel weight of the selection term [px of error difference]: a pixel where the
+prior is 30 px off matters no more than one where it is 4 px off (both: take stereo)."""
 STEREO_HEAD_WEIGHTS: dict[Head, float] = {
     head: scale * weight for factor, scale in SCALE_WEIGHTS.items()
     for head, weight in zip(STAGE_HEADS[factor], HEAD_WEIGHTS, strict=True)
@@ -70,6 +80,23 @@ def depth_loss(depth: torch.Tensor, gt_depth: torch.Tensor, mask: torch.Tensor, 
     return weights.depth_l1 * masked_smooth_l1(depth, gt_depth, mask) + weights.depth_l2 * masked_mse(depth, gt_depth, mask)
 
 
+def selection_loss(stereo_weight: torch.Tensor, stereo: torch.Tensor, prior: torch.Tensor,
+                   gt_disparity: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """Weighted binary cross-entropy of ``stereo_weight`` (0..1) against "stereo is nearer
+    ``gt_disparity`` than ``prior``", over ``mask``; all ``(B, 1, H, W)``, disparities [px]. Each
+    pixel counts by ``min(| |stereo - gt| - |prior - gt| |, SELECTION_MARGIN_CAP)``."""
+    stereo_error = (stereo.detach() - gt_disparity).abs()
+    prior_error = (prior.detach() - gt_disparity).abs()
+    target = (stereo_error < prior_error).to(stereo_weight.dtype)
+    importance = (stereo_error - prior_error).abs().clamp(max=SELECTION_MARGIN_CAP) * mask
+    total = importance.sum()
+    if not bool(total > 0):
+        return stereo_weight.sum() * 0.0
+    eps = 1e-6
+    bce = F.binary_cross_entropy(stereo_weight.clamp(eps, 1 - eps), target, reduction="none")
+    return (bce * importance).sum() / total
+
+
 def sdg_depth_loss(outputs: NetworkOutput, gt_disparity: torch.Tensor, focal_baseline: torch.Tensor,
                    max_disparity: float, weights: LossWeights = LossWeights(),
                    with_propagation: bool = True) -> dict[str, torch.Tensor]:
@@ -87,12 +114,20 @@ def sdg_depth_loss(outputs: NetworkOutput, gt_disparity: torch.Tensor, focal_bas
     fb = focal_baseline.view(-1, 1, 1, 1).to(gt_disparity.dtype)
     gt_depth = torch.where(mask, fb / gt_disparity.clamp(min=1e-6), torch.zeros_like(gt_disparity))
     depth = depth_loss(outputs.depth, gt_depth, mask, weights)
-    return {"total": stereo + hint + depth, "stereo": stereo, "hint": hint, "depth": depth}
+    terms = {"stereo": stereo, "hint": hint, "depth": depth}
+    if weights.selection > 0:
+        if outputs.stereo_weight is None or outputs.prior is None:
+            raise ValueError("the selection loss needs a network with a prior fusion (the guided preset)")
+        terms["selection"] = weights.selection * selection_loss(outputs.stereo_weight, outputs.disparity_half,
+                                                                outputs.prior, gt_disparity, mask)
+    return {"total": sum(terms.values()), **terms}
 
 
 def loss_terms(options: TrainOptions) -> tuple[str, ...]:
     """The terms besides ``total`` that :func:`compute_loss` returns for ``options``."""
-    return ("hint", "photometric", "smoothness") if options.self_supervised is not None else ("stereo", "hint", "depth")
+    if options.self_supervised is not None:
+        return ("hint", "photometric", "smoothness")
+    return ("stereo", "hint", "depth", "selection") if options.loss_weights.selection > 0 else ("stereo", "hint", "depth")
 
 
 def compute_loss(outputs: NetworkOutput, batch: dict[str, torch.Tensor], options: TrainOptions) -> dict[str, torch.Tensor]:

@@ -24,6 +24,14 @@ class LossWeights:
     hint: float = 0.5
     depth_l1: float = 0.7
     depth_l2: float = 0.7
+    selection: float = 0.0
+    """The fusion's selection term (not the paper's; 0: off): stereo's weight against which of
+    stereo and the prior is nearer the ground truth, for networks with a prior fusion."""
+
+    def __post_init__(self) -> None:
+        values = (self.hint, self.depth_l1, self.depth_l2, self.selection)
+        if not all(math.isfinite(v) and v >= 0 for v in values):
+            raise ValueError(f"loss weights must be finite and non-negative, got {self}")
 
 
 @dataclass(frozen=True)

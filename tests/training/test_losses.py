@@ -2,15 +2,20 @@
 
 from __future__ import annotations
 
+import dataclasses
+import math
+
 import pytest
 import torch
 
 from sdgdepth_cli.model.outputs import Head, NetworkOutput, SupervisedHead
 from sdgdepth_cli.training.losses import (
+    SELECTION_MARGIN_CAP,
     STEREO_HEAD_WEIGHTS,
     masked_mse,
     masked_smooth_l1,
     sdg_depth_loss,
+    selection_loss,
     supervision_mask,
 )
 from sdgdepth_cli.training.options import LossWeights
@@ -120,3 +125,48 @@ def test_the_heads_order_does_not_weight_them():
     forward = sdg_depth_loss(_outputs(gt, heads, gt, gt), gt, fb, 192)["stereo"]
     backward = sdg_depth_loss(_outputs(gt, dict(reversed(heads.items())), gt, gt), gt, fb, 192)["stereo"]
     torch.testing.assert_close(backward, forward, rtol=1e-6, atol=0)
+
+
+def test_selection_term_by_hand():
+    """Stereo nearer on pixel 0 (errors 0 vs 3: weight 3), the prior on pixel 1 (5 vs 1: 4), a tie
+    on pixel 2 (no weight) and no ground truth on pixel 3: BCE of the weights 0.8, 0.3 against 1, 0."""
+    gt = torch.tensor([[[[10.0, 10.0, 10.0, 0.0]]]])
+    stereo = torch.tensor([[[[10.0, 15.0, 12.0, 4.0]]]])
+    prior = torch.tensor([[[[13.0, 11.0, 8.0, 9.0]]]])
+    weight = torch.tensor([[[[0.8, 0.3, 0.5, 0.9]]]], requires_grad=True)
+    loss = selection_loss(weight, stereo, prior, gt, supervision_mask(gt, 192))
+    expected = (3 * -math.log(0.8) + 4 * -math.log(0.7)) / 7
+    assert float(loss.detach()) == pytest.approx(expected)
+    loss.backward()
+    assert float(weight.grad[0, 0, 0, 0]) < 0 < float(weight.grad[0, 0, 0, 1])  # towards stereo, towards the prior
+    assert float(weight.grad[0, 0, 0, 2]) == 0.0 == float(weight.grad[0, 0, 0, 3])
+
+
+def test_selection_term_caps_a_pixel_s_weight():
+    gt = torch.tensor([[[[10.0, 10.0]]]])
+    stereo = torch.tensor([[[[10.0, 10.0]]]])
+    prior = torch.tensor([[[[50.0, 12.0]]]])  # 40 px off counts as SELECTION_MARGIN_CAP, 2 px off as 2
+    weight = torch.tensor([[[[0.5, 0.9]]]])
+    expected = (SELECTION_MARGIN_CAP * -math.log(0.5) + 2 * -math.log(0.9)) / (SELECTION_MARGIN_CAP + 2)
+    assert float(selection_loss(weight, stereo, prior, gt, gt > 0)) == pytest.approx(expected)
+
+
+def test_selection_term_joins_the_objective_only_when_asked():
+    fb = torch.tensor([10.0])
+    gt = torch.full((1, 1, 1, 2), 2.0)
+    outputs = _uniform(gt, 0.0, 0.0, torch.full_like(gt, 5.0))
+    assert "selection" not in sdg_depth_loss(outputs, gt, fb, 192)
+    with pytest.raises(ValueError, match="prior fusion"):
+        sdg_depth_loss(outputs, gt, fb, 192, LossWeights(selection=1.0))
+    fused = dataclasses.replace(outputs, disparity_half=gt + 1.0, prior=gt, stereo_weight=torch.full_like(gt, 0.5))
+    losses = sdg_depth_loss(fused, gt, fb, 192, LossWeights(selection=2.0))
+    assert float(losses["selection"]) == pytest.approx(2.0 * -math.log(0.5))
+    assert float(losses["total"]) == pytest.approx(float(losses["stereo"] + losses["hint"] + losses["depth"]
+                                                        + losses["selection"]))
+
+
+def test_loss_weights_refuse_negative_or_non_finite_values():
+    with pytest.raises(ValueError, match="finite and non-negative"):
+        LossWeights(selection=-1.0)
+    with pytest.raises(ValueError, match="finite and non-negative"):
+        LossWeights(hint=float("nan"))

@@ -130,3 +130,23 @@ def test_the_stereo_gate_is_the_presets_unless_set_and_bad_radii_are_refused(mon
     monkeypatch.undo()
     bad = run_cli("train", "--data", str(manifest), "--out", str(tmp_path / "bad"), "--stereo-gate", "0")
     assert bad.exit_code == 2 and "expected a radius in pixels (1 or more) or off, got '0'" in bad.output
+
+
+def test_the_selection_loss_reaches_a_guided_run_and_is_refused_without_a_fusion(monkeypatch, manifest, tmp_path):
+    options = _options_of(monkeypatch, manifest, tmp_path, "--preset", "guided", "--selection-loss", "0.5")
+    assert options.loss_weights.selection == 0.5
+    assert _options_of(monkeypatch, manifest, tmp_path / "plain").loss_weights.selection == 0.0
+    monkeypatch.undo()
+    bad = run_cli("train", "--data", str(manifest), "--out", str(tmp_path / "bad"), "--preset", "lite",
+                  "--selection-loss", "1")
+    assert bad.exit_code == 2 and "needs a preset with a prior fusion (guided), not lite" in bad.output
+    assert not (tmp_path / "bad").exists()
+
+
+def test_a_guided_run_with_the_selection_loss_logs_its_term(manifest, tmp_path):
+    out = tmp_path / "run"
+    result = run_cli("train", "--data", str(manifest), "--out", str(out), "--preset", "guided", "--epochs", "1",
+                     "--batch-size", "2", "--crop", "128x256", "--selection-loss", "1", "--json", "--device", "cpu")
+    assert result.exit_code == 0, result.output
+    record = json.loads((out / "history.jsonl").read_text().splitlines()[-1])
+    assert record["loss_selection"] is not None and record["loss_selection"] >= 0
