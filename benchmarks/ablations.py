@@ -3,7 +3,7 @@
     python -m benchmarks.ablations --data prepared/train/manifest.jsonl \\
         --val prepared/val/manifest.jsonl --out runs/ablations --preset lite --epochs 2 --crop 128x512
 
-Variants: full, and one per switch of ``sdgdepth_cli.ablation.Ablation``, named after its
+Variants: full, and one per switch of ``sdgdepth_cli.model.ablation.Ablation``, named after its
 ``train`` flag (no_propagation, no_confidence_modulation, no_conversion, fixed_window). Every variant uses the same seed, data, schedule and crop; a rerun resumes unfinished variants.
 Prints one JSON report (``evaluate`` of ``eval_synth``, model rows only) per variant; all of them
 are written to ``OUT/ablations.json`` and ``benchmarks/results/ablations.json`` (``--results DIR``).
@@ -32,8 +32,8 @@ import torch
 
 from benchmarks.eval_synth import evaluate
 from benchmarks.harness import add_results_option, write_results
-from sdgdepth_cli.ablation import Ablation
 from sdgdepth_cli.model import DepthModel, SDGDepthNet, load_model
+from sdgdepth_cli.model.ablation import Ablation
 from sdgdepth_cli.model.checkpoints import Checkpoint, load_state, network_config, read_checkpoint
 from sdgdepth_cli.model.config import ModelConfig, get_preset, switched_off
 from sdgdepth_cli.training.loop import FINAL_WEIGHTS, LAST_CHECKPOINT, train

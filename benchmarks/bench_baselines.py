@@ -7,7 +7,7 @@ the kitti-completion layout (split ``val``) and prepared by ``sdgdepth prepare``
 hints are ``proj_depth/velodyne_raw/image_02`` (the raw projection, with KITTI's LiDAR-camera
 occlusion artefacts), the ground truth is the semi-dense ``proj_depth/groundtruth/image_02``.
 
-Methods (``sdgdepth_cli.baselines``): LiDAR-only nearest-hint and Delaunay-linear
+Methods (``sdgdepth_cli.methods.classical``): LiDAR-only nearest-hint and Delaunay-linear
 interpolation, and OpenCV SGBM stereo without LiDAR. Scored with the KITTI devkit's semantics
 (holes in a prediction are filled the devkit's way), overall and for 0-20 m and 20-100 m::
 
@@ -31,13 +31,13 @@ from rich.markup import escape
 from rich.table import Table
 
 from benchmarks.harness import add_results_option, write_results
-from sdgdepth_cli.baselines import lidar_linear, lidar_nearest, sgbm_depth
 from sdgdepth_cli.datasets.options import LayoutOptions
 from sdgdepth_cli.datasets.prepare import prepare_dataset
 from sdgdepth_cli.evaluation.metrics import METRIC_BY_KEY, DepthRange, score_arrays
 from sdgdepth_cli.io.images import read_rgb
+from sdgdepth_cli.io.manifest import read_manifest
 from sdgdepth_cli.io.maps import read_map
-from sdgdepth_cli.manifest import read_manifest
+from sdgdepth_cli.methods.classical import lidar_linear, lidar_nearest, sgbm_depth
 from sdgdepth_cli.synth.generate import SynthRequest, generate
 from sdgdepth_cli.synth.rig import Rig
 

@@ -19,8 +19,8 @@ import torch
 
 from benchmarks.bench_model import load_preset, per_call_options, synthetic_frame
 from benchmarks.harness import seconds
-from sdgdepth_cli.heap import prefer_huge_pages
 from sdgdepth_cli.model.layers import ConvTranspose3d
+from sdgdepth_cli.runtime.heap import prefer_huge_pages
 
 
 def transposed_shapes(preset: str, height: int, width: int) -> list[tuple[tuple[int, ...], ConvTranspose3d]]:

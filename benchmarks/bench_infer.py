@@ -28,14 +28,14 @@ import numpy as np
 import torch
 
 from benchmarks.harness import add_results_option, write_results
-from sdgdepth_cli.heap import prefer_huge_pages
 from sdgdepth_cli.inference import OutputSpec, RunOptions, run_inference
 from sdgdepth_cli.inference.memory import peak_rss_mib
 from sdgdepth_cli.io.images import read_rgb
+from sdgdepth_cli.io.manifest import read_manifest
 from sdgdepth_cli.io.maps import read_map, write_map
 from sdgdepth_cli.io.output_paths import frame_output_path
-from sdgdepth_cli.manifest import read_manifest
 from sdgdepth_cli.model import load_model
+from sdgdepth_cli.runtime.heap import prefer_huge_pages
 from tests.fixtures.frames import write_ramp_frames
 
 

@@ -6,7 +6,7 @@ decoding, side by side, and the input consistency checks, per frame.
 Frames: the bundled ``sample_data/`` (prepared on the fly into a temporary folder) or ``--manifest``.
 Each frame's left image is decoded as stored (PNG) and re-encoded as JPEG (quality 95); the plain
 and the strict decode alternate call by call, so both see the same machine load. The checks
-(:func:`sdgdepth_cli.consistency.check_frame`) are timed on the decoded frames. Prints one JSON line
+(:func:`sdgdepth_cli.core.consistency.check_frame`) are timed on the decoded frames. Prints one JSON line
 with the CPU, the median times and their ratio, also saved as ``benchmarks/results/bench_input_checks.json``.
 """
 
@@ -24,11 +24,11 @@ import cv2
 import numpy as np
 
 from benchmarks.harness import add_results_option, alternating_medians, cpu_info, seconds, write_results
-from sdgdepth_cli.consistency import check_frame
+from sdgdepth_cli.core.consistency import check_frame
 from sdgdepth_cli.datasets.prepare import prepare_dataset
 from sdgdepth_cli.inference.frames import load_frame
+from sdgdepth_cli.io.manifest import read_manifest
 from sdgdepth_cli.io.strict_decode import decode_strictly
-from sdgdepth_cli.manifest import read_manifest
 
 SAMPLE = Path(__file__).resolve().parents[1] / "sample_data" / "kitti"
 

@@ -25,10 +25,10 @@ from dataclasses import fields, replace
 import torch
 
 from benchmarks.harness import add_results_option, seconds, write_results
-from sdgdepth_cli.heap import prefer_huge_pages
 from sdgdepth_cli.model import DepthModel, SDGDepthNet, bundled_weights, get_preset
 from sdgdepth_cli.model.checkpoints import load_state, read_checkpoint
 from sdgdepth_cli.model.config import ModelConfig
+from sdgdepth_cli.runtime.heap import prefer_huge_pages
 
 
 def parse_override(text: str) -> tuple[str, object]:

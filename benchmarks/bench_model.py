@@ -13,7 +13,7 @@ CPU-runnable copy of the authors' repository, never part of this one; its fp32 f
 the same weights and inputs), ``--exported FILE`` (an ONNX or TorchScript file of ``sdgdepth export``
 for the frame's size, through onnxruntime or TorchScript, fp32 only). Peak RSS is taken before any variant is loaded. The CPU line also
 says whether PyTorch's allocator uses transparent huge pages (``huge_pages``: on unless
-``THP_MEM_ALLOC_ENABLE=0``, see ``sdgdepth_cli/heap.py``); the reference, in the same process,
+``THP_MEM_ALLOC_ENABLE=0``, see ``sdgdepth_cli/runtime/heap.py``); the reference, in the same process,
 shares that setting, and it gains more from it than this network does.
 
     python -m benchmarks.bench_model --threads 2 --runs 3 [--preset official] [--reference DIR] [--processes 5]
@@ -44,7 +44,7 @@ from types import ModuleType
 from typing import TYPE_CHECKING
 
 from benchmarks.harness import add_results_option, cpu_info, seconds, write_results
-from sdgdepth_cli.heap import prefer_huge_pages
+from sdgdepth_cli.runtime.heap import prefer_huge_pages
 
 if TYPE_CHECKING:
     import torch
@@ -168,8 +168,8 @@ def load_preset(preset: str, inference_only: bool) -> DepthModel:
     """The model of ``preset`` (``official``: the reference fixture's stand-in for the authors'
     weights; else the bundled ones) as ``infer`` loads it (``inference_only``) or with its
     batch-norm network kept."""
-    from sdgdepth_cli.heap import release_free_memory
     from sdgdepth_cli.model import load_model
+    from sdgdepth_cli.runtime.heap import release_free_memory
     from tests.model.reference_weights import authors_state_dict
 
     weights = authors_state_dict() if preset == "official" else None  # the fixture's stand-in, or the bundle
@@ -238,7 +238,7 @@ def measure(options: Namespace) -> dict[str, object]:
         variants["reference"] = lambda: reference(left, right, hint, torch.tensor([fb]))
     exported_files = (options.exported or []) if options.child == "fp32" else []  # an exported file runs in fp32
     for path in exported_files:
-        from sdgdepth_cli.export import ExportedModel
+        from sdgdepth_cli.methods.exported import ExportedModel
 
         exported = ExportedModel(Path(path))
         variants[f"exported_{exported.engine}"] = functools.partial(exported.predict, left, right, hint, fb)

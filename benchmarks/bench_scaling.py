@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.harness import add_results_option, write_results
-from sdgdepth_cli.heap import prefer_huge_pages
+from sdgdepth_cli.runtime.heap import prefer_huge_pages
 
 DEFAULT_SIZES = "256x512,384x1280,768x1280,1152x1920"
 PRESETS = ("official", "lite", "guided")

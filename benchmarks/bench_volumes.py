@@ -21,8 +21,8 @@ import torch
 
 from benchmarks.bench_model import load_preset, per_call_options, synthetic_frame
 from benchmarks.harness import alternating_medians
-from sdgdepth_cli.heap import prefer_huge_pages
 from sdgdepth_cli.model import cost_volume, network
+from sdgdepth_cli.runtime.heap import prefer_huge_pages
 
 
 def recorded_calls(preset: str, height: int, width: int) -> list[tuple[tuple, dict]]:

@@ -19,9 +19,10 @@ import numpy as np
 
 from benchmarks.eval_real import sdgdepth
 from benchmarks.harness import BenchmarkError, add_results_option, report
-from sdgdepth_cli.export import ENGINE_FORMATS, SUFFIXES, WITHIN_M
+from sdgdepth_cli.convert.export import WITHIN_M
+from sdgdepth_cli.io.manifest import read_manifest
 from sdgdepth_cli.io.maps import read_map
-from sdgdepth_cli.manifest import read_manifest
+from sdgdepth_cli.methods.exported import ENGINE_FORMATS, SUFFIXES
 
 ENGINE_OF_SUFFIX = {SUFFIXES[fmt]: engine for engine, fmt in ENGINE_FORMATS.items()}
 

@@ -37,10 +37,10 @@ from benchmarks.ablations import PRIOR_VARIANTS, VARIANTS, knockout_network, pri
 from benchmarks.debian_packages import PackageError, unpacked_package
 from benchmarks.eval_synth import uniform_hint_depth
 from benchmarks.harness import BenchmarkError, add_results_option, report
-from sdgdepth_cli.baselines import METHODS
 from sdgdepth_cli.datasets.simulated_lidar import scan_line_hints
 from sdgdepth_cli.io.images import read_image
 from sdgdepth_cli.io.maps import write_map
+from sdgdepth_cli.methods.classical import METHODS
 from sdgdepth_cli.model import bundled_weights
 from sdgdepth_cli.model.checkpoints import network_config, read_checkpoint, save_checkpoint
 
@@ -153,7 +153,7 @@ def knockout_checkpoints(weights: Path | None, folder: Path) -> dict[str, Path]:
 
 def evaluate(work: Path, frames: Path, patterns: tuple[str, ...], methods: tuple[str, ...], weights: Path | None,
              knockouts: bool) -> dict[str, dict[str, dict[str, float]]]:
-    """Per pattern, per method (of :data:`NETWORK` and :data:`~sdgdepth_cli.baselines.METHODS`,
+    """Per pattern, per method (of :data:`NETWORK` and :data:`~sdgdepth_cli.methods.classical.METHODS`,
     then the knock-outs), the scores of :func:`score_method`."""
     variants = knockout_checkpoints(weights, work / "knockouts") if knockouts else {}
     results: dict[str, dict[str, dict[str, float]]] = {}

@@ -33,11 +33,11 @@ import numpy as np
 
 from benchmarks.eval_real import NETWORK, names_from, sdgdepth
 from benchmarks.harness import BenchmarkError, add_results_option, report
-from sdgdepth_cli.baselines import METHODS
 from sdgdepth_cli.evaluation.hole_filling import fill_holes_like_devkit
 from sdgdepth_cli.evaluation.metrics import depth_metrics
+from sdgdepth_cli.io.manifest import read_manifest, write_manifest
 from sdgdepth_cli.io.maps import read_map
-from sdgdepth_cli.manifest import read_manifest, write_manifest
+from sdgdepth_cli.methods.classical import METHODS
 
 PATTERNS = {"uniform": ("uniform", 0.05), "scan-lines": ("lines", 0.04)}
 """Each pattern's ``prepare --hints`` and ``--hint-density``."""

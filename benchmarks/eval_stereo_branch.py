@@ -25,7 +25,7 @@ import torch
 
 from benchmarks.eval_real_scenes import scene_file_name
 from benchmarks.harness import BenchmarkError, add_results_option, report
-from sdgdepth_cli.manifest import read_manifest
+from sdgdepth_cli.io.manifest import read_manifest
 from sdgdepth_cli.model import DepthModel, bundled_weights, load_model
 from sdgdepth_cli.training.data import frame_tensors, load_frame
 

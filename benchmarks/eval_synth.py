@@ -30,11 +30,11 @@ import torch
 
 from benchmarks.bench_lite import with_overrides
 from benchmarks.harness import add_results_option, write_results
-from sdgdepth_cli.baselines import METHODS, WIDE_PRIOR, DepthMethod, image_guided
 from sdgdepth_cli.evaluation.metrics import DepthRange, score_arrays
 from sdgdepth_cli.io.images import read_rgb
+from sdgdepth_cli.io.manifest import read_manifest
 from sdgdepth_cli.io.maps import read_map
-from sdgdepth_cli.manifest import read_manifest
+from sdgdepth_cli.methods.classical import METHODS, WIDE_PRIOR, DepthMethod, image_guided
 from sdgdepth_cli.model import DepthModel, SDGDepthNet, bundled_presets, bundled_weights, load_model
 from sdgdepth_cli.training.augment import Frame
 from sdgdepth_cli.training.sensor import SensorConfig, sensor_nuisances

@@ -41,11 +41,11 @@ from benchmarks.eval_real import PATTERNS, UNIFORM_DENSITY, fetch_aloe, sdgdepth
 from benchmarks.eval_synth import uniform_hint_depth
 from benchmarks.harness import BenchmarkError, add_results_option, report
 from benchmarks.support_truth import supported_pixels
-from sdgdepth_cli.geometry import depth_to_disparity
+from sdgdepth_cli.core.geometry import depth_to_disparity
 from sdgdepth_cli.inference.support import hint_rows
 from sdgdepth_cli.io.images import read_rgb
+from sdgdepth_cli.io.manifest import read_manifest
 from sdgdepth_cli.io.maps import read_map, write_map
-from sdgdepth_cli.manifest import read_manifest
 
 FRACTIONS = np.round(np.arange(0, 1, 0.05), 2)
 OFF_PX = 1.0

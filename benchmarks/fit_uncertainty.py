@@ -26,12 +26,12 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.harness import add_results_option, write_results
-from sdgdepth_cli.geometry import depth_to_disparity
+from sdgdepth_cli.core.geometry import depth_to_disparity
 from sdgdepth_cli.inference.support import SIGMA_MARGIN, unsupported_pixels
 from sdgdepth_cli.inference.uncertainty import MAX_SIGMA_M, UncertaintyModel, edge_range, feature_sigma, hint_reach
 from sdgdepth_cli.io.images import read_rgb
+from sdgdepth_cli.io.manifest import read_manifest
 from sdgdepth_cli.io.maps import read_map
-from sdgdepth_cli.manifest import read_manifest
 
 NORMAL_ONE_SIGMA = 0.6827
 """The share of a normal distribution within one standard deviation."""

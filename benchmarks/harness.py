@@ -15,7 +15,7 @@ from collections.abc import Callable
 from datetime import datetime, timezone
 from pathlib import Path
 
-from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.core.errors import InputError
 from sdgdepth_cli.io.atomic import write_text_atomic
 
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -64,7 +64,7 @@ class BenchmarkError(Exception):
 
 def report(name: str, measure: Callable[[], dict], table: Callable[[dict], str], options: argparse.Namespace) -> None:
     """The end of a script that prints a Markdown table: run ``measure`` (a :class:`BenchmarkError`,
-    or the package's :class:`~sdgdepth_cli.errors.InputError` on a bad file, ends the script with
+    or the package's :class:`~sdgdepth_cli.core.errors.InputError` on a bad file, ends the script with
     ``name: message``, exit status 1), print ``table`` of its figures, write
     them as JSON to ``options.out`` when given and to the results file in ``options.results``
     (:func:`write_results`)."""

@@ -26,7 +26,7 @@ from benchmarks.harness import add_results_option, write_results
 from sdgdepth_cli.inference.auto_precision import depth_drift, timed_predict
 from sdgdepth_cli.inference.frames import load_frame
 from sdgdepth_cli.inference.runner import stack_frames
-from sdgdepth_cli.manifest import read_manifest
+from sdgdepth_cli.io.manifest import read_manifest
 from sdgdepth_cli.model import load_model
 
 

@@ -21,8 +21,8 @@ import numpy as np
 import torch
 
 from benchmarks.eval_synth import RANGES, held_out_frames
-from sdgdepth_cli.baselines import lidar_linear
 from sdgdepth_cli.evaluation.metrics import score_arrays
+from sdgdepth_cli.methods.classical import lidar_linear
 from sdgdepth_cli.model.config import PriorConfig
 from sdgdepth_cli.model.prior import dense_prior
 

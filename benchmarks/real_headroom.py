@@ -43,10 +43,10 @@ from benchmarks.eval_real import (
 )
 from benchmarks.eval_real_scenes import oracle, scores
 from benchmarks.harness import BenchmarkError, add_results_option, report
-from sdgdepth_cli.baselines import METHODS
+from sdgdepth_cli.core.geometry import depth_to_disparity
 from sdgdepth_cli.evaluation.hole_filling import fill_holes_like_devkit
-from sdgdepth_cli.geometry import depth_to_disparity
 from sdgdepth_cli.io.maps import read_map
+from sdgdepth_cli.methods.classical import METHODS
 
 PRIOR = "stereo-guided"
 PHOTOMETRIC_CANDIDATES = (PRIOR, "sgbm", "lidar-linear")

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from sdgdepth_cli.geometry import depth_to_disparity, disparity_to_depth
+from sdgdepth_cli.core.geometry import depth_to_disparity, disparity_to_depth
 from sdgdepth_cli.inference.support import reach_radius, stereo_evidence
 from sdgdepth_cli.inference.uncertainty import hint_reach
 

@@ -7,7 +7,7 @@
 
 A table in the docs follows a line ``<!-- results-table: KIND [FILE] -->`` and is this module's
 rendering of the file, so that its figures are the ones a run measured and the file it names says
-when, where and with which command; ``tests/test_doc_figures.py`` renders each marked table again
+when, where and with which command; ``tests/docs/test_doc_figures.py`` renders each marked table again
 and compares. After rerunning a benchmark, paste the new rendering in place of the old table.
 
 Kinds: ``held-out`` (``eval_synth``: every method, overall and per depth range), ``real``

@@ -31,7 +31,7 @@ from pathlib import Path
 
 from benchmarks.eval_real_scenes import scene_file_name
 from benchmarks.harness import BenchmarkError
-from sdgdepth_cli.manifest import read_manifest, write_manifest
+from sdgdepth_cli.io.manifest import read_manifest, write_manifest
 
 ALL = "all"
 CROP = "256x384"

@@ -15,7 +15,7 @@ from sdgdepth_cli.cli.options import F, FiniteFloat, json_option, preset_option
 from sdgdepth_cli.io.plausibility import BASELINE_RANGE_M, FOCAL_RANGE_PX
 
 if TYPE_CHECKING:  # imported lazily at run time, so that `sdgdepth --help` stays fast
-    from sdgdepth_cli.convert import ConversionPlan, ConvertResult
+    from sdgdepth_cli.convert.files import ConversionPlan, ConvertResult
 
 MAP_FORMATS = ["png", "exr", "npy"]
 
@@ -57,7 +57,7 @@ def _report(result: ConvertResult, as_json: bool) -> None:
 def _plan(source: Path, target: Path, to: str | None, writable: tuple[str, ...] | None = None) -> ConversionPlan:
     """The conversion plan; a target folder is made ready first (writable, no stale
     temporaries), and so is a single file's folder (a file in its way is fatal, not a failed file)."""
-    from sdgdepth_cli.convert import plan_conversion
+    from sdgdepth_cli.convert.files import plan_conversion
     from sdgdepth_cli.io.atomic import output_folder
 
     plan = plan_conversion(source, target, to, writable)
@@ -105,8 +105,8 @@ def _geometry_command(direction: str) -> click.Command:
     @_json
     def command(source: Path, target: Path, manifest: Path | None, focal: float | None,
                 baseline: float | None, to: str | None, as_json: bool) -> None:
-        from sdgdepth_cli.convert import Calibration, convert_geometry
-        from sdgdepth_cli.manifest import read_manifest
+        from sdgdepth_cli.convert.files import Calibration, convert_geometry
+        from sdgdepth_cli.io.manifest import read_manifest
 
         if (manifest is None) == (focal is None or baseline is None):
             raise click.UsageError("give either --manifest or both --focal and --baseline")
@@ -133,7 +133,7 @@ def format_(source: Path, target: Path, kind: str, to: str | None, as_json: bool
     SOURCE is a map file (.png/.exr/.npy/.pfm) or a folder of them; TARGET is a file whose
     suffix picks the format, or a folder (then give --to).
     """
-    from sdgdepth_cli.convert import convert_format
+    from sdgdepth_cli.convert.files import convert_format
 
     if source.is_dir() and to is None:
         raise click.UsageError("converting a folder needs --to png, exr or npy")
@@ -159,8 +159,8 @@ def depth_to_points(source: Path, target: Path, manifest: Path, points_frame: st
     \b
         sdgdepth convert depth-to-points depth/ clouds/ --manifest prepared/manifest.jsonl
     """
-    from sdgdepth_cli.convert import convert_points
-    from sdgdepth_cli.manifest import read_manifest
+    from sdgdepth_cli.convert.files import convert_points
+    from sdgdepth_cli.io.manifest import read_manifest
 
     entries = read_manifest(manifest)
     plan = _plan(source, target, "ply" if source.is_dir() else None, (".ply",))
@@ -176,7 +176,7 @@ def depth_to_points(source: Path, target: Path, manifest: Path, points_frame: st
                                       "--preset); authors: {'model': state_dict} as the authors save.")
 def checkpoint(source: Path, target: Path, preset: str | None, to: str) -> None:
     """Convert a checkpoint (the authors' .pth or ours) into our format, or back."""
-    from sdgdepth_cli.convert import convert_checkpoint
+    from sdgdepth_cli.convert.files import convert_checkpoint
 
     done = convert_checkpoint(source, target, preset, to)
     click.echo(f"{target}: {to} checkpoint, preset {done.preset}, {done.tensors} tensors")

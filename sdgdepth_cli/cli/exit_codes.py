@@ -1,7 +1,7 @@
 """The exit statuses of every ``sdgdepth`` command, and the outcomes that end a command with them.
 
 Commands report, then raise :class:`SomeFailed` or :class:`GateFailed`; the boundary in
-:mod:`sdgdepth_cli.cli.main` turns these, :class:`~sdgdepth_cli.errors.InputError` and every
+:mod:`sdgdepth_cli.cli.main` turns these, :class:`~sdgdepth_cli.core.errors.InputError` and every
 other exception into one of the codes below, so the same mistake gets the same code everywhere.
 """
 

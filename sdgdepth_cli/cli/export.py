@@ -11,18 +11,18 @@ import click
 from sdgdepth_cli.cli.exit_codes import exit_status_help
 from sdgdepth_cli.cli.options import json_option, parse_size, preset_option
 
-EXPORT_FORMATS = ("onnx", "torchscript")  # sdgdepth_cli.export.FORMATS, literal so --help imports no torch
+EXPORT_FORMATS = ("onnx", "torchscript")  # sdgdepth_cli.methods.exported.FORMATS, literal so --help imports no torch
 
 
 def check_frames(manifest: Path, size: tuple[int, int]) -> list[tuple[Any, ...]]:
     """The frames of ``manifest`` as ``predict`` arguments; a frame of another size than ``size``
-    raises :class:`~sdgdepth_cli.errors.InputError` naming it."""
+    raises :class:`~sdgdepth_cli.core.errors.InputError` naming it."""
     import torch
 
-    from sdgdepth_cli.errors import InputError
+    from sdgdepth_cli.core.errors import InputError
     from sdgdepth_cli.inference.frames import load_frame
     from sdgdepth_cli.inference.runner import network_inputs
-    from sdgdepth_cli.manifest import read_manifest
+    from sdgdepth_cli.io.manifest import read_manifest
 
     frames = []
     for entry in read_manifest(manifest):
@@ -61,7 +61,8 @@ def export(fmt: str, weights: Path | None, preset: str | None, size: tuple[int, 
         sdgdepth prepare sample_data/kitti --out prepared
         sdgdepth export --format onnx --size 375x1242 --out guided.onnx --check prepared/manifest.jsonl
     """
-    from sdgdepth_cli.export import SUFFIXES, export_checked
+    from sdgdepth_cli.convert.export import export_checked
+    from sdgdepth_cli.methods.exported import SUFFIXES
 
     if out_path.suffix != SUFFIXES[fmt]:
         raise click.BadParameter(f"{fmt} files end in {SUFFIXES[fmt]}, not {out_path.suffix or 'nothing'}",

@@ -21,12 +21,12 @@ from sdgdepth_cli.cli.options import (
     split_option,
     threads_option,
 )
-from sdgdepth_cli.errors import InputError
-from sdgdepth_cli.precision import AUTO, PRECISIONS
+from sdgdepth_cli.core.errors import InputError
+from sdgdepth_cli.runtime.precision import AUTO, PRECISIONS
 
 if TYPE_CHECKING:  # imported lazily at run time, so that `sdgdepth --help` stays fast
     from sdgdepth_cli.inference import RunSummary, Shard
-    from sdgdepth_cli.launch import LaunchContext
+    from sdgdepth_cli.runtime.launch import LaunchContext
 
 FORMAT_CHOICES = {"png": ("png",), "exr": ("exr",), "both": ("png", "exr")}
 
@@ -67,7 +67,7 @@ def _parse_shard(_ctx: click.Context, _param: click.Parameter, text: str | None)
 
 def launch_context() -> LaunchContext:
     """This process's place under torchrun (alone: process 0 of 1)."""
-    from sdgdepth_cli.launch import LaunchContext
+    from sdgdepth_cli.runtime.launch import LaunchContext
 
     try:
         return LaunchContext.from_env()

@@ -1,11 +1,11 @@
 """The ``sdgdepth`` command group and its one error boundary; each subcommand lives in its own module.
 
 Every subcommand runs inside :meth:`Boundary.invoke`, which maps what the command raises to one
-line on stderr (values longer than a file name shortened, :func:`~sdgdepth_cli.errors.shorten`)
+line on stderr (values longer than a file name shortened, :func:`~sdgdepth_cli.core.errors.shorten`)
 and one exit status of :class:`~sdgdepth_cli.cli.exit_codes.ExitCode`:
 
 ===============================================  =========================================
-:class:`~sdgdepth_cli.errors.InputError`         1, ``Error: <file>: <problem>``
+:class:`~sdgdepth_cli.core.errors.InputError`         1, ``Error: <file>: <problem>``
 ``OSError`` (a full disk, permissions)           1, ``Error: <file>: <reason>``
 any other exception (a bug)                      1, one line; ``--debug`` shows the traceback
 click usage errors                               2 (click's own handling)
@@ -27,8 +27,8 @@ import click
 
 from sdgdepth_cli import __version__
 from sdgdepth_cli.cli.exit_codes import EXIT_STATUS_HELP, ExitCode, GateFailed, SomeFailed
-from sdgdepth_cli.errors import InputError, shorten
-from sdgdepth_cli.heap import prefer_huge_pages
+from sdgdepth_cli.core.errors import InputError, shorten
+from sdgdepth_cli.runtime.heap import prefer_huge_pages
 
 INTERRUPTED_MESSAGE = "interrupted: finished files are kept; rerun the same command to resume (train: with --resume)"
 

@@ -2,7 +2,7 @@
 
 The methods and layouts are literal here so that ``sdgdepth --help`` imports neither torch nor the
 dataset code; tests check them against the baselines and the layouts. Presets and precisions come
-from :mod:`sdgdepth_cli.model.config` and :mod:`sdgdepth_cli.precision`, which import no torch.
+from :mod:`sdgdepth_cli.model.config` and :mod:`sdgdepth_cli.runtime.precision`, which import no torch.
 """
 
 from __future__ import annotations
@@ -16,13 +16,13 @@ from typing import Any, TypeVar
 import click
 
 from sdgdepth_cli.model.config import PRESETS
-from sdgdepth_cli.precision import PRECISIONS
+from sdgdepth_cli.runtime.precision import PRECISIONS
 
 F = TypeVar("F", bound=Callable[..., Any])
 
 METHOD_CHOICES = ("network", "lidar-nearest", "lidar-linear", "lidar-morphological", "image-guided", "stereo-guided",
                   "sgbm")
-"""``infer --method``: the network, or a classical method of :data:`sdgdepth_cli.baselines.METHODS`."""
+"""``infer --method``: the network, or a classical method of :data:`sdgdepth_cli.methods.classical.METHODS`."""
 LAYOUT_CHOICES = ("auto", "kitti-completion", "ms2", "kitti-raw", "vkitti2", "generic", "middlebury")
 _DEVICE = re.compile(r"^(auto|cpu|cuda|cuda:\d+)$")
 
@@ -81,7 +81,7 @@ def device_option(help: str = "auto, cpu, cuda or cuda:N; auto picks this proces
 
 
 def _use_threads(_ctx: click.Context, _param: click.Parameter, value: int | None) -> None:
-    from sdgdepth_cli.threads import use_threads
+    from sdgdepth_cli.runtime.threads import use_threads
 
     used = use_threads(value)
     if value is not None and used < value:

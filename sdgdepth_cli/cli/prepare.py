@@ -84,7 +84,7 @@ def prepare(source: Path, out_dir: Path, layout: str, limit: int | None, overwri
     from rich.console import Console
 
     from sdgdepth_cli.cli.progress import DeferredProgress, ProgressObserver
-    from sdgdepth_cli.consistency import CheckPolicy
+    from sdgdepth_cli.core.consistency import CheckPolicy
     from sdgdepth_cli.datasets.options import LayoutOptions
     from sdgdepth_cli.datasets.prepare import prepare_dataset
 

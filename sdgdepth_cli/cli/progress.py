@@ -100,7 +100,7 @@ class DeferredProgress:
 
 
 class ProgressObserver:
-    """Every command's :class:`~sdgdepth_cli.observer.Observer` on its progress bar: a task per
+    """Every command's :class:`~sdgdepth_cli.core.observer.Observer` on its progress bar: a task per
     stage, the status values in the bar's extra ``columns`` (their ``fields`` start as given), each
     line said printed above the bar."""
 

@@ -13,7 +13,6 @@ from typing import TYPE_CHECKING, Any, TypeVar
 
 import click
 
-from sdgdepth_cli.ablation import Ablation
 from sdgdepth_cli.cli.exit_codes import exit_status_help
 from sdgdepth_cli.cli.options import (
     FiniteFloat,
@@ -25,9 +24,10 @@ from sdgdepth_cli.cli.options import (
     seed_option,
     threads_option,
 )
+from sdgdepth_cli.model.ablation import Ablation
 
 if TYPE_CHECKING:
-    from sdgdepth_cli.observer import Observer
+    from sdgdepth_cli.core.observer import Observer
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -126,7 +126,7 @@ def training_observer(as_json: bool) -> Iterator[Observer]:
     """The observer of ``train`` and ``adapt``: the progress bar with the step's loss, learning rate
     and skipped steps, and a line per epoch; with ``--json``, silent."""
     from sdgdepth_cli.cli.progress import DeferredProgress, ProgressObserver
-    from sdgdepth_cli.observer import SILENT
+    from sdgdepth_cli.core.observer import SILENT
 
     if as_json:
         yield SILENT

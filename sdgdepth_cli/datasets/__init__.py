@@ -12,10 +12,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+from sdgdepth_cli.core.errors import InputError
 from sdgdepth_cli.datasets import generic, kitti_completion, kitti_raw, middlebury, ms2, vkitti2
 from sdgdepth_cli.datasets.options import LayoutOptions
 from sdgdepth_cli.datasets.record import FrameRecord
-from sdgdepth_cli.errors import InputError
 
 # Detection order: most specific first (a depth-completion root also holds raw drives). MS2's
 # sync_data/<seq>/rgb/img_left matches none of the other layouts' markers. Middlebury comes last: its

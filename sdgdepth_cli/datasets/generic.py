@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from sdgdepth_cli.core.errors import InputError
 from sdgdepth_cli.datasets.options import LayoutOptions, unknown_split
 from sdgdepth_cli.datasets.record import (
     DepthImageHint,
@@ -19,7 +20,6 @@ from sdgdepth_cli.datasets.record import (
     PointCloudHint,
     no_calibration,
 )
-from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.io.calibration import StereoCalibration, read_calib_json
 from sdgdepth_cli.io.files import check_regular_file
 from sdgdepth_cli.io.lidar import POINT_SUFFIXES

@@ -20,10 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
+from sdgdepth_cli.core.errors import InputError
 from sdgdepth_cli.datasets.kitti_raw import CAM_TO_CAM, cached_calibration
 from sdgdepth_cli.datasets.options import LayoutOptions, unknown_split
 from sdgdepth_cli.datasets.record import DepthImageHint, FrameRecord, GroundTruth, no_calibration
-from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.io.calibration import StereoCalibration, read_intrinsics_txt
 from sdgdepth_cli.io.file_cache import cached_by_file_identity
 

@@ -25,9 +25,9 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
+from sdgdepth_cli.core.errors import InputError
 from sdgdepth_cli.datasets.options import LayoutOptions
 from sdgdepth_cli.datasets.record import DepthImageHint, DisparityGroundTruth, FrameRecord, SampledHint, no_calibration
-from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.io.calibration import (
     MIDDLEBURY_DISPARITY_SCALE_KEY,
     MiddleburyCalibration,

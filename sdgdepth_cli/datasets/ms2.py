@@ -28,9 +28,9 @@ from pathlib import Path
 
 import numpy as np
 
+from sdgdepth_cli.core.errors import InputError
 from sdgdepth_cli.datasets.options import ALL_SPLITS, LayoutOptions, unknown_split
 from sdgdepth_cli.datasets.record import DepthImageHint, FrameRecord, GroundTruth
-from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.io.calibration import read_ms2_calibration
 from sdgdepth_cli.io.file_cache import cached_by_file_identity
 

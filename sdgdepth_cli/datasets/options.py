@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.core.errors import InputError
 
 ALL_SPLITS = "all"
 

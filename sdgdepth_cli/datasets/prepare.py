@@ -8,12 +8,12 @@ Output (``out_dir``):
   sdgdepth's map conventions (Virtual KITTI 2 centimetres); otherwise referenced in place;
 - ``images/<id>_right.png``: only for KITTI's cropped validation frames, the raw right image cut
   to the crop window; other images are referenced in place;
-- ``manifest.jsonl`` (see :mod:`sdgdepth_cli.manifest`), merged with earlier runs' entries.
+- ``manifest.jsonl`` (see :mod:`sdgdepth_cli.io.manifest`), merged with earlier runs' entries.
 
 A hint pixel is kept only where both PNGs can hold it: depth <= 65535/256 m and disparity
 <= 65535/256 px, so the depth and disparity hints always have the same valid pixels; the hints
 left out are counted in the frame's warnings, never dropped without a word. Each frame's images
-and hints are checked to agree (:mod:`sdgdepth_cli.consistency`) on the hints as given.
+and hints are checked to agree (:mod:`sdgdepth_cli.core.consistency`) on the hints as given.
 
 One bad frame (unreadable file, missing calibration, size mismatch, a full disk...) is skipped
 and reported with a one-line reason (and dropped from the manifest if an earlier run had it);
@@ -32,21 +32,21 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from sdgdepth_cli.consistency import CheckPolicy, Finding, check_frame
+from sdgdepth_cli.core.consistency import CheckPolicy, Finding, check_frame
+from sdgdepth_cli.core.errors import InputError
+from sdgdepth_cli.core.geometry import depth_to_disparity
+from sdgdepth_cli.core.observer import SILENT, Observer
 from sdgdepth_cli.datasets import AUTO, open_layout
 from sdgdepth_cli.datasets.options import LayoutOptions
 from sdgdepth_cli.datasets.record import FrameRecord, check_shape
-from sdgdepth_cli.errors import InputError
-from sdgdepth_cli.geometry import depth_to_disparity
 from sdgdepth_cli.io.atomic import output_folder
 from sdgdepth_cli.io.calibration import StereoCalibration
 from sdgdepth_cli.io.folder_lock import folder_lock
 from sdgdepth_cli.io.images import read_rgb, write_rgb
+from sdgdepth_cli.io.manifest import MANIFEST_NAME, ManifestEntry, read_manifest, write_manifest
 from sdgdepth_cli.io.maps import PNG_SCALE, write_map
 from sdgdepth_cli.io.output_paths import check_frame_id, frame_output_path
 from sdgdepth_cli.io.provenance import NOT_DONE, Records, describe
-from sdgdepth_cli.manifest import MANIFEST_NAME, ManifestEntry, read_manifest, write_manifest
-from sdgdepth_cli.observer import SILENT, Observer
 
 PNG_MAX_VALUE = 65535 / PNG_SCALE  # largest depth [m] / disparity [px] a KITTI PNG holds
 MANIFEST_FLUSH_S = 10.0  # rewrite the manifest at least this often during a run

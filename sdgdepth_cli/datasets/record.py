@@ -15,9 +15,9 @@ from typing import Literal
 import cv2
 import numpy as np
 
+from sdgdepth_cli.core.errors import InputError
+from sdgdepth_cli.core.geometry import disparity_to_depth
 from sdgdepth_cli.datasets.simulated_lidar import HINT_PATTERNS, simulated_hints
-from sdgdepth_cli.errors import InputError
-from sdgdepth_cli.geometry import disparity_to_depth
 from sdgdepth_cli.io.calibration import StereoCalibration
 from sdgdepth_cli.io.images import read_image
 from sdgdepth_cli.io.lidar import lidar_depth_map, read_points

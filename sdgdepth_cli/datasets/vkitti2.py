@@ -10,9 +10,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from sdgdepth_cli.core.errors import InputError
 from sdgdepth_cli.datasets.options import LayoutOptions, unknown_split
 from sdgdepth_cli.datasets.record import FrameRecord, GroundTruth, SampledHint
-from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.io.calibration import StereoCalibration, read_vkitti2_calibration
 from sdgdepth_cli.io.file_cache import cached_by_file_identity
 

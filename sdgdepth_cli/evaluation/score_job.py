@@ -2,7 +2,7 @@
 them, summarise with the gates' verdicts, and write the reports.
 
 :func:`score_job` is what ``sdgdepth score`` calls once; it reports progress through an
-:class:`~sdgdepth_cli.observer.Observer`. Nothing here knows about the command line.
+:class:`~sdgdepth_cli.core.observer.Observer`. Nothing here knows about the command line.
 """
 
 from __future__ import annotations
@@ -12,13 +12,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.core.errors import InputError
+from sdgdepth_cli.core.observer import SILENT, Observer
 from sdgdepth_cli.evaluation import scoring
 from sdgdepth_cli.evaluation.gates import Gate
 from sdgdepth_cli.evaluation.reports import summary_dict, write_reports
 from sdgdepth_cli.evaluation.scoring import ScoreOptions, ScoreRun
 from sdgdepth_cli.io.atomic import output_folder
-from sdgdepth_cli.observer import SILENT, Observer
 
 
 @dataclass(frozen=True)
@@ -49,7 +49,7 @@ def score_job(request: ScoreRequest, observer: Observer = SILENT) -> tuple[Score
     the reports written to ``out_dir`` when given; ``observer`` hears of the ``score`` stage and each
     frame scored. Bad input (no ground truth, a missing
     prediction, an unreadable map, ``out_dir`` inside a folder it reads) raises
-    :class:`~sdgdepth_cli.errors.InputError`."""
+    :class:`~sdgdepth_cli.core.errors.InputError`."""
     if request.out_dir is not None:
         _check_out_dir(request.out_dir, request.pred, request.gt)
     if request.manifest is not None:

@@ -19,7 +19,7 @@ from pathlib import Path, PurePosixPath
 
 import numpy as np
 
-from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.core.errors import InputError
 from sdgdepth_cli.evaluation.metrics import (
     ALL_PIXELS,
     DepthRange,
@@ -29,11 +29,11 @@ from sdgdepth_cli.evaluation.metrics import (
     frame_metrics,
     summarise,
 )
+from sdgdepth_cli.io.manifest import read_manifest
 from sdgdepth_cli.io.maps import read_map
 from sdgdepth_cli.io.output_paths import frame_output_path
 from sdgdepth_cli.io.provenance import INFER_RECORDS, Records, differences
-from sdgdepth_cli.manifest import read_manifest
-from sdgdepth_cli.workers import process_pool
+from sdgdepth_cli.runtime.workers import process_pool
 
 PRED_SUFFIXES = (".png", ".exr", ".npy")
 

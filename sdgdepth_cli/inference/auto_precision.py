@@ -1,6 +1,6 @@
 """``infer --precision auto``: bf16 only where, on this machine, it is both faster than fp32 and
 within :data:`MAX_DRIFT` of its depth; else fp32. A CPU without bf16 kernels
-(:func:`~sdgdepth_cli.precision.has_native_kernels`) keeps fp32 without trying bf16.
+(:func:`~sdgdepth_cli.runtime.precision.has_native_kernels`) keeps fp32 without trying bf16.
 
 Decided once per run, on its first batch: each candidate runs twice and the second (warm) call
 is timed, so one-time costs (kernel selection, allocation) count for neither. That batch's
@@ -17,7 +17,7 @@ from typing import Any
 
 import torch
 
-from sdgdepth_cli.precision import has_native_kernels
+from sdgdepth_cli.runtime.precision import has_native_kernels
 
 CANDIDATES = ("fp32", "bf16")
 MAX_DRIFT = 0.01

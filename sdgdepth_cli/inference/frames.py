@@ -14,17 +14,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sdgdepth_cli.consistency import Finding, check_frame
-from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.core.consistency import Finding, check_frame
+from sdgdepth_cli.core.errors import InputError
 from sdgdepth_cli.io.images import read_rgb
+from sdgdepth_cli.io.manifest import ManifestEntry
 from sdgdepth_cli.io.maps import read_map
-from sdgdepth_cli.manifest import ManifestEntry
 
 
 @dataclass(frozen=True)
 class Frame:
     """One decoded frame: images uint8 RGB ``(H, W, 3)``, hint disparity float32 ``(H, W)`` px,
-    and what :func:`~sdgdepth_cli.consistency.check_frame` found wrong with them (when asked)."""
+    and what :func:`~sdgdepth_cli.core.consistency.check_frame` found wrong with them (when asked)."""
 
     entry: ManifestEntry
     left: np.ndarray

@@ -7,11 +7,11 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.core.errors import InputError
+from sdgdepth_cli.core.observer import SILENT, Observer
 from sdgdepth_cli.inference.frames import FrameFailure
 from sdgdepth_cli.io.files import check_regular_file
-from sdgdepth_cli.manifest import MANIFEST_NAME, ManifestEntry, read_manifest
-from sdgdepth_cli.observer import SILENT, Observer
+from sdgdepth_cli.io.manifest import MANIFEST_NAME, ManifestEntry, read_manifest
 
 #: Where a dataset folder given to ``infer`` is prepared, inside the output folder.
 PREPARED_FOLDER = "prepared"
@@ -60,7 +60,7 @@ def prepare_into(source: Path, out_dir: Path, layout: str = "auto", splits: Sequ
     """Prepare the dataset folder ``source`` (its first ``limit`` frames) into ``out_dir/prepared``,
     resuming an earlier preparation there (telling ``observer``), and return those frames. Raises :class:`InputError`
     when ``source`` is no dataset ``prepare`` understands or none of its frames can be prepared."""
-    from sdgdepth_cli.consistency import CheckPolicy
+    from sdgdepth_cli.core.consistency import CheckPolicy
     from sdgdepth_cli.datasets.options import LayoutOptions
     from sdgdepth_cli.datasets.prepare import prepare_dataset
 

@@ -2,7 +2,7 @@
 prepare first), the model or classical method, the run, and the frames prepare could not make.
 
 :func:`infer_job` is what ``sdgdepth infer`` calls once; it reports progress and one-line
-messages through an :class:`~sdgdepth_cli.observer.Observer`.
+messages through an :class:`~sdgdepth_cli.core.observer.Observer`.
 """
 
 from __future__ import annotations
@@ -13,7 +13,8 @@ from typing import Any
 
 import torch
 
-from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.core.errors import InputError
+from sdgdepth_cli.core.observer import SILENT, Observer
 from sdgdepth_cli.inference.frames import FrameFailure
 from sdgdepth_cli.inference.inputs import check_dataset, find_manifest, prepare_into
 from sdgdepth_cli.inference.outputs import OutputSpec, check_outputs
@@ -23,10 +24,9 @@ from sdgdepth_cli.inference.runner import Predictor, run_inference
 from sdgdepth_cli.inference.summary import RunSummary
 from sdgdepth_cli.inference.support import support_constants
 from sdgdepth_cli.inference.uncertainty import FITTED
-from sdgdepth_cli.launch import LaunchContext
-from sdgdepth_cli.manifest import ManifestEntry, read_manifest
-from sdgdepth_cli.observer import SILENT, Observer
-from sdgdepth_cli.precision import AUTO
+from sdgdepth_cli.io.manifest import ManifestEntry, read_manifest
+from sdgdepth_cli.runtime.launch import LaunchContext
+from sdgdepth_cli.runtime.precision import AUTO
 
 MAX_LISTED_REDONE = 5
 """Frames redone for other inputs are named up to this many; all are counted."""
@@ -71,10 +71,10 @@ class InferRequest:
 def infer_job(request: InferRequest, launch: LaunchContext, observer: Observer = SILENT) -> RunSummary:
     """Run ``request`` as process ``launch`` (of torchrun, or alone): its shard of the frames.
 
-    Input problems found before the first frame raise :class:`~sdgdepth_cli.errors.InputError`;
+    Input problems found before the first frame raise :class:`~sdgdepth_cli.core.errors.InputError`;
     the summary counts the frames that failed, those prepare could not make included."""
-    from sdgdepth_cli.devices import resolve_device
     from sdgdepth_cli.io.atomic import output_folder
+    from sdgdepth_cli.runtime.devices import resolve_device
 
     device = resolve_device(request.device, launch.local_rank)
     shard = request.shard.of_process(launch)
@@ -109,8 +109,8 @@ def infer_job(request: InferRequest, launch: LaunchContext, observer: Observer =
 def _predictor(request: InferRequest, device: torch.device) -> tuple[Predictor, dict[str, Any]]:
     """The network with ``request``'s weights, or the classical method it names; and what its
     outputs depend on besides the inputs (the method, the weights' stamp)."""
-    from sdgdepth_cli.baselines import BaselinePredictor
     from sdgdepth_cli.io.provenance import stamp
+    from sdgdepth_cli.methods.classical import BaselinePredictor
     from sdgdepth_cli.model import bundled_weights, load_model
 
     if request.method != "network":
@@ -125,7 +125,7 @@ def _predictor(request: InferRequest, device: torch.device) -> tuple[Predictor, 
 def _exported(request: InferRequest) -> Predictor:
     """The exported file ``request.weights`` for ``request.engine``; what the engine cannot do is
     refused in one line (another format, a GPU, a reduced precision)."""
-    from sdgdepth_cli.export import ENGINE_FORMATS, SUFFIXES, ExportedModel
+    from sdgdepth_cli.methods.exported import ENGINE_FORMATS, SUFFIXES, ExportedModel
 
     fmt = ENGINE_FORMATS[request.engine]
     if request.weights is None or request.weights.suffix != SUFFIXES[fmt]:

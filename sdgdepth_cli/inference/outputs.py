@@ -40,15 +40,15 @@ from typing import Any
 
 import numpy as np
 
-from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.core.errors import InputError
 from sdgdepth_cli.inference.frames import Frame, FrameFailure
 from sdgdepth_cli.inference.preview import depth_preview
 from sdgdepth_cli.io.images import write_image, write_rgb
+from sdgdepth_cli.io.manifest import ManifestEntry
 from sdgdepth_cli.io.maps import write_exr, write_map
 from sdgdepth_cli.io.output_paths import EXTRAS, RESERVED_FOLDERS, frame_output_path
 from sdgdepth_cli.io.points import write_point_cloud
 from sdgdepth_cli.io.provenance import INFER_RECORDS, Records, as_recorded, differences, stamp
-from sdgdepth_cli.manifest import ManifestEntry
 
 FORMATS = ("png", "exr")
 SUFFIX_OF = {"preview": ".jpg", "points": ".ply", "lidar-points": ".ply"}

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.core.errors import InputError
 from sdgdepth_cli.inference.memory import estimate_peak_mib, largest_fitting_scale
 from sdgdepth_cli.inference.scaling import SCALE_STEP, range_scale, scaled_size
 

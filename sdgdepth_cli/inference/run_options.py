@@ -7,8 +7,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from sdgdepth_cli.inference.plan import ScaleRequest
-from sdgdepth_cli.launch import LaunchContext
-from sdgdepth_cli.manifest import ManifestEntry
+from sdgdepth_cli.io.manifest import ManifestEntry
+from sdgdepth_cli.runtime.launch import LaunchContext
 
 
 @dataclass(frozen=True)

@@ -16,6 +16,7 @@ from typing import Any, Protocol
 import numpy as np
 import torch
 
+from sdgdepth_cli.core.observer import SILENT, Observer
 from sdgdepth_cli.inference.auto_precision import CANDIDATES, choose_precision
 from sdgdepth_cli.inference.frames import BatchLoader, Frame, FrameFailure, plan_batches
 from sdgdepth_cli.inference.memory import available_mib, peak_rss_mib
@@ -25,10 +26,9 @@ from sdgdepth_cli.inference.run_options import RunOptions
 from sdgdepth_cli.inference.scaling import resample_hint, resize_image, restore_maps, scaled_size
 from sdgdepth_cli.inference.summary import RunSummary
 from sdgdepth_cli.inference.support import finish_maps
+from sdgdepth_cli.io.manifest import ManifestEntry
 from sdgdepth_cli.io.provenance import NOT_DONE
-from sdgdepth_cli.manifest import ManifestEntry
-from sdgdepth_cli.observer import SILENT, Observer
-from sdgdepth_cli.precision import AUTO, check_precision, has_native_kernels
+from sdgdepth_cli.runtime.precision import AUTO, check_precision, has_native_kernels
 
 
 class Predictor(Protocol):
@@ -126,10 +126,10 @@ def run_inference(model: Predictor, entries: Sequence[ManifestEntry], spec: Outp
     The network runs at ``scale`` (:mod:`~sdgdepth_cli.inference.plan`), its maps brought back to
     each input's size. On the CPU, a run whose estimated peak memory for one batch exceeds
     ``memory_limit_mib`` (default: what the system has available) is refused before the first
-    frame with :class:`~sdgdepth_cli.errors.InputError`. Hints beyond the network's disparity
+    frame with :class:`~sdgdepth_cli.core.errors.InputError`. Hints beyond the network's disparity
     range are said once, to ``observer`` and in ``summary.warnings``, and so is a reduced
     ``precision`` asked for on a CPU without kernels for it. Each frame's inputs are checked to
-    agree (:mod:`~sdgdepth_cli.consistency`); what disagrees is said to ``observer`` and
+    agree (:mod:`~sdgdepth_cli.core.consistency`); what disagrees is said to ``observer`` and
     listed in ``summary.frame_warnings``, or with ``strict`` fails the frame. Raises ValueError
     for a bad ``batch_size`` or ``precision``.
     """

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
 
-from sdgdepth_cli.consistency import Finding
+from sdgdepth_cli.core.consistency import Finding
 from sdgdepth_cli.inference.frames import FrameFailure
 
 

@@ -15,7 +15,7 @@ sees phantom obstacles; with the mask they are 0, "no value", in every map.
   :data:`MIN_HINT_WEIGHT`, one hint's worth.
 - *Stereo evidence for the value*: on a textured patch (grey-level standard deviation of at least
   :data:`MIN_TEXTURE` over :data:`TEXTURE_WINDOW`, above a camera's noise), OpenCV's semi-global
-  matcher with its left-right and uniqueness checks (:func:`~sdgdepth_cli.baselines.sgbm_disparity`)
+  matcher with its left-right and uniqueness checks (:func:`~sdgdepth_cli.methods.classical.sgbm_disparity`)
   finds a match within :data:`STEREO_TOLERANCE_PX` of the map's disparity, at least
   :data:`EDGE_MARGIN` px inside the region where it does. Without the texture test, the matcher's
   smoothing carries a wall's disparity into the flat sky beside it, where a network that did the
@@ -33,9 +33,9 @@ import cv2
 import numpy as np
 import torch
 
-from sdgdepth_cli.baselines import SGBM_BLOCK_SIZE, sgbm_disparity
-from sdgdepth_cli.geometry import depth_to_disparity
+from sdgdepth_cli.core.geometry import depth_to_disparity
 from sdgdepth_cli.inference.uncertainty import add_uncertainty, hint_reach, mask_maps
+from sdgdepth_cli.methods.classical import SGBM_BLOCK_SIZE, sgbm_disparity
 from sdgdepth_cli.model.config import PriorConfig
 from sdgdepth_cli.model.prior import joint_bilateral_prior, window_offsets
 

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from sdgdepth_cli.geometry import depth_to_disparity
+from sdgdepth_cli.core.geometry import depth_to_disparity
 
 EDGE_WINDOW = 4
 """Half the side of the window whose disparity range measures an edge (9 x 9 px)."""

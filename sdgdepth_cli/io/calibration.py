@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.core.errors import InputError
 from sdgdepth_cli.io.files import read_text
 from sdgdepth_cli.io.plausibility import BASELINE_RANGE_M, FOCAL_RANGE_PX, number, plausible
 from sdgdepth_cli.io.safe_pickle import load_npy_dict

@@ -17,7 +17,7 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.core.errors import InputError
 
 MAX_MEGAPIXELS = 100
 MAX_PIXELS = MAX_MEGAPIXELS * 1_000_000

@@ -17,7 +17,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.core.errors import InputError
 from sdgdepth_cli.io.atomic import write_bytes_atomic
 from sdgdepth_cli.io.files import read_bytes
 from sdgdepth_cli.io.image_size import JPEG_SOI, PNG_SIGNATURE, check_size, header_size

@@ -35,7 +35,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.core.errors import InputError
 from sdgdepth_cli.io.calibration import StereoCalibration
 
 POINT_SUFFIXES = (".bin", ".npy")

@@ -27,7 +27,7 @@ import cv2
 import numpy as np
 import OpenEXR
 
-from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.core.errors import InputError
 from sdgdepth_cli.io.atomic import atomic_path, write_bytes_atomic
 from sdgdepth_cli.io.files import check_regular_file
 from sdgdepth_cli.io.image_size import check_size

@@ -11,7 +11,7 @@ from __future__ import annotations
 import re
 from pathlib import Path, PurePosixPath
 
-from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.core.errors import InputError
 
 _UNUSABLE = re.compile(r"[/\\\x00-\x1f\x7f]")
 """Characters no id part may hold: path separators (``/``, and ``\\`` for other systems), NUL and

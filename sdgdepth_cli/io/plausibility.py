@@ -12,7 +12,7 @@ import math
 import numbers
 from os import PathLike
 
-from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.core.errors import InputError
 
 FOCAL_RANGE_PX = (1.0, 100_000.0)
 BASELINE_RANGE_M = (0.001, 10.0)

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 from numpy.lib import format as npy_format
 
-from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.core.errors import InputError
 
 # numpy's reconstruction helpers, taken from what numpy itself pickles, so that no private
 # module has to be imported; numpy 1.x names them ``numpy.core.multiarray.*``, 2.x

@@ -28,7 +28,7 @@ from typing import IO
 import cv2
 import numpy as np
 
-from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.core.errors import InputError
 
 DECODER_LINE = re.compile(
     r"Corrupt JPEG data|Premature end of JPEG file|Invalid SOS parameters for sequential JPEG"

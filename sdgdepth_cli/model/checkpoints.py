@@ -29,7 +29,7 @@ import torch
 from torch import nn
 
 from sdgdepth_cli import __version__
-from sdgdepth_cli.errors import InputError, library_reason
+from sdgdepth_cli.core.errors import InputError, library_reason
 from sdgdepth_cli.io.atomic import write_bytes_atomic
 from sdgdepth_cli.io.files import check_regular_file
 from sdgdepth_cli.model.config import (

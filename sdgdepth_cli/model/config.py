@@ -13,7 +13,7 @@ from collections.abc import Iterable, Mapping
 from dataclasses import asdict, dataclass, fields, replace
 from typing import Any
 
-from sdgdepth_cli.ablation import Ablation
+from sdgdepth_cli.model.ablation import Ablation
 
 
 @dataclass(frozen=True)
@@ -217,7 +217,7 @@ def get_preset(name: str) -> ModelConfig:
 
 def switched_off(config: ModelConfig, names: Iterable[str]) -> ModelConfig:
     """A copy of ``config`` with the components ``names`` off too (fields of
-    :class:`~sdgdepth_cli.ablation.Ablation`); ValueError naming an unknown one."""
+    :class:`~sdgdepth_cli.model.ablation.Ablation`); ValueError naming an unknown one."""
     return replace(config, ablation=config.ablation.without(names))
 
 

@@ -8,13 +8,13 @@ from pathlib import Path
 
 import torch
 
-from sdgdepth_cli.devices import resolve_device
-from sdgdepth_cli.errors import InputError
-from sdgdepth_cli.heap import release_free_memory
+from sdgdepth_cli.core.errors import InputError
 from sdgdepth_cli.model.checkpoints import load_state, network_config, parse_checkpoint, read_checkpoint
 from sdgdepth_cli.model.config import DEFAULT_PRESET, PRESETS
 from sdgdepth_cli.model.network import SDGDepthNet
 from sdgdepth_cli.model.predictor import DepthModel
+from sdgdepth_cli.runtime.devices import resolve_device
+from sdgdepth_cli.runtime.heap import release_free_memory
 
 BUNDLED_PRESET = DEFAULT_PRESET
 """The preset whose trained weights are used when no checkpoint is given."""

@@ -14,7 +14,7 @@ from sdgdepth_cli.model.folding import fold_batch_norm, weights_signature
 from sdgdepth_cli.model.network import SDGDepthNet
 from sdgdepth_cli.model.shapes import check_stereo_inputs
 from sdgdepth_cli.model.subpixel import fuse_nearest_upsampling
-from sdgdepth_cli.precision import check_precision, precision_scope
+from sdgdepth_cli.runtime.precision import check_precision, precision_scope
 
 PREDICT_FIELDS = {
     "depth": "depth",
@@ -90,7 +90,7 @@ class DepthModel:
 
         Args: ``left``, ``right`` ``(B, 3, H, W)`` RGB 0..255; ``hint_disparity`` ``(B, 1, H, W)`` px,
         0 = none; ``focal_baseline`` ``(B,)`` focal [px] x baseline [m] (a float for all); ``precision``:
-        one of :data:`~sdgdepth_cli.precision.PRECISIONS` (``fp32`` is IEEE fp32, on GPUs too). A bad
+        one of :data:`~sdgdepth_cli.runtime.precision.PRECISIONS` (``fp32`` is IEEE fp32, on GPUs too). A bad
         shape raises :class:`~sdgdepth_cli.model.shapes.ShapeError` (a ``ValueError``) naming it.
 
         Returns ``(B, H, W)`` float32 tensors on the model's device, under these keys (a stable API,
@@ -119,7 +119,7 @@ def padded_maps(network: SDGDepthNet, left: torch.Tensor, right: torch.Tensor, h
                 focal_baseline: torch.Tensor) -> dict[str, torch.Tensor]:
     """The network on frames of any size: padded to its size multiple (edge pixels repeated), run,
     and each of :data:`PREDICT_FIELDS` it has cropped back to ``(B, H, W)``. What ``predict`` and
-    the exported graphs (:mod:`sdgdepth_cli.export`) compute."""
+    the exported graphs (:mod:`sdgdepth_cli.convert.export`) compute."""
     h, w = left.shape[-2:]
     pad = symmetric_padding(h, w, network.config.size_multiple)
     out = network(*(F.pad(x, pad, mode="replicate") for x in (left, right, hint_disparity)), focal_baseline)

@@ -11,7 +11,7 @@ dense wherever the image has a hint at all.
 
 Written in torch rather than taken from OpenCV (whose joint bilateral filter averages a dense
 image and cannot skip empty pixels): the network computes it on its own device, inside a
-batch, and the classical baselines of :mod:`sdgdepth_cli.baselines` (image-guided without the
+batch, and the classical baselines of :mod:`sdgdepth_cli.methods.classical` (image-guided without the
 check, stereo-guided with it) are this same function.
 """
 

@@ -6,12 +6,12 @@ import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from sdgdepth_cli.observer import SILENT, Observer
+from sdgdepth_cli.core.observer import SILENT, Observer
+from sdgdepth_cli.runtime.workers import process_pool
 from sdgdepth_cli.synth.frame import render_frame
 from sdgdepth_cli.synth.lidar import LidarSpec
 from sdgdepth_cli.synth.rig import Rig
 from sdgdepth_cli.synth.writers import frame_outputs, write_calibration, write_frame
-from sdgdepth_cli.workers import process_pool
 
 
 @dataclass(frozen=True)

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.core.errors import InputError
 from sdgdepth_cli.io.atomic import write_bytes_atomic, write_text_atomic
 from sdgdepth_cli.io.calibration import StereoCalibration, read_kitti_calibration
 from sdgdepth_cli.io.images import write_rgb

@@ -24,16 +24,16 @@ from typing import Any
 import numpy as np
 import torch
 
-from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.core.errors import InputError
+from sdgdepth_cli.core.observer import SILENT, Observer
 from sdgdepth_cli.io.atomic import write_text_atomic
 from sdgdepth_cli.io.images import read_rgb
+from sdgdepth_cli.io.manifest import ManifestEntry
 from sdgdepth_cli.io.maps import read_map
-from sdgdepth_cli.launch import LaunchContext
-from sdgdepth_cli.manifest import ManifestEntry
 from sdgdepth_cli.model import DEFAULT_PRESET, bundled_weights, load_model
 from sdgdepth_cli.model.checkpoints import network_config, read_checkpoint
 from sdgdepth_cli.model.predictor import DepthModel
-from sdgdepth_cli.observer import SILENT, Observer
+from sdgdepth_cli.runtime.launch import LaunchContext
 from sdgdepth_cli.training.data import read_training_manifest
 from sdgdepth_cli.training.loop import FINAL_WEIGHTS, HISTORY, LAST_CHECKPOINT, train
 from sdgdepth_cli.training.options import SelfSupervisedWeights, TrainOptions

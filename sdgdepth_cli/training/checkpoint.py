@@ -11,8 +11,8 @@ from typing import Any
 import torch
 from torch import nn
 
-from sdgdepth_cli.ablation import Ablation
-from sdgdepth_cli.errors import InputError, library_reason
+from sdgdepth_cli.core.errors import InputError, library_reason
+from sdgdepth_cli.model.ablation import Ablation
 from sdgdepth_cli.model.checkpoints import FORMAT_NAME, recorded_config, save_checkpoint
 from sdgdepth_cli.model.config import ModelConfig, config_to_dict
 from sdgdepth_cli.training.options import Position, TrainOptions

@@ -18,12 +18,12 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
+from sdgdepth_cli.core.errors import InputError
 from sdgdepth_cli.datasets.simulated_lidar import simulated_hints
-from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.io.files import check_regular_file
 from sdgdepth_cli.io.images import read_rgb
+from sdgdepth_cli.io.manifest import ManifestEntry, read_manifest
 from sdgdepth_cli.io.maps import read_map
-from sdgdepth_cli.manifest import ManifestEntry, read_manifest
 from sdgdepth_cli.training.augment import AugmentConfig, Frame, augment
 from sdgdepth_cli.training.self_supervised import hide_hints
 from sdgdepth_cli.training.sensor import SensorConfig, sensor_nuisances

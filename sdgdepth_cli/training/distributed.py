@@ -9,8 +9,8 @@ import torch
 import torch.distributed as dist
 from torch import nn
 
-from sdgdepth_cli.devices import resolve_device
-from sdgdepth_cli.launch import LaunchContext
+from sdgdepth_cli.runtime.devices import resolve_device
+from sdgdepth_cli.runtime.launch import LaunchContext
 
 
 def join_process_group(device: str) -> tuple[LaunchContext, torch.device]:

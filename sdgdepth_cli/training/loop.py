@@ -32,13 +32,13 @@ from torch import nn
 from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import DataLoader, Subset
 
-from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.core.errors import InputError
+from sdgdepth_cli.core.observer import SILENT, Observer
 from sdgdepth_cli.io.atomic import write_text_atomic
-from sdgdepth_cli.launch import LaunchContext
 from sdgdepth_cli.model.checkpoints import load_state, read_checkpoint, save_checkpoint
 from sdgdepth_cli.model.network import SDGDepthNet
-from sdgdepth_cli.observer import SILENT, Observer
-from sdgdepth_cli.precision import autocast, check_precision, fp32_arithmetic
+from sdgdepth_cli.runtime.launch import LaunchContext
+from sdgdepth_cli.runtime.precision import autocast, check_precision, fp32_arithmetic
 from sdgdepth_cli.training.augment import AugmentConfig
 from sdgdepth_cli.training.checkpoint import (
     check_finite,

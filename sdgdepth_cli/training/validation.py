@@ -11,9 +11,9 @@ import torch.distributed as dist
 from torch.utils.data import DataLoader, Subset
 
 from sdgdepth_cli.evaluation.metrics import depth_metrics, mean_over_frames
-from sdgdepth_cli.launch import LaunchContext
 from sdgdepth_cli.model.network import SDGDepthNet
 from sdgdepth_cli.model.predictor import DepthModel
+from sdgdepth_cli.runtime.launch import LaunchContext
 from sdgdepth_cli.training.data import ValidationFrames
 
 VALIDATION_KEYS = ("mae", "rmse", "imae", "irmse", "abs_rel", "delta1")

@@ -16,8 +16,8 @@ import pytest
 
 from sdgdepth_cli.cli.exit_codes import EXIT_STATUS_HELP, ExitCode, exit_status_help
 from sdgdepth_cli.cli.options import METHOD_CHOICES
+from sdgdepth_cli.io.manifest import read_manifest, write_manifest
 from sdgdepth_cli.io.maps import write_map
-from sdgdepth_cli.manifest import read_manifest, write_manifest
 from tests.fixtures.cli import CHILD_ENV, module_command, run_cli, run_module
 from tests.fixtures.frames import write_ramp_frames
 
@@ -129,8 +129,8 @@ def test_every_help_documents_its_own_exit_statuses():
 
 
 def test_shared_choices_follow_the_code():
-    from sdgdepth_cli.baselines import METHODS
     from sdgdepth_cli.cli.train import train
+    from sdgdepth_cli.methods.classical import METHODS
     from sdgdepth_cli.model.config import PAPER_PRESET
 
     assert METHOD_CHOICES == ("network", *METHODS)

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 import torch
 
+from sdgdepth_cli.io.manifest import ManifestEntry, read_manifest, write_manifest
 from sdgdepth_cli.io.maps import read_map, write_map
-from sdgdepth_cli.manifest import ManifestEntry, read_manifest, write_manifest
 from sdgdepth_cli.model import bundled_weights
 from tests.fixtures.cli import run_cli
 
@@ -119,8 +119,8 @@ def test_checkpoint_bad_file_and_bad_preset(tmp_path, authors_weights):
 
 
 def test_a_single_file_takes_its_calibration_from_the_matching_frame(tmp_path):
-    from sdgdepth_cli.convert import Calibration
-    from sdgdepth_cli.errors import InputError
+    from sdgdepth_cli.convert.files import Calibration
+    from sdgdepth_cli.core.errors import InputError
 
     entries = [ManifestEntry(id=f"drive/{name}", left=tmp_path / "l.png", right=tmp_path / "r.png",
                              hint_depth=tmp_path / "h.png", hint_disparity=tmp_path / "p.png",

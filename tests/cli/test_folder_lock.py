@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.core.errors import InputError
 from sdgdepth_cli.io.folder_lock import folder_lock
 from tests.fixtures.cli import CHILD_ENV, run_cli
 

@@ -17,8 +17,8 @@ import torch
 
 from sdgdepth_cli.inference.frames import load_frame
 from sdgdepth_cli.inference.runner import stack_frames
+from sdgdepth_cli.io.manifest import read_manifest, write_manifest
 from sdgdepth_cli.io.maps import read_map
-from sdgdepth_cli.manifest import read_manifest, write_manifest
 from tests.fixtures.cli import CHILD_ENV, ROOT, module_command, run_cli
 from tests.fixtures.frames import write_ramp_frames
 

@@ -10,7 +10,11 @@ import numpy as np
 import pytest
 import torch
 
-from sdgdepth_cli.baselines import (
+from sdgdepth_cli.cli.exit_codes import ExitCode
+from sdgdepth_cli.io.images import read_rgb
+from sdgdepth_cli.io.manifest import read_manifest
+from sdgdepth_cli.io.maps import read_map
+from sdgdepth_cli.methods.classical import (
     METHODS,
     BaselinePredictor,
     image_guided,
@@ -19,10 +23,6 @@ from sdgdepth_cli.baselines import (
     lidar_nearest,
     stereo_guided,
 )
-from sdgdepth_cli.cli.exit_codes import ExitCode
-from sdgdepth_cli.io.images import read_rgb
-from sdgdepth_cli.io.maps import read_map
-from sdgdepth_cli.manifest import read_manifest
 from tests.fixtures.cli import run_cli
 from tests.fixtures.frames import ramp_frame, write_frames, write_ramp_frames
 

@@ -11,8 +11,8 @@ from pathlib import Path
 import pytest
 
 from sdgdepth_cli.inference.memory import estimate_peak_mib
+from sdgdepth_cli.io.manifest import read_manifest
 from sdgdepth_cli.io.maps import read_map
-from sdgdepth_cli.manifest import read_manifest
 from tests.fixtures.cli import run_cli
 from tests.fixtures.frames import write_ramp_frames
 

@@ -9,8 +9,8 @@ import shutil
 import numpy as np
 import pytest
 
+from sdgdepth_cli.io.manifest import read_manifest
 from sdgdepth_cli.io.maps import read_map
-from sdgdepth_cli.manifest import read_manifest
 from tests.fixtures.cli import run_cli
 from tests.fixtures.datasets import write_generic
 from tests.fixtures.disk import fill

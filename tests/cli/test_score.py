@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 
 from sdgdepth_cli.evaluation.metrics import DepthRange, score_arrays
+from sdgdepth_cli.io.manifest import ManifestEntry, write_manifest
 from sdgdepth_cli.io.maps import read_map, write_map
 from sdgdepth_cli.io.output_paths import frame_output_path
-from sdgdepth_cli.manifest import ManifestEntry, write_manifest
 from tests.fixtures.cli import run_cli, run_module
 
 H, W = 24, 64

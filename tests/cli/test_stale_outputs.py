@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sdgdepth_cli.manifest import read_manifest, write_manifest
+from sdgdepth_cli.io.manifest import read_manifest, write_manifest
 from tests.fixtures.cli import run_cli
 
 SAMPLE = Path(__file__).resolve().parents[2] / "sample_data" / "kitti"

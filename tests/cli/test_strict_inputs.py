@@ -9,7 +9,7 @@ import cv2
 import numpy as np
 
 from sdgdepth_cli.cli.exit_codes import ExitCode
-from sdgdepth_cli.manifest import read_manifest, write_manifest
+from sdgdepth_cli.io.manifest import read_manifest, write_manifest
 from tests.fixtures.cli import run_module
 from tests.fixtures.frames import write_ramp_frames
 

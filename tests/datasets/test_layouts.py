@@ -6,10 +6,10 @@ import json
 
 import pytest
 
+from sdgdepth_cli.core.errors import InputError
 from sdgdepth_cli.datasets import LAYOUTS, detect_layout, open_layout
 from sdgdepth_cli.datasets.options import LayoutOptions
 from sdgdepth_cli.datasets.record import DepthImageHint, PointCloudHint, SampledHint
-from sdgdepth_cli.errors import InputError
 from tests.fixtures.datasets import (
     DATE,
     write_generic,

@@ -8,15 +8,15 @@ import cv2
 import numpy as np
 import pytest
 
+from sdgdepth_cli.core.errors import InputError
 from sdgdepth_cli.datasets import detect_layout, open_layout
 from sdgdepth_cli.datasets.options import LayoutOptions
 from sdgdepth_cli.datasets.prepare import shift_left
 from sdgdepth_cli.datasets.simulated_lidar import lines_for_density
-from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.io.calibration import read_middlebury_calib
 from sdgdepth_cli.io.images import read_rgb
+from sdgdepth_cli.io.manifest import read_manifest
 from sdgdepth_cli.io.maps import read_map
-from sdgdepth_cli.manifest import read_manifest
 from tests.fixtures.cli import run_cli
 from tests.fixtures.middlebury import BASELINE_MM, DOFFS_PX, FOCAL_PX, write_scene_2014, write_scene_numbered
 

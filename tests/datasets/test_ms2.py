@@ -12,13 +12,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from sdgdepth_cli.core.errors import InputError
 from sdgdepth_cli.datasets import LAYOUTS, detect_layout, open_layout
 from sdgdepth_cli.datasets.ms2 import val_indices
 from sdgdepth_cli.datasets.options import LayoutOptions
 from sdgdepth_cli.datasets.record import DepthImageHint
-from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.io.manifest import read_manifest
 from sdgdepth_cli.io.maps import read_map
-from sdgdepth_cli.manifest import read_manifest
 from tests.fixtures.cli import run_cli
 from tests.fixtures.datasets import (
     MS2_BASELINE_M,

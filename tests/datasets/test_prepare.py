@@ -9,13 +9,13 @@ import cv2
 import numpy as np
 import pytest
 
+from sdgdepth_cli.core.errors import InputError
 from sdgdepth_cli.datasets.options import LayoutOptions
 from sdgdepth_cli.datasets.prepare import prepare_dataset, representable_hint
 from sdgdepth_cli.datasets.record import sample_hints_as_authors
-from sdgdepth_cli.errors import InputError
 from sdgdepth_cli.io.images import read_rgb
+from sdgdepth_cli.io.manifest import read_manifest
 from sdgdepth_cli.io.maps import read_map
-from sdgdepth_cli.manifest import read_manifest
 from tests.fixtures.calibration import KITTI_BASELINE_M
 from tests.fixtures.datasets import (
     CROP_H,

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.core.errors import InputError
 from sdgdepth_cli.evaluation.scoring import ScoreOptions, check_missing, index_maps, pair_folders, score_pairs
 from sdgdepth_cli.io.maps import write_map
 

@@ -9,8 +9,8 @@ import pytest
 import torch
 
 from sdgdepth_cli.inference import OutputSpec, auto_precision, runner
+from sdgdepth_cli.io.manifest import read_manifest
 from sdgdepth_cli.io.provenance import Records
-from sdgdepth_cli.manifest import read_manifest
 from tests.fixtures.frames import write_ramp_frames
 from tests.fixtures.standin import Said, StandInModel, run_with
 

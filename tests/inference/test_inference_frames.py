@@ -8,9 +8,9 @@ import cv2
 import numpy as np
 import pytest
 
-from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.core.errors import InputError
 from sdgdepth_cli.inference.frames import BatchLoader, load_frame, plan_batches
-from sdgdepth_cli.manifest import read_manifest
+from sdgdepth_cli.io.manifest import read_manifest
 from tests.fixtures.frames import write_ramp_frames
 
 

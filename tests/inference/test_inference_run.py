@@ -8,12 +8,12 @@ import numpy as np
 import OpenEXR
 import pytest
 
-from sdgdepth_cli.devices import resolve_device
-from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.core.errors import InputError
 from sdgdepth_cli.inference import LaunchContext, OutputSpec, Shard
 from sdgdepth_cli.inference.preview import depth_preview
+from sdgdepth_cli.io.manifest import read_manifest
 from sdgdepth_cli.io.maps import read_map
-from sdgdepth_cli.manifest import read_manifest
+from sdgdepth_cli.runtime.devices import resolve_device
 from tests.fixtures.frames import write_ramp_frames
 from tests.fixtures.standin import StandInModel, run_with
 

@@ -9,9 +9,9 @@ import pytest
 import torch
 
 from sdgdepth_cli.inference import OutputSpec
+from sdgdepth_cli.io.manifest import read_manifest
 from sdgdepth_cli.io.maps import read_map
 from sdgdepth_cli.io.provenance import Records
-from sdgdepth_cli.manifest import read_manifest
 from tests.fixtures.frames import write_ramp_frames
 from tests.fixtures.standin import StandInModel, run_with
 

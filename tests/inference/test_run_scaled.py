@@ -9,13 +9,13 @@ import numpy as np
 import pytest
 import torch
 
-from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.core.errors import InputError
 from sdgdepth_cli.inference import OutputSpec
 from sdgdepth_cli.inference.memory import estimate_peak_mib
 from sdgdepth_cli.inference.plan import ScaleRequest, plan_scales
 from sdgdepth_cli.inference.scaling import scaled_size
+from sdgdepth_cli.io.manifest import read_manifest
 from sdgdepth_cli.io.maps import read_map, write_map
-from sdgdepth_cli.manifest import read_manifest
 from tests.fixtures.frames import BASELINE_M, FOCAL_PX, write_ramp_frames
 from tests.fixtures.standin import Said, StandInModel, run_with
 

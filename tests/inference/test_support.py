@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from sdgdepth_cli.estimator import DepthEstimator
+from sdgdepth_cli.inference.estimator import DepthEstimator
 from sdgdepth_cli.inference.support import (
     MIN_REACH_PX,
     hints_of_the_colour,

@@ -18,8 +18,8 @@ from sdgdepth_cli.inference.uncertainty import (
     hint_reach,
 )
 from sdgdepth_cli.io.images import read_rgb
+from sdgdepth_cli.io.manifest import read_manifest
 from sdgdepth_cli.io.maps import read_map
-from sdgdepth_cli.manifest import read_manifest
 from tests.fixtures.cli import run_cli
 from tests.fixtures.frames import write_ramp_frames
 

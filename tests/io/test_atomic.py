@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.core.errors import InputError
 from sdgdepth_cli.io.atomic import atomic_path, output_folder, remove_stale_temporaries, write_bytes_atomic
 from sdgdepth_cli.io.images import write_rgb
 from sdgdepth_cli.io.maps import read_map, write_map

@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.core.errors import InputError
 from sdgdepth_cli.io.calibration import (
     read_calib_json,
     read_intrinsics_txt,

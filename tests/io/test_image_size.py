@@ -10,7 +10,7 @@ import numpy as np
 import OpenEXR
 import pytest
 
-from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.core.errors import InputError
 from sdgdepth_cli.io import images
 from sdgdepth_cli.io.image_size import header_size, jpeg_size
 from sdgdepth_cli.io.images import read_image

@@ -9,7 +9,7 @@ import cv2
 import numpy as np
 import pytest
 
-from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.core.errors import InputError
 from sdgdepth_cli.io.images import read_rgb, write_rgb
 from sdgdepth_cli.io.maps import read_map, write_map
 

@@ -6,7 +6,7 @@ import cv2
 import numpy as np
 import pytest
 
-from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.core.errors import InputError
 from sdgdepth_cli.io.calibration import StereoCalibration
 from sdgdepth_cli.io.lidar import (
     ProjectedPoints,

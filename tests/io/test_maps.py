@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 import pytest
 
-from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.core.errors import InputError
 from sdgdepth_cli.io.maps import decode_png16, encode_png16, read_map, write_map
 from tests.fixtures.cli import run_module
 

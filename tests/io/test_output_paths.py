@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.core.errors import InputError
 from sdgdepth_cli.io.output_paths import check_frame_id, frame_output_path
 
 

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from plyfile import PlyData
 
+from sdgdepth_cli.io.manifest import read_manifest
 from sdgdepth_cli.io.maps import read_map
 from sdgdepth_cli.io.points import depth_to_points, image_centre, to_lidar_frame, write_point_cloud
-from sdgdepth_cli.manifest import read_manifest
 from tests.fixtures.cli import run_cli
 from tests.fixtures.frames import write_ramp_frames
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from numpy.lib import format as npy_format
 
-from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.core.errors import InputError
 from sdgdepth_cli.io.safe_pickle import load_npy_dict
 
 

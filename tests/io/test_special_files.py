@@ -8,7 +8,7 @@ import os
 
 import pytest
 
-from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.core.errors import InputError
 from sdgdepth_cli.io.calibration import read_calib_json
 from sdgdepth_cli.training.data import read_training_manifest
 from tests.fixtures.cli import run_cli

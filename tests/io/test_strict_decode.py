@@ -10,7 +10,7 @@ import cv2
 import numpy as np
 import pytest
 
-from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.core.errors import InputError
 from sdgdepth_cli.io import strict_decode
 from sdgdepth_cli.io.images import read_image, read_rgb
 from sdgdepth_cli.io.strict_decode import decode_strictly, split_decoder_lines

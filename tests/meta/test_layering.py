@@ -138,6 +138,12 @@ def test_every_unit_has_a_documented_layer():
     assert sorted(set(layers) - units) == [], f"rows in {ARCHITECTURE.name} naming no unit"
 
 
+def test_the_package_top_level_holds_only_its_face_and_entry():
+    """Every module lives in a package whose row in the table says its layer."""
+    loose = sorted(p.name for p in (ROOT / PACKAGE).glob("*.py") if p.name not in ("__init__.py", "__main__.py"))
+    assert loose == [], f"modules at the top level of {PACKAGE}: move each into the package of its layer"
+
+
 def test_imports_follow_the_layers():
     found = violations(documented_layers(ARCHITECTURE.read_text(encoding="utf-8")))
     assert not found, "imports against docs/architecture.md:\n" + "\n".join(found)
@@ -147,10 +153,11 @@ def test_upward_peer_lazy_and_relative_imports_are_each_named(tmp_path):
     """A made-up package under the real table: allowed imports pass, each forbidden one is named."""
     files = {
         "__init__.py": "",
-        "errors.py": "",
+        "core/__init__.py": "",
+        "core/errors.py": "",
         "io/__init__.py": "",
         "io/maps.py": "from sdgdepth_cli.cli import main\n",  # upward
-        "datasets/__init__.py": "from . import record\nfrom ..errors import InputError\n",  # own unit, lower
+        "datasets/__init__.py": "from . import record\nfrom ..core.errors import InputError\n",  # own unit, lower
         "datasets/record.py": "import sdgdepth_cli.io.maps\n",
         "model/__init__.py": "def load():\n    from sdgdepth_cli.datasets import record\n",  # lazy, peer
         "inference/__init__.py": "",
@@ -176,13 +183,14 @@ def test_cycles_through_annotation_only_lazy_and_relative_imports_are_each_named
     """A made-up package: each cycle is named by the imports that close it; a face is none."""
     files = {
         "__init__.py": "",
-        "errors.py": "",
+        "core/__init__.py": "",
+        "core/errors.py": "",
         "training/__init__.py": "",
         "training/losses.py": "from typing import TYPE_CHECKING\n\nif TYPE_CHECKING:\n"
                               "    from sdgdepth_cli.training.options import TrainOptions\n",
         "training/options.py": "from sdgdepth_cli.training.losses import LossWeights\n",
         "model/__init__.py": "from sdgdepth_cli.model.network import Net\n",  # a face over its submodules
-        "model/network.py": "from sdgdepth_cli.model.config import Config\nfrom sdgdepth_cli import errors\n",
+        "model/network.py": "from sdgdepth_cli.model.config import Config\nfrom sdgdepth_cli.core import errors\n",
         "model/config.py": "",
         "io/__init__.py": "",
         "io/a.py": "def read():\n    from sdgdepth_cli.io import b\n",  # lazy

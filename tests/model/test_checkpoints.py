@@ -8,7 +8,7 @@ from dataclasses import replace
 import pytest
 import torch
 
-from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.core.errors import InputError
 from sdgdepth_cli.model import SDGDepthNet, load_model
 from sdgdepth_cli.model.checkpoints import (
     FORMAT_VERSION,

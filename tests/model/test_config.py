@@ -6,7 +6,7 @@ from dataclasses import fields, replace
 
 import pytest
 
-from sdgdepth_cli.ablation import ABLATION_SWITCHES, Ablation
+from sdgdepth_cli.model.ablation import ABLATION_SWITCHES, Ablation
 from sdgdepth_cli.model.config import (
     PRESETS,
     ModelConfig,

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.core.errors import InputError
 from sdgdepth_cli.model import load_model
 from sdgdepth_cli.model.checkpoints import UNUSED_AUTHORS_PREFIXES, check_finite, from_authors_state_dict
 from sdgdepth_cli.model.config import get_preset

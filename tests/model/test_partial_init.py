@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.core.errors import InputError
 from sdgdepth_cli.model import SDGDepthNet, get_preset
 from sdgdepth_cli.model.checkpoints import load_state
 

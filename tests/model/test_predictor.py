@@ -5,11 +5,11 @@ from __future__ import annotations
 import pytest
 import torch
 
-from sdgdepth_cli.devices import resolve_device
-from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.core.errors import InputError
 from sdgdepth_cli.model import DEFAULT_PRESET, bundled_presets, bundled_weights, load_model
 from sdgdepth_cli.model.checkpoints import read_checkpoint
 from sdgdepth_cli.model.predictor import symmetric_padding
+from sdgdepth_cli.runtime.devices import resolve_device
 
 
 def test_padding_matches_the_published_evaluation():

@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from sdgdepth_cli.io.manifest import read_manifest
 from sdgdepth_cli.io.maps import read_map
-from sdgdepth_cli.manifest import read_manifest
 from sdgdepth_cli.synth.frame import render_frame
 from sdgdepth_cli.synth.lidar import LidarSpec
 from sdgdepth_cli.synth.rig import Rig

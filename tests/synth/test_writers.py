@@ -9,7 +9,7 @@ import cv2
 import numpy as np
 import pytest
 
-from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.core.errors import InputError
 from sdgdepth_cli.io.maps import read_map
 from sdgdepth_cli.synth.frame import render_frame
 from sdgdepth_cli.synth.rig import KITTI_FX, Rig

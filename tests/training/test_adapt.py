@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 import torch
 
-from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.core.errors import InputError
+from sdgdepth_cli.core.observer import Silent
+from sdgdepth_cli.io.manifest import read_manifest
 from sdgdepth_cli.io.maps import write_map
-from sdgdepth_cli.manifest import read_manifest
 from sdgdepth_cli.model.checkpoints import read_checkpoint, save_checkpoint
 from sdgdepth_cli.model.network import SDGDepthNet
-from sdgdepth_cli.observer import Silent
 from sdgdepth_cli.training import adapt as adapt_module
 from sdgdepth_cli.training import data as data_module
 from sdgdepth_cli.training.adapt import AdaptOptions, adapt

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 import torch
 
-from sdgdepth_cli.errors import InputError
+from sdgdepth_cli.core.errors import InputError
+from sdgdepth_cli.io.manifest import read_manifest, write_manifest
 from sdgdepth_cli.io.maps import write_map
-from sdgdepth_cli.manifest import read_manifest, write_manifest
 from sdgdepth_cli.training.augment import Frame
 from sdgdepth_cli.training.data import (
     SampleDraws,

@@ -10,14 +10,14 @@ from dataclasses import replace
 import pytest
 import torch
 
-from sdgdepth_cli.ablation import ABLATION_SWITCHES
-from sdgdepth_cli.errors import InputError
-from sdgdepth_cli.launch import LaunchContext
+from sdgdepth_cli.core.errors import InputError
+from sdgdepth_cli.core.observer import Silent
 from sdgdepth_cli.model import load_model
+from sdgdepth_cli.model.ablation import ABLATION_SWITCHES
 from sdgdepth_cli.model.checkpoints import recorded_config
 from sdgdepth_cli.model.config import switched_off
 from sdgdepth_cli.model.network import SDGDepthNet
-from sdgdepth_cli.observer import Silent
+from sdgdepth_cli.runtime.launch import LaunchContext
 from sdgdepth_cli.training import loop
 from sdgdepth_cli.training.checkpoint import read_training_checkpoint, write_training_checkpoint
 from sdgdepth_cli.training.distributed import epoch_batches

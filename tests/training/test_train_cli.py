@@ -7,8 +7,8 @@ from dataclasses import fields
 
 import pytest
 
-from sdgdepth_cli.ablation import Ablation
 from sdgdepth_cli.model import load_model
+from sdgdepth_cli.model.ablation import Ablation
 from sdgdepth_cli.model.config import get_preset, switched_off
 from sdgdepth_cli.training import loop
 from tests.fixtures.cli import run_cli

@@ -1,0 +1,189 @@
+"""sdgdepth export and infer --engine: the export forms compute what PyTorch's forms do, and the files
+give PyTorch's depth."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+import sdgdepth_cli.model.layers as layers
+import sdgdepth_cli.model.prior as prior
+from sdgdepth_cli.convert.export import example_inputs, export
+from sdgdepth_cli.io.manifest import read_manifest
+from sdgdepth_cli.io.maps import read_map
+from sdgdepth_cli.methods.exported import ExportedModel
+from sdgdepth_cli.model import load_model
+from sdgdepth_cli.model.config import PriorConfig
+from tests.fixtures.cli import run_cli
+from tests.fixtures.frames import write_ramp_frames
+
+SIZE = (64, 128)
+
+
+@pytest.fixture
+def exporting(monkeypatch):
+    """The layers as an export sees them."""
+    monkeypatch.setattr(prior, "exporting", lambda: True)
+    monkeypatch.setattr(layers, "exporting", lambda: True)
+
+
+def _hints(generator: torch.Generator) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    left = torch.rand(2, 3, 40, 64, generator=generator) * 255
+    right = torch.rand(2, 3, 40, 64, generator=generator) * 255
+    disparity = torch.rand(2, 1, 40, 64, generator=generator) * 20 + 1
+    disparity = torch.where(torch.rand(2, 1, 40, 64, generator=generator) < 0.05, disparity, torch.zeros_like(disparity))
+    return left, right, disparity
+
+
+@pytest.mark.parametrize("config", [PriorConfig(), PriorConfig(photometric_scale=10.0), PriorConfig(radius=3)])
+def test_the_gathered_prior_is_the_scattered_one(config, monkeypatch):
+    left, right, disparity = _hints(torch.Generator().manual_seed(0))
+    hint = torch.cat((disparity, torch.where(disparity > 0, 100 / disparity.clamp(min=1e-6), disparity)), dim=1)
+    scattered = prior.joint_bilateral_prior(hint, left, config, right, disparity)
+    monkeypatch.setattr(prior, "exporting", lambda: True)
+    gathered = prior.joint_bilateral_prior(hint, left, config, right, disparity)
+    for ours, theirs in zip(scattered, gathered):
+        torch.testing.assert_close(theirs, ours, rtol=1e-4, atol=1e-6)
+
+
+def test_the_export_choices_follow_the_code():
+    from sdgdepth_cli.cli.export import EXPORT_FORMATS
+    from sdgdepth_cli.methods.exported import ENGINE_FORMATS, FORMATS
+
+    assert EXPORT_FORMATS == FORMATS and set(ENGINE_FORMATS.values()) == set(FORMATS)
+
+
+def test_a_convolution_without_bias_gets_a_zero_one_when_exported(exporting):
+    conv = layers.Conv3d(4, 3, 3, 1, 1, bias=False).eval()
+    x = torch.rand(1, 4, 5, 6, 7)
+    torch.testing.assert_close(conv(x), torch.nn.functional.conv3d(x, conv.weight, None, 1, 1))
+
+
+def test_a_torchscript_file_gives_pytorchs_maps(tmp_path):
+    model = load_model(None, preset="guided", device="cpu", inference_only=True)
+    record = export(model, SIZE, "torchscript", tmp_path / "guided.pt")
+    assert record["preset"] == "guided" and record["size"] == list(SIZE) and "depth" in record["outputs"]
+    exported = ExportedModel(tmp_path / "guided.pt")
+    assert exported.preset == "guided" and exported.config == model.config and exported.engine == "torchscript"
+    inputs = example_inputs(SIZE, seed=3)
+    ours, theirs = model.predict(*inputs), exported.predict(*inputs)
+    assert set(theirs) == set(ours)
+    for name in ours:
+        torch.testing.assert_close(theirs[name], ours[name], rtol=1e-4, atol=1e-3)
+    with pytest.raises(ValueError, match=r"exported for 64x128 frames, not 64x256 \(export again with --size\)"):
+        exported.predict(*example_inputs((64, 256)))
+    with pytest.raises(ValueError, match="runs in fp32, not bf16"):
+        exported.predict(*inputs, precision="bf16")
+
+
+def test_export_then_infer_engine_writes_pytorchs_files(tmp_path):
+    manifest = write_ramp_frames(tmp_path / "data", [SIZE, SIZE])
+    done = run_cli("export", "--format", "torchscript", "--size", "64x128", "--out", tmp_path / "g.pt",
+                   "--check", manifest, "--json")
+    assert done.exit_code == 0, done.output
+    report = json.loads(done.stdout)
+    assert report["frames_checked"] == 2 and report["share_within"] >= 0.999 and report["largest_m"] < 0.01
+    common = ["--format", "exr", "--save", "disparity", "--json"]
+    assert run_cli("infer", manifest, "--out", tmp_path / "torch", *common).exit_code == 0
+    engine = run_cli("infer", manifest, "--out", tmp_path / "ts", *common, "--engine", "torchscript",
+                     "--weights", tmp_path / "g.pt")
+    assert engine.exit_code == 0, engine.output
+    for entry in read_manifest(manifest):
+        for folder, kind in (("", "depth"), ("disparity/", "disparity")):
+            ours = read_map(tmp_path / "torch" / f"{folder}{entry.id}.exr", kind)
+            theirs = read_map(tmp_path / "ts" / f"{folder}{entry.id}.exr", kind)
+            assert np.mean(np.abs(ours - theirs) <= 1e-3) >= 0.999
+
+
+def test_what_an_engine_cannot_run_is_refused_in_one_line(tmp_path):
+    manifest = write_ramp_frames(tmp_path / "data", [SIZE])
+    wrong = tmp_path / "model.pt"
+    wrong.write_bytes(b"not a model")
+    for options, message in (
+            (["--engine", "onnxruntime", "--weights", wrong], "--engine onnxruntime runs a .onnx file from `sdgdepth export --format onnx`"),
+            (["--engine", "torchscript", "--weights", wrong, "--precision", "bf16"], "runs on the CPU in fp32"),
+            (["--engine", "torchscript", "--weights", wrong, "--preset", "lite"], "records its preset")):
+        done = run_cli("infer", manifest, "--out", tmp_path / "out", *options)
+        assert done.exit_code == 1 and message in done.stderr and done.stderr.count("\n") == 1
+    done = run_cli("export", "--format", "onnx", "--out", tmp_path / "x.pt")
+    assert done.exit_code == 2 and "onnx files end in .onnx, not .pt" in done.stderr
+
+
+def test_frames_of_another_size_are_named(tmp_path):
+    manifest = write_ramp_frames(tmp_path / "data", [(64, 192)])
+    done = run_cli("export", "--format", "torchscript", "--size", "64x128", "--out", tmp_path / "g.pt", "--check", manifest)
+    assert done.exit_code == 1 and "frame drive/0000 is 64x192, the export 64x128 (--size)" in done.stderr
+    assert not (tmp_path / "g.pt").exists()
+
+
+def test_an_export_that_differs_from_pytorch_is_not_kept(tmp_path, monkeypatch):
+    import sdgdepth_cli.convert.export as module
+
+    (tmp_path / "g.pt").write_bytes(b"an earlier export")
+    monkeypatch.setattr(module, "largest_difference", lambda *args: (0.5, 0.9))
+    done = run_cli("export", "--format", "torchscript", "--size", "64x128", "--out", tmp_path / "g.pt")
+    assert done.exit_code == 1 and "not written: the export differs from PyTorch" in done.stderr
+    assert (tmp_path / "g.pt").read_bytes() == b"an earlier export"  # the file there is kept
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["g.pt"]  # and nothing staged is left
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("preset", ["guided", "official"])
+def test_an_onnx_file_gives_pytorchs_depth(preset, tmp_path):
+    from tests.model.reference_weights import authors_state_dict
+
+    weights = None if preset == "guided" else authors_state_dict()  # the fixture's stand-in weights: fixed
+    model = load_model(weights, preset=preset, device="cpu", inference_only=True)
+    record = export(model, SIZE, "onnx", tmp_path / "m.onnx")
+    exported = ExportedModel(tmp_path / "m.onnx")
+    assert record["batch"] is None and exported.batch is None  # any batch
+    for batch in (1, 3):
+        inputs = example_inputs(SIZE, seed=4, batch=batch)
+        ours, theirs = model.predict(*inputs)["depth"], exported.predict(*inputs)["depth"]
+        assert theirs.shape == (batch, *SIZE)
+        assert float(((ours - theirs).abs() <= 1e-3).float().mean()) >= 0.999
+
+
+@pytest.mark.parametrize("name, content", [("model.pt", b"not a model"), ("model.onnx", b"not a model"),
+                                           ("random.pt", bytes(range(256)) * 20), ("checkpoint.pt", None)])
+def test_a_file_that_is_not_an_export_is_named(name, content, tmp_path):
+    from sdgdepth_cli.model import bundled_weights
+
+    manifest = write_ramp_frames(tmp_path / "data", [SIZE])
+    (tmp_path / name).write_bytes(content if content is not None else bundled_weights("guided").read_bytes())
+    engine = "torchscript" if name.endswith(".pt") else "onnxruntime"
+    done = run_cli("infer", manifest, "--out", tmp_path / "out", "--engine", engine, "--weights", tmp_path / name)
+    assert done.exit_code == 1 and done.stderr.count("\n") == 1
+    assert f"{name}: not a file of `sdgdepth export`" in done.stderr
+    assert done.stderr.rstrip().endswith(".)")  # the library's reason ends with a whole sentence
+
+
+def test_compare_engines_reports_each_files_agreement_with_pytorch(tmp_path):
+    from benchmarks import compare_engines
+
+    manifest = write_ramp_frames(tmp_path / "data", [SIZE, SIZE])
+    export(load_model(None, preset="guided", device="cpu", inference_only=True), SIZE, "torchscript", tmp_path / "g.pt")
+    results = compare_engines.compare(manifest, [tmp_path / "g.pt"], None, 2, tmp_path / "work")
+    assert results["g.pt"]["engine"] == "torchscript" and results["g.pt"]["pixels"] == 2 * SIZE[0] * SIZE[1]
+    assert results["g.pt"]["share_within_1_mm"] >= 0.999 and results["g.pt"]["largest_mm"] < 10
+    assert "| g.pt | torchscript |" in compare_engines.markdown_table(results)
+    (tmp_path / "g.bin").write_bytes(b"")
+    with pytest.raises(compare_engines.BenchmarkError, match=r"g.bin: not an export"):
+        compare_engines.compare(manifest, [tmp_path / "g.bin"], None, 1, tmp_path / "work")
+
+
+def test_export_and_infer_state_one_rule_for_a_checkpoint_without_a_preset(monkeypatch, tmp_path):
+    import sdgdepth_cli.model as model_face
+
+    seen = []
+    monkeypatch.setattr(model_face, "load_model", lambda weights, preset, **_: seen.append(preset) or 1 / 0)
+    weights = tmp_path / "bare.pt"
+    weights.write_bytes(b"")
+    run_cli("export", "--format", "torchscript", "--weights", weights, "--out", tmp_path / "x.pt")
+    assert seen == [None]  # the preset is left to load_model's rule, as infer leaves it
+    rule = "default: the one recorded in the checkpoint, else 'official' ('guided' without --weights)"
+    for command in ("export", "infer"):
+        assert rule in " ".join(run_cli(command, "--help").output.split())
