@@ -35,11 +35,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from benchmarks.bench_model import synthetic_frame
+from benchmarks.common.reference import REFERENCE_DIR, authors_state_dict
+from benchmarks.common.timing import synthetic_frame
 from sdgdepth_cli.model import DepthModel, load_model
 from sdgdepth_cli.runtime.heap import prefer_huge_pages
 from sdgdepth_cli.runtime.precision import has_native_kernels
-from tests.model.reference_weights import REFERENCE_DIR, authors_state_dict
 
 ROOT = Path(__file__).resolve().parents[1]
 

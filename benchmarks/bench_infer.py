@@ -8,7 +8,7 @@ per frame, the decoding and writing hidden behind the forward passes.
     python -m benchmarks.bench_infer                       # 20 frames of 375x1242, official preset
     python -m benchmarks.bench_infer --frames 4 --preset lite --json
 
-The figures are also saved in ``benchmarks/results/bench_infer.json`` (``--results DIR``: elsewhere).
+The figures are also saved in ``bench_infer.json`` under ``--results DIR`` (default: outside the checkout; the committed one is ``benchmarks/results/bench_infer.json``).
 
 Weights: ``--weights FILE``, else the reference fixture's deterministic stand-in for the
 authors' weights (same network, same cost; the depth values are meaningless).
@@ -27,7 +27,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from benchmarks.harness import add_results_option, write_results
+from benchmarks.common.harness import add_results_option, sdgdepth, write_results
+from sdgdepth_cli.datasets.prepare import prepare_dataset
 from sdgdepth_cli.inference import OutputSpec, RunOptions, run_inference
 from sdgdepth_cli.inference.memory import peak_rss_mib
 from sdgdepth_cli.io.images import read_rgb
@@ -36,7 +37,13 @@ from sdgdepth_cli.io.maps import read_map, write_map
 from sdgdepth_cli.io.output_paths import frame_output_path
 from sdgdepth_cli.model import load_model
 from sdgdepth_cli.runtime.heap import prefer_huge_pages
-from tests.fixtures.frames import write_ramp_frames
+
+
+def synthetic_dataset(root: Path, frames: int, size: tuple[int, int]) -> Path:
+    """``frames`` synthetic driving frames of ``size`` (``sdgdepth synth``, KITTI raw layout), prepared;
+    their manifest."""
+    sdgdepth("synth", str(root / "raw"), "-n", str(frames), "--size", f"{size[0]}x{size[1]}")
+    return prepare_dataset(root / "raw", root / "prepared").manifest
 
 
 def read_inputs(entry) -> tuple[torch.Tensor, ...]:
@@ -76,7 +83,7 @@ def main() -> None:
     args = parser.parse_args()
 
     if args.weights is None:
-        from tests.model.reference_weights import authors_state_dict
+        from benchmarks.common.reference import authors_state_dict
 
         weights = authors_state_dict()
     else:
@@ -88,7 +95,7 @@ def main() -> None:
     load_before = os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
-        entries = read_manifest(write_ramp_frames(root / "data", [(args.height, args.width)] * args.frames))
+        entries = read_manifest(synthetic_dataset(root, args.frames, (args.height, args.width)))
         model.predict(*read_inputs(entries[0]))  # warm-up: first-call allocations
         loop_s, loop_network_s = predict_loop(model, entries, root / "loop")
         summary = run_inference(model, entries, OutputSpec(root / "infer", ("png",)),

@@ -23,7 +23,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from benchmarks.harness import add_results_option, alternating_medians, cpu_info, seconds, write_results
+from benchmarks.common.harness import add_results_option, alternating_medians, cpu_info, seconds, write_results
 from sdgdepth_cli.core.consistency import check_frame
 from sdgdepth_cli.datasets.prepare import prepare_dataset
 from sdgdepth_cli.inference.frames import load_frame

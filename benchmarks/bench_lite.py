@@ -10,49 +10,23 @@ config after a dot: ``--set prior.photometric_scale=None`` (``guided`` without t
 check). ``--weights`` times
 trained weights instead of random ones (``bundled``: the preset's bundled weights); random
 weights can be several times slower (denormal numbers in untrained activations). The JSON line is
-also saved in ``benchmarks/results/bench_lite.json`` (``--results DIR``: elsewhere).
+also saved in ``bench_lite.json`` under ``--results DIR`` (default: outside the checkout; the committed one is ``benchmarks/results/bench_lite.json``).
 """
 
 from __future__ import annotations
 
 import argparse
-import ast
 import json
 import statistics
 import sys
-from dataclasses import fields, replace
 
 import torch
 
-from benchmarks.harness import add_results_option, seconds, write_results
+from benchmarks.common.harness import add_results_option, seconds, write_results
+from benchmarks.common.overrides import parse_override, with_overrides
 from sdgdepth_cli.model import DepthModel, SDGDepthNet, bundled_weights, get_preset
 from sdgdepth_cli.model.checkpoints import load_state, read_checkpoint
-from sdgdepth_cli.model.config import ModelConfig
 from sdgdepth_cli.runtime.heap import prefer_huge_pages
-
-
-def parse_override(text: str) -> tuple[str, object]:
-    """``name=value`` -> (name, python value); ``a,b`` becomes a tuple."""
-    name, _, raw = text.partition("=")
-    value = ast.literal_eval(raw if "," not in raw else f"({raw},)")
-    return name, value
-
-
-def with_overrides(config: ModelConfig, texts: list[str]) -> ModelConfig:
-    """``config`` with each ``field=value`` of ``texts`` applied; ``prior.field=value`` sets a
-    field of a nested config. ValueError naming an unknown field."""
-    for text in texts:
-        name, value = parse_override(text)
-        outer, _, inner = name.partition(".")
-        if outer not in {f.name for f in fields(config)}:
-            raise ValueError(f"unknown config field: {outer}")
-        if inner:
-            nested = getattr(config, outer)
-            if nested is None or inner not in {f.name for f in fields(nested)}:
-                raise ValueError(f"unknown config field: {name}")
-            value = replace(nested, **{inner: value})
-        config = replace(config, **{outer: value})
-    return config
 
 
 def main() -> None:

@@ -20,7 +20,7 @@ shares that setting, and it gains more from it than this network does.
     python -m benchmarks.bench_model --preset guided --height 375 --width 1242 --precisions fp32 \
         --exported guided.onnx --exported guided.pt
 
-Every line is also saved in ``benchmarks/results/bench_model.json`` (``--results DIR``: elsewhere).
+Every line is also saved in ``bench_model.json`` under ``--results DIR`` (default: outside the checkout; the committed one is ``benchmarks/results/bench_model.json``).
 """
 
 from __future__ import annotations
@@ -43,13 +43,13 @@ from pathlib import Path
 from types import ModuleType
 from typing import TYPE_CHECKING
 
-from benchmarks.harness import add_results_option, cpu_info, seconds, write_results
+from benchmarks.common.harness import add_results_option, cpu_info, seconds, write_results
+from benchmarks.common.timing import load_preset, synthetic_frame
 from sdgdepth_cli.runtime.heap import prefer_huge_pages
 
 if TYPE_CHECKING:
-    import torch
 
-    from sdgdepth_cli.model import DepthModel
+    pass
 
 REFERENCE_PACKAGE = "core"
 REFERENCE_MODULE = "core.sdg_depth.net"
@@ -151,56 +151,12 @@ def load_reference(directory: Path, state: dict) -> Callable:
     return run
 
 
-def synthetic_frame(height: int, width: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, float]:
-    """A seeded frame for ``predict``: a random left view, the right one shifted by 12 px, hints of
-    12 px disparity at 5 % of the pixels, and focal x baseline 389."""
-    import torch
-
-    g = torch.Generator().manual_seed(0)
-    left = torch.rand(1, 3, height, width, generator=g) * 255
-    right = torch.roll(left, -12, dims=3)
-    hint = torch.where(torch.rand(1, 1, height, width, generator=g) < 0.05, torch.full((1, 1, height, width), 12.0),
-                       torch.zeros(1))
-    return left, right, hint, 389.0
-
-
-def load_preset(preset: str, inference_only: bool) -> DepthModel:
-    """The model of ``preset`` (``official``: the reference fixture's stand-in for the authors'
-    weights; else the bundled ones) as ``infer`` loads it (``inference_only``) or with its
-    batch-norm network kept."""
-    from sdgdepth_cli.model import load_model
-    from sdgdepth_cli.runtime.heap import release_free_memory
-    from tests.model.reference_weights import authors_state_dict
-
-    weights = authors_state_dict() if preset == "official" else None  # the fixture's stand-in, or the bundle
-    model = load_model(weights, preset=preset, device="cpu", inference_only=inference_only)
-    del weights  # what infer frees inside load_model, since it reads its weights from a file
-    release_free_memory()
-    return model
-
-
-def per_call_options(description: str, argv: list[str] | None) -> Namespace:
-    """Options of the per-call benchmarks (one ``predict`` of a preset, then its calls timed one by
-    one): ``--preset``, ``--threads`` (applied here), the frame's ``--height`` and ``--width``, ``--repeats``."""
-    import torch
-
-    parser = argparse.ArgumentParser(description=description, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--preset", default="official", choices=("official", "lite", "guided"))
-    parser.add_argument("--threads", type=int, default=2)
-    parser.add_argument("--height", type=int, default=384)
-    parser.add_argument("--width", type=int, default=1280)
-    parser.add_argument("--repeats", type=int, default=5)
-    options = parser.parse_args(argv)
-    torch.set_num_threads(options.threads)
-    return options
-
-
 def _fixture_deviation(model, precision: str) -> dict[str, float]:
     """Depth deviation of ``precision`` from fp32 on the fixture's first case."""
     import numpy as np
     import torch
 
-    from tests.model.reference_weights import REFERENCE_DIR
+    from benchmarks.common.reference import REFERENCE_DIR
 
     case = np.load(REFERENCE_DIR / "case0_inputs.npz")
     image = lambda a: torch.from_numpy(a).permute(2, 0, 1)[None].float()  # noqa: E731
@@ -232,7 +188,7 @@ def measure(options: Namespace) -> dict[str, object]:
         for name, network in (("unfolded", model.network.eval()), ("folded", model.inference_network)):
             variants[name] = functools.partial(_forward, network, (left, right, hint, torch.tensor([fb])), options.child)
     if options.reference:
-        from tests.model.reference_weights import authors_state_dict
+        from benchmarks.common.reference import authors_state_dict
 
         reference = load_reference(Path(options.reference), authors_state_dict())
         variants["reference"] = lambda: reference(left, right, hint, torch.tensor([fb]))

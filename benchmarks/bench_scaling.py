@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.harness import add_results_option, write_results
+from benchmarks.common.harness import add_results_option, write_results
 from sdgdepth_cli.runtime.heap import prefer_huge_pages
 
 DEFAULT_SIZES = "256x512,384x1280,768x1280,1152x1920"
@@ -45,7 +45,7 @@ def parse_size(text: str) -> tuple[int, int]:
 def measure_here(preset: str, height: int, width: int) -> dict[str, float]:
     """One ``predict`` at ``height x width`` in this process, the model loaded as ``infer`` loads it:
     seconds, RSS before and peak [MiB]."""
-    from benchmarks.bench_model import load_preset, synthetic_frame
+    from benchmarks.common.timing import load_preset, synthetic_frame
     from sdgdepth_cli.inference.memory import current_rss_mib, peak_rss_mib
 
     model = load_preset(preset, inference_only=True)

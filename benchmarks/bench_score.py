@@ -22,7 +22,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from benchmarks.synthetic import write_frames
+from benchmarks.common.harness import add_results_option, write_results
+from benchmarks.common.synthetic import write_frames
 
 
 def main() -> None:
@@ -30,6 +31,7 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=1000)
     parser.add_argument("--jobs", type=int, default=os.cpu_count())
     parser.add_argument("--keep", type=Path, default=None, help="data folder to reuse between runs")
+    add_results_option(parser)
     args = parser.parse_args()
 
     root = args.keep or Path(tempfile.mkdtemp(prefix="bench_score_"))
@@ -50,6 +52,9 @@ def main() -> None:
     print(f"score: {args.frames} frames of 375x1242, {args.jobs} jobs: {seconds:.1f} s wall "
           f"({1000 * seconds / args.frames:.1f} ms/frame), {cpu:.1f} s CPU, load average before {load:.2f} "
           f"on {os.cpu_count()} cores; reports in {out_dir}")
+    write_results("bench_score", {"frames": args.frames, "jobs": args.jobs, "wall_s": round(seconds, 2),
+                                  "ms_per_frame": round(1000 * seconds / args.frames, 2), "cpu_s": round(cpu, 2),
+                                  "load_average_before": round(load, 2)}, sys.argv[1:], args.results)
 
 
 if __name__ == "__main__":

@@ -10,6 +10,7 @@ counts other programs) and the wall time per frame.
 from __future__ import annotations
 
 import argparse
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -17,6 +18,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from benchmarks.common.harness import add_results_option, write_results
 from sdgdepth_cli.synth.camera import Photometry, render_view
 from sdgdepth_cli.synth.frame import SynthFrame, frame_rng, semidense
 from sdgdepth_cli.synth.lidar import LidarSpec, scan
@@ -29,6 +31,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=10)
     parser.add_argument("--size", default="375x1242")
+    add_results_option(parser)
     args = parser.parse_args()
     height, width = (int(v) for v in args.size.lower().split("x"))
     cv2.setNumThreads(1)
@@ -80,6 +83,9 @@ def main() -> None:
     print(f"  {'render (all but writing)':24s} {render * 1000:7.1f} ms")
     print(f"  {'+ write kitti-raw':24s} {(render + np.mean(stages['write kitti-raw'])) * 1000:7.1f} ms")
     print(f"wall time per frame (render + both layouts): {wall * 1000:.1f} ms")
+    write_results("bench_synth", {"frames": args.frames, "size": [height, width], "wall_ms_per_frame": round(wall * 1000, 1),
+                                  "stage_ms": {name: round(float(np.mean(values)) * 1000, 1)
+                                               for name, values in stages.items()}}, sys.argv[1:], args.results, threads=1)
 
 
 if __name__ == "__main__":

@@ -12,7 +12,7 @@ LiDAR-like hints of 32 scan lines simulated from the ground truth instead of the
 adapted on ``--frames`` unlabelled frames and scored on ``--held-out`` others of the same rig.
 Every step goes through the CLI (``synth``, ``prepare``, ``adapt``, ``infer``, ``score``); prints
 one Markdown table and, with ``--out``, the JSON figures; they are also saved in
-``benchmarks/results/eval_adapt.json`` (``--results DIR``: elsewhere).
+``eval_adapt.json`` under ``--results DIR`` (default: outside the checkout; the committed one is ``benchmarks/results/eval_adapt.json``).
 """
 
 from __future__ import annotations
@@ -23,8 +23,8 @@ import shutil
 import sys
 from pathlib import Path
 
-from benchmarks.eval_real import ALOE_FILES, PATTERNS, fetch_aloe, scan_line_hint_depth, sdgdepth, write_dataset
-from benchmarks.harness import BenchmarkError, add_results_option, report
+from benchmarks.common.aloe import ALOE_FILES, PATTERNS, fetch_aloe, scan_line_hint_depth, write_dataset
+from benchmarks.common.harness import BenchmarkError, add_results_option, report, sdgdepth
 from sdgdepth_cli.io.maps import read_map, write_map
 
 NEW_RIG_SIZE = "384x640"
@@ -122,7 +122,7 @@ def measured(args: argparse.Namespace) -> dict:
     if args.situation == "aloe":
         return aloe(args.work, args.aloe or fetch_aloe(args.work / "source"), args.minutes or 10.0)
     if args.photos is None:
-        raise BenchmarkError("new-rig needs --photos DIR (python -m benchmarks.fetch_photographs makes one)")
+        raise BenchmarkError("new-rig needs --photos DIR (python -m tools.fetch_photographs makes one)")
     return new_rig(args.work, args.photos, args.minutes or 20.0, args.frames, args.held_out)
 
 

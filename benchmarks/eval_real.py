@@ -17,111 +17,27 @@ dropout, about 4 % of the pixels). Each pattern becomes a ``generic`` dataset fo
 ``sdgdepth infer --scale auto [--method M]`` followed by ``sdgdepth score --json``, and the table
 gives RMSE / MAE [mm], iRMSE / iMAE [1/km] and seconds per frame (infer's own figure).
 ``--knockouts`` also scores the network with each learned part switched off at inference (the
-same weights, see ``benchmarks/ablations.py``), saved as checkpoints that ``infer --weights`` reads.
-The figures are saved in ``benchmarks/results/eval_real.json`` (``--results DIR``: elsewhere).
+same weights, see ``benchmarks/common/knockouts.py``), saved as checkpoints that ``infer --weights`` reads.
+The figures are saved in ``eval_real.json`` under ``--results DIR`` (default: outside the checkout; the committed one is ``benchmarks/results/eval_real.json``).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import shutil
-import subprocess
 import sys
 from pathlib import Path
 
-import numpy as np
 import torch
 
-from benchmarks.ablations import PRIOR_VARIANTS, VARIANTS, knockout_network, prior_only
-from benchmarks.debian_packages import PackageError, unpacked_package
-from benchmarks.eval_synth import uniform_hint_depth
-from benchmarks.harness import BenchmarkError, add_results_option, report
-from sdgdepth_cli.datasets.simulated_lidar import scan_line_hints
-from sdgdepth_cli.io.images import read_image
-from sdgdepth_cli.io.maps import write_map
+from benchmarks.common.aloe import ALOE_FILES, PATTERNS, fetch_aloe, write_dataset
+from benchmarks.common.harness import NETWORK, BenchmarkError, add_results_option, names_from, report, sdgdepth
+from benchmarks.common.knockouts import PRIOR_VARIANTS, VARIANTS, knockout_network, prior_only
 from sdgdepth_cli.methods.classical import METHODS
 from sdgdepth_cli.model import bundled_weights
 from sdgdepth_cli.model.checkpoints import network_config, read_checkpoint, save_checkpoint
 
-ALOE_FILES = ("aloeL.jpg", "aloeR.jpg", "aloeGT.png")
-ALOE_PACKAGE = "opencv-doc"
-ALOE_PACKAGE_FOLDER = "usr/share/doc/opencv-doc/examples/data"
-ALOE_FOCAL_PX = 3740.0
-ALOE_BASELINE_M = 0.160
-FRAME_ID = "aloe"
-PATTERNS = ("uniform", "scan-lines")
-UNIFORM_DENSITY = 0.05
-SCAN_LINES = 48
-SCAN_DROPOUT = 0.10
-HINT_SEED = 0
 METRICS = ("rmse", "mae", "irmse", "imae")
-NETWORK = "network"
-
-
-def fetch_aloe(cache: Path) -> Path:
-    """The folder holding :data:`ALOE_FILES`: ``cache`` itself once they are there, else they are
-    copied into it from Debian's ``opencv-doc`` package (fetched and unpacked under ``cache``)."""
-    if all((cache / name).is_file() for name in ALOE_FILES):
-        return cache
-    try:
-        data = unpacked_package(ALOE_PACKAGE, cache / "packages") / ALOE_PACKAGE_FOLDER
-    except PackageError as exc:
-        raise BenchmarkError(f"{exc} (pass --frames DIR with {', '.join(ALOE_FILES)})") from None
-    for name in ALOE_FILES:
-        if not (data / name).is_file():
-            raise BenchmarkError(f"{data / name}: not in the {ALOE_PACKAGE} package")
-        shutil.copyfile(data / name, cache / f".{name}.part")
-        (cache / f".{name}.part").replace(cache / name)
-    return cache
-
-
-def ground_truth_depth(gt_png: Path) -> np.ndarray:
-    """Aloe's ground truth as depth [m] ``(H, W)`` float32, 0 where the disparity is unknown."""
-    disparity = read_image(gt_png, what="ground truth").astype(np.float32)
-    if disparity.ndim == 3:
-        disparity = disparity[..., 0]
-    return np.where(disparity > 0, ALOE_FOCAL_PX * ALOE_BASELINE_M / np.maximum(disparity, 1e-6), 0).astype(np.float32)
-
-
-def scan_line_hint_depth(gt_depth: np.ndarray, lines: int = SCAN_LINES, dropout: float = SCAN_DROPOUT,
-                         seed: int = HINT_SEED) -> np.ndarray:
-    """LiDAR-like hints (:func:`~sdgdepth_cli.datasets.simulated_lidar.scan_line_hints`): ``lines``
-    bowed rows, ``dropout`` of their points lost, drawn from ``seed``."""
-    return scan_line_hints(gt_depth, lines, np.random.default_rng([seed, 2000]), dropout)
-
-
-def hint_depth(gt_depth: np.ndarray, pattern: str) -> np.ndarray:
-    """The simulated LiDAR of ``pattern`` (one of :data:`PATTERNS`)."""
-    if pattern == "uniform":
-        return uniform_hint_depth(gt_depth, UNIFORM_DENSITY, HINT_SEED)
-    if pattern == "scan-lines":
-        return scan_line_hint_depth(gt_depth)
-    raise BenchmarkError(f"unknown hint pattern {pattern!r} (known: {', '.join(PATTERNS)})")
-
-
-def write_dataset(folder: Path, frames: Path, pattern: str) -> Path:
-    """A ``generic`` dataset folder with the Aloe frame and the hints of ``pattern`` (EXR, exact)."""
-    gt = ground_truth_depth(frames / ALOE_FILES[2])
-    for sub, name in (("left", ALOE_FILES[0]), ("right", ALOE_FILES[1])):
-        (folder / sub).mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(frames / name, folder / sub / f"{FRAME_ID}.jpg")
-    for sub, depth in (("gt", gt), ("lidar", hint_depth(gt, pattern))):
-        (folder / sub).mkdir(parents=True, exist_ok=True)
-        write_map(folder / sub / f"{FRAME_ID}.exr", depth, "depth")
-    calibration = {"fx": ALOE_FOCAL_PX, "baseline": ALOE_BASELINE_M}
-    (folder / "calib.json").write_text(json.dumps(calibration) + "\n", encoding="utf-8")
-    return folder
-
-
-def sdgdepth(*args: str) -> dict:
-    """Run ``sdgdepth ARGS --json`` in a fresh process; its JSON summary."""
-    command = [sys.executable, "-m", "sdgdepth_cli", *args, "--json"]
-    done = subprocess.run(command, capture_output=True, text=True)
-    if done.returncode:
-        reason = (done.stderr.strip().splitlines() or ["no message"])[-1]
-        raise BenchmarkError(f"sdgdepth {' '.join(args)}: exit {done.returncode} ({reason})")
-    return json.loads(done.stdout)
 
 
 def score_method(manifest: Path, out: Path, method: str, weights: Path | None) -> dict[str, float]:
@@ -135,7 +51,7 @@ def score_method(manifest: Path, out: Path, method: str, weights: Path | None) -
 
 def knockout_checkpoints(weights: Path | None, folder: Path) -> dict[str, Path]:
     """The network of ``weights`` (default: the bundled ones) with each learned part off, saved
-    as checkpoints ``infer --weights`` reads; by the names of ``benchmarks/ablations.py``."""
+    as checkpoints ``infer --weights`` reads; by the names of ``benchmarks/common/knockouts.py``."""
     source = weights or bundled_weights("guided")
     full = read_checkpoint(source)
     label, config = network_config(full, None, str(source))
@@ -195,15 +111,6 @@ def markdown_table(results: dict[str, dict[str, dict[str, float]]]) -> str:
 def _change(value: float, reference: float) -> str:
     """``value`` against ``reference`` as a signed percentage."""
     return f"{100 * (value / reference - 1):+.1f} %"
-
-
-def names_from(text: str, known: tuple[str, ...], option: str) -> tuple[str, ...]:
-    """The comma-separated names of ``text``, each one of ``known``."""
-    names = tuple(name for name in text.split(",") if name)
-    unknown = sorted(set(names) - set(known))
-    if unknown or not names:
-        raise BenchmarkError(f"{option}: unknown or empty {','.join(unknown)} (known: {', '.join(known)})")
-    return names
 
 
 def main() -> None:

@@ -5,20 +5,19 @@ prior-or-SGBM oracle on Middlebury scene folders, each scene scored with weights
         [--weights W | --held-out-weights DIR] [--patterns uniform,scan-lines] [--methods M,...] \\
         [--out report.json] [--results DIR]
 
-``--scenes`` is a folder of Middlebury scenes (``python -m benchmarks.middlebury_scenes`` writes
+``--scenes`` is a folder of Middlebury scenes (``python -m tools.middlebury_scenes`` writes
 the named ones). Per hint pattern the folder is prepared as a user prepares it (``sdgdepth prepare
 --layout middlebury --hints uniform|lines``; 5 % uniform pixels, or scan lines holding 4 % of the
 pixels, seed 0), and every method runs through ``sdgdepth infer --scale auto``. The network runs
 with ``--weights`` (default: the bundled ones), or, with ``--held-out-weights DIR``, scene ``S``
 with ``DIR/S.pt``: the leave-one-scene-out checkpoint trained without ``S``
-(``python -m benchmarks.train_real``). Each map is read back from infer's PNG, holes filled as
+(``python -m tools.train_real``). Each map is read back from infer's PNG, holes filled as
 ``score`` fills them, and scored against the scene's dense ground truth (RMSE / MAE [mm]).
 
 Per scene and pattern: every classical method, the network, and the oracle (each pixel the prior,
 ``stereo-guided``, or SGBM, whichever is nearer the truth: no selector of the two does better).
 Per pattern: the geometric mean over scenes of the network's RMSE and MAE divided by the best
-classical method's, and the worst scene's ratio. Saved in ``benchmarks/results/eval_real_scenes.json``
-(``--results DIR``: elsewhere).
+classical method's, and the worst scene's ratio. Saved in ``eval_real_scenes.json`` under ``--results DIR`` (default: outside the checkout; the committed one is ``benchmarks/results/eval_real_scenes.json``).
 """
 
 from __future__ import annotations
@@ -31,10 +30,9 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.eval_real import NETWORK, names_from, sdgdepth
-from benchmarks.harness import BenchmarkError, add_results_option, report
+from benchmarks.common.harness import NETWORK, BenchmarkError, add_results_option, names_from, report, sdgdepth
+from benchmarks.common.real_scenes import oracle, scene_file_name, scores
 from sdgdepth_cli.evaluation.hole_filling import fill_holes_like_devkit
-from sdgdepth_cli.evaluation.metrics import depth_metrics
 from sdgdepth_cli.io.manifest import read_manifest, write_manifest
 from sdgdepth_cli.io.maps import read_map
 from sdgdepth_cli.methods.classical import METHODS
@@ -44,12 +42,6 @@ PATTERNS = {"uniform": ("uniform", 0.05), "scan-lines": ("lines", 0.04)}
 HINT_SEED = 0
 PRIOR, PARTNER = "stereo-guided", "sgbm"
 ORACLE = "oracle"
-
-
-def scene_file_name(scene: str) -> str:
-    """A scene id as one file name (``2014/Adirondack`` -> ``2014_Adirondack``): the name of its
-    held-out checkpoint (``train_real``), manifest and network run here."""
-    return scene.replace("/", "_")
 
 
 def prepared(scenes: Path, folder: Path, pattern: str) -> Path:
@@ -93,17 +85,6 @@ def network_runs(manifest: Path, out: Path, weights: Path | None, held_out: Path
 def read_depth(folder: Path, scene: str) -> np.ndarray:
     """infer's depth of ``scene`` in ``folder``, holes filled as ``score`` fills them."""
     return fill_holes_like_devkit(read_map(folder / f"{scene}.png", "depth"))
-
-
-def scores(depth: np.ndarray, truth: np.ndarray) -> dict[str, float]:
-    """RMSE and MAE [mm] where ``truth`` > 0."""
-    metrics = depth_metrics(depth, truth)
-    return {"rmse": float(metrics["rmse"]), "mae": float(metrics["mae"])}
-
-
-def oracle(prior: np.ndarray, other: np.ndarray, truth: np.ndarray) -> np.ndarray:
-    """Per pixel whichever of ``prior`` and ``other`` is nearer ``truth`` (the prior where no truth)."""
-    return np.where((truth > 0) & (np.abs(other - truth) < np.abs(prior - truth)), other, prior)
 
 
 def evaluate_pattern(scenes: Path, work: Path, pattern: str, methods: tuple[str, ...], weights: Path | None,

@@ -11,7 +11,7 @@ pixels more than 2 px off of the finest stereo stage, of the prior, and of the f
 (after DDC); stereo's mean fusion weight; and the oracle prior-or-stereo (each pixel the nearer of
 the two: what a perfect fusion of them reaches). The stereo branch can only help where it is right
 and the prior is not; this says whether it is, before the fusion decides. Saved in
-``benchmarks/results/eval_stereo_branch.json`` (``--results DIR``: elsewhere).
+``eval_stereo_branch.json`` under ``--results DIR`` (default: outside the checkout; the committed one is ``benchmarks/results/eval_stereo_branch.json``).
 """
 
 from __future__ import annotations
@@ -23,8 +23,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from benchmarks.eval_real_scenes import scene_file_name
-from benchmarks.harness import BenchmarkError, add_results_option, report
+from benchmarks.common.harness import BenchmarkError, add_results_option, report
+from benchmarks.common.real_scenes import scene_file_name
 from sdgdepth_cli.io.manifest import read_manifest
 from sdgdepth_cli.model import DepthModel, bundled_weights, load_model
 from sdgdepth_cli.training.data import frame_tensors, load_frame

@@ -37,10 +37,10 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.eval_real import PATTERNS, UNIFORM_DENSITY, fetch_aloe, sdgdepth, write_dataset
-from benchmarks.eval_synth import uniform_hint_depth
-from benchmarks.harness import BenchmarkError, add_results_option, report
-from benchmarks.support_truth import supported_pixels
+from benchmarks.common.aloe import PATTERNS, UNIFORM_DENSITY, fetch_aloe, write_dataset
+from benchmarks.common.harness import BenchmarkError, add_results_option, report, sdgdepth
+from benchmarks.common.held_out import uniform_hint_depth
+from benchmarks.common.support_truth import supported_pixels
 from sdgdepth_cli.core.geometry import depth_to_disparity
 from sdgdepth_cli.inference.support import hint_rows
 from sdgdepth_cli.io.images import read_rgb
@@ -133,7 +133,7 @@ def mask_quality(manifest: Path, plain: Path, masked: Path) -> dict[str, float]:
     """What the run in ``masked`` (``--mask-unsupported``) blanked, against the run in ``plain``: the
     shares of the pixels without and with ground truth, and the RMSE [mm] of the ground-truth pixels
     kept and of those masked (their depth in ``plain``); then against what the inputs really support
-    (:mod:`benchmarks.support_truth`): the shares of the unsupported pixels (the sky included) and of
+    (:mod:`benchmarks.common.support_truth`): the shares of the unsupported pixels (the sky included) and of
     the supported ones masked, and of the supported ones masked, the share where ``plain``'s disparity
     is more than :data:`OFF_PX` from the truth (the mask dropped a wrong value); the share of the
     ground truth the inputs do not support (what a right mask removes of it), and the share of the

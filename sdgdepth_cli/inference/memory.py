@@ -28,7 +28,7 @@ class MemoryModel:
 # ``sdgdepth`` command sets them, the model loaded as ``infer`` loads it): one ``predict`` per size
 # in a fresh process, peak from :func:`peak_rss_mib` (VmHWM), a least-squares line through the peaks against the padded
 # megapixels; the peaks are in ``benchmarks/results/bench_scaling.json`` (earlier fits' in
-# ``benchmarks/README.md``). Refit
+# ``docs/lab/benchmarks-log.md``). Refit
 # whenever the inference path changes what it holds.
 MEMORY_MODELS: dict[str, MemoryModel] = {
     "official": MemoryModel(base_mib=655.0, per_megapixel_mib=1234.0),

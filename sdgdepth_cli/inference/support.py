@@ -24,7 +24,7 @@ sees phantom obstacles; with the mask they are 0, "no value", in every map.
   see the point (``x - d < 0``) or beyond the disparities the method searched.
 
 The constants were chosen on synthetic selection scenes (seed 3; never the held-out sets or a
-real evaluation frame): see ``benchmarks/README.md``, "Masking".
+real evaluation frame): see ``docs/lab/benchmarks-log.md``, "Masking".
 """
 
 from __future__ import annotations
@@ -58,7 +58,7 @@ matcher's block and the texture window, which both straddle the region's edge th
 SIGMA_MARGIN = 0
 """The margin of the stereo evidence the standard deviation's "nothing supports it" term reads: none,
 which ranks the errors of the training scenes better than :data:`EDGE_MARGIN` (``python -m
-benchmarks.fit_uncertainty --stereo-margin``, ``benchmarks/README.md``, "Uncertainty")."""
+tools.fit_uncertainty --stereo-margin``, ``docs/lab/benchmarks-log.md``, "Uncertainty")."""
 _FLAT = 1e6  # a spatial sigma that makes the prior's window flat: every hint in reach counts alike
 _SEARCH_STEP = 16  # OpenCV's numDisparities is a multiple of 16
 _SEARCH_MARGIN = 1.25  # searched up to this factor beyond the map's largest disparity

@@ -3,7 +3,7 @@
 Derived from the map itself and the hints, so it exists for the network (every preset) and for
 the classical methods alike. Depth completion errs where its input says little: at depth edges,
 where an interpolation or a network has to choose between a near and a far surface (on Middlebury's
-Aloe most of the prior's squared error lies within a few pixels of an edge: ``benchmarks/real_headroom.py``),
+Aloe most of the prior's squared error lies within a few pixels of an edge: ``benchmarks/eval_headroom.py``),
 and far from every hint (sky, the top of the image above a LiDAR's field of view). So, in
 disparity pixels,
 
@@ -16,7 +16,7 @@ the pixel's colour in reach nor a stereo match support the depth
 or a wall above the LiDAR's reach filled from the hints below), else 0; in metres, to first order,
 ``sigma_z = sigma_d z^2 / (focal x baseline)``, at most :data:`MAX_SIGMA_M` (a 16-bit PNG holds
 it; "this much or more"). The constants are fitted to the depth errors of the bundled network on
-synthetic training scenes (``benchmarks/fit_uncertainty.py``), never on an evaluation frame.
+synthetic training scenes (``tools/fit_uncertainty.py``), never on an evaluation frame.
 """
 
 from __future__ import annotations
@@ -45,7 +45,7 @@ class UncertaintyModel:
 
 
 FITTED = UncertaintyModel(floor=0.000563, edge_gain=0.121, reach_gain=0.00381, unsupported_gain=15.5)
-"""``benchmarks/fit_uncertainty.py`` on 32 synthetic training scenes of seed 5 (16 streets, 16
+"""``tools/fit_uncertainty.py`` on 32 synthetic training scenes of seed 5 (16 streets, 16
 close-range yards; the bundled weights, ``infer --scale auto``), each with its LiDAR scan lines and
 with uniformly sampled hints: a Laplace likelihood fit, then scaled so that 68 % of the errors lie
 within one standard deviation."""

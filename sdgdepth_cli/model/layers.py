@@ -92,7 +92,7 @@ class Conv3d(nn.Conv3d):
         Without autograd on the CPU fast path this is one oneDNN call that adds the convolution into
         ``into`` and applies the ReLU on its way out, instead of writing the convolution's output and
         reading it back twice, which the hourglasses' 1x1x1 shortcuts pay for several times over
-        (``benchmarks/README.md``).
+        (``docs/lab/benchmarks-log.md``).
         """
         fused = (not torch.is_grad_enabled() and _fast_cpu_path(x) and self.padding_mode == "zeros"
                  and into.dtype == x.dtype and into.is_contiguous(memory_format=torch.channels_last_3d)
@@ -116,7 +116,7 @@ class ConvTranspose3d(nn.ConvTranspose3d):
 
     Without autograd (inference) it is oneDNN's own transposed convolution on a channels-last
     volume, with a channels-last result (the next oneDNN convolution's own layout; converting it back
-    to contiguous would cost the gain; ``benchmarks/bench_conv3d_paths.py`` times both). That operator has no
+    to contiguous would cost the gain; ``benchmarks/bench_kernels.py`` times both). That operator has no
     gradient, so with autograd the layer (kernel 3, stride 2, padding 1, output padding 1, the
     network's; others take PyTorch's kernel) runs as eight ordinary oneDNN convolutions, one per
     output parity.

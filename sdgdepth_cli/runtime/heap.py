@@ -4,7 +4,7 @@ heap's free memory back to the operating system after a large load.
 A forward pass allocates gigabytes of fresh activations, and on Linux each new 4 KiB page costs a
 fault; PyTorch asks for huge pages on its blocks of 2 MB and more when ``THP_MEM_ALLOC_ENABLE=1``
 (read at its first such block). :func:`prefer_huge_pages` sets that default for the ``sdgdepth``
-command and the benchmarks; the library never sets it on import (``benchmarks/README.md`` has the
+command and the benchmarks; the library never sets it on import (``docs/lab/benchmarks-log.md`` has the
 measurements).
 
 glibc keeps freed blocks below its (self-raising, up to 32 MB) mmap threshold inside the heap.

@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 import torch
 
-from benchmarks import bench_lite, bench_model, eval_synth, harness
+from benchmarks import bench_model
+from benchmarks.common import harness, held_out, overrides
 from sdgdepth_cli.core.errors import InputError
 from sdgdepth_cli.methods.classical import METHODS
 from sdgdepth_cli.model import get_preset
@@ -52,7 +53,7 @@ def test_flop_count_includes_onednn_transposed_convolutions_and_those_added_into
 
 
 def test_overrides_reach_nested_configs_and_unknown_fields_are_refused():
-    with_overrides = bench_lite.with_overrides
+    with_overrides = overrides.with_overrides
     guided = get_preset("guided")
     config = with_overrides(guided, ["prior.photometric_scale=7.5", "num_groups=8", "encoder_channels=8,16,24,32,48"])
     assert config.prior.photometric_scale == 7.5 and guided.prior.photometric_scale != 7.5
@@ -73,7 +74,7 @@ def test_cpu_info_names_the_model_and_the_flags():
         assert {"AVX2", "FMA", "AVX-512 F", "AVX512_BF16", "AMX"} <= set(info)
 
 
-def test_results_are_written_whole_with_the_command_the_date_and_the_machine(tmp_path):
+def test_results_are_written_whole_with_the_command_the_date_the_machine_the_commit_and_the_versions(tmp_path):
     path = harness.write_results("bench_x", {"median_s": 1.5}, ["--preset", "lite", "--out", "a b.json"], tmp_path,
                                  threads=2)
     assert path == tmp_path / "bench_x.json" and sorted(p.name for p in tmp_path.iterdir()) == ["bench_x.json"]
@@ -81,6 +82,9 @@ def test_results_are_written_whole_with_the_command_the_date_and_the_machine(tmp
     assert record["benchmark"] == "bench_x" and record["figures"] == {"median_s": 1.5} and record["threads"] == 2
     assert record["command"] == "python -m benchmarks.bench_x --preset lite --out 'a b.json'"
     assert record["cpu"] == harness.cpu_info() and record["date"].endswith("+00:00")
+    head = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "HEAD"], capture_output=True, text=True).stdout.strip()
+    assert record["commit"] in (head, head + "+changes") and len(head) == 40
+    assert record["versions"]["torch"] == torch.__version__ and record["versions"]["sdgdepth"] == "0.1.0"
     harness.write_results("bench_x", {"median_s": 1.0}, [], tmp_path)  # a rerun replaces the file
     record = json.loads(path.read_text())
     assert record["command"] == "python -m benchmarks.bench_x" and record["threads"] is None
@@ -167,11 +171,12 @@ def test_bench_model_reports_the_machine_and_the_network(tmp_path):
         key: value for key, value in probe.items() if key != "threads"} and saved["threads"] == 1
 
 
-def test_bench_conv3d_paths_times_every_transposed_shape_of_a_preset():
-    done = _run("bench_conv3d_paths", "--preset", "lite", "--height", "128", "--width", "256", "--threads", "1",
-                "--repeats", "1")
+def test_bench_kernels_times_every_transposed_shape_of_a_preset(tmp_path):
+    done = _run("bench_kernels", "transposed-conv3d", "--preset", "lite", "--height", "128", "--width", "256",
+                "--threads", "1", "--repeats", "1", "--results", str(tmp_path))
     assert done.returncode == 0, done.stderr
     records = _lines(done.stdout)
+    assert json.loads((tmp_path / "bench_kernels.json").read_text())["figures"]["calls"] == records
     assert len(records) == 6 and {r["layer"] for r in records} == {"ConvTranspose3d"}  # three hourglasses, two each
     assert all(r["ours_ms"] > 0 and r["before_ms"] > 0 and len(r["shape"]) == 5 for r in records)
 
@@ -219,18 +224,20 @@ def test_bench_gpu_runs_every_check_on_the_cpu(tmp_path):
     assert done.returncode == (1 if failed else 0)
 
 
-def test_bench_volumes_builds_each_sampled_volume_both_ways_and_they_agree():
-    done = _run("bench_volumes", "--preset", "lite", "--height", "128", "--width", "256",
-                "--threads", "1", "--repeats", "1")
+def test_bench_kernels_builds_each_sampled_volume_both_ways_and_they_agree(tmp_path):
+    done = _run("bench_kernels", "sampled-volume", "--preset", "lite", "--height", "128", "--width", "256",
+                "--threads", "1", "--repeats", "1", "--results", str(tmp_path))
     assert done.returncode == 0, done.stderr
     records = _lines(done.stdout)
     assert len(records) == 2  # the 1/4 and 1/2 refinement stages
     assert all(r["identical"] and r["inference_ms"] > 0 and r["differentiable_ms"] > 0 for r in records)
     assert [r["features"][-1] for r in records] == [64, 128]
+    unnamed = _run("bench_kernels", "--preset", "lite")
+    assert unnamed.returncode == 1 and "name the kernel first, one of transposed-conv3d, sampled-volume" in unnamed.stderr
 
 
 def test_eval_synth_scores_every_classical_method_of_infer_and_the_wide_window():
-    methods = eval_synth.baseline_methods()
+    methods = held_out.baseline_methods()
     assert set(methods) == {name.replace("-", "_") for name in METHODS} | {"image_guided_wide"}
     rng = np.random.default_rng(0)
     hints = np.zeros((48, 256), np.float32)

@@ -12,6 +12,8 @@ import numpy as np
 import pytest
 
 from benchmarks import eval_adapt, eval_real
+from benchmarks.common import aloe
+from benchmarks.common.harness import BenchmarkError
 from sdgdepth_cli.io.maps import read_map
 from sdgdepth_cli.methods.classical import METHODS
 from tests.fixtures.frames import ramp_frame
@@ -35,7 +37,7 @@ def _stand_in_aloe(folder: Path, height: int = 96, width: int = 160) -> Path:
 def test_scan_lines_are_curved_rows_of_about_four_percent_of_the_pixels():
     gt = np.full((1110, 1282), 5.0, np.float32)
     gt[:, :40] = 0  # no ground truth there: no hints either
-    hints = eval_real.scan_line_hint_depth(gt)
+    hints = aloe.scan_line_hint_depth(gt)
     assert 0.035 < (hints > 0).mean() < 0.045
     assert not hints[:, :40].any()
     assert set(np.unique(hints)) == {0.0, 5.0}
@@ -43,21 +45,21 @@ def test_scan_lines_are_curved_rows_of_about_four_percent_of_the_pixels():
     assert 40 <= len(np.split(rows_hit, np.flatnonzero(np.diff(rows_hit) > 3) + 1)) <= 48
     centre, edge = (hints[:, 630:652] > 0).argmax(axis=0).mean(), (hints[:, 1240:1262] > 0).argmax(axis=0).mean()
     assert edge < centre  # each row bows upwards towards the image sides
-    np.testing.assert_array_equal(hints, eval_real.scan_line_hint_depth(gt))  # seeded
+    np.testing.assert_array_equal(hints, aloe.scan_line_hint_depth(gt))  # seeded
 
 
 def test_uniform_hints_take_five_percent_of_the_pixels_from_the_ground_truth():
     gt = np.random.default_rng(0).uniform(3, 14, (200, 300)).astype(np.float32)
-    hints = eval_real.hint_depth(gt, "uniform")
+    hints = aloe.hint_depth(gt, "uniform")
     assert (hints > 0).mean() == pytest.approx(0.05, abs=1e-3)
     np.testing.assert_array_equal(hints[hints > 0], gt[hints > 0])
-    with pytest.raises(eval_real.BenchmarkError, match="unknown hint pattern"):
-        eval_real.hint_depth(gt, "rings")
+    with pytest.raises(BenchmarkError, match="unknown hint pattern"):
+        aloe.hint_depth(gt, "rings")
 
 
 def test_the_dataset_folder_holds_depth_from_the_disparity_and_the_calibration(tmp_path):
     frames = _stand_in_aloe(tmp_path / "aloe")
-    folder = eval_real.write_dataset(tmp_path / "data", frames, "scan-lines")
+    folder = aloe.write_dataset(tmp_path / "data", frames, "scan-lines")
     gt = read_map(folder / "gt" / "aloe.exr", "depth")
     disparity = cv2.imread(str(frames / "aloeGT.png"), cv2.IMREAD_UNCHANGED).astype(np.float32)
     known = disparity > 0
@@ -70,10 +72,10 @@ def test_the_dataset_folder_holds_depth_from_the_disparity_and_the_calibration(t
 
 def test_fetching_uses_the_cache_and_fails_in_one_line_without_apt(tmp_path, monkeypatch):
     frames = _stand_in_aloe(tmp_path / "cache")
-    assert eval_real.fetch_aloe(frames) == frames  # nothing to fetch
+    assert aloe.fetch_aloe(frames) == frames  # nothing to fetch
     monkeypatch.setenv("PATH", str(tmp_path / "no-tools"))
-    with pytest.raises(eval_real.BenchmarkError, match=r"^apt-get: not found \(pass --frames DIR"):
-        eval_real.fetch_aloe(tmp_path / "empty")
+    with pytest.raises(BenchmarkError, match=r"^apt-get: not found \(pass --frames DIR"):
+        aloe.fetch_aloe(tmp_path / "empty")
 
 
 def test_the_table_compares_the_network_with_the_best_classical_method():
@@ -115,10 +117,10 @@ def test_every_method_and_the_knockouts_run_through_the_cli(tmp_path):
 @pytest.mark.slow
 def test_the_real_aloe_pair_is_fetched_with_its_ground_truth(tmp_path):
     try:
-        frames = eval_real.fetch_aloe(tmp_path / "source")
-    except eval_real.BenchmarkError as exc:
+        frames = aloe.fetch_aloe(tmp_path / "source")
+    except BenchmarkError as exc:
         pytest.skip(f"opencv-doc cannot be fetched here: {exc}")
-    gt = eval_real.ground_truth_depth(frames / "aloeGT.png")
+    gt = aloe.ground_truth_depth(frames / "aloeGT.png")
     assert gt.shape == (1110, 1282)
     assert cv2.imread(str(frames / "aloeL.jpg")).shape == (1110, 1282, 3)
     assert 2.8 < gt[gt > 0].min() < 2.9 and 13.8 < gt.max() < 14.0

@@ -1,4 +1,4 @@
-"""benchmarks/fetch_photographs.py: which pictures of the Debian packages become training photographs."""
+"""tools/fetch_photographs.py: which pictures of the Debian packages become training photographs."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from benchmarks import fetch_photographs
+from tools import fetch_photographs
 
 
 def _picture(path: Path, size: int) -> None:

@@ -32,7 +32,7 @@ def _run(script: str, *args: str) -> str:
 
 
 def test_prior_settings_scores_each_setting_against_linear(sample_manifest: Path) -> None:
-    lines = [json.loads(line) for line in _run("prior_settings", "--manifest", str(sample_manifest), "--frames", "1",
+    lines = [json.loads(line) for line in _run("eval_prior", "--manifest", str(sample_manifest), "--frames", "1",
                                                "--settings", "4:9:12,2:6:4,2:6:4:10").splitlines()]
     methods = [line["method"] for line in lines]
     assert methods == ["lidar_linear", "depth_average 4:9:12", "disparity_average 4:9:12",
@@ -58,7 +58,7 @@ def test_eval_synth_runs_a_variant_of_the_bundled_network(sample_manifest: Path,
 
 @pytest.mark.slow
 def test_precision_drift_compares_bf16_with_fp32(sample_manifest: Path, tmp_path: Path) -> None:
-    report = json.loads(_run("precision_drift", "--manifest", str(sample_manifest), "--precisions", "bf16",
+    report = json.loads(_run("bench_precision", "--manifest", str(sample_manifest), "--precisions", "bf16",
                              "--results", str(tmp_path)))
     assert report["preset"] == "guided" and report["frames"] == 3
     assert set(report["median_s"]) == {"fp32", "bf16"}
@@ -69,7 +69,7 @@ def test_precision_drift_compares_bf16_with_fp32(sample_manifest: Path, tmp_path
 def test_precision_drift_resizes_frames_and_can_skip_timing(sample_manifest: Path, tmp_path: Path) -> None:
     one_frame = sample_manifest.with_name("first.jsonl")  # beside it: the manifest's paths are relative
     one_frame.write_text(sample_manifest.read_text().splitlines()[0] + "\n")
-    report = json.loads(_run("precision_drift", "--manifest", str(one_frame), "--precisions", "bf16",
+    report = json.loads(_run("bench_precision", "--manifest", str(one_frame), "--precisions", "bf16",
                              "--scale", "0.34", "--no-timing", "--results", str(tmp_path)))
     assert report["frames"] == 1 and report["sizes"] == [[128, 422]]  # round(375 * 0.34) x round(1242 * 0.34)
     assert "median_s" not in report
@@ -77,6 +77,6 @@ def test_precision_drift_resizes_frames_and_can_skip_timing(sample_manifest: Pat
 
 
 def test_precision_drift_refuses_a_scale_outside_0_to_1_in_one_line(sample_manifest: Path) -> None:
-    done = subprocess.run([sys.executable, "-m", "benchmarks.precision_drift", "--manifest", str(sample_manifest),
+    done = subprocess.run([sys.executable, "-m", "benchmarks.bench_precision", "--manifest", str(sample_manifest),
                            "--scale", "1.5"], capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert done.returncode == 2 and "--scale must be in (0, 1], got 1.5" in done.stderr.strip().splitlines()[-1]

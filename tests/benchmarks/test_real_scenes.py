@@ -13,9 +13,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from benchmarks import eval_real_scenes, middlebury_scenes
+from benchmarks import eval_real_scenes
+from benchmarks.common import real_scenes
 from sdgdepth_cli.model import bundled_weights
 from tests.fixtures.middlebury import write_scene_numbered
+from tools import middlebury_scenes
 
 ROOT = Path(__file__).resolve().parents[2]
 CALIB = "cam0=[935 0 191.5; 0 935 127.5; 0 0 1]\nbaseline=160\ndisp_scale=2\n"
@@ -23,7 +25,9 @@ SHAPE = (256, 384)
 
 
 def _run(script: str, *args: object) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", f"benchmarks.{script}", *map(str, args)], cwd=ROOT,
+    """``python -m MODULE ARGS`` from the repository root; ``script`` is a benchmark or ``tools.NAME``."""
+    module = script if script.startswith("tools.") else f"benchmarks.{script}"
+    return subprocess.run([sys.executable, "-m", module, *map(str, args)], cwd=ROOT,
                           capture_output=True, text=True, timeout=900)
 
 
@@ -52,7 +56,7 @@ def test_standing_is_the_geometric_mean_and_the_worst_ratio_to_the_best_classica
 
 def test_the_oracle_takes_the_nearer_candidate_per_pixel() -> None:
     truth = np.array([[1.0, 2.0, 0.0]])
-    chosen = eval_real_scenes.oracle(np.array([[1.1, 3.0, 5.0]]), np.array([[1.5, 2.1, 4.0]]), truth)
+    chosen = real_scenes.oracle(np.array([[1.1, 3.0, 5.0]]), np.array([[1.5, 2.1, 4.0]]), truth)
     np.testing.assert_allclose(chosen, [[1.1, 2.1, 5.0]])
 
 
@@ -60,7 +64,7 @@ def test_scene_folders_are_written_from_checkouts_and_their_pairing_checked(tmp_
     for scene in middlebury_scenes.SCENES:
         folder = tmp_path / scene.repository / scene.folder
         write_scene_numbered(folder, scale=int(scene.scale), names=(scene.left, scene.right, scene.truth))
-    done = _run("middlebury_scenes", "--acv", tmp_path / "acv", "--sgm", tmp_path / "sgm", "--out", tmp_path / "out",
+    done = _run("tools.middlebury_scenes", "--acv", tmp_path / "acv", "--sgm", tmp_path / "sgm", "--out", tmp_path / "out",
                 "--check")
     assert done.returncode == 0, done.stderr
     lines = [json.loads(line) for line in done.stdout.splitlines()]
@@ -69,7 +73,7 @@ def test_scene_folders_are_written_from_checkouts_and_their_pairing_checked(tmp_
         errors = line["warp_error"]
         assert errors["x1"] < errors["x0.5"] and errors["x1"] < errors["x2"]
     assert "disp_scale=16" in (tmp_path / "out" / "tsukuba" / "calib.txt").read_text()
-    missing = _run("middlebury_scenes", "--acv", tmp_path / "nope", "--sgm", tmp_path / "sgm", "--out", tmp_path / "o")
+    missing = _run("tools.middlebury_scenes", "--acv", tmp_path / "nope", "--sgm", tmp_path / "sgm", "--out", tmp_path / "o")
     assert missing.returncode == 1 and "the acv checkout?" in missing.stderr and "Traceback" not in missing.stderr
 
 
@@ -101,22 +105,22 @@ def test_leave_one_scene_out_training_writes_a_checkpoint_per_fold_and_resumes(t
     _prepared_scenes(tmp_path)
     args = ["--manifest", tmp_path / "prep" / "manifest.jsonl", "--out", tmp_path / "train", "--folds", "alpha",
             "--repeat", "2", "--threads", "1"]
-    done = _run("train_real", *args)
+    done = _run("tools.train_real", *args)
     assert done.returncode == 0, done.stderr
     assert (tmp_path / "train" / "held_out" / "alpha.pt").is_file()
     trained_on = [json.loads(line)["id"] for line in (tmp_path / "train" / "folds" / "alpha" / "train.jsonl").open()]
     assert trained_on == ["beta"]
-    again = _run("train_real", *args)
+    again = _run("tools.train_real", *args)
     assert again.returncode == 0 and again.stdout == ""  # the fold is there: nothing to do
-    unknown = _run("train_real", *args[:4], "--folds", "gamma")
+    unknown = _run("tools.train_real", *args[:4], "--folds", "gamma")
     assert unknown.returncode == 1 and "no scene 'gamma'" in unknown.stderr
     stage2 = [*args[:2], "--out", tmp_path / "stage2", *args[4:], "--continue-from", tmp_path / "train",
               "--train-only", "fusion", "--selection-loss", "1"]
-    continued = _run("train_real", *stage2)
+    continued = _run("tools.train_real", *stage2)
     assert continued.returncode == 0, continued.stderr
     run = tmp_path / "stage2" / "folds" / "alpha" / "run"
     assert json.loads((run / "history.jsonl").read_text().splitlines()[-1])["loss_selection"] is not None
-    no_start = _run("train_real", *stage2[:3], tmp_path / "stage3", *stage2[4:8], "--folds", "beta", "--continue-from",
+    no_start = _run("tools.train_real", *stage2[:3], tmp_path / "stage3", *stage2[4:8], "--folds", "beta", "--continue-from",
                     tmp_path / "train")
     assert no_start.returncode == 1 and "beta.pt" in no_start.stderr and "no starting weights" in no_start.stderr
 

@@ -1,10 +1,10 @@
-"""benchmarks/support_truth.py: what the inputs support, from the ground truth."""
+"""benchmarks/common/support_truth.py: what the inputs support, from the ground truth."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from benchmarks.support_truth import hint_on_the_surface, supported_pixels
+from benchmarks.common.support_truth import hint_on_the_surface, supported_pixels
 from tests.fixtures.frames import ramp_frame
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from tests.model.reference_weights import authors_state_dict
+from benchmarks.common.reference import authors_state_dict
 
 
 @pytest.fixture(scope="session")

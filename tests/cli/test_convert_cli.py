@@ -88,8 +88,8 @@ def test_calibration_must_be_given(tmp_path):
 
 
 def test_checkpoint_to_ours_records_the_preset_and_converts_back(tmp_path, authors_weights):
+    from benchmarks.common.reference import authors_state_dict
     from sdgdepth_cli.model.checkpoints import UNUSED_AUTHORS_PREFIXES, read_checkpoint
-    from tests.model.reference_weights import authors_state_dict
 
     result = run_cli("convert", "checkpoint", authors_weights, tmp_path / "ours.pt")
     assert result.exit_code == 0, result.output

@@ -133,7 +133,7 @@ def test_an_export_that_differs_from_pytorch_is_not_kept(tmp_path, monkeypatch):
 @pytest.mark.slow
 @pytest.mark.parametrize("preset", ["guided", "official"])
 def test_an_onnx_file_gives_pytorchs_depth(preset, tmp_path):
-    from tests.model.reference_weights import authors_state_dict
+    from benchmarks.common.reference import authors_state_dict
 
     weights = None if preset == "guided" else authors_state_dict()  # the fixture's stand-in weights: fixed
     model = load_model(weights, preset=preset, device="cpu", inference_only=True)
@@ -162,17 +162,18 @@ def test_a_file_that_is_not_an_export_is_named(name, content, tmp_path):
 
 
 def test_compare_engines_reports_each_files_agreement_with_pytorch(tmp_path):
-    from benchmarks import compare_engines
+    from benchmarks import eval_engines
+    from benchmarks.common.harness import BenchmarkError
 
     manifest = write_ramp_frames(tmp_path / "data", [SIZE, SIZE])
     export(load_model(None, preset="guided", device="cpu", inference_only=True), SIZE, "torchscript", tmp_path / "g.pt")
-    results = compare_engines.compare(manifest, [tmp_path / "g.pt"], None, 2, tmp_path / "work")
+    results = eval_engines.compare(manifest, [tmp_path / "g.pt"], None, 2, tmp_path / "work")
     assert results["g.pt"]["engine"] == "torchscript" and results["g.pt"]["pixels"] == 2 * SIZE[0] * SIZE[1]
     assert results["g.pt"]["share_within_1_mm"] >= 0.999 and results["g.pt"]["largest_mm"] < 10
-    assert "| g.pt | torchscript |" in compare_engines.markdown_table(results)
+    assert "| g.pt | torchscript |" in eval_engines.markdown_table(results)
     (tmp_path / "g.bin").write_bytes(b"")
-    with pytest.raises(compare_engines.BenchmarkError, match=r"g.bin: not an export"):
-        compare_engines.compare(manifest, [tmp_path / "g.bin"], None, 1, tmp_path / "work")
+    with pytest.raises(BenchmarkError, match=r"g.bin: not an export"):
+        eval_engines.compare(manifest, [tmp_path / "g.bin"], None, 1, tmp_path / "work")
 
 
 def test_export_and_infer_state_one_rule_for_a_checkpoint_without_a_preset(monkeypatch, tmp_path):

@@ -1,4 +1,4 @@
-"""The docs' quality tables are the renderings of the results files they name (``benchmarks/tables.py``),
+"""The docs' quality tables are the renderings of the results files they name (``tools/tables.py``),
 and every results file the docs cite exists: a figure in the docs can be traced to the run that
 measured it, and a rerun that changes it shows up here until the docs follow."""
 
@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from benchmarks.tables import figures, render
+from tools.tables import figures, render
 
 ROOT = Path(__file__).resolve().parents[2]
 DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]

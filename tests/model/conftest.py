@@ -5,8 +5,8 @@ from __future__ import annotations
 import pytest
 import torch
 
+from benchmarks.common.reference import authors_state_dict
 from sdgdepth_cli.model import DepthModel, load_model
-from tests.model.reference_weights import authors_state_dict
 
 
 @pytest.fixture(scope="session")

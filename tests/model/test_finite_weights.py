@@ -5,6 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
+from benchmarks.common.reference import authors_state_dict
 from sdgdepth_cli.core.errors import InputError
 from sdgdepth_cli.model import load_model
 from sdgdepth_cli.model.checkpoints import UNUSED_AUTHORS_PREFIXES, check_finite, from_authors_state_dict
@@ -12,7 +13,6 @@ from sdgdepth_cli.model.config import get_preset
 from sdgdepth_cli.model.network import SDGDepthNet
 from tests.fixtures.cli import run_cli
 from tests.fixtures.frames import write_plane_frames
-from tests.model.reference_weights import authors_state_dict
 
 
 def _poisoned(value: float = float("nan")) -> tuple[dict[str, torch.Tensor], str]:

@@ -10,10 +10,10 @@ import torch
 from torch import nn
 from torch.nn.modules.batchnorm import _BatchNorm
 
+from benchmarks.common.reference import REFERENCE_DIR
 from sdgdepth_cli.model import DepthModel, SDGDepthNet, get_preset, load_model
 from sdgdepth_cli.model.folding import fold_batch_norm
 from sdgdepth_cli.model.layers import Conv3d, ConvBnAct, deconv_bn
-from tests.model.reference_weights import REFERENCE_DIR
 
 
 def _randomise_statistics(module: nn.Module, seed: int = 0) -> nn.Module:

@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 import torch
 
+from benchmarks.common.reference import REFERENCE_DIR, authors_state_dict, checksums
 from sdgdepth_cli.model.outputs import Head
-from tests.model.reference_weights import REFERENCE_DIR, authors_state_dict, checksums
 
 SAMPLE_STEP_PX = 1.0  # spacing of the whole-pixel disparity samples
 TRAIN_SHARE = {"disparity_2": 0.99}

@@ -1,7 +1,7 @@
 """The classical priors of the ``guided`` preset under several joint bilateral settings, against
 LiDAR linear interpolation, on held-out frames (no network involved).
 
-    python -m benchmarks.prior_settings --manifest prep/val/manifest.jsonl \\
+    python -m benchmarks.eval_prior --manifest prep/val/manifest.jsonl \\
         --settings 4:9:12,2:8:4,2:8:4:10 [--frames 8] [--hints uniform --hint-density 0.05 --max-depth 100]
 
 Each setting is ``spatial_sigma:radius:colour_sigma[:photometric_scale]`` (the last: the stereo
@@ -15,12 +15,14 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from itertools import islice
 
 import numpy as np
 import torch
 
-from benchmarks.eval_synth import RANGES, held_out_frames
+from benchmarks.common.harness import add_results_option, write_results
+from benchmarks.common.held_out import RANGES, held_out_frames
 from sdgdepth_cli.evaluation.metrics import score_arrays
 from sdgdepth_cli.methods.classical import lidar_linear
 from sdgdepth_cli.model.config import PriorConfig
@@ -57,6 +59,7 @@ def main() -> None:
     parser.add_argument("--hint-density", type=float, default=0.05)
     parser.add_argument("--max-depth", type=float, default=None)
     parser.add_argument("--threads", type=int, default=2)
+    add_results_option(parser)
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     settings = {text: parse_setting(text) for text in args.settings.split(",")}
@@ -70,10 +73,13 @@ def main() -> None:
             preds.setdefault(f"depth_average {text}", []).append(by_depth)
             preds.setdefault(f"disparity_average {text}", []).append(by_disparity)
         gts.append(gt)
+    rows = []
     for name, maps in preds.items():
         result = score_arrays(zip(maps, gts), ranges=RANGES)
-        print(json.dumps({"method": name, "frames": len(gts),
-                          **{region: {k: round(result.mean[region][k], 1) for k in ("rmse", "mae")} for region in result.mean}}))
+        rows.append({"method": name, "frames": len(gts),
+                     **{region: {k: round(result.mean[region][k], 1) for k in ("rmse", "mae")} for region in result.mean}})
+        print(json.dumps(rows[-1]))
+    write_results("eval_prior", {"rows": rows}, sys.argv[1:], args.results, threads=args.threads)
 
 
 if __name__ == "__main__":

@@ -1,6 +1,6 @@
 """Real-domain training of the default on Middlebury scenes, leave one scene out.
 
-    python -m benchmarks.train_real --manifest PREPARED/manifest.jsonl --out runs/train_real \\
+    python -m tools.train_real --manifest PREPARED/manifest.jsonl --out runs/train_real \\
         [--init sdgdepth_cli/weights/guided.pt | --continue-from PREVIOUS_OUT] [--folds all|SCENE,...] \\
         [--repeat 60] [--lr 0.0002] [--stereo-gate off] [--train-only MODULE,...] [--selection-loss 0] [--threads 2]
 
@@ -29,8 +29,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-from benchmarks.eval_real_scenes import scene_file_name
-from benchmarks.harness import BenchmarkError
+from benchmarks.common.harness import BenchmarkError
+from benchmarks.common.real_scenes import scene_file_name
 from sdgdepth_cli.io.manifest import read_manifest, write_manifest
 
 ALL = "all"

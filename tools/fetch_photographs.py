@@ -1,6 +1,6 @@
 """Real photographs for ``sdgdepth synth --scenes flying``: Debian's wallpapers and OpenCV's samples.
 
-    python -m benchmarks.fetch_photographs --out photos [--cache runs/packages]
+    python -m tools.fetch_photographs --out photos [--cache runs/packages]
 
 Takes every wallpaper of ``plasma-workspace-wallpapers`` (its largest picture, the light variant)
 and the photographs among the ``opencv-doc`` sample images (:data:`OPENCV_PHOTOGRAPHS`; never the
@@ -18,7 +18,7 @@ from pathlib import Path
 
 import cv2
 
-from benchmarks.debian_packages import PackageError, unpacked_package
+from benchmarks.common.debian_packages import PackageError, unpacked_package
 from sdgdepth_cli.io.images import read_rgb, write_rgb
 
 WALLPAPERS = "plasma-workspace-wallpapers"

@@ -14,7 +14,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-REFERENCE_DIR = Path(__file__).parent / "reference"
+REFERENCE_DIR = Path(__file__).resolve().parents[2] / "tests" / "model" / "reference"
+"""The fixture of the authors' forward pass (tests/model/reference/README.md): data the parity tests
+and the model benchmarks both read."""
 
 
 @lru_cache(maxsize=1)

@@ -1,7 +1,7 @@
 """How much a per-pixel choice between the prior and another method could gain on Aloe, and what
 photometric evidence picks when it makes that choice.
 
-    python -m benchmarks.real_headroom [--work runs/real] [--out headroom.json] [--results DIR]
+    python -m benchmarks.eval_headroom [--work runs/real] [--out headroom.json] [--results DIR]
 
 Reads what ``python -m benchmarks.eval_real --work WORK`` wrote (each method's depth
 ``WORK/PATTERN/METHOD/aloe.png`` and the ground truth under ``WORK/source/``) and reports, per hint
@@ -20,7 +20,7 @@ pattern, RMSE / MAE [mm]:
   a fusion can see without ground truth.
 
 The ground truth is read here for evaluation only; nothing is fitted to it. The figures are saved
-in ``benchmarks/results/real_headroom.json`` (``--results DIR``: elsewhere).
+in ``eval_headroom.json`` under ``--results DIR`` (default: outside the checkout; the committed one is ``benchmarks/results/eval_headroom.json``).
 """
 
 from __future__ import annotations
@@ -31,18 +31,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from benchmarks.eval_real import (
-    ALOE_BASELINE_M,
-    ALOE_FILES,
-    ALOE_FOCAL_PX,
-    FRAME_ID,
-    NETWORK,
-    PATTERNS,
-    ground_truth_depth,
-    names_from,
-)
-from benchmarks.eval_real_scenes import oracle, scores
-from benchmarks.harness import BenchmarkError, add_results_option, report
+from benchmarks.common.aloe import ALOE_BASELINE_M, ALOE_FILES, ALOE_FOCAL_PX, FRAME_ID, PATTERNS, ground_truth_depth
+from benchmarks.common.harness import NETWORK, BenchmarkError, add_results_option, names_from, report
+from benchmarks.common.real_scenes import oracle, scores
 from sdgdepth_cli.core.geometry import depth_to_disparity
 from sdgdepth_cli.evaluation.hole_filling import fill_holes_like_devkit
 from sdgdepth_cli.io.maps import read_map
@@ -135,7 +126,7 @@ def main() -> None:
     parser.add_argument("--out", type=Path, help="write the results as JSON here")
     add_results_option(parser)
     args = parser.parse_args()
-    report("real_headroom", lambda: {pattern: headroom(args.work, pattern)
+    report("eval_headroom", lambda: {pattern: headroom(args.work, pattern)
                                      for pattern in names_from(args.patterns, PATTERNS, "--patterns")}, markdown_table, args)
 
 

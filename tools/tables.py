@@ -1,9 +1,9 @@
 """The docs' tables of quality figures, rendered from the benchmarks' results files.
 
-    python -m benchmarks.tables held-out benchmarks/results/held_out_scan_lines/eval_synth.json
-    python -m benchmarks.tables real benchmarks/results/eval_real.json
-    python -m benchmarks.tables real-scenes benchmarks/results/eval_real_scenes.json
-    python -m benchmarks.tables summary
+    python -m tools.tables held-out benchmarks/results/held_out_scan_lines/eval_synth.json
+    python -m tools.tables real benchmarks/results/eval_real.json
+    python -m tools.tables real-scenes benchmarks/results/eval_real_scenes.json
+    python -m tools.tables summary
 
 A table in the docs follows a line ``<!-- results-table: KIND [FILE] -->`` and is this module's
 rendering of the file, so that its figures are the ones a run measured and the file it names says

@@ -1,6 +1,6 @@
 """Fit the constants of ``sdgdepth_cli/inference/uncertainty.py`` to a method's errors on training frames.
 
-    python -m benchmarks.fit_uncertainty --set prep/gen5/manifest.jsonl out/gen5 \\
+    python -m tools.fit_uncertainty --set prep/gen5/manifest.jsonl out/gen5 \\
         [--set MANIFEST PREDICTIONS ...] [--samples 200000] [--out fit.json] [--results DIR]
 
 Each ``--set`` is a prepared manifest of training scenes with ground truth (never an evaluation
@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.harness import add_results_option, write_results
+from benchmarks.common.harness import add_results_option, write_results
 from sdgdepth_cli.core.geometry import depth_to_disparity
 from sdgdepth_cli.inference.support import SIGMA_MARGIN, unsupported_pixels
 from sdgdepth_cli.inference.uncertainty import MAX_SIGMA_M, UncertaintyModel, edge_range, feature_sigma, hint_reach
@@ -139,7 +139,7 @@ def main() -> None:
     print(json.dumps(result))
     if options.out:
         options.out.write_text(json.dumps(result, indent=2) + "\n")
-    write_results("fit_uncertainty", result, sys.argv[1:], options.results)
+    write_results("fit_uncertainty", result, sys.argv[1:], options.results, module="tools.fit_uncertainty")
 
 
 if __name__ == "__main__":

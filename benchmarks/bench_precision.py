@@ -1,7 +1,7 @@
 """How far reduced precision moves trained weights' depth from fp32, and how fast it runs, on
 prepared frames (the accuracy half of ``infer --precision auto``'s decision).
 
-    python -m benchmarks.precision_drift --manifest runs/sample/prepared/manifest.jsonl \\
+    python -m benchmarks.bench_precision --manifest runs/sample/prepared/manifest.jsonl \\
         [--weights run/model.pt] [--precisions bf16] [--scale 0.34] [--no-timing] [--threads 2] [--results DIR]
 
 Without ``--weights`` the bundled default weights are used. Frames are resized by ``--scale`` the
@@ -10,7 +10,7 @@ relative depth difference from fp32, what ``auto`` compares with 1 %), the large
 drift, the sizes the frames ran at, and the median warm seconds per frame of each precision, side
 by side. ``--no-timing`` runs each precision once per frame and reports no times: for CPUs
 without bf16 kernels, where one warm-up and one timed call of ``official`` would take an hour per
-full-size frame. The report is also saved in ``benchmarks/results/precision_drift.json``.
+full-size frame. The report is also saved in ``benchmarks/results/bench_precision.json``.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ import sys
 
 import torch
 
-from benchmarks.harness import add_results_option, write_results
+from benchmarks.common.harness import add_results_option, write_results
 from sdgdepth_cli.inference.auto_precision import depth_drift, timed_predict
 from sdgdepth_cli.inference.frames import load_frame
 from sdgdepth_cli.inference.runner import stack_frames
@@ -70,7 +70,7 @@ def main() -> None:
     report["drift_mean"] = {p: round(statistics.fmean(d), 5) for p, d in drifts.items()}
     report["drift_max"] = {p: round(max(d), 5) for p, d in drifts.items()}
     print(json.dumps(report))
-    write_results("precision_drift", report, sys.argv[1:], args.results, threads=args.threads)
+    write_results("bench_precision", report, sys.argv[1:], args.results, threads=args.threads)
 
 
 if __name__ == "__main__":

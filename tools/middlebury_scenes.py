@@ -1,7 +1,7 @@
 """The real Middlebury scenes of ``eval_real --scenes`` and the real-domain training, as scene
 folders that ``sdgdepth prepare --layout middlebury`` reads.
 
-    python -m benchmarks.middlebury_scenes --acv ACV --sgm SGM --out runs/middlebury [--check]
+    python -m tools.middlebury_scenes --acv ACV --sgm SGM --out runs/middlebury [--check]
 
 ``ACV`` and ``SGM`` are checkouts of two public repositories that carry Middlebury scenes (research
 data of Scharstein et al.: cite "A taxonomy and evaluation of dense two-frame stereo correspondence
@@ -30,7 +30,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from benchmarks.harness import BenchmarkError
+from benchmarks.common.harness import BenchmarkError
 from sdgdepth_cli.io.atomic import write_text_atomic
 from sdgdepth_cli.io.images import read_image, read_rgb
 

@@ -1,14 +1,14 @@
 """The paper's Table 5 at small scale: train each ablation of a preset the same way, score each.
 
-    python -m benchmarks.ablations --data prepared/train/manifest.jsonl \\
+    python -m benchmarks.eval_ablations --data prepared/train/manifest.jsonl \\
         --val prepared/val/manifest.jsonl --out runs/ablations --preset lite --epochs 2 --crop 128x512
 
 Variants: full, and one per switch of ``sdgdepth_cli.model.ablation.Ablation``, named after its
 ``train`` flag (no_propagation, no_confidence_modulation, no_conversion, fixed_window). Every variant uses the same seed, data, schedule and crop; a rerun resumes unfinished variants.
 Prints one JSON report (``evaluate`` of ``eval_synth``, model rows only) per variant; all of them
-are written to ``OUT/ablations.json`` and ``benchmarks/results/ablations.json`` (``--results DIR``).
+are written to ``OUT/eval_ablations.json`` and ``benchmarks/results/eval_ablations.json`` (``--results DIR``).
 
-    python -m benchmarks.ablations --knockout run/model.pt --val prepared/val/manifest.jsonl \
+    python -m benchmarks.eval_ablations --knockout run/model.pt --val prepared/val/manifest.jsonl \
         --out runs/knockouts --preset guided
 
 ``--knockout``: no training; the given weights of the full network are scored with each module
@@ -25,55 +25,18 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from dataclasses import fields, replace
 from pathlib import Path
 
-import torch
-
-from benchmarks.eval_synth import evaluate
-from benchmarks.harness import add_results_option, write_results
-from sdgdepth_cli.model import DepthModel, SDGDepthNet, load_model
-from sdgdepth_cli.model.ablation import Ablation
-from sdgdepth_cli.model.checkpoints import Checkpoint, load_state, network_config, read_checkpoint
-from sdgdepth_cli.model.config import ModelConfig, get_preset, switched_off
+from benchmarks.common.harness import add_results_option, write_results
+from benchmarks.common.held_out import evaluate
+from benchmarks.common.knockouts import PRIOR_VARIANTS, VARIANTS, knockout_network, prior_only, variant_config
+from sdgdepth_cli.model import DepthModel, load_model
+from sdgdepth_cli.model.checkpoints import network_config, read_checkpoint
+from sdgdepth_cli.model.config import get_preset
 from sdgdepth_cli.training.loop import FINAL_WEIGHTS, LAST_CHECKPOINT, train
 from sdgdepth_cli.training.options import TrainOptions
 
 DEFAULT_PRESET = "lite"
-VARIANTS: dict[str, tuple[str, ...]] = {
-    "full": (),
-    **{switch.metadata["flag"].replace("-", "_"): (switch.name,) for switch in fields(Ablation)},
-}
-"""The switches each variant turns off."""
-PRIOR_VARIANTS = {
-    "no_prior": {"prior": None},
-    "prior_only": {},
-}
-"""For presets with a dense prior: stereo alone into DDC (the fusion removed), and the prior alone
-(the fusion's stereo weight forced to 0; knock-out only)."""
-
-
-def variant_config(base: ModelConfig, name: str) -> ModelConfig:
-    """The config of variant ``name`` of the network ``base``."""
-    if name in PRIOR_VARIANTS:
-        return replace(base, **PRIOR_VARIANTS[name])
-    return switched_off(base, VARIANTS[name])
-
-
-def knockout_network(full: Checkpoint, source: str, preset: str | None, name: str) -> DepthModel:
-    """The full network's weights (read from ``source``) in its variant ``name``."""
-    label, config = network_config(full, preset, source)
-    network = SDGDepthNet(variant_config(config, name))
-    kept = network.state_dict()
-    load_state(network, {k: v for k, v in full.state.items() if k in kept}, source)
-    return DepthModel(network, label, torch.device("cpu"))
-
-
-def prior_only(model: DepthModel) -> DepthModel:
-    """``model`` with the fusion's stereo weight forced to 0: DDC refines the prior alone."""
-    with torch.no_grad():
-        model.network.fusion.weight_head.bias[2] = -1e4
-    return model
 
 
 def trained_variant(args: argparse.Namespace, name: str) -> DepthModel:
@@ -118,8 +81,8 @@ def main() -> None:
         results[name] = evaluate(model, args.val, baselines=False)["methods"]["model"]
         print(json.dumps({name: results[name]}), flush=True)
     args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "ablations.json").write_text(json.dumps(results, indent=2) + "\n", encoding="utf-8")
-    write_results("ablations", results, sys.argv[1:], args.results)
+    (args.out / "eval_ablations.json").write_text(json.dumps(results, indent=2) + "\n", encoding="utf-8")
+    write_results("eval_ablations", results, sys.argv[1:], args.results)
 
 
 if __name__ == "__main__":

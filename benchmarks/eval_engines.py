@@ -1,13 +1,13 @@
 """Does ``infer --engine`` write PyTorch's depth? Each exported file's depth maps against PyTorch's.
 
-    python -m benchmarks.compare_engines MANIFEST --exported guided.onnx [--exported guided.pt] \\
+    python -m benchmarks.eval_engines MANIFEST --exported guided.onnx [--exported guided.pt] \\
         [--weights W] [--batch-size N] [--work runs/engines] [--out report.json] [--results DIR]
 
 Runs ``sdgdepth infer MANIFEST --format exr`` with PyTorch (``--weights W``, default the bundled
 weights; the checkpoint the files were exported from), then once per ``--exported`` file with
 ``--engine onnxruntime`` (``.onnx``) or ``--engine torchscript`` (``.pt``) and ``--batch-size N``,
 and reports per file the largest depth difference [mm] and the share of pixels within 1 mm of
-PyTorch's depth, over every frame; saved in ``benchmarks/results/compare_engines.json`` too.
+PyTorch's depth, over every frame; saved in ``benchmarks/results/eval_engines.json`` too.
 """
 
 from __future__ import annotations
@@ -17,8 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.eval_real import sdgdepth
-from benchmarks.harness import BenchmarkError, add_results_option, report
+from benchmarks.common.harness import BenchmarkError, add_results_option, report, sdgdepth
 from sdgdepth_cli.convert.export import WITHIN_M
 from sdgdepth_cli.io.manifest import read_manifest
 from sdgdepth_cli.io.maps import read_map
@@ -69,7 +68,7 @@ def main() -> None:
     parser.add_argument("--out", type=Path, help="write the results as JSON here")
     add_results_option(parser)
     args = parser.parse_args()
-    report("compare_engines", lambda: compare(args.manifest, args.exported, args.weights, args.batch_size, args.work),
+    report("eval_engines", lambda: compare(args.manifest, args.exported, args.weights, args.batch_size, args.work),
            markdown_table, args)
 
 
