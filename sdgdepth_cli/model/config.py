@@ -27,7 +27,7 @@ class PriorConfig:
     spatial_sigma: float = 2.0
     colour_sigma: float = 4.0
     """In CIELAB units (L in 0..100). These defaults were chosen on held-out synthetic frames
-    (``docs/guided.md``, design measurements): against sigmas 4 px / 12 (radius 9) they cut the depth
+    (``docs/models/guided.md``, design measurements): against sigmas 4 px / 12 (radius 9) they cut the depth
     average's MAE by a quarter with scan-line hints and by half with uniform ones."""
     photometric_scale: float | None = None
     """The stereo check, in CIELAB units (summed over L, a, b): each hint q weighs pixel p by a
@@ -109,7 +109,7 @@ class ModelConfig:
     fusion_switch_width: float = 5.0
     """Initial choice between the two priors [m]: the depth average gains beyond this depth,
     logistically over this width (chosen on held-out synthetic scenes, where it beat either
-    average alone: ``docs/guided.md``)."""
+    average alone: ``docs/models/guided.md``)."""
     fusion_evidence_radius: int | None = None
     """The hint-agreement gate of the fusion's stereo weight (:func:`~sdgdepth_cli.model.fusion.hint_agreement`):
     stereo keeps its weight only where its disparity lies among those of the hints within this
@@ -180,7 +180,7 @@ LITE = ModelConfig(
 )
 """Same components, narrower features, thinner sampled volumes (4 disparities at 1/4 and 1/2), a
 5x5 propagation window and DDC at 1/4 resolution, sized for CPUs by ``benchmarks/bench_lite.py``
-(timings: ``docs/lite.md``). ``samples + 2`` must be a multiple of 4 (the hourglasses halve the
+(timings: ``docs/models/lite.md``). ``samples + 2`` must be a multiple of 4 (the hourglasses halve the
 disparity axis twice); gwc channels must divide by ``num_groups`` (by half of it at 1/2)."""
 
 GUIDED = replace(LITE, prior=PriorConfig(photometric_scale=10.0), disparity_residual_range=0.05, aux_heads_full_volume=False,
@@ -190,11 +190,11 @@ sigma 2 px, CIELAB sigma 4, each hint checked against the right image at its dis
 scale of 10 CIELAB units) and a learned per-pixel fusion of prior and stereo before DDC,
 initialised to return the prior; trained with the cheaper coarse auxiliary heads. Its DDC residual
 is bounded by 0.05 px, not 0.2: the fused disparity is already hint-accurate, and 0.2 px is 2.6 %
-of the depth at 50 m with KITTI's rig (``docs/guided.md``). Depth reaches 250 m, not 100 m: the
+of the depth at 50 m with KITTI's rig (``docs/models/guided.md``). Depth reaches 250 m, not 100 m: the
 prior carries LiDAR depths beyond the cost volumes' range (16-bit PNGs hold up to 255.99 m). Stereo
 keeps its fusion weight only where it agrees with the hints within 2 px (the radius chosen on
 synthetic selection frames; on real photographs the stereo branch trained on synthetic scenes
-fails, and the network then stays with its prior: ``docs/guided.md``). The default preset."""
+fails, and the network then stays with its prior: ``docs/models/guided.md``). The default preset."""
 
 PRESETS: dict[str, ModelConfig] = {
     "official": ModelConfig(),

@@ -252,7 +252,7 @@ class SDGDepthNet(nn.Module):
                  stereo_weight: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor]:
         """DDC: refined disparity and depth; without it, depth = bf / disparity (clamped). After a
         prior fusion DDC corrects the stereo share of the disparity only (``stereo_weight``): its
-        residual is uncorrelated with the fused disparity's error (docs/guided.md shows how)."""
+        residual is uncorrelated with the fused disparity's error (docs/models/guided.md shows how)."""
         if self.conversion is not None:
             return self.conversion(left, right, disparity, focal_baseline, stereo_weight)
         cfg = self.config
