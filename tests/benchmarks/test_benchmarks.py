@@ -260,3 +260,15 @@ def test_bench_input_checks_times_both_decoders_and_the_checks(tmp_path):
     saved = json.loads((tmp_path / "bench_input_checks.json").read_text())
     assert saved["command"] == f"python -m benchmarks.bench_input_checks --repeats 1 --results {tmp_path}"
     assert {**saved["cpu"], **saved["figures"]} == result
+
+
+@pytest.mark.slow
+def test_bench_soak_reports_memory_at_each_checkpoint_and_every_frame_written_once(tmp_path):
+    done = _run("bench_soak", "--frames", "4", "--size", "64x256", "--checkpoints", "2,4", "--results", str(tmp_path))
+    assert done.returncode == 0, done.stderr
+    figures = json.loads((tmp_path / "bench_soak.json").read_text())["figures"]
+    assert set(figures["peak_rss_mib_at"]) == {"2", "4"} and figures["peak_rss_mib_at"]["4"] > 0
+    assert figures["every_frame_written_once"] and figures["depth_files"] == figures["written_by_run"] == 4
+    assert 0 < figures["seconds_per_frame"]["median"] <= figures["seconds_per_frame"]["slowest"]
+    bad = _run("bench_soak", "--frames", "4", "--checkpoints", "1,9")
+    assert bad.returncode == 1 and "--checkpoints must lie within 2..--frames (4), got 1,9" in bad.stderr
