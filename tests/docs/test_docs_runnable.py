@@ -51,3 +51,6 @@ def test_runnable_blocks_run_as_written(page, tmp_path):
         command = ["bash", "-c", "set -euo pipefail\n" + code] if language == "bash" else [sys.executable, "-c", code]
         result = subprocess.run(command, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=900)
         assert result.returncode == 0, f"{page.name}:\n{code}\n{result.stdout[-3000:]}\n{result.stderr[-3000:]}"
+    # Run from the repository root, the page writes only under runs/, which git ignores.
+    left = sorted(p.name for p in tmp_path.iterdir() if p.name not in ("sample_data", "runs"))
+    assert left == [], f"{page.name} writes outside runs/: {left}"
