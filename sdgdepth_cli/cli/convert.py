@@ -3,15 +3,16 @@
 from __future__ import annotations
 
 import json
-from collections.abc import Callable
 from contextlib import AbstractContextManager, nullcontext
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import click
 
 from sdgdepth_cli.cli.exit_codes import ExitCode, SomeFailed, exit_status_help
-from sdgdepth_cli.cli.options import F, FiniteFloat, json_option, preset_option
+from sdgdepth_cli.cli.groups import option, option_group
+from sdgdepth_cli.cli.options import FiniteFloat, json_option, preset_field
 from sdgdepth_cli.io.plausibility import BASELINE_RANGE_M, FOCAL_RANGE_PX
 
 if TYPE_CHECKING:  # imported lazily at run time, so that `sdgdepth --help` stays fast
@@ -82,11 +83,6 @@ _target = click.argument("target", type=click.Path(path_type=Path))
 _json = json_option("Print a JSON summary on stdout.")
 
 
-def _to(help_text: str) -> Callable[[F], F]:
-    """The ``--to FORMAT`` option, with the help its command needs."""
-    return click.option("--to", type=click.Choice(MAP_FORMATS), default=None, help=help_text)
-
-
 def _geometry_command(direction: str) -> click.Command:
     """The `disparity-to-depth` or `depth-to-disparity` subcommand (same options, opposite maps)."""
     kind_in, kind_out = direction.split("-to-")
@@ -101,7 +97,8 @@ def _geometry_command(direction: str) -> click.Command:
                   help="manifest.jsonl of the frames (from sdgdepth prepare).")
     @click.option("--focal", type=FiniteFloat(*FOCAL_RANGE_PX), help="Focal length in pixels.")
     @click.option("--baseline", type=FiniteFloat(*BASELINE_RANGE_M), help="Stereo baseline in metres.")
-    @_to("Output format for folders (default: each input's); a file's TARGET suffix decides.")
+    @click.option("--to", type=click.Choice(MAP_FORMATS), default=None,
+                  help="Output format for folders (default: each input's); a file's TARGET suffix decides.")
     @_json
     def command(source: Path, target: Path, manifest: Path | None, focal: float | None,
                 baseline: float | None, to: str | None, as_json: bool) -> None:
@@ -120,14 +117,22 @@ def _geometry_command(direction: str) -> click.Command:
     return command
 
 
+@dataclass(frozen=True, kw_only=True)
+class MapEncoding:
+    """What the maps hold, and the format they are written in."""
+
+    kind: str = option("kind", type=click.Choice(["depth", "disparity"]), default="depth",
+                       help="What the maps hold (picks the EXR channel: Z for depth, D for disparity).")
+    to: str | None = option("to", type=click.Choice(MAP_FORMATS), default=None,
+                            help="Output format; needed for a folder (no default), for a file TARGET's suffix decides.")
+
+
 @click.command("format", epilog=exit_status_help(ExitCode.SOME_FAILED))
 @_source
 @_target
-@click.option("--kind", type=click.Choice(["depth", "disparity"]), default="depth", show_default=True,
-              help="What the maps hold (picks the EXR channel: Z for depth, D for disparity).")
-@_to("Output format; needed for a folder (no default), for a file TARGET's suffix decides.")
+@option_group(MapEncoding, "encoding")
 @_json
-def format_(source: Path, target: Path, kind: str, to: str | None, as_json: bool) -> None:
+def format_(source: Path, target: Path, encoding: MapEncoding, as_json: bool) -> None:
     """Re-encode depth or disparity maps: 16-bit PNG (x256) <-> float32 EXR <-> NPY.
 
     SOURCE is a map file (.png/.exr/.npy/.pfm) or a folder of them; TARGET is a file whose
@@ -135,22 +140,30 @@ def format_(source: Path, target: Path, kind: str, to: str | None, as_json: bool
     """
     from sdgdepth_cli.convert.files import convert_format
 
-    if source.is_dir() and to is None:
+    if source.is_dir() and encoding.to is None:
         raise click.UsageError("converting a folder needs --to png, exr or npy")
     with _locked(source, target):
-        _report(convert_format(_plan(source, target, to), kind), as_json)
+        _report(convert_format(_plan(source, target, encoding.to), encoding.kind), as_json)
+
+
+@dataclass(frozen=True, kw_only=True)
+class PointClouds:
+    """The frames the clouds are made for, and the axes their points are given in."""
+
+    manifest: Path = option("manifest", type=click.Path(exists=True, dir_okay=False, path_type=Path),
+                            help="manifest.jsonl of the frames: focal length, principal point and the left image of each.")
+    points_frame: str = option(
+        "frame", type=click.Choice(("camera", "lidar")), default="camera",
+        help="camera: the rectified left camera's axes; lidar: the LiDAR's, with each frame's T_cam_lidar from the "
+             "manifest (prepare keeps it where the calibration has one).")
 
 
 @click.command("depth-to-points", epilog=exit_status_help(ExitCode.SOME_FAILED))
 @_source
 @_target
-@click.option("--manifest", required=True, type=click.Path(exists=True, dir_okay=False, path_type=Path),
-              help="manifest.jsonl of the frames: focal length, principal point and the left image of each.")
-@click.option("--frame", "points_frame", type=click.Choice(("camera", "lidar")), default="camera", show_default=True,
-              help="camera: the rectified left camera's axes; lidar: the LiDAR's, with each frame's T_cam_lidar "
-                   "from the manifest (prepare keeps it where the calibration has one).")
+@option_group(PointClouds, "clouds")
 @_json
-def depth_to_points(source: Path, target: Path, manifest: Path, points_frame: str, as_json: bool) -> None:
+def depth_to_points(source: Path, target: Path, clouds: PointClouds, as_json: bool) -> None:
     """Turn depth maps (file or folder) into coloured point clouds, binary PLY (x, y, z in metres
     in the left camera: x right, y down, z forward; RGB from the left image; no point where the
     depth has no value). A file's path below SOURCE without suffix is its frame id. Without a
@@ -162,24 +175,31 @@ def depth_to_points(source: Path, target: Path, manifest: Path, points_frame: st
     from sdgdepth_cli.convert.files import convert_points
     from sdgdepth_cli.io.manifest import read_manifest
 
-    entries = read_manifest(manifest)
+    entries = read_manifest(clouds.manifest)
     plan = _plan(source, target, "ply" if source.is_dir() else None, (".ply",))
-    _report(convert_points(plan, entries, source if source.is_dir() else None, points_frame == "lidar"), as_json)
+    _report(convert_points(plan, entries, source if source.is_dir() else None, clouds.points_frame == "lidar"), as_json)
+
+
+@dataclass(frozen=True, kw_only=True)
+class CheckpointLayout:
+    """The checkpoint written: our format with the preset it records, or the authors'."""
+
+    preset: str | None = preset_field("Network configuration to record; default: the one in SOURCE, else 'official'.")
+    to: str = option("to", type=click.Choice(["sdgdepth", "authors"]), default="sdgdepth",
+                     help="sdgdepth: our format (preset recorded, infer needs no --preset); authors: {'model': "
+                          "state_dict} as the authors save.")
 
 
 @click.command("checkpoint", epilog=exit_status_help(ExitCode.SOME_FAILED))
 @click.argument("source", type=click.Path(exists=True, dir_okay=False, path_type=Path))
 @_target
-@preset_option("Network configuration to record; default: the one in SOURCE, else 'official'.")
-@click.option("--to", "to", type=click.Choice(["sdgdepth", "authors"]), default="sdgdepth",
-              show_default=True, help="sdgdepth: our format (preset recorded, infer needs no "
-                                      "--preset); authors: {'model': state_dict} as the authors save.")
-def checkpoint(source: Path, target: Path, preset: str | None, to: str) -> None:
+@option_group(CheckpointLayout, "layout")
+def checkpoint(source: Path, target: Path, layout: CheckpointLayout) -> None:
     """Convert a checkpoint (the authors' .pth or ours) into our format, or back."""
     from sdgdepth_cli.convert.files import convert_checkpoint
 
-    done = convert_checkpoint(source, target, preset, to)
-    click.echo(f"{target}: {to} checkpoint, preset {done.preset}, {done.tensors} tensors")
+    done = convert_checkpoint(source, target, layout.preset, layout.to)
+    click.echo(f"{target}: {layout.to} checkpoint, preset {done.preset}, {done.tensors} tensors")
     if done.note:
         click.echo(f"note: {done.note}", err=True)
 

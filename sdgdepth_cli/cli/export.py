@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import click
 
 from sdgdepth_cli.cli.exit_codes import exit_status_help
-from sdgdepth_cli.cli.options import json_option, parse_size, preset_option
+from sdgdepth_cli.cli.groups import option, option_group
+from sdgdepth_cli.cli.options import json_option, parse_size, preset_field, size_text
 
 EXPORT_FORMATS = ("onnx", "torchscript")  # sdgdepth_cli.methods.exported.FORMATS, literal so --help imports no torch
 
@@ -35,23 +37,43 @@ def check_frames(manifest: Path, size: tuple[int, int]) -> list[tuple[Any, ...]]
     return frames
 
 
+@dataclass(frozen=True, kw_only=True)
+class ExportedNetwork:
+    """The network exported: its weights and preset."""
+
+    weights: Path | None = option("weights", type=click.Path(dir_okay=False, exists=True, path_type=Path),
+                                  default=None, help="Checkpoint to export (default: the bundled weights of --preset).")
+    preset: str | None = preset_field("Network configuration; default: the one recorded in the checkpoint, else "
+                                      "'official' ('guided' without --weights), as for infer.")
+
+
+@dataclass(frozen=True, kw_only=True)
+class ExportFile:
+    """The file written: its format, the frame size it takes, its name (whose suffix is the format's)."""
+
+    fmt: str = option("format", type=click.Choice(EXPORT_FORMATS),
+                      help="onnx (for onnxruntime, TensorRT; needs the onnx extra) or torchscript (C++, ROS nodes).")
+    size: tuple[int, int] = option(
+        "size", default=(375, 1242), text=size_text, callback=parse_size,
+        help="Frame size HEIGHTxWIDTH the file takes; the graph pads it to the network's multiple of 128 (edge "
+             "pixels repeated) and crops the maps back.")
+    out_path: Path = option("out", type=click.Path(dir_okay=False, path_type=Path), help="File to write (.onnx or .pt).")
+
+    def __post_init__(self) -> None:
+        from sdgdepth_cli.methods.exported import SUFFIXES
+
+        if self.out_path.suffix != SUFFIXES[self.fmt]:
+            raise click.BadParameter(f"{self.fmt} files end in {SUFFIXES[self.fmt]}, not "
+                                     f"{self.out_path.suffix or 'nothing'}", param_hint="'--out'")
+
+
 @click.command(epilog=exit_status_help())
-@click.option("--format", "fmt", type=click.Choice(EXPORT_FORMATS), required=True,
-              help="onnx (for onnxruntime, TensorRT; needs the onnx extra) or torchscript (C++, ROS nodes).")
-@click.option("--weights", type=click.Path(dir_okay=False, exists=True, path_type=Path), default=None,
-              help="Checkpoint to export (default: the bundled weights of --preset).")
-@preset_option("Network configuration; default: the one recorded in the checkpoint, else 'official' "
-               "('guided' without --weights), as for infer.")
-@click.option("--size", default="375x1242", show_default=True, callback=parse_size,
-              help="Frame size HEIGHTxWIDTH the file takes; the graph pads it to the network's multiple of "
-                   "128 (edge pixels repeated) and crops the maps back.")
-@click.option("--out", "out_path", type=click.Path(dir_okay=False, path_type=Path), required=True,
-              help="File to write (.onnx or .pt).")
+@option_group(ExportFile, "target")
+@option_group(ExportedNetwork, "network")
 @click.option("--check", "check_manifest", type=click.Path(dir_okay=False, exists=True, path_type=Path), default=None,
               help="Also compare on the frames of this manifest (from `sdgdepth prepare`; frames of --size).")
 @json_option("Print a JSON summary on stdout.")
-def export(fmt: str, weights: Path | None, preset: str | None, size: tuple[int, int], out_path: Path,
-           check_manifest: Path | None, as_json: bool) -> None:
+def export(target: ExportFile, network: ExportedNetwork, check_manifest: Path | None, as_json: bool) -> None:
     """Export the network for frames of --size as one file, run it once on a random frame (and on
     the frames of --check) beside PyTorch, and print the largest depth difference. A file that
     differs from PyTorch by more than 1 mm on more than 0.1 % of the pixels is not kept (exit 1).
@@ -62,13 +84,10 @@ def export(fmt: str, weights: Path | None, preset: str | None, size: tuple[int, 
         sdgdepth export --format onnx --size 375x1242 --out guided.onnx --check prepared/manifest.jsonl
     """
     from sdgdepth_cli.convert.export import export_checked
-    from sdgdepth_cli.methods.exported import SUFFIXES
 
-    if out_path.suffix != SUFFIXES[fmt]:
-        raise click.BadParameter(f"{fmt} files end in {SUFFIXES[fmt]}, not {out_path.suffix or 'nothing'}",
-                                 param_hint="'--out'")
+    fmt, size, out_path = target.fmt, target.size, target.out_path
     frames = check_frames(check_manifest, size) if check_manifest is not None else []
-    report = export_checked(weights, preset, size, fmt, out_path, frames)
+    report = export_checked(network.weights, network.preset, size, fmt, out_path, frames)
     if as_json:
         click.echo(json.dumps(report.to_json()))
         return

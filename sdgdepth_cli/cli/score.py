@@ -3,23 +3,27 @@
 from __future__ import annotations
 
 import json
-from dataclasses import fields
+from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import click
 
 from sdgdepth_cli.cli.exit_codes import ExitCode, GateFailed, exit_status_help
-from sdgdepth_cli.cli.options import FiniteFloat, json_option, out_folder_option, threads_option
+from sdgdepth_cli.cli.groups import option, option_group
+from sdgdepth_cli.cli.options import FiniteFloat, jobs_option, json_option, out_field, threads_option
 from sdgdepth_cli.io.plausibility import FOCAL_BASELINE_RANGE
 
 if TYPE_CHECKING:
     from sdgdepth_cli.evaluation.gates import Gate
     from sdgdepth_cli.evaluation.metrics import DepthRange
+    from sdgdepth_cli.evaluation.score_job import ScoreRequest
     from sdgdepth_cli.evaluation.scoring import ScoreRun
 
 
-def _parse_ranges(_ctx: click.Context, _param: click.Parameter, text: str) -> tuple[DepthRange, ...]:
+def _parse_ranges(_ctx: click.Context, _param: click.Parameter, text: str) -> tuple[tuple[float, float], ...]:
+    """``--ranges``: ``(lo, hi)`` of each depth range named, in metres."""
     from sdgdepth_cli.evaluation.metrics import DepthRange
 
     if text.strip().lower() in ("", "none"):
@@ -30,7 +34,73 @@ def _parse_ranges(_ctx: click.Context, _param: click.Parameter, text: str) -> tu
         raise click.BadParameter(f"{exc} (e.g. --ranges 0-20,20-100, or --ranges none)") from None
     if len({r.name for r in ranges}) != len(ranges):
         raise click.BadParameter("a range is given twice")
-    return ranges
+    return tuple((r.lo, r.hi) for r in ranges)
+
+
+def _ranges_text(ranges: tuple[tuple[float, float], ...]) -> str:
+    return ",".join(f"{lo:g}-{hi:g}" for lo, hi in ranges) or "none"
+
+
+@dataclass(frozen=True, kw_only=True)
+class ScoreScope:
+    """What is scored, and how: the ground-truth depths and ranges, the protocol, the calibration
+    of folder input, and whether frames without a prediction are left out."""
+
+    min_depth: float | None = option("min-depth", type=FiniteFloat(min=0), default=None, metavar="M",
+                                     help="Ignore ground-truth pixels nearer than M metres (default: none, as the devkit).")
+    max_depth: float | None = option("max-depth", type=FiniteFloat(min=0, min_open=True), default=None, metavar="M",
+                                     help="Ignore ground-truth pixels farther than M metres (default: none, as the devkit).")
+    ranges: tuple[tuple[float, float], ...] = option(
+        "ranges", default=((0.0, 20.0), (20.0, 100.0)), text=_ranges_text, callback=_parse_ranges,
+        help="Ground-truth depth ranges [lo, hi) in metres to score separately; 'none' for none.")
+    """``(lo, hi)`` in metres of each range scored apart."""
+    focal_baseline: float | None = option(
+        "focal-baseline", type=FiniteFloat(*FOCAL_BASELINE_RANGE), default=None, metavar="PX_M",
+        help="focal [px] x baseline [m] for all frames of folder input, enabling EPE and D1 (a manifest gives it "
+             "per frame).")
+    protocol: str = option(
+        "protocol", type=click.Choice(["devkit", "paper"]), default="devkit",
+        help="devkit: fill prediction holes and score every GT pixel (the KITTI benchmark). paper: the SDG-Depth "
+             "authors' evaluation: no filling; only GT in the depth limits (default 0-100 m) with disparity below "
+             "192 px and a positive prediction below 100 m (needs calibration: --manifest or --focal-baseline).")
+    allow_missing: bool = option("allow-missing", default=False,
+                                 help="Score the frames that have a prediction instead of failing on missing ones.")
+
+    def __post_init__(self) -> None:
+        if self.min_depth is not None and self.max_depth is not None and self.min_depth >= self.max_depth:
+            raise click.BadParameter("--min-depth must be below --max-depth")
+
+
+@dataclass(frozen=True, kw_only=True)
+class ScoreReports:
+    """What is written, and what fails the command: the report folder, the worst frames shown, the
+    conditions of exit status 4."""
+
+    out_dir: Path | None = out_field(
+        "Write stats_depth.txt (devkit format), per_frame.csv, summary.json, report.md, error images of the worst "
+        "frames and rmse_by_depth.png here (a folder outside PRED and GT).", required=False)
+    worst: int = option("worst", type=click.IntRange(min=0), default=10,
+                        help="Number of worst frames (by RMSE) listed and given error images.")
+    fail_if: tuple[str, ...] = option(
+        "fail-if", default=(), multiple=True, metavar="COND",
+        help="Exit 4 if the condition holds, e.g. 'rmse>700' (mm) or 'irmse@20-100>3' (1/km). Repeatable.")
+
+
+def score_request(pred: Path, gt: Path | None, manifest: Path | None, scope: ScoreScope, reports: ScoreReports,
+                  jobs: int | None) -> ScoreRequest:
+    """The request of ``sdgdepth score``, made of its parts; a ``--fail-if`` condition it cannot
+    read, or the paper's protocol without calibration, is a command-line error."""
+    from sdgdepth_cli.evaluation.metrics import DepthRange
+    from sdgdepth_cli.evaluation.score_job import ScoreRequest
+    from sdgdepth_cli.evaluation.scoring import ScoreOptions
+
+    limits = ScoreOptions(ranges=tuple(DepthRange(lo, hi) for lo, hi in scope.ranges), min_depth=scope.min_depth,
+                          max_depth=scope.max_depth, protocol=scope.protocol)
+    gates = _parse_gates(reports.fail_if, limits.ranges)
+    if scope.protocol == "paper" and manifest is None and scope.focal_baseline is None:
+        raise click.UsageError("--protocol paper needs calibration: give --manifest or --focal-baseline")
+    return ScoreRequest(pred, gt, manifest, limits, focal_baseline=scope.focal_baseline, gates=gates,
+                        worst=reports.worst, out_dir=reports.out_dir, allow_missing=scope.allow_missing, jobs=jobs)
 
 
 def _print_table(summary: dict) -> None:
@@ -57,34 +127,13 @@ def _print_table(summary: dict) -> None:
 @click.option("--manifest", "manifest", type=click.Path(path_type=Path),
               help="Manifest (manifest.jsonl) giving gt_depth and calibration per frame; predictions are "
                    "looked up as PRED/<id>.png|.exr|.npy. A GT argument ending in .jsonl is read the same way.")
-@click.option("--min-depth", type=FiniteFloat(min=0), default=None, metavar="M",
-              help="Ignore ground-truth pixels nearer than M metres (default: none, as the devkit).")
-@click.option("--max-depth", type=FiniteFloat(min=0, min_open=True), default=None, metavar="M",
-              help="Ignore ground-truth pixels farther than M metres (default: none, as the devkit).")
-@click.option("--ranges", "ranges", default="0-20,20-100", show_default=True, callback=_parse_ranges,
-              help="Ground-truth depth ranges [lo, hi) in metres to score separately; 'none' for none.")
-@click.option("--focal-baseline", type=FiniteFloat(*FOCAL_BASELINE_RANGE), default=None, metavar="PX_M",
-              help="focal [px] x baseline [m] for all frames of folder input, enabling EPE and D1 "
-                   "(a manifest gives it per frame).")
-@out_folder_option("Write stats_depth.txt (devkit format), per_frame.csv, summary.json, report.md, "
-                   "error images of the worst frames and rmse_by_depth.png here (a folder outside PRED and GT).",
-                   required=False)
-@click.option("--worst", type=click.IntRange(min=0), default=10, show_default=True,
-              help="Number of worst frames (by RMSE) listed and given error images.")
-@click.option("--fail-if", "fail_if", multiple=True, metavar="COND",
-              help="Exit 4 if the condition holds, e.g. 'rmse>700' (mm) or 'irmse@20-100>3' (1/km). Repeatable.")
-@click.option("--protocol", type=click.Choice(["devkit", "paper"]), default="devkit", show_default=True,
-              help="devkit: fill prediction holes and score every GT pixel (the KITTI benchmark). "
-                   "paper: the SDG-Depth authors' evaluation: no filling; only GT in the depth limits "
-                   "(default 0-100 m) with disparity below 192 px and a positive prediction below 100 m "
-                   "(needs calibration: --manifest or --focal-baseline).")
-@click.option("--allow-missing", is_flag=True,
-              help="Score the frames that have a prediction instead of failing on missing ones.")
-@click.option("--jobs", type=click.IntRange(min=1), default=None, help="Worker processes (default: all cores).")
+@option_group(ScoreScope, "scope")
+@option_group(ScoreReports, "reports")
+@jobs_option("Worker processes (default: all cores).")
 @threads_option()
 @json_option("Print the summary as JSON on stdout (no table, no progress).")
-def score(pred: Path, gt: Path | None, manifest: Path | None, fail_if: tuple[str, ...], as_json: bool,
-          **options: Any) -> None:
+def score(pred: Path, gt: Path | None, manifest: Path | None, scope: ScoreScope, reports: ScoreReports,
+          jobs: int | None, as_json: bool) -> None:
     """Score depth maps in PRED against ground truth GT with the KITTI devkit's metrics.
 
     PRED and GT are folders of depth maps (16-bit PNG as KITTI, EXR or NPY, in metres) matched
@@ -101,21 +150,13 @@ def score(pred: Path, gt: Path | None, manifest: Path | None, fail_if: tuple[str
       sdgdepth score out/depth --manifest prepared/manifest.jsonl --fail-if "rmse>700"
     """
     from sdgdepth_cli.cli.progress import DeferredProgress, ProgressObserver
-    from sdgdepth_cli.evaluation.score_job import ScoreRequest, score_job
-    from sdgdepth_cli.evaluation.scoring import ScoreOptions
+    from sdgdepth_cli.evaluation.score_job import score_job
 
     manifest, gt = _ground_truth(pred, gt, manifest)
-    # The options are named as the fields of ScoreOptions (what to score) and ScoreRequest (the rest).
-    limits = ScoreOptions(**{f.name: options.pop(f.name) for f in fields(ScoreOptions)})
-    if limits.min_depth is not None and limits.max_depth is not None and limits.min_depth >= limits.max_depth:
-        raise click.BadParameter("--min-depth must be below --max-depth")
-    gates = _parse_gates(fail_if, limits.ranges)
-    if limits.protocol == "paper" and manifest is None and options["focal_baseline"] is None:
-        raise click.UsageError("--protocol paper needs calibration: give --manifest or --focal-baseline")
-    request = ScoreRequest(pred, gt, manifest, limits, gates=gates, **options)
+    request = score_request(pred, gt, manifest, scope, reports, jobs)
     with DeferredProgress("frames", enabled=not as_json) as display:
         run, summary = score_job(request, ProgressObserver(display))
-    _report(run, summary, gates, request.out_dir, as_json)
+    _report(run, summary, request.gates, request.out_dir, as_json)
 
 
 def _ground_truth(pred: Path, gt: Path | None, manifest: Path | None) -> tuple[Path | None, Path | None]:
@@ -145,7 +186,7 @@ def _parse_gates(fail_if: tuple[str, ...], ranges: tuple[DepthRange, ...]) -> li
         raise click.BadParameter(str(exc), param_hint="--fail-if") from None
 
 
-def _report(run: ScoreRun, summary: dict, gates: list[Gate], out_dir: Path | None, as_json: bool) -> None:
+def _report(run: ScoreRun, summary: dict, gates: Sequence[Gate], out_dir: Path | None, as_json: bool) -> None:
     """The summary (JSON or a table), the warnings, and the conditions that fail (exit status 4)."""
     if as_json:
         click.echo(json.dumps(summary, indent=2))

@@ -2,34 +2,39 @@
 
 from __future__ import annotations
 
-import functools
 import json
 import sys
-from collections.abc import Callable, Iterator
-from contextlib import AbstractContextManager, contextmanager
-from dataclasses import fields, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, TypeVar
+from typing import TYPE_CHECKING
 
 import click
 
 from sdgdepth_cli.cli.exit_codes import exit_status_help
+from sdgdepth_cli.cli.groups import option, option_group
 from sdgdepth_cli.cli.options import (
+    HINT_PATTERNS,
     FiniteFloat,
-    device_option,
+    device_field,
     json_option,
-    out_folder_option,
-    precision_option,
-    preset_option,
-    seed_option,
+    names_text,
+    out_field,
+    parse_crop,
+    precision_field,
+    preset_field,
+    seed_field,
+    size_text,
     threads_option,
+    workers_field,
 )
 from sdgdepth_cli.model.ablation import Ablation
+from sdgdepth_cli.model.config import PAPER_PRESET
+from sdgdepth_cli.training.options import LossWeights, TrainOptions
 
 if TYPE_CHECKING:
-    from sdgdepth_cli.core.observer import Observer
+    from sdgdepth_cli.model.config import ModelConfig
 
-F = TypeVar("F", bound=Callable[..., Any])
+GATE_OFF = "off"
 
 
 def _parse_ints(_ctx: click.Context, _param: click.Parameter, text: str) -> tuple[int, ...]:
@@ -46,18 +51,12 @@ def _parse_names(_ctx: click.Context, _param: click.Parameter, text: str) -> tup
     return tuple(dict.fromkeys(part.strip() for part in text.split(",") if part.strip()))
 
 
-HINT_PATTERNS = ("uniform", "lines")  # datasets.simulated_lidar.HINT_PATTERNS, literal: --help imports no dataset code
-
-
 def _parse_patterns(ctx: click.Context, param: click.Parameter, text: str) -> tuple[str, ...]:
     names = _parse_names(ctx, param, text)
     unknown = [name for name in names if name not in HINT_PATTERNS]
     if unknown:
         raise click.BadParameter(f"unknown hint pattern {unknown[0]!r} (use {', '.join(HINT_PATTERNS)})")
     return names
-
-
-GATE_OFF = "off"
 
 
 def _parse_gate(_ctx: click.Context, _param: click.Parameter, text: str | None) -> int | str | None:
@@ -72,123 +71,138 @@ def _parse_gate(_ctx: click.Context, _param: click.Parameter, text: str | None) 
     return radius
 
 
-CROP_MULTIPLE = 128
-"""What a training crop's sides must be multiples of: the padding multiple of the network
-(``ModelConfig.size_multiple``, itself a multiple of 128), known here without importing torch."""
+@dataclass(frozen=True, kw_only=True)
+class TrainData:
+    """The frames trained on, those scored after every epoch, and the samples made of them."""
+
+    data: tuple[Path, ...] = option(
+        "data", multiple=True, type=click.Path(path_type=Path),
+        help="Training manifest (manifest.jsonl from prepare or synth); every frame needs gt_depth. Repeat to train "
+             "on the frames of several manifests together.")
+    val: Path | None = option("val", type=click.Path(path_type=Path), default=TrainOptions.val,
+                              help="Validation manifest, scored (MAE, RMSE, iMAE, iRMSE) after every epoch.")
+    crop: tuple[int, int] = option("crop", default=TrainOptions.crop, text=size_text, callback=parse_crop,
+                                   help="Random training crop HEIGHTxWIDTH; multiples of 128.")
+    sensor_augmentation: bool = option(
+        "sensor-augmentation", default=TrainOptions.sensor_augmentation,
+        help="Also simulate real sensors: uniformly sampled hints (1-10 %) beside scan lines, exposure, gamma and "
+             "white-balance differences, vignetting, blur, noise, JPEG, vertical mis-rectification.")
+    repeat: int = option(
+        "repeat", type=click.IntRange(min=1), default=TrainOptions.repeat,
+        help="Samples per frame and epoch, each with its own crop, jitter and hints (few scenes, dense ground truth: "
+             "e.g. 50 for a handful of Middlebury scenes).")
+    hint_patterns: tuple[str, ...] = option(
+        "hints-from-gt", default=TrainOptions.hint_patterns, text=names_text, metavar="PATTERN[,PATTERN...]",
+        callback=_parse_patterns,
+        help="Draw every sample's hints anew from its dense ground truth (2-8 % of the pixels) in one of these "
+             "patterns, chosen at random: uniform, lines. Default: the manifest's hints.")
+    vertical_flip: bool = option("vertical-flip", default=TrainOptions.vertical_flip,
+                                 help="Turn half of the samples upside down (views and maps together).")
 
 
-def parse_crop(_ctx: click.Context, _param: click.Parameter, text: str) -> tuple[int, int]:
-    """``HEIGHTxWIDTH`` as ``(height, width)``, both positive multiples of :data:`CROP_MULTIPLE`."""
-    h, sep, w = text.lower().partition("x")
-    try:
-        crop = (int(h), int(w))
-    except ValueError:
-        crop = (0, 0)
-    if not sep or min(crop) <= 0:
-        raise click.BadParameter(f"expected HEIGHTxWIDTH in pixels, e.g. 256x512, got {text!r}")
-    if crop[0] % CROP_MULTIPLE or crop[1] % CROP_MULTIPLE:
-        raise click.BadParameter(f"height {crop[0]} and width {crop[1]} must both be multiples of "
-                                 f"{CROP_MULTIPLE}, e.g. 256x512")
-    return crop
+@dataclass(frozen=True, kw_only=True)
+class TrainFolder:
+    """The run's folder: where its checkpoints go, whether the run in it continues, how often."""
+
+    out: Path = out_field("Folder for last.pt, epoch_NNN.pt, model.pt and history.jsonl.")
+    resume: bool = option("resume", default=TrainOptions.resume,
+                          help="Continue the run in --out from its last.pt, exactly.")
+    save_every: int = option("save-every", type=click.IntRange(min=0), default=TrainOptions.save_every,
+                             help="Also update last.pt every N steps (0: at the end of each epoch only).")
 
 
-def out_lock(out: Path) -> AbstractContextManager[Path]:
-    """The lock of a training run's ``--out`` (:mod:`~sdgdepth_cli.io.folder_lock`), so that a second
-    run into it fails at once; under torchrun each process of the run holds its own part of it."""
-    from sdgdepth_cli.cli.infer import launch_context
-    from sdgdepth_cli.io.folder_lock import folder_lock
+@dataclass(frozen=True, kw_only=True)
+class TrainNetwork:
+    """The network trained: its preset, the weights it starts from, what of it learns and how its
+    fusion is taught; on which device, in which arithmetic."""
 
-    launch = launch_context()
-    return folder_lock(out, None if launch.world_size == 1 else f"process {launch.rank} of {launch.world_size}")
+    preset: str = preset_field("Network: the paper's (official), the CPU-sized one (lite), or lite with a dense "
+                               "prior from the hints fused with stereo (guided).", default=PAPER_PRESET)
+    init: Path | None = option("init", type=click.Path(path_type=Path), default=TrainOptions.init,
+                               help="Start from these weights (any checkpoint load_model reads) instead of random ones.")
+    device: str = device_field()
+    precision: str = precision_field("fp32: IEEE fp32 (TF32 off on GPUs); tf32: TF32 convolutions and matrix "
+                                     "products on Ampere or newer GPUs; bf16/fp16: autocast of the forward pass "
+                                     "(fp16 needs CUDA).")
+    train_only: tuple[str, ...] = option(
+        "train-only", default=TrainOptions.train_only, text=names_text, metavar="MODULE[,MODULE...]",
+        callback=_parse_names,
+        help="Only these top-level modules of the network learn (e.g. fusion,conversion); the others keep their "
+             "weights and batch-norm statistics. Default: all.")
+    stereo_gate: int | str | None = option(
+        "stereo-gate", default=None, metavar="RADIUS|off", callback=_parse_gate,
+        help="Presets with a fusion (guided): stereo counts only where it agrees with the hints within RADIUS px; "
+             "off lets the fusion alone weigh it (for a stereo branch trained on the target domain). Default: the "
+             "preset's. Stored in the checkpoints.")
+    """A radius in pixels, :data:`GATE_OFF`, or None: the preset's."""
+    selection_loss: float = option(
+        "selection-loss", type=FiniteFloat(min=0), default=LossWeights.selection,
+        help="Presets with a fusion (guided): weight of a loss that tells the fusion, per pixel, whether stereo or "
+             "the prior is nearer the ground truth (0: the paper's objective only).")
+
+    def __post_init__(self) -> None:
+        from sdgdepth_cli.model.config import get_preset
+
+        if self.selection_loss > 0 and get_preset(self.preset).prior is None:
+            raise click.BadParameter(f"needs a preset with a prior fusion (guided), not {self.preset}",
+                                     param_hint="'--selection-loss'")
+
+    def config(self, ablation: Ablation) -> ModelConfig:
+        """The preset's network with the components ``ablation`` switches off, gated as asked."""
+        from sdgdepth_cli.model.config import get_preset
+
+        config = replace(get_preset(self.preset), ablation=ablation)
+        if self.stereo_gate is None:
+            return config
+        return replace(config, fusion_evidence_radius=None if self.stereo_gate == GATE_OFF else self.stereo_gate)
 
 
-def ablation_options(command: F) -> F:
-    """One flag per switch of :class:`Ablation` (``--no-propagation``, ...), which turns it off;
-    the command receives them together as ``ablation``."""
-    @functools.wraps(command)
-    def with_ablation(**kwargs: Any) -> Any:
-        given = {f.name: kwargs.pop(f"without_{f.name}") for f in fields(Ablation)}
-        return command(ablation=Ablation(**{name: not flag for name, flag in given.items()}), **kwargs)
+@dataclass(frozen=True, kw_only=True)
+class Schedule:
+    """How long and how fast the network learns: the paper's Adam and MultiStepLR schedule."""
 
-    for switch in reversed(fields(Ablation)):  # click lists the options of a command bottom-up
-        with_ablation = click.option(f"--{switch.metadata['flag']}", f"without_{switch.name}", is_flag=True,
-                                     help=switch.metadata["help"])(with_ablation)
-    return with_ablation  # type: ignore[return-value]
-
-
-TRAINING_COLUMNS = ("loss {task.fields[loss]}  lr {task.fields[lr]}  skipped {task.fields[skipped]}",)
-"""The progress bar's columns of a training step's status (the loop's ``advance`` fields)."""
-TRAINING_FIELDS = {"loss": "-", "lr": "-", "skipped": "0"}
+    epochs: int = option("epochs", type=click.IntRange(min=1), default=TrainOptions.epochs, help=None)
+    batch_size: int = option("batch-size", type=click.IntRange(min=1), default=TrainOptions.batch_size,
+                             help="Frames per step and process.")
+    lr: float = option("lr", type=FiniteFloat(min=0, min_open=True), default=TrainOptions.lr,
+                       help="Adam learning rate.")
+    milestones: tuple[int, ...] = option("milestones", default=TrainOptions.milestones, text=names_text,
+                                         callback=_parse_ints, help="Epochs after which the learning rate halves.")
 
 
-@contextmanager
-def training_observer(as_json: bool) -> Iterator[Observer]:
-    """The observer of ``train`` and ``adapt``: the progress bar with the step's loss, learning rate
-    and skipped steps, and a line per epoch; with ``--json``, silent."""
-    from sdgdepth_cli.cli.progress import DeferredProgress, ProgressObserver
-    from sdgdepth_cli.core.observer import SILENT
+@dataclass(frozen=True, kw_only=True)
+class TrainRun:
+    """What the run draws and loads with: its seed and data-loading processes."""
 
-    if as_json:
-        yield SILENT
-        return
-    with DeferredProgress("steps", columns=TRAINING_COLUMNS) as display:
-        yield ProgressObserver(display, TRAINING_FIELDS)
+    seed: int = seed_field("Seeds the initial weights, the frame order and the augmentation.")
+    workers: int = workers_field()
+
+
+def train_options(data: TrainData, network: TrainNetwork, ablation: Ablation, schedule: Schedule, run: TrainRun,
+                  folder: TrainFolder) -> TrainOptions:
+    """The request of ``sdgdepth train``, made of its parts."""
+    return TrainOptions(
+        data=data.data, val=data.val, crop=data.crop, sensor_augmentation=data.sensor_augmentation,
+        repeat=data.repeat, hint_patterns=data.hint_patterns, vertical_flip=data.vertical_flip,
+        out=folder.out, resume=folder.resume, save_every=folder.save_every,
+        config=network.config(ablation), preset=network.preset, init=network.init, device=network.device,
+        precision=network.precision, train_only=network.train_only,
+        loss_weights=LossWeights(selection=network.selection_loss),
+        epochs=schedule.epochs, batch_size=schedule.batch_size, lr=schedule.lr, milestones=schedule.milestones,
+        seed=run.seed, workers=run.workers)
 
 
 @click.command("train", epilog=exit_status_help())
-@click.option("--data", "data", required=True, multiple=True, type=click.Path(path_type=Path),
-              help="Training manifest (manifest.jsonl from prepare or synth); every frame needs gt_depth. "
-                   "Repeat to train on the frames of several manifests together.")
-@click.option("--val", "val", type=click.Path(path_type=Path), default=None,
-              help="Validation manifest, scored (MAE, RMSE, iMAE, iRMSE) after every epoch.")
-@out_folder_option("Folder for last.pt, epoch_NNN.pt, model.pt and history.jsonl.", name="out")
-@preset_option("Network: the paper's (official), the CPU-sized one (lite), or lite with a dense prior from "
-               "the hints fused with stereo (guided).", default="official")  # model.config.PAPER_PRESET (a test checks)
-@click.option("--init", "init", type=click.Path(path_type=Path), default=None,
-              help="Start from these weights (any checkpoint load_model reads) instead of random ones.")
-@click.option("--epochs", type=click.IntRange(min=1), default=25, show_default=True)
-@click.option("--batch-size", type=click.IntRange(min=1), default=4, show_default=True,
-              help="Frames per step and process.")
-@click.option("--lr", type=FiniteFloat(min=0, min_open=True), default=1e-3, show_default=True,
-              help="Adam learning rate.")
-@click.option("--milestones", default="14,17,19,24", show_default=True, callback=_parse_ints,
-              help="Epochs after which the learning rate halves.")
-@click.option("--crop", default="256x512", show_default=True, callback=parse_crop,
-              help="Random training crop HEIGHTxWIDTH; multiples of 128.")
-@click.option("--resume", is_flag=True, help="Continue the run in --out from its last.pt, exactly.")
-@device_option()
-@precision_option("fp32: IEEE fp32 (TF32 off on GPUs); tf32: TF32 convolutions and matrix products on Ampere "
-                  "or newer GPUs; bf16/fp16: autocast of the forward pass (fp16 needs CUDA).")
-@seed_option("Seeds the initial weights, the frame order and the augmentation.")
-@click.option("--workers", type=click.IntRange(min=0), default=0, show_default=True,
-              help="Data-loading worker processes.")
-@click.option("--save-every", type=click.IntRange(min=0), default=0, show_default=True,
-              help="Also update last.pt every N steps (0: at the end of each epoch only).")
-@ablation_options
-@click.option("--train-only", "train_only", default="", metavar="MODULE[,MODULE...]", callback=_parse_names,
-              help="Only these top-level modules of the network learn (e.g. fusion,conversion); the others keep "
-                   "their weights and batch-norm statistics. Default: all.")
-@click.option("--sensor-augmentation", is_flag=True,
-              help="Also simulate real sensors: uniformly sampled hints (1-10 %) beside scan lines, exposure, "
-                   "gamma and white-balance differences, vignetting, blur, noise, JPEG, vertical mis-rectification.")
-@click.option("--repeat", type=click.IntRange(min=1), default=1, show_default=True,
-              help="Samples per frame and epoch, each with its own crop, jitter and hints (few scenes, dense "
-                   "ground truth: e.g. 50 for a handful of Middlebury scenes).")
-@click.option("--hints-from-gt", "hint_patterns", default="", metavar="PATTERN[,PATTERN...]", callback=_parse_patterns,
-              help="Draw every sample's hints anew from its dense ground truth (2-8 % of the pixels) in one of "
-                   "these patterns, chosen at random: uniform, lines. Default: the manifest's hints.")
-@click.option("--vertical-flip", is_flag=True, help="Turn half of the samples upside down (views and maps together).")
-@click.option("--stereo-gate", "stereo_gate", default=None, metavar="RADIUS|off", callback=_parse_gate,
-              help="Presets with a fusion (guided): stereo counts only where it agrees with the hints within RADIUS "
-                   "px; off lets the fusion alone weigh it (for a stereo branch trained on the target domain). "
-                   "Default: the preset's. Stored in the checkpoints.")
-@click.option("--selection-loss", "selection_loss", type=FiniteFloat(min=0), default=0.0, show_default=True,
-              help="Presets with a fusion (guided): weight of a loss that tells the fusion, per pixel, whether stereo "
-                   "or the prior is nearer the ground truth (0: the paper's objective only).")
+@option_group(TrainData, "data")
+@option_group(TrainFolder, "folder")
+@option_group(TrainNetwork, "network")
+@option_group(Schedule, "schedule")
+@option_group(TrainRun, "run")
+@option_group(Ablation, "ablation")
 @threads_option()
 @json_option("No progress bar; print a JSON summary on stdout.")
-def train(preset: str, ablation: Ablation, stereo_gate: int | str | None, selection_loss: float, as_json: bool,
-          **options: Any) -> None:
+def train(data: TrainData, folder: TrainFolder, network: TrainNetwork, schedule: Schedule, run: TrainRun,
+          ablation: Ablation, as_json: bool) -> None:
     """Train SDG-Depth with the paper's objective and schedule (Adam, MultiStepLR, clipping).
 
     Run data-parallel with e.g. `torchrun --nproc-per-node 2 -m sdgdepth_cli train ...`. Example,
@@ -198,18 +212,11 @@ def train(preset: str, ablation: Ablation, stereo_gate: int | str | None, select
         sdgdepth train --data prepared/scenes/manifest.jsonl --out runs/lite --preset lite --epochs 4
         sdgdepth train --data prepared/scenes/manifest.jsonl --out runs/lite --resume
     """
+    from sdgdepth_cli.cli.runs import out_lock, training_observer
     from sdgdepth_cli.io.atomic import output_folder
-    from sdgdepth_cli.model.config import get_preset
     from sdgdepth_cli.training.loop import train as run_training
-    from sdgdepth_cli.training.options import LossWeights, TrainOptions
 
-    config = replace(get_preset(preset), ablation=ablation)
-    if selection_loss > 0 and config.prior is None:
-        raise click.BadParameter(f"needs a preset with a prior fusion (guided), not {preset}",
-                                 param_hint="'--selection-loss'")
-    if stereo_gate is not None:
-        config = replace(config, fusion_evidence_radius=None if stereo_gate == GATE_OFF else stereo_gate)
-    request = TrainOptions(config=config, preset=preset, loss_weights=LossWeights(selection=selection_loss), **options)  # the other options are named as its fields
+    request = train_options(data, network, ablation, schedule, run, folder)
     with out_lock(request.out):  # an --out it created and left empty goes when training fails: bad input leaves no trace
         output_folder(request.out)  # an unwritable --out fails now, not after the first epoch
         with training_observer(as_json) as observer:

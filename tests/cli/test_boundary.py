@@ -134,7 +134,7 @@ def test_shared_choices_follow_the_code():
     from sdgdepth_cli.model.config import PAPER_PRESET
 
     assert METHOD_CHOICES == ("network", *METHODS)
-    assert next(p for p in train.params if p.name == "preset").default == PAPER_PRESET  # literal there: --help needs no torch
+    assert next(p for p in train.params if p.opts == ["--preset"]).default == PAPER_PRESET  # read there: --help needs no torch
 
 
 def test_convert_checkpoint_into_a_folder_is_one_line(tmp_path, authors_weights):
@@ -232,8 +232,8 @@ def test_options_several_commands_take_are_declared_once_and_mean_one_thing():
 
     cli = Path(__file__).resolve().parents[2] / "sdgdepth_cli" / "cli"
     declared = {path.name: path.read_text(encoding="utf-8") for path in cli.glob("*.py") if path.name != "options.py"}
-    assert not [name for name, text in declared.items() if 'click.option("--seed"' in text]
-    assert [name for name, text in declared.items() if 'click.option("--out"' in text] == ["export.py"]
+    assert not [name for name, text in declared.items() if 'option("--seed"' in text or 'option("seed"' in text]
+    assert [name for name, text in declared.items() if 'option("--out"' in text or 'option("out"' in text] == ["export.py"]
     visible_workers = {name for name, command in main.commands.items()
                        if any("--workers" in p.opts and not getattr(p, "hidden", False) for p in command.params)}
     assert visible_workers == {"train", "adapt"}

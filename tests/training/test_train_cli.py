@@ -115,11 +115,10 @@ def test_real_scene_draws_reach_the_run_and_an_unknown_pattern_is_one_line(monke
 
 
 def test_the_literal_hint_patterns_match_the_simulator():
-    from sdgdepth_cli.cli.prepare import HINT_PATTERN_CHOICES
-    from sdgdepth_cli.cli.train import HINT_PATTERNS
+    from sdgdepth_cli.cli.options import HINT_PATTERNS
     from sdgdepth_cli.datasets.simulated_lidar import HINT_PATTERNS as SIMULATED
 
-    assert HINT_PATTERNS == HINT_PATTERN_CHOICES == SIMULATED
+    assert HINT_PATTERNS == SIMULATED
 
 
 def test_the_stereo_gate_is_the_presets_unless_set_and_bad_radii_are_refused(monkeypatch, manifest, tmp_path):
