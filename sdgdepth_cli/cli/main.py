@@ -25,9 +25,9 @@ from typing import Any, NoReturn
 
 import click
 
-from sdgdepth_cli import __version__
 from sdgdepth_cli.cli.exit_codes import EXIT_STATUS_HELP, ExitCode, GateFailed, SomeFailed
 from sdgdepth_cli.core.errors import InputError, shorten
+from sdgdepth_cli.core.version import __version__
 from sdgdepth_cli.runtime.heap import prefer_huge_pages
 
 INTERRUPTED_MESSAGE = "interrupted: finished files are kept; rerun the same command to resume (train: with --resume)"

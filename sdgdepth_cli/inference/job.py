@@ -15,6 +15,7 @@ import torch
 
 from sdgdepth_cli.core.errors import InputError
 from sdgdepth_cli.core.observer import SILENT, Observer
+from sdgdepth_cli.core.version import __version__, newer_than_this
 from sdgdepth_cli.inference.frames import FrameFailure
 from sdgdepth_cli.inference.inputs import check_dataset, find_manifest, prepare_into
 from sdgdepth_cli.inference.outputs import OutputSpec, check_outputs
@@ -100,6 +101,9 @@ def infer_job(request: InferRequest, launch: LaunchContext, observer: Observer =
     if manifest is None:
         entries, not_prepared = _prepare(request, spec, shard, observer)
     summary = _run(request, model, made_with, entries, spec, shard, observer)
+    if (newer := newer_writer_warning(model, request.weights)) and shard.index == 0:
+        observer.say(f"warning: {newer}")
+        summary.warnings.append(newer)
     summary.failures[:0] = not_prepared
     summary.failed += len(not_prepared)
     summary.frames += len(not_prepared)
@@ -120,6 +124,16 @@ def _predictor(request: InferRequest, device: torch.device) -> tuple[Predictor, 
     model = load_model(request.weights, preset=request.preset, device=device, inference_only=True)
     weights = request.weights if request.weights is not None else bundled_weights(model.preset)
     return model, {"method": request.method, "weights": stamp(weights)}
+
+
+def newer_writer_warning(model: Predictor, weights: Path | None) -> str | None:
+    """The line to warn with when ``model``'s checkpoint was written by a newer sdgdepth than this
+    one (its config may hold what this version reads differently); None otherwise."""
+    written_by = getattr(model, "written_by", None)
+    if written_by is None or not newer_than_this(written_by):
+        return None
+    return (f"{weights or 'the bundled weights'}: written by {written_by}, newer than this sdgdepth {__version__}; "
+            f"update sdgdepth if its results look wrong")
 
 
 def _exported(request: InferRequest) -> Predictor:

@@ -28,8 +28,8 @@ from typing import Any, NamedTuple
 import torch
 from torch import nn
 
-from sdgdepth_cli import __version__
 from sdgdepth_cli.core.errors import InputError, library_reason
+from sdgdepth_cli.core.version import WRITER_PREFIX, __version__
 from sdgdepth_cli.io.atomic import write_bytes_atomic
 from sdgdepth_cli.io.files import check_regular_file
 from sdgdepth_cli.model.config import (
@@ -158,6 +158,8 @@ class Checkpoint(NamedTuple):
     config: ModelConfig | None
     """The network's config it records, None when it records none (the authors' files, bare state
     dicts, version 1 files of a preset this version does not know)."""
+    written_by: str | None = None
+    """The sdgdepth that wrote it (``"sdgdepth 0.1.0"``), None when it records none."""
 
 
 def recorded_config(obj: Mapping[str, Any], source: str) -> ModelConfig | None:
@@ -191,11 +193,12 @@ def recorded_preset(obj: Mapping[str, Any], source: str) -> str | None:
 
 def parse_checkpoint(obj: Any, source: str) -> Checkpoint:
     """Our state dict, recorded preset and config from any supported checkpoint object."""
-    preset = config = None
+    preset = config = written_by = None
     if isinstance(obj, Mapping) and obj.get("format") == FORMAT_NAME:
         if obj.get("version") not in READABLE_VERSIONS:
             raise InputError(source, f"unsupported sdgdepth checkpoint version {obj.get('version')!r}")
         state, preset, config = obj.get("model"), recorded_preset(obj, source), recorded_config(obj, source)
+        written_by = obj.get("written_by") if isinstance(obj.get("written_by"), str) else None
     elif isinstance(obj, Mapping) and isinstance(obj.get("model"), Mapping):
         state = obj["model"]  # the authors' {'model': ..., 'optimizer': ..., 'step': ...}
     elif isinstance(obj, Mapping) and isinstance(obj.get("state_dict"), Mapping):
@@ -207,7 +210,7 @@ def parse_checkpoint(obj: Any, source: str) -> Checkpoint:
     state = _strip_module_prefix(state)
     if is_authors_state_dict(state):
         state = from_authors_state_dict(state)
-    return Checkpoint(state, preset, config)
+    return Checkpoint(state, preset, config, written_by)
 
 
 def network_config(checkpoint: Checkpoint, preset: str | None, source: str) -> tuple[str, ModelConfig]:
@@ -283,7 +286,7 @@ def save_checkpoint(path: str | Path, state: Mapping[str, torch.Tensor], config:
     """Write our format atomically: the weights, their full ``config``, the ``preset`` name it
     was made from and the package version that wrote it; ``extra`` (optimizer state, epoch, ...)
     is stored beside."""
-    payload = {"format": FORMAT_NAME, "version": FORMAT_VERSION, "written_by": f"sdgdepth {__version__}",
+    payload = {"format": FORMAT_NAME, "version": FORMAT_VERSION, "written_by": WRITER_PREFIX + __version__,
                "preset": preset, "config": config_to_dict(config), "model": dict(state), **(extra or {})}
     buffer = io.BytesIO()  # torch.save reports a full disk as a RuntimeError: write the bytes ourselves
     torch.save(payload, buffer)

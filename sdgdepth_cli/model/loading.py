@@ -54,8 +54,9 @@ def load_model(weights: str | Path | Mapping[str, torch.Tensor] | None, preset: 
     name, config = network_config(checkpoint, preset, source)
     network = SDGDepthNet(config)
     load_state(network, checkpoint.state, source)
+    written_by = checkpoint.written_by
     del checkpoint  # its tensors were copied into the network: free them before folding makes more
-    model = DepthModel(network, name, resolve_device(device), inference_only)
+    model = DepthModel(network, name, resolve_device(device), inference_only, written_by)
     if inference_only:
         del network
         release_free_memory()  # the checkpoint's and the unfolded network's tensors

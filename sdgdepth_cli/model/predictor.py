@@ -56,11 +56,14 @@ class DepthModel:
     :func:`inference_copy`, made here and redone whenever a weight of
     ``network`` changes. With ``inference_only`` only the folded copy is kept: one copy of the
     weights less in memory (144 MB for ``official``), and no ``network`` to change or save.
+    ``written_by``: the sdgdepth that wrote the weights' checkpoint, where it records one.
     """
 
-    def __init__(self, network: SDGDepthNet, preset: str, device: torch.device, inference_only: bool = False) -> None:
+    def __init__(self, network: SDGDepthNet, preset: str, device: torch.device, inference_only: bool = False,
+                 written_by: str | None = None) -> None:
         network = network.to(device).eval()
         self.preset = preset
+        self.written_by = written_by
         self.device = device
         self.config: ModelConfig = network.config
         self._folded = inference_copy(network)

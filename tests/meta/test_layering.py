@@ -162,11 +162,12 @@ def test_upward_peer_lazy_and_relative_imports_are_each_named(tmp_path):
         "model/__init__.py": "def load():\n    from sdgdepth_cli.datasets import record\n",  # lazy, peer
         "inference/__init__.py": "",
         "training/loop.py": "from .. import model\nfrom ..inference import runner\n",  # lower; relative peer
-        "cli/__init__.py": "from sdgdepth_cli import __version__, training\n",
+        "cli/__init__.py": "from sdgdepth_cli.training import loop\nfrom sdgdepth_cli import __version__\n",  # the face
     }
     write_tree(tmp_path / PACKAGE, files)
     found = violations(documented_layers(ARCHITECTURE.read_text(encoding="utf-8")), tmp_path)
     assert found == [
+        "sdgdepth_cli.cli imports sdgdepth_cli: interface may not import face",
         "sdgdepth_cli.io.maps imports sdgdepth_cli.cli: platform may not import interface",
         "sdgdepth_cli.model imports sdgdepth_cli.datasets.record: domain may not import domain",
         "sdgdepth_cli.training.loop imports sdgdepth_cli.inference: applications may not import applications",

@@ -45,3 +45,14 @@ def test_the_option_types_import_no_torch():
 
 def test_the_check_fails_once_torch_is_imported():
     assert torch_check("import sdgdepth_cli.model.config\nfrom sdgdepth_cli.model import load_model").returncode == 1
+
+
+def test_the_package_face_offers_the_one_frame_api_without_importing_torch_until_used():
+    assert torch_check("import sdgdepth_cli\nassert sdgdepth_cli.__version__ and 'DepthEstimator' in dir(sdgdepth_cli)"
+                       ).returncode == 0
+    used = subprocess.run([sys.executable, "-c", "from sdgdepth_cli import DepthEstimator; print(DepthEstimator.__name__)"],
+                          capture_output=True, text=True, env=CHILD_ENV)
+    assert used.returncode == 0 and used.stdout.strip() == "DepthEstimator", used.stderr
+    missing = subprocess.run([sys.executable, "-c", "import sdgdepth_cli; sdgdepth_cli.NoSuchName"],
+                             capture_output=True, text=True, env=CHILD_ENV)
+    assert missing.returncode == 1 and "module 'sdgdepth_cli' has no attribute 'NoSuchName'" in missing.stderr

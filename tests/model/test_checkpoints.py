@@ -40,8 +40,8 @@ def test_published_file_variants_load(tmp_path, authors_state, wrap):
     state = {"module." + k: v for k, v in authors_state.items()} if wrap == "module" else authors_state
     payload = {"model": state, "optimizer": {}, "step": 7, "epoch": 1} if wrap == "authors" else state
     torch.save(payload, tmp_path / "model_kitti.pth")
-    ours, preset, config = read_checkpoint(tmp_path / "model_kitti.pth")
-    assert preset is None and config is None
+    ours, preset, config, written_by = read_checkpoint(tmp_path / "model_kitti.pth")
+    assert preset is None and config is None and written_by is None
     assert "propagation.offset_head.0.conv.weight" in ours
 
 
@@ -196,3 +196,4 @@ def test_our_checkpoints_record_the_package_version_that_wrote_them(tmp_path):
     config = get_preset("lite")
     save_checkpoint(tmp_path / "w.pt", SDGDepthNet(config).state_dict(), config, "lite")
     assert torch.load(tmp_path / "w.pt", weights_only=True)["written_by"] == f"sdgdepth {__version__}"
+    assert read_checkpoint(tmp_path / "w.pt").written_by == f"sdgdepth {__version__}"
