@@ -104,7 +104,7 @@ def test_auto_takes_this_process_gpu_under_torchrun(monkeypatch, authors_state):
     monkeypatch.setenv("LOCAL_RANK", "1")
     assert resolve_device("auto") == resolve_device("cuda") == torch.device("cuda:1")
     assert resolve_device("auto", local_rank=0) == torch.device("cuda:0")
-    monkeypatch.setattr(loading, "DepthModel", lambda network, preset, device, inference_only: device)  # no GPU to move to
+    monkeypatch.setattr(loading, "DepthModel", lambda network, preset, device, inference_only, written_by: device)  # no GPU to move to
     assert load_model(authors_state, preset="official", device="auto") == torch.device("cuda:1")
     monkeypatch.setenv("LOCAL_RANK", "one")
     with pytest.raises(InputError, match="torchrun environment: .*must be integers"):
