@@ -59,10 +59,12 @@ class ScoreScope:
         help="focal [px] x baseline [m] for all frames of folder input, enabling EPE and D1 (a manifest gives it "
              "per frame).")
     protocol: str = option(
-        "protocol", type=click.Choice(["devkit", "paper"]), default="devkit",
+        "protocol", type=click.Choice(["devkit", "paper", "held"]), default="devkit",
         help="devkit: fill prediction holes and score every GT pixel (the KITTI benchmark). paper: the SDG-Depth "
              "authors' evaluation: no filling; only GT in the depth limits (default 0-100 m) with disparity below "
-             "192 px and a positive prediction below 100 m (needs calibration: --manifest or --focal-baseline).")
+             "192 px and a positive prediction below 100 m (needs calibration: --manifest or --focal-baseline). "
+             "held: only the GT pixels where the prediction holds a value, no filling (a masked prediction, e.g. "
+             "infer --mask-unsupported); the report gives its density beside the metrics.")
     allow_missing: bool = option("allow-missing", default=False,
                                  help="Score the frames that have a prediction instead of failing on missing ones.")
 
@@ -192,6 +194,9 @@ def _report(run: ScoreRun, summary: dict, gates: Sequence[Gate], out_dir: Path |
         click.echo(json.dumps(summary, indent=2))
     else:
         _print_table(summary)
+        from sdgdepth_cli.evaluation.reports import coverage_line
+
+        click.echo(coverage_line(summary))
         if out_dir is not None:
             click.echo(f"Reports written to {out_dir}")
     if run.missing:

@@ -44,7 +44,10 @@ MM_PER_M = 1000.0
 D1_ABS_PX = 3.0
 D1_REL = 0.05
 
-Protocol = Literal["devkit", "paper"]
+Protocol = Literal["devkit", "paper", "held"]
+PROTOCOLS: tuple[Protocol, ...] = ("devkit", "paper", "held")
+"""devkit: holes filled, every GT pixel scored; paper: the authors' pixel selection; held: the GT
+pixels where the prediction holds a value, unfilled (a masked prediction scored as it is)."""
 # The SDG-Depth authors' evaluation (their evaluate.py): depth cap, disparity range, default limits.
 PAPER_DEPTH_CAP_M = 100.0
 PAPER_MAX_DISPARITY_PX = 192.0
@@ -236,6 +239,10 @@ class FrameScore:
 
     metrics: dict[str, dict[str, float]]
     pixels: dict[str, int]
+    density: float = 1.0
+    """Share of the frame's pixels where the prediction holds a value (before any hole filling)."""
+    filled: int = 0
+    """Scored GT pixels without a prediction, which the devkit protocol filled (0 under the others)."""
     bin_sq_err: np.ndarray = field(default_factory=lambda: np.zeros(NUM_BINS))
     bin_count: np.ndarray = field(default_factory=lambda: np.zeros(NUM_BINS, dtype=np.int64))
 
@@ -252,26 +259,31 @@ def frame_metrics(
 ) -> FrameScore:
     """Score one frame overall and per ground-truth depth range (see :func:`depth_metrics`).
 
-    Raises ValueError when shapes differ, under the devkit protocol when ``pred`` has no value
-    at all, and under the paper protocol without ``focal_baseline``.
+    Raises ValueError when shapes differ, under the devkit and held protocols when ``pred`` has no
+    value at all, and under the paper protocol without ``focal_baseline``.
     """
     pred = np.asarray(pred, dtype=np.float32)
     gt = np.asarray(gt, dtype=np.float32)
     if pred.shape != gt.shape or pred.ndim != 2:
         raise ValueError(f"prediction shape {pred.shape} differs from ground truth shape {gt.shape}")
     max_pred_disparity = None
+    held = pred > 0
+    filled = 0
+    if protocol in ("devkit", "held") and not held.any():
+        raise ValueError("prediction has no valid pixel" + (", nothing to fill holes from" if protocol == "devkit" else ""))
     if protocol == "devkit":
         mask = gt_mask(gt, min_depth, max_depth)
+        filled = int((mask & ~held).sum())
         pred = fill_holes_like_devkit(pred)
-        if not np.any(pred > 0):
-            raise ValueError("prediction has no valid pixel, nothing to fill holes from")
+    elif protocol == "held":
+        mask = gt_mask(gt, min_depth, max_depth) & held
     elif protocol == "paper":
         if focal_baseline is None:
             raise ValueError("the paper protocol needs calibration (focal x baseline), e.g. from a manifest")
         mask = paper_mask(pred, gt, focal_baseline, min_depth, max_depth)
         max_pred_disparity = PAPER_MAX_DISPARITY_PX
     else:
-        raise ValueError(f"unknown protocol {protocol!r} (use 'devkit' or 'paper')")
+        raise ValueError(f"unknown protocol {protocol!r} (use {', '.join(PROTOCOLS)})")
     p, g = pred[mask], gt[mask]
     metrics = {ALL_PIXELS: pixel_metrics(p, g, focal_baseline, max_pred_disparity)}
     pixels = {ALL_PIXELS: int(p.size)}
@@ -284,6 +296,8 @@ def frame_metrics(
     return FrameScore(
         metrics=metrics,
         pixels=pixels,
+        density=float(held.mean()),
+        filled=filled,
         bin_sq_err=np.bincount(bins, weights=sq_err, minlength=NUM_BINS),
         bin_count=np.bincount(bins, minlength=NUM_BINS),
     )

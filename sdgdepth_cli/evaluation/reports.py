@@ -108,6 +108,7 @@ def summary_dict(run: ScoreRun, options: ScoreOptions, gates: Sequence[Gate] = (
         "gt_pixels": {
             region: int(sum(f.pixels[region] for f in run.result.per_frame)) for region in means
         },
+        **prediction_coverage(run),
         "rmse_by_depth": [
             {"lo_m": lo, "hi_m": hi, "rmse_mm": rmse, "pixels": n} for lo, hi, rmse, n in run.result.rmse_by_depth
         ],
@@ -119,6 +120,27 @@ def summary_dict(run: ScoreRun, options: ScoreOptions, gates: Sequence[Gate] = (
             {"condition": g.text, "value": _finite(g.value_in(means)), "failed": g.fails(means)} for g in gates
         ],
     }
+
+
+def prediction_coverage(run: ScoreRun) -> dict[str, float | None]:
+    """How much of the frames the prediction covers: ``prediction_density``, the mean over frames
+    of the share of pixels holding a value, and ``gt_pixels_filled``, the share of the scored GT
+    pixels that had none and were filled (devkit protocol; 0 under the others). None: no frame."""
+    frames = run.result.per_frame
+    scored = sum(f.pixels[ALL_PIXELS] for f in frames)
+    return {"prediction_density": float(np.mean([f.density for f in frames])) if frames else None,
+            "gt_pixels_filled": sum(f.filled for f in frames) / scored if scored else None}
+
+
+def coverage_line(summary: dict) -> str:
+    """The one line that says how dense the prediction is and how much of the score is filled."""
+    if summary["prediction_density"] is None:
+        return "Prediction density: no frame scored."
+    line = f"Prediction density: {100 * summary['prediction_density']:.1f} % of the pixels hold a value"
+    if summary["protocol"] == "devkit" and summary["gt_pixels_filled"]:
+        line += (f"; {100 * summary['gt_pixels_filled']:.1f} % of the scored GT pixels had none and were filled "
+                 f"(--protocol held scores only the pixels the prediction holds)")
+    return line + "."
 
 
 def stats_depth_text(run: ScoreRun) -> str:
@@ -245,6 +267,8 @@ def report_markdown(summary: dict, error_images: dict[str, str]) -> str:
         f", missing predictions: {summary['frames_missing']}"
         f", frames without GT pixels: {len(summary['frames_without_gt_pixels'])}.",
         "",
+        coverage_line(summary),
+        "",
         "| metric | unit | " + " | ".join(regions) + " |",
         "|---|---|" + "---|" * len(regions),
     ]
@@ -285,7 +309,7 @@ def write_reports(run: ScoreRun, options: ScoreOptions, summary: dict, out_dir: 
     for index in shown:
         pair: FramePair = run.pairs[index]
         pred, gt = load_pair(pair)
-        filled = fill_holes_like_devkit(pred) if options.protocol == "devkit" else pred
+        filled = fill_holes_like_devkit(pred) if options.protocol == "devkit" else pred  # paper, held: as it is
         path = out_dir / "errors" / f"{names[pair.id]}.png"
         write_rgb(path, error_image(filled, gt))
         error_images[pair.id] = path.relative_to(out_dir).as_posix()

@@ -4,6 +4,7 @@ manifests with calibration, and bad input."""
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import os
 from pathlib import Path
@@ -285,3 +286,33 @@ def test_reports_inside_the_prediction_folder_of_a_manifest_are_refused(tmp_path
     result = run_cli("score", tmp_path / "pred", "--manifest", tmp_path / "manifest.jsonl", "--out", tmp_path / "pred")
     assert result.exit_code == 1 and "lies inside the prediction folder" in result.stderr
     assert run_cli("score", tmp_path / "pred", "--manifest", tmp_path / "manifest.jsonl", "--out", tmp_path).exit_code == 0
+
+
+def test_a_masked_prediction_says_its_density_and_held_scores_only_what_it_holds(tmp_path):
+    """Half of the prediction masked away: devkit fills it and says how much; held leaves it out."""
+    rng = np.random.default_rng(3)
+    gt_dir, pred_dir = tmp_path / "gt", tmp_path / "pred"
+    scene = rng.uniform(5, 50, (H, W)).astype(np.float32)
+    pred = scene.copy()
+    pred[:, W // 2:] = 0  # the right half masked
+    write_map(gt_dir / "a.png", scene)
+    write_map(pred_dir / "a.png", pred)
+    devkit = run_cli("score", pred_dir, gt_dir, "--json")
+    summary = json.loads(devkit.stdout)
+    assert devkit.exit_code == 0 and summary["prediction_density"] == pytest.approx(0.5)
+    assert summary["gt_pixels_filled"] == pytest.approx(0.5) and summary["metrics"]["all"]["mae"] > 100
+    held = run_cli("score", pred_dir, gt_dir, "--json", "--protocol", "held")
+    kept = json.loads(held.stdout)
+    assert kept["gt_pixels"]["all"] == H * W // 2 and kept["gt_pixels_filled"] == 0.0
+    assert kept["metrics"]["all"]["mae"] < 5  # 16-bit PNG rounding only
+    table = run_cli("score", pred_dir, gt_dir, "--out", tmp_path / "report")
+    line = "Prediction density: 50.0 % of the pixels hold a value; 50.0 % of the scored GT pixels had none and were filled"
+    assert line in table.stdout and line in (tmp_path / "report" / "report.md").read_text()
+
+
+def test_the_protocol_choices_are_the_scorers():
+    from sdgdepth_cli.cli.score import ScoreScope
+    from sdgdepth_cli.evaluation.metrics import PROTOCOLS
+
+    choice = next(f for f in dataclasses.fields(ScoreScope) if f.name == "protocol").metadata["click"]["type"]
+    assert tuple(choice.choices) == PROTOCOLS

@@ -259,3 +259,17 @@ def test_paper_protocol_caps_predicted_disparity_at_192_px_for_inverse_metrics()
     pred, gt = np.array([[0.4]], np.float32), np.array([[1.0]], np.float32)  # predicted disparity 250 px
     assert depth_metrics(pred, gt, focal_baseline=FB, protocol="paper")["imae"] == pytest.approx(920.0, rel=1e-5)
     assert depth_metrics(pred, gt, focal_baseline=FB)["imae"] == pytest.approx(1500.0, rel=1e-5)
+
+
+def test_a_frame_records_its_prediction_density_and_the_gt_pixels_filled():
+    pred = np.array([[3, 0, 0, 5]], dtype=np.float32)
+    gt = np.array([[3, 4, 0, 5]], dtype=np.float32)
+    devkit = frame_metrics(pred, gt)
+    assert devkit.density == 0.5 and devkit.filled == 1  # the 0 at a GT pixel is filled; the other has no GT
+    held = frame_metrics(pred, gt, protocol="held")
+    assert held.density == 0.5 and held.filled == 0 and held.pixels["all"] == 2
+    assert held.metrics["all"]["mae"] == 0.0  # only the two pixels the prediction holds, both exact
+    with pytest.raises(ValueError, match="prediction has no valid pixel$"):
+        frame_metrics(np.zeros_like(pred), gt, protocol="held")
+    with pytest.raises(ValueError, match=r"unknown protocol 'x' \(use devkit, paper, held\)"):
+        frame_metrics(pred, gt, protocol="x")
