@@ -198,6 +198,19 @@ def infer_request(input_path: Path, network: InferNetwork, dataset: InferDataset
         memory_limit_mib=run.memory_limit_mib, limit=run.limit, strict=run.strict)
 
 
+UNSUPPORTED_NOTICE = 0.1
+"""From this share of a frame's pixels without support, the summary points to ``--mask-unsupported``."""
+
+
+def unsupported_line(frame_id: str, share: float) -> str:
+    """The summary's line on how much of a frame's depth neither LiDAR nor stereo supports."""
+    line = (f"{100 * share:.1f} % of the pixels of frame {frame_id} have neither LiDAR points in reach nor a stereo "
+            f"match: their depth is the network's guess")
+    if share >= UNSUPPORTED_NOTICE:
+        line += "; --mask-unsupported leaves them without a value (and score --protocol held scores the rest)"
+    return line
+
+
 def _format_summary(summary: RunSummary) -> str:
     """The human-readable summary printed at the end of a run."""
     shard = "" if summary.shard == "0/1" else f" (shard {summary.shard})"
@@ -219,6 +232,8 @@ def _format_summary(summary: RunSummary) -> str:
         shares = list(summary.masked.values())
         lines.append(f"masked {100 * sum(shares) / len(shares):.1f} % of the pixels, no value in every map "
                      f"(mean over the frames written; at most {100 * max(shares):.1f} %)")
+    if summary.unsupported_sample is not None:
+        lines.append(unsupported_line(*summary.unsupported_sample))
     if summary.frame_warnings:
         frames = len({frame_id for frame_id, _ in summary.frame_warnings})
         lines.append(f"{frames} frame(s) with inputs that disagree (said above; --strict fails them)")

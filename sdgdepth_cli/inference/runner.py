@@ -25,7 +25,7 @@ from sdgdepth_cli.inference.plan import ScalePlan, check_memory, plan_scales
 from sdgdepth_cli.inference.run_options import RunOptions
 from sdgdepth_cli.inference.scaling import resample_hint, resize_image, restore_maps, scaled_size
 from sdgdepth_cli.inference.summary import RunSummary
-from sdgdepth_cli.inference.support import finish_maps
+from sdgdepth_cli.inference.support import finish_maps, unsupported_pixels
 from sdgdepth_cli.io.manifest import ManifestEntry
 from sdgdepth_cli.io.provenance import NOT_DONE
 from sdgdepth_cli.runtime.precision import AUTO, check_precision, has_native_kernels
@@ -232,6 +232,8 @@ class _Pass:
     on_warning: Callable[[str], None]
     strict: bool = False
     """Fail the frames whose inputs disagree, instead of warning."""
+    support_sampled: bool = False
+    """Whether a frame was already given to :meth:`finisher` to measure its unsupported share."""
 
     def run(self, batches: list[list[ManifestEntry]], io_threads: int, batch_size: int) -> None:
         """Load, predict and write every batch; the run's times and peak memory into the summary."""
@@ -261,8 +263,16 @@ class _Pass:
         masked (None when nothing is asked to be)."""
         usable = self.plan.usable_disparity
         searched = None if usable is None else usable / scale
+        # A run that does not mask still says, from its first frame, how much of the depth nothing
+        # supports: one frame's stereo check, decided here in the loading thread so that one writer runs it.
+        sample = not self.spec.mask_unsupported and not self.support_sampled
+        self.support_sampled = self.support_sampled or sample
 
         def finish(maps: dict[str, np.ndarray]) -> float | None:
+            if sample:
+                unsupported = unsupported_pixels(maps["depth"], frame.left, frame.right, frame.hint_disparity,
+                                                 frame.entry.focal_baseline, searched)
+                self.summary.unsupported_sample = (frame.entry.id, float(unsupported.mean()))
             finish_maps(maps, frame.left, frame.right, frame.hint_disparity, frame.entry.focal_baseline, searched,
                         self.spec.needs_uncertainty, self.spec.max_uncertainty_m, self.spec.mask_unsupported)
             # the network's depth has a value everywhere: what is 0 now was masked

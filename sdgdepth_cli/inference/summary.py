@@ -35,6 +35,8 @@ class RunSummary:
     threads: int = 1              # CPU threads torch computed with
     frame_warnings: list[tuple[str, Finding]] = field(default_factory=list)  # (id, what its inputs disagree on)
     masked: dict[str, float] = field(default_factory=dict)  # id -> share of pixels masked (uncertain, unsupported)
+    unsupported_sample: tuple[str, float] | None = None  # (id, share of its pixels nothing supports): the
+    # first frame written by a run that does not mask them (what --mask-unsupported would empty)
 
     @property
     def seconds_per_frame(self) -> float | None:
