@@ -136,6 +136,27 @@ def test_the_stereo_branch_prior_and_fusion_are_scored_per_scene(tmp_path) -> No
     for rows in figures.values():
         assert rows["oracle"]["epe"] <= min(rows["stereo"]["epe"], rows["prior"]["epe"]) + 1e-6
         assert 0 <= rows["stereo_weight"] <= 1 and rows["prior"]["epe"] < 1.0  # 5 % exact hints on planes
+    hidden = _run("eval_stereo_branch", "--manifest", tmp_path / "prep" / "manifest.jsonl", "--hide", "0.3",
+                  "--out", tmp_path / "h.json", "--results", tmp_path)
+    assert hidden.returncode == 0, hidden.stderr
+    for rows in json.loads((tmp_path / "h.json").read_text())["guided.pt"].values():
+        assert set(rows["hidden_hint_disagreement"]) == {"stereo", "prior"}
+        assert rows["hidden_hint_disagreement"]["prior"] >= 0
     missing = _run("eval_stereo_branch", "--manifest", tmp_path / "prep" / "manifest.jsonl", "--held-out-weights",
                    tmp_path / "none", "--results", tmp_path)
     assert missing.returncode == 1 and "alpha.pt: not found (network held-out, scene 'alpha')" in missing.stderr
+
+
+def test_hidden_hints_are_a_seeded_share_of_the_hints_and_ranks_correlate():
+    import torch
+
+    from benchmarks.eval_stereo_branch import hidden_hints, rank_correlation
+
+    hint = torch.zeros(1, 40, 50)
+    hint[0, ::2, ::2] = 5.0
+    chosen = hidden_hints(hint, 0.3)
+    assert bool((hint[0][chosen] > 0).all()) and 0.2 < chosen.sum() / (hint > 0).sum() < 0.4
+    assert torch.equal(chosen, hidden_hints(hint, 0.3)) and not hidden_hints(hint, 0.0).any()
+    assert rank_correlation([0.3, 0.5, 0.4], [1.0, 3.0, 2.0]) == 1.0
+    assert rank_correlation([0.3, 0.5, 0.4], [3.0, 1.0, 2.0]) == -1.0
+
