@@ -125,6 +125,7 @@ def test_alternating_medians_leave_the_warm_up_rounds_out():
     assert calls == ["a", "b"] * 3 and set(medians) == {"a", "b"} and all(m >= 0 for m in medians.values())
 
 
+@pytest.mark.slow
 def test_reference_option_fails_in_one_line(tmp_path):
     missing = _run("bench_model", "--reference", str(tmp_path / "nowhere"))
     assert missing.returncode != 0
@@ -171,6 +172,7 @@ def test_bench_model_reports_the_machine_and_the_network(tmp_path):
         key: value for key, value in probe.items() if key != "threads"} and saved["threads"] == 1
 
 
+@pytest.mark.slow
 def test_bench_kernels_times_every_transposed_shape_of_a_preset(tmp_path):
     done = _run("bench_kernels", "transposed-conv3d", "--preset", "lite", "--height", "128", "--width", "256",
                 "--threads", "1", "--repeats", "1", "--results", str(tmp_path))
@@ -224,6 +226,7 @@ def test_bench_gpu_runs_every_check_on_the_cpu(tmp_path):
     assert done.returncode == (1 if failed else 0)
 
 
+@pytest.mark.slow
 def test_bench_kernels_builds_each_sampled_volume_both_ways_and_they_agree(tmp_path):
     done = _run("bench_kernels", "sampled-volume", "--preset", "lite", "--height", "128", "--width", "256",
                 "--threads", "1", "--repeats", "1", "--results", str(tmp_path))
@@ -248,6 +251,7 @@ def test_eval_synth_scores_every_classical_method_of_infer_and_the_wide_window()
     assert not np.array_equal(depths["image_guided_wide"], depths["image_guided"])
 
 
+@pytest.mark.slow
 def test_bench_input_checks_times_both_decoders_and_the_checks(tmp_path):
     done = _run("bench_input_checks", "--repeats", "1", "--results", str(tmp_path), timeout=300)
     assert done.returncode == 0, done.stderr

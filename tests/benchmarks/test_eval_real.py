@@ -87,6 +87,7 @@ def test_the_table_compares_the_network_with_the_best_classical_method():
     assert "network: RMSE +10.0 %, MAE +0.0 %" in table
 
 
+@pytest.mark.slow
 def test_bad_options_fail_in_one_line(tmp_path):
     done = subprocess.run([sys.executable, *EVAL_REAL, "--work", str(tmp_path), "--frames", str(tmp_path),
                            "--patterns", "rings"], capture_output=True, text=True, cwd=ROOT)

@@ -31,6 +31,7 @@ def _run(script: str, *args: str) -> str:
     return done.stdout
 
 
+@pytest.mark.slow
 def test_prior_settings_scores_each_setting_against_linear(sample_manifest: Path) -> None:
     lines = [json.loads(line) for line in _run("eval_prior", "--manifest", str(sample_manifest), "--frames", "1",
                                                "--settings", "4:9:12,2:6:4,2:6:4:10").splitlines()]
@@ -76,6 +77,7 @@ def test_precision_drift_resizes_frames_and_can_skip_timing(sample_manifest: Pat
     assert 0 < report["drift_mean"]["bf16"] == report["drift_max"]["bf16"] < 1
 
 
+@pytest.mark.slow
 def test_precision_drift_refuses_a_scale_outside_0_to_1_in_one_line(sample_manifest: Path) -> None:
     done = subprocess.run([sys.executable, "-m", "benchmarks.bench_precision", "--manifest", str(sample_manifest),
                            "--scale", "1.5"], capture_output=True, text=True, cwd=ROOT, timeout=120)

@@ -158,6 +158,7 @@ def test_an_unexpected_error_is_one_line_and_debug_shows_it(tmp_path, monkeypatc
     assert isinstance(debug.exception, RuntimeError)
 
 
+@pytest.mark.slow
 def test_debug_prints_the_traceback_in_a_real_process(tmp_path):
     (tmp_path / "m.jsonl").write_bytes(b"\xff")
     plain = run_module("infer", tmp_path / "m.jsonl", "--out", tmp_path / "o")
@@ -186,6 +187,7 @@ def test_an_unwritable_out_is_found_before_any_frame_runs(tmp_path, authors_weig
     _one_line_error(result, f"{tmp_path / 'file' / 'out'}: cannot write here")
 
 
+@pytest.mark.slow
 def test_a_fifo_as_input_image_fails_its_frame_without_hanging(tmp_path, authors_weights):
     entries = read_manifest(write_ramp_frames(tmp_path / "data", [(40, 60)] * 2))
     entries[1].left.unlink()

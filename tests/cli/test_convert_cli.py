@@ -87,6 +87,7 @@ def test_calibration_must_be_given(tmp_path):
     assert not (tmp_path / "z.png").exists()
 
 
+@pytest.mark.slow
 def test_checkpoint_to_ours_records_the_preset_and_converts_back(tmp_path, authors_weights):
     from benchmarks.common.reference import authors_state_dict
     from sdgdepth_cli.model.checkpoints import UNUSED_AUTHORS_PREFIXES, read_checkpoint

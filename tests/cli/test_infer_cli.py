@@ -62,6 +62,7 @@ def full_run(manifest, authors_weights, tmp_path_factory):
     return out, _summary(result)
 
 
+@pytest.mark.slow
 def test_formats_and_sizes_are_exact_and_png_matches_exr(manifest, full_run):
     out, summary = full_run
     assert (summary["frames"], summary["written"], summary["failed"]) == (FRAMES, FRAMES, 0)
@@ -127,6 +128,7 @@ def test_rerun_skips_finished_frames(manifest, authors_weights, full_run):
     assert {p: p.stat().st_mtime_ns for p in out.rglob("*.*") if p.is_file()} == stamps
 
 
+@pytest.mark.slow
 def test_a_corrupt_image_fails_alone_with_its_id(manifest, authors_weights, tmp_path):
     entries = read_manifest(manifest)[:3]  # one batch: the good frames still go through together
     bad = tmp_path / "bad_left.png"
@@ -199,6 +201,7 @@ def _generic_rig(manifest, root):
     return root
 
 
+@pytest.mark.slow
 def test_a_dataset_folder_is_prepared_on_the_fly(manifest, authors_weights, tmp_path):
     rig = _generic_rig(manifest, tmp_path / "rig")
     (rig / "left" / "broken.png").write_bytes(b"not an image")  # prepare skips it: a failure
@@ -232,6 +235,7 @@ def test_a_dataset_none_of_whose_frames_can_be_prepared_says_why(tmp_path):
                                             f"the first, frame_bin: {tmp_path / 'd' / 'left' / 'frame_bin.png'}: ")
 
 
+@pytest.mark.slow
 def test_under_torchrun_each_process_takes_its_shard(manifest, authors_weights, full_run):
     """RANK/WORLD_SIZE select the process's share; with --shard it is a shard of the shard."""
     out, _ = full_run
@@ -267,6 +271,7 @@ def test_limit_takes_the_first_frames_of_a_manifest_or_a_dataset(tmp_path):
     assert len(read_manifest(tmp_path / "rig_out" / "prepared" / "manifest.jsonl")) == 1
 
 
+@pytest.mark.slow
 def test_workers_is_the_deprecated_spelling_of_io_threads(tmp_path):
     """``--workers`` means processes in train and adapt; infer's threads are ``--io-threads`` (the old
     spelling still runs, with a deprecation warning, and is not offered in --help)."""

@@ -68,6 +68,7 @@ def test_every_method_is_offered_and_an_unknown_one_is_refused() -> None:
         BaselinePredictor("bilinear")
 
 
+@pytest.mark.slow
 def test_a_rerun_with_another_method_redoes_the_frames(tmp_path: Path) -> None:
     out = tmp_path / "out"
     args = ["infer", str(SAMPLE), "--layout", "kitti-completion", "--out", str(out), "--json", "--method"]

@@ -28,6 +28,7 @@ def test_a_bad_scale_is_a_usage_error_naming_the_option(tmp_path: Path, value: s
     assert result.exit_code == 2 and "--scale" in result.output and problem in result.output
 
 
+@pytest.mark.slow
 def test_a_run_that_would_not_fit_is_refused_in_one_line_with_a_scale_that_fits(tmp_path: Path) -> None:
     limit_gib = (estimate_peak_mib("guided", 188, 621) + 1) / 1024  # scale 0.5 of KITTI's 375x1242 fits
     args = ["infer", str(SAMPLE), "--layout", "kitti-completion", "--out", str(tmp_path / "out"),

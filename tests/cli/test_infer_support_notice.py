@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 from sdgdepth_cli.cli.infer import UNSUPPORTED_NOTICE, unsupported_line
 from sdgdepth_cli.io.maps import read_map, write_map
 from tests.fixtures.cli import run_cli
@@ -22,6 +24,7 @@ def _frames_with_hints_below_only(root):
     return manifest
 
 
+@pytest.mark.slow
 def test_the_summary_gives_the_first_frames_unsupported_share_and_points_to_the_mask(tmp_path):
     manifest = _frames_with_hints_below_only(tmp_path / "data")
     done = run_cli("infer", manifest, "--out", tmp_path / "out", "--preset", "lite", "--json")

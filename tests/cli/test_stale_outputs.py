@@ -58,6 +58,7 @@ def _gt_folder(out: Path, tmp_path: Path) -> Path:
     return gt
 
 
+@pytest.mark.slow
 def test_a_rerun_with_another_method_and_format_leaves_no_map_of_the_first(out, tmp_path):
     assert len(_maps(out, ".exr")) == 3
     result = _infer(SAMPLE, out, "lidar-linear", "--format", "png")

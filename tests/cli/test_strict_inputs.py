@@ -7,6 +7,7 @@ import json
 
 import cv2
 import numpy as np
+import pytest
 
 from sdgdepth_cli.cli.exit_codes import ExitCode
 from sdgdepth_cli.io.manifest import read_manifest, write_manifest
@@ -14,6 +15,7 @@ from tests.fixtures.cli import run_module
 from tests.fixtures.frames import write_ramp_frames
 
 
+@pytest.mark.slow
 def test_a_left_jpeg_corrupt_mid_file_fails_its_frame_naming_the_file(tmp_path):
     manifest = write_ramp_frames(tmp_path / "data", [(40, 60)] * 3)
     entries = read_manifest(manifest)

@@ -62,6 +62,7 @@ def test_a_convolution_without_bias_gets_a_zero_one_when_exported(exporting):
     torch.testing.assert_close(conv(x), torch.nn.functional.conv3d(x, conv.weight, None, 1, 1))
 
 
+@pytest.mark.slow
 def test_a_torchscript_file_gives_pytorchs_maps(tmp_path):
     model = load_model(None, preset="guided", device="cpu", inference_only=True)
     record = export(model, SIZE, "torchscript", tmp_path / "guided.pt")
@@ -79,6 +80,7 @@ def test_a_torchscript_file_gives_pytorchs_maps(tmp_path):
         exported.predict(*inputs, precision="bf16")
 
 
+@pytest.mark.slow
 def test_export_then_infer_engine_writes_pytorchs_files(tmp_path):
     manifest = write_ramp_frames(tmp_path / "data", [SIZE, SIZE])
     done = run_cli("export", "--format", "torchscript", "--size", "64x128", "--out", tmp_path / "g.pt",
@@ -119,6 +121,7 @@ def test_frames_of_another_size_are_named(tmp_path):
     assert not (tmp_path / "g.pt").exists()
 
 
+@pytest.mark.slow
 def test_an_export_that_differs_from_pytorch_is_not_kept(tmp_path, monkeypatch):
     import sdgdepth_cli.convert.export as module
 
@@ -161,6 +164,7 @@ def test_a_file_that_is_not_an_export_is_named(name, content, tmp_path):
     assert done.stderr.rstrip().endswith(".)")  # the library's reason ends with a whole sentence
 
 
+@pytest.mark.slow
 def test_compare_engines_reports_each_files_agreement_with_pytorch(tmp_path):
     from benchmarks import eval_engines
     from benchmarks.common.harness import BenchmarkError

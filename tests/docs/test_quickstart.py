@@ -19,6 +19,7 @@ from tests.fixtures.cli import run_cli
 SAMPLE = Path(__file__).resolve().parents[2] / "sample_data" / "kitti"
 
 
+@pytest.mark.slow
 def test_sample_data_runs_end_to_end_with_the_bundled_weights(tmp_path):
     out = tmp_path / "sample"
     result = run_cli("infer", str(SAMPLE), "--layout", "kitti-completion", "--out", str(out), "--json")

@@ -41,6 +41,7 @@ def test_a_frame_gives_what_infer_writes_for_it(tmp_path, method):
     np.testing.assert_allclose(predicted.uncertainty, written_sigma, rtol=1e-3, atol=1e-4)
 
 
+@pytest.mark.slow
 def test_inputs_that_disagree_come_back_as_warnings(estimator):
     depth = analytic_depth()
     left, right = stereo_images(depth, 721.5 * 0.54)
@@ -67,6 +68,7 @@ def test_bad_arrays_and_numbers_are_refused_in_one_line(estimator, change, messa
     assert str(err.value) == message
 
 
+@pytest.mark.slow
 def test_max_uncertainty_leaves_no_value_where_sigma_is_larger(estimator):
     depth = analytic_depth()
     left, right = stereo_images(depth, 721.5 * 0.54)

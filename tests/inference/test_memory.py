@@ -69,6 +69,7 @@ def test_the_estimate_is_within_20_percent_of_the_measured_peak(preset: str, siz
     assert estimate_peak_mib(preset, height, width) == pytest.approx(measured, rel=0.2)
 
 
+@pytest.mark.slow
 def test_the_peak_is_this_process_own_not_the_one_that_started_it():
     ballast = bytearray(800 * 2**20)
     for page in range(0, len(ballast), 4096):  # touch every page: resident in this process

@@ -47,6 +47,7 @@ def test_the_check_fails_once_torch_is_imported():
     assert torch_check("import sdgdepth_cli.model.config\nfrom sdgdepth_cli.model import load_model").returncode == 1
 
 
+@pytest.mark.slow
 def test_the_package_face_offers_the_one_frame_api_without_importing_torch_until_used():
     assert torch_check("import sdgdepth_cli\nassert sdgdepth_cli.__version__ and 'DepthEstimator' in dir(sdgdepth_cli)"
                        ).returncode == 0

@@ -45,6 +45,7 @@ def test_published_file_variants_load(tmp_path, authors_state, wrap):
     assert "propagation.offset_head.0.conv.weight" in ours
 
 
+@pytest.mark.slow
 def test_our_format_records_the_preset(tmp_path, reference_model):
     save_checkpoint(tmp_path / "w.pt", reference_model.network.state_dict(), reference_model.config, "official",
                     {"epoch": 3})

@@ -24,6 +24,7 @@ def _poisoned(value: float = float("nan")) -> tuple[dict[str, torch.Tensor], str
     return state, key
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("value", [float("nan"), float("inf"), -float("inf")])
 def test_load_model_refuses_non_finite_weights_naming_the_tensor(tmp_path, value):
     state, key = _poisoned(value)

@@ -85,6 +85,7 @@ def test_weights_are_checked() -> None:
         AdaptOptions(Path("m"), Path("o"), lr=float("nan"))
 
 
+@pytest.mark.slow
 def test_adaptation_never_opens_ground_truth(manifest, tmp_path, tiny_weights, monkeypatch) -> None:
     entries = read_manifest(manifest)
     assert all(e.gt_depth for e in entries)
@@ -107,6 +108,7 @@ def test_adaptation_never_opens_ground_truth(manifest, tmp_path, tiny_weights, m
     assert read_checkpoint(tmp_path / "out" / "model.pt").preset == TINY_PRESET
 
 
+@pytest.mark.slow
 def test_a_killed_run_resumes_to_the_weights_of_an_uninterrupted_one(manifest, tmp_path, tiny_weights) -> None:
     adapt(_options(manifest, tmp_path / "whole", tiny_weights, steps=6))
 
@@ -134,6 +136,7 @@ def test_frames_without_hints_are_refused_by_name(manifest, tmp_path, tiny_weigh
         adapt(_options(manifest, tmp_path / "out", tiny_weights))
 
 
+@pytest.mark.slow
 def test_the_command_line_refuses_bad_numbers_and_reports_in_json(manifest, tmp_path, tiny_weights) -> None:
     for option, value in (("--lr", "nan"), ("--minutes", "0"), ("--minutes", "inf"), ("--steps", "0")):
         result = run_cli("adapt", str(manifest), "--out", str(tmp_path / "bad"), option, value)
@@ -145,6 +148,7 @@ def test_the_command_line_refuses_bad_numbers_and_reports_in_json(manifest, tmp_
     assert report["steps"] == 2 and set(report["hold_out_after"]) >= {"mae_mm", "rmse_mm", "relative"}
 
 
+@pytest.mark.slow
 def test_a_rerun_with_other_settings_is_refused_not_resumed(manifest, tmp_path, tiny_weights) -> None:
     adapt(_options(manifest, tmp_path / "out", tiny_weights, steps=2))
     with pytest.raises(InputError, match="checkpoint was trained with lr 0.0001, this run asks for 0.001"):

@@ -47,6 +47,7 @@ def test_epoch_batches_cover_every_frame_and_agree_across_processes():
     assert set(sum(ranks[0] + ranks[1], [])) == {0, 1, 2, 3, 4}
 
 
+@pytest.mark.slow
 def test_training_writes_checkpoints_history_and_weights(manifest, tmp_path):
     out = tmp_path / "run"
     summary = train(_options(manifest, out, val=manifest))
@@ -68,6 +69,7 @@ def test_training_writes_checkpoints_history_and_weights(manifest, tmp_path):
     assert model.preset == TINY_PRESET and model.config == tiny_config()
 
 
+@pytest.mark.slow
 def test_resume_continues_exactly(manifest, tmp_path):
     train(_options(manifest, tmp_path / "straight"))
     train(_options(manifest, tmp_path / "split", epochs=1))
@@ -93,6 +95,7 @@ class _StopAfter(Silent):
             raise _Interrupt
 
 
+@pytest.mark.slow
 def test_resume_in_the_middle_of_an_epoch_is_exact(manifest, tmp_path):
     train(_options(manifest, tmp_path / "straight", epochs=1))
     with pytest.raises(_Interrupt):  # stopped during the 2nd step, after last.pt of step 1
@@ -110,6 +113,7 @@ def _losses(out):
     return [(h["epoch"], h["steps"], h["loss"], h["loss_hint"], h["skipped"]) for h in history]
 
 
+@pytest.mark.slow
 def test_resume_between_the_last_step_and_the_validation_of_an_epoch(manifest, tmp_path, monkeypatch):
     train(_options(manifest, tmp_path / "straight", epochs=1, val=manifest))
     real = loop.validate
@@ -138,6 +142,7 @@ def test_a_missing_validation_file_fails_before_training(manifest, tmp_path):
     assert not (tmp_path / "run").exists()
 
 
+@pytest.mark.slow
 def test_non_finite_losses_are_skipped_and_counted(manifest, tmp_path, monkeypatch):
     real = loop.compute_loss
     calls = []
@@ -160,6 +165,7 @@ def test_non_finite_losses_are_skipped_and_counted(manifest, tmp_path, monkeypat
     assert read_training_checkpoint(out / "last.pt")["position"]["skipped"] == 2
 
 
+@pytest.mark.slow
 def test_refuses_to_overwrite_or_to_resume_nothing(manifest, tmp_path):
     with pytest.raises(InputError, match="no checkpoint to resume"):
         train(_options(manifest, tmp_path / "run", resume=True))
@@ -192,6 +198,7 @@ def test_a_crop_whose_deepest_maps_hold_one_value_is_refused_before_training(man
     loop.check_options(_options(manifest, tmp_path / "run", crop=(128, 128), self_supervised=SelfSupervisedWeights()))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("switch", ABLATION_SWITCHES)
 def test_each_ablation_trains(manifest, tmp_path, switch):
     out = tmp_path / switch
@@ -219,6 +226,7 @@ def test_a_position_inside_an_epoch_reads_back_from_the_training_checkpoint(mani
     assert restored == position and restored.epoch_skipped == 1
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("precision, expected", [("fp32", "ieee"), ("tf32", "tf32")])
 def test_training_allows_tf32_only_for_tf32(manifest, tmp_path, monkeypatch, tf32_defaults,
                                             precision, expected):
@@ -249,6 +257,7 @@ def test_a_step_skipped_for_a_non_finite_gradient_still_updates_the_scaler():
     assert network.weight.item() < 1.0
 
 
+@pytest.mark.slow
 def test_train_only_updates_the_named_modules_and_keeps_the_others_exact(manifest, tmp_path):
     out = tmp_path / "run"
     train(_options(manifest, tmp_path / "full", epochs=1))

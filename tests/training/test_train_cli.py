@@ -15,6 +15,7 @@ from tests.fixtures.cli import run_cli
 from tests.fixtures.frames import write_plane_frames
 
 
+@pytest.mark.slow
 def test_trains_lite_and_writes_loadable_weights(manifest, tmp_path):
     out = tmp_path / "run"
     args = ["train", "--data", str(manifest), "--out", str(out), "--preset", "lite", "--epochs", "1",
@@ -65,6 +66,7 @@ def test_train_only_names_modules_and_refuses_unknown_ones_in_one_line(monkeypat
     assert "--train-only" in run_cli("train", "--help").output
 
 
+@pytest.mark.slow
 def test_several_manifests_train_together(manifest, tmp_path):
     other = write_plane_frames(tmp_path / "more", count=2, seed=1)
     args = ["train", "--data", str(manifest), "--data", str(other), "--out", str(tmp_path / "run"), "--preset", "lite",
