@@ -60,11 +60,17 @@ def test_the_own_rig_example_runs_as_written(tmp_path, monkeypatch):
 
     readme = (Path(__file__).resolve().parents[2] / "README.md").read_text(encoding="utf-8")
     section = readme.split("\n## Your own rig\n", 1)[1].split("\n## ", 1)[0]
-    commands = [shlex.split(line) for line in re.findall(r"```bash\n(.*?)```", section, flags=re.DOTALL)[0].splitlines()]
-    assert [c[:2] for c in commands] == [["sdgdepth", "synth"], ["sdgdepth", "infer"], ["sdgdepth", "score"]]
+    block = re.findall(r"```bash\n(.*?)```", section, flags=re.DOTALL)[0]
+    commands = [shlex.split(line) for line in block.splitlines() if not line.startswith("#")]
+    assert [c[:2] for c in commands] == [["sdgdepth", "synth"], *[["sdgdepth", "infer"], ["sdgdepth", "score"]] * 2]
     monkeypatch.chdir(tmp_path)
+    outputs = []
     for command in commands:
         result = run_cli(*command[1:])
         assert result.exit_code == 0, (command, result.output)
+        outputs.append(result.output)
     for folder in ("preview", "uncertainty", "points"):
-        assert len(list((tmp_path / "depth" / "my_rig" / folder).iterdir())) == 4
+        assert len(list((tmp_path / "runs" / "depth" / "my_rig" / folder).iterdir())) == 4
+    assert "have neither LiDAR points in reach nor a stereo match" in outputs[1]  # the dense run says how much
+    assert "masked" in outputs[3] and "Prediction density:" in outputs[4]  # the masked run, scored where it holds
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["runs"]
