@@ -27,8 +27,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from benchmarks.common.harness import add_results_option, sdgdepth, write_results
-from sdgdepth_cli.datasets.prepare import prepare_dataset
+from benchmarks.common.harness import add_results_option, write_results
+from benchmarks.common.synthetic import synthetic_dataset
 from sdgdepth_cli.inference import OutputSpec, RunOptions, run_inference
 from sdgdepth_cli.inference.memory import peak_rss_mib
 from sdgdepth_cli.io.images import read_rgb
@@ -37,13 +37,6 @@ from sdgdepth_cli.io.maps import read_map, write_map
 from sdgdepth_cli.io.output_paths import frame_output_path
 from sdgdepth_cli.model import load_model
 from sdgdepth_cli.runtime.heap import prefer_huge_pages
-
-
-def synthetic_dataset(root: Path, frames: int, size: tuple[int, int]) -> Path:
-    """``frames`` synthetic driving frames of ``size`` (``sdgdepth synth``, KITTI raw layout), prepared;
-    their manifest."""
-    sdgdepth("synth", str(root / "raw"), "-n", str(frames), "--size", f"{size[0]}x{size[1]}")
-    return prepare_dataset(root / "raw", root / "prepared").manifest
 
 
 def read_inputs(entry) -> tuple[torch.Tensor, ...]:
@@ -95,7 +88,7 @@ def main() -> None:
     load_before = os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
-        entries = read_manifest(synthetic_dataset(root, args.frames, (args.height, args.width)))
+        entries = read_manifest(synthetic_dataset(root, args.frames, f"{args.height}x{args.width}"))
         model.predict(*read_inputs(entries[0]))  # warm-up: first-call allocations
         loop_s, loop_network_s = predict_loop(model, entries, root / "loop")
         summary = run_inference(model, entries, OutputSpec(root / "infer", ("png",)),

@@ -24,8 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.common.harness import add_results_option, sdgdepth, write_results
-from sdgdepth_cli.datasets.prepare import prepare_dataset
+from benchmarks.common.harness import add_results_option, write_results
+from benchmarks.common.synthetic import synthetic_dataset
 from sdgdepth_cli.inference import OutputSpec, RunOptions, run_inference
 from sdgdepth_cli.io.manifest import read_manifest
 from sdgdepth_cli.model import load_model
@@ -86,8 +86,7 @@ def main() -> None:
         sys.exit(f"bench_soak: --checkpoints must lie within 2..--frames ({args.frames}), got {args.checkpoints}")
     with tempfile.TemporaryDirectory() as tmp:
         work = args.work or Path(tmp)
-        sdgdepth("synth", str(work / "raw"), "-n", str(args.frames), "--size", args.size)
-        entries = read_manifest(prepare_dataset(work / "raw", work / "prepared").manifest)
+        entries = read_manifest(synthetic_dataset(work, args.frames, args.size))
         model = load_model(None, device="cpu", inference_only=True)
         clock = FrameClock()
         out = work / "depth"

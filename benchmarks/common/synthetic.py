@@ -57,3 +57,14 @@ def write_frames(pred_dir: Path, gt_dir: Path, count: int, seed: int = 0, height
         name = f"{index:010d}.png"
         write_map(pred_dir / name, pred)
         write_map(gt_dir / name, gt)
+
+
+def synthetic_dataset(root: Path, frames: int, size: str | None = None) -> Path:
+    """``frames`` synthetic driving frames (``sdgdepth synth``, KITTI raw layout, in ``root/raw``; its
+    default size unless ``size``, ``"HxW"``), prepared into ``root/prepared``; their manifest."""
+    from benchmarks.common.harness import sdgdepth
+    from sdgdepth_cli.datasets.prepare import prepare_dataset
+
+    sdgdepth("synth", str(root / "raw"), "-n", str(frames), *(["--size", size] if size else []))
+    return prepare_dataset(root / "raw", root / "prepared").manifest
+

@@ -88,6 +88,9 @@ def infer_job(request: InferRequest, launch: LaunchContext, observer: Observer =
     else:
         check_dataset(request.input_path, request.layout, request.splits, request.raw_root)
     model, made_with = _predictor(request, device)
+    newer = newer_writer_warning(model, request.weights) if shard.index == 0 else None
+    if newer:  # said before the first frame, and kept in the summary
+        observer.say(f"warning: {newer}")
     if spec.needs_uncertainty:  # the maps change with its constants
         made_with["uncertainty_model"] = asdict(FITTED)
     if request.max_uncertainty_m is not None:  # and with the threshold: another one redoes the frames
@@ -101,9 +104,7 @@ def infer_job(request: InferRequest, launch: LaunchContext, observer: Observer =
     if manifest is None:
         entries, not_prepared = _prepare(request, spec, shard, observer)
     summary = _run(request, model, made_with, entries, spec, shard, observer)
-    if (newer := newer_writer_warning(model, request.weights)) and shard.index == 0:
-        observer.say(f"warning: {newer}")
-        summary.warnings.append(newer)
+    summary.warnings[:0] = [newer] if newer else []
     summary.failures[:0] = not_prepared
     summary.failed += len(not_prepared)
     summary.frames += len(not_prepared)

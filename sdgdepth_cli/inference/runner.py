@@ -25,7 +25,7 @@ from sdgdepth_cli.inference.plan import ScalePlan, check_memory, plan_scales
 from sdgdepth_cli.inference.run_options import RunOptions
 from sdgdepth_cli.inference.scaling import resample_hint, resize_image, restore_maps, scaled_size
 from sdgdepth_cli.inference.summary import RunSummary
-from sdgdepth_cli.inference.support import finish_maps, unsupported_pixels
+from sdgdepth_cli.inference.support import finish_maps
 from sdgdepth_cli.io.manifest import ManifestEntry
 from sdgdepth_cli.io.provenance import NOT_DONE
 from sdgdepth_cli.runtime.precision import AUTO, check_precision, has_native_kernels
@@ -269,12 +269,11 @@ class _Pass:
         self.support_sampled = self.support_sampled or sample
 
         def finish(maps: dict[str, np.ndarray]) -> float | None:
-            if sample:
-                unsupported = unsupported_pixels(maps["depth"], frame.left, frame.right, frame.hint_disparity,
-                                                 frame.entry.focal_baseline, searched)
-                self.summary.unsupported_sample = (frame.entry.id, float(unsupported.mean()))
-            finish_maps(maps, frame.left, frame.right, frame.hint_disparity, frame.entry.focal_baseline, searched,
-                        self.spec.needs_uncertainty, self.spec.max_uncertainty_m, self.spec.mask_unsupported)
+            share = finish_maps(maps, frame.left, frame.right, frame.hint_disparity, frame.entry.focal_baseline,
+                                searched, self.spec.needs_uncertainty, self.spec.max_uncertainty_m,
+                                self.spec.mask_unsupported, measure=sample)
+            if share is not None:
+                self.summary.unsupported_sample = (frame.entry.id, share)
             # the network's depth has a value everywhere: what is 0 now was masked
             return float((maps["depth"] <= 0).mean()) if self.spec.masks else None
         return finish

@@ -160,16 +160,21 @@ def unsupported_pixels(depth: np.ndarray, left: np.ndarray, right: np.ndarray, h
 
 def finish_maps(maps: dict[str, np.ndarray], left: np.ndarray, right: np.ndarray, hint_disparity: np.ndarray,
                 focal_baseline: float, max_disparity: float | None, uncertainty: bool,
-                max_sigma_m: float | None = None, mask: bool = False) -> None:
+                max_sigma_m: float | None = None, mask: bool = False, measure: bool = False) -> float | None:
     """One frame's maps after the method: with ``uncertainty`` its standard deviation added
     (``maps["uncertainty"]``, every map emptied where it exceeds ``max_sigma_m``), with ``mask``
-    every map emptied at the :func:`unsupported_pixels`; the support both read is found once (the
-    standard deviation's with :data:`SIGMA_MARGIN`, the mask's with :data:`EDGE_MARGIN`)."""
-    if not (uncertainty or mask):
-        return
+    every map emptied at the :func:`unsupported_pixels`; the support these read is found once (the
+    standard deviation's with :data:`SIGMA_MARGIN`, the mask's with :data:`EDGE_MARGIN`). With
+    ``measure``, returns the share of the pixels :func:`unsupported_pixels` finds (before any
+    masking); else None."""
+    if not (uncertainty or mask or measure):
+        return None
     near_hints, stereo = _support(maps["depth"], left, right, hint_disparity, focal_baseline, max_disparity)
+    unsupported = ~near_hints & ~inside(stereo, EDGE_MARGIN)
+    share = float(unsupported.mean()) if measure else None
     if uncertainty:
-        unsupported = ~near_hints & ~inside(stereo, SIGMA_MARGIN)
-        add_uncertainty(maps, hint_disparity, focal_baseline, max_sigma_m, unsupported=unsupported)
+        add_uncertainty(maps, hint_disparity, focal_baseline, max_sigma_m,
+                        unsupported=~near_hints & ~inside(stereo, SIGMA_MARGIN))
     if mask:
-        mask_maps(maps, ~near_hints & ~inside(stereo, EDGE_MARGIN))
+        mask_maps(maps, unsupported)
+    return share
