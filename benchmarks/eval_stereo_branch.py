@@ -82,7 +82,8 @@ def inside(weights: Path, entry, hide: float = 0.0) -> dict[str, dict[str, float
 
 
 def rank_correlation(first: list[float], second: list[float]) -> float:
-    """Spearman's rank correlation of two equally long lists (no ties expected: measured floats)."""
+    """Spearman's rank correlation of two equally long lists (no ties expected: measured floats); the
+    Pearson correlation of their ranks, in numpy, since SciPy is not a dependency for this one figure."""
     ranks = [np.argsort(np.argsort(values)) for values in (first, second)]
     return float(np.corrcoef(*ranks)[0, 1])
 
@@ -135,6 +136,8 @@ def main() -> None:
     parser.add_argument("--out", type=Path, help="write the results as JSON here")
     add_results_option(parser)
     args = parser.parse_args()
+    if not 0 <= args.hide < 1:
+        parser.error(f"--hide must lie in [0, 1), got {args.hide:g}")
     torch.set_num_threads(1)
     report("eval_stereo_branch", lambda: measured(args), markdown_table, args)
 

@@ -142,6 +142,8 @@ def test_the_stereo_branch_prior_and_fusion_are_scored_per_scene(tmp_path) -> No
     for rows in json.loads((tmp_path / "h.json").read_text())["guided.pt"].values():
         assert set(rows["hidden_hint_disagreement"]) == {"stereo", "prior"}
         assert rows["hidden_hint_disagreement"]["prior"] >= 0
+    too_many = _run("eval_stereo_branch", "--manifest", tmp_path / "prep" / "manifest.jsonl", "--hide", "1")
+    assert too_many.returncode == 2 and "--hide must lie in [0, 1), got 1" in too_many.stderr
     missing = _run("eval_stereo_branch", "--manifest", tmp_path / "prep" / "manifest.jsonl", "--held-out-weights",
                    tmp_path / "none", "--results", tmp_path)
     assert missing.returncode == 1 and "alpha.pt: not found (network held-out, scene 'alpha')" in missing.stderr

@@ -142,6 +142,9 @@ def test_the_selection_loss_reaches_a_guided_run_and_is_refused_without_a_fusion
                   "--selection-loss", "1")
     assert bad.exit_code == 2 and "needs a preset with a prior fusion (guided), not lite" in bad.output
     assert not (tmp_path / "bad").exists()
+    negative = run_cli("train", "--data", str(manifest), "--out", str(tmp_path / "neg"), "--preset", "guided",
+                       "--selection-loss", "-1")
+    assert negative.exit_code == 2 and "--selection-loss" in negative.output and not (tmp_path / "neg").exists()
 
 
 def test_a_guided_run_with_the_selection_loss_logs_its_term(manifest, tmp_path):
