@@ -88,12 +88,15 @@ def _stereo_check(right: torch.Tensor, hint_disparity: torch.Tensor, hints: tupl
                   window: tuple[torch.Tensor, torch.Tensor], radius: int, scale: float) -> _StereoCheck:
     """The right image's planes and each hint's shifted window: a hint's disparity d_q is one shift
     for its whole window, so pixel p of it reads the right image at ``p - d_q`` with one fraction.
-    The planes are padded by the largest disparity on the left, so no read leaves its row."""
+    The planes are padded on the left by the largest shift that reads the image, so no read leaves its row."""
     batch, ys, xs = hints
     dy, dx = window
-    disparities = hint_disparity.float()[batch, 0, ys, xs]
     b, _, h, w = right.shape
-    margin = radius + int(disparities.max().ceil()) + 1 if disparities.numel() else radius
+    # A window shifted by more than w + radius + 1 reads only the padding left of column 0, as one
+    # shifted by exactly that does: clamped so, the padding needs no size read from the hints (an
+    # export holds no data-dependent size).
+    disparities = hint_disparity.float()[batch, 0, ys, xs].clamp(max=w + radius + 1)
+    margin = w + 2 * radius + 2
     planes = F.pad(rgb_to_lab(right.float()), (margin, radius + 1, radius, radius), mode="replicate")
     row_length = w + margin + radius + 1
     shifted = xs.float() + margin - disparities  # each hint's x - d_q in the padded planes
@@ -129,8 +132,7 @@ def joint_bilateral_prior(hint: torch.Tensor, image: torch.Tensor, config: Prior
         raise ValueError("the prior's stereo check needs a right image of the left one's shape and the hints' disparities")
     hint = hint.float()
     lab = rgb_to_lab(image.float())
-    sums = _gathered_sums if exporting() else _scattered_sums
-    numerator, denominator = sums(hint, lab, config, right, hint_disparity)
+    numerator, denominator = _scattered_sums(hint, lab, config, right, hint_disparity)
     spatial_total = sum(math.exp(_log_spatial(y, x, config)) for y, x in window_offsets(config.radius))
     denominator = torch.where(denominator > _MIN_WEIGHT, denominator, torch.zeros_like(denominator))
     prior = torch.where(denominator > 0, numerator / denominator.clamp(min=_MIN_WEIGHT), torch.zeros_like(numerator))
@@ -166,64 +168,35 @@ def _scattered_sums(hint: torch.Tensor, lab: torch.Tensor, config: PriorConfig, 
     planes = F.pad(lab, (r, r, r, r), mode="replicate").permute(1, 0, 2, 3).reshape(3, b * hp * wp)
     offsets = dy * wp + dx  # (K,) flat offsets of the window's pixels
     colour_scale = -1.0 / (2 * config.colour_sigma**2)
-    sums = torch.zeros(c + 1, b * hp * wp, dtype=torch.float32, device=hint.device)  # weighted hints..., weights
     batch, ys, xs = torch.nonzero(hint[:, 0] > 0, as_tuple=True)
     centres = (batch * hp + ys + r) * wp + xs + r  # each hint's flat position in the padded planes
     values = hint[batch, :, ys, xs]  # (N, C)
     check = None
     if config.photometric_scale is not None:
         check = _stereo_check(right, hint_disparity, (batch, ys, xs), (dy, dx), r, config.photometric_scale)
-    _add_windows(sums, planes, centres, values, offsets, log_spatial, colour_scale, check)
+    sums = _added_windows(planes, centres, values, offsets, log_spatial, colour_scale, check)
     sums = sums.view(c + 1, b, hp, wp)[:, :, r : r + h, r : r + w].permute(1, 0, 2, 3)
     return sums[:, :c], sums[:, c:]
 
 
-def _gathered_sums(hint: torch.Tensor, lab: torch.Tensor, config: PriorConfig, right: torch.Tensor | None,
-                   hint_disparity: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor]:
-    """:func:`_scattered_sums` as every pixel gathering from its window: one shifted copy of the maps
-    per offset, no data-dependent shapes (what an exported graph can hold). Work proportional to
-    the pixels times the window, so only for export."""
-    b, c, h, w = hint.shape
-    r = config.radius
-    shifted = lambda x, y0, x0: x[..., r - y0 : r - y0 + h, r - x0 : r - x0 + w]  # noqa: E731  (the map at p - offset)
-    padded_hint = F.pad(hint, (r, r, r, r))
-    padded_lab = F.pad(lab, (r, r, r, r), mode="replicate")
-    if config.photometric_scale is not None:
-        right_lab = rgb_to_lab(right.float())
-        padded_disparity = F.pad(hint_disparity.float(), (r, r, r, r))
-        columns = torch.arange(w, device=hint.device, dtype=torch.float32).view(1, 1, 1, w)
-    numerator = torch.zeros_like(hint)
-    denominator = torch.zeros_like(hint[:, :1])
-    for y0, x0 in window_offsets(r):
-        source = shifted(padded_hint, y0, x0)  # the hint q = p - offset, whose window holds p
-        log_weight = (lab - shifted(padded_lab, y0, x0)).square().sum(dim=1, keepdim=True) * (
-            -1.0 / (2 * config.colour_sigma**2)) + _log_spatial(y0, x0, config)
-        if config.photometric_scale is not None:
-            reading = columns - shifted(padded_disparity, y0, x0)  # x_p - d_q, read linearly in the right row
-            whole = reading.floor()
-            at = lambda col: right_lab.gather(3, col.clamp(0, w - 1).long().expand(b, 3, h, w))  # noqa: E731
-            warped = torch.lerp(at(whole), at(whole + 1), reading - whole)
-            log_weight = log_weight - (warped - lab).abs().sum(dim=1, keepdim=True) / config.photometric_scale
-        weight = torch.where(source[:, :1] > 0, flushed_exp(log_weight), torch.zeros_like(log_weight))
-        numerator = numerator + weight * source
-        denominator = denominator + weight
-    return numerator, denominator
-
-
-def _add_windows(sums: torch.Tensor, planes: torch.Tensor, centres: torch.Tensor, values: torch.Tensor,
-                 offsets: torch.Tensor, log_spatial: torch.Tensor, colour_scale: float,
-                 check: _StereoCheck | None) -> None:
-    """Add each hint's window into ``sums`` ``(C + 1, P)`` (weighted values..., weights): hints at
-    flat ``centres`` ``(N,)`` of the Lab ``planes`` ``(3, P)`` with ``values`` ``(N, C)``."""
+def _added_windows(planes: torch.Tensor, centres: torch.Tensor, values: torch.Tensor, offsets: torch.Tensor,
+                   log_spatial: torch.Tensor, colour_scale: float, check: _StereoCheck | None) -> torch.Tensor:
+    """Each hint's window added up: ``(C + 1, P)`` (weighted values..., weights) of hints at flat
+    ``centres`` ``(N,)`` of the Lab ``planes`` ``(3, P)`` with ``values`` ``(N, C)``."""
     rows = values.shape[1] + 1
-    # One flat index_add_ per row: several times faster on the CPU than adding rows together. It
-    # runs on one thread there, so the rows (independent) are added by a thread each.
-    workers = min(rows, torch.get_num_threads()) if sums.device.type == "cpu" else 1
+    # Eager: one flat index_add_ per row, several times faster on the CPU than adding rows together.
+    # It runs on one thread there, so the rows (independent) are added by a thread each. An export
+    # records one chunk of every hint and one scatter of whole rows (onnxruntime's scatter makes one
+    # pass per call), and no size that depends on the hints: the files take any number of them.
+    export = exporting()
+    sums = torch.zeros((planes.shape[1], rows) if export else (rows, planes.shape[1]), device=planes.device)
+    workers = min(rows, torch.get_num_threads()) if sums.device.type == "cpu" and not export else 1
+    hint_ids = torch.arange(centres.numel(), device=centres.device)
     with ThreadPoolExecutor(workers) if workers > 1 else nullcontext() as pool:
-        for chunk in torch.arange(centres.numel(), device=centres.device).split(_HINTS_PER_CHUNK):
+        for chunk in [hint_ids] if export else hint_ids.split(_HINTS_PER_CHUNK):
             centre = centres[chunk]
             targets = (centre[:, None] + offsets[None]).view(-1)  # (n * K,)
-            window_lab = planes.index_select(1, targets).view(3, chunk.numel(), offsets.numel())
+            window_lab = planes.index_select(1, targets).view(3, -1, offsets.numel())
             distance = (window_lab - planes[:, centre, None]).square_().sum(dim=0)  # (n, K)
             log_weight = colour_scale * distance + log_spatial
             if check is not None:
@@ -231,18 +204,22 @@ def _add_windows(sums: torch.Tensor, planes: torch.Tensor, centres: torch.Tensor
             weight = flushed_exp(log_weight)
             sources = [(weight * values[chunk, channel, None]).view(-1) for channel in range(rows - 1)]
             sources.append(weight.view(-1))
+            if export:
+                sums.index_add_(0, targets, torch.stack(sources, dim=1))
+                continue
             add = lambda row: sums[row].index_add_(0, targets, sources[row])  # noqa: E731
             list(pool.map(add, range(rows)) if pool is not None else map(add, range(rows)))
+    return sums.t() if export else sums
 
 
 def _photometric_cost(check: _StereoCheck, chunk: torch.Tensor, window_lab: torch.Tensor) -> torch.Tensor:
     """``|Lab_left(p) - Lab_right(p - d_q)|_1`` for each window pixel p of each hint q of ``chunk``,
     ``(n, K)``; the right image read linearly between the two pixels around ``p - d_q``."""
-    n, k = window_lab.shape[1:]
+    k = window_lab.shape[2]
     reads = (check.starts[chunk, None] + check.offsets[None]).view(-1)
-    fractions = check.fractions[chunk, None].expand(n, k).reshape(-1)
+    fractions = check.fractions[chunk, None].expand(-1, k).reshape(-1)
     warped = torch.lerp(check.right_planes.index_select(1, reads), check.right_planes.index_select(1, reads + 1), fractions)
-    return (warped.view(3, n, k) - window_lab).abs_().sum(dim=0)
+    return (warped.view(3, -1, k) - window_lab).abs_().sum(dim=0)
 
 
 def dense_prior(hint_disparity: torch.Tensor, image: torch.Tensor, focal_baseline: torch.Tensor,

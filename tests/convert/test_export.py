@@ -39,13 +39,14 @@ def _hints(generator: torch.Generator) -> tuple[torch.Tensor, torch.Tensor, torc
 
 
 @pytest.mark.parametrize("config", [PriorConfig(), PriorConfig(photometric_scale=10.0), PriorConfig(radius=3)])
-def test_the_gathered_prior_is_the_scattered_one(config, monkeypatch):
+def test_the_priors_export_form_is_its_eager_one(config, monkeypatch):
     left, right, disparity = _hints(torch.Generator().manual_seed(0))
     hint = torch.cat((disparity, torch.where(disparity > 0, 100 / disparity.clamp(min=1e-6), disparity)), dim=1)
-    scattered = prior.joint_bilateral_prior(hint, left, config, right, disparity)
+    monkeypatch.setattr(prior, "_HINTS_PER_CHUNK", 16)  # several chunks in the eager form
+    eager = prior.joint_bilateral_prior(hint, left, config, right, disparity)
     monkeypatch.setattr(prior, "exporting", lambda: True)
-    gathered = prior.joint_bilateral_prior(hint, left, config, right, disparity)
-    for ours, theirs in zip(scattered, gathered):
+    exported = prior.joint_bilateral_prior(hint, left, config, right, disparity)
+    for ours, theirs in zip(eager, exported):
         torch.testing.assert_close(theirs, ours, rtol=1e-4, atol=1e-6)
 
 
@@ -148,6 +149,17 @@ def test_an_onnx_file_gives_pytorchs_depth(preset, tmp_path):
         ours, theirs = model.predict(*inputs)["depth"], exported.predict(*inputs)["depth"]
         assert theirs.shape == (batch, *SIZE)
         assert float(((ours - theirs).abs() <= 1e-3).float().mean()) >= 0.999
+    if preset != "guided":
+        return  # no prior
+    # The prior's scatter takes any number of hints: 30 % of the pixels, and none in a frame. (Its map
+    # is compared: on these random views the depth sits on knife edges that onnxruntime's parallel
+    # sums, a few 1e-6 px apart from run to run, may tip either way.)
+    left, right, hints, fb = example_inputs(SIZE, seed=4, batch=2)
+    dense = torch.where(torch.rand(hints.shape, generator=torch.Generator().manual_seed(5)) < 0.3, 4.0, 0.0)
+    inputs = (left, right, torch.cat((dense[:1], torch.zeros_like(dense[:1]))), fb)
+    ours, theirs = model.predict(*inputs), exported.predict(*inputs)
+    assert float(ours["prior"][1].abs().max()) == 0 and float(ours["prior"][0].min()) > 0
+    torch.testing.assert_close(theirs["prior"], ours["prior"], rtol=1e-4, atol=1e-4)
 
 
 @pytest.mark.parametrize("name, content", [("model.pt", b"not a model"), ("model.onnx", b"not a model"),

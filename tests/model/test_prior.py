@@ -170,3 +170,53 @@ class TestStereoCheck:
     def test_a_scale_must_be_positive(self) -> None:
         with pytest.raises(ValueError, match="photometric_scale"):
             PriorConfig(photometric_scale=0.0)
+
+
+def _reference_prior(hint: torch.Tensor, image: torch.Tensor, config: PriorConfig, right: torch.Tensor,
+                     hint_disparity: torch.Tensor) -> torch.Tensor:
+    """The prior by its definition, pixel by pixel: every pixel gathers the hints of its window, the
+    right image read at ``x_p - d_q`` with its edge pixels repeated (numpy, no shared code)."""
+    lab = rgb_to_lab(image)[0].numpy().astype(np.float64)
+    right_lab = rgb_to_lab(right)[0].numpy().astype(np.float64)
+    values, disparity = hint[0].numpy(), hint_disparity[0, 0].numpy()
+    _, h, w = values.shape
+    r, out = config.radius, np.zeros(values.shape)
+    for y in range(h):
+        for x in range(w):
+            numerator, denominator = np.zeros(values.shape[0]), 0.0
+            for qy in range(max(0, y - r), min(h, y + r + 1)):
+                for qx in range(max(0, x - r), min(w, x + r + 1)):
+                    if values[0, qy, qx] <= 0 or (qy - y) ** 2 + (qx - x) ** 2 > r * r:
+                        continue
+                    log_weight = -((qy - y) ** 2 + (qx - x) ** 2) / (2 * config.spatial_sigma**2)
+                    log_weight -= ((lab[:, y, x] - lab[:, qy, qx]) ** 2).sum() / (2 * config.colour_sigma**2)
+                    reading = x - disparity[qy, qx]
+                    whole = np.floor(reading)
+                    at = lambda col: right_lab[:, y, int(np.clip(col, 0, w - 1))]  # noqa: E731
+                    warped = at(whole) + (reading - whole) * (at(whole + 1) - at(whole))
+                    log_weight -= np.abs(warped - lab[:, y, x]).sum() / config.photometric_scale
+                    numerator += np.exp(log_weight) * values[:, qy, qx]
+                    denominator += np.exp(log_weight)
+            out[:, y, x] = numerator / denominator if denominator > 1e-20 else 0.0
+    return torch.from_numpy(out).float()[None]
+
+
+@pytest.mark.parametrize("export_form", [False, True])
+def test_the_stereo_checked_prior_is_its_definition(export_form, monkeypatch):
+    """Both forms (eager: chunks of hints, a row per thread; export: every hint in one scatter of
+    whole rows), with hint disparities up to twice the frame's width."""
+    import sdgdepth_cli.model.prior as prior
+
+    generator = torch.Generator().manual_seed(5)
+    left, right = torch.rand(1, 3, 12, 20, generator=generator) * 255, torch.rand(1, 3, 12, 20, generator=generator) * 255
+    disparity = torch.rand(1, 1, 12, 20, generator=generator) * 40 + 0.5
+    disparity = torch.where(torch.rand(1, 1, 12, 20, generator=generator) < 0.3, disparity, torch.zeros_like(disparity))
+    hint = torch.cat((disparity, torch.where(disparity > 0, 100 / disparity.clamp(min=1e-6), disparity)), dim=1)
+    config = PriorConfig(radius=3, spatial_sigma=2.0, colour_sigma=30.0, photometric_scale=40.0)
+    monkeypatch.setattr(prior, "_HINTS_PER_CHUNK", 7)  # several chunks in the eager form
+    monkeypatch.setattr(prior, "exporting", lambda: export_form)
+    ours, _ = joint_bilateral_prior(hint, left, config, right, disparity)
+    reference = _reference_prior(hint, left, config, right, disparity)
+    reached = reference[:, :1] > 0
+    assert int(reached.sum()) > 200 and float(disparity.max()) > 2 * 20
+    torch.testing.assert_close(ours[reached.expand_as(ours)], reference[reached.expand_as(reference)], rtol=1e-4, atol=1e-4)
