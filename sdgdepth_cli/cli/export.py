@@ -83,11 +83,13 @@ def export(target: ExportFile, network: ExportedNetwork, check_manifest: Path | 
         sdgdepth prepare sample_data/kitti --out prepared
         sdgdepth export --format onnx --size 375x1242 --out guided.onnx --check prepared/manifest.jsonl
     """
+    from sdgdepth_cli.cli.progress import DeferredProgress, ProgressObserver
     from sdgdepth_cli.convert.export import export_checked
 
     fmt, size, out_path = target.fmt, target.size, target.out_path
     frames = check_frames(check_manifest, size) if check_manifest is not None else []
-    report = export_checked(network.weights, network.preset, size, fmt, out_path, frames)
+    with DeferredProgress("frames", enabled=not as_json) as display:
+        report = export_checked(network.weights, network.preset, size, fmt, out_path, frames, ProgressObserver(display))
     if as_json:
         click.echo(json.dumps(report.to_json()))
         return

@@ -31,6 +31,10 @@ from sdgdepth_cli.core.version import __version__
 from sdgdepth_cli.runtime.heap import prefer_huge_pages
 
 INTERRUPTED_MESSAGE = "interrupted: finished files are kept; rerun the same command to resume (train: with --resume)"
+INTERRUPTED_MESSAGES = {
+    "export": "interrupted: nothing was written (a file already there is kept); rerun the same command to export again",
+}
+"""Commands whose interruption leaves nothing to resume, and what to tell their users instead."""
 
 
 def _interrupt(signum: int, frame: object) -> NoReturn:
@@ -46,14 +50,15 @@ def _quiet_opencv() -> None:
         cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)
 
 
-def describe(exc: BaseException) -> tuple[ExitCode, str | None]:
-    """The exit status and the one line to print (None: the command reported it) for ``exc``."""
+def describe(exc: BaseException, command: str | None = None) -> tuple[ExitCode, str | None]:
+    """The exit status and the one line to print (None: the command reported it) for ``exc``,
+    raised by subcommand ``command``."""
     if isinstance(exc, SomeFailed):
         return ExitCode.SOME_FAILED, None
     if isinstance(exc, GateFailed):
         return ExitCode.GATE, None
     if isinstance(exc, KeyboardInterrupt):
-        return ExitCode.INTERRUPTED, INTERRUPTED_MESSAGE
+        return ExitCode.INTERRUPTED, INTERRUPTED_MESSAGES.get(command or "", INTERRUPTED_MESSAGE)
     if isinstance(exc, InputError):
         return ExitCode.FATAL, f"Error: {exc}"
     if isinstance(exc, OSError) and exc.strerror:
@@ -78,7 +83,7 @@ class Boundary(click.Group):
         except (Exception, KeyboardInterrupt) as exc:
             if ctx.params.get("debug"):
                 raise
-            code, message = describe(exc)
+            code, message = describe(exc, ctx.invoked_subcommand)
             if message is not None:
                 click.echo(message, err=True)
             ctx.exit(int(code))

@@ -28,6 +28,7 @@ import torch
 from torch import nn
 
 from sdgdepth_cli.core.errors import InputError
+from sdgdepth_cli.core.observer import SILENT, Observer
 from sdgdepth_cli.io.atomic import atomic_path
 from sdgdepth_cli.methods.exported import FORMATS, INPUTS, METADATA_KEY, ExportedModel, require_onnx
 from sdgdepth_cli.model.config import config_to_dict
@@ -74,14 +75,15 @@ def metadata(model: DepthModel, network: FrameNetwork, fmt: str) -> dict[str, An
             "size": list(network.size), "outputs": list(network.outputs), "batch": None if fmt == "onnx" else 1}
 
 
-def export(model: DepthModel, size: tuple[int, int], fmt: str, path: Path) -> dict[str, Any]:
+def export(model: DepthModel, size: tuple[int, int], fmt: str, path: Path, observer: Observer = SILENT) -> dict[str, Any]:
     """Write ``model`` for frames of ``size`` as ``fmt`` (one of :data:`FORMATS`) to ``path``
-    (atomically: :func:`~sdgdepth_cli.io.atomic.atomic_path`); returns its :func:`metadata`."""
+    (atomically: :func:`~sdgdepth_cli.io.atomic.atomic_path`); returns its :func:`metadata`.
+    ``observer`` is told each stage of the export as it starts."""
     with atomic_path(path) as staged:
-        return _write(model, size, fmt, staged)
+        return _write(model, size, fmt, staged, observer)
 
 
-def _write(model: DepthModel, size: tuple[int, int], fmt: str, path: Path) -> dict[str, Any]:
+def _write(model: DepthModel, size: tuple[int, int], fmt: str, path: Path, observer: Observer) -> dict[str, Any]:
     """Write the file of :func:`export` at ``path`` itself; its :func:`metadata`."""
     network = FrameNetwork(model, size).eval()
     record = metadata(model, network, fmt)
@@ -89,13 +91,17 @@ def _write(model: DepthModel, size: tuple[int, int], fmt: str, path: Path) -> di
         warnings.simplefilter("ignore")  # the tracer's and exporter's notes on constants: about shapes we fix
         if fmt == "onnx":
             require_onnx()
+            observer.stage("recording the graph")
             batch = torch.export.Dim("batch", min=1, max=_MAX_BATCH)
-            program = torch.onnx.export(network, example_inputs(size, batch=2), input_names=list(INPUTS),
-                                        output_names=list(network.outputs), dynamo=True, optimize=False,
-                                        verbose=False, dynamic_shapes={name: {0: batch} for name in INPUTS})
-            program.model.metadata_props[METADATA_KEY] = json.dumps(record)
-            program.save(str(path))
+            program = torch.export.export(network, example_inputs(size, batch=2),
+                                          dynamic_shapes={name: {0: batch} for name in INPUTS})
+            observer.stage("writing ONNX (operators, constant folding)")
+            onnx_program = torch.onnx.export(program, input_names=list(INPUTS), output_names=list(network.outputs),
+                                             dynamo=True, optimize=True, verbose=False)
+            onnx_program.model.metadata_props[METADATA_KEY] = json.dumps(record)
+            onnx_program.save(str(path))
         elif fmt == "torchscript":
+            observer.stage("tracing")
             traced = torch.jit.trace(network, example_inputs(size), check_trace=False)
             torch.jit.save(traced, str(path), _extra_files={METADATA_KEY: json.dumps(record)})
         else:
@@ -135,23 +141,25 @@ class ExportReport:
 
 
 def export_checked(weights: Path | None, preset: str | None, size: tuple[int, int], fmt: str, path: Path,
-                   frames: list[tuple[torch.Tensor, ...]]) -> ExportReport:
+                   frames: list[tuple[torch.Tensor, ...]], observer: Observer = SILENT) -> ExportReport:
     """Load the network, :func:`export` it and compare the file with it on a random frame and
-    ``frames``."""
+    ``frames``; ``observer`` follows the stages and the frames checked."""
     from sdgdepth_cli.model import load_model
 
     model = load_model(weights, preset=preset, device="cpu", inference_only=True)
     with atomic_path(path) as staged:  # a file already at ``path`` stays unless the new one passes
-        record = _write(model, size, fmt, staged)
-        largest, share = largest_difference(model, ExportedModel(staged), [example_inputs(size, seed=1), *frames])
+        record = _write(model, size, fmt, staged, observer)
+        checked = [example_inputs(size, seed=1), *frames]
+        observer.stage("checking against PyTorch", total=len(checked))
+        largest, share = largest_difference(model, ExportedModel(staged), checked, observer)
         if share < MIN_SHARE_WITHIN:
             raise InputError(path, f"not written: the export differs from PyTorch by more than {WITHIN_M * 1000:g} mm "
                                    f"on {100 * (1 - share):.2f} % of the pixels (largest {largest:.4f} m)")
     return ExportReport(str(path), fmt, model.preset, size, tuple(record["outputs"]), len(frames), largest, share)
 
 
-def largest_difference(model: DepthModel, exported: ExportedModel,
-                       frames: list[tuple[torch.Tensor, ...]]) -> tuple[float, float]:
+def largest_difference(model: DepthModel, exported: ExportedModel, frames: list[tuple[torch.Tensor, ...]],
+                       observer: Observer = SILENT) -> tuple[float, float]:
     """The largest depth difference [m] between ``model`` and ``exported`` over ``frames``
     (``predict`` arguments), and the share of pixels within :data:`WITHIN_M`."""
     differences = []
@@ -159,5 +167,6 @@ def largest_difference(model: DepthModel, exported: ExportedModel,
         ours = model.predict(*inputs)["depth"]
         theirs = exported.predict(*inputs)["depth"]
         differences.append((ours - theirs).abs().flatten().numpy())
+        observer.advance()
     values = np.concatenate(differences)
     return float(values.max()), float(np.mean(values <= WITHIN_M))

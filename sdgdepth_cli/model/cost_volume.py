@@ -8,6 +8,7 @@ disparities; positions left of the image border contribute zeros.
 from __future__ import annotations
 
 import torch
+import torch.nn.functional as F
 
 from sdgdepth_cli.model.tracing import exporting
 
@@ -43,6 +44,8 @@ def full_range_volumes(left_gwc: torch.Tensor, right_gwc: torch.Tensor, left_cat
     ``(B, groups + 2 * C_cat + Cx, D, h, w)``. Correlation and concatenation cells with ``x < d``
     (no right pixel) are zero.
     """
+    if exporting():
+        return _stacked_full_range_volumes(left_gwc, right_gwc, left_cat, right_cat, context, max_disparity, groups)
     b, _, h, w = left_gwc.shape
     c = left_cat.shape[1]
     volume = torch.empty(b, groups + 2 * c + context.shape[1], max_disparity, h, w, dtype=left_gwc.dtype,
@@ -53,6 +56,22 @@ def full_range_volumes(left_gwc: torch.Tensor, right_gwc: torch.Tensor, left_cat
         volume[:, groups + c : groups + 2 * c, d, :, d:] = right_cat[..., : w - d]
     volume[:, groups + 2 * c :] = context.unsqueeze(2)
     return volume
+
+
+def _stacked_full_range_volumes(left_gwc: torch.Tensor, right_gwc: torch.Tensor, left_cat: torch.Tensor,
+                                right_cat: torch.Tensor, context: torch.Tensor, max_disparity: int,
+                                groups: int) -> torch.Tensor:
+    """:func:`full_range_volumes` as a stack of one slab per disparity: no writes into a volume, which
+    an exported graph holds as a scatter of the whole volume per write (each a pass over it)."""
+    w = left_gwc.shape[-1]
+    moved = lambda x, d: F.pad(x[..., : w - d], (d, 0)) if d < w else torch.zeros_like(x)  # noqa: E731  (x -> x + d)
+    kept = lambda x, d: F.pad(x[..., d:], (d, 0)) if d < w else torch.zeros_like(x)  # noqa: E731  (zeros at x < d)
+    disparities = range(max_disparity)
+    correlation = torch.stack([group_correlation(left_gwc, moved(right_gwc, d), groups) for d in disparities], 2)
+    left_features = torch.stack([kept(left_cat, d) for d in disparities], 2)
+    right_features = torch.stack([moved(right_cat, d) for d in disparities], 2)
+    repeated = context.unsqueeze(2).expand(-1, -1, max_disparity, -1, -1)
+    return torch.cat((correlation, left_features, right_features, repeated), dim=1)
 
 
 def _source_columns(disparity: torch.Tensor, width: int) -> tuple[torch.Tensor, torch.Tensor]:
@@ -87,12 +106,13 @@ def sampled_volume(left_gwc: torch.Tensor, right_gwc: torch.Tensor, left_cat: to
     sample at a time so that no ``(B, C, S, h, w)`` copy of the warped correlation features is held;
     without autograd (inference) by :class:`_SampleWriter`, in fewer passes over memory.
     """
+    if exporting():
+        return _stacked_sampled_volume(left_gwc, right_gwc, left_cat, right_cat, context, samples, groups)
     b, s, h, w = samples.shape
     c = left_cat.shape[1]
     volume = torch.empty(b, groups + 2 * c + 1 + context.shape[1], s, h, w, dtype=left_gwc.dtype,
                          device=left_gwc.device, memory_format=memory_format)
-    # The writer's reused buffers (out= arguments) hold no symbolic batch: an export takes the plain form.
-    plain = torch.is_grad_enabled() or left_gwc.dtype == torch.float16 or exporting()
+    plain = torch.is_grad_enabled() or left_gwc.dtype == torch.float16
     fill = _fill_sample if plain else _SampleWriter(left_gwc, right_cat, groups)
     for k in range(s):
         fill(volume, k, left_gwc, right_gwc, right_cat, samples[:, k], groups)
@@ -100,6 +120,19 @@ def sampled_volume(left_gwc: torch.Tensor, right_gwc: torch.Tensor, left_cat: to
     volume[:, groups + 2 * c] = samples
     volume[:, groups + 2 * c + 1 :] = context.unsqueeze(2)
     return volume
+
+
+def _stacked_sampled_volume(left_gwc: torch.Tensor, right_gwc: torch.Tensor, left_cat: torch.Tensor,
+                            right_cat: torch.Tensor, context: torch.Tensor, samples: torch.Tensor,
+                            groups: int) -> torch.Tensor:
+    """:func:`sampled_volume` as a stack of one slab per sample, for an export (see
+    :func:`_stacked_full_range_volumes`)."""
+    s = samples.shape[1]
+    correlation = torch.stack([group_correlation(left_gwc, shift_right_features(right_gwc, samples[:, k]), groups)
+                               for k in range(s)], 2)
+    right_features = torch.stack([shift_right_features(right_cat, samples[:, k]) for k in range(s)], 2)
+    repeat = lambda x: x.unsqueeze(2).expand(-1, -1, s, -1, -1)  # noqa: E731
+    return torch.cat((correlation, repeat(left_cat), right_features, samples.unsqueeze(1), repeat(context)), dim=1)
 
 
 def _fill_sample(volume: torch.Tensor, k: int, left_gwc: torch.Tensor, right_gwc: torch.Tensor,

@@ -184,12 +184,14 @@ def _added_windows(planes: torch.Tensor, centres: torch.Tensor, values: torch.Te
     """Each hint's window added up: ``(C + 1, P)`` (weighted values..., weights) of hints at flat
     ``centres`` ``(N,)`` of the Lab ``planes`` ``(3, P)`` with ``values`` ``(N, C)``."""
     rows = values.shape[1] + 1
-    # Eager: one flat index_add_ per row, several times faster on the CPU than adding rows together.
-    # It runs on one thread there, so the rows (independent) are added by a thread each. An export
-    # records one chunk of every hint and one scatter of whole rows (onnxruntime's scatter makes one
-    # pass per call), and no size that depends on the hints: the files take any number of them.
+    # One flat scatter_add_ per row: several times faster on the CPU than adding rows together. It
+    # runs on one thread there, so the rows (independent) are added by a thread each. An export
+    # records one chunk of every hint, on one thread, and no size that depends on the hints (the files
+    # take any number of them). scatter_add_, not index_add_: an export holds index_add_ as ONNX
+    # ScatterND, whose additions onnxruntime runs on several threads at once, losing some where two
+    # windows overlap; it runs scatter_add_'s ScatterElements on one.
     export = exporting()
-    sums = torch.zeros((planes.shape[1], rows) if export else (rows, planes.shape[1]), device=planes.device)
+    sums = torch.zeros(rows, planes.shape[1], device=planes.device)
     workers = min(rows, torch.get_num_threads()) if sums.device.type == "cpu" and not export else 1
     hint_ids = torch.arange(centres.numel(), device=centres.device)
     with ThreadPoolExecutor(workers) if workers > 1 else nullcontext() as pool:
@@ -204,12 +206,9 @@ def _added_windows(planes: torch.Tensor, centres: torch.Tensor, values: torch.Te
             weight = flushed_exp(log_weight)
             sources = [(weight * values[chunk, channel, None]).view(-1) for channel in range(rows - 1)]
             sources.append(weight.view(-1))
-            if export:
-                sums.index_add_(0, targets, torch.stack(sources, dim=1))
-                continue
-            add = lambda row: sums[row].index_add_(0, targets, sources[row])  # noqa: E731
+            add = lambda row: sums[row].scatter_add_(0, targets, sources[row])  # noqa: E731
             list(pool.map(add, range(rows)) if pool is not None else map(add, range(rows)))
-    return sums.t() if export else sums
+    return sums
 
 
 def _photometric_cost(check: _StereoCheck, chunk: torch.Tensor, window_lab: torch.Tensor) -> torch.Tensor:

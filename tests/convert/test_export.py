@@ -144,6 +144,13 @@ def test_an_onnx_file_gives_pytorchs_depth(preset, tmp_path):
     record = export(model, SIZE, "onnx", tmp_path / "m.onnx")
     exported = ExportedModel(tmp_path / "m.onnx")
     assert record["batch"] is None and exported.batch is None  # any batch
+    # onnxruntime runs a ScatterND's additions on several threads at once and loses some where two
+    # of them meet (a prior 1.6 px off, one run in six): the file must add with ScatterElements
+    import onnx
+
+    reductions = {(node.op_type, attribute.s.decode()) for node in onnx.load(tmp_path / "m.onnx").graph.node
+                  for attribute in node.attribute if attribute.name == "reduction"}
+    assert ("ScatterND", "add") not in reductions and (preset != "guided" or ("ScatterElements", "add") in reductions)
     for batch in (1, 3):
         inputs = example_inputs(SIZE, seed=4, batch=batch)
         ours, theirs = model.predict(*inputs)["depth"], exported.predict(*inputs)["depth"]
@@ -204,3 +211,47 @@ def test_export_and_infer_state_one_rule_for_a_checkpoint_without_a_preset(monke
     rule = "default: the one recorded in the checkpoint, else 'official' ('guided' without --weights)"
     for command in ("export", "infer"):
         assert rule in " ".join(run_cli(command, "--help").output.split())
+
+
+def test_an_interrupted_export_writes_nothing_and_says_so(tmp_path, monkeypatch):
+    import sdgdepth_cli.convert.export as module
+
+    def interrupted(model, size, fmt, path, observer):
+        path.write_bytes(b"half a graph")
+        raise KeyboardInterrupt
+
+    (tmp_path / "g.pt").write_bytes(b"an earlier export")
+    monkeypatch.setattr(module, "_write", interrupted)
+    done = run_cli("export", "--format", "torchscript", "--size", "64x128", "--out", tmp_path / "g.pt")
+    assert done.exit_code == 130
+    assert done.stderr == ("interrupted: nothing was written (a file already there is kept); "
+                           "rerun the same command to export again\n")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["g.pt"] and (tmp_path / "g.pt").read_bytes() == b"an earlier export"
+
+
+class _Recorder:
+    """An observer that keeps what it is told."""
+
+    def __init__(self) -> None:
+        self.events: list[tuple[str, object]] = []
+
+    def stage(self, name: str, total: int | None = None, done: int = 0) -> None:
+        self.events.append(("stage", name, total))
+
+    def advance(self, items: int = 1, **status: str) -> None:
+        self.events.append(("advance", items))
+
+    def say(self, line: str) -> None:
+        self.events.append(("say", line))
+
+
+@pytest.mark.slow
+def test_an_export_reports_each_stage_and_each_frame_checked(tmp_path):
+    from sdgdepth_cli.convert.export import export_checked
+
+    recorder = _Recorder()
+    frames = [example_inputs(SIZE, seed=7)]
+    report = export_checked(None, "guided", SIZE, "torchscript", tmp_path / "g.pt", frames, recorder)
+    assert report.frames_checked == 1
+    assert recorder.events == [("stage", "tracing", None), ("stage", "checking against PyTorch", 2),
+                               ("advance", 1), ("advance", 1)]

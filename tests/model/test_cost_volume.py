@@ -66,3 +66,21 @@ def test_inference_sampled_volume_is_bitwise_the_differentiable_one(layout, dtyp
         reference = sampled_volume(*maps, samples, groups, memory_format=layout)
     assert torch.equal(fast, reference)
     assert bool((fast[:, :groups][(samples > torch.arange(w)).unsqueeze(1).expand(b, groups, 3, h, w)] == 0).all())
+
+
+def test_the_export_forms_stack_the_volumes_the_eager_forms_write(monkeypatch):
+    import sdgdepth_cli.model.cost_volume as cost_volume
+
+    generator = torch.Generator().manual_seed(0)
+    left_gwc, right_gwc = torch.randn(2, 8, 6, 10, generator=generator), torch.randn(2, 8, 6, 10, generator=generator)
+    left_cat, right_cat = torch.randn(2, 3, 6, 10, generator=generator), torch.randn(2, 3, 6, 10, generator=generator)
+    context = torch.randn(2, 2, 6, 10, generator=generator)
+    samples = torch.randint(0, 12, (2, 4, 6, 10), generator=generator).float()
+    with torch.no_grad():  # 13 disparities on a frame 10 wide: the widest see no right pixel at all
+        written = full_range_volumes(left_gwc, right_gwc, left_cat, right_cat, context, 13, 4), \
+            sampled_volume(left_gwc, right_gwc, left_cat, right_cat, context, samples, 4)
+        monkeypatch.setattr(cost_volume, "exporting", lambda: True)
+        stacked = full_range_volumes(left_gwc, right_gwc, left_cat, right_cat, context, 13, 4), \
+            sampled_volume(left_gwc, right_gwc, left_cat, right_cat, context, samples, 4)
+    for ours, theirs in zip(written, stacked):
+        assert torch.equal(ours, theirs)
