@@ -226,6 +226,7 @@ def _format_summary(summary: RunSummary) -> str:
     scales = ", ".join(f"{s:g} ({size})" for size, s in summary.scales.items() if s != 1)
     scaled = f", scale {scales}" if scales else ""
     threads = f"{summary.threads} CPU thread{'s' if summary.threads != 1 else ''}"
+    threads = threads if summary.engine == "pytorch" else f"{summary.engine}, {threads}"
     lines.append(f"device {summary.device} ({threads}), preset {summary.preset}, {summary.precision_choice or summary.precision}, "
                  f"batch size {summary.batch_size}{scaled}; outputs in {summary.out_dir}")
     if summary.masked:

@@ -138,7 +138,8 @@ def run_inference(model: Predictor, entries: Sequence[ManifestEntry], spec: Outp
     mine = o.shard.select(entries)
     summary = RunSummary(frames=len(mine), device=str(model.device), preset=getattr(model, "preset", None),
                          batch_size=o.batch_size, shard=str(o.shard), out_dir=str(spec.out_dir),
-                         threads=torch.get_num_threads())
+                         threads=getattr(model, "threads", torch.get_num_threads()),
+                         engine=getattr(model, "runtime", "pytorch"))
     made_with = {**o.made_with, "preset": summary.preset}
     spec = replace(spec, made_with={**made_with, "precision": o.precision, "scale": asdict(o.scale)})
     chosen = _start_precision(o.precision, o.overwrite, spec, mine, made_with, summary)

@@ -32,7 +32,8 @@ class RunSummary:
     scales: dict[str, float] = field(default_factory=dict)  # "HxW" input size -> scale it runs at (auto: at most)
     beyond_range: int = 0         # frames run with hinted disparities beyond the network's range
     warnings: list[str] = field(default_factory=list)  # said once per run
-    threads: int = 1              # CPU threads torch computed with
+    threads: int = 1              # CPU threads torch (or the exported file's engine) computed with
+    engine: str = "pytorch"       # what ran the network (infer --engine)
     frame_warnings: list[tuple[str, Finding]] = field(default_factory=list)  # (id, what its inputs disagree on)
     masked: dict[str, float] = field(default_factory=dict)  # id -> share of pixels masked (uncertain, unsupported)
     unsupported_sample: tuple[str, float] | None = None  # (id, share of its pixels nothing supports): the

@@ -45,6 +45,10 @@ class ExportedModel:
     def __init__(self, path: Path) -> None:
         self.path = path
         self.device = torch.device("cpu")
+        self.threads = torch.get_num_threads()
+        """CPU threads the engine computes with: PyTorch's (``infer --threads``)."""
+        self.session: Any = None
+        """The onnxruntime session of an ONNX file (None for TorchScript)."""
         try:
             record = self._open(path)
         except InputError:
@@ -52,6 +56,8 @@ class ExportedModel:
         except Exception as exc:  # onnxruntime's errors derive from Exception alone; torch's are RuntimeErrors
             raise InputError(path, f"not a file of `sdgdepth export` ({library_reason(exc)})") from None
         self.engine = record["format"]
+        self.runtime = next(engine for engine, fmt in ENGINE_FORMATS.items() if fmt == self.engine)
+        """What runs the file (``infer --engine``)."""
         self.preset: str = record["preset"]
         self.config: ModelConfig = config_from_dict(record["config"])
         self.size = tuple(record["size"])
@@ -67,8 +73,9 @@ class ExportedModel:
 
             options = onnxruntime.SessionOptions()
             options.log_severity_level = 3  # errors only: its notes on nodes it cannot fold are not the user's
-            options.intra_op_num_threads = torch.get_num_threads()  # as PyTorch's (infer --threads)
+            options.intra_op_num_threads = self.threads
             session = onnxruntime.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+            self.session = session
             self._run = lambda inputs: [torch.from_numpy(m) for m in session.run(None, {
                 name: x.numpy() for name, x in zip(INPUTS, inputs)})]
             return json.loads(session.get_modelmeta().custom_metadata_map[METADATA_KEY])

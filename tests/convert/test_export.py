@@ -92,8 +92,10 @@ def test_export_then_infer_engine_writes_pytorchs_files(tmp_path):
     common = ["--format", "exr", "--save", "disparity", "--json"]
     assert run_cli("infer", manifest, "--out", tmp_path / "torch", *common).exit_code == 0
     engine = run_cli("infer", manifest, "--out", tmp_path / "ts", *common, "--engine", "torchscript",
-                     "--weights", tmp_path / "g.pt")
+                     "--weights", tmp_path / "g.pt", "--threads", "1")
     assert engine.exit_code == 0, engine.output
+    summary = json.loads(engine.stdout)
+    assert summary["engine"] == "torchscript" and summary["threads"] == 1
     for entry in read_manifest(manifest):
         for folder, kind in (("", "depth"), ("disparity/", "disparity")):
             ours = read_map(tmp_path / "torch" / f"{folder}{entry.id}.exr", kind)
@@ -255,3 +257,33 @@ def test_an_export_reports_each_stage_and_each_frame_checked(tmp_path):
     assert report.frames_checked == 1
     assert recorder.events == [("stage", "tracing", None), ("stage", "checking against PyTorch", 2),
                                ("advance", 1), ("advance", 1)]
+
+
+def test_onnxruntime_computes_with_infers_threads_and_the_summary_says_so(tmp_path):
+    import onnx
+    import onnx.helper as helper
+
+    import sdgdepth_cli.cli.infer as infer_command
+    from sdgdepth_cli.inference.summary import RunSummary
+    from sdgdepth_cli.methods.exported import METADATA_KEY
+    from sdgdepth_cli.model.config import config_to_dict
+
+    model = load_model(None, preset="guided", device="cpu", inference_only=True)
+    graph = helper.make_graph([helper.make_node("Identity", ["left"], ["depth"])], "stand-in",
+                              [helper.make_tensor_value_info("left", onnx.TensorProto.FLOAT, None)],
+                              [helper.make_tensor_value_info("depth", onnx.TensorProto.FLOAT, None)])
+    stand_in = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 18)])
+    record = {"format": "onnx", "preset": "guided", "config": config_to_dict(model.config), "size": list(SIZE),
+              "outputs": ["depth"], "batch": None}
+    helper.set_model_props(stand_in, {METADATA_KEY: json.dumps(record)})
+    onnx.save(stand_in, tmp_path / "m.onnx")
+    before = torch.get_num_threads()
+    try:
+        torch.set_num_threads(1)  # what --threads 1 sets
+        exported = ExportedModel(tmp_path / "m.onnx")
+    finally:
+        torch.set_num_threads(before)
+    assert exported.threads == 1 and exported.runtime == "onnxruntime"
+    assert exported.session.get_session_options().intra_op_num_threads == 1
+    line = infer_command._format_summary(RunSummary(threads=1, engine="onnxruntime", preset="guided"))
+    assert "device cpu (onnxruntime, 1 CPU thread), preset guided" in line
