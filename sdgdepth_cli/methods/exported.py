@@ -75,8 +75,8 @@ class ExportedModel:
             options.log_severity_level = 3  # errors only: its notes on nodes it cannot fold are not the user's
             options.intra_op_num_threads = self.threads
             # No memory pattern: it plans one arena for shapes seen before, and the prior's shapes follow
-            # the hints of each frame; without it the engine's peak on a 375x1242 frame falls from 1.18
-            # to 0.72 GiB, and it runs 13 % faster.
+            # the hints of each frame; without it the engine peaks lower and runs faster
+            # (docs/guide/export.md).
             options.enable_mem_pattern = False
             session = onnxruntime.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
             self.session = session
@@ -89,8 +89,8 @@ class ExportedModel:
             module = torch.jit.load(str(path), map_location="cpu", _extra_files=extra)
             record = json.loads(extra[METADATA_KEY])
             # Frozen (weights as constants) and optimised for inference here, where it runs, not in
-            # the file: torch folds the batch norms and moves the convolutions to oneDNN (2.4x faster
-            # on a 375x1242 frame), but a module so optimised does not load again once saved.
+            # the file: torch folds the batch norms and moves the convolutions to oneDNN (about twice
+            # as fast, docs/guide/export.md), but a module so optimised does not load again once saved.
             module = torch.jit.optimize_for_inference(torch.jit.freeze(module.eval()))
         self._run = lambda inputs: list(module(*inputs))
         return record
