@@ -17,7 +17,9 @@ pytestmark = pytest.mark.slow
 @pytest.mark.parametrize("how", ["ctrl-c", "sigterm"])
 def test_a_signal_ends_a_parallel_synth_within_seconds(tmp_path, how):
     out = tmp_path / "synth"
-    child = subprocess.Popen(module_command("synth", out, "-n", 60, "--size", "128x384", "--jobs", 2),
+    # Far more frames than it renders before the signal comes: 60 once all finished in the moment
+    # between the first frame written and the signal sent, and the run ended 0.
+    child = subprocess.Popen(module_command("synth", out, "-n", 600, "--size", "128x384", "--jobs", 2),
                              env=CHILD_ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                              start_new_session=True)
     deadline = time.monotonic() + 120
