@@ -17,11 +17,11 @@ pytestmark = pytest.mark.slow
 @pytest.mark.parametrize("how", ["ctrl-c", "sigterm"])
 def test_a_signal_ends_a_parallel_synth_within_seconds(tmp_path, how):
     out = tmp_path / "synth"
-    # Far more frames than it renders before the signal comes: 60 once all finished in the moment
-    # between the first frame written and the signal sent, and the run ended 0.
-    child = subprocess.Popen(module_command("synth", out, "-n", 600, "--size", "128x384", "--jobs", 2),
+    # Ctrl-C's default action in the child, as in a terminal's foreground: a suite run as a background
+    # job (``bash .ci/run &``) ignores SIGINT, every child inherits that, and the synth ran to its end.
+    child = subprocess.Popen(module_command("synth", out, "-n", 60, "--size", "128x384", "--jobs", 2),
                              env=CHILD_ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                             start_new_session=True)
+                             start_new_session=True, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 120
     while not any(out.rglob("*.png")) and time.monotonic() < deadline and child.poll() is None:
         time.sleep(0.1)
