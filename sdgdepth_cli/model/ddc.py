@@ -15,6 +15,7 @@ from sdgdepth_cli.model.config import ModelConfig
 from sdgdepth_cli.model.context import GuidedContextNet
 from sdgdepth_cli.model.layers import ConvBnAct
 from sdgdepth_cli.model.shapes import check_stereo_inputs
+from sdgdepth_cli.model.tracing import exporting
 
 
 def warp_right_image(right: torch.Tensor, disparity: torch.Tensor) -> torch.Tensor:
@@ -23,12 +24,29 @@ def warp_right_image(right: torch.Tensor, disparity: torch.Tensor) -> torch.Tens
     The published network samples at ``x + d`` (not ``x - d``); its checkpoints were trained on
     that warp error, so it is kept.
     """
-    b, _, h, w = right.shape
+    b, c, h, w = right.shape
+    if exporting():
+        return _warped_rows(right, torch.arange(w, device=right.device, dtype=right.dtype) + disparity[:, 0])
     ys, xs = torch.meshgrid(torch.arange(h, device=right.device), torch.arange(w, device=right.device), indexing="ij")
     x = xs.to(right.dtype) + disparity[:, 0]
     y = ys.to(right.dtype).expand(b, h, w)
     grid = torch.stack((2 * x / (w - 1) - 1, 2 * y / (h - 1) - 1), dim=-1)
     return F.grid_sample(right, grid, mode="bilinear", padding_mode="zeros", align_corners=True)
+
+
+def _warped_rows(right: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+    """:func:`warp_right_image` for an export: each row read linearly at columns ``x`` ``(B, H, W)``
+    by two gathers (onnxruntime's GridSample is several times slower on the CPU than the gathers,
+    and the warp never leaves its row)."""
+    b, c, h, w = right.shape
+    whole = x.floor()
+    fraction = (x - whole).unsqueeze(1)
+
+    def column(at: torch.Tensor) -> torch.Tensor:  # right at whole columns ``at``, zero outside the image
+        inside = ((at >= 0) & (at <= w - 1)).unsqueeze(1).to(right.dtype)
+        return right.gather(3, at.clamp(0, w - 1).long().unsqueeze(1).expand(b, c, h, w)) * inside
+
+    return column(whole) * (1 - fraction) + column(whole + 1) * fraction
 
 
 def depth_from_disparity(disparity: torch.Tensor, focal_baseline: torch.Tensor, min_disparity: torch.Tensor | None = None) -> torch.Tensor:

@@ -31,6 +31,7 @@ from torch import nn
 
 from sdgdepth_cli.model.context import GuidedContextNet
 from sdgdepth_cli.model.ddc import warp_right_image
+from sdgdepth_cli.model.numerics import channel_softmax
 
 CANDIDATES = 3
 """The disparity-averaged prior, the depth-averaged prior, stereo."""
@@ -117,8 +118,8 @@ class PriorFusion(nn.Module):
         logits = learned + self.initial_logits(near, focal_baseline)
         # The priors' blend from their own two logits: renormalising the three-way weights instead
         # divides two underflowed numbers wherever stereo takes nearly all the weight.
-        prior = (torch.softmax(logits[:, :2], dim=1) * priors).sum(dim=1, keepdim=True)
-        stereo_weight = torch.softmax(logits, dim=1)[:, 2:]
+        prior = (channel_softmax(logits[:, :2]) * priors).sum(dim=1, keepdim=True)
+        stereo_weight = channel_softmax(logits)[:, 2:]
         if self.evidence is not None:
             stereo_weight = stereo_weight * hint_agreement(stereo, hint, *self.evidence)
         # A frame without a single hint has no prior (0 everywhere, read as infinitely far): stereo alone.

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import torch
 
+from sdgdepth_cli.model.tracing import exporting
+
 EXP_FLOOR = -87.0
 """``exp(-87) = 1.6e-38``, just above float32's smallest normal number (1.18e-38)."""
 
@@ -20,3 +22,17 @@ def flushed_exp(x: torch.Tensor) -> torch.Tensor:
     [1.0, 0.0]
     """
     return torch.where(x > EXP_FLOOR, torch.exp(x.clamp(min=EXP_FLOOR)), torch.zeros((), dtype=x.dtype, device=x.device))
+
+
+def channel_softmax(x: torch.Tensor) -> torch.Tensor:
+    """``softmax`` over dim 1 of ``(B, C, H, W)``; exported as elementwise operations over the few
+    channels, since onnxruntime's Softmax over a dimension other than the last moves the whole map
+    twice.
+
+    >>> channel_softmax(torch.zeros(1, 2, 1, 1)).flatten().tolist()
+    [0.5, 0.5]
+    """
+    if not exporting():
+        return torch.softmax(x, dim=1)
+    shifted = torch.exp(x - x.amax(dim=1, keepdim=True))
+    return shifted / shifted.sum(dim=1, keepdim=True)

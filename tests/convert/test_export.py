@@ -50,6 +50,23 @@ def test_the_priors_export_form_is_its_eager_one(config, monkeypatch):
         torch.testing.assert_close(theirs, ours, rtol=1e-4, atol=1e-6)
 
 
+def test_the_warps_and_softmaxes_export_forms_are_their_eager_ones(monkeypatch):
+    import sdgdepth_cli.model.ddc as ddc
+    import sdgdepth_cli.model.numerics as numerics
+
+    generator = torch.Generator().manual_seed(2)
+    right = torch.rand(2, 3, 6, 20, generator=generator) * 255
+    disparity = (torch.rand(2, 1, 6, 20, generator=generator) - 0.3) * 30  # reads past both edges too
+    logits = torch.randn(2, 3, 6, 20, generator=generator) * 10
+    eager = ddc.warp_right_image(right, disparity), numerics.channel_softmax(logits)
+    monkeypatch.setattr(ddc, "exporting", lambda: True)
+    monkeypatch.setattr(numerics, "exporting", lambda: True)
+    exported = ddc.warp_right_image(right, disparity), numerics.channel_softmax(logits)
+    assert float(eager[0].eq(0).float().mean()) > 0.1  # some reads fall outside the image
+    torch.testing.assert_close(exported[0], eager[0], rtol=1e-4, atol=1e-2)
+    torch.testing.assert_close(exported[1], eager[1], rtol=1e-5, atol=1e-6)
+
+
 def test_the_export_choices_follow_the_code():
     from sdgdepth_cli.cli.export import EXPORT_FORMATS
     from sdgdepth_cli.methods.exported import ENGINE_FORMATS, FORMATS
@@ -287,3 +304,26 @@ def test_onnxruntime_computes_with_infers_threads_and_the_summary_says_so(tmp_pa
     assert exported.session.get_session_options().intra_op_num_threads == 1
     line = infer_command._format_summary(RunSummary(threads=1, engine="onnxruntime", preset="guided"))
     assert "device cpu (onnxruntime, 1 CPU thread), preset guided" in line
+
+
+@pytest.mark.slow
+def test_the_guides_onnxruntime_only_script_gives_infers_depth(tmp_path):
+    """The guide's script, run as written with no sdgdepth import, on a prepared frame and an export of it."""
+    import re
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    guide = (Path(__file__).resolve().parents[2] / "docs" / "guide" / "export.md").read_text(encoding="utf-8")
+    script = re.search(r"<!-- onnxruntime-only -->\n```python\n(.*?)```", guide.replace("\n  ", "\n"), re.DOTALL)[1]
+    assert "sdgdepth" not in script and len(script.strip().splitlines()) <= 12
+    manifest = write_ramp_frames(tmp_path / "prepared", [SIZE])
+    export(load_model(None, preset="guided", device="cpu", inference_only=True), SIZE, "onnx", tmp_path / "guided.onnx")
+    done = subprocess.run([sys.executable, "-I", "-c", script], cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    inferred = run_cli("infer", manifest, "--out", tmp_path / "infer", "--format", "exr", "--engine", "onnxruntime",
+                       "--weights", tmp_path / "guided.onnx")
+    assert inferred.exit_code == 0, inferred.output
+    ours = read_map(tmp_path / "infer" / f"{read_manifest(manifest)[0].id}.exr", "depth")
+    theirs = np.load(tmp_path / "depth.npy")
+    assert theirs.shape == ours.shape and np.mean(np.abs(theirs - ours) <= 1e-3) >= 0.999
